@@ -1,0 +1,268 @@
+//! NIfTI-1 reader (`.nii`, `.nii.gz`): the header through the `nifti` crate, the samples
+//! and the geometry by our own code.
+//!
+//! Geometry: the sform when `sform_code > 0`, else the qform when `qform_code > 0` (the
+//! quaternion is turned into a rotation here, with |pixdim| as the voxel size, so negative
+//! pixdim values cannot make it fail), else a plain scaling by |pixdim| (an ANALYZE-style
+//! file; a warning says so). NIfTI world space is RAS; it is converted once to LPS by
+//! negating x and y. `scl_slope = 0` (or not finite) means no scaling. For 4-D files one
+//! volume is read: the first, with a warning, or the one asked for. Header/image pairs
+//! (`.hdr` + `.img`) and NIfTI-2 are recognised and refused with a clear message.
+
+use super::raw::{decode_samples, sample_bytes};
+use super::{open, Endian, ReadError, SampleType};
+use crate::volume::{Geometry, Rescale, Volume};
+use ::nifti::{Endianness, NiftiHeader};
+use std::io::Read;
+use std::path::Path;
+
+/// What a header's first bytes say.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum HeaderKind {
+    Nifti1,
+    Nifti2,
+}
+
+/// Recognises a NIfTI header from its first bytes (at least 348 for NIfTI-1).
+pub(super) fn header_kind(head: &[u8]) -> Option<HeaderKind> {
+    if head.len() < 8 {
+        return None;
+    }
+    let size = [
+        i32::from_le_bytes(head[0..4].try_into().unwrap()),
+        i32::from_be_bytes(head[0..4].try_into().unwrap()),
+    ];
+    if size.contains(&540) && &head[4..7] == b"n+2" {
+        return Some(HeaderKind::Nifti2);
+    }
+    if size.contains(&348) && head.len() >= 348 && (&head[344..347] == b"n+1" || &head[344..347] == b"ni1") {
+        return Some(HeaderKind::Nifti1);
+    }
+    None
+}
+
+/// Options for `read_nifti`.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct NiftiOptions {
+    /// Which volume of a 4-D file to read (default: the first, with a warning).
+    pub frame_index: Option<usize>,
+}
+
+fn sample_type(path: &Path, datatype: i16) -> Result<SampleType, ReadError> {
+    Ok(match datatype {
+        2 => SampleType::U8,
+        4 => SampleType::I16,
+        8 => SampleType::I32,
+        16 => SampleType::F32,
+        64 => SampleType::F64,
+        256 => SampleType::I8,
+        512 => SampleType::U16,
+        768 => SampleType::U32,
+        other => {
+            let name = match other {
+                32 => "complex64",
+                128 => "rgb24",
+                1024 => "i64",
+                1280 => "u64",
+                1536 => "float128",
+                1792 => "complex128",
+                2048 => "complex256",
+                2304 => "rgba32",
+                _ => "unknown",
+            };
+            return Err(ReadError::UnsupportedSampleType {
+                path: path.to_path_buf(),
+                found: format!("{name} (NIfTI datatype {other})"),
+            });
+        }
+    })
+}
+
+/// Rotation matrix of the unit quaternion (a, b, c, d), a = sqrt(1 - b^2 - c^2 - d^2).
+fn quaternion_rotation(b: f64, c: f64, d: f64) -> [[f64; 3]; 3] {
+    let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+    [
+        [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)],
+        [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b)],
+        [2.0 * (b * d - a * c), 2.0 * (c * d + a * b), a * a + d * d - b * b - c * c],
+    ]
+}
+
+/// The RAS affine as (columns per axis, origin), chosen as the module comment says.
+fn ras_affine(path: &Path, h: &NiftiHeader) -> ([[f64; 3]; 3], [f64; 3]) {
+    let pixdim = [1, 2, 3].map(|i| f64::from(h.pixdim[i]).abs());
+    if h.sform_code > 0 {
+        let rows = [h.srow_x, h.srow_y, h.srow_z].map(|r| r.map(f64::from));
+        let columns = [0, 1, 2].map(|j| [rows[0][j], rows[1][j], rows[2][j]]);
+        return (columns, [rows[0][3], rows[1][3], rows[2][3]]);
+    }
+    if h.qform_code > 0 {
+        let r = quaternion_rotation(h.quatern_b.into(), h.quatern_c.into(), h.quatern_d.into());
+        let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
+        let scale = [pixdim[0], pixdim[1], pixdim[2] * qfac];
+        let columns = [0, 1, 2].map(|j| [r[0][j] * scale[j], r[1][j] * scale[j], r[2][j] * scale[j]]);
+        return (columns, [h.quatern_x, h.quatern_y, h.quatern_z].map(f64::from));
+    }
+    log::warn!(
+        "{}: no sform or qform (both codes are 0); assuming axes along RAS with voxel size {:?} mm",
+        path.display(),
+        pixdim
+    );
+    ([[pixdim[0], 0.0, 0.0], [0.0, pixdim[1], 0.0], [0.0, 0.0, pixdim[2]]], [0.0; 3])
+}
+
+/// The geometry in LPS: RAS with x and y negated.
+fn lps_geometry(path: &Path, h: &NiftiHeader) -> Geometry {
+    let (columns, origin) = ras_affine(path, h);
+    let lps = |v: [f64; 3]| [-v[0], -v[1], v[2]];
+    Geometry::Affine { origin: lps(origin), axes: columns.map(lps) }
+}
+
+/// The RAS affine of a NIfTI header as the 3x4 matrix nibabel reports.
+fn nifti_ras_affine(path: &Path, h: &NiftiHeader) -> [[f64; 4]; 3] {
+    let (c, o) = ras_affine(path, h);
+    [0, 1, 2].map(|i| [c[0][i], c[1][i], c[2][i], o[i]])
+}
+
+fn rescale(h: &NiftiHeader) -> Rescale {
+    let (slope, intercept) = (f64::from(h.scl_slope), f64::from(h.scl_inter));
+    if slope == 0.0 || !slope.is_finite() {
+        return Rescale::IDENTITY;
+    }
+    Rescale { slope, intercept: if intercept.is_finite() { intercept } else { 0.0 } }
+}
+
+fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
+    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
+}
+
+/// An opened NIfTI-1 file: its header, and the stream positioned just after it.
+struct Opened {
+    header: NiftiHeader,
+    reader: Box<dyn Read>,
+    gzipped: bool,
+    file_len: u64,
+}
+
+fn open_header(path: &Path) -> Result<Opened, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let file = open(path)?;
+    let file_len = file.metadata().map_err(read_error)?.len();
+    let mut buffered = std::io::BufReader::with_capacity(1 << 20, file);
+    let mut magic = [0u8; 2];
+    buffered.read_exact(&mut magic).map_err(read_error)?;
+    let chained = std::io::Cursor::new(magic).chain(buffered);
+    let gzipped = magic == [0x1f, 0x8b];
+    let mut reader: Box<dyn Read> =
+        if gzipped { Box::new(flate2::read::GzDecoder::new(chained)) } else { Box::new(chained) };
+    let mut head = Vec::with_capacity(348);
+    reader.by_ref().take(348).read_to_end(&mut head).map_err(read_error)?;
+    match header_kind(&head) {
+        Some(HeaderKind::Nifti1) => {}
+        Some(HeaderKind::Nifti2) => {
+            return Err(ReadError::UnsupportedFormat { path: path.to_path_buf(), format: "NIfTI-2" })
+        }
+        None => return Err(ReadError::UnknownFormat { path: path.to_path_buf() }),
+    }
+    if &head[344..347] == b"ni1" {
+        return Err(ReadError::UnsupportedFormat {
+            path: path.to_path_buf(),
+            format: "a NIfTI header/image pair (.hdr + .img)",
+        });
+    }
+    let header = NiftiHeader::from_reader(&head[..])
+        .map_err(|source| ReadError::NiftiHeader { path: path.to_path_buf(), source })?;
+    Ok(Opened { header, reader, gzipped, file_len })
+}
+
+/// Reads one 3-D volume from a NIfTI-1 file.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile`; `NiftiHeader` for an unparsable header; `InvalidHeader` for
+/// dimensions or offsets out of range; `UnsupportedSampleType`; `UnsupportedFormat` for a
+/// header/image pair or NIfTI-2; `FrameOutOfRange`; `TooLarge`; `Truncated` when the file
+/// ends before the declared data; `InvalidVolume` for an unusable geometry.
+pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let Opened { header: h, mut reader, gzipped, file_len } = open_header(path)?;
+    let rank = h.dim[0] as usize;
+    if !(1..=7).contains(&rank) {
+        return Err(invalid(path, "dim[0]", h.dim[0], "1 to 7"));
+    }
+    let dim = |i: usize| if i <= rank { h.dim[i] as usize } else { 1 };
+    if (1..=rank).any(|i| dim(i) == 0) {
+        return Err(invalid(path, "dim", format!("{:?}", &h.dim[1..=rank]), "at least 1 on every axis"));
+    }
+    let dims = [dim(1), dim(2), dim(3)];
+    let frames: usize = (4..=7).map(dim).product();
+    let frame = options.frame_index.unwrap_or(0);
+    if frame >= frames {
+        return Err(ReadError::FrameOutOfRange { path: path.to_path_buf(), frame, frames });
+    }
+    if frames > 1 && options.frame_index.is_none() {
+        log::warn!(
+            "{}: {} volumes in the file; meshing the first (choose another with --frame-index N)",
+            path.display(),
+            frames
+        );
+    }
+    let sample_type = sample_type(path, h.datatype)?;
+    let vox_offset = f64::from(h.vox_offset);
+    if !(vox_offset >= 348.0 && vox_offset.fract() == 0.0 && vox_offset < 1e12) {
+        return Err(invalid(path, "vox_offset", vox_offset, "a whole number of bytes from 348 on"));
+    }
+    let vox_offset = vox_offset as u64;
+    let frame_bytes = sample_bytes(path, &dims, sample_type.width())?;
+    let declared = sample_bytes(path, &[dims[0], dims[1], dims[2], frames], sample_type.width())?;
+    let geometry = lps_geometry(path, &h);
+    Volume::check_layout(dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
+    if !gzipped && vox_offset + (frame as u64 + 1) * frame_bytes > file_len {
+        return Err(ReadError::Truncated {
+            path: path.to_path_buf(),
+            expected: declared,
+            found: file_len.saturating_sub(vox_offset),
+        });
+    }
+
+    let skip = vox_offset - 348 + frame as u64 * frame_bytes;
+    let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+    // Grow the buffer only as data arrives: a gzip stream's length is unknown up front,
+    // and a lying header must not cause a huge allocation.
+    let mut bytes = Vec::with_capacity(frame_bytes.min(256 << 20) as usize);
+    reader.by_ref().take(frame_bytes).read_to_end(&mut bytes).map_err(read_error)?;
+    if skipped < skip || (bytes.len() as u64) < frame_bytes {
+        let found = skipped.saturating_sub(vox_offset - 348) + bytes.len() as u64;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
+    }
+    let endian = match h.endianness {
+        Endianness::Little => Endian::Little,
+        Endianness::Big => Endian::Big,
+    };
+    let samples = decode_samples(bytes, sample_type, endian);
+    Volume::new(dims, samples, geometry, rescale(&h))
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+/// Reads only the header of a NIfTI-1 file and returns its RAS affine (3x4), for tests
+/// and reports.
+///
+/// # Errors
+/// As `read_nifti`, for the header.
+pub fn read_nifti_affine(path: &Path) -> Result<[[f64; 4]; 3], ReadError> {
+    let opened = open_header(path)?;
+    Ok(nifti_ras_affine(path, &opened.header))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identity_quaternion_is_identity() {
+        assert_eq!(quaternion_rotation(0.0, 0.0, 0.0), [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]);
+        // 180 degrees about z: (b, c, d) = (0, 0, 1).
+        let r = quaternion_rotation(0.0, 0.0, 1.0);
+        assert_eq!(r, [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]);
+    }
+}

@@ -1,0 +1,177 @@
+//! Raw volumes: samples with no header (or a fixed-size header to skip), x fastest, laid
+//! out as the caller says (dimensions, sample type, byte order, spacing).
+//!
+//! The file size must match the layout exactly: a mismatch is an error that says what
+//! size was expected, never a silent misread. The geometry is axis-aligned LPS with the
+//! origin at the first sample.
+
+use super::{open, ReadError, MAX_SAMPLE_BYTES};
+use crate::volume::{Geometry, Rescale, Samples, Volume};
+use std::io::{Read, Seek, SeekFrom};
+use std::path::Path;
+
+/// Sample types mcube holds.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum SampleType {
+    /// Unsigned 8-bit.
+    U8,
+    /// Signed 8-bit.
+    I8,
+    /// Unsigned 16-bit.
+    U16,
+    /// Signed 16-bit.
+    I16,
+    /// Unsigned 32-bit.
+    U32,
+    /// Signed 32-bit.
+    I32,
+    /// 32-bit float.
+    F32,
+    /// 64-bit float.
+    F64,
+}
+
+impl SampleType {
+    /// Bytes per sample.
+    pub fn width(self) -> usize {
+        match self {
+            SampleType::U8 | SampleType::I8 => 1,
+            SampleType::U16 | SampleType::I16 => 2,
+            SampleType::U32 | SampleType::I32 | SampleType::F32 => 4,
+            SampleType::F64 => 8,
+        }
+    }
+}
+
+impl std::fmt::Display for SampleType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = match self {
+            SampleType::U8 => "u8",
+            SampleType::I8 => "i8",
+            SampleType::U16 => "u16",
+            SampleType::I16 => "i16",
+            SampleType::U32 => "u32",
+            SampleType::I32 => "i32",
+            SampleType::F32 => "f32",
+            SampleType::F64 => "f64",
+        };
+        f.write_str(name)
+    }
+}
+
+/// Byte order of multi-byte samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Endian {
+    /// Least significant byte first.
+    Little,
+    /// Most significant byte first.
+    Big,
+}
+
+/// Layout of a raw volume.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawOptions {
+    /// Samples per axis, `[x, y, z]`.
+    pub dims: [usize; 3],
+    /// Sample type.
+    pub sample_type: SampleType,
+    /// Byte order.
+    pub endian: Endian,
+    /// Sample distance per axis in mm.
+    pub spacing_mm: [f64; 3],
+    /// Bytes to skip before the first sample.
+    pub header_bytes: u64,
+}
+
+/// Turns raw bytes into samples of the given type and byte order.
+pub(super) fn decode_samples(bytes: Vec<u8>, sample_type: SampleType, endian: Endian) -> Samples {
+    macro_rules! decode {
+        ($t:ty, $variant:ident) => {{
+            const W: usize = std::mem::size_of::<$t>();
+            let v: Vec<$t> = bytes
+                .chunks_exact(W)
+                .map(|c| {
+                    let a: [u8; W] = c.try_into().unwrap();
+                    match endian {
+                        Endian::Little => <$t>::from_le_bytes(a),
+                        Endian::Big => <$t>::from_be_bytes(a),
+                    }
+                })
+                .collect();
+            Samples::$variant(v)
+        }};
+    }
+    match sample_type {
+        SampleType::U8 => Samples::U8(bytes),
+        SampleType::I8 => Samples::I8(bytes.into_iter().map(|b| b as i8).collect()),
+        SampleType::U16 => decode!(u16, U16),
+        SampleType::I16 => decode!(i16, I16),
+        SampleType::U32 => decode!(u32, U32),
+        SampleType::I32 => decode!(i32, I32),
+        SampleType::F32 => decode!(f32, F32),
+        SampleType::F64 => decode!(f64, F64),
+    }
+}
+
+/// Bytes that `dims` samples of `width` bytes take, or `TooLarge`.
+pub(super) fn sample_bytes(path: &Path, dims: &[usize], width: usize) -> Result<u64, ReadError> {
+    let bytes = dims.iter().try_fold(width as u64, |acc, &d| acc.checked_mul(d as u64)).unwrap_or(u64::MAX);
+    if bytes > MAX_SAMPLE_BYTES {
+        return Err(ReadError::TooLarge { path: path.to_path_buf(), bytes, limit: MAX_SAMPLE_BYTES });
+    }
+    Ok(bytes)
+}
+
+/// A plausible layout for a raw file of `found` bytes, for the error message.
+fn size_hint(options: &RawOptions, found: u64) -> String {
+    let [x, y, _] = options.dims;
+    let plane = (x * y * options.sample_type.width()) as u64;
+    let body = found.saturating_sub(options.header_bytes);
+    if plane > 0 && body % plane == 0 && body > 0 {
+        return format!("; the size fits --dims {x},{y},{}", body / plane);
+    }
+    let extra = found as i64 - (options.header_bytes + plane * options.dims[2] as u64) as i64;
+    if extra > 0 {
+        return format!(
+            "; if the file has a header of {} bytes, pass --header-bytes {}",
+            extra as u64 + options.header_bytes,
+            extra as u64 + options.header_bytes
+        );
+    }
+    String::new()
+}
+
+/// Reads a raw volume.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile`, `RawSize` when the file size does not match the layout exactly,
+/// `TooLarge`, and `InvalidVolume` for unusable dimensions or spacing.
+pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> {
+    let expected_samples = sample_bytes(path, &options.dims, options.sample_type.width())?;
+    let mut file = open(path)?;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let found = file.metadata().map_err(read_error)?.len();
+    let expected = options.header_bytes.saturating_add(expected_samples);
+    if found != expected {
+        return Err(ReadError::RawSize {
+            path: path.to_path_buf(),
+            expected,
+            found,
+            dims: options.dims,
+            dtype: options.sample_type,
+            header_bytes: options.header_bytes,
+            hint: size_hint(options, found),
+        });
+    }
+    let geometry = Geometry::scaled(options.spacing_mm);
+    // Check dimensions and geometry before reading a possibly large file.
+    Volume::check_layout(options.dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
+    file.seek(SeekFrom::Start(options.header_bytes)).map_err(read_error)?;
+    let mut bytes = vec![0u8; expected_samples as usize];
+    file.read_exact(&mut bytes).map_err(read_error)?;
+    let samples = decode_samples(bytes, options.sample_type, options.endian);
+    Volume::new(options.dims, samples, geometry, Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}

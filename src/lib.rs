@@ -1,0 +1,36 @@
+//! mcube turns medical volumes into closed, manifold, outward-oriented triangle meshes.
+//!
+//! The library is what the `mcube` command runs: `pipeline::run` takes a typed
+//! configuration; the modules below it can be used on their own.
+//!
+//! - [`volume`]: samples in their native type and the index-to-patient geometry;
+//! - [`mc33`]: the Marching Cubes 33 extractor;
+//! - [`mesh`]: the triangle mesh, its measures and the invariant checker;
+//! - [`io`]: readers (NIfTI, raw) and writers (binary STL);
+//! - [`pipeline`]: load, extract, check, write.
+//!
+//! ```
+//! use mcube::{mc33, mesh, volume::{Geometry, Rescale, Samples, Volume}};
+//! // A ball of radius 6 voxels.
+//! let n = 16;
+//! let mut v = Vec::with_capacity(n * n * n);
+//! for z in 0..n { for y in 0..n { for x in 0..n {
+//!     let d = [x, y, z].map(|c| c as f64 - 7.5);
+//!     v.push(6.0 - (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
+//! }}}
+//! let volume = Volume::new([n; 3], Samples::F64(v), Geometry::scaled([1.0; 3]), Rescale::IDENTITY)?;
+//! let m = mc33::extract(&volume, &mc33::ExtractOptions::new().iso(0.0));
+//! let report = mesh::check::validate(&m);
+//! assert!(report.is_watertight() && report.genus() == 0);
+//! let exact = 4.0 / 3.0 * std::f64::consts::PI * 216.0;
+//! assert!((mesh::enclosed_volume(&m) - exact).abs() / exact < 0.02);
+//! # Ok::<(), mcube::volume::Error>(())
+//! ```
+
+#![deny(missing_docs)]
+
+pub mod io;
+pub mod mc33;
+pub mod mesh;
+pub mod pipeline;
+pub mod volume;

@@ -1,0 +1,149 @@
+//! Marching Cubes 33: the isosurface of a volume at an iso value, topologically correct with
+//! respect to the trilinear interpolant of every cell.
+//!
+//! What it guarantees (tested exhaustively per cell, and on random and analytic volumes):
+//! - face ambiguities are resolved by the asymptotic decider and interior ambiguities by an
+//!   exact sweep test (`ambiguity.rs`), so every cell's surface has the topology of the
+//!   trilinear level set (Chernyaev's 33 cases, tunnels included);
+//! - one vertex per crossed grid edge, shared by every cell around the edge; interior
+//!   vertices only where a piece cannot be triangulated without an edge in a cell face;
+//! - closed and manifold where the object is closed, and at the volume border too unless
+//!   capping is turned off;
+//! - triangles wound so that normals point from inside (values above iso) to outside, also
+//!   through a mirroring geometry;
+//! - no zero-area triangle and no two vertices at one position (crossings stay
+//!   `MIN_EDGE_FRACTION` away from grid points);
+//! - the same bytes whatever the number of threads.
+//!
+//! What it does not do: smoothing, decimation, component filtering or any file I/O.
+//! The case tables are generated (`tables.rs`, by `tools/gen-tables`); docs/mc33.md
+//! explains them. References are in `ambiguity.rs` and the generator.
+
+mod ambiguity;
+pub mod cube;
+mod parallel;
+mod slab;
+#[rustfmt::skip]
+mod tables;
+
+pub use ambiguity::{face_joins_inside, interior_bits};
+pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
+
+use crate::mesh::Mesh;
+use crate::volume::{Sample, Samples, Volume};
+
+/// Options for `extract`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExtractOptions {
+    iso: f64,
+    cap: bool,
+    space: Space,
+}
+
+impl ExtractOptions {
+    /// Iso value 0, capped borders, LPS patient space.
+    pub fn new() -> Self {
+        ExtractOptions { iso: 0.0, cap: true, space: Space::Patient }
+    }
+
+    /// The iso value, in physical units after rescale (Hounsfield units for CT). Samples
+    /// above it are inside; a sample equal to it is outside.
+    pub fn iso(mut self, iso: f64) -> Self {
+        self.iso = iso;
+        self
+    }
+
+    /// Close objects that touch the volume border (default true).
+    pub fn cap(mut self, cap: bool) -> Self {
+        self.cap = cap;
+        self
+    }
+
+    /// Output positions in patient space (default) or in sample index units.
+    pub fn space(mut self, space: Space) -> Self {
+        self.space = space;
+        self
+    }
+
+    /// The iso value.
+    pub fn iso_value(&self) -> f64 {
+        self.iso
+    }
+}
+
+impl Default for ExtractOptions {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Extracts the isosurface of `volume`.
+///
+/// Positions are LPS millimetres (or index units with `Space::Index`); triangles face
+/// outward. Runs on the current rayon pool; the result does not depend on its size.
+///
+/// # Panics
+/// If the mesh would have 2^31 vertices or more (far beyond any medical volume).
+///
+/// # Cost
+/// One pass over the samples plus work proportional to the surface; parallel over
+/// z-slabs. Extra memory: a few bytes per sample of one plane per thread, and the mesh.
+///
+/// # Example
+/// ```
+/// use mcube::mc33::{extract, ExtractOptions};
+/// use mcube::volume::{Geometry, Rescale, Samples, Volume};
+/// // A single inside sample in a 3x3x3 block: a closed octahedron-like surface.
+/// let mut v = vec![0u8; 27];
+/// v[13] = 10;
+/// let volume = Volume::new([3, 3, 3], Samples::U8(v), Geometry::scaled([1.0; 3]), Rescale::IDENTITY)?;
+/// let mesh = extract(&volume, &ExtractOptions::new().iso(5.0));
+/// assert_eq!(mesh.triangle_count(), 8);
+/// assert!(mcube::mesh::check::validate(&mesh).is_watertight());
+/// # Ok::<(), mcube::volume::Error>(())
+/// ```
+pub fn extract(volume: &Volume, options: &ExtractOptions) -> Mesh {
+    extract_with_progress(volume, options, &|_, _| {})
+}
+
+/// `extract`, calling `progress(layers_done, layers_total)` from worker threads.
+pub fn extract_with_progress(
+    volume: &Volume,
+    options: &ExtractOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Mesh {
+    match volume.samples() {
+        Samples::U8(v) => run(volume, v, options, progress),
+        Samples::I8(v) => run(volume, v, options, progress),
+        Samples::U16(v) => run(volume, v, options, progress),
+        Samples::I16(v) => run(volume, v, options, progress),
+        Samples::U32(v) => run(volume, v, options, progress),
+        Samples::I32(v) => run(volume, v, options, progress),
+        Samples::F32(v) => run(volume, v, options, progress),
+        Samples::F64(v) => run(volume, v, options, progress),
+    }
+}
+
+fn run<T: Sample>(
+    volume: &Volume,
+    data: &[T],
+    options: &ExtractOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Mesh {
+    let dims = volume.dims();
+    let pad = options.cap as usize;
+    let grid = slab::Grid {
+        data,
+        dims,
+        pad,
+        size: dims.map(|d| d + 2 * pad),
+        rescale: volume.rescale(),
+        iso: options.iso,
+        geometry: volume.geometry(),
+        space: options.space,
+        flip: options.space == Space::Patient && volume.geometry().is_mirroring(),
+    };
+    let mesh = parallel::extract_slabs(&grid, progress);
+    assert!(mesh.positions.len() < (1 << 31), "mesh too large for 32-bit indices");
+    mesh
+}

@@ -1,0 +1,56 @@
+//! Splits the cell layers into z-slabs, sweeps them on rayon's pool and joins them.
+//!
+//! The vertex order is defined globally (see `slab.rs`), so the joined mesh is the same,
+//! byte for byte, whatever the number of slabs or threads. The crossings on the plane
+//! between two slabs belong to the lower slab; the upper slab refers to them by raster
+//! rank, and the join rewrites those references once the lower slab's offset is known.
+//! Slabs are swept in windows of a few per thread and appended in order, so that at most
+//! one window's worth of mesh exists twice in memory.
+
+use super::slab::{sweep, Grid, SlabMesh, BOTTOM};
+use crate::mesh::Mesh;
+use crate::volume::Sample;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// Cell layers per slab: enough work per task, small enough to balance two to many cores.
+fn slab_layers(layer_count: usize, threads: usize) -> usize {
+    (layer_count / (threads * 4).max(1)).clamp(4, 32)
+}
+
+/// Sweeps every layer and joins the slabs into one mesh; `progress(done, total)` is
+/// called as layers finish (from worker threads).
+pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(usize, usize) + Sync)) -> Mesh {
+    let layer_count = grid.size[2] - 1;
+    let threads = rayon::current_num_threads();
+    let per_slab = slab_layers(layer_count, threads);
+    let slabs: Vec<std::ops::Range<usize>> =
+        (0..layer_count).step_by(per_slab).map(|z| z..(z + per_slab).min(layer_count)).collect();
+    let done = AtomicUsize::new(0);
+    let mut mesh = Mesh::default();
+    // Global id of the first crossing on the top plane of the previous slab.
+    let mut previous_top = 0u32;
+    for window in slabs.chunks(threads * 2) {
+        let parts: Vec<SlabMesh> = window
+            .par_iter()
+            .map(|layers| {
+                let part = sweep(grid, layers.clone());
+                let n = done.fetch_add(layers.len(), Ordering::Relaxed) + layers.len();
+                progress(n, layer_count);
+                part
+            })
+            .collect();
+        for part in parts {
+            let offset = mesh.positions.len() as u32;
+            let bottom = previous_top;
+            mesh.triangles.extend(
+                part.triangles
+                    .iter()
+                    .map(|t| t.map(|v| if v & BOTTOM != 0 { bottom + (v & !BOTTOM) } else { offset + v })),
+            );
+            previous_top = offset + part.top_first;
+            mesh.positions.extend_from_slice(&part.positions);
+        }
+    }
+    mesh
+}

@@ -1,0 +1,228 @@
+//! The library's front door: load a volume, extract the isosurface, check it, write it.
+//!
+//! `run(&Config, &dyn Progress)` is what the `mcube` command does; a Rust caller can use
+//! the steps (`load`, `extract`, `write_file` / `write_stream`) on their own. Values are
+//! typed here; flag strings and the terminal belong to `cli`.
+
+use crate::io::{self, Frame, InputFormat, NiftiOptions, RawOptions, ReadError, WriteError};
+use crate::mc33::{self, ExtractOptions, Space};
+use crate::mesh::{self, check, Mesh};
+use crate::volume::Volume;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+/// What to do, fully resolved.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// The input file.
+    pub input: PathBuf,
+    /// The input format; `None` detects it from the name and content.
+    pub input_format: Option<InputFormat>,
+    /// Layout of a raw input (required for raw).
+    pub raw: Option<RawOptions>,
+    /// NIfTI options.
+    pub nifti: NiftiOptions,
+    /// Iso value in physical units (HU for CT).
+    pub iso: f64,
+    /// Close objects at the volume border.
+    pub cap: bool,
+    /// Output frame.
+    pub frame: Frame,
+    /// Accept an empty surface instead of failing.
+    pub allow_empty: bool,
+    /// Run the invariant checker on the mesh (closed, manifold, oriented, clean).
+    pub check: bool,
+}
+
+/// Errors of a pipeline run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Reading the input failed.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// Writing the output failed.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// A raw input without its layout.
+    #[error("{path} is read as raw but its layout is missing: give --dims, --dtype and --spacing")]
+    MissingRawLayout {
+        /// The input.
+        path: PathBuf,
+    },
+    /// The iso value lies outside the data.
+    #[error("no surface at iso {iso}: values span {min}..={max}; choose an iso from {min} up to (not including) {max}{hint}")]
+    IsoOutOfRange {
+        /// The iso asked for.
+        iso: f64,
+        /// Smallest value.
+        min: f64,
+        /// Largest value.
+        max: f64,
+        /// Extra advice.
+        hint: &'static str,
+    },
+    /// Every sample is NaN.
+    #[error("{path} has no finite samples (all are NaN)")]
+    NoValues {
+        /// The input.
+        path: PathBuf,
+    },
+    /// The surface came out empty.
+    #[error("the surface at iso {iso} is empty; pass --allow-empty to accept an empty mesh")]
+    EmptySurface {
+        /// The iso value.
+        iso: f64,
+    },
+}
+
+/// Receives progress; every method has a no-op default.
+pub trait Progress: Sync {
+    /// A stage starts ("load", "extract", "check", "write").
+    fn stage(&self, _name: &str) {}
+    /// Extraction advanced to `done` of `total` cell layers.
+    fn advance(&self, _done: usize, _total: usize) {}
+}
+
+/// Progress that reports nothing.
+pub struct NoProgress;
+impl Progress for NoProgress {}
+
+/// What a run produced and measured.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    /// Samples per axis.
+    pub dims: [usize; 3],
+    /// Sample type of the input.
+    pub sample_type: &'static str,
+    /// Spacing in mm.
+    pub spacing_mm: [f64; 3],
+    /// Physical value range of the input.
+    pub value_range: (f64, f64),
+    /// Iso value.
+    pub iso: f64,
+    /// Triangles in the mesh.
+    pub triangle_count: usize,
+    /// Vertices in the mesh.
+    pub vertex_count: usize,
+    /// Surface area (mm^2, or voxel units in the voxel frame).
+    pub area: f64,
+    /// Enclosed volume (mm^3, or voxel units in the voxel frame).
+    pub volume: f64,
+    /// The invariant report, when checking was on.
+    pub report: Option<check::Report>,
+    /// Time spent per stage.
+    pub timings: Timings,
+}
+
+/// Wall time per stage.
+#[derive(Clone, Debug, Default)]
+pub struct Timings {
+    /// Reading the input.
+    pub load: Duration,
+    /// Extracting the surface.
+    pub extract: Duration,
+    /// Checking the mesh.
+    pub check: Duration,
+    /// Writing the output.
+    pub write: Duration,
+}
+
+/// Loads the input volume.
+///
+/// # Errors
+/// `Read` for any reader error; `MissingRawLayout` for raw input without a layout.
+pub fn load(config: &Config) -> Result<Volume, Error> {
+    let format = match config.input_format {
+        Some(f) => f,
+        None if config.raw.is_some() => InputFormat::Raw,
+        None => io::detect_format(&config.input)?,
+    };
+    match format {
+        InputFormat::Nifti => Ok(io::read_nifti(&config.input, &config.nifti)?),
+        InputFormat::Raw => {
+            let layout =
+                config.raw.as_ref().ok_or_else(|| Error::MissingRawLayout { path: config.input.clone() })?;
+            Ok(io::read_raw(&config.input, layout)?)
+        }
+    }
+}
+
+/// Extracts, measures and (optionally) checks the surface of `volume`.
+///
+/// # Errors
+/// `NoValues`, `IsoOutOfRange`, and `EmptySurface` unless `allow_empty`.
+pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Result<(Mesh, Summary), Error> {
+    let (min, max) = volume.value_range().ok_or_else(|| Error::NoValues { path: config.input.clone() })?;
+    if !(config.iso >= min && config.iso < max) {
+        let hint =
+            if min < -500.0 && max > 500.0 { " (about 300 for bone and -500 for skin on CT)" } else { "" };
+        return Err(Error::IsoOutOfRange { iso: config.iso, min, max, hint });
+    }
+    let mut timings = Timings::default();
+    progress.stage("extract");
+    let started = Instant::now();
+    let space = if config.frame == Frame::Voxel { Space::Index } else { Space::Patient };
+    let options = ExtractOptions::new().iso(config.iso).cap(config.cap).space(space);
+    let mesh = mc33::extract_with_progress(volume, &options, &|done, total| progress.advance(done, total));
+    timings.extract = started.elapsed();
+    if mesh.is_empty() && !config.allow_empty {
+        return Err(Error::EmptySurface { iso: config.iso });
+    }
+    let report = config.check.then(|| {
+        progress.stage("check");
+        let started = Instant::now();
+        let r = check::validate(&mesh);
+        timings.check = started.elapsed();
+        r
+    });
+    let summary = Summary {
+        dims: volume.dims(),
+        sample_type: volume.samples().type_name(),
+        spacing_mm: volume.spacing_mm(),
+        value_range: (min, max),
+        iso: config.iso,
+        triangle_count: mesh.triangle_count(),
+        vertex_count: mesh.vertex_count(),
+        area: mesh::surface_area(&mesh),
+        volume: mesh::enclosed_volume(&mesh),
+        report,
+        timings,
+    };
+    Ok((mesh, summary))
+}
+
+/// Writes the mesh as binary STL to a file (atomically).
+///
+/// # Errors
+/// `Write`.
+pub fn write_file(mesh: &Mesh, frame: Frame, path: &Path) -> Result<(), Error> {
+    Ok(io::write_binary_stl_file(mesh, frame, path)?)
+}
+
+/// Writes the mesh as binary STL to a stream (for example standard output).
+///
+/// # Errors
+/// What the stream returns.
+pub fn write_stream(mesh: &Mesh, frame: Frame, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    io::write_binary_stl(mesh, frame, out)
+}
+
+/// Loads, extracts, checks and writes to `output`.
+///
+/// # Errors
+/// Any error of the steps.
+pub fn run(config: &Config, output: &Path, progress: &dyn Progress) -> Result<Summary, Error> {
+    progress.stage("load");
+    let started = Instant::now();
+    let volume = load(config)?;
+    let load_time = started.elapsed();
+    let (mesh, mut summary) = extract(config, &volume, progress)?;
+    drop(volume);
+    progress.stage("write");
+    let started = Instant::now();
+    write_file(&mesh, config.frame, output)?;
+    summary.timings.load = load_time;
+    summary.timings.write = started.elapsed();
+    Ok(summary)
+}

@@ -1,0 +1,320 @@
+//! `Volume`: samples in their native type, their dimensions, the map from sample value to
+//! physical value (rescale), and the geometry from a fractional index to patient space.
+//!
+//! This module validates what it is given and never touches a file; loaders in `io`
+//! build volumes, and `mc33` reads them. It does not resample, reorient or convert samples.
+
+mod geometry;
+
+pub use geometry::Geometry;
+
+/// Errors from building a volume.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// An axis has fewer than two samples.
+    #[error("dimensions {dims:?} have fewer than 2 samples on an axis; marching cubes needs at least 2x2x2")]
+    TooFewSamples {
+        /// The dimensions found.
+        dims: [usize; 3],
+    },
+    /// The sample count does not match the dimensions.
+    #[error("{found} samples do not fill dimensions {dims:?} (expected {expected})")]
+    SampleCount {
+        /// The dimensions.
+        dims: [usize; 3],
+        /// Samples the dimensions call for.
+        expected: usize,
+        /// Samples given.
+        found: usize,
+    },
+    /// The geometry is degenerate or not finite.
+    #[error("invalid geometry: {reason}")]
+    InvalidGeometry {
+        /// What is wrong, with the values found.
+        reason: String,
+    },
+    /// The rescale slope or intercept is not usable.
+    #[error("rescale slope {slope} and intercept {intercept} must be finite and the slope non-zero")]
+    InvalidRescale {
+        /// Slope found.
+        slope: f64,
+        /// Intercept found.
+        intercept: f64,
+    },
+}
+
+/// A sample type a volume can hold natively.
+pub trait Sample: Copy + Send + Sync + 'static {
+    /// The sample as f64 (exact for every type but u64-range integers, which we do not hold).
+    fn to_f64(self) -> f64;
+}
+
+macro_rules! impl_sample {
+    ($($t:ty),*) => {$(
+        impl Sample for $t {
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+        }
+    )*};
+}
+impl_sample!(u8, i8, u16, i16, u32, i32, f32, f64);
+
+/// The samples of a volume in the type the file stores, x fastest, then y, then z.
+#[derive(Clone, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum Samples {
+    /// Unsigned 8-bit.
+    U8(Vec<u8>),
+    /// Signed 8-bit.
+    I8(Vec<i8>),
+    /// Unsigned 16-bit.
+    U16(Vec<u16>),
+    /// Signed 16-bit (most CT).
+    I16(Vec<i16>),
+    /// Unsigned 32-bit.
+    U32(Vec<u32>),
+    /// Signed 32-bit.
+    I32(Vec<i32>),
+    /// 32-bit float.
+    F32(Vec<f32>),
+    /// 64-bit float.
+    F64(Vec<f64>),
+}
+
+impl Samples {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        match self {
+            Samples::U8(v) => v.len(),
+            Samples::I8(v) => v.len(),
+            Samples::U16(v) => v.len(),
+            Samples::I16(v) => v.len(),
+            Samples::U32(v) => v.len(),
+            Samples::I32(v) => v.len(),
+            Samples::F32(v) => v.len(),
+            Samples::F64(v) => v.len(),
+        }
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Name of the sample type, as the `--dtype` flag spells it.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Samples::U8(_) => "u8",
+            Samples::I8(_) => "i8",
+            Samples::U16(_) => "u16",
+            Samples::I16(_) => "i16",
+            Samples::U32(_) => "u32",
+            Samples::I32(_) => "i32",
+            Samples::F32(_) => "f32",
+            Samples::F64(_) => "f64",
+        }
+    }
+
+    /// Bytes held by the samples.
+    pub fn byte_size(&self) -> usize {
+        let width = match self {
+            Samples::U8(_) | Samples::I8(_) => 1,
+            Samples::U16(_) | Samples::I16(_) => 2,
+            Samples::U32(_) | Samples::I32(_) | Samples::F32(_) => 4,
+            Samples::F64(_) => 8,
+        };
+        self.len() * width
+    }
+}
+
+/// Linear map from a stored sample to its physical value: `value = stored * slope + intercept`
+/// (DICOM RescaleSlope/Intercept, NIfTI scl_slope/scl_inter). The iso value is given in
+/// physical units (Hounsfield units for CT).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rescale {
+    /// Multiplier; never zero.
+    pub slope: f64,
+    /// Offset added after the multiplication.
+    pub intercept: f64,
+}
+
+impl Rescale {
+    /// The identity map.
+    pub const IDENTITY: Rescale = Rescale { slope: 1.0, intercept: 0.0 };
+
+    /// Applies the map to a stored sample.
+    #[inline(always)]
+    pub fn apply(&self, stored: f64) -> f64 {
+        stored * self.slope + self.intercept
+    }
+}
+
+/// A scalar volume on a regular grid (or a stack of slices with their own origins).
+#[derive(Clone, Debug)]
+pub struct Volume {
+    dims: [usize; 3],
+    samples: Samples,
+    geometry: Geometry,
+    rescale: Rescale,
+}
+
+impl Volume {
+    /// Builds a volume after checking that it can be meshed.
+    ///
+    /// # Errors
+    /// Fewer than 2 samples on an axis, a sample count that does not match `dims`, a
+    /// geometry that is not finite or is degenerate, or a slope that is zero or not finite.
+    ///
+    /// # Example
+    /// ```
+    /// use mcube::volume::{Geometry, Rescale, Samples, Volume};
+    /// let v = Volume::new([2, 2, 2], Samples::U8(vec![0; 8]), Geometry::scaled([1.0, 1.0, 2.0]), Rescale::IDENTITY)?;
+    /// assert_eq!(v.spacing_mm(), [1.0, 1.0, 2.0]);
+    /// # Ok::<(), mcube::volume::Error>(())
+    /// ```
+    pub fn new(
+        dims: [usize; 3],
+        samples: Samples,
+        geometry: Geometry,
+        rescale: Rescale,
+    ) -> Result<Volume, Error> {
+        Volume::check_layout(dims, &geometry)?;
+        let expected =
+            dims[0].checked_mul(dims[1]).and_then(|p| p.checked_mul(dims[2])).unwrap_or(usize::MAX);
+        if samples.len() != expected {
+            return Err(Error::SampleCount { dims, expected, found: samples.len() });
+        }
+        if !(rescale.slope.is_finite() && rescale.intercept.is_finite()) || rescale.slope == 0.0 {
+            return Err(Error::InvalidRescale { slope: rescale.slope, intercept: rescale.intercept });
+        }
+        Ok(Volume { dims, samples, geometry, rescale })
+    }
+
+    /// Checks dimensions and geometry alone, so a reader can reject a file before it
+    /// allocates its samples.
+    ///
+    /// # Errors
+    /// As `new`, for the dimensions and the geometry.
+    pub fn check_layout(dims: [usize; 3], geometry: &Geometry) -> Result<(), Error> {
+        if dims.iter().any(|&d| d < 2) {
+            return Err(Error::TooFewSamples { dims });
+        }
+        geometry.validate(dims)
+    }
+
+    /// Samples per axis, `[x, y, z]`.
+    pub fn dims(&self) -> [usize; 3] {
+        self.dims
+    }
+
+    /// The stored samples, x fastest.
+    pub fn samples(&self) -> &Samples {
+        &self.samples
+    }
+
+    /// Map from stored samples to physical values.
+    pub fn rescale(&self) -> Rescale {
+        self.rescale
+    }
+
+    /// Map from a fractional index to LPS patient coordinates in mm.
+    pub fn geometry(&self) -> &Geometry {
+        &self.geometry
+    }
+
+    /// Distance between neighbouring samples along x, y and z in mm (z: the mean step).
+    pub fn spacing_mm(&self) -> [f64; 3] {
+        self.geometry.spacing_mm()
+    }
+
+    /// Linear index of sample `[x, y, z]`.
+    #[inline(always)]
+    pub fn index(&self, [x, y, z]: [usize; 3]) -> usize {
+        (z * self.dims[1] + y) * self.dims[0] + x
+    }
+
+    /// Smallest and largest physical value (NaN samples ignored); `None` when all are NaN.
+    ///
+    /// # Cost
+    /// One pass over the samples.
+    pub fn value_range(&self) -> Option<(f64, f64)> {
+        fn range<T: Sample>(v: &[T]) -> Option<(f64, f64)> {
+            let mut lo = f64::INFINITY;
+            let mut hi = f64::NEG_INFINITY;
+            for &s in v {
+                let s = s.to_f64();
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+            (lo <= hi).then_some((lo, hi))
+        }
+        let (lo, hi) = match &self.samples {
+            Samples::U8(v) => range(v),
+            Samples::I8(v) => range(v),
+            Samples::U16(v) => range(v),
+            Samples::I16(v) => range(v),
+            Samples::U32(v) => range(v),
+            Samples::I32(v) => range(v),
+            Samples::F32(v) => range(v),
+            Samples::F64(v) => range(v),
+        }?;
+        let (a, b) = (self.rescale.apply(lo), self.rescale.apply(hi));
+        Some((a.min(b), a.max(b)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn volume(dims: [usize; 3], n: usize) -> Result<Volume, Error> {
+        Volume::new(dims, Samples::I16(vec![0; n]), Geometry::scaled([1.0; 3]), Rescale::IDENTITY)
+    }
+
+    #[test]
+    fn rejects_thin_and_mismatched_volumes() {
+        assert!(matches!(volume([1, 4, 4], 16), Err(Error::TooFewSamples { .. })));
+        assert!(matches!(volume([2, 2, 2], 7), Err(Error::SampleCount { expected: 8, found: 7, .. })));
+        assert!(volume([2, 2, 2], 8).is_ok());
+    }
+
+    #[test]
+    fn rejects_unusable_rescale() {
+        let r = Volume::new(
+            [2; 3],
+            Samples::U8(vec![0; 8]),
+            Geometry::scaled([1.0; 3]),
+            Rescale { slope: 0.0, intercept: 0.0 },
+        );
+        assert!(matches!(r, Err(Error::InvalidRescale { .. })));
+    }
+
+    #[test]
+    fn value_range_applies_rescale() {
+        let v = Volume::new(
+            [2; 3],
+            Samples::U16(vec![0, 1, 2, 3, 4, 5, 6, 4000]),
+            Geometry::scaled([1.0; 3]),
+            Rescale { slope: 1.0, intercept: -1024.0 },
+        )
+        .unwrap();
+        assert_eq!(v.value_range(), Some((-1024.0, 2976.0)));
+        let neg = Volume::new(
+            [2; 3],
+            Samples::U8(vec![0, 1, 2, 3, 4, 5, 6, 10]),
+            Geometry::scaled([1.0; 3]),
+            Rescale { slope: -2.0, intercept: 0.0 },
+        )
+        .unwrap();
+        assert_eq!(neg.value_range(), Some((-20.0, 0.0)));
+    }
+
+    #[test]
+    fn errors_are_send_sync_static() {
+        fn check<T: Send + Sync + 'static>() {}
+        check::<Error>();
+    }
+}

@@ -1,0 +1,5 @@
+//! The integration suite: one binary, one module per subject.
+
+mod util;
+
+mod cells;
