@@ -1,1 +1,17 @@
-fn main() {}
+//! The `mcube` command: parse the arguments, run, map the result to an exit code.
+
+use clap::Parser;
+use std::process::ExitCode;
+
+mod cli;
+
+fn main() -> ExitCode {
+    let args = cli::args::Args::parse();
+    match cli::run(args) {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("mcube: {err:#}");
+            ExitCode::from(1)
+        }
+    }
+}

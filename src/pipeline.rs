@@ -51,7 +51,10 @@ pub enum Error {
         path: PathBuf,
     },
     /// The iso value lies outside the data.
-    #[error("no surface at iso {iso}: values span {min}..={max}; choose an iso from {min} up to (not including) {max}{hint}")]
+    #[error(
+        "no surface at iso {iso}: values span {}..={}; choose an iso from {} up to (not including) {}{hint}",
+        short(*min), short(*max), short(*min), short(*max)
+    )]
     IsoOutOfRange {
         /// The iso asked for.
         iso: f64,
@@ -74,6 +77,13 @@ pub enum Error {
         /// The iso value.
         iso: f64,
     },
+}
+
+/// A value printed with at most 4 decimals and no trailing zeros.
+fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
 }
 
 /// Receives progress; every method has a no-op default.

@@ -2,4 +2,6 @@
 
 mod util;
 
+mod analytic;
 mod cells;
+mod tables;

@@ -1,0 +1,220 @@
+//! The command line as the user typed it: clap definitions only, no I/O. Each flag's help
+//! is written once here; `--help`, the man page and the completions come from it.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// Turn a CT/MR volume into a closed, manifold, outward-oriented triangle mesh.
+///
+/// mcube extracts the isosurface at --iso with Marching Cubes 33 (topologically correct
+/// against the trilinear interpolant), closes objects cut by the volume border, checks the
+/// mesh (closed, manifold, oriented, no degenerate triangles) and writes binary STL in
+/// patient coordinates (LPS, mm) unless --frame says otherwise.
+#[derive(Parser, Debug)]
+#[command(
+    name = "mcube",
+    version,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true,
+    after_help = "Examples:\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.stl"
+)]
+pub struct Args {
+    /// Make the man page or shell completions instead of a mesh.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+
+    /// Input volume: NIfTI-1 (.nii, .nii.gz) or a raw file (give --dims, --dtype, --spacing).
+    #[arg(required = true, value_name = "INPUT")]
+    pub input: Option<PathBuf>,
+
+    /// Iso value in physical units after rescale (Hounsfield units for CT: about 300 for
+    /// bone, -500 for skin). Samples above it are inside; a sample equal to it is outside.
+    #[arg(long, required = true, allow_negative_numbers = true, value_name = "VALUE")]
+    pub iso: Option<f64>,
+
+    /// Output mesh (binary STL); "-" writes to standard output. Written to a temporary file
+    /// in the same folder and renamed into place, so a failure leaves no partial file.
+    #[arg(short = 'o', long, required = true, value_name = "OUT")]
+    pub output: Option<PathBuf>,
+
+    /// Coordinate frame of the output: lps (DICOM patient, mm), ras (NIfTI world, mm),
+    /// voxel (sample indices, no scaling).
+    #[arg(long, value_enum, default_value_t = FrameArg::Lps)]
+    pub frame: FrameArg,
+
+    /// Leave objects that touch the volume border open instead of capping them.
+    #[arg(long)]
+    pub no_cap: bool,
+
+    /// Accept an empty surface (write an empty mesh) instead of failing.
+    #[arg(long)]
+    pub allow_empty: bool,
+
+    /// Skip the mesh check (closed, manifold, oriented, clean) to save time on huge meshes.
+    #[arg(long)]
+    pub no_check: bool,
+
+    /// Worker threads (default: one per core). The output is the same for any count.
+    #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
+
+    /// Print nothing but errors (no summary, no warnings, no progress).
+    #[arg(short = 'q', long)]
+    pub quiet: bool,
+
+    /// Which volume of a 4-D NIfTI file to mesh (0-based; default 0, with a warning).
+    #[arg(long, value_name = "N")]
+    pub frame_index: Option<usize>,
+
+    /// Input format, when the name and content do not tell it.
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub input_format: Option<FormatArg>,
+
+    /// Raw input: samples per axis, x fastest (for example 512,512,400).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_dims, help_heading = "Raw input")]
+    pub dims: Option<[usize; 3]>,
+
+    /// Raw input: sample type.
+    #[arg(long, value_enum, value_name = "TYPE", help_heading = "Raw input")]
+    pub dtype: Option<DtypeArg>,
+
+    /// Raw input: byte order of multi-byte samples.
+    #[arg(long, value_enum, default_value_t = EndianArg::Little, help_heading = "Raw input")]
+    pub endian: EndianArg,
+
+    /// Raw input: sample spacing in mm along x, y, z (for example 0.8,0.8,1).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, help_heading = "Raw input")]
+    pub spacing: Option<[f64; 3]>,
+
+    /// Raw input: bytes to skip before the first sample.
+    #[arg(long, value_name = "N", default_value_t = 0, help_heading = "Raw input")]
+    pub header_bytes: u64,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Write the man page or a shell completion script to standard output.
+    Generate {
+        /// What to generate.
+        #[arg(value_enum)]
+        what: GenerateWhat,
+        /// Shell for completions.
+        #[arg(long, value_enum, default_value_t = clap_complete::Shell::Bash)]
+        shell: clap_complete::Shell,
+    },
+}
+
+/// What `mcube generate` writes.
+#[derive(ValueEnum, Clone, Copy, Debug)]
+pub enum GenerateWhat {
+    /// The man page (roff).
+    Man,
+    /// A shell completion script.
+    Completions,
+}
+
+/// Output frames.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FrameArg {
+    /// DICOM patient coordinates (x left, y posterior, z superior), mm.
+    Lps,
+    /// NIfTI world coordinates (x right, y anterior, z superior), mm.
+    Ras,
+    /// Sample index units.
+    Voxel,
+}
+
+/// Input formats.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatArg {
+    /// NIfTI-1 (.nii, .nii.gz).
+    Nifti,
+    /// Raw samples (needs --dims, --dtype, --spacing).
+    Raw,
+}
+
+/// Raw sample types.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DtypeArg {
+    /// Unsigned 8-bit.
+    U8,
+    /// Signed 8-bit.
+    I8,
+    /// Unsigned 16-bit.
+    U16,
+    /// Signed 16-bit (most CT).
+    I16,
+    /// Unsigned 32-bit.
+    U32,
+    /// Signed 32-bit.
+    I32,
+    /// 32-bit float.
+    F32,
+    /// 64-bit float.
+    F64,
+}
+
+/// Byte orders.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EndianArg {
+    /// Least significant byte first.
+    Little,
+    /// Most significant byte first.
+    Big,
+}
+
+fn parse_triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three comma-separated values like 512,512,400, found {s:?}"));
+    }
+    let mut out = Vec::with_capacity(3);
+    for p in parts {
+        out.push(p.parse::<T>().map_err(|_| format!("{p:?} is not a valid number"))?);
+    }
+    out.try_into().map_err(|_| unreachable!())
+}
+
+fn parse_dims(s: &str) -> Result<[usize; 3], String> {
+    let d: [usize; 3] = parse_triple(s)?;
+    if d.iter().any(|&v| v < 2) {
+        return Err(format!("every axis needs at least 2 samples, found {s}"));
+    }
+    Ok(d)
+}
+
+fn parse_spacing(s: &str) -> Result<[f64; 3], String> {
+    let d: [f64; 3] = parse_triple(s)?;
+    if d.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+        return Err(format!("spacing must be finite and positive on every axis, found {s}"));
+    }
+    Ok(d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn flag_table_is_consistent() {
+        Args::command().debug_assert();
+    }
+
+    #[test]
+    fn triples_parse_and_reject() {
+        assert_eq!(parse_dims("512, 512,400"), Ok([512, 512, 400]));
+        assert!(parse_dims("512,512").is_err());
+        assert!(parse_dims("1,2,2").is_err());
+        assert!(parse_spacing("0.8,0.8,0").is_err());
+        assert!(parse_spacing("0.8,nan,1").is_err());
+        assert_eq!(parse_spacing("0.5,0.5,2"), Ok([0.5, 0.5, 2.0]));
+    }
+
+    #[test]
+    fn negative_iso_parses() {
+        let a = Args::try_parse_from(["mcube", "in.nii", "--iso", "-500", "-o", "x.stl"]).unwrap();
+        assert_eq!(a.iso, Some(-500.0));
+    }
+}

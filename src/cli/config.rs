@@ -1,0 +1,116 @@
+//! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
+
+use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg};
+use mcube::io::{Endian, Frame, InputFormat, NiftiOptions, RawOptions, SampleType};
+use mcube::pipeline::Config;
+use std::path::PathBuf;
+
+/// Where the mesh goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Output {
+    /// A file, written atomically.
+    File(PathBuf),
+    /// Standard output.
+    Stdout,
+}
+
+/// Everything a mesh run needs.
+#[derive(Debug)]
+pub struct Settings {
+    pub config: Config,
+    pub output: Output,
+    pub threads: Option<usize>,
+    pub quiet: bool,
+}
+
+fn sample_type(d: DtypeArg) -> SampleType {
+    match d {
+        DtypeArg::U8 => SampleType::U8,
+        DtypeArg::I8 => SampleType::I8,
+        DtypeArg::U16 => SampleType::U16,
+        DtypeArg::I16 => SampleType::I16,
+        DtypeArg::U32 => SampleType::U32,
+        DtypeArg::I32 => SampleType::I32,
+        DtypeArg::F32 => SampleType::F32,
+        DtypeArg::F64 => SampleType::F64,
+    }
+}
+
+/// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
+pub fn settings(args: Args) -> Result<Settings, String> {
+    let input = args.input.ok_or("an INPUT volume is required")?;
+    let iso = args.iso.ok_or("--iso is required")?;
+    if !iso.is_finite() {
+        return Err(format!("--iso must be a finite number, found {iso}"));
+    }
+    let output = match args.output.ok_or("-o/--output is required")? {
+        p if p.as_os_str() == "-" => Output::Stdout,
+        p => Output::File(p),
+    };
+    let raw_wanted = args.input_format == Some(FormatArg::Raw)
+        || args.dims.is_some()
+        || args.dtype.is_some()
+        || args.spacing.is_some();
+    let raw = if raw_wanted {
+        if args.input_format == Some(FormatArg::Nifti) {
+            return Err("--dims, --dtype and --spacing describe a raw input; they do not go with --input-format nifti".into());
+        }
+        let missing: Vec<&str> = [
+            ("--dims", args.dims.is_none()),
+            ("--dtype", args.dtype.is_none()),
+            ("--spacing", args.spacing.is_none()),
+        ]
+        .into_iter()
+        .filter(|(_, m)| *m)
+        .map(|(n, _)| n)
+        .collect();
+        if !missing.is_empty() {
+            return Err(format!(
+                "a raw input needs --dims, --dtype and --spacing; missing {}",
+                missing.join(", ")
+            ));
+        }
+        Some(RawOptions {
+            dims: args.dims.unwrap(),
+            sample_type: sample_type(args.dtype.unwrap()),
+            endian: match args.endian {
+                EndianArg::Little => Endian::Little,
+                EndianArg::Big => Endian::Big,
+            },
+            spacing_mm: args.spacing.unwrap(),
+            header_bytes: args.header_bytes,
+        })
+    } else {
+        if args.header_bytes != 0 || args.endian != EndianArg::Little {
+            return Err(
+                "--header-bytes and --endian describe a raw input; give --dims, --dtype and --spacing too"
+                    .into(),
+            );
+        }
+        None
+    };
+    let frame = match args.frame {
+        FrameArg::Lps => Frame::Lps,
+        FrameArg::Ras => Frame::Ras,
+        FrameArg::Voxel => Frame::Voxel,
+    };
+    Ok(Settings {
+        config: Config {
+            input,
+            input_format: args.input_format.map(|f| match f {
+                FormatArg::Nifti => InputFormat::Nifti,
+                FormatArg::Raw => InputFormat::Raw,
+            }),
+            raw,
+            nifti: NiftiOptions { frame_index: args.frame_index },
+            iso,
+            cap: !args.no_cap,
+            frame,
+            allow_empty: args.allow_empty,
+            check: !args.no_check,
+        },
+        output,
+        threads: args.threads.map(usize::from),
+        quiet: args.quiet,
+    })
+}

@@ -1,0 +1,168 @@
+//! The command line: the only code that knows about clap, anyhow, the terminal, standard
+//! streams and progress bars. It resolves the arguments, runs the pipeline (on a thread
+//! pool of the requested size) and prints a one-line summary.
+
+pub mod args;
+mod config;
+mod generate;
+
+use anyhow::Context;
+use config::{Output, Settings};
+use indicatif::{ProgressBar, ProgressStyle};
+use mcube::io::Frame;
+use mcube::pipeline::{self, Progress, Summary};
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+use std::time::Instant;
+
+/// Warnings from the library, printed to stderr unless `--quiet`.
+struct StderrLogger;
+
+impl log::Log for StderrLogger {
+    fn enabled(&self, metadata: &log::Metadata) -> bool {
+        metadata.level() <= log::Level::Warn
+    }
+    fn log(&self, record: &log::Record) {
+        if self.enabled(record.metadata()) {
+            eprintln!("mcube: warning: {}", record.args());
+        }
+    }
+    fn flush(&self) {}
+}
+
+static LOGGER: StderrLogger = StderrLogger;
+
+/// A progress bar on stderr, shown only when stderr is a terminal.
+struct Bar(Option<ProgressBar>);
+
+impl Progress for Bar {
+    fn stage(&self, name: &str) {
+        if let Some(bar) = &self.0 {
+            bar.set_message(name.to_string());
+            if name != "extract" {
+                bar.set_position(0);
+            }
+        }
+    }
+    fn advance(&self, done: usize, total: usize) {
+        if let Some(bar) = &self.0 {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    }
+}
+
+fn bar(quiet: bool) -> Bar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return Bar(None);
+    }
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("{msg:8} [{bar:40}] {pos}/{len} slices")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    Bar(Some(bar))
+}
+
+/// Runs the command. `Ok` carries the exit code; `Err` is a runtime failure (exit 1).
+///
+/// # Errors
+/// Any pipeline error, with the step that failed as context.
+pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
+    if let Some(args::Command::Generate { what, shell }) = args.command {
+        let stdout = std::io::stdout();
+        let mut out = stdout.lock();
+        generate::generate(what, shell, &mut out).context("failed to write to standard output")?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let settings = match config::settings(args) {
+        Ok(s) => s,
+        Err(message) => {
+            eprintln!("mcube: {message}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if !settings.quiet {
+        let _ = log::set_logger(&LOGGER).map(|()| log::set_max_level(log::LevelFilter::Warn));
+    }
+    let pool = {
+        let mut builder = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = settings.threads {
+            builder = builder.num_threads(n);
+        }
+        builder.build().context("failed to start the worker threads")?
+    };
+    pool.install(|| mesh(&settings))
+}
+
+fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let config = &settings.config;
+    let progress = bar(settings.quiet);
+    let input = config.input.display();
+    progress.stage("load");
+    let loaded = Instant::now();
+    let volume = pipeline::load(config).context("cannot read the input volume")?;
+    let load_time = loaded.elapsed();
+    let (mesh, mut summary) =
+        pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
+    summary.timings.load = load_time;
+    drop(volume);
+    progress.stage("write");
+    let written = Instant::now();
+    match &settings.output {
+        Output::File(path) => {
+            pipeline::write_file(&mesh, config.frame, path).context("cannot write the mesh")?
+        }
+        Output::Stdout => {
+            let stdout = std::io::stdout();
+            let mut out = std::io::BufWriter::with_capacity(1 << 20, stdout.lock());
+            match pipeline::write_stream(&mesh, config.frame, &mut out).and_then(|()| out.flush()) {
+                Ok(()) => {}
+                // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(ExitCode::SUCCESS),
+                Err(e) => return Err(e).context("failed to write the mesh to standard output"),
+            }
+        }
+    }
+    summary.timings.write = written.elapsed();
+    if let Some(bar) = &progress.0 {
+        bar.finish_and_clear();
+    }
+    if !settings.quiet {
+        eprintln!("mcube: {}", summary_line(&summary, config.frame, started.elapsed().as_secs_f64()));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn yes_no(b: bool) -> &'static str {
+    if b {
+        "yes"
+    } else {
+        "no"
+    }
+}
+
+/// The one-line summary: counts, area, volume, checks, time.
+fn summary_line(s: &Summary, frame: Frame, seconds: f64) -> String {
+    let (area, volume) = if frame == Frame::Voxel {
+        (format!("{:.1} voxel^2", s.area), format!("{:.1} voxel^3", s.volume))
+    } else {
+        (format!("{:.1} mm^2", s.area), format!("{:.3} mL", s.volume / 1000.0))
+    };
+    let checks = match &s.report {
+        Some(r) => format!(
+            "closed {}, manifold {}, oriented {}, {} components",
+            yes_no(r.is_closed()),
+            yes_no(r.is_manifold()),
+            yes_no(r.is_oriented()),
+            r.components
+        ),
+        None => "not checked".to_string(),
+    };
+    format!(
+        "{} triangles, {} vertices, area {area}, volume {volume}, {checks}, {seconds:.2} s",
+        s.triangle_count, s.vertex_count
+    )
+}
