@@ -4,4 +4,7 @@ mod util;
 
 mod analytic;
 mod cells;
+mod metamorphic;
+mod nifti;
+mod properties;
 mod tables;

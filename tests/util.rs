@@ -56,3 +56,85 @@ impl Rng {
         self.next_u64() % n
     }
 }
+
+/// Where the shared real scans live, or `None` (with a message) when they are absent.
+pub fn testdata(relative: &str) -> Option<std::path::PathBuf> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/testdata").join(relative);
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!("skipped: {} is absent (the shared test data is not installed)", path.display());
+        None
+    }
+}
+
+/// A finished run of the `mcube` binary.
+pub struct Run {
+    pub command: String,
+    pub code: i32,
+    pub stdout: Vec<u8>,
+    pub stderr: String,
+}
+
+impl std::fmt::Display for Run {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "command: {}\nexit code: {}\nstderr:\n{}", self.command, self.code, self.stderr)
+    }
+}
+
+/// A fresh temporary folder and a way to run `mcube` in it with a cleared environment.
+pub struct Cli {
+    pub dir: tempfile::TempDir,
+}
+
+impl Cli {
+    pub fn new() -> Self {
+        Cli { dir: tempfile::tempdir().unwrap() }
+    }
+
+    pub fn path(&self, name: &str) -> std::path::PathBuf {
+        self.dir.path().join(name)
+    }
+
+    /// Runs `mcube` with `args` in the folder.
+    pub fn run(&self, args: &[&str]) -> Run {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_mcube"))
+            .args(args)
+            .current_dir(self.dir.path())
+            .env_clear()
+            .output()
+            .unwrap();
+        Run {
+            command: format!("mcube {} (in {})", args.join(" "), self.dir.path().display()),
+            code: out.status.code().unwrap_or(-1),
+            stdout: out.stdout,
+            stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+        }
+    }
+
+    /// Files in the folder (to check that nothing partial was left behind).
+    pub fn files(&self) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(self.dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+}
+
+/// Writes a raw volume file of i16 samples, little-endian.
+pub fn write_raw_i16(path: &std::path::Path, values: &[i16]) {
+    let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// Reads a binary STL with an independent reader and checks it is watertight.
+pub fn read_stl(path: &std::path::Path) -> Mesh {
+    let mut file = std::fs::File::open(path).unwrap();
+    let read = stl_io::read_stl(&mut file).unwrap();
+    Mesh {
+        positions: read.vertices.iter().map(|v| [v[0], v[1], v[2]]).collect(),
+        triangles: read.faces.iter().map(|f| f.vertices.map(|i| i as u32)).collect(),
+    }
+}

@@ -79,8 +79,16 @@ fn sample_type(path: &Path, datatype: i16) -> Result<SampleType, ReadError> {
 }
 
 /// Rotation matrix of the unit quaternion (a, b, c, d), a = sqrt(1 - b^2 - c^2 - d^2).
+/// As the NIfTI-1 reference code does, when a^2 < 1e-7 the rotation is taken as 180
+/// degrees (a = 0) with (b, c, d) renormalised: header floats cannot say better.
 fn quaternion_rotation(b: f64, c: f64, d: f64) -> [[f64; 3]; 3] {
-    let a = (1.0 - (b * b + c * c + d * d)).max(0.0).sqrt();
+    let a2 = 1.0 - (b * b + c * c + d * d);
+    let (a, b, c, d) = if a2 < 1e-7 {
+        let n = (b * b + c * c + d * d).sqrt();
+        (0.0, b / n, c / n, d / n)
+    } else {
+        (a2.sqrt(), b, c, d)
+    };
     [
         [a * a + b * b - c * c - d * d, 2.0 * (b * c - a * d), 2.0 * (b * d + a * c)],
         [2.0 * (b * c + a * d), a * a + c * c - b * b - d * d, 2.0 * (c * d - a * b)],
