@@ -65,6 +65,12 @@ pub enum Error {
         /// Extra advice.
         hint: &'static str,
     },
+    /// Every sample has the same value.
+    #[error("every sample is {}, so there is no surface to extract", short(*value))]
+    ConstantVolume {
+        /// The value.
+        value: f64,
+    },
     /// Every sample is NaN.
     #[error("{path} has no finite samples (all are NaN)")]
     NoValues {
@@ -164,6 +170,9 @@ pub fn load(config: &Config) -> Result<Volume, Error> {
 /// `NoValues`, `IsoOutOfRange`, and `EmptySurface` unless `allow_empty`.
 pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Result<(Mesh, Summary), Error> {
     let (min, max) = volume.value_range().ok_or_else(|| Error::NoValues { path: config.input.clone() })?;
+    if min == max {
+        return Err(Error::ConstantVolume { value: min });
+    }
     if !(config.iso >= min && config.iso < max) {
         let hint =
             if min < -500.0 && max > 500.0 { " (about 300 for bone and -500 for skin on CT)" } else { "" };

@@ -1,9 +1,13 @@
 //! The integration suite: one binary, one module per subject.
 
+// Index loops over parallel arrays read more plainly here than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 mod util;
 
 mod analytic;
 mod cells;
+mod cli;
 mod metamorphic;
 mod nifti;
 mod properties;

@@ -121,7 +121,7 @@ fn plane_joins(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2], inside: bool)
 }
 
 /// The interior outcomes of a cell as 4 bits: bit 0 and bit 1 join inside parts along the
-/// diagonals (cycle[0], cycle[2]) and (cycle[1], cycle[3]) of `X_EDGE_CYCLE`; bits 2 and 3
+/// diagonals `(cycle[0], cycle[2])` and `(cycle[1], cycle[3])` of `X_EDGE_CYCLE`; bits 2 and 3
 /// join outside parts along the same diagonals. Only bits in `mask` are computed.
 #[inline]
 pub fn interior_bits(f: &[f64; 8], mask: u8) -> u8 {

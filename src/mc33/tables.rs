@@ -11,7 +11,7 @@ pub const MAX_TRIANGLES: usize = 16;
 pub const MAX_INTERIOR: usize = 3;
 
 /// Per sign pattern: (ambiguous face mask, first row in `SUBCASES`).
-pub const CASES: [(u8, u16); 256] = [
+pub static CASES: [(u8, u16); 256] = [
     (0b000000, 0),
     (0b000000, 1),
     (0b000000, 2),
@@ -271,7 +271,7 @@ pub const CASES: [(u8, u16); 256] = [
 ];
 
 /// Per face subcase: (relevant interior bit mask, first row in `VARIANTS`).
-pub const SUBCASES: [(u8, u16); 656] = [
+pub static SUBCASES: [(u8, u16); 656] = [
     (0b0000, 0),
     (0b0000, 1),
     (0b0000, 2),
@@ -931,7 +931,7 @@ pub const SUBCASES: [(u8, u16); 656] = [
 ];
 
 /// Per variant: (first row in `TRIANGLES`, triangle count, first row in `INTERIOR`, interior vertex count).
-pub const VARIANTS: [(u16, u8, u16, u8); 1024] = [
+pub static VARIANTS: [(u16, u8, u16, u8); 1024] = [
     (0, 0, 0, 0),
     (0, 1, 0, 0),
     (1, 1, 0, 0),
@@ -1959,7 +1959,7 @@ pub const VARIANTS: [(u16, u8, u16, u8); 1024] = [
 ];
 
 /// Triangles as vertex ids: 0..12 are edge crossings, 12.. interior vertices.
-pub const TRIANGLES: [[u8; 3]; 7812] = [
+pub static TRIANGLES: [[u8; 3]; 7812] = [
     [0, 4, 8], [0, 9, 5], [4, 8, 5], [8, 9, 5], [1, 10, 4], [0, 1, 8],
     [1, 10, 8], [0, 9, 5], [1, 10, 4], [0, 9, 4], [9, 10, 4], [9, 5, 10],
     [5, 1, 10], [1, 10, 5], [10, 8, 5], [8, 9, 5], [1, 5, 11], [0, 4, 8],
@@ -3266,7 +3266,7 @@ pub const TRIANGLES: [[u8; 3]; 7812] = [
 
 /// Per interior vertex: two edge masks; the vertex lies halfway between the mean of the
 /// first mask's crossings and the mean of the second's (the whole piece).
-pub const INTERIOR: [(u16, u16); 656] = [
+pub static INTERIOR: [(u16, u16); 656] = [
     (0b010101010110, 0b010101010110), (0b010101010110, 0b010101010110), (0b011101110111, 0b011101110111), (0b011101110111, 0b011101110111),
     (0b011101110111, 0b011101110111), (0b001000100001, 0b011101110111), (0b000101000100, 0b011101110111), (0b010000010010, 0b011101110111),
     (0b000000010011, 0b100001110111), (0b100001000000, 0b100001110111), (0b000000100100, 0b100001110111), (0b001000000101, 0b101101000111),

@@ -256,11 +256,11 @@ fn x_edge_corner(config: usize, e: usize, want_inside: bool) -> Option<usize> {
 }
 
 /// The interior test bit `bit` as (diagonal of x-edges, sign it connects).
-/// Bits 0 and 1 connect inside parts along the diagonals (cycle[0], cycle[2]) and
-/// (cycle[1], cycle[3]); bits 2 and 3 connect outside parts along the same diagonals.
+/// Bits 0 and 1 connect inside parts along the diagonals `(cycle[0], cycle[2])` and
+/// `(cycle[1], cycle[3])`; bits 2 and 3 connect outside parts along the same diagonals.
 pub fn interior_bit_meaning(bit: usize) -> ([usize; 2], bool) {
     let diagonal =
-        if bit % 2 == 0 { [X_EDGE_CYCLE[0], X_EDGE_CYCLE[2]] } else { [X_EDGE_CYCLE[1], X_EDGE_CYCLE[3]] };
+        if bit.is_multiple_of(2) { [X_EDGE_CYCLE[0], X_EDGE_CYCLE[2]] } else { [X_EDGE_CYCLE[1], X_EDGE_CYCLE[3]] };
     (diagonal, bit < 2)
 }
 
@@ -465,6 +465,9 @@ fn rotated(l: &[u8], start: usize) -> Vec<u8> {
     l[start..].iter().chain(&l[..start]).copied().collect()
 }
 
+/// Triangles of one piece and the (own, piece) edge masks of its interior vertices.
+type Patch = (Vec<[u8; 3]>, Vec<(u16, u16)>);
+
 fn centroid(ids: &[u8]) -> [f64; 3] {
     let n = ids.len() as f64;
     let points: Vec<[f64; 3]> = ids.iter().map(|&e| edge_midpoint(e as usize)).collect();
@@ -516,7 +519,7 @@ fn triangulate_tube(
 
 /// A tube through a ring of three interior vertices, for loops that no strip can join
 /// without an edge in a cell face: each ring vertex averages one third of each loop.
-fn triangulate_tube_with_ring(a: &[u8], b: &[u8], first_id: u8) -> Option<(Vec<[u8; 3]>, Vec<(u16, u16)>)> {
+fn triangulate_tube_with_ring(a: &[u8], b: &[u8], first_id: u8) -> Option<Patch> {
     let m = b.len();
     let sector = |l: &[u8], k: usize, shift: usize, reverse: bool| -> Vec<u8> {
         let len = l.len();
@@ -567,7 +570,7 @@ fn triangulate_tube_with_ring(a: &[u8], b: &[u8], first_id: u8) -> Option<(Vec<[
 
 /// Triangulates a piece (one or two loops). Returns the triangles and the edge masks of
 /// the interior vertices it needed, which get ids from `interior_id` on.
-fn triangulate_piece(loops: &[Vec<u8>], interior_id: u8) -> Option<(Vec<[u8; 3]>, Vec<(u16, u16)>)> {
+fn triangulate_piece(loops: &[Vec<u8>], interior_id: u8) -> Option<Patch> {
     let all: Vec<u8> = loops.iter().flatten().copied().collect();
     let mut interior = vec![[0.0; 3]; (interior_id - FIRST_INTERIOR_VERTEX) as usize + 1];
     interior[(interior_id - FIRST_INTERIOR_VERTEX) as usize] = centroid(&all);
@@ -610,7 +613,8 @@ pub fn build_variant(config: usize, face_bits: u8, interior_bits: u8) -> Variant
     }
     // Try every interior connection first; drop the outside ones, then the inside ones,
     // when the outcomes contradict each other.
-    let attempts: [&dyn Fn(&[usize; 2]) -> bool; 4] =
+    type Keep<'a> = &'a dyn Fn(&[usize; 2]) -> bool;
+    let attempts: [Keep; 4] =
         [&|_| true, &|l| inside(config, l[0]), &|l| !inside(config, l[0]), &|_| false];
     for (n, keep) in attempts.iter().enumerate() {
         let mut regions = boundary.clone();
@@ -746,28 +750,28 @@ pub fn generate() -> String {
     writeln!(out, "pub const MAX_INTERIOR: usize = {max_interior};").unwrap();
     writeln!(out).unwrap();
     writeln!(out, "/// Per sign pattern: (ambiguous face mask, first row in `SUBCASES`).").unwrap();
-    writeln!(out, "pub const CASES: [(u8, u16); 256] = [").unwrap();
+    writeln!(out, "pub static CASES: [(u8, u16); 256] = [").unwrap();
     for (m, first) in &case_rows {
         writeln!(out, "    ({m:#08b}, {first}),").unwrap();
     }
     writeln!(out, "];").unwrap();
     writeln!(out).unwrap();
     writeln!(out, "/// Per face subcase: (relevant interior bit mask, first row in `VARIANTS`).").unwrap();
-    writeln!(out, "pub const SUBCASES: [(u8, u16); {}] = [", subcases.len()).unwrap();
+    writeln!(out, "pub static SUBCASES: [(u8, u16); {}] = [", subcases.len()).unwrap();
     for (m, first) in &subcases {
         writeln!(out, "    ({m:#06b}, {first}),").unwrap();
     }
     writeln!(out, "];").unwrap();
     writeln!(out).unwrap();
     writeln!(out, "/// Per variant: (first row in `TRIANGLES`, triangle count, first row in `INTERIOR`, interior vertex count).").unwrap();
-    writeln!(out, "pub const VARIANTS: [(u16, u8, u16, u8); {}] = [", variants.len()).unwrap();
+    writeln!(out, "pub static VARIANTS: [(u16, u8, u16, u8); {}] = [", variants.len()).unwrap();
     for (t, tc, i, ic) in &variants {
         writeln!(out, "    ({t}, {tc}, {i}, {ic}),").unwrap();
     }
     writeln!(out, "];").unwrap();
     writeln!(out).unwrap();
     writeln!(out, "/// Triangles as vertex ids: 0..12 are edge crossings, 12.. interior vertices.").unwrap();
-    writeln!(out, "pub const TRIANGLES: [[u8; 3]; {}] = [", triangles.len()).unwrap();
+    writeln!(out, "pub static TRIANGLES: [[u8; 3]; {}] = [", triangles.len()).unwrap();
     for chunk in triangles.chunks(6) {
         let row: Vec<String> = chunk.iter().map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2])).collect();
         writeln!(out, "    {},", row.join(", ")).unwrap();
@@ -777,7 +781,7 @@ pub fn generate() -> String {
     writeln!(out, "/// Per interior vertex: two edge masks; the vertex lies halfway between the mean of the")
         .unwrap();
     writeln!(out, "/// first mask's crossings and the mean of the second's (the whole piece).").unwrap();
-    writeln!(out, "pub const INTERIOR: [(u16, u16); {}] = [", interior.len()).unwrap();
+    writeln!(out, "pub static INTERIOR: [(u16, u16); {}] = [", interior.len()).unwrap();
     for chunk in interior.chunks(4) {
         let row: Vec<String> = chunk.iter().map(|(a, b)| format!("({a:#014b}, {b:#014b})")).collect();
         writeln!(out, "    {},", row.join(", ")).unwrap();

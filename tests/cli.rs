@@ -1,0 +1,233 @@
+//! The `mcube` command end to end: success paths, exit codes, and bad input that must
+//! fail with one clear line, exit code 1 and no file left behind.
+
+use crate::util::*;
+
+fn ball(dims: [usize; 3]) -> Vec<i16> {
+    let c = dims.map(|d| (d as f64 - 1.0) / 2.0);
+    let r = dims.iter().copied().min().unwrap() as f64 / 3.0;
+    sample(dims, |p| {
+        let d = (0..3).map(|a| (p[a] as f64 - c[a]).powi(2)).sum::<f64>().sqrt();
+        (1000.0 * ((r - d) / 1.5).tanh()).round()
+    })
+    .into_iter()
+    .map(|v| v as i16)
+    .collect()
+}
+
+fn raw_args<'a>(input: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![input, "--dims", "20,18,16", "--dtype", "i16", "--spacing", "0.5,0.5,1", "--iso", "0", "-o", out]
+}
+
+#[track_caller]
+fn assert_fails_cleanly(cli: &Cli, run: &Run, code: i32, needle: &str) {
+    assert_eq!(run.code, code, "{run}");
+    let lines: Vec<&str> = run.stderr.lines().collect();
+    assert_eq!(lines.len(), 1, "expected one line of error:\n{run}");
+    assert!(lines[0].starts_with("mcube: "), "{run}");
+    assert!(run.stderr.contains(needle), "expected {needle:?} in:\n{run}");
+    assert!(!cli.files().iter().any(|f| f.ends_with(".stl") || f.ends_with(".part")), "files left: {:?}", cli.files());
+}
+
+#[test]
+fn raw_volume_to_stl() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let run = cli.run(&raw_args("ball.raw", "ball.stl"));
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("closed yes, manifold yes, oriented yes, 1 components"), "{run}");
+    let mesh = read_stl(&cli.path("ball.stl"));
+    let r = assert_watertight(&mesh);
+    assert_eq!(r.genus(), 0);
+    let header = std::fs::read(cli.path("ball.stl")).unwrap();
+    assert!(String::from_utf8_lossy(&header[..80]).contains("SPACE=LPS"));
+    assert_eq!(cli.files(), ["ball.raw", "ball.stl"]);
+}
+
+#[test]
+fn stdout_output_equals_file_output_and_frames_differ_as_stated() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let file = cli.run(&raw_args("ball.raw", "ball.stl"));
+    assert_eq!(file.code, 0, "{file}");
+    let mut args = raw_args("ball.raw", "-");
+    args.push("--quiet");
+    let stream = cli.run(&args);
+    assert_eq!(stream.code, 0, "{stream}");
+    assert!(stream.stderr.is_empty(), "{stream}");
+    assert_eq!(stream.stdout, std::fs::read(cli.path("ball.stl")).unwrap());
+
+    let mut ras = raw_args("ball.raw", "ras.stl");
+    ras.extend(["--frame", "ras"]);
+    assert_eq!(cli.run(&ras).code, 0);
+    let (lps, ras) = (read_stl(&cli.path("ball.stl")), read_stl(&cli.path("ras.stl")));
+    assert_eq!(lps.triangles, ras.triangles);
+    for (p, q) in lps.positions.iter().zip(&ras.positions) {
+        assert_eq!([-p[0], -p[1], p[2]], *q);
+    }
+}
+
+#[test]
+fn threads_do_not_change_the_output() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([30, 28, 40]));
+    let mut outputs = Vec::new();
+    for threads in ["1", "2", "8"] {
+        let out = format!("t{threads}.stl");
+        let mut args = vec!["ball.raw", "--dims", "30,28,40", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0", "-o"];
+        args.push(&out);
+        args.extend(["--threads", threads]);
+        let run = cli.run(&args);
+        assert_eq!(run.code, 0, "{run}");
+        outputs.push(std::fs::read(cli.path(&out)).unwrap());
+    }
+    assert!(outputs[0] == outputs[1] && outputs[1] == outputs[2]);
+}
+
+#[test]
+fn nifti_input_is_detected() {
+    let Some(path) = testdata("nibabel/standard.nii.gz") else { return };
+    let cli = Cli::new();
+    let run = cli.run(&[path.to_str().unwrap(), "--iso", "0.5", "-o", "std.stl"]);
+    assert_eq!(run.code, 0, "{run}");
+    assert_watertight(&read_stl(&cli.path("std.stl")));
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let cli = Cli::new();
+    assert_eq!(cli.run(&["x.nii"]).code, 2);
+    assert_eq!(cli.run(&["x.nii", "--iso", "1"]).code, 2);
+    let run = cli.run(&["x.raw", "--dims", "4,4,4", "--iso", "1", "-o", "y.stl"]);
+    assert_fails_cleanly(&cli, &run, 2, "missing --dtype, --spacing");
+    let run = cli.run(&["x.raw", "--dims", "4,4", "--dtype", "u8", "--spacing", "1,1,1", "--iso", "1", "-o", "y.stl"]);
+    assert_eq!(run.code, 2, "{run}");
+    let run = cli.run(&["x.raw", "--dims", "4,4,4", "--dtype", "u8", "--spacing", "1,0,1", "--iso", "1", "-o", "y.stl"]);
+    assert_eq!(run.code, 2, "{run}");
+    let run = cli.run(&["x.raw", "--dims", "4,4,4", "--dtype", "u8", "--spacing", "1,nan,1", "--iso", "1", "-o", "y.stl"]);
+    assert_eq!(run.code, 2, "{run}");
+}
+
+#[test]
+fn missing_and_unknown_inputs_fail_cleanly() {
+    let cli = Cli::new();
+    let run = cli.run(&["nope.nii", "--iso", "1", "-o", "out.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "cannot open nope.nii");
+    std::fs::write(cli.path("notes.txt"), "not a volume at all").unwrap();
+    let run = cli.run(&["notes.txt", "--iso", "1", "-o", "out.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "NIfTI-1 (.nii, .nii.gz) and raw volumes");
+    let run = cli.run(&[".", "--iso", "1", "-o", "out.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "does not read yet");
+}
+
+#[test]
+fn wrong_raw_size_says_what_fits() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let run = cli.run(&["ball.raw", "--dims", "20,18,15", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0", "-o", "b.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "the size fits --dims 20,18,16");
+    let run = cli.run(&["ball.raw", "--dims", "20,18,16", "--dtype", "i32", "--spacing", "1,1,1", "--iso", "0", "-o", "b.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "need 23040");
+}
+
+#[test]
+fn iso_outside_the_data_prints_the_range() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let mut args = raw_args("ball.raw", "b.stl");
+    args[8] = "5000";
+    let run = cli.run(&args);
+    assert_fails_cleanly(&cli, &run, 1, "values span -1000..=995; choose an iso from -1000 up to (not including) 995");
+    let flat = cli.path("flat.raw");
+    write_raw_i16(&flat, &[7; 20 * 18 * 16]);
+    let run = cli.run(&raw_args("flat.raw", "b.stl"));
+    assert_fails_cleanly(&cli, &run, 1, "every sample is 7");
+}
+
+#[test]
+fn unwritable_output_fails_cleanly() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let run = cli.run(&raw_args("ball.raw", "no/such/dir/b.stl"));
+    assert_fails_cleanly(&cli, &run, 1, "cannot create a file in no/such/dir");
+    std::fs::create_dir(cli.path("taken.stl")).unwrap();
+    let run = cli.run(&raw_args("ball.raw", "taken.stl"));
+    assert_eq!(run.code, 1, "{run}");
+    assert!(run.stderr.contains("cannot move the finished mesh into place"), "{run}");
+    assert!(!cli.files().iter().any(|f| f.ends_with(".part")), "{:?}", cli.files());
+}
+
+/// A NIfTI header copied from a real file, then damaged.
+fn nifti_bytes() -> Option<Vec<u8>> {
+    let path = testdata("nibabel/anatomical.nii")?;
+    Some(std::fs::read(path).unwrap())
+}
+
+#[test]
+fn truncated_and_lying_nifti_files_fail_cleanly() {
+    let Some(good) = nifti_bytes() else { return };
+    let cli = Cli::new();
+    std::fs::write(cli.path("short.nii"), &good[..good.len() - 100]).unwrap();
+    let run = cli.run(&["short.nii", "--iso", "100", "-o", "s.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "is truncated");
+
+    // dim[1..3] = 30000 (big-endian file): 54 TB of int16 declared by a 68 kB file.
+    let mut huge = good.clone();
+    for k in 0..3 {
+        huge[42 + 2 * k..44 + 2 * k].copy_from_slice(&30000i16.to_be_bytes());
+    }
+    std::fs::write(cli.path("huge.nii"), &huge).unwrap();
+    let run = cli.run(&["huge.nii", "--iso", "100", "-o", "h.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "more than the");
+
+    // 1000^3 int16 (2 GB) declared, 68 kB present: rejected before allocating.
+    let mut big = good.clone();
+    for k in 0..3 {
+        big[42 + 2 * k..44 + 2 * k].copy_from_slice(&1000i16.to_be_bytes());
+    }
+    std::fs::write(cli.path("big.nii"), &big).unwrap();
+    let run = cli.run(&["big.nii", "--iso", "100", "-o", "b.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "is truncated");
+
+    // A gzip stream that ends early.
+    let mut gz = Vec::new();
+    {
+        use std::io::Write;
+        let mut enc = flate2::write::GzEncoder::new(&mut gz, flate2::Compression::fast());
+        enc.write_all(&good[..good.len() / 2]).unwrap();
+        enc.finish().unwrap();
+    }
+    std::fs::write(cli.path("half.nii.gz"), &gz).unwrap();
+    let run = cli.run(&["half.nii.gz", "--iso", "100", "-o", "g.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "is truncated");
+
+    // pixdim (and so every axis of the sform) zero along x.
+    let mut flat = good.clone();
+    let sform = 280; // srow_x[0], big-endian f32
+    flat[sform..sform + 4].copy_from_slice(&0f32.to_be_bytes());
+    std::fs::write(cli.path("flat.nii"), &flat).unwrap();
+    let run = cli.run(&["flat.nii", "--iso", "100", "-o", "f.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "spacing");
+
+    let mut nan = good;
+    nan[sform..sform + 4].copy_from_slice(&f32::NAN.to_be_bytes());
+    std::fs::write(cli.path("nan.nii"), &nan).unwrap();
+    let run = cli.run(&["nan.nii", "--iso", "100", "-o", "n.stl"]);
+    assert_fails_cleanly(&cli, &run, 1, "not finite");
+}
+
+#[test]
+fn man_page_is_up_to_date() {
+    let cli = Cli::new();
+    let run = cli.run(&["generate", "man"]);
+    assert_eq!(run.code, 0, "{run}");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("man/mcube.1");
+    if std::env::var_os("MCUBE_BLESS").is_some() {
+        std::fs::write(&path, &run.stdout).unwrap();
+    }
+    let committed = std::fs::read(&path).unwrap_or_default();
+    assert!(committed == run.stdout, "man/mcube.1 is out of date: run `MCUBE_BLESS=1 cargo test man_page`");
+    let completions = cli.run(&["generate", "completions", "--shell", "bash"]);
+    assert_eq!(completions.code, 0, "{completions}");
+    assert!(String::from_utf8_lossy(&completions.stdout).contains("--iso"));
+}
