@@ -26,7 +26,11 @@ fn assert_fails_cleanly(cli: &Cli, run: &Run, code: i32, needle: &str) {
     assert_eq!(lines.len(), 1, "expected one line of error:\n{run}");
     assert!(lines[0].starts_with("mcube: "), "{run}");
     assert!(run.stderr.contains(needle), "expected {needle:?} in:\n{run}");
-    assert!(!cli.files().iter().any(|f| f.ends_with(".stl") || f.ends_with(".part")), "files left: {:?}", cli.files());
+    assert!(
+        !cli.files().iter().any(|f| f.ends_with(".stl") || f.ends_with(".part")),
+        "files left: {:?}",
+        cli.files()
+    );
 }
 
 #[test]
@@ -74,7 +78,18 @@ fn threads_do_not_change_the_output() {
     let mut outputs = Vec::new();
     for threads in ["1", "2", "8"] {
         let out = format!("t{threads}.stl");
-        let mut args = vec!["ball.raw", "--dims", "30,28,40", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0", "-o"];
+        let mut args = vec![
+            "ball.raw",
+            "--dims",
+            "30,28,40",
+            "--dtype",
+            "i16",
+            "--spacing",
+            "1,1,1",
+            "--iso",
+            "0",
+            "-o",
+        ];
         args.push(&out);
         args.extend(["--threads", threads]);
         let run = cli.run(&args);
@@ -100,11 +115,47 @@ fn usage_errors_exit_2() {
     assert_eq!(cli.run(&["x.nii", "--iso", "1"]).code, 2);
     let run = cli.run(&["x.raw", "--dims", "4,4,4", "--iso", "1", "-o", "y.stl"]);
     assert_fails_cleanly(&cli, &run, 2, "missing --dtype, --spacing");
-    let run = cli.run(&["x.raw", "--dims", "4,4", "--dtype", "u8", "--spacing", "1,1,1", "--iso", "1", "-o", "y.stl"]);
+    let run = cli.run(&[
+        "x.raw",
+        "--dims",
+        "4,4",
+        "--dtype",
+        "u8",
+        "--spacing",
+        "1,1,1",
+        "--iso",
+        "1",
+        "-o",
+        "y.stl",
+    ]);
     assert_eq!(run.code, 2, "{run}");
-    let run = cli.run(&["x.raw", "--dims", "4,4,4", "--dtype", "u8", "--spacing", "1,0,1", "--iso", "1", "-o", "y.stl"]);
+    let run = cli.run(&[
+        "x.raw",
+        "--dims",
+        "4,4,4",
+        "--dtype",
+        "u8",
+        "--spacing",
+        "1,0,1",
+        "--iso",
+        "1",
+        "-o",
+        "y.stl",
+    ]);
     assert_eq!(run.code, 2, "{run}");
-    let run = cli.run(&["x.raw", "--dims", "4,4,4", "--dtype", "u8", "--spacing", "1,nan,1", "--iso", "1", "-o", "y.stl"]);
+    let run = cli.run(&[
+        "x.raw",
+        "--dims",
+        "4,4,4",
+        "--dtype",
+        "u8",
+        "--spacing",
+        "1,nan,1",
+        "--iso",
+        "1",
+        "-o",
+        "y.stl",
+    ]);
     assert_eq!(run.code, 2, "{run}");
 }
 
@@ -124,9 +175,33 @@ fn missing_and_unknown_inputs_fail_cleanly() {
 fn wrong_raw_size_says_what_fits() {
     let cli = Cli::new();
     write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
-    let run = cli.run(&["ball.raw", "--dims", "20,18,15", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0", "-o", "b.stl"]);
+    let run = cli.run(&[
+        "ball.raw",
+        "--dims",
+        "20,18,15",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "1,1,1",
+        "--iso",
+        "0",
+        "-o",
+        "b.stl",
+    ]);
     assert_fails_cleanly(&cli, &run, 1, "the size fits --dims 20,18,16");
-    let run = cli.run(&["ball.raw", "--dims", "20,18,16", "--dtype", "i32", "--spacing", "1,1,1", "--iso", "0", "-o", "b.stl"]);
+    let run = cli.run(&[
+        "ball.raw",
+        "--dims",
+        "20,18,16",
+        "--dtype",
+        "i32",
+        "--spacing",
+        "1,1,1",
+        "--iso",
+        "0",
+        "-o",
+        "b.stl",
+    ]);
     assert_fails_cleanly(&cli, &run, 1, "need 23040");
 }
 
@@ -137,7 +212,12 @@ fn iso_outside_the_data_prints_the_range() {
     let mut args = raw_args("ball.raw", "b.stl");
     args[8] = "5000";
     let run = cli.run(&args);
-    assert_fails_cleanly(&cli, &run, 1, "values span -1000..=995; choose an iso from -1000 up to (not including) 995");
+    assert_fails_cleanly(
+        &cli,
+        &run,
+        1,
+        "values span -1000..=995; choose an iso from -1000 up to (not including) 995",
+    );
     let flat = cli.path("flat.raw");
     write_raw_i16(&flat, &[7; 20 * 18 * 16]);
     let run = cli.run(&raw_args("flat.raw", "b.stl"));

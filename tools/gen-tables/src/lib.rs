@@ -259,8 +259,11 @@ fn x_edge_corner(config: usize, e: usize, want_inside: bool) -> Option<usize> {
 /// Bits 0 and 1 connect inside parts along the diagonals `(cycle[0], cycle[2])` and
 /// `(cycle[1], cycle[3])`; bits 2 and 3 connect outside parts along the same diagonals.
 pub fn interior_bit_meaning(bit: usize) -> ([usize; 2], bool) {
-    let diagonal =
-        if bit.is_multiple_of(2) { [X_EDGE_CYCLE[0], X_EDGE_CYCLE[2]] } else { [X_EDGE_CYCLE[1], X_EDGE_CYCLE[3]] };
+    let diagonal = if bit.is_multiple_of(2) {
+        [X_EDGE_CYCLE[0], X_EDGE_CYCLE[2]]
+    } else {
+        [X_EDGE_CYCLE[1], X_EDGE_CYCLE[3]]
+    };
     (diagonal, bit < 2)
 }
 
@@ -614,8 +617,7 @@ pub fn build_variant(config: usize, face_bits: u8, interior_bits: u8) -> Variant
     // Try every interior connection first; drop the outside ones, then the inside ones,
     // when the outcomes contradict each other.
     type Keep<'a> = &'a dyn Fn(&[usize; 2]) -> bool;
-    let attempts: [Keep; 4] =
-        [&|_| true, &|l| inside(config, l[0]), &|l| !inside(config, l[0]), &|_| false];
+    let attempts: [Keep; 4] = [&|_| true, &|l| inside(config, l[0]), &|l| !inside(config, l[0]), &|_| false];
     for (n, keep) in attempts.iter().enumerate() {
         let mut regions = boundary.clone();
         for l in links.iter().filter(|l| keep(l)) {

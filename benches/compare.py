@@ -1,0 +1,184 @@
+"""mcube against VTK's vtkFlyingEdges3D, on the same machine, in one run.
+
+Volumes (generated deterministically into --out on first use):
+  ball     256^3 int16, radius 80 mm at 0.8 x 0.8 x 1.0 mm, tanh profile, iso 0
+  ct       512 x 512 x 400 int16 CT-like phantom (air -1000, soft tissue ~40, bone shells
+           700-1500 HU, thin plates and rods, Gaussian noise sigma 20), iso 300
+  gyroid   256^3 float32 gyroid, iso 0 (many ambiguous cells)
+
+Measures, median of --runs runs each:
+  (a) extraction alone on data already in memory: mcube's `extract_timing` example against
+      vtkFlyingEdges3D.Update() on a vtkImageData of the same samples;
+  (b) the whole process, raw file to binary STL: the `mcube` command against
+      benches/vtk_pipeline.py (numpy.fromfile -> vtkFlyingEdges3D -> vtkSTLWriter), both as
+      fresh processes, with their peak resident memory.
+
+Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct]
+Prints a Markdown table; docs/benchmarks.md records one run.
+"""
+
+import argparse
+import os
+import pathlib
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def ball(path):
+    n = 256
+    sp = np.array([0.8, 0.8, 1.0])
+    z, y, x = np.ogrid[0:n, 0:n, 0:n]
+    r = np.sqrt((x * sp[0] - 102.3) ** 2 + (y * sp[1] - 101.7) ** 2 + (z * sp[2] - 128.4) ** 2)
+    v = np.round(1000 * np.tanh((80.0 - r) / 2.0)).astype("<i2")
+    v.tofile(path)
+    return dict(dims=(n, n, n), dtype="i16", spacing=tuple(sp), iso=0.0)
+
+
+def ct_phantom(path):
+    nx, ny, nz = 512, 512, 400
+    sp = (0.7, 0.7, 1.0)
+    rng = np.random.default_rng(20261212)
+    y, x = np.mgrid[0:ny, 0:nx].astype(np.float32)
+    px, py = (x - 255.5) * sp[0], (y - 255.5) * sp[1]
+    with open(path, "wb") as out:
+        for k in range(nz):
+            pz = (k - 199.5) * sp[2]
+            s = np.full((ny, nx), -1000.0, dtype=np.float32)
+            body = (px / 160.0) ** 2 + (py / 120.0) ** 2 < 1.0
+            s[body] = 40.0
+            # Pelvis-like shell: an elliptic ring of cortical bone around marrow.
+            ring = np.sqrt((px / 110.0) ** 2 + ((py - 10) / 80.0) ** 2)
+            s[(ring > 0.86) & (ring < 0.93)] = 1200.0 + 300.0 * np.sin(pz / 17.0)
+            # Spine: a column of vertebrae (bone shells with a softer core) and discs.
+            d = np.hypot(px, py - 70.0)
+            vertebra = (pz % 30.0) < 24.0
+            if vertebra:
+                s[(d < 18.0) & (d > 14.5)] = 1400.0
+                s[d <= 14.5] = 250.0
+            # Ribs: thin oblique bands, two to three voxels thick.
+            for j in range(6):
+                a = (px * np.cos(0.3 * j) + py * np.sin(0.3 * j)) / 130.0
+                rib = np.abs(np.hypot(px / 150.0, py / 112.0) - 0.95 + 0.02 * j) < 0.012
+                s[rib & (np.abs(((pz + 40 * a) % 45.0) - 22.0) < 6.0)] = 700.0 + 100.0 * j
+            # Thin structures: plates one voxel thick and rods of 1.5 mm.
+            plates = (np.abs(((px + pz) % 23.0) - 11.5) < 0.5) & (np.abs(px) < 60) & (np.abs(py + 40) < 30)
+            s[plates] = 800.0
+            rods = np.hypot(((px - 40) % 9.0) - 4.5, ((py + 20 + pz * 0.3) % 9.0) - 4.5) < 0.75
+            s[rods & (np.abs(px - 40) < 30) & (np.abs(py + 20) < 30)] = 900.0
+            s += rng.normal(0.0, 20.0, s.shape).astype(np.float32)
+            np.clip(np.round(s), -1024, 3071).astype("<i2").tofile(out)
+    return dict(dims=(nx, ny, nz), dtype="i16", spacing=sp, iso=300.0)
+
+
+def gyroid(path):
+    n = 256
+    t = np.arange(n, dtype=np.float32) * (2 * np.pi / 32.0)
+    z, y, x = t[:, None, None], t[None, :, None], t[None, None, :]
+    v = (np.sin(x) * np.cos(y) + np.sin(y) * np.cos(z) + np.sin(z) * np.cos(x)).astype("<f4")
+    v.tofile(path)
+    return dict(dims=(n, n, n), dtype="f32", spacing=(0.5, 0.5, 0.5), iso=0.0)
+
+
+VOLUMES = {"ball": ball, "ct": ct_phantom, "gyroid": gyroid}
+NUMPY_TYPE = {"i16": "<i2", "f32": "<f4", "u8": "u1", "u16": "<u2"}
+
+
+def run_measured(cmd):
+    """Runs cmd; returns (wall seconds, peak RSS in MiB, stdout)."""
+    started = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - started
+    out = proc.stdout.read().decode()
+    err = proc.stderr.read().decode()
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{err}")
+    return wall, usage.ru_maxrss / 1024.0, out + err
+
+
+def vtk_extract_times(raw, spec, runs):
+    import vtk
+    from vtk.util import numpy_support
+
+    data = np.fromfile(raw, dtype=NUMPY_TYPE[spec["dtype"]])
+    image = vtk.vtkImageData()
+    image.SetDimensions(*spec["dims"])
+    image.SetSpacing(*spec["spacing"])
+    array = numpy_support.numpy_to_vtk(data, deep=False)
+    image.GetPointData().SetScalars(array)
+    times, triangles = [], 0
+    for _ in range(runs):
+        fe = vtk.vtkFlyingEdges3D()
+        fe.SetInputData(image)
+        fe.SetValue(0, spec["iso"])
+        fe.ComputeNormalsOff()
+        fe.ComputeGradientsOff()
+        fe.ComputeScalarsOff()
+        started = time.perf_counter()
+        fe.Update()
+        times.append(time.perf_counter() - started)
+        triangles = fe.GetOutput().GetNumberOfPolys()
+    return times, triangles
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--out", default=str(ROOT / "bench-out"))
+    parser.add_argument("--only", choices=sorted(VOLUMES), action="append")
+    args = parser.parse_args()
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "mcube", "--example", "extract_timing"], cwd=ROOT, check=True)
+    mcube = ROOT / "target/release/mcube"
+    timing = ROOT / "target/release/examples/extract_timing"
+
+    import vtk
+
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; vtk {vtk.vtkVersion.GetVTKVersion()}; runs {args.runs} (medians)")
+    print()
+    print("| volume | triangles mcube / VTK | extract mcube s | extract VTK s | ratio | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK | volume MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in args.only or sorted(VOLUMES):
+        raw = out / f"{name}.raw"
+        spec_file = out / f"{name}.spec"
+        if not raw.exists() or not spec_file.exists():
+            spec = VOLUMES[name](raw)
+            spec_file.write_text(repr(spec))
+        spec = eval(spec_file.read_text())
+        dims = ",".join(map(str, spec["dims"]))
+        spacing = ",".join(map(str, spec["spacing"]))
+        iso = str(spec["iso"])
+        _, _, line = run_measured([timing, raw, dims, spec["dtype"], spacing, iso, str(args.runs)])
+        fields = line.split()
+        ours = float(fields[1])
+        our_triangles = int(fields[fields.index("triangles") + 1])
+        vtk_times, vtk_triangles = vtk_extract_times(raw, spec, args.runs)
+        theirs = statistics.median(vtk_times)
+
+        whole_ours, whole_theirs, peak_ours, peak_theirs = [], [], [], []
+        for _ in range(args.runs):
+            w, m, _ = run_measured([mcube, raw, "--dims", dims, "--dtype", spec["dtype"], "--spacing", spacing,
+                                    "--iso", iso, "-q", "-o", out / f"{name}.mcube.stl"])
+            whole_ours.append(w)
+            peak_ours.append(m)
+            w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_pipeline.py", raw, dims, spec["dtype"], spacing,
+                                    iso, out / f"{name}.vtk.stl"])
+            whole_theirs.append(w)
+            peak_theirs.append(m)
+        wo, wt = statistics.median(whole_ours), statistics.median(whole_theirs)
+        size = raw.stat().st_size / 2**20
+        print(f"| {name} | {our_triangles} / {vtk_triangles} | {ours:.3f} | {theirs:.3f} | {theirs / ours:.2f}x "
+              f"| {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} | {size:.0f} |")
+        sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    main()
