@@ -91,16 +91,24 @@ NUMPY_TYPE = {"i16": "<i2", "f32": "<f4", "u8": "u1", "u16": "<u2"}
 
 
 def run_measured(cmd):
-    """Runs cmd; returns (wall seconds, peak RSS in MiB, stdout)."""
-    started = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - started
-    out = proc.stdout.read().decode()
-    err = proc.stderr.read().decode()
+    """Runs cmd; returns (wall seconds, peak RSS in MiB, stdout and stderr).
+
+    posix_spawn (vfork-like) keeps this Python process's memory out of the child's peak
+    RSS, which a fork-then-exec would count."""
+    import tempfile
+
+    with tempfile.TemporaryFile() as out:
+        actions = [(os.POSIX_SPAWN_DUP2, out.fileno(), 1), (os.POSIX_SPAWN_DUP2, out.fileno(), 2)]
+        cmd = [str(c) for c in cmd]
+        started = time.perf_counter()
+        pid = os.posix_spawnp(cmd[0], cmd, os.environ, file_actions=actions)
+        _, status, usage = os.wait4(pid, 0)
+        wall = time.perf_counter() - started
+        out.seek(0)
+        text = out.read().decode()
     if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{' '.join(map(str, cmd))} failed:\n{err}")
-    return wall, usage.ru_maxrss / 1024.0, out + err
+        raise RuntimeError(f"{' '.join(cmd)} failed:\n{text}")
+    return wall, usage.ru_maxrss / 1024.0, text
 
 
 def vtk_extract_times(raw, spec, runs):

@@ -1,7 +1,7 @@
 //! The library's front door: load a volume, extract the isosurface, check it, write it.
 //!
-//! `run(&Config, &dyn Progress)` is what the `mcube` command does; a Rust caller can use
-//! the steps (`load`, `extract`, `write_file` / `write_stream`) on their own. Values are
+//! `run(&Config, Destination, &dyn Progress)` is what the `mcube` command does; a Rust caller
+//! can use the steps (`load`, `extract`, `check_and_write`) on their own. Values are
 //! typed here; flag strings and the terminal belong to `cli`.
 
 use crate::io::{self, Frame, InputFormat, NiftiOptions, RawOptions, ReadError, WriteError};
@@ -41,9 +41,12 @@ pub enum Error {
     /// Reading the input failed.
     #[error(transparent)]
     Read(#[from] ReadError),
-    /// Writing the output failed.
+    /// Writing the output file failed.
     #[error(transparent)]
     Write(#[from] WriteError),
+    /// Writing to the output stream failed.
+    #[error("cannot write the mesh to the output stream")]
+    Stream(#[source] std::io::Error),
     /// A raw input without its layout.
     #[error("{path} is read as raw but its layout is missing: give --dims, --dtype and --spacing")]
     MissingRawLayout {
@@ -164,10 +167,11 @@ pub fn load(config: &Config) -> Result<Volume, Error> {
     }
 }
 
-/// Extracts, measures and (optionally) checks the surface of `volume`.
+/// Extracts and measures the surface of `volume`. The summary's `report` is `None`: drop the
+/// volume, then `check_and_write` (the checker's scratch then reuses the volume's memory).
 ///
 /// # Errors
-/// `NoValues`, `IsoOutOfRange`, and `EmptySurface` unless `allow_empty`.
+/// `ConstantVolume`, `NoValues`, `IsoOutOfRange`, and `EmptySurface` unless `allow_empty`.
 pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Result<(Mesh, Summary), Error> {
     let (min, max) = volume.value_range().ok_or_else(|| Error::NoValues { path: config.input.clone() })?;
     if min == max {
@@ -188,13 +192,6 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
     if mesh.is_empty() && !config.allow_empty {
         return Err(Error::EmptySurface { iso: config.iso });
     }
-    let report = config.check.then(|| {
-        progress.stage("check");
-        let started = Instant::now();
-        let r = check::validate(&mesh);
-        timings.check = started.elapsed();
-        r
-    });
     let summary = Summary {
         dims: volume.dims(),
         sample_type: volume.samples().type_name(),
@@ -205,43 +202,69 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         vertex_count: mesh.vertex_count(),
         area: mesh::surface_area(&mesh),
         volume: mesh::enclosed_volume(&mesh),
-        report,
+        report: None,
         timings,
     };
     Ok((mesh, summary))
 }
 
-/// Writes the mesh as binary STL to a file (atomically).
-///
-/// # Errors
-/// `Write`.
-pub fn write_file(mesh: &Mesh, frame: Frame, path: &Path) -> Result<(), Error> {
-    Ok(io::write_binary_stl_file(mesh, frame, path)?)
+/// Where the mesh goes.
+pub enum Destination<'a> {
+    /// A file, written through a temporary file renamed into place.
+    File(&'a Path),
+    /// A stream, such as standard output.
+    Stream(&'a mut dyn std::io::Write),
 }
 
-/// Writes the mesh as binary STL to a stream (for example standard output).
+/// Checks the mesh (when the configuration asks for it) while writing it: the checker runs
+/// on a second thread (and the rayon pool) as the writer formats and writes. The report
+/// and both times go into `summary`.
 ///
 /// # Errors
-/// What the stream returns.
-pub fn write_stream(mesh: &Mesh, frame: Frame, out: &mut dyn std::io::Write) -> std::io::Result<()> {
-    io::write_binary_stl(mesh, frame, out)
+/// `Write` for a file, `Stream` for a stream.
+pub fn check_and_write(
+    config: &Config,
+    mesh: &Mesh,
+    summary: &mut Summary,
+    destination: Destination<'_>,
+    progress: &dyn Progress,
+) -> Result<(), Error> {
+    progress.stage("write");
+    let (report, check_time, written, write_time) = std::thread::scope(|scope| {
+        let checker = scope.spawn(|| {
+            let started = Instant::now();
+            let report = config.check.then(|| check::validate(mesh));
+            (report, started.elapsed())
+        });
+        let started = Instant::now();
+        let written = match destination {
+            Destination::File(path) => {
+                io::write_binary_stl_file(mesh, config.frame, path).map_err(Error::Write)
+            }
+            Destination::Stream(out) => io::write_binary_stl(mesh, config.frame, out).map_err(Error::Stream),
+        };
+        let write_time = started.elapsed();
+        let (report, check_time) = checker.join().expect("the mesh checker does not panic");
+        (report, check_time, written, write_time)
+    });
+    summary.report = report;
+    summary.timings.check = check_time;
+    summary.timings.write = write_time;
+    written
 }
 
-/// Loads, extracts, checks and writes to `output`.
+/// Loads, extracts, checks and writes (the volume is freed before checking and writing).
 ///
 /// # Errors
 /// Any error of the steps.
-pub fn run(config: &Config, output: &Path, progress: &dyn Progress) -> Result<Summary, Error> {
+pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progress) -> Result<Summary, Error> {
     progress.stage("load");
     let started = Instant::now();
     let volume = load(config)?;
     let load_time = started.elapsed();
     let (mesh, mut summary) = extract(config, &volume, progress)?;
     drop(volume);
-    progress.stage("write");
-    let started = Instant::now();
-    write_file(&mesh, config.frame, output)?;
     summary.timings.load = load_time;
-    summary.timings.write = started.elapsed();
+    check_and_write(config, &mesh, &mut summary, destination, progress)?;
     Ok(summary)
 }

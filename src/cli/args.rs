@@ -59,8 +59,12 @@ pub struct Args {
     pub threads: Option<u16>,
 
     /// Print nothing but errors (no summary, no warnings, no progress).
-    #[arg(short = 'q', long)]
+    #[arg(short = 'q', long, conflicts_with = "verbose")]
     pub quiet: bool,
+
+    /// Also print the input's dimensions, spacing and value range, and the time per stage.
+    #[arg(short = 'v', long)]
+    pub verbose: bool,
 
     /// Which volume of a 4-D NIfTI file to mesh (0-based; default 0, with a warning).
     #[arg(long, value_name = "N")]

@@ -21,6 +21,7 @@ pub struct Settings {
     pub output: Output,
     pub threads: Option<usize>,
     pub quiet: bool,
+    pub verbose: bool,
 }
 
 fn sample_type(d: DtypeArg) -> SampleType {
@@ -112,5 +113,6 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         output,
         threads: args.threads.map(usize::from),
         quiet: args.quiet,
+        verbose: args.verbose,
     })
 }

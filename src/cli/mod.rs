@@ -10,7 +10,7 @@ use anyhow::Context;
 use config::{Output, Settings};
 use indicatif::{ProgressBar, ProgressStyle};
 use mcube::io::Frame;
-use mcube::pipeline::{self, Progress, Summary};
+use mcube::pipeline::{self, Destination, Progress, Summary};
 use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -109,26 +109,52 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
     summary.timings.load = load_time;
     drop(volume);
-    progress.stage("write");
-    let written = Instant::now();
     match &settings.output {
         Output::File(path) => {
-            pipeline::write_file(&mesh, config.frame, path).context("cannot write the mesh")?
+            pipeline::check_and_write(config, &mesh, &mut summary, Destination::File(path), &progress)
+                .context("cannot write the mesh")?
         }
         Output::Stdout => {
             let stdout = std::io::stdout();
             let mut out = std::io::BufWriter::with_capacity(1 << 20, stdout.lock());
-            match pipeline::write_stream(&mesh, config.frame, &mut out).and_then(|()| out.flush()) {
+            let result = pipeline::check_and_write(
+                config,
+                &mesh,
+                &mut summary,
+                Destination::Stream(&mut out),
+                &progress,
+            )
+            .and_then(|()| out.flush().map_err(pipeline::Error::Stream));
+            match result {
                 Ok(()) => {}
                 // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
-                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => return Ok(ExitCode::SUCCESS),
-                Err(e) => return Err(e).context("failed to write the mesh to standard output"),
+                Err(pipeline::Error::Stream(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                    return Ok(ExitCode::SUCCESS)
+                }
+                Err(e) => return Err(e).context("cannot write the mesh to standard output"),
             }
         }
     }
-    summary.timings.write = written.elapsed();
     if let Some(bar) = &progress.0 {
         bar.finish_and_clear();
+    }
+    if settings.verbose {
+        eprintln!("mcube: {}", input_line(&summary));
+        let t = &summary.timings;
+        eprintln!(
+            "mcube: load {:.3} s, extract {:.3} s, check {:.3} s, write {:.3} s",
+            t.load.as_secs_f64(),
+            t.extract.as_secs_f64(),
+            t.check.as_secs_f64(),
+            t.write.as_secs_f64()
+        );
+    }
+    // Without capping, objects cut by the border are open by request; all else must hold.
+    let failed = |r: &&mcube::mesh::check::Report| {
+        !(r.is_manifold() && r.is_oriented() && r.is_clean() && (r.is_closed() || !config.cap))
+    };
+    if let Some(r) = summary.report.as_ref().filter(failed) {
+        log::warn!("the mesh failed its check (please report this with the input): {r:?}");
     }
     if !settings.quiet {
         eprintln!("mcube: {}", summary_line(&summary, config.frame, started.elapsed().as_secs_f64()));
@@ -142,6 +168,16 @@ fn yes_no(b: bool) -> &'static str {
     } else {
         "no"
     }
+}
+
+/// What was read: dimensions, sample type, spacing, value range and iso.
+fn input_line(s: &Summary) -> String {
+    let [x, y, z] = s.dims;
+    let [sx, sy, sz] = s.spacing_mm;
+    format!(
+        "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {}..={}, iso {}",
+        s.sample_type, s.value_range.0, s.value_range.1, s.iso
+    )
 }
 
 /// The one-line summary: counts, area, volume, checks, time.

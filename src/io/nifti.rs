@@ -9,7 +9,7 @@
 //! volume is read: the first, with a warning, or the one asked for. Header/image pairs
 //! (`.hdr` + `.img`) and NIfTI-2 are recognised and refused with a clear message.
 
-use super::raw::{decode_samples, sample_bytes};
+use super::raw::{read_samples, sample_bytes};
 use super::{open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -235,19 +235,16 @@ pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadErr
 
     let skip = vox_offset - 348 + frame as u64 * frame_bytes;
     let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
-    // Grow the buffer only as data arrives: a gzip stream's length is unknown up front,
-    // and a lying header must not cause a huge allocation.
-    let mut bytes = Vec::with_capacity(frame_bytes.min(256 << 20) as usize);
-    reader.by_ref().take(frame_bytes).read_to_end(&mut bytes).map_err(read_error)?;
-    if skipped < skip || (bytes.len() as u64) < frame_bytes {
-        let found = skipped.saturating_sub(vox_offset - 348) + bytes.len() as u64;
-        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
-    }
     let endian = match h.endianness {
         Endianness::Little => Endian::Little,
         Endianness::Big => Endian::Big,
     };
-    let samples = decode_samples(bytes, sample_type, endian);
+    let count = dims.iter().product();
+    let samples = read_samples(&mut reader, count, sample_type, endian).map_err(read_error)?;
+    if skipped < skip || samples.len() < count {
+        let found = skipped.saturating_sub(vox_offset - 348) + (samples.len() * sample_type.width()) as u64;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
+    }
     Volume::new(dims, samples, geometry, rescale(&h))
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
 }

@@ -84,34 +84,63 @@ pub struct RawOptions {
     pub header_bytes: u64,
 }
 
-/// Turns raw bytes into samples of the given type and byte order.
-pub(super) fn decode_samples(bytes: Vec<u8>, sample_type: SampleType, endian: Endian) -> Samples {
+/// Reads `count` samples of the given type and byte order from `reader`, decoding block
+/// by block into the final buffer (no second copy of the volume). The buffer grows only as
+/// data arrives, so a stream shorter than declared never causes a large allocation; the
+/// result then holds fewer than `count` samples and the caller reports truncation.
+pub(super) fn read_samples(
+    reader: &mut dyn Read,
+    count: usize,
+    sample_type: SampleType,
+    endian: Endian,
+) -> std::io::Result<Samples> {
+    const BLOCK: usize = 1 << 20;
     macro_rules! decode {
         ($t:ty, $variant:ident) => {{
             const W: usize = std::mem::size_of::<$t>();
-            let v: Vec<$t> = bytes
-                .chunks_exact(W)
-                .map(|c| {
+            let mut out: Vec<$t> = Vec::with_capacity(count.min(256 << 20));
+            let mut block = vec![0u8; BLOCK * W];
+            while out.len() < count {
+                let want = (count - out.len()).min(BLOCK) * W;
+                let got = read_full(reader, &mut block[..want])?;
+                out.extend(block[..got].chunks_exact(W).map(|c| {
                     let a: [u8; W] = c.try_into().unwrap();
                     match endian {
                         Endian::Little => <$t>::from_le_bytes(a),
                         Endian::Big => <$t>::from_be_bytes(a),
                     }
-                })
-                .collect();
-            Samples::$variant(v)
+                }));
+                if got < want {
+                    break;
+                }
+            }
+            Samples::$variant(out)
         }};
     }
-    match sample_type {
-        SampleType::U8 => Samples::U8(bytes),
-        SampleType::I8 => Samples::I8(bytes.into_iter().map(|b| b as i8).collect()),
+    Ok(match sample_type {
+        SampleType::U8 => decode!(u8, U8),
+        SampleType::I8 => decode!(i8, I8),
         SampleType::U16 => decode!(u16, U16),
         SampleType::I16 => decode!(i16, I16),
         SampleType::U32 => decode!(u32, U32),
         SampleType::I32 => decode!(i32, I32),
         SampleType::F32 => decode!(f32, F32),
         SampleType::F64 => decode!(f64, F64),
+    })
+}
+
+/// Reads until `buf` is full or the stream ends; returns the bytes read.
+fn read_full(reader: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match reader.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
     }
+    Ok(filled)
 }
 
 /// Bytes that `dims` samples of `width` bytes take, or `TooLarge`.
@@ -169,9 +198,12 @@ pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> 
     Volume::check_layout(options.dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
     file.seek(SeekFrom::Start(options.header_bytes)).map_err(read_error)?;
-    let mut bytes = vec![0u8; expected_samples as usize];
-    file.read_exact(&mut bytes).map_err(read_error)?;
-    let samples = decode_samples(bytes, options.sample_type, options.endian);
+    let count = options.dims.iter().product();
+    let samples = read_samples(&mut file, count, options.sample_type, options.endian).map_err(read_error)?;
+    if samples.len() < count {
+        let found = (samples.len() * options.sample_type.width()) as u64;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: expected_samples, found });
+    }
     Volume::new(options.dims, samples, geometry, Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
 }

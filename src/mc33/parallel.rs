@@ -7,7 +7,7 @@
 //! Slabs are swept in windows of a few per thread and appended in order, so that at most
 //! one window's worth of mesh exists twice in memory.
 
-use super::slab::{sweep, Grid, SlabMesh, BOTTOM};
+use super::slab::{sweep, Grid, Scratch, SlabMesh, BOTTOM};
 use crate::mesh::Mesh;
 use crate::volume::Sample;
 use rayon::prelude::*;
@@ -31,25 +31,40 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
     // Global id of the first crossing on the top plane of the previous slab.
     let mut previous_top = 0u32;
     for window in slabs.chunks(threads * 2) {
-        let parts: Vec<SlabMesh> = window
+        let mut parts: Vec<SlabMesh> = window
             .par_iter()
-            .map(|layers| {
-                let part = sweep(grid, layers.clone());
-                let n = done.fetch_add(layers.len(), Ordering::Relaxed) + layers.len();
-                progress(n, layer_count);
-                part
-            })
+            .map_init(
+                || Scratch::new(grid.size),
+                |scratch, layers| {
+                    let part = sweep(grid, layers.clone(), scratch);
+                    let n = done.fetch_add(layers.len(), Ordering::Relaxed) + layers.len();
+                    progress(n, layer_count);
+                    part
+                },
+            )
             .collect();
-        for part in parts {
-            let offset = mesh.positions.len() as u32;
-            let bottom = previous_top;
-            mesh.triangles.extend(
-                part.triangles
-                    .iter()
-                    .map(|t| t.map(|v| if v & BOTTOM != 0 { bottom + (v & !BOTTOM) } else { offset + v })),
-            );
+        // Offsets of each part; then the ids are rewritten in parallel and copied in order.
+        let mut offsets = Vec::with_capacity(parts.len());
+        let mut offset = mesh.positions.len() as u32;
+        for part in &parts {
+            offsets.push((offset, previous_top));
             previous_top = offset + part.top_first;
-            mesh.positions.extend_from_slice(&part.positions);
+            offset += part.positions.len() as u32;
+        }
+        parts.par_iter_mut().zip(&offsets).for_each(|(part, &(offset, bottom))| {
+            for t in &mut part.triangles {
+                *t = t.map(|v| if v & BOTTOM != 0 { bottom + (v & !BOTTOM) } else { offset + v });
+            }
+        });
+        for mut part in parts {
+            if mesh.positions.is_empty() && mesh.triangles.is_empty() {
+                // The first part keeps its buffers: no copy.
+                mesh.positions = std::mem::take(&mut part.positions);
+                mesh.triangles = std::mem::take(&mut part.triangles);
+            } else {
+                mesh.triangles.extend_from_slice(&part.triangles);
+                mesh.positions.extend_from_slice(&part.positions);
+            }
         }
     }
     mesh

@@ -9,13 +9,15 @@
 //! plane 0 refers to its bottom plane's crossings by their raster rank, tagged with
 //! `BOTTOM`, and `parallel.rs` resolves them against the slab below.
 //!
+//! Work is skipped where nothing can cross: each sample row records where its inside flags
+//! change, so runs of rows and cells that are all inside or all outside cost one comparison.
+//!
 //! Capping: with `cap`, the grid is padded by one plane of "outside" samples on every side
 //! (conceptually; nothing is copied), so objects touching the border close. A crossing
 //! towards a pad sample lies at `PAD_OFFSET` of the way from the border sample, just outside
 //! the volume.
 
 use super::ambiguity::{face_bits, interior_bits};
-use super::cube::corner_offset;
 use super::tables::{CASES, INTERIOR, MAX_INTERIOR, MAX_TRIANGLES, SUBCASES, TRIANGLES, VARIANTS};
 use crate::volume::{Geometry, Rescale, Sample};
 
@@ -58,95 +60,160 @@ pub(super) struct Grid<'a, T> {
     pub flip: bool,
 }
 
+/// One grid row of samples: the volume's row, or nothing for a pad row.
+#[derive(Clone, Copy)]
+struct Row<'a, T> {
+    samples: Option<&'a [T]>,
+}
+
 impl<T: Sample> Grid<'_, T> {
-    #[inline(always)]
-    fn is_pad(&self, g: [usize; 3]) -> bool {
-        self.pad == 1 && (0..3).any(|a| g[a] == 0 || g[a] == self.size[a] - 1)
-    }
-
-    /// `value - iso` at grid point `g`.
-    #[inline(always)]
-    fn value(&self, g: [usize; 3]) -> f64 {
-        if self.is_pad(g) {
-            return PAD_VALUE;
+    /// The samples of grid row `gy` of grid plane `gz`.
+    #[inline]
+    fn row(&self, gy: usize, gz: usize) -> Row<'_, T> {
+        let p = self.pad;
+        if (p == 1 && (gy == 0 || gy == self.size[1] - 1 || gz == 0 || gz == self.size[2] - 1))
+            || gy < p
+            || gz < p
+        {
+            return Row { samples: None };
         }
-        let [x, y, z] = [g[0] - self.pad, g[1] - self.pad, g[2] - self.pad];
-        let s = self.data[(z * self.dims[1] + y) * self.dims[0] + x];
-        self.rescale.apply(s.to_f64()) - self.iso
+        let start = ((gz - p) * self.dims[1] + (gy - p)) * self.dims[0];
+        Row { samples: Some(&self.data[start..start + self.dims[0]]) }
     }
 
-    /// Marks which samples of grid plane `gz` are inside (1) or not (0).
-    fn classify_plane(&self, gz: usize, inside: &mut [u8]) {
+    /// `value - iso` at column `gx` of a row.
+    #[inline(always)]
+    fn value(&self, row: Row<'_, T>, gx: usize) -> f64 {
+        match row.samples {
+            Some(s) if gx >= self.pad && gx - self.pad < s.len() => {
+                self.rescale.apply(s[gx - self.pad].to_f64()) - self.iso
+            }
+            _ => PAD_VALUE,
+        }
+    }
+
+    #[inline(always)]
+    fn is_pad_column(&self, gx: usize) -> bool {
+        self.pad == 1 && (gx == 0 || gx == self.size[0] - 1)
+    }
+
+    /// Marks which samples of grid plane `gz` are inside (1) or not (0) and records, per
+    /// row, where the flags change.
+    fn classify_plane(&self, gz: usize, plane: &mut Plane) {
         let [sx, sy, _] = self.size;
-        if self.pad == 1 && (gz == 0 || gz == self.size[2] - 1) {
-            inside.fill(0);
-            return;
-        }
-        let z = gz - self.pad;
-        let nx = self.dims[0];
-        let (slope, intercept, iso) = (self.rescale.slope, self.rescale.intercept, self.iso);
         for gy in 0..sy {
-            let row = &mut inside[gy * sx..(gy + 1) * sx];
-            if self.pad == 1 && (gy == 0 || gy == sy - 1) {
-                row.fill(0);
-                continue;
+            let out = &mut plane.inside[gy * sx..(gy + 1) * sx];
+            match self.row(gy, gz).samples {
+                None => out.fill(0),
+                Some(samples) => {
+                    let body = &mut out[self.pad..self.pad + samples.len()];
+                    classify_row(samples, body, self.rescale, self.iso);
+                    if self.pad == 1 {
+                        out[0] = 0;
+                        out[sx - 1] = 0;
+                    }
+                }
             }
-            let y = gy - self.pad;
-            let start = (z * self.dims[1] + y) * nx;
-            let samples = &self.data[start..start + nx];
-            let body = &mut row[self.pad..self.pad + nx];
-            for (out, &s) in body.iter_mut().zip(samples) {
-                *out = (s.to_f64() * slope + intercept - iso > 0.0) as u8;
-            }
-            if self.pad == 1 {
-                row[0] = 0;
-                row[sx - 1] = 0;
-            }
+            plane.spans[gy] = RowSpan::of(out);
         }
     }
 
     /// Position of the crossing on the edge from grid point `a` to its neighbour along
-    /// `axis`, in the output space.
-    fn crossing(&self, a: [usize; 3], axis: usize) -> [f32; 3] {
-        let mut b = a;
-        b[axis] += 1;
-        let (fa, fb) = (self.value(a), self.value(b));
-        let t = if self.is_pad(b) {
+    /// `axis`; `fa`, `fb` are the values at both ends and `pad_a`, `pad_b` whether they are
+    /// pad samples.
+    #[inline]
+    fn crossing(&self, a: [usize; 3], axis: usize, fa: f64, fb: f64, pad_a: bool, pad_b: bool) -> [f32; 3] {
+        let t = if pad_b {
             PAD_OFFSET
-        } else if self.is_pad(a) {
+        } else if pad_a {
             1.0 - PAD_OFFSET
         } else {
             crossing_fraction(fa, fb)
         };
-        let mut p =
-            [a[0] as f64 - self.pad as f64, a[1] as f64 - self.pad as f64, a[2] as f64 - self.pad as f64];
+        let pad = self.pad as f64;
+        let mut p = [a[0] as f64 - pad, a[1] as f64 - pad, a[2] as f64 - pad];
         p[axis] += t;
         self.place(p)
     }
 
+    #[inline]
     fn place(&self, index: [f64; 3]) -> [f32; 3] {
-        match self.space {
-            Space::Index => index.map(|c| c as f32),
-            Space::Patient => self.geometry.index_to_patient(index).map(|c| c as f32),
+        match (self.space, self.geometry) {
+            (Space::Index, _) => index.map(|c| c as f32),
+            (Space::Patient, Geometry::Affine { origin, axes }) => [0, 1, 2].map(|k| {
+                (origin[k] + index[0] * axes[0][k] + index[1] * axes[1][k] + index[2] * axes[2][k]) as f32
+            }),
+            (Space::Patient, geometry) => geometry.index_to_patient(index).map(|c| c as f32),
         }
     }
 }
 
-/// Where along an edge `f` crosses zero, from the end with value `fa` (one end is inside,
-/// the other not), kept within `[MIN_EDGE_FRACTION, 1 - MIN_EDGE_FRACTION]`. Non-finite
-/// values (NaN counts as outside) put the crossing next to the finite end.
-#[inline]
-pub fn crossing_fraction(fa: f64, fb: f64) -> f64 {
-    let t = if fa.is_finite() && fb.is_finite() {
-        fa / (fa - fb)
-    } else if fa.is_finite() {
-        0.0
-    } else if fb.is_finite() {
-        1.0
-    } else {
-        0.5
-    };
-    t.clamp(MIN_EDGE_FRACTION, 1.0 - MIN_EDGE_FRACTION)
+/// Inside flags for one row of samples: `value - iso > 0`, compared in the native type
+/// when the rescale is the identity (the same predicate, exactly; see `Sample::threshold`).
+fn classify_row<T: Sample>(samples: &[T], out: &mut [u8], rescale: Rescale, iso: f64) {
+    if rescale == Rescale::IDENTITY {
+        if let Some(t) = T::threshold(iso) {
+            for (o, &s) in out.iter_mut().zip(samples) {
+                *o = (s > t) as u8;
+            }
+            return;
+        }
+        for (o, &s) in out.iter_mut().zip(samples) {
+            *o = (s.to_f64() > iso) as u8;
+        }
+        return;
+    }
+    for (o, &s) in out.iter_mut().zip(samples) {
+        *o = (rescale.apply(s.to_f64()) - iso > 0.0) as u8;
+    }
+}
+
+/// Where the inside flags of a row change: the row equals `first` on `0..lo` and `last` on
+/// `hi + 1..`; a row that never changes has `lo = len` and `hi = 0`.
+#[derive(Clone, Copy, Default)]
+struct RowSpan {
+    lo: usize,
+    hi: usize,
+    first: u8,
+    last: u8,
+}
+
+impl RowSpan {
+    fn of(row: &[u8]) -> RowSpan {
+        let n = row.len();
+        let (first, last) = (row[0], row[n - 1]);
+        // Skip whole words of equal flags from each end, then finish byte by byte.
+        let broadcast = |v: u8| u64::from_le_bytes([v; 8]);
+        let mut lo = 0;
+        while lo + 8 <= n && word(row, lo) == broadcast(first) {
+            lo += 8;
+        }
+        let Some(lo) = row[lo..].iter().position(|&v| v != first).map(|p| p + lo) else {
+            return RowSpan { lo: n, hi: 0, first, last };
+        };
+        let mut hi = n;
+        while hi >= lo + 8 && word(row, hi - 8) == broadcast(last) {
+            hi -= 8;
+        }
+        let hi = row[..hi].iter().rposition(|&v| v != last).unwrap_or(0);
+        RowSpan { lo, hi, first, last }
+    }
+}
+
+/// The columns where a group of rows can differ from each other or change along x: cells
+/// (or edges) outside `start..=end` see constant, equal flags. `None` when nothing changes.
+fn span_of(rows: &[RowSpan], last_index: usize) -> Option<(usize, usize)> {
+    let same_first = rows.iter().all(|r| r.first == rows[0].first);
+    let same_last = rows.iter().all(|r| r.last == rows[0].last);
+    let start = if same_first { rows.iter().map(|r| r.lo).min().unwrap().saturating_sub(1) } else { 0 };
+    let end = if same_last { rows.iter().map(|r| r.hi).max().unwrap() } else { last_index };
+    (start <= end && start <= last_index).then_some((start, end.min(last_index)))
+}
+
+/// Eight inside flags starting at `i`, as one word (for skipping runs of equal flags).
+#[inline(always)]
+fn word(flags: &[u8], i: usize) -> u64 {
+    u64::from_le_bytes(flags[i..i + 8].try_into().unwrap())
 }
 
 /// Packs the bits of `bits` selected by `mask` into the low bits, in order.
@@ -166,9 +233,28 @@ fn pack_bits(bits: u8, mask: u8) -> usize {
     out
 }
 
-/// Per-plane scratch: which samples are inside and the vertex id on each x- and y-edge.
+/// Where along an edge `f` crosses zero, from the end with value `fa` (one end is inside,
+/// the other not), kept within `[MIN_EDGE_FRACTION, 1 - MIN_EDGE_FRACTION]`. Non-finite
+/// values (NaN counts as outside) put the crossing next to the finite end.
+#[inline]
+pub fn crossing_fraction(fa: f64, fb: f64) -> f64 {
+    let t = if fa.is_finite() && fb.is_finite() {
+        fa / (fa - fb)
+    } else if fa.is_finite() {
+        0.0
+    } else if fb.is_finite() {
+        1.0
+    } else {
+        0.5
+    };
+    t.clamp(MIN_EDGE_FRACTION, 1.0 - MIN_EDGE_FRACTION)
+}
+
+/// Per-plane scratch: inside flags, their row spans, and the vertex id on each x- and
+/// y-edge (meaningful only on crossed edges).
 struct Plane {
     inside: Vec<u8>,
+    spans: Vec<RowSpan>,
     x_edges: Vec<u32>,
     y_edges: Vec<u32>,
 }
@@ -176,7 +262,25 @@ struct Plane {
 impl Plane {
     fn new(size: [usize; 3]) -> Self {
         let n = size[0] * size[1];
-        Plane { inside: vec![0; n], x_edges: vec![0; n], y_edges: vec![0; n] }
+        Plane {
+            inside: vec![0; n],
+            spans: vec![RowSpan::default(); size[1]],
+            x_edges: vec![0; n],
+            y_edges: vec![0; n],
+        }
+    }
+}
+
+/// Per-worker scratch reused from slab to slab: two planes and the z-edge ids.
+pub(super) struct Scratch {
+    lo: Plane,
+    hi: Plane,
+    z_edges: Vec<u32>,
+}
+
+impl Scratch {
+    pub(super) fn new(size: [usize; 3]) -> Self {
+        Scratch { lo: Plane::new(size), hi: Plane::new(size), z_edges: vec![0; size[0] * size[1]] }
     }
 }
 
@@ -192,27 +296,29 @@ pub(super) struct SlabMesh {
 
 /// Sweeps cell layers `layers.start..layers.end` (grid coordinates: layer `z` lies between
 /// grid planes `z` and `z + 1`).
-pub(super) fn sweep<T: Sample>(grid: &Grid<'_, T>, layers: std::ops::Range<usize>) -> SlabMesh {
-    let [sx, sy, _] = grid.size;
+pub(super) fn sweep<T: Sample>(
+    grid: &Grid<'_, T>,
+    layers: std::ops::Range<usize>,
+    scratch: &mut Scratch,
+) -> SlabMesh {
     let mut out = SlabMesh { positions: Vec::new(), triangles: Vec::new(), top_first: 0 };
     let mut bottom_positions: Vec<[f32; 3]> = Vec::new();
-    let mut lo = Plane::new(grid.size);
-    let mut hi = Plane::new(grid.size);
-    let mut z_edges = vec![0u32; sx * sy];
+    let Scratch { lo, hi, z_edges } = scratch;
+    let (lo, hi, z_edges) = (&mut *lo, &mut *hi, &mut z_edges[..]);
 
-    grid.classify_plane(layers.start, &mut lo.inside);
+    grid.classify_plane(layers.start, lo);
     if layers.start == 0 {
-        emit_plane(grid, 0, &mut lo, &mut out.positions, 0);
+        emit_plane(grid, 0, lo, &mut out.positions, 0);
     } else {
-        emit_plane(grid, layers.start, &mut lo, &mut bottom_positions, BOTTOM);
+        emit_plane(grid, layers.start, lo, &mut bottom_positions, BOTTOM);
     }
     for gz in layers {
-        grid.classify_plane(gz + 1, &mut hi.inside);
+        grid.classify_plane(gz + 1, hi);
         out.top_first = out.positions.len() as u32;
-        emit_plane(grid, gz + 1, &mut hi, &mut out.positions, 0);
-        emit_z_edges(grid, gz, &lo, &hi, &mut z_edges, &mut out.positions);
-        emit_cells(grid, gz, &lo, &hi, &z_edges, &mut out, &bottom_positions);
-        std::mem::swap(&mut lo, &mut hi);
+        emit_plane(grid, gz + 1, hi, &mut out.positions, 0);
+        emit_z_edges(grid, gz, lo, hi, z_edges, &mut out.positions);
+        emit_cells(grid, gz, lo, hi, z_edges, &mut out, &bottom_positions);
+        std::mem::swap(lo, hi);
     }
     out
 }
@@ -227,25 +333,55 @@ fn emit_plane<T: Sample>(
     tag: u32,
 ) {
     let [sx, sy, _] = grid.size;
+    let pad_plane = grid.pad == 1 && (gz == 0 || gz == grid.size[2] - 1);
     for gy in 0..sy {
-        let row = gy * sx;
-        let inside = &plane.inside;
-        // Skip rows with no change along x and none towards the next row.
-        let next_differs = gy + 1 < sy && inside[row..row + sx] != inside[row + sx..row + 2 * sx];
-        let first = inside[row];
-        if !next_differs && inside[row..row + sx].iter().all(|&v| v == first) {
-            continue;
-        }
-        for gx in 0..sx {
-            let i = row + gx;
+        let span = plane.spans[gy];
+        let along_x = (span.lo < sx).then(|| (span.lo - 1, span.hi));
+        let towards_next = if gy + 1 < sy { span_of(&[span, plane.spans[gy + 1]], sx - 1) } else { None };
+        let (start, end) = match (along_x, towards_next) {
+            (None, None) => continue,
+            (Some(a), None) | (None, Some(a)) => a,
+            (Some(a), Some(b)) => (a.0.min(b.0), a.1.max(b.1)),
+        };
+        let row = grid.row(gy, gz);
+        let next = if gy + 1 < sy { grid.row(gy + 1, gz) } else { row };
+        let pad_row = pad_plane || (grid.pad == 1 && (gy == 0 || gy + 1 == sy));
+        let pad_next = pad_plane || (grid.pad == 1 && gy + 2 == sy);
+        let i0 = gy * sx;
+        let has_next = gy + 1 < sy;
+        let mut gx = start;
+        while gx <= end {
+            let i = i0 + gx;
+            let inside = &plane.inside;
+            // Eight samples equal to their right and lower neighbours: no crossing.
+            if gx + 9 <= sx && has_next {
+                let w = word(inside, i);
+                if w == word(inside, i + 1) && w == word(inside, i + sx) {
+                    gx += 8;
+                    continue;
+                }
+            }
             if gx + 1 < sx && inside[i] != inside[i + 1] {
                 plane.x_edges[i] = tag | positions.len() as u32;
-                positions.push(grid.crossing([gx, gy, gz], 0));
+                let pad_here = pad_row || grid.is_pad_column(gx);
+                let pad_there = pad_row || grid.is_pad_column(gx + 1);
+                let (fa, fb) = (grid.value(row, gx), grid.value(row, gx + 1));
+                positions.push(grid.crossing([gx, gy, gz], 0, fa, fb, pad_here, pad_there));
             }
             if gy + 1 < sy && inside[i] != inside[i + sx] {
                 plane.y_edges[i] = tag | positions.len() as u32;
-                positions.push(grid.crossing([gx, gy, gz], 1));
+                let pad_column = grid.is_pad_column(gx);
+                let (fa, fb) = (grid.value(row, gx), grid.value(next, gx));
+                positions.push(grid.crossing(
+                    [gx, gy, gz],
+                    1,
+                    fa,
+                    fb,
+                    pad_column || pad_row,
+                    pad_column || pad_next,
+                ));
             }
+            gx += 1;
         }
     }
 }
@@ -259,38 +395,31 @@ fn emit_z_edges<T: Sample>(
     ids: &mut [u32],
     positions: &mut Vec<[f32; 3]>,
 ) {
-    let [sx, sy, _] = grid.size;
+    let [sx, sy, sz] = grid.size;
+    let (pad_lo, pad_hi) = (grid.pad == 1 && gz == 0, grid.pad == 1 && gz + 2 == sz);
     for gy in 0..sy {
-        let row = gy * sx;
-        if lo.inside[row..row + sx] == hi.inside[row..row + sx] {
+        let Some((start, end)) = span_of(&[lo.spans[gy], hi.spans[gy]], sx - 1) else {
             continue;
-        }
-        for gx in 0..sx {
-            let i = row + gx;
+        };
+        let (row_lo, row_hi) = (grid.row(gy, gz), grid.row(gy, gz + 1));
+        let pad_row = grid.pad == 1 && (gy == 0 || gy + 1 == sy);
+        let i0 = gy * sx;
+        let mut gx = start;
+        while gx <= end {
+            let i = i0 + gx;
+            if gx + 8 <= sx && word(&lo.inside, i) == word(&hi.inside, i) {
+                gx += 8;
+                continue;
+            }
             if lo.inside[i] != hi.inside[i] {
                 ids[i] = positions.len() as u32;
-                positions.push(grid.crossing([gx, gy, gz], 2));
+                let pad = pad_row || grid.is_pad_column(gx);
+                let (fa, fb) = (grid.value(row_lo, gx), grid.value(row_hi, gx));
+                positions.push(grid.crossing([gx, gy, gz], 2, fa, fb, pad || pad_lo, pad || pad_hi));
             }
+            gx += 1;
         }
     }
-}
-
-/// The x range of cells in row `gy` that can be active: outside it all four sample rows
-/// are constant and equal.
-fn active_span(lo: &[u8], hi: &[u8], row: usize, sx: usize) -> Option<(usize, usize)> {
-    let rows =
-        [&lo[row..row + sx], &lo[row + sx..row + 2 * sx], &hi[row..row + sx], &hi[row + sx..row + 2 * sx]];
-    let first = rows[0][0];
-    let mut start = sx;
-    let mut end = 0;
-    for r in rows {
-        if let Some(p) = r.iter().position(|&v| v != first) {
-            start = start.min(p.saturating_sub(1));
-            let q = r.iter().rposition(|&v| v != first).unwrap();
-            end = end.max(q);
-        }
-    }
-    (start < sx).then_some((start, end.min(sx - 2)))
 }
 
 fn emit_cells<T: Sample>(
@@ -304,30 +433,53 @@ fn emit_cells<T: Sample>(
 ) {
     let [sx, sy, sz] = grid.size;
     for gy in 0..sy - 1 {
-        let row = gy * sx;
-        let Some((start, end)) = active_span(&lo.inside, &hi.inside, row, sx) else {
+        let rows = [lo.spans[gy], lo.spans[gy + 1], hi.spans[gy], hi.spans[gy + 1]];
+        let Some((start, end)) = span_of(&rows, sx - 2) else {
             continue;
         };
-        for gx in start..=end {
-            let i = row + gx;
-            let config = (lo.inside[i]
-                | lo.inside[i + 1] << 1
-                | lo.inside[i + sx] << 2
-                | lo.inside[i + sx + 1] << 3
-                | hi.inside[i] << 4
-                | hi.inside[i + 1] << 5
-                | hi.inside[i + sx] << 6
-                | hi.inside[i + sx + 1] << 7) as usize;
+        let i0 = gy * sx;
+        let (a, b) = (&lo.inside[i0..i0 + 2 * sx], &hi.inside[i0..i0 + 2 * sx]);
+        // Corner flags of the x = gx side of the cell, in corner-bit positions 0, 2, 4, 6.
+        let side = |x: usize| a[x] | a[x + sx] << 2 | b[x] << 4 | b[x + sx] << 6;
+        let value_rows =
+            [grid.row(gy, gz), grid.row(gy + 1, gz), grid.row(gy, gz + 1), grid.row(gy + 1, gz + 1)];
+        const ALL_INSIDE: u64 = 0x0101_0101_0101_0101;
+        let mut gx = start;
+        let mut left = side(start);
+        while gx <= end {
+            // Eight cells whose 36 corners are all inside or all outside: skip them.
+            if gx + 9 <= sx {
+                let w = word(a, gx);
+                if (w == 0 || w == ALL_INSIDE)
+                    && w == word(a, gx + 1)
+                    && w == word(a, gx + sx)
+                    && w == word(a, gx + sx + 1)
+                    && w == word(b, gx)
+                    && w == word(b, gx + 1)
+                    && w == word(b, gx + sx)
+                    && w == word(b, gx + sx + 1)
+                {
+                    gx += 8;
+                    if gx <= end {
+                        left = side(gx);
+                    }
+                    continue;
+                }
+            }
+            let right = side(gx + 1);
+            let config = (left | right << 1) as usize;
+            left = right;
+            gx += 1;
             if config == 0 || config == 255 {
                 continue;
             }
+            let gx = gx - 1;
+            let i = i0 + gx;
             let (ambiguous, first_subcase) = CASES[config];
-            let needs_values = ambiguous != 0 || SUBCASES[first_subcase as usize].0 != 0;
             let mut f = [0.0f64; 8];
-            if needs_values {
+            if ambiguous != 0 || SUBCASES[first_subcase as usize].0 != 0 {
                 for (c, v) in f.iter_mut().enumerate() {
-                    let [ox, oy, oz] = corner_offset(c);
-                    *v = grid.value([gx + ox, gy + oy, gz + oz]);
+                    *v = grid.value(value_rows[(c >> 1) & 3], gx + (c & 1));
                 }
             }
             let subcase = first_subcase as usize
@@ -338,26 +490,30 @@ fn emit_cells<T: Sample>(
             let variant = first_variant as usize
                 + if mask != 0 && !pad_cell { pack_bits(interior_bits(&f, mask), mask) } else { 0 };
             let (first_triangle, triangle_count, first_interior, interior_count) = VARIANTS[variant];
-
-            let edge_vertex = |e: u8| -> u32 {
-                let e = e as usize;
-                let k = e % 4;
-                let (a, b) = (k & 1, k >> 1);
-                match e / 4 {
-                    0 => (if b == 0 { lo } else { hi }).x_edges[i + a * sx],
-                    1 => (if b == 0 { lo } else { hi }).y_edges[i + a],
-                    _ => z_edges[i + a + b * sx],
-                }
-            };
             debug_assert!(triangle_count as usize <= MAX_TRIANGLES);
-            let mut interior = [0u32; MAX_INTERIOR];
+
+            // Vertex ids of the 12 edges (meaningful on crossed edges) and the interior ones.
+            let mut ids = [0u32; 12 + MAX_INTERIOR];
+            ids[..12].copy_from_slice(&[
+                lo.x_edges[i],
+                lo.x_edges[i + sx],
+                hi.x_edges[i],
+                hi.x_edges[i + sx],
+                lo.y_edges[i],
+                lo.y_edges[i + 1],
+                hi.y_edges[i],
+                hi.y_edges[i + 1],
+                z_edges[i],
+                z_edges[i + 1],
+                z_edges[i + sx],
+                z_edges[i + sx + 1],
+            ]);
             for k in 0..interior_count as usize {
                 let (own, piece) = INTERIOR[first_interior as usize + k];
                 let mean = |mask: u16| {
                     let mut sum = [0.0f64; 3];
-                    for e in 0..12u8 {
+                    for (e, &id) in ids[..12].iter().enumerate() {
                         if mask & (1 << e) != 0 {
-                            let id = edge_vertex(e);
                             let p = if id & BOTTOM != 0 {
                                 bottom_positions[(id & !BOTTOM) as usize]
                             } else {
@@ -371,12 +527,12 @@ fn emit_cells<T: Sample>(
                     sum.map(|s| s / f64::from(mask.count_ones()))
                 };
                 let (p, q) = (mean(own), mean(piece));
-                interior[k] = out.positions.len() as u32;
+                ids[12 + k] = out.positions.len() as u32;
                 out.positions.push([0, 1, 2].map(|a| (0.5 * (p[a] + q[a])) as f32));
             }
-            let vertex = |v: u8| if v < 12 { edge_vertex(v) } else { interior[(v - 12) as usize] };
-            for t in &TRIANGLES[first_triangle as usize..first_triangle as usize + triangle_count as usize] {
-                let [a, b, c] = t.map(vertex);
+            let first = first_triangle as usize;
+            for t in &TRIANGLES[first..first + triangle_count as usize] {
+                let [a, b, c] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
                 out.triangles.push(if grid.flip { [a, c, b] } else { [a, b, c] });
             }
         }

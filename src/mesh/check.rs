@@ -75,6 +75,7 @@ impl Report {
     }
 }
 
+/// Union-find over vertex ids, with path halving.
 struct Components {
     parent: Vec<u32>,
 }
@@ -85,8 +86,8 @@ impl Components {
     }
     fn find(&mut self, mut v: u32) -> u32 {
         while self.parent[v as usize] != v {
-            let p = self.parent[v as usize];
-            self.parent[v as usize] = self.parent[p as usize];
+            let p = self.parent[self.parent[v as usize] as usize];
+            self.parent[v as usize] = p;
             v = p;
         }
         v
@@ -107,127 +108,236 @@ fn zero_area(mesh: &Mesh, t: &[u32; 3]) -> bool {
     n == [0.0; 3]
 }
 
-/// Counts edges by use and direction.
-fn check_edges(triangles: &[[u32; 3]], report: &mut Report) {
-    // Key: (low, high) vertex; value: +1 when traversed low -> high.
-    let mut half_edges: Vec<(u64, bool)> = Vec::with_capacity(triangles.len() * 3);
-    for t in triangles {
-        for i in 0..3 {
-            let (a, b) = (t[i], t[(i + 1) % 3]);
-            let key = (u64::from(a.min(b)) << 32) | u64::from(a.max(b));
-            half_edges.push((key, a < b));
-        }
-    }
-    half_edges.sort_unstable();
-    let mut i = 0;
-    while i < half_edges.len() {
-        let mut j = i;
-        while j < half_edges.len() && half_edges[j].0 == half_edges[i].0 {
-            j += 1;
-        }
-        report.edge_count += 1;
-        match j - i {
-            1 => report.boundary_edges += 1,
-            2 => {
-                if half_edges[i].1 == half_edges[i + 1].1 {
-                    report.misoriented_edges += 1;
+/// Triangles around each vertex (compressed rows: `first[v]..first[v + 1]` in `triangles`).
+struct Incidence {
+    first: Vec<u32>,
+    triangles: Vec<u32>,
+}
+
+impl Incidence {
+    fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: &[bool]) -> Self {
+        let mut first = vec![0u32; vertex_count + 1];
+        for (t, ok) in triangles.iter().zip(valid) {
+            if *ok {
+                for &v in t {
+                    first[v as usize + 1] += 1;
                 }
             }
-            _ => report.non_manifold_edges += 1,
         }
-        i = j;
+        for v in 0..vertex_count {
+            first[v + 1] += first[v];
+        }
+        let mut fill = first.clone();
+        let mut list = vec![0u32; first[vertex_count] as usize];
+        for (i, (t, ok)) in triangles.iter().zip(valid).enumerate() {
+            if *ok {
+                for &v in t {
+                    list[fill[v as usize] as usize] = i as u32;
+                    fill[v as usize] += 1;
+                }
+            }
+        }
+        Incidence { first, triangles: list }
+    }
+
+    fn around(&self, v: usize) -> &[u32] {
+        &self.triangles[self.first[v] as usize..self.first[v + 1] as usize]
     }
 }
 
-/// Counts vertices whose link (the edges opposite them) has more than one component.
-fn check_vertex_fans(triangles: &[[u32; 3]]) -> usize {
-    let mut link: Vec<(u32, u32, u32)> = Vec::with_capacity(triangles.len() * 3);
-    for t in triangles {
-        for i in 0..3 {
-            link.push((t[i], t[(i + 1) % 3], t[(i + 2) % 3]));
+/// Counts gathered vertex by vertex; each edge is judged at its smaller endpoint.
+#[derive(Default)]
+struct LocalCounts {
+    edges: usize,
+    boundary: usize,
+    non_manifold: usize,
+    misoriented: usize,
+    bad_fans: usize,
+    duplicates: usize,
+    unused: usize,
+}
+
+impl LocalCounts {
+    fn add(mut self, o: LocalCounts) -> LocalCounts {
+        self.edges += o.edges;
+        self.boundary += o.boundary;
+        self.non_manifold += o.non_manifold;
+        self.misoriented += o.misoriented;
+        self.bad_fans += o.bad_fans;
+        self.duplicates += o.duplicates;
+        self.unused += o.unused;
+        self
+    }
+}
+
+/// Scratch for `check_vertex`, reused across vertices.
+#[derive(Default)]
+struct VertexScratch {
+    /// (other endpoint, outgoing from v) for edges to larger vertices.
+    edges: Vec<(u32, bool)>,
+    /// The link: edges opposite v, as pairs of neighbours.
+    link: Vec<(u32, u32)>,
+    neighbours: Vec<u32>,
+    parent: Vec<usize>,
+    keys: Vec<[u32; 3]>,
+}
+
+fn check_vertex(v: u32, triangles: &[[u32; 3]], around: &[u32], s: &mut VertexScratch, c: &mut LocalCounts) {
+    if around.is_empty() {
+        c.unused += 1;
+        return;
+    }
+    s.edges.clear();
+    s.link.clear();
+    s.keys.clear();
+    for &t in around {
+        let t = triangles[t as usize];
+        let k = t.iter().position(|&x| x == v).unwrap();
+        let (next, prev) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+        if next > v {
+            s.edges.push((next, true));
+        }
+        if prev > v {
+            s.edges.push((prev, false));
+        }
+        s.link.push((next, prev));
+        if t.iter().all(|&x| x >= v) {
+            let mut key = t;
+            key.sort_unstable();
+            s.keys.push(key);
         }
     }
-    link.sort_unstable();
-    let mut bad = 0;
+    s.edges.sort_unstable();
     let mut i = 0;
-    let mut local: Vec<u32> = Vec::new();
-    while i < link.len() {
+    while i < s.edges.len() {
         let mut j = i;
-        while j < link.len() && link[j].0 == link[i].0 {
+        while j < s.edges.len() && s.edges[j].0 == s.edges[i].0 {
             j += 1;
         }
-        local.clear();
-        local.extend(link[i..j].iter().flat_map(|&(_, b, c)| [b, c]));
-        local.sort_unstable();
-        local.dedup();
-        let id = |v: u32, local: &[u32]| local.binary_search(&v).unwrap() as u32;
-        let mut fan = Components::new(local.len());
-        for &(_, b, c) in &link[i..j] {
-            fan.union(id(b, &local), id(c, &local));
-        }
-        let roots = (0..local.len() as u32).filter(|&v| fan.find(v) == v).count();
-        if roots > 1 {
-            bad += 1;
+        c.edges += 1;
+        match j - i {
+            1 => c.boundary += 1,
+            2 => c.misoriented += (s.edges[i].1 == s.edges[i + 1].1) as usize,
+            _ => c.non_manifold += 1,
         }
         i = j;
     }
-    bad
+    s.keys.sort_unstable();
+    c.duplicates += s.keys.windows(2).filter(|w| w[0] == w[1]).count();
+    // The fan: the link's edges must connect all of v's neighbours into one piece.
+    c.bad_fans += !fan_is_connected(&s.link, &mut s.neighbours, &mut s.parent) as usize;
+}
+
+/// Whether the link of a vertex (the edges `(next, prev)` opposite it in its triangles)
+/// is connected. The common case, a consistently wound fan, is a single cycle and is
+/// walked directly; anything else goes through a small union-find.
+fn fan_is_connected(link: &[(u32, u32)], neighbours: &mut Vec<u32>, parent: &mut Vec<usize>) -> bool {
+    // Walk: from each triangle go to the one whose `next` is this one's `prev`.
+    let mut at = 0;
+    let mut steps = 0;
+    loop {
+        let prev = link[at].1;
+        let mut found = None;
+        for (k, l) in link.iter().enumerate() {
+            if l.0 == prev {
+                if found.is_some() {
+                    found = None;
+                    steps = usize::MAX;
+                    break;
+                }
+                found = Some(k);
+            }
+        }
+        let Some(k) = found else { break };
+        steps += 1;
+        at = k;
+        if at == 0 || steps > link.len() {
+            break;
+        }
+    }
+    if steps == link.len() && at == 0 {
+        return true;
+    }
+    neighbours.clear();
+    neighbours.extend(link.iter().flat_map(|&(a, b)| [a, b]));
+    neighbours.sort_unstable();
+    neighbours.dedup();
+    parent.clear();
+    parent.extend(0..neighbours.len());
+    fn root(p: &[usize], mut x: usize) -> usize {
+        while p[x] != x {
+            x = p[x];
+        }
+        x
+    }
+    for &(a, b) in link {
+        let ia = neighbours.binary_search(&a).unwrap();
+        let ib = neighbours.binary_search(&b).unwrap();
+        let (ra, rb) = (root(parent, ia), root(parent, ib));
+        parent[ra] = rb;
+    }
+    (0..parent.len()).filter(|&x| parent[x] == x).count() == 1
 }
 
 /// Measures the invariants of `mesh`.
 ///
 /// # Cost
-/// O(T log T) for T triangles (sorts of half-edges, vertex fans and positions); about
-/// 40 bytes of scratch per triangle. Sequential.
+/// O(T) for T triangles plus a sort of the positions; parallel over vertices. Scratch:
+/// about 16 bytes per triangle and 16 per vertex.
 pub fn validate(mesh: &Mesh) -> Report {
+    use rayon::prelude::*;
     let n = mesh.positions.len();
+    let triangles = &mesh.triangles;
+    let valid: Vec<bool> = triangles
+        .par_iter()
+        .map(|t| t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        .collect();
     let mut report = Report {
-        non_finite_positions: mesh.positions.iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
+        invalid_triangles: valid.iter().filter(|ok| !**ok).count(),
+        non_finite_positions: mesh.positions.par_iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
         ..Report::default()
     };
-    let valid: Vec<[u32; 3]> = mesh
-        .triangles
-        .iter()
-        .filter(|t| {
-            let ok = t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
-            if !ok {
-                report.invalid_triangles += 1;
-            }
-            ok
-        })
-        .copied()
-        .collect();
-    report.zero_area_triangles = valid.iter().filter(|t| zero_area(mesh, t)).count();
-    let mut sorted: Vec<[u32; 3]> = valid
-        .iter()
-        .map(|t| {
-            let mut s = *t;
-            s.sort_unstable();
-            s
-        })
-        .collect();
-    sorted.sort_unstable();
-    report.duplicate_triangles = sorted.windows(2).filter(|w| w[0] == w[1]).count();
-    check_edges(&valid, &mut report);
-    report.non_manifold_vertices = check_vertex_fans(&valid);
+    report.zero_area_triangles =
+        triangles.par_iter().zip(&valid).filter(|(t, ok)| **ok && zero_area(mesh, t)).count();
 
-    let mut used = vec![false; n];
+    let incidence = Incidence::new(n, triangles, &valid);
+    let counts = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .fold(
+            || (VertexScratch::default(), LocalCounts::default()),
+            |(mut scratch, mut counts), v| {
+                check_vertex(v as u32, triangles, incidence.around(v), &mut scratch, &mut counts);
+                (scratch, counts)
+            },
+        )
+        .map(|(_, counts)| counts)
+        .reduce(LocalCounts::default, LocalCounts::add);
+    drop(incidence);
+    report.edge_count = counts.edges;
+    report.boundary_edges = counts.boundary;
+    report.non_manifold_edges = counts.non_manifold;
+    report.misoriented_edges = counts.misoriented;
+    report.non_manifold_vertices = counts.bad_fans;
+    report.duplicate_triangles = counts.duplicates;
+    report.unused_vertices = counts.unused;
+
     let mut components = Components::new(n);
-    for t in &valid {
-        for &v in t {
-            used[v as usize] = true;
+    for (t, ok) in triangles.iter().zip(&valid) {
+        if *ok {
+            components.union(t[0], t[1]);
+            components.union(t[1], t[2]);
         }
-        components.union(t[0], t[1]);
-        components.union(t[1], t[2]);
     }
-    report.unused_vertices = used.iter().filter(|u| !**u).count();
-    report.components = (0..n as u32).filter(|&v| used[v as usize] && components.find(v) == v).count();
     let used_count = n - report.unused_vertices;
-    report.euler_characteristic = used_count as i64 - report.edge_count as i64 + valid.len() as i64;
+    let roots = (0..n as u32).filter(|&v| components.find(v) == v).count();
+    report.components = roots - report.unused_vertices;
+    let face_count = valid.iter().filter(|ok| **ok).count();
+    report.euler_characteristic = used_count as i64 - report.edge_count as i64 + face_count as i64;
 
-    let mut keys: Vec<[u32; 3]> = mesh.positions.iter().map(|p| p.map(f32::to_bits)).collect();
-    keys.sort_unstable();
-    report.coincident_vertices = keys.windows(2).filter(|w| w[0] == w[1]).count();
+    let mut keys: Vec<[u32; 3]> = mesh.positions.par_iter().map(|p| p.map(f32::to_bits)).collect();
+    keys.par_sort_unstable();
+    report.coincident_vertices = keys.par_windows(2).filter(|w| w[0] == w[1]).count();
     report
 }
 

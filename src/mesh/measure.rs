@@ -1,10 +1,14 @@
 //! Surface area and enclosed volume, accumulated in f64.
 //!
-//! The volume is the divergence-theorem sum of signed tetrahedra against the origin: exact
-//! for a closed, consistently wound mesh, meaningless for an open one. Units are those of
-//! the positions (mm^2 and mm^3 for a patient-space mesh).
+//! The volume is the divergence-theorem sum of signed tetrahedra against the first vertex:
+//! exact for a closed, consistently wound mesh, meaningless for an open one. Units are those
+//! of the positions (mm^2 and mm^3 for a patient-space mesh). Both sums run in parallel over
+//! fixed-size chunks added in order, so the result does not depend on the thread count.
 
 use super::Mesh;
+use rayon::prelude::*;
+
+const CHUNK: usize = 1 << 16;
 
 fn corners(mesh: &Mesh, t: &[u32; 3]) -> [[f64; 3]; 3] {
     t.map(|i| mesh.positions[i as usize].map(f64::from))
@@ -18,19 +22,22 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
+/// Sums `f` over the triangles in a thread-count-independent order.
+fn sum_over_triangles(mesh: &Mesh, f: impl Fn(&[u32; 3]) -> f64 + Sync) -> f64 {
+    let partial: Vec<f64> = mesh.triangles.par_chunks(CHUNK).map(|c| c.iter().map(&f).sum::<f64>()).collect();
+    partial.iter().sum()
+}
+
 /// Total triangle area.
 ///
 /// # Cost
-/// O(triangles), sequential.
+/// O(triangles), parallel.
 pub fn surface_area(mesh: &Mesh) -> f64 {
-    mesh.triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = corners(mesh, t);
-            let n = cross(sub(b, a), sub(c, a));
-            0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
-        })
-        .sum()
+    sum_over_triangles(mesh, |t| {
+        let [a, b, c] = corners(mesh, t);
+        let n = cross(sub(b, a), sub(c, a));
+        0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
+    })
 }
 
 /// Signed enclosed volume: positive when the triangles face outward.
@@ -39,20 +46,17 @@ pub fn surface_area(mesh: &Mesh) -> f64 {
 /// from the origin.
 ///
 /// # Cost
-/// O(triangles), sequential.
+/// O(triangles), parallel.
 pub fn enclosed_volume(mesh: &Mesh) -> f64 {
     let Some(first) = mesh.positions.first() else {
         return 0.0;
     };
     let o = first.map(f64::from);
-    mesh.triangles
-        .iter()
-        .map(|t| {
-            let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
-            let n = cross(b, c);
-            (a[0] * n[0] + a[1] * n[1] + a[2] * n[2]) / 6.0
-        })
-        .sum()
+    sum_over_triangles(mesh, |t| {
+        let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
+        let n = cross(b, c);
+        (a[0] * n[0] + a[1] * n[1] + a[2] * n[2]) / 6.0
+    })
 }
 
 #[cfg(test)]

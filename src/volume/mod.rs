@@ -45,22 +45,53 @@ pub enum Error {
 }
 
 /// A sample type a volume can hold natively.
-pub trait Sample: Copy + Send + Sync + 'static {
-    /// The sample as f64 (exact for every type but u64-range integers, which we do not hold).
+pub trait Sample: Copy + PartialOrd + Send + Sync + 'static {
+    /// The sample as f64 (exact for every type we hold).
     fn to_f64(self) -> f64;
+
+    /// For integer types, the sample `t` such that `s > t` exactly when `s as f64 > iso`
+    /// (so classification can compare in the native type); `None` for floats, or when no
+    /// sample value can serve (`iso` below the type's range).
+    fn threshold(iso: f64) -> Option<Self>;
 }
 
-macro_rules! impl_sample {
+macro_rules! impl_integer_sample {
     ($($t:ty),*) => {$(
         impl Sample for $t {
             #[inline(always)]
             fn to_f64(self) -> f64 {
                 self as f64
             }
+            fn threshold(iso: f64) -> Option<Self> {
+                // For an integer s: s > iso exactly when s > floor(iso).
+                let t = iso.floor();
+                if t.is_nan() || t < <$t>::MIN as f64 {
+                    None
+                } else if t >= <$t>::MAX as f64 {
+                    Some(<$t>::MAX)
+                } else {
+                    Some(t as $t)
+                }
+            }
         }
     )*};
 }
-impl_sample!(u8, i8, u16, i16, u32, i32, f32, f64);
+impl_integer_sample!(u8, i8, u16, i16, u32, i32);
+
+macro_rules! impl_float_sample {
+    ($($t:ty),*) => {$(
+        impl Sample for $t {
+            #[inline(always)]
+            fn to_f64(self) -> f64 {
+                self as f64
+            }
+            fn threshold(_iso: f64) -> Option<Self> {
+                None
+            }
+        }
+    )*};
+}
+impl_float_sample!(f32, f64);
 
 /// The samples of a volume in the type the file stores, x fastest, then y, then z.
 #[derive(Clone, Debug, PartialEq)]
@@ -239,16 +270,35 @@ impl Volume {
     /// Smallest and largest physical value (NaN samples ignored); `None` when all are NaN.
     ///
     /// # Cost
-    /// One pass over the samples.
+    /// One pass over the samples, in parallel.
     pub fn value_range(&self) -> Option<(f64, f64)> {
         fn range<T: Sample>(v: &[T]) -> Option<(f64, f64)> {
-            let mut lo = f64::INFINITY;
-            let mut hi = f64::NEG_INFINITY;
-            for &s in v {
-                let s = s.to_f64();
-                lo = lo.min(s);
-                hi = hi.max(s);
-            }
+            use rayon::prelude::*;
+            let (lo, hi) = v
+                .par_chunks(1 << 16)
+                .map(|chunk| {
+                    let (mut lo, mut hi) = (chunk[0], chunk[0]);
+                    for &s in chunk {
+                        // NaN fails both comparisons and never replaces a bound, unless
+                        // the chunk starts with it; `to_f64().min/max` then drops it.
+                        if s < lo {
+                            lo = s;
+                        }
+                        if s > hi {
+                            hi = s;
+                        }
+                    }
+                    let (lo, hi) = (lo.to_f64(), hi.to_f64());
+                    let scan = |pick: fn(f64, f64) -> f64, start: f64| {
+                        chunk.iter().fold(start, |acc, &s| pick(acc, s.to_f64()))
+                    };
+                    if lo.is_nan() || hi.is_nan() {
+                        (scan(f64::min, f64::INFINITY), scan(f64::max, f64::NEG_INFINITY))
+                    } else {
+                        (lo, hi)
+                    }
+                })
+                .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
             (lo <= hi).then_some((lo, hi))
         }
         let (lo, hi) = match &self.samples {
@@ -310,6 +360,24 @@ mod tests {
         )
         .unwrap();
         assert_eq!(neg.value_range(), Some((-20.0, 0.0)));
+    }
+
+    #[test]
+    fn integer_thresholds_agree_with_float_comparison() {
+        for iso in [-40000.5, -32768.0, -1.5, -1.0, 0.0, 0.25, 299.999, 300.0, 32767.0, 1e9] {
+            for s in [i16::MIN, -2, -1, 0, 1, 299, 300, 301, i16::MAX] {
+                let native = i16::threshold(iso).map(|t| s > t);
+                if let Some(inside) = native {
+                    assert_eq!(inside, f64::from(s) > iso, "{s} > {iso}");
+                }
+            }
+            for s in [0u8, 1, 254, 255] {
+                if let Some(t) = u8::threshold(iso) {
+                    assert_eq!(s > t, f64::from(s) > iso, "{s} > {iso}");
+                }
+            }
+        }
+        assert_eq!(i16::threshold(-40000.0), None);
     }
 
     #[test]
