@@ -93,22 +93,22 @@ NUMPY_TYPE = {"i16": "<i2", "f32": "<f4", "u8": "u1", "u16": "<u2"}
 def run_measured(cmd):
     """Runs cmd; returns (wall seconds, peak RSS in MiB, stdout and stderr).
 
-    posix_spawn (vfork-like) keeps this Python process's memory out of the child's peak
-    RSS, which a fork-then-exec would count."""
+    Linux charges a child's peak RSS with its parent's memory up to exec (the kernel keeps
+    the pre-exec high-water mark), so this big Python process cannot measure its children
+    directly. GNU time (/usr/bin/time, a small process) starts the command instead."""
     import tempfile
 
-    with tempfile.TemporaryFile() as out:
-        actions = [(os.POSIX_SPAWN_DUP2, out.fileno(), 1), (os.POSIX_SPAWN_DUP2, out.fileno(), 2)]
-        cmd = [str(c) for c in cmd]
+    cmd = [str(c) for c in cmd]
+    with tempfile.NamedTemporaryFile("r") as rss, tempfile.TemporaryFile() as out:
         started = time.perf_counter()
-        pid = os.posix_spawnp(cmd[0], cmd, os.environ, file_actions=actions)
-        _, status, usage = os.wait4(pid, 0)
+        done = subprocess.run(["/usr/bin/time", "-f", "%M", "-o", rss.name, *cmd], stdout=out, stderr=subprocess.STDOUT)
         wall = time.perf_counter() - started
         out.seek(0)
         text = out.read().decode()
-    if os.waitstatus_to_exitcode(status) != 0:
+        peak_kib = int(open(rss.name).read().split()[-1])
+    if done.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{text}")
-    return wall, usage.ru_maxrss / 1024.0, text
+    return wall, peak_kib / 1024.0, text
 
 
 def vtk_extract_times(raw, spec, runs):
@@ -141,9 +141,14 @@ def main():
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--out", default=str(ROOT / "bench-out"))
     parser.add_argument("--only", choices=sorted(VOLUMES), action="append")
+    parser.add_argument("--stl-dir", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
+                        help="where the STL files go (default /dev/shm: in memory, so disk writeback does not add noise)")
     args = parser.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    stl_dir = pathlib.Path(args.stl_dir or args.out)
+    if not os.path.exists("/usr/bin/time"):
+        sys.exit("benches/compare.py needs GNU time (/usr/bin/time; Debian package 'time') to measure peak memory")
     subprocess.run(["cargo", "build", "--release", "--quiet", "--bin", "mcube", "--example", "extract_timing"], cwd=ROOT, check=True)
     mcube = ROOT / "target/release/mcube"
     timing = ROOT / "target/release/examples/extract_timing"
@@ -174,15 +179,17 @@ def main():
         whole_ours, whole_theirs, peak_ours, peak_theirs = [], [], [], []
         for _ in range(args.runs):
             w, m, _ = run_measured([mcube, raw, "--dims", dims, "--dtype", spec["dtype"], "--spacing", spacing,
-                                    "--iso", iso, "-q", "-o", out / f"{name}.mcube.stl"])
+                                    "--iso", iso, "-q", "-o", stl_dir / f"{name}.mcube.stl"])
             whole_ours.append(w)
             peak_ours.append(m)
             w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_pipeline.py", raw, dims, spec["dtype"], spacing,
-                                    iso, out / f"{name}.vtk.stl"])
+                                    iso, stl_dir / f"{name}.vtk.stl"])
             whole_theirs.append(w)
             peak_theirs.append(m)
         wo, wt = statistics.median(whole_ours), statistics.median(whole_theirs)
         size = raw.stat().st_size / 2**20
+        for f in stl_dir.glob(f"{name}.*.stl"):
+            f.unlink()
         print(f"| {name} | {our_triangles} / {vtk_triangles} | {ours:.3f} | {theirs:.3f} | {theirs / ours:.2f}x "
               f"| {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} | {size:.0f} |")
         sys.stdout.flush()

@@ -30,19 +30,33 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
     let mut mesh = Mesh::default();
     // Global id of the first crossing on the top plane of the previous slab.
     let mut previous_top = 0u32;
+    // Vertices and triangles per layer so far, to size the next slabs' buffers.
+    let mut per_layer = (0.0f64, 0.0f64);
+    let mut layers_done = 0usize;
     for window in slabs.chunks(threads * 2) {
-        let mut parts: Vec<SlabMesh> = window
+        let guess = |layers: usize| {
+            let scale = 1.25 * layers as f64;
+            ((per_layer.0 * scale) as usize, (per_layer.1 * scale) as usize)
+        };
+        let parts: Vec<SlabMesh> = window
             .par_iter()
             .map_init(
                 || Scratch::new(grid.size),
                 |scratch, layers| {
-                    let part = sweep(grid, layers.clone(), scratch);
+                    let part = sweep(grid, layers.clone(), scratch, guess(layers.len()));
                     let n = done.fetch_add(layers.len(), Ordering::Relaxed) + layers.len();
                     progress(n, layer_count);
                     part
                 },
             )
             .collect();
+        for (part, layers) in parts.iter().zip(window) {
+            let n = layers_done as f64;
+            layers_done += layers.len();
+            let total = layers_done as f64;
+            per_layer.0 = (per_layer.0 * n + part.positions.len() as f64) / total;
+            per_layer.1 = (per_layer.1 * n + part.triangles.len() as f64) / total;
+        }
         // Offsets of each part; then the ids are rewritten in parallel and copied in order.
         let mut offsets = Vec::with_capacity(parts.len());
         let mut offset = mesh.positions.len() as u32;
@@ -51,20 +65,22 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
             previous_top = offset + part.top_first;
             offset += part.positions.len() as u32;
         }
-        parts.par_iter_mut().zip(&offsets).for_each(|(part, &(offset, bottom))| {
-            for t in &mut part.triangles {
-                *t = t.map(|v| if v & BOTTOM != 0 { bottom + (v & !BOTTOM) } else { offset + v });
-            }
-        });
-        for mut part in parts {
+        for (mut part, &(offset, bottom)) in parts.into_iter().zip(&offsets) {
             if mesh.positions.is_empty() && mesh.triangles.is_empty() {
-                // The first part keeps its buffers: no copy.
+                // The first part has offset 0 and no bottom references: keep its buffers.
+                debug_assert_eq!(offset, 0);
                 mesh.positions = std::mem::take(&mut part.positions);
                 mesh.triangles = std::mem::take(&mut part.triangles);
-            } else {
-                mesh.triangles.extend_from_slice(&part.triangles);
-                mesh.positions.extend_from_slice(&part.positions);
+                continue;
             }
+            // Copy in parallel (rayon writes straight into the reserved capacity).
+            mesh.triangles.par_extend(
+                part.triangles
+                    .par_iter()
+                    .with_min_len(1 << 14)
+                    .map(|t| t.map(|v| if v & BOTTOM != 0 { bottom + (v & !BOTTOM) } else { offset + v })),
+            );
+            mesh.positions.par_extend(part.positions.par_iter().with_min_len(1 << 14).copied());
         }
     }
     mesh

@@ -295,13 +295,19 @@ pub(super) struct SlabMesh {
 }
 
 /// Sweeps cell layers `layers.start..layers.end` (grid coordinates: layer `z` lies between
-/// grid planes `z` and `z + 1`).
+/// grid planes `z` and `z + 1`). `capacity` guesses (vertices, triangles), to spare the
+/// output vectors most of their regrowth; it does not change the result.
 pub(super) fn sweep<T: Sample>(
     grid: &Grid<'_, T>,
     layers: std::ops::Range<usize>,
     scratch: &mut Scratch,
+    capacity: (usize, usize),
 ) -> SlabMesh {
-    let mut out = SlabMesh { positions: Vec::new(), triangles: Vec::new(), top_first: 0 };
+    let mut out = SlabMesh {
+        positions: Vec::with_capacity(capacity.0),
+        triangles: Vec::with_capacity(capacity.1),
+        top_first: 0,
+    };
     let mut bottom_positions: Vec<[f32; 3]> = Vec::new();
     let Scratch { lo, hi, z_edges } = scratch;
     let (lo, hi, z_edges) = (&mut *lo, &mut *hi, &mut z_edges[..]);

@@ -108,13 +108,15 @@ fn zero_area(mesh: &Mesh, t: &[u32; 3]) -> bool {
     n == [0.0; 3]
 }
 
-/// Triangles around each vertex (compressed rows: `first[v]..first[v + 1]` in `triangles`).
-struct Incidence {
+/// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
+/// `link` holds, for every triangle around v, its two other corners in winding order
+/// (the edge opposite v).
+struct Links {
     first: Vec<u32>,
-    triangles: Vec<u32>,
+    link: Vec<[u32; 2]>,
 }
 
-impl Incidence {
+impl Links {
     fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: &[bool]) -> Self {
         let mut first = vec![0u32; vertex_count + 1];
         for (t, ok) in triangles.iter().zip(valid) {
@@ -128,20 +130,21 @@ impl Incidence {
             first[v + 1] += first[v];
         }
         let mut fill = first.clone();
-        let mut list = vec![0u32; first[vertex_count] as usize];
-        for (i, (t, ok)) in triangles.iter().zip(valid).enumerate() {
+        let mut link = vec![[0u32; 2]; first[vertex_count] as usize];
+        for (t, ok) in triangles.iter().zip(valid) {
             if *ok {
-                for &v in t {
-                    list[fill[v as usize] as usize] = i as u32;
-                    fill[v as usize] += 1;
+                for k in 0..3 {
+                    let v = t[k] as usize;
+                    link[fill[v] as usize] = [t[(k + 1) % 3], t[(k + 2) % 3]];
+                    fill[v] += 1;
                 }
             }
         }
-        Incidence { first, triangles: list }
+        Links { first, link }
     }
 
-    fn around(&self, v: usize) -> &[u32] {
-        &self.triangles[self.first[v] as usize..self.first[v + 1] as usize]
+    fn around(&self, v: usize) -> &[[u32; 2]] {
+        &self.link[self.first[v] as usize..self.first[v + 1] as usize]
     }
 }
 
@@ -175,36 +178,28 @@ impl LocalCounts {
 struct VertexScratch {
     /// (other endpoint, outgoing from v) for edges to larger vertices.
     edges: Vec<(u32, bool)>,
-    /// The link: edges opposite v, as pairs of neighbours.
-    link: Vec<(u32, u32)>,
     neighbours: Vec<u32>,
     parent: Vec<usize>,
-    keys: Vec<[u32; 3]>,
+    keys: Vec<[u32; 2]>,
 }
 
-fn check_vertex(v: u32, triangles: &[[u32; 3]], around: &[u32], s: &mut VertexScratch, c: &mut LocalCounts) {
-    if around.is_empty() {
+fn check_vertex(v: u32, link: &[[u32; 2]], s: &mut VertexScratch, c: &mut LocalCounts) {
+    if link.is_empty() {
         c.unused += 1;
         return;
     }
     s.edges.clear();
-    s.link.clear();
     s.keys.clear();
-    for &t in around {
-        let t = triangles[t as usize];
-        let k = t.iter().position(|&x| x == v).unwrap();
-        let (next, prev) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+    for &[next, prev] in link {
         if next > v {
             s.edges.push((next, true));
         }
         if prev > v {
             s.edges.push((prev, false));
-        }
-        s.link.push((next, prev));
-        if t.iter().all(|&x| x >= v) {
-            let mut key = t;
-            key.sort_unstable();
-            s.keys.push(key);
+            if next > v {
+                // Each triangle is judged once, at its smallest vertex.
+                s.keys.push([next.min(prev), next.max(prev)]);
+            }
         }
     }
     s.edges.sort_unstable();
@@ -224,22 +219,21 @@ fn check_vertex(v: u32, triangles: &[[u32; 3]], around: &[u32], s: &mut VertexSc
     }
     s.keys.sort_unstable();
     c.duplicates += s.keys.windows(2).filter(|w| w[0] == w[1]).count();
-    // The fan: the link's edges must connect all of v's neighbours into one piece.
-    c.bad_fans += !fan_is_connected(&s.link, &mut s.neighbours, &mut s.parent) as usize;
+    c.bad_fans += !fan_is_connected(link, &mut s.neighbours, &mut s.parent) as usize;
 }
 
-/// Whether the link of a vertex (the edges `(next, prev)` opposite it in its triangles)
-/// is connected. The common case, a consistently wound fan, is a single cycle and is
-/// walked directly; anything else goes through a small union-find.
-fn fan_is_connected(link: &[(u32, u32)], neighbours: &mut Vec<u32>, parent: &mut Vec<usize>) -> bool {
+/// Whether the link of a vertex (the edges `[next, prev]` opposite it in its triangles) is
+/// connected. The common case, a consistently wound fan, is a single cycle and is walked
+/// directly; anything else goes through a small union-find.
+fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, parent: &mut Vec<usize>) -> bool {
     // Walk: from each triangle go to the one whose `next` is this one's `prev`.
     let mut at = 0;
     let mut steps = 0;
     loop {
-        let prev = link[at].1;
+        let prev = link[at][1];
         let mut found = None;
         for (k, l) in link.iter().enumerate() {
-            if l.0 == prev {
+            if l[0] == prev {
                 if found.is_some() {
                     found = None;
                     steps = usize::MAX;
@@ -259,7 +253,7 @@ fn fan_is_connected(link: &[(u32, u32)], neighbours: &mut Vec<u32>, parent: &mut
         return true;
     }
     neighbours.clear();
-    neighbours.extend(link.iter().flat_map(|&(a, b)| [a, b]));
+    neighbours.extend(link.iter().flatten());
     neighbours.sort_unstable();
     neighbours.dedup();
     parent.clear();
@@ -270,7 +264,7 @@ fn fan_is_connected(link: &[(u32, u32)], neighbours: &mut Vec<u32>, parent: &mut
         }
         x
     }
-    for &(a, b) in link {
+    for &[a, b] in link {
         let ia = neighbours.binary_search(&a).unwrap();
         let ib = neighbours.binary_search(&b).unwrap();
         let (ra, rb) = (root(parent, ia), root(parent, ib));
@@ -283,7 +277,7 @@ fn fan_is_connected(link: &[(u32, u32)], neighbours: &mut Vec<u32>, parent: &mut
 ///
 /// # Cost
 /// O(T) for T triangles plus a sort of the positions; parallel over vertices. Scratch:
-/// about 16 bytes per triangle and 16 per vertex.
+/// about 25 bytes per triangle and 16 per vertex.
 pub fn validate(mesh: &Mesh) -> Report {
     use rayon::prelude::*;
     let n = mesh.positions.len();
@@ -300,20 +294,24 @@ pub fn validate(mesh: &Mesh) -> Report {
     report.zero_area_triangles =
         triangles.par_iter().zip(&valid).filter(|(t, ok)| **ok && zero_area(mesh, t)).count();
 
-    let incidence = Incidence::new(n, triangles, &valid);
+    // Three independent jobs; the first two are sequential, so they overlap the third.
+    let ((links, roots), coincident) = rayon::join(
+        || rayon::join(|| Links::new(n, triangles, &valid), || component_roots(n, triangles, &valid)),
+        || coincident_vertices(mesh),
+    );
     let counts = (0..n)
         .into_par_iter()
         .with_min_len(4096)
         .fold(
             || (VertexScratch::default(), LocalCounts::default()),
             |(mut scratch, mut counts), v| {
-                check_vertex(v as u32, triangles, incidence.around(v), &mut scratch, &mut counts);
+                check_vertex(v as u32, links.around(v), &mut scratch, &mut counts);
                 (scratch, counts)
             },
         )
         .map(|(_, counts)| counts)
         .reduce(LocalCounts::default, LocalCounts::add);
-    drop(incidence);
+    drop(links);
     report.edge_count = counts.edges;
     report.boundary_edges = counts.boundary;
     report.non_manifold_edges = counts.non_manifold;
@@ -321,24 +319,32 @@ pub fn validate(mesh: &Mesh) -> Report {
     report.non_manifold_vertices = counts.bad_fans;
     report.duplicate_triangles = counts.duplicates;
     report.unused_vertices = counts.unused;
+    report.components = roots - report.unused_vertices;
+    let face_count = valid.iter().filter(|ok| **ok).count();
+    let used_count = n - report.unused_vertices;
+    report.euler_characteristic = used_count as i64 - report.edge_count as i64 + face_count as i64;
+    report.coincident_vertices = coincident;
+    report
+}
 
+/// Connected sets of vertices (an unused vertex counts as its own set).
+fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
     let mut components = Components::new(n);
-    for (t, ok) in triangles.iter().zip(&valid) {
+    for (t, ok) in triangles.iter().zip(valid) {
         if *ok {
             components.union(t[0], t[1]);
             components.union(t[1], t[2]);
         }
     }
-    let used_count = n - report.unused_vertices;
-    let roots = (0..n as u32).filter(|&v| components.find(v) == v).count();
-    report.components = roots - report.unused_vertices;
-    let face_count = valid.iter().filter(|ok| **ok).count();
-    report.euler_characteristic = used_count as i64 - report.edge_count as i64 + face_count as i64;
+    (0..n as u32).filter(|&v| components.find(v) == v).count()
+}
 
+/// Vertices that share their exact position with another (one per extra copy).
+fn coincident_vertices(mesh: &Mesh) -> usize {
+    use rayon::prelude::*;
     let mut keys: Vec<[u32; 3]> = mesh.positions.par_iter().map(|p| p.map(f32::to_bits)).collect();
     keys.par_sort_unstable();
-    report.coincident_vertices = keys.par_windows(2).filter(|w| w[0] == w[1]).count();
-    report
+    keys.par_windows(2).filter(|w| w[0] == w[1]).count()
 }
 
 #[cfg(test)]
