@@ -14,7 +14,9 @@ Measures, median of --runs runs each:
       fresh processes, with their peak resident memory.
 
 Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct]
-Prints a Markdown table; docs/benchmarks.md records one run.
+Prints a Markdown table; docs/benchmarks.md records one run. The budget column is the
+memory target: the volume's size + 1.2 x the mesh (12 bytes per vertex and per triangle)
++ 64 MiB.
 """
 
 import argparse
@@ -157,7 +159,7 @@ def main():
 
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; vtk {vtk.vtkVersion.GetVTKVersion()}; runs {args.runs} (medians)")
     print()
-    print("| volume | triangles mcube / VTK | extract mcube s | extract VTK s | ratio | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK | volume MiB |")
+    print("| volume | triangles mcube / VTK | extract mcube s | extract VTK s | ratio | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK | budget MiB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only or sorted(VOLUMES):
         raw = out / f"{name}.raw"
@@ -173,6 +175,7 @@ def main():
         fields = line.split()
         ours = float(fields[1])
         our_triangles = int(fields[fields.index("triangles") + 1])
+        our_vertices = int(fields[fields.index("vertices") + 1])
         vtk_times, vtk_triangles = vtk_extract_times(raw, spec, args.runs)
         theirs = statistics.median(vtk_times)
 
@@ -188,10 +191,11 @@ def main():
             peak_theirs.append(m)
         wo, wt = statistics.median(whole_ours), statistics.median(whole_theirs)
         size = raw.stat().st_size / 2**20
+        budget = size + 1.2 * 12 * (our_vertices + our_triangles) / 2**20 + 64
         for f in stl_dir.glob(f"{name}.*.stl"):
             f.unlink()
         print(f"| {name} | {our_triangles} / {vtk_triangles} | {ours:.3f} | {theirs:.3f} | {theirs / ours:.2f}x "
-              f"| {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} | {size:.0f} |")
+              f"| {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} | {budget:.0f} |")
         sys.stdout.flush()
 
 

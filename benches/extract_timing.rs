@@ -1,7 +1,8 @@
 //! Times extraction alone on a volume already in memory (the benchmark's part a).
 //!
 //! `extract_timing RAW X,Y,Z DTYPE SX,SY,SZ ISO RUNS` reads a little-endian raw volume, runs
-//! `mc33::extract` RUNS times and prints one line: median seconds, all times, triangles.
+//! `mc33::extract` RUNS times and prints one line: median seconds, all times, triangles and
+//! vertices.
 //! Built and run by `benches/compare.py`; not a test.
 
 use mcube::io::{read_raw, Endian, RawOptions, SampleType};
@@ -34,16 +35,17 @@ fn main() {
     let iso: f64 = a[5].parse().unwrap();
     let runs: usize = a[6].parse().unwrap();
     let mut times = Vec::new();
-    let mut triangles = 0;
+    let (mut triangles, mut vertices) = (0, 0);
     for _ in 0..runs {
         let started = Instant::now();
         let mesh = extract(&volume, &ExtractOptions::new().iso(iso));
         times.push(started.elapsed().as_secs_f64());
         triangles = mesh.triangle_count();
+        vertices = mesh.vertex_count();
     }
     let mut sorted = times.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     let all: Vec<String> = times.iter().map(|t| format!("{t:.4}")).collect();
-    println!("median {median:.4} times {} triangles {triangles}", all.join(","));
+    println!("median {median:.4} times {} triangles {triangles} vertices {vertices}", all.join(","));
 }

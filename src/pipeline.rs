@@ -28,7 +28,7 @@ pub struct Config {
     pub cap: bool,
     /// Output frame.
     pub frame: Frame,
-    /// Accept an empty surface instead of failing.
+    /// Accept an empty surface (an iso at or above every sample) instead of failing.
     pub allow_empty: bool,
     /// Run the invariant checker on the mesh (closed, manifold, oriented, clean).
     pub check: bool,
@@ -124,9 +124,9 @@ pub struct Summary {
     pub triangle_count: usize,
     /// Vertices in the mesh.
     pub vertex_count: usize,
-    /// Surface area (mm^2, or voxel units in the voxel frame).
+    /// Surface area (mm^2, or voxel units in the voxel frame); set by `check_and_write`.
     pub area: f64,
-    /// Enclosed volume (mm^3, or voxel units in the voxel frame).
+    /// Enclosed volume (mm^3, or voxel units in the voxel frame); set by `check_and_write`.
     pub volume: f64,
     /// The invariant report, when checking was on.
     pub report: Option<check::Report>,
@@ -167,19 +167,28 @@ pub fn load(config: &Config) -> Result<Volume, Error> {
     }
 }
 
-/// Extracts and measures the surface of `volume`. The summary's `report` is `None`: drop the
-/// volume, then `check_and_write` (the checker's scratch then reuses the volume's memory).
+/// Extracts the surface of `volume`. Area, volume and report are filled in by
+/// `check_and_write`: drop the volume first (the checker's scratch then reuses its memory).
 ///
 /// # Errors
-/// `ConstantVolume`, `NoValues`, `IsoOutOfRange`, and `EmptySurface` unless `allow_empty`.
+/// `ConstantVolume`, `NoValues`; `IsoOutOfRange` for an iso below every sample (all would
+/// be inside) or, unless `allow_empty`, at or above every sample; `EmptySurface` when the
+/// mesh is empty anyway and `allow_empty` is off.
 pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Result<(Mesh, Summary), Error> {
     let (min, max) = volume.value_range().ok_or_else(|| Error::NoValues { path: config.input.clone() })?;
     if min == max {
         return Err(Error::ConstantVolume { value: min });
     }
-    if !(config.iso >= min && config.iso < max) {
-        let hint =
-            if min < -500.0 && max > 500.0 { " (about 300 for bone and -500 for skin on CT)" } else { "" };
+    let empty = config.iso >= max;
+    if config.iso < min || (empty && !config.allow_empty) {
+        let hint = match (min < -500.0 && max > 500.0, empty) {
+            (true, true) => {
+                " (about 300 for bone and -500 for skin on CT), or pass --allow-empty to accept an empty mesh"
+            }
+            (true, false) => " (about 300 for bone and -500 for skin on CT)",
+            (false, true) => ", or pass --allow-empty to accept an empty mesh",
+            (false, false) => "",
+        };
         return Err(Error::IsoOutOfRange { iso: config.iso, min, max, hint });
     }
     let mut timings = Timings::default();
@@ -200,8 +209,8 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         iso: config.iso,
         triangle_count: mesh.triangle_count(),
         vertex_count: mesh.vertex_count(),
-        area: mesh::surface_area(&mesh),
-        volume: mesh::enclosed_volume(&mesh),
+        area: 0.0,
+        volume: 0.0,
         report: None,
         timings,
     };
@@ -216,9 +225,9 @@ pub enum Destination<'a> {
     Stream(&'a mut dyn std::io::Write),
 }
 
-/// Checks the mesh (when the configuration asks for it) while writing it: the checker runs
-/// on a second thread (and the rayon pool) as the writer formats and writes. The report
-/// and both times go into `summary`.
+/// Measures (area, volume) and checks the mesh (when the configuration asks for it) while
+/// writing it: measures and checker run on a second thread (and the rayon pool) as the
+/// writer formats and writes. Measures, report and times go into `summary`.
 ///
 /// # Errors
 /// `Write` for a file, `Stream` for a stream.
@@ -230,11 +239,12 @@ pub fn check_and_write(
     progress: &dyn Progress,
 ) -> Result<(), Error> {
     progress.stage("write");
-    let (report, check_time, written, write_time) = std::thread::scope(|scope| {
+    let (report, measures, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
+            let measures = (mesh::surface_area(mesh), mesh::enclosed_volume(mesh));
             let report = config.check.then(|| check::validate(mesh));
-            (report, started.elapsed())
+            (report, measures, started.elapsed())
         });
         let started = Instant::now();
         let written = match destination {
@@ -244,9 +254,10 @@ pub fn check_and_write(
             Destination::Stream(out) => io::write_binary_stl(mesh, config.frame, out).map_err(Error::Stream),
         };
         let write_time = started.elapsed();
-        let (report, check_time) = checker.join().expect("the mesh checker does not panic");
-        (report, check_time, written, write_time)
+        let (report, measures, check_time) = checker.join().expect("the mesh checker does not panic");
+        (report, measures, check_time, written, write_time)
     });
+    (summary.area, summary.volume) = measures;
     summary.report = report;
     summary.timings.check = check_time;
     summary.timings.write = write_time;

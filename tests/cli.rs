@@ -218,6 +218,16 @@ fn iso_outside_the_data_prints_the_range() {
         1,
         "values span -1000..=995; choose an iso from -1000 up to (not including) 995",
     );
+    // With --allow-empty an iso above the data is an empty mesh, not a failure.
+    args.push("--allow-empty");
+    let run = cli.run(&args);
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("0 triangles"), "{run}");
+    assert_eq!(std::fs::metadata(cli.path("b.stl")).unwrap().len(), 84);
+    std::fs::remove_file(cli.path("b.stl")).unwrap();
+    args[8] = "-5000";
+    let run = cli.run(&args);
+    assert_fails_cleanly(&cli, &run, 1, "no surface at iso -5000");
     let flat = cli.path("flat.raw");
     write_raw_i16(&flat, &[7; 20 * 18 * 16]);
     let run = cli.run(&raw_args("flat.raw", "b.stl"));

@@ -46,7 +46,8 @@ pub struct Args {
     #[arg(long)]
     pub no_cap: bool,
 
-    /// Accept an empty surface (write an empty mesh) instead of failing.
+    /// Accept an empty surface (an iso at or above every sample) and write an empty mesh
+    /// instead of failing; for batch runs over scans that may lack the structure.
     #[arg(long)]
     pub allow_empty: bool,
 

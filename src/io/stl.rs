@@ -82,12 +82,13 @@ pub fn write_binary_stl(mesh: &Mesh, frame: Frame, out: &mut dyn Write) -> std::
         block.clear();
         for t in chunk {
             let [a, b, c] = t.map(|i| frame.apply(mesh.positions[i as usize]));
-            for v in [unit_normal(a, b, c), a, b, c] {
-                for x in v {
-                    block.extend_from_slice(&x.to_le_bytes());
-                }
+            let n = unit_normal(a, b, c);
+            let values = [n[0], n[1], n[2], a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]];
+            let mut record = [0u8; 50];
+            for (k, x) in values.iter().enumerate() {
+                record[4 * k..4 * k + 4].copy_from_slice(&x.to_le_bytes());
             }
-            block.extend_from_slice(&[0, 0]);
+            block.extend_from_slice(&record);
         }
         out.write_all(&block)?;
     }
