@@ -124,9 +124,9 @@ pub struct Summary {
     pub triangle_count: usize,
     /// Vertices in the mesh.
     pub vertex_count: usize,
-    /// Surface area (mm^2, or voxel units in the voxel frame); set by `check_and_write`.
+    /// Surface area (mm^2, or voxel units in the voxel frame).
     pub area: f64,
-    /// Enclosed volume (mm^3, or voxel units in the voxel frame); set by `check_and_write`.
+    /// Enclosed volume (mm^3, or voxel units in the voxel frame).
     pub volume: f64,
     /// The invariant report, when checking was on.
     pub report: Option<check::Report>,
@@ -167,7 +167,7 @@ pub fn load(config: &Config) -> Result<Volume, Error> {
     }
 }
 
-/// Extracts the surface of `volume`. Area, volume and report are filled in by
+/// Extracts and measures the surface of `volume`. The report is filled in by
 /// `check_and_write`: drop the volume first (the checker's scratch then reuses its memory).
 ///
 /// # Errors
@@ -209,8 +209,8 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         iso: config.iso,
         triangle_count: mesh.triangle_count(),
         vertex_count: mesh.vertex_count(),
-        area: 0.0,
-        volume: 0.0,
+        area: mesh::surface_area(&mesh),
+        volume: mesh::enclosed_volume(&mesh),
         report: None,
         timings,
     };
@@ -225,9 +225,9 @@ pub enum Destination<'a> {
     Stream(&'a mut dyn std::io::Write),
 }
 
-/// Measures (area, volume) and checks the mesh (when the configuration asks for it) while
-/// writing it: measures and checker run on a second thread (and the rayon pool) as the
-/// writer formats and writes. Measures, report and times go into `summary`.
+/// Checks the mesh (when the configuration asks for it) while writing it: the checker runs
+/// on a second thread (and the rayon pool) as the writer formats and writes. The report
+/// and both times go into `summary`.
 ///
 /// # Errors
 /// `Write` for a file, `Stream` for a stream.
@@ -239,12 +239,11 @@ pub fn check_and_write(
     progress: &dyn Progress,
 ) -> Result<(), Error> {
     progress.stage("write");
-    let (report, measures, check_time, written, write_time) = std::thread::scope(|scope| {
+    let (report, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
-            let measures = (mesh::surface_area(mesh), mesh::enclosed_volume(mesh));
             let report = config.check.then(|| check::validate(mesh));
-            (report, measures, started.elapsed())
+            (report, started.elapsed())
         });
         let started = Instant::now();
         let written = match destination {
@@ -254,10 +253,9 @@ pub fn check_and_write(
             Destination::Stream(out) => io::write_binary_stl(mesh, config.frame, out).map_err(Error::Stream),
         };
         let write_time = started.elapsed();
-        let (report, measures, check_time) = checker.join().expect("the mesh checker does not panic");
-        (report, measures, check_time, written, write_time)
+        let (report, check_time) = checker.join().expect("the mesh checker does not panic");
+        (report, check_time, written, write_time)
     });
-    (summary.area, summary.volume) = measures;
     summary.report = report;
     summary.timings.check = check_time;
     summary.timings.write = write_time;

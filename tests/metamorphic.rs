@@ -2,7 +2,7 @@
 
 use crate::util::*;
 use mcube::mc33::{extract, ExtractOptions, Space};
-use mcube::mesh::{check, enclosed_volume, surface_area, Mesh};
+use mcube::mesh::{check, enclosed_volume, surface_area};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 
 /// An irregular blob with tunnels and many ambiguous cells.
@@ -15,22 +15,6 @@ fn blob(dims: [usize; 3]) -> Vec<f64> {
 
 fn with_geometry(dims: [usize; 3], values: Vec<f64>, geometry: Geometry) -> Volume {
     Volume::new(dims, Samples::F64(values), geometry, Rescale::IDENTITY).unwrap()
-}
-
-/// Triangles as sets of rounded positions, order-free.
-fn triangle_set(mesh: &Mesh) -> Vec<[[i64; 3]; 3]> {
-    let key = |p: [f32; 3]| p.map(|c| (f64::from(c) * 1e4).round() as i64);
-    let mut v: Vec<[[i64; 3]; 3]> = mesh
-        .triangles
-        .iter()
-        .map(|t| {
-            let mut k = t.map(|i| key(mesh.positions[i as usize]));
-            k.sort();
-            k
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]
@@ -151,5 +135,4 @@ fn index_space_and_patient_space_agree_on_topology() {
     let b = extract(&volume, &ExtractOptions::new().iso(0.0));
     assert_eq!(a.triangles, b.triangles);
     assert_eq!(check::validate(&a).euler_characteristic, check::validate(&b).euler_characteristic);
-    let _ = triangle_set(&a);
 }

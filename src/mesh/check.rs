@@ -340,11 +340,30 @@ fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
 }
 
 /// Vertices that share their exact position with another (one per extra copy).
+///
+/// Sorts 64-bit hashes of the positions; only vertices whose hash repeats (coincident ones,
+/// and rare collisions) are compared exactly.
 fn coincident_vertices(mesh: &Mesh) -> usize {
     use rayon::prelude::*;
-    let mut keys: Vec<[u32; 3]> = mesh.positions.par_iter().map(|p| p.map(f32::to_bits)).collect();
-    keys.par_sort_unstable();
-    keys.par_windows(2).filter(|w| w[0] == w[1]).count()
+    let key = |p: &[f32; 3]| p.map(f32::to_bits);
+    let hash = |p: &[f32; 3]| {
+        let [x, y, z] = key(p).map(u64::from);
+        let mut h = (x | (y << 32)) ^ z.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        h = (h ^ (h >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        h ^ (h >> 31)
+    };
+    let mut hashes: Vec<u64> = mesh.positions.par_iter().map(hash).collect();
+    hashes.par_sort_unstable();
+    let mut repeated: Vec<u64> = hashes.par_windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).collect();
+    if repeated.is_empty() {
+        return 0;
+    }
+    repeated.dedup();
+    let mut suspects: Vec<[u32; 3]> =
+        mesh.positions.par_iter().filter(|p| repeated.binary_search(&hash(p)).is_ok()).map(key).collect();
+    suspects.par_sort_unstable();
+    suspects.windows(2).filter(|w| w[0] == w[1]).count()
 }
 
 #[cfg(test)]
