@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Cell layers per slab: enough work per task, small enough to balance two to many cores.
 fn slab_layers(layer_count: usize, threads: usize) -> usize {
-    (layer_count / (threads * 4).max(1)).clamp(4, 32)
+    (layer_count / (threads * 8).max(1)).clamp(4, 12)
 }
 
 /// Sweeps every layer and joins the slabs into one mesh; `progress(done, total)` is
@@ -33,7 +33,7 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
     // Vertices and triangles per layer so far, to size the next slabs' buffers.
     let mut per_layer = (0.0f64, 0.0f64);
     let mut layers_done = 0usize;
-    for window in slabs.chunks(threads * 2) {
+    for window in slabs.chunks(threads * 4) {
         let guess = |layers: usize| {
             let scale = 1.25 * layers as f64;
             ((per_layer.0 * scale) as usize, (per_layer.1 * scale) as usize)
