@@ -135,8 +135,8 @@ fn mesh_cell(f: &[f64; 8]) -> Mesh {
     extract(&volume, &ExtractOptions::new().iso(0.0).cap(false).space(Space::Index))
 }
 
-/// The grouping of crossed edges into connected pieces of the mesh.
-fn mesh_grouping(mesh: &Mesh) -> BTreeSet<BTreeSet<usize>> {
+/// For every vertex, a representative of its connected piece of the mesh.
+fn piece_of_vertex(mesh: &Mesh) -> Vec<usize> {
     let n = mesh.positions.len();
     let mut parent: Vec<usize> = (0..n).collect();
     fn find(p: &mut [usize], mut v: usize) -> usize {
@@ -151,11 +151,16 @@ fn mesh_grouping(mesh: &Mesh) -> BTreeSet<BTreeSet<usize>> {
             parent[a] = b;
         }
     }
+    (0..n).map(|v| find(&mut parent, v)).collect()
+}
+
+/// The grouping of crossed edges into connected pieces of the mesh.
+fn mesh_grouping(mesh: &Mesh) -> BTreeSet<BTreeSet<usize>> {
+    let piece = piece_of_vertex(mesh);
     let mut groups: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
-    for v in 0..n {
+    for (v, &p) in piece.iter().enumerate() {
         if let Some(e) = vertex_edge(mesh.positions[v]) {
-            let root = find(&mut parent, v);
-            groups.entry(root).or_default().insert(e);
+            groups.entry(p).or_default().insert(e);
         }
     }
     groups.into_values().collect()
@@ -163,20 +168,7 @@ fn mesh_grouping(mesh: &Mesh) -> BTreeSet<BTreeSet<usize>> {
 
 /// Each piece's area-weighted normal must point down the gradient (inside to outside).
 fn assert_oriented_outward(f: &[f64; 8], mesh: &Mesh) {
-    let n = mesh.positions.len();
-    let mut parent: Vec<usize> = (0..n).collect();
-    fn find(p: &mut [usize], mut v: usize) -> usize {
-        while p[v] != v {
-            v = p[v];
-        }
-        v
-    }
-    for t in &mesh.triangles {
-        for k in 0..2 {
-            let (a, b) = (find(&mut parent, t[k] as usize), find(&mut parent, t[k + 1] as usize));
-            parent[a] = b;
-        }
-    }
+    let piece = piece_of_vertex(mesh);
     let mut flux: BTreeMap<usize, f64> = BTreeMap::new();
     for t in &mesh.triangles {
         let [a, b, c] = t.map(|i| mesh.positions[i as usize].map(f64::from));
@@ -186,7 +178,7 @@ fn assert_oriented_outward(f: &[f64; 8], mesh: &Mesh) {
         let centre = [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0);
         let g = gradient(f, centre);
         let gl = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt().max(1e-12);
-        *flux.entry(find(&mut parent, t[0] as usize)).or_default() +=
+        *flux.entry(piece[t[0] as usize]).or_default() +=
             (nrm[0] * g[0] + nrm[1] * g[1] + nrm[2] * g[2]) / gl;
     }
     for (piece, value) in flux {

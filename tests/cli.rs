@@ -115,48 +115,25 @@ fn usage_errors_exit_2() {
     assert_eq!(cli.run(&["x.nii", "--iso", "1"]).code, 2);
     let run = cli.run(&["x.raw", "--dims", "4,4,4", "--iso", "1", "-o", "y.stl"]);
     assert_fails_cleanly(&cli, &run, 2, "missing --dtype, --spacing");
-    let run = cli.run(&[
-        "x.raw",
-        "--dims",
-        "4,4",
-        "--dtype",
-        "u8",
-        "--spacing",
-        "1,1,1",
-        "--iso",
-        "1",
-        "-o",
-        "y.stl",
-    ]);
-    assert_eq!(run.code, 2, "{run}");
-    let run = cli.run(&[
-        "x.raw",
-        "--dims",
-        "4,4,4",
-        "--dtype",
-        "u8",
-        "--spacing",
-        "1,0,1",
-        "--iso",
-        "1",
-        "-o",
-        "y.stl",
-    ]);
-    assert_eq!(run.code, 2, "{run}");
-    let run = cli.run(&[
-        "x.raw",
-        "--dims",
-        "4,4,4",
-        "--dtype",
-        "u8",
-        "--spacing",
-        "1,nan,1",
-        "--iso",
-        "1",
-        "-o",
-        "y.stl",
-    ]);
-    assert_eq!(run.code, 2, "{run}");
+    let raw = |dims: &str, spacing: &str| {
+        cli.run(&[
+            "x.raw",
+            "--dims",
+            dims,
+            "--dtype",
+            "u8",
+            "--spacing",
+            spacing,
+            "--iso",
+            "1",
+            "-o",
+            "y.stl",
+        ])
+    };
+    for (dims, spacing) in [("4,4", "1,1,1"), ("4,4,4", "1,0,1"), ("4,4,4", "1,nan,1"), ("1,4,4", "1,1,1")] {
+        let run = raw(dims, spacing);
+        assert_eq!(run.code, 2, "{run}");
+    }
 }
 
 #[test]

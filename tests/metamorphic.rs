@@ -136,3 +136,33 @@ fn index_space_and_patient_space_agree_on_topology() {
     assert_eq!(a.triangles, b.triangles);
     assert_eq!(check::validate(&a).euler_characteristic, check::validate(&b).euler_characteristic);
 }
+
+/// A slice stack with its own origin per slice (gantry tilt) describes the same grid as the
+/// sheared affine map: the meshes coincide. Uneven slice steps still give a closed mesh.
+#[test]
+fn tilted_and_uneven_slice_stacks() {
+    let dims = [14, 12, 10];
+    let values = blob(dims);
+    let (shift, step) = (0.35, 1.2);
+    let axes = [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0]];
+    let tilted = Geometry::Slices {
+        axes,
+        origins: (0..dims[2]).map(|k| [0.0, k as f64 * shift, k as f64 * step]).collect(),
+    };
+    let sheared = Geometry::Affine { origin: [0.0; 3], axes: [axes[0], axes[1], [0.0, shift, step]] };
+    let a = extract(&with_geometry(dims, values.clone(), tilted), &ExtractOptions::new().iso(0.1));
+    let b = extract(&with_geometry(dims, values.clone(), sheared), &ExtractOptions::new().iso(0.1));
+    assert_eq!(a.triangles, b.triangles);
+    for (p, q) in a.positions.iter().zip(&b.positions) {
+        for k in 0..3 {
+            assert!((p[k] - q[k]).abs() < 1e-5, "{p:?} vs {q:?}");
+        }
+    }
+    let uneven = Geometry::Slices {
+        axes,
+        origins: (0..dims[2]).map(|k| [0.0, 0.0, (k * k) as f64 * 0.1 + k as f64]).collect(),
+    };
+    let c = extract(&with_geometry(dims, values, uneven), &ExtractOptions::new().iso(0.1));
+    assert_watertight(&c);
+    assert!(enclosed_volume(&c) > 0.0);
+}

@@ -20,8 +20,10 @@
 //! 5. triangulates each piece with the lightest triangulation (edge lengths taken at the
 //!    edge midpoints) whose inner edges never join two vertices of one cell face: such an
 //!    edge would be shared with the neighbouring cell and could make a non-manifold edge.
-//!    A piece that has no such triangulation gets an interior vertex (the mean of its loop
-//!    vertices).
+//!    A disc that has no such triangulation is fanned around an interior vertex; a tube
+//!    gets one interior vertex or, failing that, a ring of three. Interior vertices lie
+//!    halfway between the mean of some of the piece's crossings and the mean of all of
+//!    them, strictly inside the cell.
 //!
 //! Chernyaev (1995) enumerates the same topologies as 33 cases; this generator does not
 //! name them, it derives them. The result is checked by the tests of `src/mc33/`, against
