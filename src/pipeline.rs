@@ -277,3 +277,14 @@ pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progres
     check_and_write(config, &mesh, &mut summary, destination, progress)?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn errors_are_send_sync_static() {
+        fn check<T: Send + Sync + 'static>() {}
+        check::<super::Error>();
+        check::<crate::io::ReadError>();
+        check::<crate::io::WriteError>();
+    }
+}

@@ -298,3 +298,47 @@ fn man_page_is_up_to_date() {
     assert_eq!(completions.code, 0, "{completions}");
     assert!(String::from_utf8_lossy(&completions.stdout).contains("--iso"));
 }
+
+#[test]
+fn four_d_input_warns_which_volume_it_meshes() {
+    let Some(path) = testdata("nibabel/example4d.nii.gz") else { return };
+    let cli = Cli::new();
+    let run = cli.run(&[path.to_str().unwrap(), "--iso", "500", "-o", "f.stl"]);
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("warning:") && run.stderr.contains("2 volumes"), "{run}");
+    let quiet = cli.run(&[path.to_str().unwrap(), "--iso", "500", "-q", "--frame-index", "1", "-o", "g.stl"]);
+    assert_eq!(quiet.code, 0, "{quiet}");
+    assert!(quiet.stderr.is_empty(), "{quiet}");
+}
+
+/// The library's front door does what the command does.
+#[test]
+fn pipeline_run_writes_the_same_mesh_as_the_command() {
+    use mcube::io::{Endian, Frame, NiftiOptions, RawOptions, SampleType};
+    use mcube::pipeline::{run, Config, Destination, NoProgress};
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let command = cli.run(&raw_args("ball.raw", "cli.stl"));
+    assert_eq!(command.code, 0, "{command}");
+    let config = Config {
+        input: cli.path("ball.raw"),
+        input_format: None,
+        raw: Some(RawOptions {
+            dims: [20, 18, 16],
+            sample_type: SampleType::I16,
+            endian: Endian::Little,
+            spacing_mm: [0.5, 0.5, 1.0],
+            header_bytes: 0,
+        }),
+        nifti: NiftiOptions::default(),
+        iso: 0.0,
+        cap: true,
+        frame: Frame::Lps,
+        allow_empty: false,
+        check: true,
+    };
+    let out = cli.path("lib.stl");
+    let summary = run(&config, Destination::File(&out), &NoProgress).unwrap();
+    assert!(summary.report.unwrap().is_watertight());
+    assert_eq!(std::fs::read(out).unwrap(), std::fs::read(cli.path("cli.stl")).unwrap());
+}
