@@ -38,7 +38,7 @@ fn main() {
     let (mut triangles, mut vertices) = (0, 0);
     for _ in 0..runs {
         let started = Instant::now();
-        let mesh = extract(&volume, &ExtractOptions::new().iso(iso));
+        let mesh = extract(&volume, &ExtractOptions::new().iso(iso)).unwrap();
         times.push(started.elapsed().as_secs_f64());
         triangles = mesh.triangle_count();
         vertices = mesh.vertex_count();

@@ -19,12 +19,12 @@
 //!     v.push(6.0 - (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt());
 //! }}}
 //! let volume = Volume::new([n; 3], Samples::F64(v), Geometry::scaled([1.0; 3]), Rescale::IDENTITY)?;
-//! let m = mc33::extract(&volume, &mc33::ExtractOptions::new().iso(0.0));
+//! let m = mc33::extract(&volume, &mc33::ExtractOptions::new().iso(0.0))?;
 //! let report = mesh::check::validate(&m);
 //! assert!(report.is_watertight() && report.genus() == 0);
 //! let exact = 4.0 / 3.0 * std::f64::consts::PI * 216.0;
 //! assert!((mesh::enclosed_volume(&m) - exact).abs() / exact < 0.02);
-//! # Ok::<(), mcube::volume::Error>(())
+//! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 #![deny(missing_docs)]

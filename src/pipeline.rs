@@ -44,6 +44,9 @@ pub enum Error {
     /// Writing the output file failed.
     #[error(transparent)]
     Write(#[from] WriteError),
+    /// Extraction failed.
+    #[error(transparent)]
+    Extract(#[from] mc33::Error),
     /// Writing to the output stream failed.
     #[error("cannot write the mesh to the output stream")]
     Stream(#[source] std::io::Error),
@@ -196,7 +199,7 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
     let started = Instant::now();
     let space = if config.frame == Frame::Voxel { Space::Index } else { Space::Patient };
     let options = ExtractOptions::new().iso(config.iso).cap(config.cap).space(space);
-    let mesh = mc33::extract_with_progress(volume, &options, &|done, total| progress.advance(done, total));
+    let mesh = mc33::extract_with_progress(volume, &options, &|done, total| progress.advance(done, total))?;
     timings.extract = started.elapsed();
     if mesh.is_empty() && !config.allow_empty {
         return Err(Error::EmptySurface { iso: config.iso });

@@ -40,7 +40,7 @@ const BALL_VOLUME: f64 = 4.0 / 3.0 * PI * 80.0 * 80.0 * 80.0;
 #[test]
 fn int16_ball_area_and_volume_within_3e_4() {
     let volume = tanh_ball([[0.8, 0.0, 0.0], [0.0, 0.8, 0.0], [0.0, 0.0, 1.0]]);
-    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0));
+    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0)).unwrap();
     let r = assert_watertight(&mesh);
     assert_eq!((r.components, r.genus()), (1, 0));
     let area_error = (surface_area(&mesh) - BALL_AREA) / BALL_AREA;
@@ -58,7 +58,7 @@ fn int16_ball_area_and_volume_within_3e_4() {
 fn mirrored_affine_keeps_normals_outward() {
     let volume = tanh_ball([[-0.8, 0.0, 0.0], [0.0, 0.8, 0.0], [0.0, 0.0, 1.0]]);
     assert!(volume.geometry().is_mirroring());
-    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0));
+    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0)).unwrap();
     assert_watertight(&mesh);
     let volume_error = (enclosed_volume(&mesh) - BALL_VOLUME) / BALL_VOLUME;
     assert!(volume_error.abs() < 3e-4, "volume error {volume_error} (negative: inverted normals)");
@@ -95,7 +95,7 @@ fn ellipsoid_on_anisotropic_grid() {
     });
     let volume =
         Volume::new(dims, Samples::F64(values), Geometry::scaled(spacing), Rescale::IDENTITY).unwrap();
-    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0));
+    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0)).unwrap();
     let r = assert_watertight(&mesh);
     assert_eq!(r.genus(), 0);
     let exact = 4.0 / 3.0 * PI * semi[0] * semi[1] * semi[2];
@@ -108,13 +108,13 @@ fn ellipsoid_on_anisotropic_grid() {
 fn capping_closes_objects_at_the_border() {
     let dims = [5, 6, 7];
     let volume = f64_volume(dims, vec![1.0; 5 * 6 * 7]);
-    let capped = extract(&volume, &ExtractOptions::new().iso(0.5));
+    let capped = extract(&volume, &ExtractOptions::new().iso(0.5)).unwrap();
     let r = assert_watertight(&capped);
     assert_eq!(r.genus(), 0);
     // The cap lies MIN_EDGE_FRACTION outside the border samples.
     let grow = 2.0 * mcube::mc33::MIN_EDGE_FRACTION;
     let exact = (4.0 + grow) * (5.0 + grow) * (6.0 + grow);
     assert!((enclosed_volume(&capped) - exact).abs() < 1e-3, "{}", enclosed_volume(&capped));
-    let open = extract(&volume, &ExtractOptions::new().iso(0.5).cap(false));
+    let open = extract(&volume, &ExtractOptions::new().iso(0.5).cap(false)).unwrap();
     assert!(open.is_empty());
 }

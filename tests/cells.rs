@@ -132,7 +132,7 @@ fn vertex_edge(p: [f32; 3]) -> Option<usize> {
 
 fn mesh_cell(f: &[f64; 8]) -> Mesh {
     let volume = f64_volume([2, 2, 2], f.to_vec());
-    extract(&volume, &ExtractOptions::new().iso(0.0).cap(false).space(Space::Index))
+    extract(&volume, &ExtractOptions::new().iso(0.0).cap(false).space(Space::Index)).unwrap()
 }
 
 /// For every vertex, a representative of its connected piece of the mesh.

@@ -37,7 +37,7 @@ fn flipping_an_axis_with_a_mirrored_geometry_gives_the_same_surface() {
     };
     let flipped = with_geometry(dims, flipped_values, geometry);
     let options = ExtractOptions::new().iso(0.2);
-    let (a, b) = (extract(&original, &options), extract(&flipped, &options));
+    let (a, b) = (extract(&original, &options).unwrap(), extract(&flipped, &options).unwrap());
     let (ra, rb) = (assert_watertight(&a), assert_watertight(&b));
     // Same topology; the triangulation of a mirrored cell may pick the other diagonal of a
     // quad, so area and volume agree closely but not exactly.
@@ -57,10 +57,11 @@ fn shifting_the_origin_shifts_every_vertex() {
     let a = extract(
         &with_geometry(dims, values.clone(), Geometry::scaled([0.5, 0.5, 1.0])),
         &ExtractOptions::new().iso(0.1),
-    );
+    )
+    .unwrap();
     let shifted =
         Geometry::Affine { origin: shift, axes: [[0.5, 0.0, 0.0], [0.0, 0.5, 0.0], [0.0, 0.0, 1.0]] };
-    let b = extract(&with_geometry(dims, values, shifted), &ExtractOptions::new().iso(0.1));
+    let b = extract(&with_geometry(dims, values, shifted), &ExtractOptions::new().iso(0.1)).unwrap();
     assert_eq!(a.triangles, b.triangles);
     for (p, q) in a.positions.iter().zip(&b.positions) {
         for k in 0..3 {
@@ -76,11 +77,13 @@ fn scaling_the_spacing_scales_area_and_volume() {
     let a = extract(
         &with_geometry(dims, values.clone(), Geometry::scaled([1.0; 3])),
         &ExtractOptions::new().iso(0.0),
-    );
+    )
+    .unwrap();
     let b = extract(
         &with_geometry(dims, values, Geometry::scaled([2.0, 3.0, 0.5])),
         &ExtractOptions::new().iso(0.0),
-    );
+    )
+    .unwrap();
     assert_eq!(a.triangles, b.triangles);
     let ratio = enclosed_volume(&b) / enclosed_volume(&a);
     assert!((ratio - 3.0).abs() < 1e-5, "volume ratio {ratio}");
@@ -117,7 +120,7 @@ fn thread_count_does_not_change_a_byte() {
     let volume = f64_volume(dims, values);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| extract(&volume, &ExtractOptions::new().iso(0.05)))
+        pool.install(|| extract(&volume, &ExtractOptions::new().iso(0.05)).unwrap())
     };
     let reference = run(1);
     assert_watertight(&reference);
@@ -131,8 +134,8 @@ fn thread_count_does_not_change_a_byte() {
 fn index_space_and_patient_space_agree_on_topology() {
     let dims = [15, 15, 15];
     let volume = with_geometry(dims, blob(dims), Geometry::scaled([0.7, 0.7, 1.3]));
-    let a = extract(&volume, &ExtractOptions::new().iso(0.0).space(Space::Index));
-    let b = extract(&volume, &ExtractOptions::new().iso(0.0));
+    let a = extract(&volume, &ExtractOptions::new().iso(0.0).space(Space::Index)).unwrap();
+    let b = extract(&volume, &ExtractOptions::new().iso(0.0)).unwrap();
     assert_eq!(a.triangles, b.triangles);
     assert_eq!(check::validate(&a).euler_characteristic, check::validate(&b).euler_characteristic);
 }
@@ -150,8 +153,8 @@ fn tilted_and_uneven_slice_stacks() {
         origins: (0..dims[2]).map(|k| [0.0, k as f64 * shift, k as f64 * step]).collect(),
     };
     let sheared = Geometry::Affine { origin: [0.0; 3], axes: [axes[0], axes[1], [0.0, shift, step]] };
-    let a = extract(&with_geometry(dims, values.clone(), tilted), &ExtractOptions::new().iso(0.1));
-    let b = extract(&with_geometry(dims, values.clone(), sheared), &ExtractOptions::new().iso(0.1));
+    let a = extract(&with_geometry(dims, values.clone(), tilted), &ExtractOptions::new().iso(0.1)).unwrap();
+    let b = extract(&with_geometry(dims, values.clone(), sheared), &ExtractOptions::new().iso(0.1)).unwrap();
     assert_eq!(a.triangles, b.triangles);
     for (p, q) in a.positions.iter().zip(&b.positions) {
         for k in 0..3 {
@@ -162,7 +165,7 @@ fn tilted_and_uneven_slice_stacks() {
         axes,
         origins: (0..dims[2]).map(|k| [0.0, 0.0, (k * k) as f64 * 0.1 + k as f64]).collect(),
     };
-    let c = extract(&with_geometry(dims, values, uneven), &ExtractOptions::new().iso(0.1));
+    let c = extract(&with_geometry(dims, values, uneven), &ExtractOptions::new().iso(0.1)).unwrap();
     assert_watertight(&c);
     assert!(enclosed_volume(&c) > 0.0);
 }

@@ -234,7 +234,7 @@ fn nifti2_is_refused_clearly() {
 fn real_ct_meshes_watertight() {
     let Some(path) = testdata("niivue-demo-images/CT_AVM.nii.gz") else { return };
     let volume = read_nifti(&path, &NiftiOptions::default()).unwrap();
-    let mesh = mcube::mc33::extract(&volume, &mcube::mc33::ExtractOptions::new().iso(300.0));
+    let mesh = mcube::mc33::extract(&volume, &mcube::mc33::ExtractOptions::new().iso(300.0)).unwrap();
     assert_watertight(&mesh);
     assert!(mesh.triangle_count() > 100_000, "{}", mesh.triangle_count());
     assert!(mcube::mesh::enclosed_volume(&mesh) > 0.0);

@@ -29,7 +29,7 @@ proptest! {
 
     #[test]
     fn meshes_are_watertight_and_clean((volume, iso) in level_volume(), cap in any::<bool>()) {
-        let mesh = extract(&volume, &ExtractOptions::new().iso(iso).cap(cap));
+        let mesh = extract(&volume, &ExtractOptions::new().iso(iso).cap(cap)).unwrap();
         let r = mcube::mesh::check::validate(&mesh);
         prop_assert!(r.is_manifold() && r.is_oriented() && r.is_clean(), "{r:?}");
         if cap {
@@ -42,7 +42,7 @@ proptest! {
 
     #[test]
     fn binary_stl_reads_back_unchanged((volume, iso) in level_volume()) {
-        let mesh = extract(&volume, &ExtractOptions::new().iso(iso).space(Space::Patient));
+        let mesh = extract(&volume, &ExtractOptions::new().iso(iso).space(Space::Patient)).unwrap();
         let mut bytes = Vec::new();
         write_binary_stl(&mesh, Frame::Lps, &mut bytes).unwrap();
         prop_assert_eq!(bytes.len(), 84 + 50 * mesh.triangle_count());

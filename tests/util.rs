@@ -26,7 +26,7 @@ pub fn sample(dims: [usize; 3], f: impl Fn([usize; 3]) -> f64) -> Vec<f64> {
 
 /// Extracts in index space with capping.
 pub fn extract_index(volume: &Volume, iso: f64) -> Mesh {
-    extract(volume, &ExtractOptions::new().iso(iso).space(Space::Index))
+    extract(volume, &ExtractOptions::new().iso(iso).space(Space::Index)).unwrap()
 }
 
 /// Asserts the mesh is closed, manifold, oriented and clean, and returns its report.

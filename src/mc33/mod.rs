@@ -32,6 +32,18 @@ pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
 use crate::mesh::Mesh;
 use crate::volume::{Sample, Samples, Volume};
 
+/// Errors from extraction.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The mesh outgrew 32-bit vertex indices.
+    #[error("the mesh has more than {vertices} vertices, beyond the 4294967295 that 32-bit indices address; mesh a smaller region or a coarser volume")]
+    TooManyVertices {
+        /// Vertices reached when extraction stopped.
+        vertices: u64,
+    },
+}
+
 /// Options for `extract`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ExtractOptions {
@@ -82,8 +94,8 @@ impl Default for ExtractOptions {
 /// Positions are LPS millimetres (or index units with `Space::Index`); triangles face
 /// outward. Runs on the current rayon pool; the result does not depend on its size.
 ///
-/// # Panics
-/// If the mesh would have 2^31 vertices or more (far beyond any medical volume).
+/// # Errors
+/// `TooManyVertices` when the mesh would need more than 32-bit indices.
 ///
 /// # Cost
 /// One pass over the samples plus work proportional to the surface; parallel over
@@ -97,21 +109,24 @@ impl Default for ExtractOptions {
 /// let mut v = vec![0u8; 27];
 /// v[13] = 10;
 /// let volume = Volume::new([3, 3, 3], Samples::U8(v), Geometry::scaled([1.0; 3]), Rescale::IDENTITY)?;
-/// let mesh = extract(&volume, &ExtractOptions::new().iso(5.0));
+/// let mesh = extract(&volume, &ExtractOptions::new().iso(5.0))?;
 /// assert_eq!(mesh.triangle_count(), 8);
 /// assert!(mcube::mesh::check::validate(&mesh).is_watertight());
-/// # Ok::<(), mcube::volume::Error>(())
+/// # Ok::<(), Box<dyn std::error::Error>>(())
 /// ```
-pub fn extract(volume: &Volume, options: &ExtractOptions) -> Mesh {
+pub fn extract(volume: &Volume, options: &ExtractOptions) -> Result<Mesh, Error> {
     extract_with_progress(volume, options, &|_, _| {})
 }
 
 /// `extract`, calling `progress(layers_done, layers_total)` from worker threads.
+///
+/// # Errors
+/// As `extract`.
 pub fn extract_with_progress(
     volume: &Volume,
     options: &ExtractOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Mesh {
+) -> Result<Mesh, Error> {
     match volume.samples() {
         Samples::U8(v) => run(volume, v, options, progress),
         Samples::I8(v) => run(volume, v, options, progress),
@@ -129,7 +144,7 @@ fn run<T: Sample>(
     data: &[T],
     options: &ExtractOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Mesh {
+) -> Result<Mesh, Error> {
     let dims = volume.dims();
     let pad = options.cap as usize;
     let grid = slab::Grid {
@@ -143,7 +158,5 @@ fn run<T: Sample>(
         space: options.space,
         flip: options.space == Space::Patient && volume.geometry().is_mirroring(),
     };
-    let mesh = parallel::extract_slabs(&grid, progress);
-    assert!(mesh.positions.len() < (1 << 31), "mesh too large for 32-bit indices");
-    mesh
+    parallel::extract_slabs(&grid, progress).map_err(|vertices| Error::TooManyVertices { vertices })
 }

@@ -20,7 +20,11 @@ fn slab_layers(layer_count: usize, threads: usize) -> usize {
 
 /// Sweeps every layer and joins the slabs into one mesh; `progress(done, total)` is
 /// called as layers finish (from worker threads).
-pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(usize, usize) + Sync)) -> Mesh {
+/// `Err` carries the vertex count reached when the mesh outgrows 32-bit indices.
+pub(super) fn extract_slabs<T: Sample>(
+    grid: &Grid<'_, T>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Mesh, u64> {
     let layer_count = grid.size[2] - 1;
     let threads = rayon::current_num_threads();
     let per_slab = slab_layers(layer_count, threads);
@@ -59,11 +63,14 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
         }
         // Offsets of each part; then the ids are rewritten in parallel and copied in order.
         let mut offsets = Vec::with_capacity(parts.len());
-        let mut offset = mesh.positions.len() as u32;
+        let mut offset = mesh.positions.len() as u64;
         for part in &parts {
-            offsets.push((offset, previous_top));
-            previous_top = offset + part.top_first;
-            offset += part.positions.len() as u32;
+            offsets.push((offset as u32, previous_top));
+            previous_top = (offset + u64::from(part.top_first)) as u32;
+            offset += part.positions.len() as u64;
+            if offset > u64::from(u32::MAX) {
+                return Err(offset);
+            }
         }
         for (mut part, &(offset, bottom)) in parts.into_iter().zip(&offsets) {
             if mesh.positions.is_empty() && mesh.triangles.is_empty() {
@@ -83,5 +90,5 @@ pub(super) fn extract_slabs<T: Sample>(grid: &Grid<'_, T>, progress: &(dyn Fn(us
             mesh.positions.par_extend(part.positions.par_iter().with_min_len(1 << 14).copied());
         }
     }
-    mesh
+    Ok(mesh)
 }
