@@ -38,10 +38,16 @@ struct Bar(Option<ProgressBar>);
 impl Progress for Bar {
     fn stage(&self, name: &str) {
         if let Some(bar) = &self.0 {
+            // Extraction counts slices; the other stages only say what is running.
+            let template =
+                if name == "extract" { "{msg:8} [{bar:40}] {pos}/{len} slices" } else { "{msg:8} {spinner}" };
+            bar.set_style(
+                ProgressStyle::with_template(template)
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
             bar.set_message(name.to_string());
-            if name != "extract" {
-                bar.set_position(0);
-            }
+            bar.enable_steady_tick(std::time::Duration::from_millis(120));
         }
     }
     fn advance(&self, done: usize, total: usize) {
@@ -56,13 +62,7 @@ fn bar(quiet: bool) -> Bar {
     if quiet || !std::io::stderr().is_terminal() {
         return Bar(None);
     }
-    let bar = ProgressBar::new(1);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:8} [{bar:40}] {pos}/{len} slices")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    Bar(Some(bar))
+    Bar(Some(ProgressBar::new(1)))
 }
 
 /// Runs the command. `Ok` carries the exit code; `Err` is a runtime failure (exit 1).
