@@ -204,6 +204,7 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
     if mesh.is_empty() && !config.allow_empty {
         return Err(Error::EmptySurface { iso: config.iso });
     }
+    let (area, enclosed) = mesh::area_and_volume(&mesh);
     let summary = Summary {
         dims: volume.dims(),
         sample_type: volume.samples().type_name(),
@@ -212,8 +213,8 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         iso: config.iso,
         triangle_count: mesh.triangle_count(),
         vertex_count: mesh.vertex_count(),
-        area: mesh::surface_area(&mesh),
-        volume: mesh::enclosed_volume(&mesh),
+        area,
+        volume: enclosed,
         report: None,
         timings,
     };

@@ -22,41 +22,55 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-/// Sums `f` over the triangles in a thread-count-independent order.
-fn sum_over_triangles(mesh: &Mesh, f: impl Fn(&[u32; 3]) -> f64 + Sync) -> f64 {
-    let partial: Vec<f64> = mesh.triangles.par_chunks(CHUNK).map(|c| c.iter().map(&f).sum::<f64>()).collect();
-    partial.iter().sum()
+/// Area and signed volume contributions of one triangle (volume against origin `o`).
+#[inline]
+fn triangle_measures(mesh: &Mesh, t: &[u32; 3], o: [f64; 3]) -> (f64, f64) {
+    let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
+    let n = cross(sub(b, a), sub(c, a));
+    let area = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    let bc = cross(b, c);
+    (area, (a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2]) / 6.0)
+}
+
+/// Surface area and signed enclosed volume in one pass.
+///
+/// The volume is positive when the triangles face outward. Positions are taken relative to
+/// the first vertex to keep the sum well conditioned far from the origin.
+///
+/// # Cost
+/// O(triangles), parallel; one read of the mesh.
+pub fn area_and_volume(mesh: &Mesh) -> (f64, f64) {
+    let Some(first) = mesh.positions.first() else {
+        return (0.0, 0.0);
+    };
+    let o = first.map(f64::from);
+    let partial: Vec<(f64, f64)> = mesh
+        .triangles
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            chunk.iter().fold((0.0, 0.0), |(area, volume), t| {
+                let (a, v) = triangle_measures(mesh, t, o);
+                (area + a, volume + v)
+            })
+        })
+        .collect();
+    partial.iter().fold((0.0, 0.0), |(a, v), p| (a + p.0, v + p.1))
 }
 
 /// Total triangle area.
 ///
 /// # Cost
-/// O(triangles), parallel.
+/// As `area_and_volume`.
 pub fn surface_area(mesh: &Mesh) -> f64 {
-    sum_over_triangles(mesh, |t| {
-        let [a, b, c] = corners(mesh, t);
-        let n = cross(sub(b, a), sub(c, a));
-        0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt()
-    })
+    area_and_volume(mesh).0
 }
 
 /// Signed enclosed volume: positive when the triangles face outward.
 ///
-/// Positions are taken relative to the first vertex to keep the sum well conditioned far
-/// from the origin.
-///
 /// # Cost
-/// O(triangles), parallel.
+/// As `area_and_volume`.
 pub fn enclosed_volume(mesh: &Mesh) -> f64 {
-    let Some(first) = mesh.positions.first() else {
-        return 0.0;
-    };
-    let o = first.map(f64::from);
-    sum_over_triangles(mesh, |t| {
-        let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
-        let n = cross(b, c);
-        (a[0] * n[0] + a[1] * n[1] + a[2] * n[2]) / 6.0
-    })
+    area_and_volume(mesh).1
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@
 pub mod check;
 mod measure;
 
-pub use measure::{enclosed_volume, surface_area};
+pub use measure::{area_and_volume, enclosed_volume, surface_area};
 
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default, PartialEq)]
