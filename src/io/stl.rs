@@ -48,7 +48,8 @@ fn unit_normal(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> [f32; 3] {
     let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
     let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
     if len > 0.0 {
-        n.map(|c| c / len)
+        let inv = 1.0 / len;
+        n.map(|c| c * inv)
     } else {
         [0.0; 3]
     }

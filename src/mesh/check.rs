@@ -282,17 +282,22 @@ pub fn validate(mesh: &Mesh) -> Report {
     use rayon::prelude::*;
     let n = mesh.positions.len();
     let triangles = &mesh.triangles;
-    let valid: Vec<bool> = triangles
+    // One pass over the triangles: valid indices, and zero area among the valid ones.
+    let flags: Vec<(bool, bool)> = triangles
         .par_iter()
-        .map(|t| t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        .map(|t| {
+            let ok = t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+            (ok, ok && zero_area(mesh, t))
+        })
         .collect();
+    let valid: Vec<bool> = flags.iter().map(|f| f.0).collect();
     let mut report = Report {
         invalid_triangles: valid.iter().filter(|ok| !**ok).count(),
+        zero_area_triangles: flags.iter().filter(|f| f.1).count(),
         non_finite_positions: mesh.positions.par_iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
         ..Report::default()
     };
-    report.zero_area_triangles =
-        triangles.par_iter().zip(&valid).filter(|(t, ok)| **ok && zero_area(mesh, t)).count();
+    drop(flags);
 
     // Three independent jobs; the first two are sequential, so they overlap the third.
     let ((links, roots), coincident) = rayon::join(
