@@ -230,31 +230,29 @@ fn nifti_bytes() -> Option<Vec<u8>> {
     Some(std::fs::read(path).unwrap())
 }
 
+/// A copy of a big-endian NIfTI header with every spatial dimension set to `n`.
+fn with_dims(good: &[u8], n: i16) -> Vec<u8> {
+    let mut bytes = good.to_vec();
+    for k in 0..3 {
+        bytes[42 + 2 * k..44 + 2 * k].copy_from_slice(&n.to_be_bytes());
+    }
+    bytes
+}
+
 #[test]
 fn truncated_and_lying_nifti_files_fail_cleanly() {
     let Some(good) = nifti_bytes() else { return };
     let cli = Cli::new();
-    std::fs::write(cli.path("short.nii"), &good[..good.len() - 100]).unwrap();
-    let run = cli.run(&["short.nii", "--iso", "100", "-o", "s.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "is truncated");
-
-    // dim[1..3] = 30000 (big-endian file): 54 TB of int16 declared by a 68 kB file.
-    let mut huge = good.clone();
-    for k in 0..3 {
-        huge[42 + 2 * k..44 + 2 * k].copy_from_slice(&30000i16.to_be_bytes());
-    }
-    std::fs::write(cli.path("huge.nii"), &huge).unwrap();
-    let run = cli.run(&["huge.nii", "--iso", "100", "-o", "h.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "more than the");
-
+    let fails = |name: &str, bytes: &[u8], needle: &str| {
+        std::fs::write(cli.path(name), bytes).unwrap();
+        let run = cli.run(&[name, "--iso", "100", "-o", "out.stl"]);
+        assert_fails_cleanly(&cli, &run, 1, needle);
+    };
+    fails("short.nii", &good[..good.len() - 100], "is truncated");
+    // 30000^3 int16 (54 TB) declared by a 68 kB file: over the allocation cap.
+    fails("huge.nii", &with_dims(&good, 30000), "more than the");
     // 1000^3 int16 (2 GB) declared, 68 kB present: rejected before allocating.
-    let mut big = good.clone();
-    for k in 0..3 {
-        big[42 + 2 * k..44 + 2 * k].copy_from_slice(&1000i16.to_be_bytes());
-    }
-    std::fs::write(cli.path("big.nii"), &big).unwrap();
-    let run = cli.run(&["big.nii", "--iso", "100", "-o", "b.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "is truncated");
+    fails("big.nii", &with_dims(&good, 1000), "is truncated");
 
     // A gzip stream that ends early.
     let mut gz = Vec::new();
@@ -264,23 +262,15 @@ fn truncated_and_lying_nifti_files_fail_cleanly() {
         enc.write_all(&good[..good.len() / 2]).unwrap();
         enc.finish().unwrap();
     }
-    std::fs::write(cli.path("half.nii.gz"), &gz).unwrap();
-    let run = cli.run(&["half.nii.gz", "--iso", "100", "-o", "g.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "is truncated");
+    fails("half.nii.gz", &gz, "is truncated");
 
-    // pixdim (and so every axis of the sform) zero along x.
+    // The sform's x axis (srow_x[0], a big-endian f32 at byte 280) zero, or NaN.
     let mut flat = good.clone();
-    let sform = 280; // srow_x[0], big-endian f32
-    flat[sform..sform + 4].copy_from_slice(&0f32.to_be_bytes());
-    std::fs::write(cli.path("flat.nii"), &flat).unwrap();
-    let run = cli.run(&["flat.nii", "--iso", "100", "-o", "f.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "spacing");
-
+    flat[280..284].copy_from_slice(&0f32.to_be_bytes());
+    fails("flat.nii", &flat, "spacing");
     let mut nan = good;
-    nan[sform..sform + 4].copy_from_slice(&f32::NAN.to_be_bytes());
-    std::fs::write(cli.path("nan.nii"), &nan).unwrap();
-    let run = cli.run(&["nan.nii", "--iso", "100", "-o", "n.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "not finite");
+    nan[280..284].copy_from_slice(&f32::NAN.to_be_bytes());
+    fails("nan.nii", &nan, "not finite");
 }
 
 #[test]
