@@ -332,3 +332,35 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
     assert!(summary.report.unwrap().is_watertight());
     assert_eq!(std::fs::read(out).unwrap(), std::fs::read(cli.path("cli.stl")).unwrap());
 }
+
+/// `-o` through a symbolic link writes the link's target and keeps the link; `-o` to a
+/// named pipe (like /dev/null or /dev/stdout) writes into it instead of replacing it with
+/// a regular file.
+#[test]
+fn links_and_special_files_are_written_through() {
+    use std::os::unix::fs::FileTypeExt;
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    std::fs::create_dir(cli.path("real")).unwrap();
+    std::os::unix::fs::symlink("real/mesh.stl", cli.path("link.stl")).unwrap();
+    let run = cli.run(&raw_args("ball.raw", "link.stl"));
+    assert_eq!(run.code, 0, "{run}");
+    assert!(std::fs::symlink_metadata(cli.path("link.stl")).unwrap().file_type().is_symlink());
+    let expected = std::fs::read(cli.path("real/mesh.stl")).unwrap();
+    assert!(expected.len() > 84);
+
+    let fifo = cli.path("pipe.stl");
+    let made = std::process::Command::new("mkfifo").arg(&fifo).status();
+    if !made.is_ok_and(|s| s.success()) {
+        eprintln!("skipped the FIFO case: mkfifo is not available");
+        return;
+    }
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::read(fifo).unwrap())
+    };
+    let run = cli.run(&raw_args("ball.raw", "pipe.stl"));
+    assert_eq!(run.code, 0, "{run}");
+    assert_eq!(reader.join().unwrap(), expected);
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+}

@@ -111,16 +111,48 @@ pub fn write_binary_stl_file(mesh: &Mesh, frame: Frame, path: &Path) -> Result<(
     write_atomically(path, |w| write_binary_stl(mesh, frame, w))
 }
 
+/// Follows symbolic links (up to 40) to the path that will really be written, so that the
+/// rename replaces the link's target, not the link.
+fn resolve_links(path: &Path) -> std::path::PathBuf {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => match std::fs::read_link(&p) {
+                Ok(target) if target.is_absolute() => p = target,
+                Ok(target) => p = p.parent().map_or(target.clone(), |d| d.join(&target)),
+                Err(_) => break,
+            },
+            _ => break,
+        }
+    }
+    p
+}
+
 /// Runs `write` on a temporary file next to `path` and renames it to `path` on success;
-/// on failure the temporary file is removed.
+/// on failure the temporary file is removed. A path that is a device, a FIFO or a socket
+/// (`/dev/null`, `/dev/stdout`, a named pipe) is written directly: renaming over it would
+/// replace the special file with a regular one. Symbolic links are followed.
 pub(super) fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
 ) -> Result<(), WriteError> {
+    let special = std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir());
+    if special {
+        let write_error = |source| WriteError::WriteFile { path: path.to_path_buf(), source };
+        let file = std::fs::OpenOptions::new().write(true).open(path).map_err(write_error)?;
+        let mut buffered = std::io::BufWriter::with_capacity(1 << 20, file);
+        return write(&mut buffered).and_then(|()| buffered.flush()).map_err(write_error);
+    }
+    let target = resolve_links(path);
+    let path = target.as_path();
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
+    if !dir.is_dir() {
+        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder");
+        return Err(WriteError::CreateFile { path: path.to_path_buf(), dir, source });
+    }
     let temp =
         tempfile::Builder::new().prefix(".mcube-").suffix(".part").tempfile_in(&dir).map_err(|source| {
             WriteError::CreateFile { path: path.to_path_buf(), dir: dir.clone(), source }
