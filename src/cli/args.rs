@@ -33,7 +33,8 @@ pub struct Args {
     pub iso: Option<f64>,
 
     /// Output mesh (binary STL); "-" writes to standard output. Written to a temporary file
-    /// in the same folder and renamed into place, so a failure leaves no partial file.
+    /// in the same folder and renamed into place, so a failure leaves no partial file
+    /// (symbolic links are followed; devices and named pipes are written directly).
     #[arg(short = 'o', long, required = true, value_name = "OUT")]
     pub output: Option<PathBuf>,
 
