@@ -15,8 +15,21 @@ fn ball(dims: [usize; 3]) -> Vec<i16> {
     .collect()
 }
 
+/// `mcube INPUT` with a raw layout, an iso value and an output.
+fn raw_command<'a>(
+    input: &'a str,
+    dims: &'a str,
+    dtype: &'a str,
+    spacing: &'a str,
+    iso: &'a str,
+    out: &'a str,
+) -> Vec<&'a str> {
+    vec![input, "--dims", dims, "--dtype", dtype, "--spacing", spacing, "--iso", iso, "-o", out]
+}
+
+/// The layout of the `ball([20, 18, 16])` test volume.
 fn raw_args<'a>(input: &'a str, out: &'a str) -> Vec<&'a str> {
-    vec![input, "--dims", "20,18,16", "--dtype", "i16", "--spacing", "0.5,0.5,1", "--iso", "0", "-o", out]
+    raw_command(input, "20,18,16", "i16", "0.5,0.5,1", "0", out)
 }
 
 #[track_caller]
@@ -78,19 +91,7 @@ fn threads_do_not_change_the_output() {
     let mut outputs = Vec::new();
     for threads in ["1", "2", "8"] {
         let out = format!("t{threads}.stl");
-        let mut args = vec![
-            "ball.raw",
-            "--dims",
-            "30,28,40",
-            "--dtype",
-            "i16",
-            "--spacing",
-            "1,1,1",
-            "--iso",
-            "0",
-            "-o",
-        ];
-        args.push(&out);
+        let mut args = raw_command("ball.raw", "30,28,40", "i16", "1,1,1", "0", &out);
         args.extend(["--threads", threads]);
         let run = cli.run(&args);
         assert_eq!(run.code, 0, "{run}");
@@ -115,21 +116,7 @@ fn usage_errors_exit_2() {
     assert_eq!(cli.run(&["x.nii", "--iso", "1"]).code, 2);
     let run = cli.run(&["x.raw", "--dims", "4,4,4", "--iso", "1", "-o", "y.stl"]);
     assert_fails_cleanly(&cli, &run, 2, "missing --dtype, --spacing");
-    let raw = |dims: &str, spacing: &str| {
-        cli.run(&[
-            "x.raw",
-            "--dims",
-            dims,
-            "--dtype",
-            "u8",
-            "--spacing",
-            spacing,
-            "--iso",
-            "1",
-            "-o",
-            "y.stl",
-        ])
-    };
+    let raw = |dims: &str, spacing: &str| cli.run(&raw_command("x.raw", dims, "u8", spacing, "1", "y.stl"));
     for (dims, spacing) in [("4,4", "1,1,1"), ("4,4,4", "1,0,1"), ("4,4,4", "1,nan,1"), ("1,4,4", "1,1,1")] {
         let run = raw(dims, spacing);
         assert_eq!(run.code, 2, "{run}");
@@ -152,33 +139,9 @@ fn missing_and_unknown_inputs_fail_cleanly() {
 fn wrong_raw_size_says_what_fits() {
     let cli = Cli::new();
     write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
-    let run = cli.run(&[
-        "ball.raw",
-        "--dims",
-        "20,18,15",
-        "--dtype",
-        "i16",
-        "--spacing",
-        "1,1,1",
-        "--iso",
-        "0",
-        "-o",
-        "b.stl",
-    ]);
+    let run = cli.run(&raw_command("ball.raw", "20,18,15", "i16", "1,1,1", "0", "b.stl"));
     assert_fails_cleanly(&cli, &run, 1, "the size fits --dims 20,18,16");
-    let run = cli.run(&[
-        "ball.raw",
-        "--dims",
-        "20,18,16",
-        "--dtype",
-        "i32",
-        "--spacing",
-        "1,1,1",
-        "--iso",
-        "0",
-        "-o",
-        "b.stl",
-    ]);
+    let run = cli.run(&raw_command("ball.raw", "20,18,16", "i32", "1,1,1", "0", "b.stl"));
     assert_fails_cleanly(&cli, &run, 1, "need 23040");
 }
 

@@ -209,22 +209,9 @@ pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
         });
     }
     let mut head = Vec::with_capacity(348);
-    let file = std::fs::File::open(path)
-        .map_err(|source| ReadError::OpenFile { path: path.to_path_buf(), source })?;
-    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-    let mut magic = [0u8; 2];
-    let mut reader = std::io::BufReader::new(file);
-    let n = reader.read(&mut magic).map_err(read_error)?;
-    head.extend_from_slice(&magic[..n]);
-    if n == 2 && magic == [0x1f, 0x8b] {
-        let chained = std::io::Cursor::new(magic).chain(reader);
-        let mut gz = flate2::read::GzDecoder::new(chained);
-        head.clear();
-        // A .gz that is not gzip inside falls through to UnknownFormat.
-        let _ = gz.by_ref().take(348).read_to_end(&mut head);
-    } else {
-        reader.take(346).read_to_end(&mut head).map_err(read_error)?;
-    }
+    let (mut reader, _, _) = open_decompressed(path)?;
+    // A .gz that is not gzip inside falls through to UnknownFormat.
+    let _ = reader.by_ref().take(348).read_to_end(&mut head);
     match nifti::header_kind(&head) {
         Some(nifti::HeaderKind::Nifti1) => Ok(InputFormat::Nifti),
         Some(nifti::HeaderKind::Nifti2) => {
@@ -244,4 +231,21 @@ pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
 
 fn open(path: &Path) -> Result<std::fs::File, ReadError> {
     std::fs::File::open(path).map_err(|source| ReadError::OpenFile { path: path.to_path_buf(), source })
+}
+
+/// Opens `path` as a stream, through gzip when the file starts with its magic bytes.
+/// Returns the stream, whether it is gzipped, and the file's length on disk.
+fn open_decompressed(path: &Path) -> Result<(Box<dyn std::io::Read>, bool, u64), ReadError> {
+    use std::io::Read;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let file = open(path)?;
+    let file_len = file.metadata().map_err(read_error)?.len();
+    let mut buffered = std::io::BufReader::with_capacity(1 << 20, file);
+    let mut magic = Vec::with_capacity(2);
+    buffered.by_ref().take(2).read_to_end(&mut magic).map_err(read_error)?;
+    let gzipped = magic == [0x1f, 0x8b];
+    let chained = std::io::Cursor::new(magic).chain(buffered);
+    let reader: Box<dyn Read> =
+        if gzipped { Box::new(flate2::read::GzDecoder::new(chained)) } else { Box::new(chained) };
+    Ok((reader, gzipped, file_len))
 }

@@ -10,7 +10,7 @@
 //! (`.hdr` + `.img`) and NIfTI-2 are recognised and refused with a clear message.
 
 use super::raw::{read_samples, sample_bytes};
-use super::{open, Endian, ReadError, SampleType};
+use super::{open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
 use std::io::Read;
@@ -154,15 +154,7 @@ struct Opened {
 
 fn open_header(path: &Path) -> Result<Opened, ReadError> {
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-    let file = open(path)?;
-    let file_len = file.metadata().map_err(read_error)?.len();
-    let mut buffered = std::io::BufReader::with_capacity(1 << 20, file);
-    let mut magic = [0u8; 2];
-    buffered.read_exact(&mut magic).map_err(read_error)?;
-    let chained = std::io::Cursor::new(magic).chain(buffered);
-    let gzipped = magic == [0x1f, 0x8b];
-    let mut reader: Box<dyn Read> =
-        if gzipped { Box::new(flate2::read::GzDecoder::new(chained)) } else { Box::new(chained) };
+    let (mut reader, gzipped, file_len) = open_decompressed(path)?;
     let mut head = Vec::with_capacity(348);
     reader.by_ref().take(348).read_to_end(&mut head).map_err(read_error)?;
     match header_kind(&head) {

@@ -76,11 +76,6 @@ impl ExtractOptions {
         self.space = space;
         self
     }
-
-    /// The iso value.
-    pub fn iso_value(&self) -> f64 {
-        self.iso
-    }
 }
 
 impl Default for ExtractOptions {

@@ -277,7 +277,7 @@ fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, parent: &mut V
 ///
 /// # Cost
 /// O(T) for T triangles plus a sort of the positions; parallel over vertices. Scratch:
-/// about 25 bytes per triangle and 16 per vertex.
+/// about 27 bytes per triangle and 16 per vertex.
 pub fn validate(mesh: &Mesh) -> Report {
     use rayon::prelude::*;
     let n = mesh.positions.len();

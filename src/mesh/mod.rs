@@ -41,11 +41,4 @@ impl Mesh {
             t.swap(1, 2);
         }
     }
-
-    /// Applies `f` to every position.
-    pub fn map_positions(&mut self, f: impl Fn([f32; 3]) -> [f32; 3]) {
-        for p in &mut self.positions {
-            *p = f(*p);
-        }
-    }
 }

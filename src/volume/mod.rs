@@ -148,17 +148,6 @@ impl Samples {
             Samples::F64(_) => "f64",
         }
     }
-
-    /// Bytes held by the samples.
-    pub fn byte_size(&self) -> usize {
-        let width = match self {
-            Samples::U8(_) | Samples::I8(_) => 1,
-            Samples::U16(_) | Samples::I16(_) => 2,
-            Samples::U32(_) | Samples::I32(_) | Samples::F32(_) => 4,
-            Samples::F64(_) => 8,
-        };
-        self.len() * width
-    }
 }
 
 /// Linear map from a stored sample to its physical value: `value = stored * slope + intercept`
