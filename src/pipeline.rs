@@ -4,7 +4,7 @@
 //! can use the steps (`load`, `extract`, `check_and_write`) on their own. Values are
 //! typed here; flag strings and the terminal belong to `cli`.
 
-use crate::io::{self, Frame, InputFormat, NiftiOptions, RawOptions, ReadError, WriteError};
+use crate::io::{self, DicomOptions, Frame, InputFormat, NiftiOptions, RawOptions, ReadError, WriteError};
 use crate::mc33::{self, ExtractOptions, Space};
 use crate::mesh::{self, check, Mesh};
 use crate::volume::Volume;
@@ -22,6 +22,8 @@ pub struct Config {
     pub raw: Option<RawOptions>,
     /// NIfTI options.
     pub nifti: NiftiOptions,
+    /// DICOM options.
+    pub dicom: DicomOptions,
     /// Iso value in physical units (HU for CT).
     pub iso: f64,
     /// Close objects at the volume border.
@@ -100,9 +102,10 @@ fn short(v: f64) -> String {
 
 /// Receives progress; every method has a no-op default.
 pub trait Progress: Sync {
-    /// A stage starts ("load", "extract", "check", "write").
+    /// A stage starts ("scan", "decode", "load", "extract", "check", "write").
     fn stage(&self, _name: &str) {}
-    /// Extraction advanced to `done` of `total` cell layers.
+    /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
+    /// extracted).
     fn advance(&self, _done: usize, _total: usize) {}
 }
 
@@ -154,13 +157,14 @@ pub struct Timings {
 ///
 /// # Errors
 /// `Read` for any reader error; `MissingRawLayout` for raw input without a layout.
-pub fn load(config: &Config) -> Result<Volume, Error> {
+pub fn load(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
     let format = match config.input_format {
         Some(f) => f,
         None if config.raw.is_some() => InputFormat::Raw,
         None => io::detect_format(&config.input)?,
     };
     match format {
+        InputFormat::Dicom => load_dicom(config, progress),
         InputFormat::Nifti => Ok(io::read_nifti(&config.input, &config.nifti)?),
         InputFormat::Raw => {
             let layout =
@@ -168,6 +172,43 @@ pub fn load(config: &Config) -> Result<Volume, Error> {
             Ok(io::read_raw(&config.input, layout)?)
         }
     }
+}
+
+/// Scans the DICOM folder, chooses a series (saying which, and what else was there) and
+/// reads it.
+fn load_dicom(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
+    progress.stage("scan");
+    let scan = io::dicom::scan(&config.input, &|done, total| progress.advance(done, total))?;
+    let chosen = io::dicom::choose(&scan, config.dicom.series.as_deref())?;
+    let c = &scan.candidates[chosen];
+    log::info!("{}", describe_choice(&scan, chosen));
+    progress.stage("decode");
+    let volume =
+        io::dicom::read_candidate(c, config.dicom.allow_gaps, &|done, total| progress.advance(done, total))?;
+    Ok(volume)
+}
+
+/// "DICOM series 2 (CT, "Head", 28 slices); also there: ...; skipped: ...".
+fn describe_choice(scan: &io::dicom::Scan, chosen: usize) -> String {
+    let c = &scan.candidates[chosen];
+    let name = |c: &io::dicom::Candidate| {
+        let desc = if c.description.is_empty() { String::new() } else { format!(" \"{}\"", c.description) };
+        let part = c.part.as_deref().map(|p| format!(", {p}")).unwrap_or_default();
+        let kind = if c.localizer { ", localizer" } else { "" };
+        let n = c.slices.len();
+        let slices = if n == 1 { "1 slice".to_string() } else { format!("{n} slices") };
+        format!("series {} ({}{desc}, {slices}{part}{kind})", c.label, c.modality)
+    };
+    let others: Vec<String> =
+        scan.candidates.iter().enumerate().filter(|(i, _)| *i != chosen).map(|(_, c)| name(c)).collect();
+    let mut line = format!("DICOM {}", name(c));
+    if !others.is_empty() {
+        line += &format!("; also there: {}", others.join(", "));
+    }
+    if !scan.skipped.is_empty() {
+        line += &format!("; skipped: {}", scan.skipped_summary());
+    }
+    line
 }
 
 /// Extracts and measures the surface of `volume`. The report is filled in by
@@ -273,7 +314,7 @@ pub fn check_and_write(
 pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progress) -> Result<Summary, Error> {
     progress.stage("load");
     let started = Instant::now();
-    let volume = load(config)?;
+    let volume = load(config, progress)?;
     let load_time = started.elapsed();
     let (mesh, mut summary) = extract(config, &volume, progress)?;
     drop(volume);

@@ -131,8 +131,9 @@ fn missing_and_unknown_inputs_fail_cleanly() {
     std::fs::write(cli.path("notes.txt"), "not a volume at all").unwrap();
     let run = cli.run(&["notes.txt", "--iso", "1", "-o", "out.stl"]);
     assert_fails_cleanly(&cli, &run, 1, "NIfTI-1 (.nii, .nii.gz) and raw volumes");
+    // A folder is read as a DICOM series; this one holds none.
     let run = cli.run(&[".", "--iso", "1", "-o", "out.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "does not read yet");
+    assert_fails_cleanly(&cli, &run, 1, "none of its 1 files is a DICOM image slice (skipped: 1 not DICOM)");
 }
 
 #[test]
@@ -284,6 +285,7 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
             header_bytes: 0,
         }),
         nifti: NiftiOptions::default(),
+        dicom: Default::default(),
         iso: 0.0,
         cap: true,
         frame: Frame::Lps,

@@ -8,6 +8,8 @@ mod util;
 mod analytic;
 mod cells;
 mod cli;
+mod dicom;
+mod dicom_fixtures;
 mod metamorphic;
 mod nifti;
 mod properties;

@@ -79,7 +79,13 @@ def main():
         gy = ["--dims", "40,40,40", "--dtype", "f32", "--spacing", "0.5,0.5,0.5"]
         check("float32 gyroid", binary, [str(tmp / "gyroid.raw"), *gy, "--iso", "0"], tmp / "gyroid.stl")
 
-        for relative, iso in [("niivue-demo-images/CT_AVM.nii.gz", "300"), ("nibabel/anatomical.nii", "5000")]:
+        real = [
+            ("niivue-demo-images/CT_AVM.nii.gz", "300"),
+            ("nibabel/anatomical.nii", "5000"),
+            ("dcm_qa_ct/In/GE", "300"),  # DICOM, gantry tilt and uneven spacing
+            ("dcm_qa_ct/In/Philips/S21570", "300"),  # a DICOM study folder
+        ]
+        for relative, iso in real:
             path = TESTDATA / relative
             if not path.exists():
                 print(f"skipped {relative}: {path} is absent")

@@ -16,14 +16,17 @@ use std::path::PathBuf;
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.stl"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.stl"
 )]
 pub struct Args {
-    /// Make the man page or shell completions instead of a mesh.
+    /// List a DICOM folder's series, or make the man page or shell completions, instead of
+    /// a mesh.
     #[command(subcommand)]
     pub command: Option<Command>,
 
-    /// Input volume: NIfTI-1 (.nii, .nii.gz) or a raw file (give --dims, --dtype, --spacing).
+    /// Input volume: a DICOM folder (searched recursively; the largest CT/MR series unless
+    /// --series), a DICOM file, NIfTI-1 (.nii, .nii.gz) or a raw file (give --dims, --dtype,
+    /// --spacing).
     #[arg(required = true, value_name = "INPUT")]
     pub input: Option<PathBuf>,
 
@@ -76,6 +79,16 @@ pub struct Args {
     #[arg(long, value_enum, value_name = "FORMAT")]
     pub input_format: Option<FormatArg>,
 
+    /// DICOM input: the series to mesh, by SeriesNumber, by the label `mcube info` shows
+    /// (e.g. 3.2 when a series splits into acquisitions) or by a SeriesInstanceUID prefix.
+    #[arg(long, value_name = "SERIES", help_heading = "DICOM input")]
+    pub series: Option<String>,
+
+    /// DICOM input: mesh across missing slices on the true slice positions instead of
+    /// failing.
+    #[arg(long, help_heading = "DICOM input")]
+    pub allow_gaps: bool,
+
     /// Raw input: samples per axis, x fastest (for example 512,512,400).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_dims, help_heading = "Raw input")]
     pub dims: Option<[usize; 3]>,
@@ -100,6 +113,19 @@ pub struct Args {
 /// Subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// List the candidate volumes of a DICOM folder or file (series, modality, dimensions,
+    /// spacing, tilt, transfer syntax) and the files skipped, by reason.
+    Info {
+        /// A DICOM folder (searched recursively) or file.
+        #[arg(value_name = "DIR|FILE")]
+        input: PathBuf,
+        /// Also decode every candidate and show its value range after rescale.
+        #[arg(long)]
+        stats: bool,
+        /// Print JSON (for scripts) instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write the man page or a shell completion script to standard output.
     Generate {
         /// What to generate.
@@ -134,6 +160,8 @@ pub enum FrameArg {
 /// Input formats.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FormatArg {
+    /// DICOM: a folder holding a series, or a DICOM file.
+    Dicom,
     /// NIfTI-1 (.nii, .nii.gz).
     Nifti,
     /// Raw samples (needs --dims, --dtype, --spacing).

@@ -1,7 +1,7 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
 use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg};
-use mcube::io::{Endian, Frame, InputFormat, NiftiOptions, RawOptions, SampleType};
+use mcube::io::{DicomOptions, Endian, Frame, InputFormat, NiftiOptions, RawOptions, SampleType};
 use mcube::pipeline::Config;
 use std::path::PathBuf;
 
@@ -53,8 +53,11 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         || args.dtype.is_some()
         || args.spacing.is_some();
     let raw = if raw_wanted {
-        if args.input_format == Some(FormatArg::Nifti) {
-            return Err("--dims, --dtype and --spacing describe a raw input; they do not go with --input-format nifti".into());
+        if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) = args.input_format {
+            let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
+            return Err(format!(
+                "--dims, --dtype and --spacing describe a raw input; they do not go with --input-format {name}"
+            ));
         }
         let missing: Vec<&str> = [
             ("--dims", args.dims.is_none()),
@@ -99,11 +102,13 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         config: Config {
             input,
             input_format: args.input_format.map(|f| match f {
+                FormatArg::Dicom => InputFormat::Dicom,
                 FormatArg::Nifti => InputFormat::Nifti,
                 FormatArg::Raw => InputFormat::Raw,
             }),
             raw,
             nifti: NiftiOptions { frame_index: args.frame_index },
+            dicom: DicomOptions { series: args.series, allow_gaps: args.allow_gaps },
             iso,
             cap: !args.no_cap,
             frame,

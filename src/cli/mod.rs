@@ -5,6 +5,7 @@
 pub mod args;
 mod config;
 mod generate;
+mod info;
 
 use anyhow::Context;
 use config::{Output, Settings};
@@ -15,16 +16,18 @@ use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// Warnings from the library, printed to stderr unless `--quiet`.
+/// Notes and warnings from the library, printed to stderr unless `--quiet`.
 struct StderrLogger;
 
 impl log::Log for StderrLogger {
     fn enabled(&self, metadata: &log::Metadata) -> bool {
-        metadata.level() <= log::Level::Warn
+        metadata.level() <= log::Level::Info
     }
     fn log(&self, record: &log::Record) {
-        if self.enabled(record.metadata()) {
-            eprintln!("mcube: warning: {}", record.args());
+        match record.level() {
+            log::Level::Error | log::Level::Warn => eprintln!("mcube: warning: {}", record.args()),
+            log::Level::Info => eprintln!("mcube: {}", record.args()),
+            _ => {}
         }
     }
     fn flush(&self) {}
@@ -38,9 +41,13 @@ struct Bar(Option<ProgressBar>);
 impl Progress for Bar {
     fn stage(&self, name: &str) {
         if let Some(bar) = &self.0 {
-            // Extraction counts slices; the other stages only say what is running.
-            let template =
-                if name == "extract" { "{msg:8} [{bar:40}] {pos}/{len} slices" } else { "{msg:8} {spinner}" };
+            // Scanning counts files, decoding and extraction slices; the other stages only
+            // say what is running.
+            let template = match name {
+                "scan" => "{msg:8} [{bar:40}] {pos}/{len} files",
+                "decode" | "extract" => "{msg:8} [{bar:40}] {pos}/{len} slices",
+                _ => "{msg:8} {spinner}",
+            };
             bar.set_style(
                 ProgressStyle::with_template(template)
                     .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -70,11 +77,15 @@ fn bar(quiet: bool) -> Bar {
 /// # Errors
 /// Any pipeline error, with the step that failed as context.
 pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
-    if let Some(args::Command::Generate { what, shell }) = args.command {
-        let stdout = std::io::stdout();
-        let mut out = stdout.lock();
-        generate::generate(what, shell, &mut out).context("failed to write to standard output")?;
-        return Ok(ExitCode::SUCCESS);
+    match args.command {
+        Some(args::Command::Generate { what, shell }) => {
+            let stdout = std::io::stdout();
+            let mut out = stdout.lock();
+            generate::generate(what, shell, &mut out).context("failed to write to standard output")?;
+            return Ok(ExitCode::SUCCESS);
+        }
+        Some(args::Command::Info { input, stats, json }) => return info::info(&input, stats, json),
+        None => {}
     }
     let settings = match config::settings(args) {
         Ok(s) => s,
@@ -84,7 +95,7 @@ pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
         }
     };
     if !settings.quiet {
-        let _ = log::set_logger(&LOGGER).map(|()| log::set_max_level(log::LevelFilter::Warn));
+        let _ = log::set_logger(&LOGGER).map(|()| log::set_max_level(log::LevelFilter::Info));
     }
     let pool = {
         let mut builder = rayon::ThreadPoolBuilder::new();
@@ -103,7 +114,7 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
     let input = config.input.display();
     progress.stage("load");
     let loaded = Instant::now();
-    let volume = pipeline::load(config).context("cannot read the input volume")?;
+    let volume = pipeline::load(config, &progress).context("cannot read the input volume")?;
     let load_time = loaded.elapsed();
     let (mesh, mut summary) =
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;

@@ -1,13 +1,15 @@
-//! Readers (NIfTI-1, raw) that build a `Volume`, and writers (binary STL) that save a `Mesh`.
+//! Readers (DICOM series, NIfTI-1, raw) that build a `Volume`, and writers (binary STL) that save a `Mesh`.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
 //! they set no policy (iso, smoothing). Writers write through a temporary file in the
 //! target folder that is renamed into place, so a failure never leaves a partial file.
 
+pub mod dicom;
 mod nifti;
 mod raw;
 mod stl;
 
+pub use self::dicom::DicomOptions;
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
 pub use self::stl::{write_binary_stl, write_binary_stl_file, Frame};
@@ -51,13 +53,15 @@ pub enum ReadError {
         found: u64,
     },
     /// The format could not be recognised.
-    #[error("cannot tell the format of {path}: mcube reads NIfTI-1 (.nii, .nii.gz) and raw volumes (give --dims, --dtype and --spacing, or --input-format raw)")]
+    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 (.nii, .nii.gz) and raw volumes (give --dims, --dtype and --spacing, or --input-format raw)")]
     UnknownFormat {
         /// The file.
         path: PathBuf,
     },
     /// A format mcube recognises but does not read yet.
-    #[error("{path} is {format}, which mcube does not read yet; convert it to NIfTI-1 (for example with dcm2niix or nibabel)")]
+    #[error(
+        "{path} is {format}, which mcube does not read yet; convert it to NIfTI-1 (for example with nibabel)"
+    )]
     UnsupportedFormat {
         /// The file.
         path: PathBuf,
@@ -131,6 +135,96 @@ pub enum ReadError {
         /// A suggestion, when one is plausible.
         hint: String,
     },
+    /// No file under the folder is a DICOM image slice.
+    #[error("{path}: none of its {files} files is a DICOM image slice (skipped: {skipped}); point mcube at the folder of a CT or MR series")]
+    DicomNoImages {
+        /// The folder (or file).
+        path: PathBuf,
+        /// Files looked at.
+        files: usize,
+        /// Counts per skip reason.
+        skipped: String,
+    },
+    /// Image slices exist, but none forms a volume.
+    #[error("{path} holds no volume (a single image or a localizer is not one): {found}")]
+    DicomNotAVolume {
+        /// The folder (or file).
+        path: PathBuf,
+        /// What was found.
+        found: String,
+    },
+    /// `--series` names no candidate.
+    #[error("{path}: no series matches --series {asked}; there are: {available}")]
+    DicomSeriesNotFound {
+        /// The folder.
+        path: PathBuf,
+        /// What was asked for.
+        asked: String,
+        /// The candidates.
+        available: String,
+    },
+    /// One series and orientation with slices of different sizes or spacings.
+    #[error("series {series} mixes {detail} ({path} is one of the odd ones); choose one with {labels}")]
+    DicomMixedSeries {
+        /// A file of the other group.
+        path: PathBuf,
+        /// The series.
+        series: String,
+        /// The two groups.
+        detail: String,
+        /// How to choose.
+        labels: String,
+    },
+    /// A missing slice.
+    #[error("missing slice between {before} and {after}: they are {step:.3} mm apart where the median step is {median:.3} mm; pass --allow-gaps to mesh across the gap on the true positions")]
+    DicomGap {
+        /// The slice before the gap.
+        before: PathBuf,
+        /// The slice after the gap.
+        after: PathBuf,
+        /// The step across the gap, mm.
+        step: f64,
+        /// The median step, mm.
+        median: f64,
+    },
+    /// Two slices at one position with different pixels.
+    #[error("{first} and {second} lie at the same position ({height:.3} mm along the slice normal) with different pixels; choose one acquisition (mcube info lists them) or remove one of the files")]
+    DicomDuplicate {
+        /// One slice.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+        /// Their distance along the normal, mm.
+        height: f64,
+    },
+    /// A DICOM file could not be read.
+    #[error("cannot read DICOM file {path}")]
+    DicomOpen {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: Box<dicom_object::ReadError>,
+    },
+    /// Pixel data could not be decoded.
+    #[error("cannot decode the pixel data of {path} ({transfer_syntax})")]
+    DicomDecode {
+        /// The file.
+        path: PathBuf,
+        /// Name and UID of its transfer syntax.
+        transfer_syntax: String,
+        /// The cause.
+        #[source]
+        source: Box<dicom_pixeldata::Error>,
+    },
+    /// Decoded pixels that do not match the header, or a layout mcube does not read.
+    #[error("{path}: {detail}")]
+    DicomMismatch {
+        /// The file.
+        path: PathBuf,
+        /// What does not match.
+        detail: String,
+    },
     /// The data does not make a valid volume.
     #[error("{path} does not describe a usable volume")]
     InvalidVolume {
@@ -189,6 +283,8 @@ pub enum WriteError {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum InputFormat {
+    /// A DICOM series: a folder (searched recursively) or one (multi-frame) file.
+    Dicom,
     /// NIfTI-1, `.nii` or `.nii.gz`.
     Nifti,
     /// Headerless (or fixed-header) samples; layout given by the caller.
@@ -199,14 +295,12 @@ pub enum InputFormat {
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile` when it cannot be read, `UnsupportedFormat` for formats mcube
-/// knows but does not read yet (a DICOM folder, NIfTI-2), `UnknownFormat` otherwise.
+/// knows but does not read yet (NIfTI-2), `UnknownFormat` otherwise. A folder is a DICOM
+/// series.
 pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
     use std::io::Read;
     if path.is_dir() {
-        return Err(ReadError::UnsupportedFormat {
-            path: path.to_path_buf(),
-            format: "a folder (DICOM series)",
-        });
+        return Ok(InputFormat::Dicom);
     }
     let mut head = Vec::with_capacity(348);
     let (mut reader, _, _) = open_decompressed(path)?;
@@ -218,11 +312,8 @@ pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
             Err(ReadError::UnsupportedFormat { path: path.to_path_buf(), format: "NIfTI-2" })
         }
         None => {
-            if head.len() >= 132 && &head[128..132] == b"DICM" {
-                return Err(ReadError::UnsupportedFormat {
-                    path: path.to_path_buf(),
-                    format: "a DICOM file",
-                });
+            if dicom::looks_like_dicom(&head) {
+                return Ok(InputFormat::Dicom);
             }
             Err(ReadError::UnknownFormat { path: path.to_path_buf() })
         }

@@ -92,15 +92,16 @@ impl Geometry {
         }
     }
 
-    /// Sample distance along x, y and z in mm; along z, the mean distance between slices.
+    /// Sample distance along x, y and z in mm; along z, the mean distance between slice
+    /// planes (measured along their normal, so a tilted stack reports its true spacing).
     pub fn spacing_mm(&self) -> [f64; 3] {
         let [ax, ay] = self.in_plane_axes();
+        let normal = cross(ax, ay);
+        let normal = scale(normal, 1.0 / norm(normal));
         let z = match self {
-            Geometry::Affine { axes, .. } => norm(axes[2]),
+            Geometry::Affine { axes, .. } => dot(axes[2], normal).abs(),
             Geometry::Slices { origins, .. } => {
                 let n = origins.len();
-                let normal = cross(ax, ay);
-                let normal = scale(normal, 1.0 / norm(normal));
                 dot(sub(origins[n - 1], origins[0]), normal).abs() / (n - 1) as f64
             }
         };

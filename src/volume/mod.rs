@@ -261,6 +261,19 @@ impl Volume {
     /// # Cost
     /// One pass over the samples, in parallel.
     pub fn value_range(&self) -> Option<(f64, f64)> {
+        let (lo, hi) = self.samples.stored_range()?;
+        let (a, b) = (self.rescale.apply(lo), self.rescale.apply(hi));
+        Some((a.min(b), a.max(b)))
+    }
+}
+
+impl Samples {
+    /// Smallest and largest stored value (NaN samples ignored); `None` when all are NaN
+    /// or there are no samples.
+    ///
+    /// # Cost
+    /// One pass over the samples, in parallel.
+    pub fn stored_range(&self) -> Option<(f64, f64)> {
         fn range<T: Sample>(v: &[T]) -> Option<(f64, f64)> {
             use rayon::prelude::*;
             let (lo, hi) = v
@@ -290,7 +303,7 @@ impl Volume {
                 .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
             (lo <= hi).then_some((lo, hi))
         }
-        let (lo, hi) = match &self.samples {
+        match self {
             Samples::U8(v) => range(v),
             Samples::I8(v) => range(v),
             Samples::U16(v) => range(v),
@@ -299,9 +312,7 @@ impl Volume {
             Samples::I32(v) => range(v),
             Samples::F32(v) => range(v),
             Samples::F64(v) => range(v),
-        }?;
-        let (a, b) = (self.rescale.apply(lo), self.rescale.apply(hi));
-        Some((a.min(b), a.max(b)))
+        }
     }
 }
 

@@ -1,0 +1,212 @@
+//! `mcube info <DIR|FILE>`: what a DICOM folder holds, as a table or as JSON.
+//!
+//! One row per candidate volume (label for --series, modality, description, dimensions,
+//! pixel spacing, slice steps, tilt, transfer syntax, and with --stats the value range
+//! after rescale), the default choice marked, then the skipped files by reason.
+
+use anyhow::Context;
+use mcube::io::dicom::{self, Candidate, Scan};
+use serde_json::json;
+use std::path::Path;
+use std::process::ExitCode;
+
+/// What one candidate's pixels hold, when `--stats` asked for it.
+enum Stats {
+    /// Not asked for.
+    None,
+    /// Smallest and largest value after rescale (padding already replaced).
+    Range(f64, f64),
+    /// Decoding failed.
+    Error(String),
+}
+
+fn stats_of(c: &Candidate) -> Stats {
+    match dicom::decode_all(c) {
+        Ok(samples) => match samples.stored_range() {
+            Some((lo, hi)) => Stats::Range(lo, hi),
+            None => Stats::Error("no finite values".to_string()),
+        },
+        Err(e) => Stats::Error(error_chain(&e)),
+    }
+}
+
+fn error_chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut source = e.source();
+    while let Some(inner) = source {
+        s += &format!(": {inner}");
+        source = inner.source();
+    }
+    s
+}
+
+/// Runs `mcube info`.
+///
+/// # Errors
+/// The folder cannot be read or holds no DICOM image.
+pub fn info(input: &Path, stats: bool, json: bool) -> anyhow::Result<ExitCode> {
+    let scan = dicom::scan(input, &|_, _| {})
+        .with_context(|| format!("cannot list the DICOM series in {}", input.display()))?;
+    let chosen = dicom::choose(&scan, None).ok();
+    let stats: Vec<Stats> =
+        scan.candidates.iter().map(|c| if stats { stats_of(c) } else { Stats::None }).collect();
+    let text = if json { to_json(&scan, chosen, &stats) } else { to_table(&scan, chosen, &stats) };
+    print!("{text}");
+    Ok(ExitCode::SUCCESS)
+}
+
+fn short_syntax(uid: &str) -> String {
+    let name = dicom::transfer_syntax_name(uid);
+    let name = name.split(" (").next().unwrap_or(&name).to_string();
+    if dicom::can_decode(uid) {
+        name
+    } else {
+        format!("{name} [cannot decode]")
+    }
+}
+
+fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
+    let mut rows: Vec<Vec<String>> = vec![[
+        "",
+        "series",
+        "modality",
+        "description",
+        "dims",
+        "pixel mm",
+        "step mm min/med/max",
+        "tilt deg",
+        "transfer syntax",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()];
+    if stats.iter().any(|s| !matches!(s, Stats::None)) {
+        rows[0].push("values".to_string());
+    }
+    for (i, c) in scan.candidates.iter().enumerate() {
+        let stack = c.stack();
+        let [x, y] = c.slice_dims();
+        let s0 = &c.slices[0];
+        let steps = stack
+            .step_stats()
+            .map(|(lo, med, hi)| format!("{lo:.3}/{med:.3}/{hi:.3}"))
+            .unwrap_or_else(|| "-".to_string());
+        let mut notes = Vec::new();
+        if let Some(p) = &c.part {
+            notes.push(p.clone());
+        }
+        if c.localizer {
+            notes.push("localizer".to_string());
+        }
+        if !stack.duplicates.is_empty() {
+            notes.push(format!("{} repeated positions", stack.duplicates.len()));
+        }
+        if !stack.gaps.is_empty() {
+            notes.push(format!("{} gaps", stack.gaps.len()));
+        }
+        let mut description = c.description.clone();
+        if !notes.is_empty() {
+            description += &format!(" ({})", notes.join(", "));
+        }
+        let mut row = vec![
+            if Some(i) == chosen { "*".to_string() } else { String::new() },
+            c.label.clone(),
+            c.modality.clone(),
+            description,
+            format!("{x}x{y}x{}", c.slices.len()),
+            format!("{:.4}x{:.4}", s0.pixel_spacing[1], s0.pixel_spacing[0]),
+            steps,
+            format!("{:.2}", stack.tilt_deg),
+            c.transfer_syntaxes().iter().map(|t| short_syntax(t)).collect::<Vec<_>>().join(", "),
+        ];
+        match &stats[i] {
+            Stats::None => {}
+            Stats::Range(lo, hi) => row.push(format!("{lo}..{hi}")),
+            Stats::Error(e) => row.push(format!("error: {e}")),
+        }
+        rows.push(row);
+    }
+    let widths: Vec<usize> =
+        (0..rows[0].len()).map(|k| rows.iter().map(|r| r[k].chars().count()).max().unwrap_or(0)).collect();
+    let mut out = format!(
+        "{}: {} files, {} candidate volumes\n",
+        scan.root.display(),
+        scan.files,
+        scan.candidates.len()
+    );
+    for r in &rows {
+        let cells: Vec<String> = r.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect();
+        out += cells.join("  ").trim_end();
+        out += "\n";
+    }
+    match chosen {
+        Some(i) => {
+            out += &format!("* default: series {} (choose another with --series)\n", scan.candidates[i].label)
+        }
+        None => out += "no candidate is a volume (single images and localizers only)\n",
+    }
+    if scan.skipped.is_empty() {
+        out += "skipped: nothing\n";
+    } else {
+        out += "skipped:\n";
+        for s in &scan.skipped {
+            out +=
+                &format!("  {:>5}  {} (for example {})\n", s.count, s.reason.describe(), s.example.display());
+        }
+    }
+    out
+}
+
+fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
+    let candidates: Vec<serde_json::Value> = scan
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let stack = c.stack();
+            let [x, y] = c.slice_dims();
+            let s0 = &c.slices[0];
+            let steps = stack.step_stats().map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi}));
+            let mut v = json!({
+                "label": c.label,
+                "default": Some(i) == chosen,
+                "series_number": c.series_number,
+                "series_instance_uid": c.series_uid,
+                "modality": c.modality,
+                "description": c.description,
+                "part": c.part,
+                "localizer": c.localizer,
+                "slices": c.slices.len(),
+                "dims": [x, y, c.slices.len()],
+                "pixel_spacing_mm": [s0.pixel_spacing[1], s0.pixel_spacing[0]],
+                "slice_step_mm": steps,
+                "tilt_deg": stack.tilt_deg,
+                "repeated_positions": stack.duplicates.len(),
+                "gaps": stack.gaps.len(),
+                "transfer_syntaxes": c.transfer_syntaxes().iter().map(|t| json!({
+                    "uid": t,
+                    "name": dicom::transfer_syntax_name(t),
+                    "decodable": dicom::can_decode(t),
+                })).collect::<Vec<_>>(),
+            });
+            match &stats[i] {
+                Stats::None => {}
+                Stats::Range(lo, hi) => v["value_range"] = json!([lo, hi]),
+                Stats::Error(e) => v["decode_error"] = json!(e),
+            }
+            v
+        })
+        .collect();
+    let skipped: Vec<serde_json::Value> = scan
+        .skipped
+        .iter()
+        .map(|s| json!({"reason": s.reason.describe(), "count": s.count, "example": s.example.display().to_string()}))
+        .collect();
+    let doc = json!({
+        "path": scan.root.display().to_string(),
+        "files": scan.files,
+        "candidates": candidates,
+        "skipped": skipped,
+    });
+    format!("{}\n", serde_json::to_string_pretty(&doc).unwrap_or_default())
+}

@@ -1,0 +1,367 @@
+//! DICOM: find the image series in a folder (or one file), choose one, and read it into a
+//! `Volume` on its true grid.
+//!
+//! `scan` walks the folder and reads every file's header in parallel (`header.rs`), skips
+//! what is not an image slice with a reason, and groups the rest into candidate volumes
+//! (`series.rs`). `choose` picks one (the largest CT/MR stack unless `--series` says
+//! otherwise). `read_candidate` checks the stack (duplicates, gaps), decodes the pixels
+//! (`pixels.rs`) and builds the geometry: one origin per slice from ImagePositionPatient,
+//! so a gantry-tilted or unevenly spaced stack is described exactly, never resampled.
+//!
+//! Rows and columns map to the volume's axes here, once: x is the column index (along the
+//! row direction, the first three values of ImageOrientationPatient, spaced by the second
+//! PixelSpacing value), y the row index (along the column direction, the last three values,
+//! spaced by the first PixelSpacing value), z the slice order along row x column.
+
+mod header;
+mod pixels;
+mod series;
+
+pub use header::{looks_like_dicom, Skip, SliceHeader};
+pub use pixels::{can_decode, transfer_syntax_name};
+pub use series::{Candidate, Stack, GAP_FACTOR};
+
+use crate::io::ReadError;
+use crate::volume::{Geometry, Rescale, Samples, Volume};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Files of one skip reason.
+#[derive(Clone, Debug)]
+pub struct Skipped {
+    /// Why.
+    pub reason: Skip,
+    /// How many files.
+    pub count: usize,
+    /// The first such file (in path order).
+    pub example: PathBuf,
+}
+
+/// What a folder holds.
+#[derive(Clone, Debug)]
+pub struct Scan {
+    /// The folder or file scanned.
+    pub root: PathBuf,
+    /// Files looked at.
+    pub files: usize,
+    /// Candidate volumes, ordered by series number.
+    pub candidates: Vec<Candidate>,
+    /// Files not used, by reason.
+    pub skipped: Vec<Skipped>,
+}
+
+impl Scan {
+    /// "12 secondary capture, 1 DICOMDIR", or "nothing".
+    pub fn skipped_summary(&self) -> String {
+        if self.skipped.is_empty() {
+            return "nothing".to_string();
+        }
+        self.skipped
+            .iter()
+            .map(|s| format!("{} {}", s.count, s.reason.describe()))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// Options of the DICOM reader.
+#[derive(Clone, Debug, Default)]
+pub struct DicomOptions {
+    /// SeriesNumber, candidate label ("3.2") or SeriesInstanceUID prefix; `None` picks the
+    /// largest CT/MR volume.
+    pub series: Option<String>,
+    /// Mesh across missing slices (on the true positions) instead of failing.
+    pub allow_gaps: bool,
+}
+
+/// Every regular file under `root` (following links), in path order.
+fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
+    let mut files = Vec::new();
+    let mut pending = vec![root.to_path_buf()];
+    while let Some(dir) = pending.pop() {
+        let entries =
+            std::fs::read_dir(&dir).map_err(|source| ReadError::ReadFile { path: dir.clone(), source })?;
+        for entry in entries {
+            let entry = entry.map_err(|source| ReadError::ReadFile { path: dir.clone(), source })?;
+            let path = entry.path();
+            match std::fs::metadata(&path) {
+                Ok(m) if m.is_dir() => pending.push(path),
+                Ok(m) if m.is_file() => files.push(path),
+                _ => {}
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+/// Reads the headers of every file under `root` (or of the one file `root`) and groups the
+/// image slices into candidate volumes. `progress(done, total)` counts files.
+///
+/// # Errors
+/// `OpenFile` when `root` cannot be opened, `ReadFile` when a folder cannot be listed;
+/// `DicomNoImages` when no file is an image
+/// slice (with the skip reasons).
+pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Scan, ReadError> {
+    let files = if root.is_dir() {
+        walk(root)?
+    } else {
+        std::fs::File::open(root)
+            .map_err(|source| ReadError::OpenFile { path: root.to_path_buf(), source })?;
+        vec![root.to_path_buf()]
+    };
+    let total = files.len();
+    let counter = std::sync::atomic::AtomicUsize::new(0);
+    let headers: Vec<header::FileHeader> = files
+        .par_iter()
+        .map(|f| {
+            let h = header::read_file_header(f);
+            progress(counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1, total);
+            h
+        })
+        .collect();
+    let mut slices = Vec::new();
+    let mut skipped: Vec<Skipped> = Vec::new();
+    for (path, h) in files.iter().zip(headers) {
+        match h {
+            header::FileHeader::Slices(s) => slices.extend(s),
+            header::FileHeader::Skipped(reason) => match skipped.iter_mut().find(|s| s.reason == reason) {
+                Some(s) => s.count += 1,
+                None => skipped.push(Skipped { reason, count: 1, example: path.clone() }),
+            },
+        }
+    }
+    skipped.sort_by_key(|s| s.reason);
+    let scan = Scan { root: root.to_path_buf(), files: total, candidates: series::group(slices), skipped };
+    if scan.candidates.is_empty() {
+        return Err(ReadError::DicomNoImages {
+            path: root.to_path_buf(),
+            files: total,
+            skipped: scan.skipped_summary(),
+        });
+    }
+    Ok(scan)
+}
+
+/// The candidate to read: the one `series` names, or the default.
+///
+/// # Errors
+/// `DicomSeriesNotFound` when `series` names none; `DicomNotAVolume` when no candidate is a
+/// volume (single images, localizers only); `DicomMixedSeries` when the choice shares its
+/// series and orientation with slices of another size or spacing, unless `series` names
+/// the candidate by its exact label.
+pub fn choose(scan: &Scan, series: Option<&str>) -> Result<usize, ReadError> {
+    let chosen = pick(scan, series)?;
+    let exact = series.is_some_and(|s| s == scan.candidates[chosen].label);
+    if !exact {
+        if let Some(other) = series::mixed_with(&scan.candidates, chosen) {
+            let (c, o) = (&scan.candidates[chosen], &scan.candidates[other]);
+            let size = |c: &Candidate| {
+                let [x, y] = c.slice_dims();
+                let s = c.slices[0].pixel_spacing;
+                format!("{} of {x}x{y} at {:.4}x{:.4} mm", slice_count(c.slices.len()), s[1], s[0])
+            };
+            return Err(ReadError::DicomMixedSeries {
+                path: o.slices[0].path.clone(),
+                series: c.series_number.map_or_else(|| c.series_uid.clone(), |n| n.to_string()),
+                detail: format!("{} ({}) and {} ({})", size(c), c.label, size(o), o.label),
+                labels: format!("--series {} or --series {}", c.label, o.label),
+            });
+        }
+    }
+    Ok(chosen)
+}
+
+fn slice_count(n: usize) -> String {
+    if n == 1 {
+        "1 slice".to_string()
+    } else {
+        format!("{n} slices")
+    }
+}
+
+fn pick(scan: &Scan, series: Option<&str>) -> Result<usize, ReadError> {
+    let listing = || {
+        scan.candidates
+            .iter()
+            .map(|c| {
+                format!(
+                    "{} ({} {}, {})",
+                    c.label,
+                    c.modality,
+                    quoted(&c.description),
+                    slice_count(c.slices.len())
+                )
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let Some(asked) = series else {
+        return series::default_choice(&scan.candidates)
+            .ok_or_else(|| ReadError::DicomNotAVolume { path: scan.root.clone(), found: listing() });
+    };
+    let matches = series::matching(&scan.candidates, asked);
+    let among: Vec<Candidate> = matches.iter().map(|&i| scan.candidates[i].clone()).collect();
+    match series::default_choice(&among) {
+        Some(k) => {
+            if matches.len() > 1 {
+                log::warn!(
+                    "--series {asked} matches {} candidates; using {} (the largest); name one as {}",
+                    matches.len(),
+                    among[k].label,
+                    among.iter().map(|c| c.label.as_str()).collect::<Vec<_>>().join(" or ")
+                );
+            }
+            Ok(matches[k])
+        }
+        None if matches.len() == 1 => Ok(matches[0]),
+        None if !matches.is_empty() => {
+            Err(ReadError::DicomNotAVolume { path: scan.root.clone(), found: listing() })
+        }
+        None => Err(ReadError::DicomSeriesNotFound {
+            path: scan.root.clone(),
+            asked: asked.to_string(),
+            available: listing(),
+        }),
+    }
+}
+
+fn quoted(s: &str) -> String {
+    if s.is_empty() {
+        "no description".to_string()
+    } else {
+        format!("\"{s}\"")
+    }
+}
+
+/// Reads candidate `c` into a volume of physical values (HU for CT). `progress(done, total)`
+/// counts decoded slices.
+///
+/// # Errors
+/// `DicomNotAVolume` for fewer than two positions; `DicomDuplicate` for two slices at one
+/// position with different pixels; `DicomGap` for a missing slice unless `allow_gaps`;
+/// decoding errors naming the file and transfer syntax.
+pub fn read_candidate(
+    c: &Candidate,
+    allow_gaps: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Volume, ReadError> {
+    let stack = c.stack();
+    let keep = distinct_slices(c, &stack)?;
+    if keep.len() < 2 {
+        return Err(ReadError::DicomNotAVolume {
+            path: c.slices[0].path.clone(),
+            found: format!("series {} has one slice position; a volume needs at least two", c.label),
+        });
+    }
+    if !allow_gaps {
+        if let Some(&k) = stack.gaps.first() {
+            let (a, b) = (keep[k], keep[k + 1]);
+            let (_, median, _) = stack.step_stats().unwrap_or((0.0, 0.0, 0.0));
+            return Err(ReadError::DicomGap {
+                before: c.slices[a].path.clone(),
+                after: c.slices[b].path.clone(),
+                step: stack.steps[k],
+                median,
+            });
+        }
+    }
+    warn_about_geometry(c, &stack, allow_gaps);
+    let slices: Vec<&SliceHeader> = keep.iter().map(|&k| &c.slices[k]).collect();
+    let total = slices.len();
+    let samples = pixels::decode(&slices, &|done| progress(done, total))?;
+    let [columns, rows] = c.slice_dims();
+    let geometry = geometry_of(&slices);
+    Volume::new([columns, rows, slices.len()], samples, geometry, Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: slices[0].path.clone(), source })
+}
+
+/// Decodes every slice of `c` as they are (duplicates included), for statistics.
+///
+/// # Errors
+/// Decoding errors naming the file and transfer syntax.
+pub fn decode_all(c: &Candidate) -> Result<Samples, ReadError> {
+    let slices: Vec<&SliceHeader> = c.slices.iter().collect();
+    pixels::decode(&slices, &|_| {})
+}
+
+/// Indices of the slices to read: duplicates with identical pixels are dropped (with a
+/// warning), duplicates with different pixels are an error.
+fn distinct_slices(c: &Candidate, stack: &Stack) -> Result<Vec<usize>, ReadError> {
+    let mut dropped = vec![false; c.slices.len()];
+    for &(a, b) in &stack.duplicates {
+        let (sa, sb) = (&c.slices[a], &c.slices[b]);
+        if pixels::same_pixels(sa, sb)? {
+            dropped[b] = true;
+        } else {
+            return Err(ReadError::DicomDuplicate {
+                first: sa.path.clone(),
+                second: sb.path.clone(),
+                height: stack.heights[a],
+            });
+        }
+    }
+    let n = dropped.iter().filter(|d| **d).count();
+    if n > 0 {
+        log::warn!("series {}: dropped {n} slices that repeat another slice's position and pixels", c.label);
+    }
+    Ok((0..c.slices.len()).filter(|&k| !dropped[k]).collect())
+}
+
+fn warn_about_geometry(c: &Candidate, stack: &Stack, allow_gaps: bool) {
+    if stack.tilt_deg.abs() > 0.01 {
+        log::warn!(
+            "series {}: gantry tilt {:.2} deg; meshed on the true slice positions (no resampling)",
+            c.label,
+            stack.tilt_deg
+        );
+    }
+    if let Some((lo, median, hi)) = stack.step_stats().filter(|_| stack.is_irregular()) {
+        log::warn!(
+            "series {}: uneven slice spacing {lo:.3}..{hi:.3} mm (median {median:.3}); meshed on the true positions",
+            c.label
+        );
+    }
+    if allow_gaps && !stack.gaps.is_empty() {
+        log::warn!(
+            "series {}: {} missing-slice gaps meshed across (--allow-gaps)",
+            c.label,
+            stack.gaps.len()
+        );
+    }
+}
+
+/// The index-to-patient map of `slices` (ordered along the normal): an affine map (with a
+/// sheared z axis when tilted) when every origin lies within 1e-4 mm of an evenly spaced
+/// stack, else one origin per slice. Both are exact; neither resamples.
+fn geometry_of(slices: &[&SliceHeader]) -> Geometry {
+    let s0 = slices[0];
+    let [row_dir, col_dir] = s0.orientation.map(series::normalize);
+    let x_axis = scaled(row_dir, s0.pixel_spacing[1]);
+    let y_axis = scaled(col_dir, s0.pixel_spacing[0]);
+    let origins: Vec<[f64; 3]> = slices.iter().map(|s| s.position).collect();
+    let n = origins.len();
+    let first = origins[0];
+    let step = scaled(sub(origins[n - 1], first), 1.0 / (n - 1) as f64);
+    let even = origins.iter().enumerate().all(|(k, o)| {
+        let off = sub(*o, add(first, scaled(step, k as f64)));
+        series::dot(off, off).sqrt() < 1e-4
+    });
+    if even {
+        Geometry::Affine { origin: first, axes: [x_axis, y_axis, step] }
+    } else {
+        Geometry::Slices { axes: [x_axis, y_axis], origins }
+    }
+}
+
+fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}

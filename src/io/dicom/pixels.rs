@@ -1,0 +1,363 @@
+//! Decoding: the stored pixels of each slice, through every transfer syntax dicom-pixeldata
+//! decodes, into one buffer of physical values (Hounsfield units for CT).
+//!
+//! Per slice: stored values are taken from the decoded bytes with BitsStored applied (high
+//! bits masked, or sign-extended for PixelRepresentation 1), MONOCHROME1 is inverted
+//! within the stored range (so high values are bright, as for MONOCHROME2), and that
+//! slice's RescaleSlope/Intercept is applied (DICOM PS3.3 C.11.1.1.2). PixelPaddingValue
+//! samples (and the PixelPaddingRangeLimit range) are set to the smallest non-padding
+//! value of the volume, so the border of the scanned field is never a surface. The result
+//! is i16 when every rescaled value is an integer that fits, else f32.
+//!
+//! dicom-pixeldata's own conversion to i16 is not used: its lookup table overflows for
+//! signed CT with intercept -1024 (dicom-rs issue 680); the arithmetic here is in i64/f64.
+//! Files are decoded in parallel, each opened once (all frames of an enhanced file).
+
+use super::header::SliceHeader;
+use crate::io::ReadError;
+use crate::volume::Samples;
+use dicom_pixeldata::PixelDecoder;
+use rayon::prelude::*;
+use std::path::Path;
+
+/// How one slice's stored bytes become physical values.
+#[derive(Clone, Copy, Debug)]
+struct Layout {
+    bits_allocated: u16,
+    bits_stored: u16,
+    signed: bool,
+    monochrome1: bool,
+    slope: f64,
+    intercept: f64,
+    padding: Option<(i64, Option<i64>)>,
+}
+
+impl Layout {
+    fn of(s: &SliceHeader) -> Layout {
+        Layout {
+            bits_allocated: s.bits_allocated,
+            bits_stored: s.bits_stored.clamp(1, s.bits_allocated.max(1)),
+            signed: s.signed,
+            monochrome1: s.monochrome1,
+            slope: s.slope,
+            intercept: s.intercept,
+            padding: s.padding,
+        }
+    }
+
+    /// Smallest and largest stored value BitsStored allows.
+    fn stored_range(&self) -> (i64, i64) {
+        let b = self.bits_stored as u32;
+        if self.signed {
+            (-(1i64 << (b - 1)), (1i64 << (b - 1)) - 1)
+        } else {
+            (0, (1i64 << b) - 1)
+        }
+    }
+
+    /// The stored value of raw sample bits `raw` (masked or sign-extended to BitsStored).
+    #[inline]
+    fn stored(&self, raw: u64) -> i64 {
+        let b = self.bits_stored as u32;
+        let masked = raw & ((1u64 << b) - 1);
+        if self.signed && masked >> (b - 1) & 1 == 1 {
+            masked as i64 - (1i64 << b)
+        } else {
+            masked as i64
+        }
+    }
+
+    fn is_padding(&self, stored: i64) -> bool {
+        match self.padding {
+            None => false,
+            Some((value, None)) => stored == value,
+            Some((value, Some(limit))) => stored >= value.min(limit) && stored <= value.max(limit),
+        }
+    }
+
+    /// Integral slope and intercept, when both are.
+    fn integral(&self) -> Option<(i64, i64)> {
+        let whole = |v: f64| (v.fract() == 0.0 && v.abs() < 1e15).then_some(v as i64);
+        Some((whole(self.slope)?, whole(self.intercept)?))
+    }
+}
+
+/// A sample type the decoder writes.
+trait Target: Copy + Send + Sync + Default {
+    /// The value for `stored` under `layout`, or `None` when it does not fit this type.
+    fn from_stored(stored: i64, layout: &Layout, integral: Option<(i64, i64)>) -> Option<Self>;
+    fn to_f64(self) -> f64;
+    fn from_f64(v: f64) -> Self;
+}
+
+impl Target for i16 {
+    #[inline]
+    fn from_stored(stored: i64, _: &Layout, integral: Option<(i64, i64)>) -> Option<i16> {
+        let (slope, intercept) = integral?;
+        i16::try_from(stored.checked_mul(slope)?.checked_add(intercept)?).ok()
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    fn from_f64(v: f64) -> i16 {
+        v as i16
+    }
+}
+
+impl Target for f32 {
+    #[inline]
+    fn from_stored(stored: i64, layout: &Layout, _: Option<(i64, i64)>) -> Option<f32> {
+        Some((stored as f64 * layout.slope + layout.intercept) as f32)
+    }
+    fn to_f64(self) -> f64 {
+        f64::from(self)
+    }
+    fn from_f64(v: f64) -> f32 {
+        v as f32
+    }
+}
+
+/// What decoding one slice found.
+#[derive(Default)]
+struct SliceResult {
+    /// Every value fitted the target type.
+    fits: bool,
+    /// Smallest non-padding value.
+    min: Option<f64>,
+    /// One bit per sample: padding.
+    padding: Option<Vec<u64>>,
+}
+
+/// Converts one frame's decoded bytes into `out`.
+fn convert<T: Target>(bytes: &[u8], layout: &Layout, out: &mut [T]) -> SliceResult {
+    let (lo, hi) = layout.stored_range();
+    let integral = layout.integral();
+    let width = (layout.bits_allocated as usize).div_ceil(8);
+    let mut result = SliceResult { fits: true, ..SliceResult::default() };
+    let mut min = f64::INFINITY;
+    for (i, o) in out.iter_mut().enumerate() {
+        let raw = match width {
+            1 => u64::from(bytes[i]),
+            2 => u64::from(u16::from_ne_bytes([bytes[2 * i], bytes[2 * i + 1]])),
+            _ => u64::from(u32::from_ne_bytes([
+                bytes[4 * i],
+                bytes[4 * i + 1],
+                bytes[4 * i + 2],
+                bytes[4 * i + 3],
+            ])),
+        };
+        let stored = layout.stored(raw);
+        if layout.is_padding(stored) {
+            let bits = result.padding.get_or_insert_with(|| vec![0u64; out_len_words(bytes.len() / width)]);
+            bits[i / 64] |= 1 << (i % 64);
+            continue;
+        }
+        let stored = if layout.monochrome1 { lo + hi - stored } else { stored };
+        match T::from_stored(stored, layout, integral) {
+            Some(v) => {
+                *o = v;
+                min = min.min(v.to_f64());
+            }
+            None => {
+                result.fits = false;
+                return result;
+            }
+        }
+    }
+    result.min = min.is_finite().then_some(min);
+    result
+}
+
+fn out_len_words(samples: usize) -> usize {
+    samples.div_ceil(64)
+}
+
+/// One file's share of the work: its frames and where each goes.
+struct FileJob<'a, T> {
+    path: &'a Path,
+    transfer_syntax: &'a str,
+    frames: Vec<(u32, Layout, &'a mut [T])>,
+}
+
+/// Decodes `slices` (in this order) into one buffer of `rows * columns` samples per slice.
+/// `done` is called with the number of slices decoded so far.
+pub fn decode(slices: &[&SliceHeader], done: &(dyn Fn(usize) + Sync)) -> Result<Samples, ReadError> {
+    let integral = slices.iter().all(|s| Layout::of(s).integral().is_some());
+    if integral {
+        if let Some(samples) = decode_as::<i16>(slices, done)? {
+            return Ok(Samples::I16(samples));
+        }
+    }
+    let samples = decode_as::<f32>(slices, done)?.expect("every value fits f32");
+    Ok(Samples::F32(samples))
+}
+
+/// `None` when some value does not fit `T`.
+fn decode_as<T: Target>(
+    slices: &[&SliceHeader],
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<Option<Vec<T>>, ReadError> {
+    let per_slice = slices[0].rows as usize * slices[0].columns as usize;
+    let mut out = vec![T::default(); per_slice * slices.len()];
+    let mut jobs: Vec<FileJob<T>> = Vec::new();
+    let mut by_path: std::collections::HashMap<&Path, usize> = Default::default();
+    for (s, chunk) in slices.iter().zip(out.chunks_mut(per_slice)) {
+        let job = *by_path.entry(s.path.as_path()).or_insert_with(|| {
+            jobs.push(FileJob { path: &s.path, transfer_syntax: &s.transfer_syntax, frames: Vec::new() });
+            jobs.len() - 1
+        });
+        jobs[job].frames.push((s.frame, Layout::of(s), chunk));
+    }
+    let counter = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Vec<SliceResult>> = jobs
+        .into_par_iter()
+        .map(|job| {
+            let r = decode_file(job);
+            if let Ok(r) = &r {
+                done(counter.fetch_add(r.len(), std::sync::atomic::Ordering::Relaxed) + r.len());
+            }
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    let results: Vec<SliceResult> = results.into_iter().flatten().collect();
+    if !results.iter().all(|r| r.fits) {
+        return Ok(None);
+    }
+    fill_padding(&mut out, per_slice, &results);
+    Ok(Some(out))
+}
+
+/// Sets padding samples to the smallest non-padding value of the whole volume.
+fn fill_padding<T: Target>(out: &mut [T], per_slice: usize, results: &[SliceResult]) {
+    if results.iter().all(|r| r.padding.is_none()) {
+        return;
+    }
+    let floor = results.iter().filter_map(|r| r.min).fold(f64::INFINITY, f64::min);
+    let floor = T::from_f64(if floor.is_finite() { floor } else { 0.0 });
+    out.par_chunks_mut(per_slice).zip(results).for_each(|(slice, r)| {
+        if let Some(bits) = &r.padding {
+            for (i, v) in slice.iter_mut().enumerate() {
+                if bits[i / 64] >> (i % 64) & 1 == 1 {
+                    *v = floor;
+                }
+            }
+        }
+    });
+}
+
+/// Results come back in the order of `job.frames`.
+fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadError> {
+    let path = job.path;
+    let obj = dicom_object::OpenFileOptions::new()
+        .open_file(path)
+        .map_err(|source| ReadError::DicomOpen { path: path.to_path_buf(), source: Box::new(source) })?;
+    let decode_error = |source| ReadError::DicomDecode {
+        path: path.to_path_buf(),
+        transfer_syntax: transfer_syntax_name(job.transfer_syntax),
+        source: Box::new(source),
+    };
+    job.frames
+        .into_par_iter()
+        .map(|(frame, layout, out)| match obj.decode_pixel_data_frame(frame) {
+            Ok(decoded) => {
+                let bytes = decoded.frame_data(0).map_err(decode_error)?;
+                check_decoded(path, &decoded, &layout, out.len(), bytes.len())?;
+                let layout = Layout { bits_allocated: decoded.bits_allocated(), ..layout };
+                Ok(convert(bytes, &layout, out))
+            }
+            Err(e) => {
+                let retry =
+                    JPEG_LS.contains(&job.transfer_syntax).then(|| jpeg_ls_without_stray_zeros(&obj, frame));
+                let Some(Some(bytes)) = retry else { return Err(decode_error(e)) };
+                let width = (layout.bits_allocated as usize).div_ceil(8);
+                if bytes.len() != out.len() * width {
+                    return Err(decode_error(e));
+                }
+                Ok(convert(&bytes, &layout, out))
+            }
+        })
+        .collect()
+}
+
+const JPEG_LS: [&str; 2] = ["1.2.840.10008.1.2.4.80", "1.2.840.10008.1.2.4.81"];
+
+/// Decodes a JPEG-LS frame after removing zero bytes between the entropy-coded data and
+/// the EOI marker, which some encoders wrote (the WG04 MR1 sample) and CharLS 2.4 rejects
+/// (charls issue 437); `None` when that does not help.
+fn jpeg_ls_without_stray_zeros(obj: &dicom_object::DefaultDicomObject, frame: u32) -> Option<Vec<u8>> {
+    use dicom_encoding::adapters::PixelDataObject;
+    let mut data = obj.frame_pixel_data(frame)?.into_owned();
+    while data.len() > 2 && data.ends_with(&[0]) {
+        data.pop(); // fragment padding to an even length
+    }
+    if !data.ends_with(&[0xFF, 0xD9]) {
+        return None;
+    }
+    let eoi = data.len() - 2;
+    let mut start = eoi;
+    while start > 0 && data[start - 1] == 0 {
+        start -= 1;
+    }
+    if start == eoi {
+        return None;
+    }
+    data.drain(start..eoi);
+    charls::CharLS::default().decode(&data).ok()
+}
+
+fn check_decoded(
+    path: &Path,
+    decoded: &dicom_pixeldata::DecodedPixelData<'_>,
+    layout: &Layout,
+    samples: usize,
+    bytes: usize,
+) -> Result<(), ReadError> {
+    let width = (decoded.bits_allocated() as usize).div_ceil(8);
+    let mismatch = |detail: String| Err(ReadError::DicomMismatch { path: path.to_path_buf(), detail });
+    if decoded.samples_per_pixel() != 1 {
+        return mismatch(format!(
+            "{} samples per pixel, expected 1 (grayscale)",
+            decoded.samples_per_pixel()
+        ));
+    }
+    if !matches!(width, 1 | 2 | 4) || layout.bits_stored > decoded.bits_allocated() {
+        return mismatch(format!(
+            "BitsAllocated {} with BitsStored {}; mcube reads 8, 16 and 32-bit samples",
+            decoded.bits_allocated(),
+            layout.bits_stored
+        ));
+    }
+    if decoded.rows() as usize * decoded.columns() as usize != samples || bytes < samples * width {
+        return mismatch(format!(
+            "the pixel data holds {} bytes for {}x{} samples; expected {} samples of {} bytes",
+            bytes,
+            decoded.columns(),
+            decoded.rows(),
+            samples,
+            width
+        ));
+    }
+    Ok(())
+}
+
+/// "JPEG 2000 Image Compression (1.2.840.10008.1.2.4.91)", or the UID alone when unknown.
+pub fn transfer_syntax_name(uid: &str) -> String {
+    use dicom_encoding::TransferSyntaxIndex;
+    match dicom_transfer_syntax_registry::TransferSyntaxRegistry.get(uid) {
+        Some(ts) => format!("{} ({uid})", ts.name()),
+        None => format!("unknown transfer syntax {uid}"),
+    }
+}
+
+/// Whether mcube can decode pixel data in this transfer syntax.
+pub fn can_decode(uid: &str) -> bool {
+    use dicom_encoding::TransferSyntaxIndex;
+    dicom_transfer_syntax_registry::TransferSyntaxRegistry.get(uid).is_some_and(|ts| ts.can_decode_all())
+}
+
+/// Compares the decoded values of two slices (duplicate positions).
+pub fn same_pixels(a: &SliceHeader, b: &SliceHeader) -> Result<bool, ReadError> {
+    let sa = decode(&[a], &|_| {})?;
+    let sb = decode(&[b], &|_| {})?;
+    Ok(sa == sb)
+}
