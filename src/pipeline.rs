@@ -58,6 +58,12 @@ pub enum Error {
         /// The input.
         path: PathBuf,
     },
+    /// DICOM options for an input that is not DICOM.
+    #[error("--series and --allow-gaps apply to DICOM input, and {path} is not DICOM")]
+    NotDicom {
+        /// The input.
+        path: PathBuf,
+    },
     /// The iso value lies outside the data.
     #[error(
         "no surface at iso {iso}: values span {}..={}; choose an iso from {} up to (not including) {}{hint}",
@@ -156,13 +162,17 @@ pub struct Timings {
 /// Loads the input volume.
 ///
 /// # Errors
-/// `Read` for any reader error; `MissingRawLayout` for raw input without a layout.
+/// `Read` for any reader error; `MissingRawLayout` for raw input without a layout;
+/// `NotDicom` for DICOM options on another format.
 pub fn load(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
     let format = match config.input_format {
         Some(f) => f,
         None if config.raw.is_some() => InputFormat::Raw,
         None => io::detect_format(&config.input)?,
     };
+    if format != InputFormat::Dicom && (config.dicom.series.is_some() || config.dicom.allow_gaps) {
+        return Err(Error::NotDicom { path: config.input.clone() });
+    }
     match format {
         InputFormat::Dicom => load_dicom(config, progress),
         InputFormat::Nifti => Ok(io::read_nifti(&config.input, &config.nifti)?),

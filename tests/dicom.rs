@@ -204,6 +204,25 @@ fn the_mesh_command_reads_a_dicom_folder_and_says_which_series() {
     assert_eq!(run.code, 1, "{run}");
     assert!(run.stderr.contains("no series matches --series 77") && run.stderr.contains("201"), "{run}");
     assert_eq!(cli.files(), vec!["bone.stl"]);
+    // DICOM options on other input are an error, not ignored.
+    write_raw_i16(&cli.path("x.raw"), &[0; 8]);
+    let run = cli.run(&[
+        "x.raw",
+        "--dims",
+        "2,2,2",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "1,1,1",
+        "--series",
+        "2",
+        "--iso",
+        "0",
+        "-o",
+        "x.stl",
+    ]);
+    assert_eq!(run.code, 1, "{run}");
+    assert!(run.stderr.contains("apply to DICOM input"), "{run}");
 }
 
 /// Centre of the enclosed volume of a closed mesh (signed tetrahedra from the origin).
@@ -652,4 +671,75 @@ fn bad_dicom_input_fails_clearly_without_output() {
     write_slice(&mixed.join("odd"), &odd);
     let err = run_on(&mixed);
     assert!(err.contains("mixes 4 slices of 4x3") && err.contains("--series 3.1 or --series 3.2"), "{err}");
+}
+
+#[test]
+fn htj2k_lossless_decodes_to_the_encoded_samples() {
+    // The shared data has no HTJ2K file; OpenJPH's encoder (Debian openjph-tools, which
+    // scripts/setup installs) makes one from samples known here.
+    let Ok(encoder) = which("ojph_compress") else {
+        eprintln!("skipped: ojph_compress is not installed (Debian package openjph-tools)");
+        return;
+    };
+    let cli = Cli::new();
+    let (columns, rows) = (40u16, 30u16);
+    let stored: Vec<i32> = (0..rows as i32 * columns as i32).map(|i| (i * 37) % 4096).collect();
+    let raw: Vec<u8> = stored.iter().flat_map(|&v| (v as u16).to_le_bytes()).collect();
+    std::fs::write(cli.path("in.yuv"), raw).unwrap();
+    let out = std::process::Command::new(encoder)
+        .args(["-i", "in.yuv", "-o", "out.j2c", "-reversible", "true", "-num_comps", "1", "-signed", "false"])
+        .args(["-bit_depth", "12", "-downsamp", "{1,1}", "-dims", &format!("{{{columns},{rows}}}")])
+        .current_dir(cli.dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let codestream = std::fs::read(cli.path("out.j2c")).unwrap();
+    let dir = cli.path("series");
+    std::fs::create_dir_all(&dir).unwrap();
+    for k in 0..2 {
+        let s = Slice {
+            rows,
+            columns,
+            stored: stored.clone(),
+            signed: false,
+            bits_stored: 12,
+            intercept: -1024.0,
+            instance: k + 1,
+            ..Slice::axial(f64::from(k) * 2.0)
+        };
+        write_slice_encoded(
+            &dir.join(format!("s{k}")),
+            &s,
+            Some(("1.2.840.10008.1.2.4.201", codestream.clone())),
+        );
+    }
+    let v = read_default(&dir);
+    let expected: Vec<f64> = stored.iter().chain(&stored).map(|&v| f64::from(v) - 1024.0).collect();
+    assert_eq!(values(&v), expected);
+    // Signed samples would come back wrong from the decoder: refused, naming the syntax.
+    let signed = cli.path("signed");
+    std::fs::create_dir_all(&signed).unwrap();
+    for k in 0..2 {
+        let s = Slice {
+            rows,
+            columns,
+            stored: stored.clone(),
+            instance: k + 1,
+            ..Slice::axial(f64::from(k) * 2.0)
+        };
+        write_slice_encoded(
+            &signed.join(format!("s{k}")),
+            &s,
+            Some(("1.2.840.10008.1.2.4.201", codestream.clone())),
+        );
+    }
+    let run = cli.run(&[signed.to_str().unwrap(), "--iso", "0", "-o", "x.stl"]);
+    assert_eq!(run.code, 1, "{run}");
+    assert!(run.stderr.contains("signed samples in High-Throughput JPEG 2000"), "{run}");
+}
+
+/// The path of `program` on PATH.
+fn which(program: &str) -> Result<PathBuf, ()> {
+    let path = std::env::var_os("PATH").ok_or(())?;
+    std::env::split_paths(&path).map(|d| d.join(program)).find(|p| p.is_file()).ok_or(())
 }

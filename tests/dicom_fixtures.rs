@@ -80,6 +80,12 @@ fn strings(values: &[f64]) -> PrimitiveValue {
 
 /// Writes `s` as an explicit VR little endian Part 10 file.
 pub fn write_slice(path: &Path, s: &Slice) {
+    write_slice_encoded(path, s, None);
+}
+
+/// Writes `s`, with its pixels as `(transfer syntax UID, one compressed frame)` when given,
+/// else native.
+pub fn write_slice_encoded(path: &Path, s: &Slice, encoded: Option<(&str, Vec<u8>)>) {
     let mut obj = InMemDicomObject::new_empty();
     let class = if s.modality == "MR" { uids::MR_IMAGE_STORAGE } else { uids::CT_IMAGE_STORAGE };
     let instance_uid = format!("{}.{}.{}", s.series_uid, s.acquisition.unwrap_or(0), s.instance);
@@ -119,10 +125,19 @@ pub fn write_slice(path: &Path, s: &Slice) {
         obj.put(DataElement::new(tags::PIXEL_PADDING_VALUE, if s.signed { VR::SS } else { VR::US }, value));
     }
     assert_eq!(s.stored.len(), s.rows as usize * s.columns as usize);
-    let words: Vec<u16> = s.stored.iter().map(|&v| v as u16).collect();
-    obj.put(DataElement::new(tags::PIXEL_DATA, VR::OW, PrimitiveValue::U16(words.into())));
-    let file =
-        obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(uids::EXPLICIT_VR_LITTLE_ENDIAN)).unwrap();
+    let syntax = match encoded {
+        Some((syntax, frame)) => {
+            let fragments = dicom_core::value::PixelFragmentSequence::new_fragments(vec![frame]);
+            obj.put(DataElement::new(tags::PIXEL_DATA, VR::OB, fragments));
+            syntax
+        }
+        None => {
+            let words: Vec<u16> = s.stored.iter().map(|&v| v as u16).collect();
+            obj.put(DataElement::new(tags::PIXEL_DATA, VR::OW, PrimitiveValue::U16(words.into())));
+            uids::EXPLICIT_VR_LITTLE_ENDIAN
+        }
+    };
+    let file = obj.with_meta(FileMetaTableBuilder::new().transfer_syntax(syntax)).unwrap();
     file.write_to_file(path).unwrap();
 }
 

@@ -248,6 +248,17 @@ fn fill_padding<T: Target>(out: &mut [T], per_slice: usize, results: &[SliceResu
 /// Results come back in the order of `job.frames`.
 fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadError> {
     let path = job.path;
+    if HTJ2K.contains(&job.transfer_syntax) && job.frames.iter().any(|(_, layout, _)| layout.signed) {
+        // Measured: OpenJPEG's Rust port (openjp2 0.6) returns 32767 for every negative
+        // sample of a signed 16-bit HTJ2K codestream that OpenJPH round-trips exactly.
+        return Err(ReadError::DicomMismatch {
+            path: path.to_path_buf(),
+            detail: format!(
+                "signed samples in {} are not decoded correctly by mcube's JPEG 2000 decoder; convert the series to uncompressed or JPEG 2000 (for example with gdcmconv --raw)",
+                transfer_syntax_name(job.transfer_syntax)
+            ),
+        });
+    }
     let obj = dicom_object::OpenFileOptions::new()
         .open_file(path)
         .map_err(|source| ReadError::DicomOpen { path: path.to_path_buf(), source: Box::new(source) })?;
@@ -278,6 +289,8 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
         })
         .collect()
 }
+
+const HTJ2K: [&str; 3] = ["1.2.840.10008.1.2.4.201", "1.2.840.10008.1.2.4.202", "1.2.840.10008.1.2.4.203"];
 
 const JPEG_LS: [&str; 2] = ["1.2.840.10008.1.2.4.80", "1.2.840.10008.1.2.4.81"];
 
