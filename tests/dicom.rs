@@ -323,7 +323,7 @@ fn wg04_lossless_encodings_decode_identical_to_the_reference() {
             let samples = dicom::decode_all(&scan(&file).candidates[0]).unwrap();
             assert!(samples == reference, "{} differs from the uncompressed reference", file.display());
         }
-        // Lossy encodings decode close to the reference, or fail naming the syntax.
+        // Lossy encodings decode to the reference's size, or fail naming the syntax.
         for encoding in ["J2KI", "JLSN", "JPLY"] {
             let file = root.join(format!("{encoding}/{image}_{encoding}"));
             if !file.exists() {
@@ -344,6 +344,24 @@ fn wg04_lossless_encodings_decode_identical_to_the_reference() {
             }
         }
     }
+}
+
+#[test]
+fn info_marks_what_cannot_be_decoded() {
+    let Some(file) = testdata("dicom-test-files/data/WG04/JPLY/MR1_JPLY") else { return };
+    let cli = Cli::new();
+    let run = cli.run(&["info", file.to_str().unwrap()]);
+    assert_eq!(run.code, 0, "{run}");
+    let table = String::from_utf8(run.stdout).unwrap();
+    assert!(table.contains("JPEG Extended [cannot decode: 12-bit JPEG extended"), "{table}");
+}
+
+#[test]
+fn dicom2nifti_tilted_series_is_meshed_on_the_true_grid() {
+    let Some(dir) = testdata("dicom2nifti/tests/data/failing/gantrytilting") else { return };
+    let stack = scan(&dir).candidates[0].stack();
+    assert!((stack.tilt_deg - 14.0).abs() < 0.05, "tilt {}", stack.tilt_deg);
+    check_true_grid(&dir, 4, -900.0);
 }
 
 #[test]
@@ -742,4 +760,30 @@ fn htj2k_lossless_decodes_to_the_encoded_samples() {
 fn which(program: &str) -> Result<PathBuf, ()> {
     let path = std::env::var_os("PATH").ok_or(())?;
     std::env::split_paths(&path).map(|d| d.join(program)).find(|p| p.is_file()).ok_or(())
+}
+
+#[test]
+fn dicom2nifti_series_in_five_encodings_match_their_ground_truth() {
+    let Some(root) = testdata("dicom2nifti/tests/data/generic") else { return };
+    for case in ["anatomical", "compressed_j2k", "compressed_jpeg", "compressed_jpegls", "compressed_rle"] {
+        let dir = root.join(case);
+        assert_matches_reference(&dir.join("001"), &dir.join("001_ground_truth.nii.gz"));
+    }
+}
+
+#[test]
+fn enhanced_frames_get_their_own_rescale() {
+    // Philips enhanced MR: slope 4.2588... in every frame's Pixel Value Transformation
+    // Sequence and none at the top level or in the shared groups.
+    let Some(dir) = testdata("dicom2nifti/tests/data/philips_enhanced/anatomical/001") else { return };
+    let v = read_default(&dir);
+    assert_eq!(v.dims()[2], 8);
+    assert!(matches!(v.samples(), Samples::F32(_)));
+    let slope = 4.25885225885225;
+    let vals = values(&v);
+    assert!(
+        vals.iter().all(|x| ((x / slope) - (x / slope).round()).abs() < 1e-3),
+        "values are not multiples of the slope"
+    );
+    assert!(vals.iter().cloned().fold(0.0, f64::max) > 1000.0);
 }

@@ -55,14 +55,24 @@ pub fn info(input: &Path, stats: bool, json: bool) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn short_syntax(uid: &str) -> String {
-    let name = dicom::transfer_syntax_name(uid);
-    let name = name.split(" (").next().unwrap_or(&name).to_string();
-    if dicom::can_decode(uid) {
-        name
-    } else {
-        format!("{name} [cannot decode]")
-    }
+/// The candidate's transfer syntaxes by name, each marked when its slices cannot be decoded.
+fn syntaxes(c: &Candidate) -> String {
+    c.transfer_syntaxes()
+        .iter()
+        .map(|uid| {
+            let name = dicom::transfer_syntax_name(uid);
+            let name = name.split(" (").next().unwrap_or(&name).to_string();
+            match problem(c, uid) {
+                Some(why) => format!("{name} [cannot decode: {why}]"),
+                None => name,
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn problem(c: &Candidate, uid: &str) -> Option<&'static str> {
+    c.slices.iter().filter(|s| s.transfer_syntax == uid).find_map(dicom::decode_problem)
 }
 
 fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
@@ -117,7 +127,7 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
             format!("{:.4}x{:.4}", s0.pixel_spacing[1], s0.pixel_spacing[0]),
             steps,
             format!("{:.2}", stack.tilt_deg),
-            c.transfer_syntaxes().iter().map(|t| short_syntax(t)).collect::<Vec<_>>().join(", "),
+            syntaxes(c),
         ];
         match &stats[i] {
             Stats::None => {}
@@ -186,7 +196,8 @@ fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
                 "transfer_syntaxes": c.transfer_syntaxes().iter().map(|t| json!({
                     "uid": t,
                     "name": dicom::transfer_syntax_name(t),
-                    "decodable": dicom::can_decode(t),
+                    "decodable": problem(c, t).is_none(),
+                    "problem": problem(c, t),
                 })).collect::<Vec<_>>(),
             });
             match &stats[i] {

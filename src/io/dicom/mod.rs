@@ -18,7 +18,7 @@ mod pixels;
 mod series;
 
 pub use header::{looks_like_dicom, Skip, SliceHeader};
-pub use pixels::{can_decode, transfer_syntax_name};
+pub use pixels::{can_decode, decode_problem, transfer_syntax_name};
 pub use series::{Candidate, Stack, GAP_FACTOR};
 
 use crate::io::ReadError;

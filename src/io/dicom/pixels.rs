@@ -290,6 +290,8 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
         .collect()
 }
 
+const JPEG_EXTENDED: &str = "1.2.840.10008.1.2.4.51";
+
 const HTJ2K: [&str; 3] = ["1.2.840.10008.1.2.4.201", "1.2.840.10008.1.2.4.202", "1.2.840.10008.1.2.4.203"];
 
 const JPEG_LS: [&str; 2] = ["1.2.840.10008.1.2.4.80", "1.2.840.10008.1.2.4.81"];
@@ -362,10 +364,23 @@ pub fn transfer_syntax_name(uid: &str) -> String {
     }
 }
 
-/// Whether mcube can decode pixel data in this transfer syntax.
+/// Whether mcube can decode pixel data in this transfer syntax at all.
 pub fn can_decode(uid: &str) -> bool {
     use dicom_encoding::TransferSyntaxIndex;
     dicom_transfer_syntax_registry::TransferSyntaxRegistry.get(uid).is_some_and(|ts| ts.can_decode_all())
+}
+
+/// Why the pixels of slice `s` cannot be decoded, when its header already tells.
+pub fn decode_problem(s: &SliceHeader) -> Option<&'static str> {
+    if !can_decode(&s.transfer_syntax) {
+        Some("no decoder for this transfer syntax")
+    } else if JPEG_EXTENDED == s.transfer_syntax && s.bits_stored > 8 {
+        Some("12-bit JPEG extended is not supported by the JPEG decoder")
+    } else if HTJ2K.contains(&s.transfer_syntax.as_str()) && s.signed {
+        Some("signed samples in HTJ2K are not decoded correctly by the JPEG 2000 decoder")
+    } else {
+        None
+    }
 }
 
 /// Compares the decoded values of two slices (duplicate positions).
