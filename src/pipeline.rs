@@ -4,7 +4,10 @@
 //! can use the steps (`load`, `extract`, `check_and_write`) on their own. Values are
 //! typed here; flag strings and the terminal belong to `cli`.
 
-use crate::io::{self, DicomOptions, Frame, InputFormat, NiftiOptions, RawOptions, ReadError, WriteError};
+use crate::io::{
+    self, DicomOptions, Frame, InputFormat, MeshFormat, NiftiOptions, Placement, RawOptions, ReadError,
+    WriteError,
+};
 use crate::mc33::{self, ExtractOptions, Space};
 use crate::mesh::{self, check, Mesh};
 use crate::volume::Volume;
@@ -30,6 +33,10 @@ pub struct Config {
     pub cap: bool,
     /// Output frame.
     pub frame: Frame,
+    /// Output format.
+    pub format: MeshFormat,
+    /// Translate the mesh so its bounding box is centred at the origin of the output frame.
+    pub center: bool,
     /// Accept an empty surface (an iso at or above every sample) instead of failing.
     pub allow_empty: bool,
     /// Run the invariant checker on the mesh (closed, manifold, oriented, clean).
@@ -142,6 +149,9 @@ pub struct Summary {
     pub volume: f64,
     /// The invariant report, when checking was on.
     pub report: Option<check::Report>,
+    /// With `center`, the bounding-box centre (in the output frame) subtracted from every
+    /// written position.
+    pub center_offset: Option<[f32; 3]>,
     /// Time spent per stage.
     pub timings: Timings,
 }
@@ -267,6 +277,7 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         area,
         volume: enclosed,
         report: None,
+        center_offset: None,
         timings,
     };
     Ok((mesh, summary))
@@ -294,6 +305,8 @@ pub fn check_and_write(
     progress: &dyn Progress,
 ) -> Result<(), Error> {
     progress.stage("write");
+    let placement =
+        if config.center { Placement::centred(config.frame, mesh) } else { Placement::new(config.frame) };
     let (report, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
@@ -303,14 +316,17 @@ pub fn check_and_write(
         let started = Instant::now();
         let written = match destination {
             Destination::File(path) => {
-                io::write_binary_stl_file(mesh, config.frame, path).map_err(Error::Write)
+                io::write_mesh_file(mesh, config.format, &placement, path).map_err(Error::Write)
             }
-            Destination::Stream(out) => io::write_binary_stl(mesh, config.frame, out).map_err(Error::Stream),
+            Destination::Stream(out) => {
+                io::write_mesh(mesh, config.format, &placement, out).map_err(Error::Stream)
+            }
         };
         let write_time = started.elapsed();
         let (report, check_time) = checker.join().expect("the mesh checker does not panic");
         (report, check_time, written, write_time)
     });
+    summary.center_offset = config.center.then_some(placement.offset);
     summary.report = report;
     summary.timings.check = check_time;
     summary.timings.write = write_time;

@@ -3,7 +3,7 @@
 
 use crate::util::*;
 
-fn ball(dims: [usize; 3]) -> Vec<i16> {
+pub fn ball(dims: [usize; 3]) -> Vec<i16> {
     let c = dims.map(|d| (d as f64 - 1.0) / 2.0);
     let r = dims.iter().copied().min().unwrap() as f64 / 3.0;
     sample(dims, |p| {
@@ -289,6 +289,8 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
         iso: 0.0,
         cap: true,
         frame: Frame::Lps,
+        format: mcube::io::MeshFormat::StlBinary,
+        center: false,
         allow_empty: false,
         check: true,
     };

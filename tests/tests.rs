@@ -10,6 +10,7 @@ mod cells;
 mod cli;
 mod dicom;
 mod dicom_fixtures;
+mod formats;
 mod metamorphic;
 mod nifti;
 mod properties;

@@ -1,8 +1,11 @@
-"""Validate mcube's STL output with pyvista, the library a user would open it with.
+"""Validate mcube's output with pyvista, the library a user would open it with.
 
-For each case the script writes an input volume, runs the mcube binary, loads the STL with
+For each case the script writes an input volume, runs the mcube binary, loads the mesh with
 pyvista and asserts: no open edges, manifold, a single connected surface where one is
-expected, and area and volume equal to what mcube itself reported (its summary line).
+expected, and area and volume equal to what mcube itself reported (its summary line). One
+case is written in every format and mode (binary and ASCII STL, binary and ASCII PLY, OBJ):
+pyvista must read each, find it closed, and measure the same area and volume in all of
+them to 1e-6 relative.
 
 Usage: python tests/validate_pyvista.py path/to/mcube
 Real scans from ../shared/testdata are used when present and skipped with a message when not.
@@ -67,6 +70,18 @@ def main():
         write_raw(tmp / "ball.raw", ball)
         raw = ["--dims", "64,56,48", "--dtype", "i16", "--spacing", "0.8,0.8,1"]
         check("int16 ball", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0"], tmp / "ball.stl", components=1)
+
+        formats = {"stl": [], "ascii.stl": ["--ascii"], "ply": [], "ascii.ply": ["--ascii"], "obj": []}
+        measured = {}
+        for name, extra in formats.items():
+            out = tmp / f"ball.{name}"
+            check(f"int16 ball as {name}", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0", *extra], out, components=1)
+            mesh = pv.read(str(out))
+            measured[name] = (mesh.area, mesh.volume)
+        area0, volume0 = measured["ply"]
+        for name, (area, volume) in measured.items():
+            assert abs(area / area0 - 1) < 1e-6 and abs(volume / volume0 - 1) < 1e-6, f"{name}: {area} {volume} vs ply {area0} {volume0}"
+        print(f"ok every format: the same area and volume to 1e-6 in {', '.join(measured)}")
 
         # Integer data where many samples equal the iso value exactly.
         ties = ((x.astype(int) + 2 * y.astype(int) + 3 * z.astype(int)) % 4).astype("<i2")

@@ -8,15 +8,16 @@ use std::path::PathBuf;
 ///
 /// mcube extracts the isosurface at --iso with Marching Cubes 33 (topologically correct
 /// against the trilinear interpolant), closes objects cut by the volume border, checks the
-/// mesh (closed, manifold, oriented, no degenerate triangles) and writes binary STL in
-/// patient coordinates (LPS, mm) unless --frame says otherwise.
+/// mesh (closed, manifold, oriented, no degenerate triangles) and writes STL, PLY or OBJ
+/// (by the output's extension) in patient coordinates (LPS, mm) unless --frame says
+/// otherwise. The input may be a DICOM folder, a NIfTI-1 file or a raw volume.
 #[derive(Parser, Debug)]
 #[command(
     name = "mcube",
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.stl"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply"
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of
@@ -35,8 +36,9 @@ pub struct Args {
     #[arg(long, required = true, allow_negative_numbers = true, value_name = "VALUE")]
     pub iso: Option<f64>,
 
-    /// Output mesh (binary STL); "-" writes to standard output. Written to a temporary file
-    /// in the same folder and renamed into place, so a failure leaves no partial file
+    /// Output mesh; the format follows the extension (.stl, .ply, .obj) unless --format.
+    /// "-" writes to standard output (binary STL unless --format). Written to a temporary
+    /// file in the same folder and renamed into place, so a failure leaves no partial file
     /// (symbolic links are followed; devices and named pipes are written directly).
     #[arg(short = 'o', long, required = true, value_name = "OUT")]
     pub output: Option<PathBuf>,
@@ -45,6 +47,20 @@ pub struct Args {
     /// voxel (sample indices, no scaling).
     #[arg(long, value_enum, default_value_t = FrameArg::Lps)]
     pub frame: FrameArg,
+
+    /// Output format, instead of the one the extension of OUT names: stl (binary STL), ply
+    /// (binary little-endian PLY, shared vertices), obj (shared vertices).
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub format: Option<OutputFormatArg>,
+
+    /// Write text instead of binary: ASCII STL or ASCII PLY (OBJ is always text).
+    #[arg(long)]
+    pub ascii: bool,
+
+    /// Translate the mesh so the centre of its bounding box is at the origin (for printing);
+    /// the offset is written into the file's frame statement (CENTERED_BY=x,y,z).
+    #[arg(long)]
+    pub center: bool,
 
     /// Leave objects that touch the volume border open instead of capping them.
     #[arg(long)]
@@ -155,6 +171,17 @@ pub enum FrameArg {
     Ras,
     /// Sample index units.
     Voxel,
+}
+
+/// Output formats.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OutputFormatArg {
+    /// STL (binary unless --ascii).
+    Stl,
+    /// PLY (binary little endian unless --ascii).
+    Ply,
+    /// Wavefront OBJ (text).
+    Obj,
 }
 
 /// Input formats.

@@ -1,7 +1,7 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
-use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg};
-use mcube::io::{DicomOptions, Endian, Frame, InputFormat, NiftiOptions, RawOptions, SampleType};
+use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg};
+use mcube::io::{DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, SampleType};
 use mcube::pipeline::Config;
 use std::path::PathBuf;
 
@@ -37,6 +37,39 @@ fn sample_type(d: DtypeArg) -> SampleType {
     }
 }
 
+/// The output format: `--format`, else the extension of `output`; `--ascii` picks text.
+fn output_format(
+    output: &Output,
+    format: Option<OutputFormatArg>,
+    ascii: bool,
+) -> Result<MeshFormat, String> {
+    let format = match (format, output) {
+        (Some(f), _) => f,
+        (None, Output::Stdout) => OutputFormatArg::Stl,
+        (None, Output::File(path)) => {
+            let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+            match ext.as_deref() {
+                Some("stl") => OutputFormatArg::Stl,
+                Some("ply") => OutputFormatArg::Ply,
+                Some("obj") => OutputFormatArg::Obj,
+                _ => {
+                    return Err(format!(
+                        "cannot tell the output format from {}: name it .stl, .ply or .obj, or give --format stl|ply|obj",
+                        path.display()
+                    ))
+                }
+            }
+        }
+    };
+    Ok(match (format, ascii) {
+        (OutputFormatArg::Stl, false) => MeshFormat::StlBinary,
+        (OutputFormatArg::Stl, true) => MeshFormat::StlAscii,
+        (OutputFormatArg::Ply, false) => MeshFormat::PlyBinary,
+        (OutputFormatArg::Ply, true) => MeshFormat::PlyAscii,
+        (OutputFormatArg::Obj, _) => MeshFormat::Obj,
+    })
+}
+
 /// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
 pub fn settings(args: Args) -> Result<Settings, String> {
     let input = args.input.ok_or("an INPUT volume is required")?;
@@ -48,6 +81,7 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         p if p.as_os_str() == "-" => Output::Stdout,
         p => Output::File(p),
     };
+    let format = output_format(&output, args.format, args.ascii)?;
     let raw_wanted = args.input_format == Some(FormatArg::Raw)
         || args.dims.is_some()
         || args.dtype.is_some()
@@ -112,6 +146,8 @@ pub fn settings(args: Args) -> Result<Settings, String> {
             iso,
             cap: !args.no_cap,
             frame,
+            format,
+            center: args.center,
             allow_empty: args.allow_empty,
             check: !args.no_check,
         },

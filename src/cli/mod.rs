@@ -159,6 +159,11 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
             t.check.as_secs_f64(),
             t.write.as_secs_f64()
         );
+        if let Some([x, y, z]) = summary.center_offset {
+            eprintln!(
+                "mcube: centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex"
+            );
+        }
     }
     // Without capping, objects cut by the border are open by request; all else must hold.
     let failed = |r: &&mcube::mesh::check::Report| {

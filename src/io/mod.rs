@@ -1,4 +1,5 @@
-//! Readers (DICOM series, NIfTI-1, raw) that build a `Volume`, and writers (binary STL) that save a `Mesh`.
+//! Readers (DICOM series, NIfTI-1, raw) that build a `Volume`, and writers (STL, PLY, OBJ)
+//! that save a `Mesh`.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
 //! they set no policy (iso, smoothing). Writers write through a temporary file in the
@@ -6,13 +7,16 @@
 
 pub mod dicom;
 mod nifti;
+mod obj;
+mod ply;
 mod raw;
 mod stl;
+mod write;
 
 pub use self::dicom::DicomOptions;
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
-pub use self::stl::{write_binary_stl, write_binary_stl_file, Frame};
+pub use self::write::{write_mesh, write_mesh_file, Frame, MeshFormat, Placement};
 
 use std::path::{Path, PathBuf};
 
@@ -270,12 +274,14 @@ pub enum WriteError {
         source: std::io::Error,
     },
     /// The mesh has more triangles than the format can count.
-    #[error("{path}: {triangles} triangles do not fit in a binary STL (at most 4294967295)")]
+    #[error("{path}: {triangles} triangles do not fit in a {format} (binary STL holds at most 4294967295); write PLY or OBJ instead")]
     TooManyTriangles {
         /// The target.
         path: PathBuf,
         /// Triangles in the mesh.
         triangles: usize,
+        /// The format.
+        format: &'static str,
     },
 }
 

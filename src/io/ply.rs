@@ -1,0 +1,76 @@
+//! PLY writer (binary little endian or ASCII) with shared vertices, in a stated frame.
+//!
+//! Header: `ply`, the format line, `comment mcube <version>`, `comment SPACE=LPS UNITS=mm`
+//! (the frame and unit, as 3D Slicer states them in PLY comments), `element vertex N` with
+//! float x, y, z, `element face M` with `property list uchar int vertex_indices`. Triangles
+//! wind counter-clockwise seen from outside. Values in ASCII are the shortest form that
+//! reads back to the same f32 (Ryu). Follows the format as Turk (1994) describes it; the blocks
+//! are streamed from the mesh, never copied whole.
+
+use super::write::{push_floats, Placement};
+use crate::mesh::Mesh;
+use std::io::Write;
+
+fn header(mesh: &Mesh, placement: &Placement, binary: bool) -> String {
+    let format = if binary { "binary_little_endian" } else { "ascii" };
+    // int indices are what most readers expect; uint only when int cannot count them.
+    let index = if mesh.vertex_count() <= i32::MAX as usize { "int" } else { "uint" };
+    format!(
+        "ply\nformat {format} 1.0\ncomment mcube {}\ncomment {}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar {index} vertex_indices\nend_header\n",
+        env!("CARGO_PKG_VERSION"),
+        placement.contract(),
+        mesh.vertex_count(),
+        mesh.triangle_count(),
+    )
+}
+
+/// Writes `mesh` as PLY (`binary`: little endian; else ASCII) to `out`.
+///
+/// # Errors
+/// What `out` returns.
+///
+/// # Cost
+/// O(vertices + triangles); binary in 1 MiB blocks, ASCII formatted in parallel blocks.
+pub fn write_ply(
+    mesh: &Mesh,
+    placement: &Placement,
+    binary: bool,
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    out.write_all(header(mesh, placement, binary).as_bytes())?;
+    if binary {
+        let mut block = Vec::with_capacity(1 << 20);
+        for chunk in mesh.positions.chunks(1 << 16) {
+            block.clear();
+            for p in chunk {
+                for c in placement.apply(*p) {
+                    block.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+            out.write_all(&block)?;
+        }
+        for chunk in mesh.triangles.chunks(1 << 16) {
+            block.clear();
+            for t in chunk {
+                block.push(3);
+                for i in t {
+                    block.extend_from_slice(&i.to_le_bytes());
+                }
+            }
+            out.write_all(&block)?;
+        }
+    } else {
+        super::write::write_blocks(&mesh.positions, 16384, out, |chunk, text| {
+            for p in chunk {
+                push_floats(text, &placement.apply(*p));
+                text.push(b'\n');
+            }
+        })?;
+        super::write::write_blocks(&mesh.triangles, 16384, out, |chunk, text| {
+            for [a, b, c] in chunk {
+                let _ = writeln!(text, "3 {a} {b} {c}");
+            }
+        })?;
+    }
+    out.flush()
+}

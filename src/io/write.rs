@@ -1,0 +1,272 @@
+//! What every mesh writer shares: the output frame and placement, the format choice, and
+//! writing through a temporary file in the target folder that is renamed into place.
+//!
+//! The format modules (`stl.rs`, `ply.rs`, `obj.rs`) stream from the mesh in blocks; none
+//! builds a second copy of it.
+
+use super::WriteError;
+use crate::mesh::Mesh;
+use std::io::Write;
+use std::path::Path;
+
+/// The coordinate frame positions are written in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Frame {
+    /// DICOM patient coordinates, mm: x toward the patient's left, y posterior, z superior.
+    Lps,
+    /// NIfTI world coordinates, mm: x toward the right, y anterior, z superior.
+    Ras,
+    /// Sample index units, no scaling (the mesh must have been extracted in index space).
+    Voxel,
+}
+
+impl Frame {
+    /// The name used in file headers (`SPACE=...`).
+    pub fn space_name(self) -> &'static str {
+        match self {
+            Frame::Lps => "LPS",
+            Frame::Ras => "RAS",
+            Frame::Voxel => "IJK",
+        }
+    }
+
+    /// Maps an internal position (LPS mm, or index units for `Voxel`) to this frame.
+    #[inline]
+    pub fn apply(self, p: [f32; 3]) -> [f32; 3] {
+        match self {
+            Frame::Lps | Frame::Voxel => p,
+            Frame::Ras => [-p[0], -p[1], p[2]],
+        }
+    }
+}
+
+/// Where positions go: the frame, then a translation (`--center`), applied to every vertex.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placement {
+    /// The output frame.
+    pub frame: Frame,
+    /// Subtracted from every position after the frame is applied.
+    pub offset: [f32; 3],
+}
+
+impl Placement {
+    /// The frame alone, no translation.
+    pub fn new(frame: Frame) -> Placement {
+        Placement { frame, offset: [0.0; 3] }
+    }
+
+    /// The frame, translated so that the bounding box of `mesh` in that frame is centred at
+    /// the origin (the offset is the centre before the translation).
+    pub fn centred(frame: Frame, mesh: &Mesh) -> Placement {
+        let mut lo = [f32::INFINITY; 3];
+        let mut hi = [f32::NEG_INFINITY; 3];
+        for p in &mesh.positions {
+            let q = frame.apply(*p);
+            for k in 0..3 {
+                lo[k] = lo[k].min(q[k]);
+                hi[k] = hi[k].max(q[k]);
+            }
+        }
+        let offset = if mesh.positions.is_empty() {
+            [0.0; 3]
+        } else {
+            [0, 1, 2].map(|k| ((f64::from(lo[k]) + f64::from(hi[k])) / 2.0) as f32)
+        };
+        Placement { frame, offset }
+    }
+
+    /// The written position of internal position `p`.
+    #[inline]
+    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        let q = self.frame.apply(p);
+        [q[0] - self.offset[0], q[1] - self.offset[1], q[2] - self.offset[2]]
+    }
+
+    /// "SPACE=LPS UNITS=mm", as every format states it.
+    pub fn contract(&self) -> String {
+        let unit = if self.frame == Frame::Voxel { "voxel" } else { "mm" };
+        let mut s = format!("SPACE={} UNITS={unit}", self.frame.space_name());
+        if self.offset != [0.0; 3] {
+            let [x, y, z] = self.offset;
+            s += &format!(" CENTERED_BY={x},{y},{z}");
+        }
+        s
+    }
+}
+
+/// Output formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum MeshFormat {
+    /// Binary STL (one record per triangle; no shared vertices).
+    StlBinary,
+    /// ASCII STL.
+    StlAscii,
+    /// Binary little-endian PLY with shared vertices.
+    PlyBinary,
+    /// ASCII PLY with shared vertices.
+    PlyAscii,
+    /// Wavefront OBJ with shared vertices.
+    Obj,
+}
+
+impl MeshFormat {
+    /// Human-readable name ("binary STL").
+    pub fn name(self) -> &'static str {
+        match self {
+            MeshFormat::StlBinary => "binary STL",
+            MeshFormat::StlAscii => "ASCII STL",
+            MeshFormat::PlyBinary => "binary PLY",
+            MeshFormat::PlyAscii => "ASCII PLY",
+            MeshFormat::Obj => "OBJ",
+        }
+    }
+
+    /// Largest triangle count the format can hold.
+    fn max_triangles(self) -> usize {
+        match self {
+            MeshFormat::StlBinary => u32::MAX as usize,
+            _ => usize::MAX,
+        }
+    }
+}
+
+/// Writes `mesh` in `format` to `out`.
+///
+/// # Errors
+/// What `out` returns; `InvalidInput` when the mesh is too large for the format.
+pub fn write_mesh(
+    mesh: &Mesh,
+    format: MeshFormat,
+    placement: &Placement,
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    match format {
+        MeshFormat::StlBinary => super::stl::write_binary_stl(mesh, placement, out),
+        MeshFormat::StlAscii => super::stl::write_ascii_stl(mesh, placement, out),
+        MeshFormat::PlyBinary => super::ply::write_ply(mesh, placement, true, out),
+        MeshFormat::PlyAscii => super::ply::write_ply(mesh, placement, false, out),
+        MeshFormat::Obj => super::obj::write_obj(mesh, placement, out),
+    }
+}
+
+/// Writes `mesh` in `format` to `path`, through a temporary file in the same folder that is
+/// renamed into place only once complete.
+///
+/// # Errors
+/// `CreateFile` when the folder is not writable, `WriteFile`, `Rename`, `TooManyTriangles`.
+pub fn write_mesh_file(
+    mesh: &Mesh,
+    format: MeshFormat,
+    placement: &Placement,
+    path: &Path,
+) -> Result<(), WriteError> {
+    if mesh.triangle_count() > format.max_triangles() {
+        return Err(WriteError::TooManyTriangles {
+            path: path.to_path_buf(),
+            triangles: mesh.triangle_count(),
+            format: format.name(),
+        });
+    }
+    write_atomically(path, |w| write_mesh(mesh, format, placement, w))
+}
+
+/// Appends `values` to `text`, separated by single spaces, each in the shortest decimal
+/// form that reads back to the same f32 (Ryu; "3.0", "-0.1", "1e-7").
+#[inline]
+pub(super) fn push_floats(text: &mut Vec<u8>, values: &[f32]) {
+    let mut buffer = ryu::Buffer::new();
+    for (k, v) in values.iter().enumerate() {
+        if k > 0 {
+            text.push(b' ');
+        }
+        text.extend_from_slice(buffer.format(*v).as_bytes());
+    }
+}
+
+/// Formats `items` in parallel blocks of `block` items with `format` and writes the blocks
+/// in order, holding at most a few blocks per thread at a time (text formats).
+pub(super) fn write_blocks<T: Sync>(
+    items: &[T],
+    block: usize,
+    out: &mut dyn Write,
+    format: impl Fn(&[T], &mut Vec<u8>) + Sync,
+) -> std::io::Result<()> {
+    use rayon::prelude::*;
+    let window = block * 2 * rayon::current_num_threads().max(1);
+    for group in items.chunks(window) {
+        let texts: Vec<Vec<u8>> = group
+            .par_chunks(block)
+            .map(|chunk| {
+                let mut text = Vec::with_capacity(chunk.len() * 64);
+                format(chunk, &mut text);
+                text
+            })
+            .collect();
+        for t in &texts {
+            out.write_all(t)?;
+        }
+    }
+    Ok(())
+}
+
+/// Follows symbolic links (up to 40) to the path that will really be written, so that the
+/// rename replaces the link's target, not the link.
+fn resolve_links(path: &Path) -> std::path::PathBuf {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => match std::fs::read_link(&p) {
+                Ok(target) if target.is_absolute() => p = target,
+                Ok(target) => p = p.parent().map_or(target.clone(), |d| d.join(&target)),
+                Err(_) => break,
+            },
+            _ => break,
+        }
+    }
+    p
+}
+
+/// Runs `write` on a temporary file next to `path` and renames it to `path` on success;
+/// on failure the temporary file is removed. A path that is a device, a FIFO or a socket
+/// (`/dev/null`, `/dev/stdout`, a named pipe) is written directly: renaming over it would
+/// replace the special file with a regular one. Symbolic links are followed.
+pub(super) fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), WriteError> {
+    let special = std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir());
+    if special {
+        let write_error = |source| WriteError::WriteFile { path: path.to_path_buf(), source };
+        let file = std::fs::OpenOptions::new().write(true).open(path).map_err(write_error)?;
+        let mut buffered = std::io::BufWriter::with_capacity(1 << 20, file);
+        return write(&mut buffered).and_then(|()| buffered.flush()).map_err(write_error);
+    }
+    let target = resolve_links(path);
+    let path = target.as_path();
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder");
+        return Err(WriteError::CreateFile { path: path.to_path_buf(), dir, source });
+    }
+    let temp =
+        tempfile::Builder::new().prefix(".mcube-").suffix(".part").tempfile_in(&dir).map_err(|source| {
+            WriteError::CreateFile { path: path.to_path_buf(), dir: dir.clone(), source }
+        })?;
+    let mut buffered = std::io::BufWriter::with_capacity(1 << 20, temp);
+    write(&mut buffered).map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
+    let temp = buffered
+        .into_inner()
+        .map_err(|e| WriteError::WriteFile { path: path.to_path_buf(), source: e.into_error() })?;
+    // A temporary file is private (0600); the mesh gets ordinary permissions.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = temp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    temp.persist(path).map_err(|e| WriteError::Rename { path: path.to_path_buf(), source: e.error })?;
+    Ok(())
+}

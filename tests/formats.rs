@@ -1,0 +1,212 @@
+//! Output formats: every format and mode read back by an independent reader (stl_io,
+//! ply-rs-bw, a small OBJ reader here) gives the same vertices and triangles; the frame
+//! statement is in every file; frames and centring move vertices exactly as stated; small
+//! ASCII outputs match golden files.
+
+use crate::util::*;
+use mcube::io::{write_mesh, Frame, MeshFormat, Placement};
+use mcube::mesh::Mesh;
+use std::path::Path;
+
+/// A small closed mesh with non-round coordinates (a tetrahedron, outward).
+fn tetrahedron() -> Mesh {
+    Mesh {
+        positions: vec![[0.1, -2.5, 3.0], [10.75, -2.5, 3.0], [0.1, 7.125, 3.0], [0.1, -2.5, 12.3]],
+        triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+    }
+}
+
+fn written(mesh: &Mesh, format: MeshFormat, placement: &Placement) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    write_mesh(mesh, format, placement, &mut bytes).unwrap();
+    bytes
+}
+
+/// Triangles as position triples, for formats without shared vertices.
+fn soup(mesh: &Mesh) -> Vec<[[f32; 3]; 3]> {
+    mesh.triangles.iter().map(|t| t.map(|i| mesh.positions[i as usize])).collect()
+}
+
+fn read_stl_bytes(bytes: &[u8]) -> Mesh {
+    let read = stl_io::read_stl(&mut std::io::Cursor::new(bytes)).unwrap();
+    Mesh {
+        positions: read.vertices.iter().map(|v| [v[0], v[1], v[2]]).collect(),
+        triangles: read.faces.iter().map(|f| f.vertices.map(|i| i as u32)).collect(),
+    }
+}
+
+fn read_ply_bytes(bytes: &[u8]) -> (Mesh, Vec<String>) {
+    use ply_rs_bw::parser::Parser;
+    use ply_rs_bw::ply::{DefaultElement, Property};
+    let ply = Parser::<DefaultElement>::new().read_ply(&mut std::io::Cursor::new(bytes)).unwrap();
+    let float = |e: &DefaultElement, k: &str| match e.get(k) {
+        Some(Property::Float(v)) => *v,
+        other => panic!("{k} is {other:?}"),
+    };
+    let positions =
+        ply.payload["vertex"].iter().map(|v| [float(v, "x"), float(v, "y"), float(v, "z")]).collect();
+    let triangles = ply.payload["face"]
+        .iter()
+        .map(|f| match f.get("vertex_indices") {
+            Some(Property::ListInt(v)) => [v[0] as u32, v[1] as u32, v[2] as u32],
+            other => panic!("vertex_indices is {other:?}"),
+        })
+        .collect();
+    (Mesh { positions, triangles }, ply.header.comments.clone())
+}
+
+/// A minimal OBJ reader: `v` and `f` lines (1-based, `a`, `a/b` or `a//c` forms).
+fn read_obj_bytes(bytes: &[u8]) -> Mesh {
+    let text = std::str::from_utf8(bytes).unwrap();
+    let mut mesh = Mesh { positions: Vec::new(), triangles: Vec::new() };
+    for line in text.lines() {
+        let mut parts = line.split_whitespace();
+        match parts.next() {
+            Some("v") => {
+                let v: Vec<f32> = parts.map(|p| p.parse().unwrap()).collect();
+                mesh.positions.push([v[0], v[1], v[2]]);
+            }
+            Some("f") => {
+                let f: Vec<u32> =
+                    parts.map(|p| p.split('/').next().unwrap().parse::<u32>().unwrap() - 1).collect();
+                assert_eq!(f.len(), 3, "{line}");
+                mesh.triangles.push([f[0], f[1], f[2]]);
+            }
+            _ => {}
+        }
+    }
+    mesh
+}
+
+#[test]
+fn every_format_reads_back_exactly() {
+    // A real mesh: a ball with many shared vertices and irregular coordinates.
+    let volume = mcube::volume::Volume::new(
+        [18, 16, 14],
+        mcube::volume::Samples::F64(sample([18, 16, 14], |[x, y, z]| {
+            let d = ((x as f64 - 8.3).powi(2) + (y as f64 - 7.1).powi(2) + (z as f64 - 6.4).powi(2)).sqrt();
+            5.2 - d
+        })),
+        mcube::volume::Geometry::scaled([0.7, 0.9, 1.3]),
+        mcube::volume::Rescale::IDENTITY,
+    )
+    .unwrap();
+    let mesh = mcube::mc33::extract(&volume, &mcube::mc33::ExtractOptions::new()).unwrap();
+    let place = Placement::new(Frame::Lps);
+    for format in [MeshFormat::StlBinary, MeshFormat::StlAscii] {
+        let back = read_stl_bytes(&written(&mesh, format, &place));
+        assert_eq!(soup(&back), soup(&mesh), "{format:?}");
+    }
+    for format in [MeshFormat::PlyBinary, MeshFormat::PlyAscii] {
+        let (back, comments) = read_ply_bytes(&written(&mesh, format, &place));
+        assert_eq!(back.positions, mesh.positions, "{format:?}");
+        assert_eq!(back.triangles, mesh.triangles, "{format:?}");
+        assert!(comments.iter().any(|c| c == "SPACE=LPS UNITS=mm"), "{comments:?}");
+    }
+    let back = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &place));
+    assert_eq!((back.positions, back.triangles), (mesh.positions.clone(), mesh.triangles.clone()));
+}
+
+#[test]
+fn every_file_states_its_frame_and_unit() {
+    let mesh = tetrahedron();
+    for (frame, space, unit) in
+        [(Frame::Lps, "LPS", "mm"), (Frame::Ras, "RAS", "mm"), (Frame::Voxel, "IJK", "voxel")]
+    {
+        let statement = format!("SPACE={space} UNITS={unit}");
+        let place = Placement::new(frame);
+        let stl = written(&mesh, MeshFormat::StlBinary, &place);
+        assert!(String::from_utf8_lossy(&stl[..80]).contains(&statement));
+        assert!(!stl.starts_with(b"solid"));
+        let ascii = String::from_utf8(written(&mesh, MeshFormat::StlAscii, &place)).unwrap();
+        assert!(ascii.starts_with(&format!("solid mcube {statement}\n")), "{ascii}");
+        assert!(ascii.trim_end().ends_with(&format!("endsolid mcube {statement}")));
+        let ply = String::from_utf8_lossy(&written(&mesh, MeshFormat::PlyBinary, &place)).into_owned();
+        assert!(ply.contains(&format!("\ncomment {statement}\n")));
+        let obj = String::from_utf8(written(&mesh, MeshFormat::Obj, &place)).unwrap();
+        assert!(obj.lines().next().unwrap().ends_with(&statement), "{obj}");
+    }
+}
+
+#[test]
+fn small_ascii_outputs_match_golden_files() {
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/golden");
+    let version = env!("CARGO_PKG_VERSION");
+    let place = Placement::new(Frame::Ras);
+    for (format, name) in [
+        (MeshFormat::StlAscii, "tetra.stl"),
+        (MeshFormat::PlyAscii, "tetra.ply"),
+        (MeshFormat::Obj, "tetra.obj"),
+    ] {
+        let text =
+            String::from_utf8(written(&tetrahedron(), format, &place)).unwrap().replace(version, "VERSION");
+        let path = golden.join(name);
+        if std::env::var_os("MCUBE_BLESS").is_some() {
+            std::fs::create_dir_all(&golden).unwrap();
+            std::fs::write(&path, &text).unwrap();
+        }
+        let expected = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, expected, "{name} differs from {} (MCUBE_BLESS=1 rewrites it)", path.display());
+    }
+}
+
+#[test]
+fn ras_negates_x_and_y_and_centring_moves_the_box_centre_to_the_origin() {
+    let mesh = tetrahedron();
+    let lps = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &Placement::new(Frame::Lps)));
+    let ras = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &Placement::new(Frame::Ras)));
+    for (a, b) in lps.positions.iter().zip(&ras.positions) {
+        assert_eq!([-a[0], -a[1], a[2]], *b);
+    }
+    assert_eq!(lps.triangles, ras.triangles, "a rotation keeps the winding");
+    let centred = Placement::centred(Frame::Ras, &mesh);
+    assert_eq!(centred.offset, [-5.425, -2.3125, 7.65]);
+    let moved = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &centred));
+    let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
+    for p in &moved.positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    for k in 0..3 {
+        assert!((lo[k] + hi[k]).abs() < 1e-5, "axis {k}: {lo:?}..{hi:?}");
+    }
+    let statement = String::from_utf8(written(&mesh, MeshFormat::Obj, &centred)).unwrap();
+    assert!(statement.lines().next().unwrap().contains("CENTERED_BY=-5.425,-2.3125,7.65"), "{statement}");
+}
+
+#[test]
+fn the_command_picks_the_format_from_the_extension_or_the_flags() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &crate::cli::ball([20, 18, 16]));
+    let raw = ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "0.5,0.5,1", "--iso", "0"];
+    let run = |extra: &[&str]| {
+        let mut args = raw.to_vec();
+        args.extend_from_slice(extra);
+        cli.run(&args)
+    };
+    assert_eq!(run(&["-o", "a.ply"]).code, 0);
+    assert!(std::fs::read(cli.path("a.ply")).unwrap().starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+    assert_eq!(run(&["-o", "b.PLY", "--ascii"]).code, 0);
+    assert!(std::fs::read(cli.path("b.PLY")).unwrap().starts_with(b"ply\nformat ascii 1.0\n"));
+    assert_eq!(run(&["-o", "c.stl", "--ascii"]).code, 0);
+    assert!(std::fs::read(cli.path("c.stl")).unwrap().starts_with(b"solid mcube SPACE=LPS"));
+    assert_eq!(run(&["-o", "d.obj"]).code, 0);
+    assert_eq!(run(&["-o", "e.mesh", "--format", "obj"]).code, 0);
+    assert_eq!(std::fs::read(cli.path("d.obj")).unwrap(), std::fs::read(cli.path("e.mesh")).unwrap());
+    let bad = run(&["-o", "f.vtk"]);
+    assert_eq!(bad.code, 2, "{bad}");
+    assert!(bad.stderr.contains("name it .stl, .ply or .obj, or give --format"), "{bad}");
+    // The same mesh in every format: same area and volume read back.
+    let stl = read_stl(&cli.path("c.stl"));
+    let (ply, _) = read_ply_bytes(&std::fs::read(cli.path("a.ply")).unwrap());
+    let obj = read_obj_bytes(&std::fs::read(cli.path("d.obj")).unwrap());
+    let measure = |m: &Mesh| mcube::mesh::area_and_volume(m);
+    let (a, v) = measure(&ply);
+    for other in [measure(&stl), measure(&obj)] {
+        assert!((other.0 / a - 1.0).abs() < 1e-6 && (other.1 / v - 1.0).abs() < 1e-6, "{other:?} vs {a} {v}");
+    }
+    assert_watertight(&ply);
+    assert!(!cli.files().iter().any(|f| f.starts_with(".mcube-") || f == "f.vtk"), "{:?}", cli.files());
+}
