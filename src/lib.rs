@@ -6,8 +6,9 @@
 //! - [`volume`]: samples in their native type and the index-to-patient geometry;
 //! - [`mc33`]: the Marching Cubes 33 extractor;
 //! - [`mesh`]: the triangle mesh, its measures and the invariant checker;
-//! - [`io`]: readers (NIfTI, raw) and writers (binary STL);
-//! - [`pipeline`]: load, extract, check, write.
+//! - [`io`]: readers (DICOM, NIfTI, raw) and writers (STL, PLY, OBJ);
+//! - [`pipeline`]: load, extract, check, write;
+//! - [`report`]: the JSON report of a run.
 //!
 //! ```
 //! use mcube::{mc33, mesh, volume::{Geometry, Rescale, Samples, Volume}};
@@ -33,4 +34,5 @@ pub mod io;
 pub mod mc33;
 pub mod mesh;
 pub mod pipeline;
+pub mod report;
 pub mod volume;

@@ -41,6 +41,8 @@ pub struct Config {
     pub allow_empty: bool,
     /// Run the invariant checker on the mesh (closed, manifold, oriented, clean).
     pub check: bool,
+    /// Make any defect the checker finds an error (`GateFailed`); a file is then not kept.
+    pub strict: bool,
 }
 
 /// Errors of a pipeline run.
@@ -98,6 +100,12 @@ pub enum Error {
         /// The input.
         path: PathBuf,
     },
+    /// The mesh failed the validation gate under `strict`.
+    #[error("the mesh failed the validation gate ({}); --strict kept no output", defects.join(", "))]
+    GateFailed {
+        /// What was found ("3 boundary edges").
+        defects: Vec<String>,
+    },
     /// The surface came out empty.
     #[error("the surface at iso {iso} is empty; pass --allow-empty to accept an empty mesh")]
     EmptySurface {
@@ -149,6 +157,13 @@ pub struct Summary {
     pub volume: f64,
     /// The invariant report, when checking was on.
     pub report: Option<check::Report>,
+    /// What was read.
+    pub input: InputInfo,
+    /// Bytes of mesh written.
+    pub bytes_written: u64,
+    /// What the validation gate found ("3 boundary edges"); empty when it passed or did
+    /// not run.
+    pub defects: Vec<String>,
     /// With `center`, the bounding-box centre (in the output frame) subtracted from every
     /// written position.
     pub center_offset: Option<[f32; 3]>,
@@ -169,12 +184,12 @@ pub struct Timings {
     pub write: Duration,
 }
 
-/// Loads the input volume.
+/// Loads the input volume, and says what it was.
 ///
 /// # Errors
 /// `Read` for any reader error; `MissingRawLayout` for raw input without a layout;
 /// `NotDicom` for DICOM options on another format.
-pub fn load(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
+pub fn load(config: &Config, progress: &dyn Progress) -> Result<(Volume, InputInfo), Error> {
     let format = match config.input_format {
         Some(f) => f,
         None if config.raw.is_some() => InputFormat::Raw,
@@ -183,20 +198,66 @@ pub fn load(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
     if format != InputFormat::Dicom && (config.dicom.series.is_some() || config.dicom.allow_gaps) {
         return Err(Error::NotDicom { path: config.input.clone() });
     }
-    match format {
-        InputFormat::Dicom => load_dicom(config, progress),
-        InputFormat::Nifti => Ok(io::read_nifti(&config.input, &config.nifti)?),
+    let (volume, format_name, dicom) = match format {
+        InputFormat::Dicom => {
+            let (volume, info) = load_dicom(config, progress)?;
+            (volume, "DICOM", Some(info))
+        }
+        InputFormat::Nifti => (io::read_nifti(&config.input, &config.nifti)?, "NIfTI-1", None),
         InputFormat::Raw => {
             let layout =
                 config.raw.as_ref().ok_or_else(|| Error::MissingRawLayout { path: config.input.clone() })?;
-            Ok(io::read_raw(&config.input, layout)?)
+            (io::read_raw(&config.input, layout)?, "raw", None)
         }
-    }
+    };
+    let per_slice = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
+    let info = InputInfo { format: format_name, per_slice_geometry: per_slice, dicom };
+    Ok((volume, info))
+}
+
+/// What was read, for the report.
+#[derive(Clone, Debug, Default)]
+pub struct InputInfo {
+    /// "DICOM", "NIfTI-1" or "raw".
+    pub format: &'static str,
+    /// The geometry keeps one origin per slice (tilted or unevenly spaced stack).
+    pub per_slice_geometry: bool,
+    /// For DICOM, the series chosen and what else was there.
+    pub dicom: Option<DicomInfo>,
+}
+
+/// The DICOM series read and the rest of the folder.
+#[derive(Clone, Debug, Default)]
+pub struct DicomInfo {
+    /// The candidate's label (`--series` accepts it).
+    pub label: String,
+    /// SeriesInstanceUID.
+    pub series_uid: String,
+    /// SeriesNumber.
+    pub series_number: Option<i64>,
+    /// Modality.
+    pub modality: String,
+    /// SeriesDescription.
+    pub description: String,
+    /// Slices in the candidate (before dropping identical repeats).
+    pub slices: usize,
+    /// Gantry tilt from the positions, degrees.
+    pub tilt_deg: f64,
+    /// Smallest, median and largest slice step, mm.
+    pub step_mm: Option<(f64, f64, f64)>,
+    /// Steps longer than about twice their neighbours (meshed across with --allow-gaps).
+    pub gaps: usize,
+    /// Transfer syntax names.
+    pub transfer_syntaxes: Vec<String>,
+    /// Labels of the other candidates.
+    pub others: Vec<String>,
+    /// Files skipped, by reason.
+    pub skipped: Vec<(String, usize)>,
 }
 
 /// Scans the DICOM folder, chooses a series (saying which, and what else was there) and
 /// reads it.
-fn load_dicom(config: &Config, progress: &dyn Progress) -> Result<Volume, Error> {
+fn load_dicom(config: &Config, progress: &dyn Progress) -> Result<(Volume, DicomInfo), Error> {
     progress.stage("scan");
     let scan = io::dicom::scan(&config.input, &|done, total| progress.advance(done, total))?;
     let chosen = io::dicom::choose(&scan, config.dicom.series.as_deref())?;
@@ -205,7 +266,22 @@ fn load_dicom(config: &Config, progress: &dyn Progress) -> Result<Volume, Error>
     progress.stage("decode");
     let volume =
         io::dicom::read_candidate(c, config.dicom.allow_gaps, &|done, total| progress.advance(done, total))?;
-    Ok(volume)
+    let stack = c.stack();
+    let info = DicomInfo {
+        label: c.label.clone(),
+        series_uid: c.series_uid.clone(),
+        series_number: c.series_number,
+        modality: c.modality.clone(),
+        description: c.description.clone(),
+        slices: c.slices.len(),
+        tilt_deg: stack.tilt_deg,
+        step_mm: stack.step_stats(),
+        gaps: stack.gaps.len(),
+        transfer_syntaxes: c.transfer_syntaxes().iter().map(|t| io::dicom::transfer_syntax_name(t)).collect(),
+        others: scan.candidates.iter().filter(|o| o.label != c.label).map(|o| o.label.clone()).collect(),
+        skipped: scan.skipped.iter().map(|s| (s.reason.describe().to_string(), s.count)).collect(),
+    };
+    Ok((volume, info))
 }
 
 /// "DICOM series 2 (CT, "Head", 28 slices); also there: ...; skipped: ...".
@@ -278,6 +354,9 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         volume: enclosed,
         report: None,
         center_offset: None,
+        input: InputInfo::default(),
+        bytes_written: 0,
+        defects: Vec::new(),
         timings,
     };
     Ok((mesh, summary))
@@ -307,6 +386,16 @@ pub fn check_and_write(
     progress.stage("write");
     let placement =
         if config.center { Placement::centred(config.frame, mesh) } else { Placement::new(config.frame) };
+    // The gate: what the checker finds, plus an enclosed volume that must not be negative
+    // (outward normals) when the mesh is closed.
+    let gate = |report: &Option<check::Report>| -> Vec<String> {
+        let Some(r) = report else { return Vec::new() };
+        let mut defects = r.defects(config.cap);
+        if r.is_closed() && summary.volume < 0.0 {
+            defects.push(format!("negative enclosed volume {:.3} (inward normals)", summary.volume));
+        }
+        defects
+    };
     let (report, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
@@ -314,23 +403,43 @@ pub fn check_and_write(
             (report, started.elapsed())
         });
         let started = Instant::now();
+        let mut checked = None;
+        let mut join = Some(checker);
+        // Called by the file writer after the data is written, before the rename.
+        let mut keep = || {
+            let result = join.take().map(|c| c.join().expect("the mesh checker does not panic"));
+            let passes = result.as_ref().is_none_or(|(r, _)| !config.strict || gate(r).is_empty());
+            checked = result;
+            passes
+        };
         let written = match destination {
             Destination::File(path) => {
-                io::write_mesh_file(mesh, config.format, &placement, path).map_err(Error::Write)
+                io::write_mesh_file(mesh, config.format, &placement, path, &mut keep).map_err(Error::Write)
             }
             Destination::Stream(out) => {
-                io::write_mesh(mesh, config.format, &placement, out).map_err(Error::Stream)
+                { io::write_mesh_counted(mesh, config.format, &placement, out).map_err(Error::Stream) }
+                    .map(|bytes| io::Written { bytes, kept: true })
             }
         };
         let write_time = started.elapsed();
-        let (report, check_time) = checker.join().expect("the mesh checker does not panic");
+        let (report, check_time) = match (checked, join) {
+            (Some(r), _) => r,
+            (None, Some(c)) => c.join().expect("the mesh checker does not panic"),
+            (None, None) => (None, Duration::ZERO),
+        };
         (report, check_time, written, write_time)
     });
     summary.center_offset = config.center.then_some(placement.offset);
+    let defects = gate(&report);
+    summary.defects = defects.clone();
     summary.report = report;
     summary.timings.check = check_time;
     summary.timings.write = write_time;
-    written
+    summary.bytes_written = written?.bytes;
+    if config.strict && !defects.is_empty() {
+        return Err(Error::GateFailed { defects });
+    }
+    Ok(())
 }
 
 /// Loads, extracts, checks and writes (the volume is freed before checking and writing).
@@ -340,11 +449,12 @@ pub fn check_and_write(
 pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progress) -> Result<Summary, Error> {
     progress.stage("load");
     let started = Instant::now();
-    let volume = load(config, progress)?;
+    let (volume, input) = load(config, progress)?;
     let load_time = started.elapsed();
     let (mesh, mut summary) = extract(config, &volume, progress)?;
     drop(volume);
     summary.timings.load = load_time;
+    summary.input = input;
     check_and_write(config, &mesh, &mut summary, destination, progress)?;
     Ok(summary)
 }

@@ -293,6 +293,7 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
         center: false,
         allow_empty: false,
         check: true,
+        strict: false,
     };
     let out = cli.path("lib.stl");
     let summary = run(&config, Destination::File(&out), &NoProgress).unwrap();

@@ -2,26 +2,29 @@
 
 For each case the script writes an input volume, runs the mcube binary, loads the mesh with
 pyvista and asserts: no open edges, manifold, a single connected surface where one is
-expected, and area and volume equal to what mcube itself reported (its summary line). One
-case is written in every format and mode (binary and ASCII STL, binary and ASCII PLY, OBJ):
-pyvista must read each, find it closed, and measure the same area and volume in all of
-them to 1e-6 relative.
+expected, and area and volume equal to what mcube itself reported in its JSON report
+(--report) to 1e-6 relative. Every report is validated against docs/report.schema.json.
+One case is written in every format and mode (binary and ASCII STL, binary and ASCII PLY,
+OBJ): pyvista must read each and find it closed.
 
 Usage: python tests/validate_pyvista.py path/to/mcube
 Real scans from ../shared/testdata are used when present and skipped with a message when not.
 """
 
+import json
 import pathlib
 import re
 import subprocess
 import sys
 import tempfile
 
+import jsonschema
 import numpy as np
 import pyvista as pv
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTDATA = ROOT.parent / "shared" / "testdata"
+SCHEMA = json.loads((ROOT / "docs" / "report.schema.json").read_text())
 SUMMARY = re.compile(r"area ([0-9.]+) mm\^2, volume ([0-9.]+) mL, closed (\w+), manifold (\w+), oriented (\w+), (\d+) components")
 
 
@@ -37,20 +40,28 @@ def run_mcube(binary, args):
 
 
 def check(name, binary, args, stl, components=None):
-    area, volume, flags, reported_components = run_mcube(binary, [*args, "-o", str(stl)])
+    report_path = stl.with_name(stl.name + ".report.json")
+    area, volume, flags, reported_components = run_mcube(binary, [*args, "-o", str(stl), "--report", str(report_path)])
     assert flags == ("yes", "yes", "yes"), f"{name}: mcube reports {flags}"
+    report = json.loads(report_path.read_text())
+    jsonschema.validate(report, SCHEMA)
+    assert report["mesh"]["checks"]["passed"], f"{name}: {report['mesh']['checks']['defects']}"
+    assert report["output"]["bytes"] == stl.stat().st_size, f"{name}: report says {report['output']['bytes']} bytes"
     mesh = pv.read(str(stl))
     assert mesh.n_cells > 0, f"{name}: empty mesh"
+    assert mesh.n_cells == report["mesh"]["triangles"], f"{name}: {mesh.n_cells} cells"
     assert mesh.n_open_edges == 0, f"{name}: {mesh.n_open_edges} open edges"
     assert mesh.is_manifold, f"{name}: pyvista finds the mesh non-manifold"
     # pyvista (VTK's STL reader) merges coincident points; equal counts mean none coincide.
     pieces = mesh.connectivity().get_array("RegionId").max() + 1
-    assert pieces == reported_components, f"{name}: pyvista finds {pieces} components, mcube {reported_components}"
+    assert pieces == reported_components == report["mesh"]["components"], f"{name}: pyvista finds {pieces} components, mcube {reported_components}"
     if components is not None:
         assert pieces == components, f"{name}: {pieces} components, expected {components}"
-    # mcube prints area to 0.1 mm^2 and volume to 1 mm^3 (0.001 mL).
-    assert abs(mesh.area - area) <= max(1e-5 * area, 0.06), f"{name}: area {mesh.area} vs {area}"
-    assert abs(mesh.volume - volume) <= max(1e-5 * volume, 0.6), f"{name}: volume {mesh.volume} vs {volume}"
+    # The report holds the exact sums; the summary line their rounded values.
+    exact_area, exact_volume = report["mesh"]["area"], report["mesh"]["volume"]
+    assert abs(mesh.area / exact_area - 1) < 1e-6, f"{name}: area {mesh.area} vs report {exact_area}"
+    assert abs(mesh.volume / exact_volume - 1) < 1e-6, f"{name}: volume {mesh.volume} vs report {exact_volume}"
+    assert abs(area - exact_area) <= 0.06 and abs(volume - exact_volume) <= 0.6, f"{name}: summary line disagrees"
     print(f"ok {name}: {mesh.n_cells} triangles, area {mesh.area:.1f} mm^2, volume {mesh.volume / 1000:.3f} mL")
 
 
@@ -72,16 +83,9 @@ def main():
         check("int16 ball", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0"], tmp / "ball.stl", components=1)
 
         formats = {"stl": [], "ascii.stl": ["--ascii"], "ply": [], "ascii.ply": ["--ascii"], "obj": []}
-        measured = {}
         for name, extra in formats.items():
             out = tmp / f"ball.{name}"
             check(f"int16 ball as {name}", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0", *extra], out, components=1)
-            mesh = pv.read(str(out))
-            measured[name] = (mesh.area, mesh.volume)
-        area0, volume0 = measured["ply"]
-        for name, (area, volume) in measured.items():
-            assert abs(area / area0 - 1) < 1e-6 and abs(volume / volume0 - 1) < 1e-6, f"{name}: {area} {volume} vs ply {area0} {volume0}"
-        print(f"ok every format: the same area and volume to 1e-6 in {', '.join(measured)}")
 
         # Integer data where many samples equal the iso value exactly.
         ties = ((x.astype(int) + 2 * y.astype(int) + 3 * z.astype(int)) % 4).astype("<i2")

@@ -62,6 +62,12 @@ pub struct Args {
     #[arg(long)]
     pub center: bool,
 
+    /// Write a JSON report of the run to FILE ("-" for standard output): input, geometry,
+    /// time and counts per stage, area, volume, bounding box, components, the mesh check's
+    /// findings and the output (schema: docs/report.md).
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+
     /// Leave objects that touch the volume border open instead of capping them.
     #[arg(long)]
     pub no_cap: bool,
@@ -72,8 +78,13 @@ pub struct Args {
     pub allow_empty: bool,
 
     /// Skip the mesh check (closed, manifold, oriented, clean) to save time on huge meshes.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "strict")]
     pub no_check: bool,
+
+    /// Make any defect the mesh check finds an error: exit code 3 and no output file (a
+    /// stream has already been written). Without it a defect is a warning.
+    #[arg(long)]
+    pub strict: bool,
 
     /// Worker threads (default: one per core). The output is the same for any count.
     #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]

@@ -22,6 +22,8 @@ pub struct Settings {
     pub threads: Option<usize>,
     pub quiet: bool,
     pub verbose: bool,
+    /// Where the JSON report goes.
+    pub report: Option<Output>,
 }
 
 fn sample_type(d: DtypeArg) -> SampleType {
@@ -82,6 +84,12 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         p => Output::File(p),
     };
     let format = output_format(&output, args.format, args.ascii)?;
+    let report = args.report.map(|p| if p.as_os_str() == "-" { Output::Stdout } else { Output::File(p) });
+    if report == Some(Output::Stdout) && output == Output::Stdout {
+        return Err(
+            "--report - and -o - would both write to standard output; send one of them to a file".into()
+        );
+    }
     let raw_wanted = args.input_format == Some(FormatArg::Raw)
         || args.dims.is_some()
         || args.dtype.is_some()
@@ -150,10 +158,12 @@ pub fn settings(args: Args) -> Result<Settings, String> {
             center: args.center,
             allow_empty: args.allow_empty,
             check: !args.no_check,
+            strict: args.strict,
         },
         output,
         threads: args.threads.map(usize::from),
         quiet: args.quiet,
         verbose: args.verbose,
+        report,
     })
 }

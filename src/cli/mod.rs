@@ -114,16 +114,20 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
     let input = config.input.display();
     progress.stage("load");
     let loaded = Instant::now();
-    let volume = pipeline::load(config, &progress).context("cannot read the input volume")?;
+    let (volume, input_info) = pipeline::load(config, &progress).context("cannot read the input volume")?;
     let load_time = loaded.elapsed();
     let (mesh, mut summary) =
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
     summary.timings.load = load_time;
+    summary.input = input_info;
     drop(volume);
-    match &settings.output {
+    let gate_error = match &settings.output {
         Output::File(path) => {
-            pipeline::check_and_write(config, &mesh, &mut summary, Destination::File(path), &progress)
-                .context("cannot write the mesh")?
+            match pipeline::check_and_write(config, &mesh, &mut summary, Destination::File(path), &progress) {
+                Ok(()) => None,
+                Err(e @ pipeline::Error::GateFailed { .. }) => Some(e),
+                Err(e) => return Err(e).context("cannot write the mesh"),
+            }
         }
         Output::Stdout => {
             let stdout = std::io::stdout();
@@ -137,17 +141,24 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
             )
             .and_then(|()| out.flush().map_err(pipeline::Error::Stream));
             match result {
-                Ok(()) => {}
+                Ok(()) => None,
                 // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
                 Err(pipeline::Error::Stream(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
                     return Ok(ExitCode::SUCCESS)
                 }
+                Err(e @ pipeline::Error::GateFailed { .. }) => Some(e),
                 Err(e) => return Err(e).context("cannot write the mesh to standard output"),
             }
         }
-    }
+    };
     if let Some(bar) = &progress.0 {
         bar.finish_and_clear();
+    }
+    if let Some(target) = &settings.report {
+        write_report(settings, &summary, &mesh, target, gate_error.is_none())?;
+    }
+    if let Some(e) = gate_error {
+        return Ok(gate_failed(&e));
     }
     if settings.verbose {
         eprintln!("mcube: {}", input_line(&summary));
@@ -166,16 +177,52 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         }
     }
     // Without capping, objects cut by the border are open by request; all else must hold.
-    let failed = |r: &&mcube::mesh::check::Report| {
-        !(r.is_manifold() && r.is_oriented() && r.is_clean() && (r.is_closed() || !config.cap))
-    };
-    if let Some(r) = summary.report.as_ref().filter(failed) {
-        log::warn!("the mesh failed its check (please report this with the input): {r:?}");
+    if !summary.defects.is_empty() {
+        log::warn!(
+            "the mesh failed its check: {} (please report this with the input; --strict makes it an error)",
+            summary.defects.join(", ")
+        );
     }
     if !settings.quiet {
         eprintln!("mcube: {}", summary_line(&summary, config.frame, started.elapsed().as_secs_f64()));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the JSON report to a file (atomically) or standard output.
+fn write_report(
+    settings: &Settings,
+    summary: &Summary,
+    mesh: &mcube::mesh::Mesh,
+    target: &Output,
+    kept: bool,
+) -> anyhow::Result<()> {
+    let output = mcube::report::OutputInfo {
+        path: match &settings.output {
+            Output::File(p) => p.display().to_string(),
+            Output::Stdout => "-".to_string(),
+        },
+        format: settings.config.format,
+        kept,
+    };
+    let command_line: Vec<String> = std::env::args().collect();
+    let doc = mcube::report::build(&settings.config, summary, mesh, &output, &command_line);
+    let text = serde_json::to_string_pretty(&doc).context("failed to format the report")? + "\n";
+    match target {
+        Output::File(path) => mcube::io::write_text_file(path, &text).context("cannot write the report")?,
+        Output::Stdout => {
+            let stdout = std::io::stdout();
+            let mut out = stdout.lock();
+            out.write_all(text.as_bytes()).and_then(|()| out.flush()).context("cannot write the report")?;
+        }
+    }
+    Ok(())
+}
+
+/// The exit for a mesh that failed the validation gate under --strict: the reason, code 3.
+fn gate_failed(e: &pipeline::Error) -> ExitCode {
+    eprintln!("mcube: {e}");
+    ExitCode::from(3)
 }
 
 fn yes_no(b: bool) -> &'static str {

@@ -16,7 +16,9 @@ mod write;
 pub use self::dicom::DicomOptions;
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
-pub use self::write::{write_mesh, write_mesh_file, Frame, MeshFormat, Placement};
+pub use self::write::{
+    write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Frame, MeshFormat, Placement, Written,
+};
 
 use std::path::{Path, PathBuf};
 

@@ -151,7 +151,8 @@ pub fn write_mesh(
 }
 
 /// Writes `mesh` in `format` to `path`, through a temporary file in the same folder that is
-/// renamed into place only once complete.
+/// renamed into place only once complete and only if `keep()` then says yes (the
+/// validation gate); otherwise it is removed.
 ///
 /// # Errors
 /// `CreateFile` when the folder is not writable, `WriteFile`, `Rename`, `TooManyTriangles`.
@@ -160,7 +161,8 @@ pub fn write_mesh_file(
     format: MeshFormat,
     placement: &Placement,
     path: &Path,
-) -> Result<(), WriteError> {
+    keep: impl FnOnce() -> bool,
+) -> Result<Written, WriteError> {
     if mesh.triangle_count() > format.max_triangles() {
         return Err(WriteError::TooManyTriangles {
             path: path.to_path_buf(),
@@ -168,7 +170,28 @@ pub fn write_mesh_file(
             format: format.name(),
         });
     }
-    write_atomically(path, |w| write_mesh(mesh, format, placement, w))
+    write_atomically(path, |w| write_mesh(mesh, format, placement, w), keep)
+}
+
+/// Writes `text` to `path` through a temporary file renamed into place (for reports).
+///
+/// # Errors
+/// As `write_mesh_file`.
+pub fn write_text_file(path: &Path, text: &str) -> Result<(), WriteError> {
+    write_atomically(path, |w| w.write_all(text.as_bytes()), || true).map(|_| ())
+}
+
+/// `write_mesh` to a stream, returning the bytes written.
+///
+/// # Errors
+/// What `out` returns.
+pub fn write_mesh_counted(
+    mesh: &Mesh,
+    format: MeshFormat,
+    placement: &Placement,
+    out: &mut dyn Write,
+) -> std::io::Result<u64> {
+    counted(out, |w| write_mesh(mesh, format, placement, w))
 }
 
 /// Appends `values` to `text`, separated by single spaces, each in the shortest decimal
@@ -227,20 +250,66 @@ fn resolve_links(path: &Path) -> std::path::PathBuf {
     p
 }
 
-/// Runs `write` on a temporary file next to `path` and renames it to `path` on success;
-/// on failure the temporary file is removed. A path that is a device, a FIFO or a socket
-/// (`/dev/null`, `/dev/stdout`, a named pipe) is written directly: renaming over it would
-/// replace the special file with a regular one. Symbolic links are followed.
+/// What a file write did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Written {
+    /// Bytes written.
+    pub bytes: u64,
+    /// Whether the file was kept (renamed into place); `false` when `keep` refused it.
+    pub kept: bool,
+}
+
+/// Counts the bytes that pass through.
+struct Counting<'a> {
+    inner: &'a mut dyn Write,
+    bytes: u64,
+}
+
+impl Write for Counting<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        self.inner.write_all(buf)?;
+        self.bytes += buf.len() as u64;
+        Ok(())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+/// Runs `write` on `out`, returning the bytes it wrote.
+pub(super) fn counted(
+    out: &mut dyn Write,
+    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<u64> {
+    let mut counting = Counting { inner: out, bytes: 0 };
+    write(&mut counting)?;
+    Ok(counting.bytes)
+}
+
+/// Runs `write` on a temporary file next to `path`; once it is complete, asks `keep` and
+/// renames the file to `path` only if it says yes, else removes it. On failure the
+/// temporary file is removed. A path that is a device, a FIFO or a socket (`/dev/null`,
+/// `/dev/stdout`, a named pipe) is written directly (renaming over it would replace the
+/// special file with a regular one), so there `keep` cannot withdraw what was written.
+/// Symbolic links are followed.
 pub(super) fn write_atomically(
     path: &Path,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> Result<(), WriteError> {
+    keep: impl FnOnce() -> bool,
+) -> Result<Written, WriteError> {
     let special = std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir());
     if special {
         let write_error = |source| WriteError::WriteFile { path: path.to_path_buf(), source };
         let file = std::fs::OpenOptions::new().write(true).open(path).map_err(write_error)?;
         let mut buffered = std::io::BufWriter::with_capacity(1 << 20, file);
-        return write(&mut buffered).and_then(|()| buffered.flush()).map_err(write_error);
+        let bytes =
+            counted(&mut buffered, write).and_then(|n| buffered.flush().map(|()| n)).map_err(write_error)?;
+        return Ok(Written { bytes, kept: keep() });
     }
     let target = resolve_links(path);
     let path = target.as_path();
@@ -257,10 +326,18 @@ pub(super) fn write_atomically(
             WriteError::CreateFile { path: path.to_path_buf(), dir: dir.clone(), source }
         })?;
     let mut buffered = std::io::BufWriter::with_capacity(1 << 20, temp);
-    write(&mut buffered).map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
+    let bytes = counted(&mut buffered, write)
+        .map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
     let temp = buffered
         .into_inner()
         .map_err(|e| WriteError::WriteFile { path: path.to_path_buf(), source: e.into_error() })?;
+    // Data reaches the disk before the name does, so a crash leaves the old file or the new.
+    temp.as_file()
+        .sync_data()
+        .map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
+    if !keep() {
+        return Ok(Written { bytes, kept: false });
+    }
     // A temporary file is private (0600); the mesh gets ordinary permissions.
     #[cfg(unix)]
     {
@@ -268,5 +345,5 @@ pub(super) fn write_atomically(
         let _ = temp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644));
     }
     temp.persist(path).map_err(|e| WriteError::Rename { path: path.to_path_buf(), source: e.error })?;
-    Ok(())
+    Ok(Written { bytes, kept: true })
 }

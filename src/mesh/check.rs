@@ -69,6 +69,24 @@ impl Report {
         self.is_closed() && self.is_manifold() && self.is_oriented() && self.is_clean()
     }
 
+    /// Each defect found, as "3 boundary edges"; boundary edges count only when
+    /// `require_closed` (an uncapped mesh is open by request).
+    pub fn defects(&self, require_closed: bool) -> Vec<String> {
+        let counts = [
+            (self.invalid_triangles, "invalid triangles"),
+            (self.non_finite_positions, "non-finite positions"),
+            (if require_closed { self.boundary_edges } else { 0 }, "boundary edges"),
+            (self.non_manifold_edges, "non-manifold edges"),
+            (self.non_manifold_vertices, "non-manifold vertices"),
+            (self.misoriented_edges, "misoriented edges"),
+            (self.duplicate_triangles, "duplicate triangles"),
+            (self.zero_area_triangles, "zero-area triangles"),
+            (self.coincident_vertices, "coincident vertices"),
+            (self.unused_vertices, "unused vertices"),
+        ];
+        counts.iter().filter(|(n, _)| *n > 0).map(|(n, what)| format!("{n} {what}")).collect()
+    }
+
     /// Total genus, valid when the mesh is closed and manifold: `components - euler / 2`.
     pub fn genus(&self) -> i64 {
         self.components as i64 - self.euler_characteristic / 2

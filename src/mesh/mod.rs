@@ -4,8 +4,10 @@
 //! producer states (the extractor documents LPS mm or index space).
 
 pub mod check;
+mod components;
 mod measure;
 
+pub use components::{components, Component};
 pub use measure::{area_and_volume, enclosed_volume, surface_area};
 
 /// An indexed triangle mesh.

@@ -1,0 +1,115 @@
+//! Connected components: which triangles belong together (sharing vertices), and each
+//! component's size, area, enclosed volume and genus.
+//!
+//! Union-find with path halving over the triangles' vertices, then one pass that adds each
+//! triangle to its component. The genus (from V - E + F = 2 - 2g) is given only when the
+//! component is closed and edge-manifold, where every edge has two triangles, so E = 3F/2;
+//! the caller says so (from `check::validate`). Volume signs follow the winding: outward
+//! triangles give positive volumes. Used by the report; component filtering comes later.
+
+use super::Mesh;
+
+/// One connected component.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Component {
+    /// Triangles in it.
+    pub triangles: usize,
+    /// Vertices in it.
+    pub vertices: usize,
+    /// Surface area (units of the positions, squared).
+    pub area: f64,
+    /// Signed enclosed volume (positive for outward triangles).
+    pub volume: f64,
+    /// Genus, when the mesh is closed and manifold.
+    pub genus: Option<i64>,
+}
+
+fn find(parent: &mut [u32], mut v: u32) -> u32 {
+    while parent[v as usize] != v {
+        let p = parent[parent[v as usize] as usize];
+        parent[v as usize] = p;
+        v = p;
+    }
+    v
+}
+
+/// The components of `mesh`, largest enclosed volume first (ties: more triangles first,
+/// then first triangle index). `closed_manifold` enables the genus. Triangles with
+/// out-of-range indices are ignored.
+///
+/// # Cost
+/// O(triangles + vertices), sequential; 8 bytes per vertex of scratch.
+pub fn components(mesh: &Mesh, closed_manifold: bool) -> Vec<Component> {
+    let n = mesh.positions.len();
+    let valid = |t: &[u32; 3]| t.iter().all(|&i| (i as usize) < n);
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    for t in mesh.triangles.iter().filter(|t| valid(t)) {
+        for k in 1..3 {
+            let (a, b) = (find(&mut parent, t[0]), find(&mut parent, t[k]));
+            if a != b {
+                parent[a.max(b) as usize] = a.min(b);
+            }
+        }
+    }
+    // Component index per root, in order of the first triangle that reaches it.
+    let mut index = vec![u32::MAX; n];
+    let mut out: Vec<(Component, usize)> = Vec::new();
+    let origin = mesh.positions.first().map_or([0.0; 3], |p| p.map(f64::from));
+    for (ti, t) in mesh.triangles.iter().enumerate().filter(|(_, t)| valid(t)) {
+        let root = find(&mut parent, t[0]) as usize;
+        if index[root] == u32::MAX {
+            index[root] = out.len() as u32;
+            out.push((Component { triangles: 0, vertices: 0, area: 0.0, volume: 0.0, genus: None }, ti));
+        }
+        let c = &mut out[index[root] as usize].0;
+        let [a, b, d] = t.map(|i| {
+            let p = mesh.positions[i as usize].map(f64::from);
+            [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]]
+        });
+        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let v = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
+        let cross = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+        c.area += 0.5 * (cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]).sqrt();
+        let bd = [b[1] * d[2] - b[2] * d[1], b[2] * d[0] - b[0] * d[2], b[0] * d[1] - b[1] * d[0]];
+        c.volume += (a[0] * bd[0] + a[1] * bd[1] + a[2] * bd[2]) / 6.0;
+        c.triangles += 1;
+    }
+    for v in 0..n as u32 {
+        let root = find(&mut parent, v) as usize;
+        if index[root] != u32::MAX {
+            out[index[root] as usize].0.vertices += 1;
+        }
+    }
+    if closed_manifold {
+        for (c, _) in &mut out {
+            // V - E + F with E = 3F/2 on a closed manifold surface; genus = (2 - chi) / 2.
+            let chi = c.vertices as i64 - (3 * c.triangles as i64) / 2 + c.triangles as i64;
+            c.genus = Some((2 - chi) / 2);
+        }
+    }
+    out.sort_by(|(a, ia), (b, ib)| {
+        b.volume.total_cmp(&a.volume).then(b.triangles.cmp(&a.triangles)).then(ia.cmp(ib))
+    });
+    out.into_iter().map(|(c, _)| c).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn two_tetrahedra_are_two_genus_zero_components() {
+        let tet = |o: f32, s: f32| {
+            let p = vec![[o, 0.0, 0.0], [o + s, 0.0, 0.0], [o, s, 0.0], [o, 0.0, s]];
+            (p, vec![[0u32, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+        };
+        let (mut positions, mut triangles) = tet(0.0, 1.0);
+        let (p2, t2) = tet(5.0, 2.0);
+        positions.extend(p2);
+        triangles.extend(t2.iter().map(|t| t.map(|i| i + 4)));
+        let c = components(&Mesh { positions, triangles }, true);
+        assert_eq!(c.len(), 2);
+        assert!((c[0].volume - 8.0 / 6.0).abs() < 1e-12 && (c[1].volume - 1.0 / 6.0).abs() < 1e-12);
+        assert_eq!((c[0].triangles, c[0].vertices, c[0].genus), (4, 4, Some(0)));
+    }
+}

@@ -1,0 +1,151 @@
+//! The JSON report of a run (`--report`): what was read, what each stage did and how long
+//! it took, what the mesh is (counts, area, volume, bounding box, components, the
+//! validation gate's findings) and what was written. The schema is documented in
+//! docs/report.md and docs/report.schema.json; `schema_version` changes when a field's
+//! meaning does.
+
+use crate::io::{MeshFormat, Placement};
+use crate::mesh::{self, Mesh};
+use crate::pipeline::{Config, Summary};
+use serde_json::{json, Value};
+
+/// Version of the report's layout.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Where the mesh went.
+#[derive(Clone, Debug)]
+pub struct OutputInfo {
+    /// The path, or "-" for standard output.
+    pub path: String,
+    /// The format written.
+    pub format: MeshFormat,
+    /// Whether the file was kept (false when the strict gate refused it).
+    pub kept: bool,
+}
+
+fn bounding_box(mesh: &Mesh, placement: &Placement) -> Value {
+    if mesh.positions.is_empty() {
+        return Value::Null;
+    }
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in &mesh.positions {
+        let q = placement.apply(*p);
+        for k in 0..3 {
+            lo[k] = lo[k].min(q[k]);
+            hi[k] = hi[k].max(q[k]);
+        }
+    }
+    json!({ "min": lo, "max": hi })
+}
+
+/// The report as JSON. `command_line` is the program's arguments as given.
+///
+/// # Cost
+/// A components pass over the mesh (union-find, O(triangles)) and a bounding-box pass.
+pub fn build(
+    config: &Config,
+    summary: &Summary,
+    mesh: &Mesh,
+    output: &OutputInfo,
+    command_line: &[String],
+) -> Value {
+    let frame = config.frame;
+    let placement = Placement { frame, offset: summary.center_offset.unwrap_or([0.0; 3]) };
+    let unit = if frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
+    let r = summary.report.as_ref();
+    let closed_manifold = r.is_some_and(|r| r.is_closed() && r.is_manifold());
+    let components: Vec<Value> = mesh::components(mesh, closed_manifold)
+        .iter()
+        .map(|c| {
+            json!({
+                "triangles": c.triangles, "vertices": c.vertices,
+                "area": c.area, "volume": c.volume, "genus": c.genus,
+            })
+        })
+        .collect();
+    let dicom = summary.input.dicom.as_ref().map(|d| {
+        json!({
+            "series": d.label,
+            "series_instance_uid": d.series_uid,
+            "series_number": d.series_number,
+            "modality": d.modality,
+            "description": d.description,
+            "slices": d.slices,
+            "tilt_deg": d.tilt_deg,
+            "slice_step_mm": d.step_mm.map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi})),
+            "gaps": d.gaps,
+            "transfer_syntaxes": d.transfer_syntaxes,
+            "other_candidates": d.others,
+            "skipped": d.skipped.iter().map(|(why, n)| json!({"reason": why, "count": n})).collect::<Vec<_>>(),
+        })
+    });
+    let t = &summary.timings;
+    let checks = r.map(|r| {
+        json!({
+            "passed": summary.defects.is_empty(),
+            "defects": summary.defects,
+            "closed": r.is_closed(),
+            "manifold": r.is_manifold(),
+            "oriented": r.is_oriented(),
+            "clean": r.is_clean(),
+            "boundary_edges": r.boundary_edges,
+            "non_manifold_edges": r.non_manifold_edges,
+            "non_manifold_vertices": r.non_manifold_vertices,
+            "misoriented_edges": r.misoriented_edges,
+            "zero_area_triangles": r.zero_area_triangles,
+            "duplicate_triangles": r.duplicate_triangles,
+            "coincident_vertices": r.coincident_vertices,
+            "unused_vertices": r.unused_vertices,
+            "invalid_triangles": r.invalid_triangles,
+            "non_finite_positions": r.non_finite_positions,
+            "edges": r.edge_count,
+            "euler_characteristic": r.euler_characteristic,
+            "genus": closed_manifold.then(|| r.genus()),
+        })
+    });
+    json!({
+        "schema_version": SCHEMA_VERSION,
+        "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
+        "input": {
+            "path": config.input.display().to_string(),
+            "format": summary.input.format,
+            "dicom": dicom,
+        },
+        "volume": {
+            "dims": summary.dims,
+            "sample_type": summary.sample_type,
+            "spacing_mm": summary.spacing_mm,
+            "geometry": if summary.input.per_slice_geometry { "per-slice" } else { "affine" },
+            "value_range": [summary.value_range.0, summary.value_range.1],
+        },
+        "iso": summary.iso,
+        "stages": [
+            { "name": "load", "seconds": t.load.as_secs_f64() },
+            { "name": "extract", "seconds": t.extract.as_secs_f64(),
+              "triangles": summary.triangle_count, "vertices": summary.vertex_count, "capped": config.cap },
+            { "name": "check", "seconds": t.check.as_secs_f64(), "ran": r.is_some() },
+            { "name": "write", "seconds": t.write.as_secs_f64(), "bytes": summary.bytes_written },
+        ],
+        "mesh": {
+            "frame": frame.space_name(),
+            "unit": unit,
+            "triangles": summary.triangle_count,
+            "vertices": summary.vertex_count,
+            "area": summary.area,
+            "volume": summary.volume,
+            "volume_ml": if unit == "mm" { Some(summary.volume / 1000.0) } else { None },
+            "bounding_box": bounding_box(mesh, &placement),
+            "center_offset": summary.center_offset,
+            "components": components.len(),
+            "component_list": components,
+            "checks": checks,
+        },
+        "output": {
+            "path": output.path,
+            "format": output.format.name(),
+            "bytes": summary.bytes_written,
+            "kept": output.kept,
+        },
+    })
+}
