@@ -37,6 +37,8 @@ pub struct Config {
     pub format: MeshFormat,
     /// Translate the mesh so its bounding box is centred at the origin of the output frame.
     pub center: bool,
+    /// Write per-vertex normals from the field's gradient (PLY and OBJ).
+    pub normals: bool,
     /// Accept an empty surface (an iso at or above every sample) instead of failing.
     pub allow_empty: bool,
     /// Run the invariant checker on the mesh (closed, manifold, oriented, clean).
@@ -362,6 +364,25 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
     Ok((mesh, summary))
 }
 
+/// Unit outward vertex normals of `mesh` (as `extract` made it from `volume`), from the
+/// field's gradient, in the internal frame of the positions.
+///
+/// # Errors
+/// `Extract` when the index-space extraction fails.
+///
+/// # Cost
+/// For a patient-space mesh, a second extraction in index space (the same vertices in the
+/// same order) and 12 bytes per vertex while it lasts; then 8 central differences per vertex.
+pub fn vertex_normals(config: &Config, volume: &Volume, mesh: &Mesh) -> Result<Vec<[f32; 3]>, Error> {
+    if config.frame == Frame::Voxel {
+        return Ok(mc33::vertex_normals(volume, &mesh.positions, false));
+    }
+    let options = ExtractOptions::new().iso(config.iso).cap(config.cap).space(Space::Index);
+    let index = mc33::extract(volume, &options)?;
+    debug_assert_eq!(index.positions.len(), mesh.positions.len());
+    Ok(mc33::vertex_normals(volume, &index.positions, true))
+}
+
 /// Where the mesh goes.
 pub enum Destination<'a> {
     /// A file, written through a temporary file renamed into place.
@@ -379,6 +400,7 @@ pub enum Destination<'a> {
 pub fn check_and_write(
     config: &Config,
     mesh: &Mesh,
+    normals: Option<&[[f32; 3]]>,
     summary: &mut Summary,
     destination: Destination<'_>,
     progress: &dyn Progress,
@@ -414,7 +436,8 @@ pub fn check_and_write(
         };
         let written = match destination {
             Destination::File(path) => {
-                io::write_mesh_file(mesh, config.format, &placement, path, &mut keep).map_err(Error::Write)
+                io::write_mesh_file(io::MeshOut { mesh, normals }, config.format, &placement, path, &mut keep)
+                    .map_err(Error::Write)
             }
             Destination::Stream(out) => {
                 { io::write_mesh_counted(mesh, config.format, &placement, out).map_err(Error::Stream) }
@@ -452,10 +475,11 @@ pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progres
     let (volume, input) = load(config, progress)?;
     let load_time = started.elapsed();
     let (mesh, mut summary) = extract(config, &volume, progress)?;
+    let normals = if config.normals { Some(vertex_normals(config, &volume, &mesh)?) } else { None };
     drop(volume);
     summary.timings.load = load_time;
     summary.input = input;
-    check_and_write(config, &mesh, &mut summary, destination, progress)?;
+    check_and_write(config, &mesh, normals.as_deref(), &mut summary, destination, progress)?;
     Ok(summary)
 }
 

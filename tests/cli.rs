@@ -291,6 +291,7 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
         frame: Frame::Lps,
         format: mcube::io::MeshFormat::StlBinary,
         center: false,
+        normals: false,
         allow_empty: false,
         check: true,
         strict: false,

@@ -26,6 +26,7 @@ fn config(strict: bool) -> Config {
         frame: Frame::Lps,
         format: MeshFormat::PlyBinary,
         center: false,
+        normals: false,
         allow_empty: false,
         check: true,
         strict,
@@ -80,7 +81,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
     for (name, mesh, expected) in cases {
         let out = cli.path("out.ply");
         let mut s = summary(&mesh);
-        match check_and_write(&config(true), &mesh, &mut s, Destination::File(&out), &NoProgress) {
+        match check_and_write(&config(true), &mesh, None, &mut s, Destination::File(&out), &NoProgress) {
             Err(Error::GateFailed { defects }) => {
                 assert!(defects.iter().any(|d| d.contains(expected)), "{name}: {defects:?}")
             }
@@ -89,7 +90,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
         assert!(cli.files().is_empty(), "{name}: {:?} left behind", cli.files());
         // Without strict the file is written and the defects are in the summary.
         let mut s = summary(&mesh);
-        check_and_write(&config(false), &mesh, &mut s, Destination::File(&out), &NoProgress).unwrap();
+        check_and_write(&config(false), &mesh, None, &mut s, Destination::File(&out), &NoProgress).unwrap();
         assert!(s.defects.iter().any(|d| d.contains(expected)), "{name}: {:?}", s.defects);
         assert!(s.bytes_written > 0 && out.exists());
         std::fs::remove_file(&out).unwrap();
@@ -97,7 +98,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
     // A good mesh passes the strict gate.
     let mesh = tetrahedron();
     let mut s = summary(&mesh);
-    check_and_write(&config(true), &mesh, &mut s, Destination::File(&cli.path("ok.ply")), &NoProgress)
+    check_and_write(&config(true), &mesh, None, &mut s, Destination::File(&cli.path("ok.ply")), &NoProgress)
         .unwrap();
     assert_eq!((s.defects.len(), s.bytes_written), (0, std::fs::metadata(cli.path("ok.ply")).unwrap().len()));
 }

@@ -14,6 +14,7 @@ mod formats;
 mod gate;
 mod metamorphic;
 mod nifti;
+mod normals;
 mod properties;
 mod report;
 mod tables;

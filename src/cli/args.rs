@@ -57,6 +57,11 @@ pub struct Args {
     #[arg(long)]
     pub ascii: bool,
 
+    /// Write per-vertex normals (PLY and OBJ), from the gradient of the scalar field at each
+    /// vertex, pointing outward; STL carries facet normals only.
+    #[arg(long)]
+    pub normals: bool,
+
     /// Translate the mesh so the centre of its bounding box is at the origin (for printing);
     /// the offset is written into the file's frame statement (CENTERED_BY=x,y,z).
     #[arg(long)]

@@ -84,6 +84,9 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         p => Output::File(p),
     };
     let format = output_format(&output, args.format, args.ascii)?;
+    if args.normals && matches!(format, MeshFormat::StlBinary | MeshFormat::StlAscii) {
+        return Err("--normals needs PLY or OBJ output: STL carries facet normals only".into());
+    }
     let report = args.report.map(|p| if p.as_os_str() == "-" { Output::Stdout } else { Output::File(p) });
     if report == Some(Output::Stdout) && output == Output::Stdout {
         return Err(
@@ -156,6 +159,7 @@ pub fn settings(args: Args) -> Result<Settings, String> {
             frame,
             format,
             center: args.center,
+            normals: args.normals,
             allow_empty: args.allow_empty,
             check: !args.no_check,
             strict: args.strict,

@@ -120,10 +120,22 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
     summary.timings.load = load_time;
     summary.input = input_info;
+    let normals = if config.normals {
+        Some(pipeline::vertex_normals(config, &volume, &mesh).context("cannot compute the vertex normals")?)
+    } else {
+        None
+    };
     drop(volume);
     let gate_error = match &settings.output {
         Output::File(path) => {
-            match pipeline::check_and_write(config, &mesh, &mut summary, Destination::File(path), &progress) {
+            match pipeline::check_and_write(
+                config,
+                &mesh,
+                normals.as_deref(),
+                &mut summary,
+                Destination::File(path),
+                &progress,
+            ) {
                 Ok(()) => None,
                 Err(e @ pipeline::Error::GateFailed { .. }) => Some(e),
                 Err(e) => return Err(e).context("cannot write the mesh"),
@@ -135,6 +147,7 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
             let result = pipeline::check_and_write(
                 config,
                 &mesh,
+                normals.as_deref(),
                 &mut summary,
                 Destination::Stream(&mut out),
                 &progress,

@@ -17,7 +17,8 @@ pub use self::dicom::DicomOptions;
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
 pub use self::write::{
-    write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Frame, MeshFormat, Placement, Written,
+    write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Frame, MeshFormat, MeshOut, Placement,
+    Written,
 };
 
 use std::path::{Path, PathBuf};

@@ -7,19 +7,20 @@
 //! reads back to the same f32 (Ryu). Follows the format as Turk (1994) describes it; the blocks
 //! are streamed from the mesh, never copied whole.
 
-use super::write::{push_floats, Placement};
+use super::write::{push_floats, MeshOut, Placement};
 use crate::mesh::Mesh;
 use std::io::Write;
 
-fn header(mesh: &Mesh, placement: &Placement, binary: bool) -> String {
+fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
     let format = if binary { "binary_little_endian" } else { "ascii" };
     // int indices are what most readers expect; uint only when int cannot count them.
     let index = if mesh.vertex_count() <= i32::MAX as usize { "int" } else { "uint" };
     format!(
-        "ply\nformat {format} 1.0\ncomment mcube {}\ncomment {}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar {index} vertex_indices\nend_header\n",
+        "ply\nformat {format} 1.0\ncomment mcube {}\ncomment {}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar {index} vertex_indices\nend_header\n",
         env!("CARGO_PKG_VERSION"),
         placement.contract(),
         mesh.vertex_count(),
+        if normals { "property float nx\nproperty float ny\nproperty float nz\n" } else { "" },
         mesh.triangle_count(),
     )
 }
@@ -32,19 +33,26 @@ fn header(mesh: &Mesh, placement: &Placement, binary: bool) -> String {
 /// # Cost
 /// O(vertices + triangles); binary in 1 MiB blocks, ASCII formatted in parallel blocks.
 pub fn write_ply(
-    mesh: &Mesh,
+    m: MeshOut<'_>,
     placement: &Placement,
     binary: bool,
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
-    out.write_all(header(mesh, placement, binary).as_bytes())?;
+    let mesh = m.mesh;
+    out.write_all(header(mesh, m.normals.is_some(), placement, binary).as_bytes())?;
+    let normal = |i: usize| m.normals.map(|n| placement.apply_direction(n[i]));
     if binary {
-        let mut block = Vec::with_capacity(1 << 20);
-        for chunk in mesh.positions.chunks(1 << 16) {
+        let mut block = Vec::with_capacity(1 << 21);
+        for (c, chunk) in mesh.positions.chunks(1 << 16).enumerate() {
             block.clear();
-            for p in chunk {
-                for c in placement.apply(*p) {
-                    block.extend_from_slice(&c.to_le_bytes());
+            for (k, p) in chunk.iter().enumerate() {
+                for x in placement.apply(*p) {
+                    block.extend_from_slice(&x.to_le_bytes());
+                }
+                if let Some(n) = normal((c << 16) + k) {
+                    for x in n {
+                        block.extend_from_slice(&x.to_le_bytes());
+                    }
                 }
             }
             out.write_all(&block)?;
@@ -60,13 +68,17 @@ pub fn write_ply(
             out.write_all(&block)?;
         }
     } else {
-        super::write::write_blocks(&mesh.positions, 16384, out, |chunk, text| {
-            for p in chunk {
+        super::write::write_blocks(&mesh.positions, 16384, out, |first, chunk, text| {
+            for (k, p) in chunk.iter().enumerate() {
                 push_floats(text, &placement.apply(*p));
+                if let Some(n) = normal(first + k) {
+                    text.push(b' ');
+                    push_floats(text, &n);
+                }
                 text.push(b'\n');
             }
         })?;
-        super::write::write_blocks(&mesh.triangles, 16384, out, |chunk, text| {
+        super::write::write_blocks(&mesh.triangles, 16384, out, |_, chunk, text| {
             for [a, b, c] in chunk {
                 let _ = writeln!(text, "3 {a} {b} {c}");
             }

@@ -78,7 +78,7 @@ pub fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write)
 pub fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let name = format!("mcube {}", placement.contract());
     writeln!(out, "solid {name}")?;
-    super::write::write_blocks(&mesh.triangles, 8192, out, |chunk, text| {
+    super::write::write_blocks(&mesh.triangles, 8192, out, |_, chunk, text| {
         for t in chunk {
             let [a, b, c] = t.map(|i| placement.apply(mesh.positions[i as usize]));
             let n = unit_normal(a, b, c);

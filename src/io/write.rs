@@ -50,6 +50,12 @@ pub struct Placement {
 }
 
 impl Placement {
+    /// The written direction of internal unit vector `n` (the frame's rotation only).
+    #[inline]
+    pub fn apply_direction(&self, n: [f32; 3]) -> [f32; 3] {
+        self.frame.apply(n)
+    }
+
     /// The frame alone, no translation.
     pub fn new(frame: Frame) -> Placement {
         Placement { frame, offset: [0.0; 3] }
@@ -131,22 +137,49 @@ impl MeshFormat {
     }
 }
 
+/// A mesh to write: triangles and positions, and optional unit vertex normals (in the
+/// internal frame, one per position; PLY and OBJ only, STL has facet normals).
+#[derive(Clone, Copy, Debug)]
+pub struct MeshOut<'a> {
+    /// The mesh.
+    pub mesh: &'a Mesh,
+    /// Vertex normals, one per position.
+    pub normals: Option<&'a [[f32; 3]]>,
+}
+
+impl<'a> From<&'a Mesh> for MeshOut<'a> {
+    fn from(mesh: &'a Mesh) -> Self {
+        MeshOut { mesh, normals: None }
+    }
+}
+
 /// Writes `mesh` in `format` to `out`.
 ///
 /// # Errors
-/// What `out` returns; `InvalidInput` when the mesh is too large for the format.
-pub fn write_mesh(
-    mesh: &Mesh,
+/// What `out` returns; `InvalidInput` when the mesh has vertex normals for STL, or not one
+/// normal per vertex.
+pub fn write_mesh<'a>(
+    mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
     placement: &Placement,
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
+    let m = mesh.into();
+    let invalid = |what: &str| Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, what.to_string()));
+    if let Some(n) = m.normals {
+        if n.len() != m.mesh.positions.len() {
+            return invalid("vertex normals do not match the vertices");
+        }
+        if matches!(format, MeshFormat::StlBinary | MeshFormat::StlAscii) {
+            return invalid("STL has facet normals only; write PLY or OBJ for vertex normals");
+        }
+    }
     match format {
-        MeshFormat::StlBinary => super::stl::write_binary_stl(mesh, placement, out),
-        MeshFormat::StlAscii => super::stl::write_ascii_stl(mesh, placement, out),
-        MeshFormat::PlyBinary => super::ply::write_ply(mesh, placement, true, out),
-        MeshFormat::PlyAscii => super::ply::write_ply(mesh, placement, false, out),
-        MeshFormat::Obj => super::obj::write_obj(mesh, placement, out),
+        MeshFormat::StlBinary => super::stl::write_binary_stl(m.mesh, placement, out),
+        MeshFormat::StlAscii => super::stl::write_ascii_stl(m.mesh, placement, out),
+        MeshFormat::PlyBinary => super::ply::write_ply(m, placement, true, out),
+        MeshFormat::PlyAscii => super::ply::write_ply(m, placement, false, out),
+        MeshFormat::Obj => super::obj::write_obj(m, placement, out),
     }
 }
 
@@ -156,17 +189,18 @@ pub fn write_mesh(
 ///
 /// # Errors
 /// `CreateFile` when the folder is not writable, `WriteFile`, `Rename`, `TooManyTriangles`.
-pub fn write_mesh_file(
-    mesh: &Mesh,
+pub fn write_mesh_file<'a>(
+    mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
     placement: &Placement,
     path: &Path,
     keep: impl FnOnce() -> bool,
 ) -> Result<Written, WriteError> {
-    if mesh.triangle_count() > format.max_triangles() {
+    let mesh = mesh.into();
+    if mesh.mesh.triangle_count() > format.max_triangles() {
         return Err(WriteError::TooManyTriangles {
             path: path.to_path_buf(),
-            triangles: mesh.triangle_count(),
+            triangles: mesh.mesh.triangle_count(),
             format: format.name(),
         });
     }
@@ -185,12 +219,13 @@ pub fn write_text_file(path: &Path, text: &str) -> Result<(), WriteError> {
 ///
 /// # Errors
 /// What `out` returns.
-pub fn write_mesh_counted(
-    mesh: &Mesh,
+pub fn write_mesh_counted<'a>(
+    mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
     placement: &Placement,
     out: &mut dyn Write,
 ) -> std::io::Result<u64> {
+    let mesh = mesh.into();
     counted(out, |w| write_mesh(mesh, format, placement, w))
 }
 
@@ -207,22 +242,24 @@ pub(super) fn push_floats(text: &mut Vec<u8>, values: &[f32]) {
     }
 }
 
-/// Formats `items` in parallel blocks of `block` items with `format` and writes the blocks
-/// in order, holding at most a few blocks per thread at a time (text formats).
+/// Formats `items` in parallel blocks of `block` items with `format(first index, block,
+/// text)` and writes the blocks in order, holding at most a few blocks per thread at a time
+/// (text formats).
 pub(super) fn write_blocks<T: Sync>(
     items: &[T],
     block: usize,
     out: &mut dyn Write,
-    format: impl Fn(&[T], &mut Vec<u8>) + Sync,
+    format: impl Fn(usize, &[T], &mut Vec<u8>) + Sync,
 ) -> std::io::Result<()> {
     use rayon::prelude::*;
     let window = block * 2 * rayon::current_num_threads().max(1);
-    for group in items.chunks(window) {
+    for (g, group) in items.chunks(window).enumerate() {
         let texts: Vec<Vec<u8>> = group
             .par_chunks(block)
-            .map(|chunk| {
+            .enumerate()
+            .map(|(c, chunk)| {
                 let mut text = Vec::with_capacity(chunk.len() * 64);
-                format(chunk, &mut text);
+                format(g * window + c * block, chunk, &mut text);
                 text
             })
             .collect();

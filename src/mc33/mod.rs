@@ -21,12 +21,14 @@
 
 mod ambiguity;
 pub mod cube;
+mod normals;
 mod parallel;
 mod slab;
 #[rustfmt::skip]
 mod tables;
 
 pub use ambiguity::{face_joins_inside, interior_bits};
+pub use normals::vertex_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
 
 use crate::mesh::Mesh;

@@ -1,0 +1,133 @@
+//! Vertex normals from the scalar field: the negative gradient of the physical values,
+//! which points from inside (above iso) to outside, like the triangles' winding.
+//!
+//! The gradient at each grid point is a central difference (one-sided at the border), in
+//! physical units (the rescale slope included, so a negative slope flips it), mapped to
+//! patient space at that grid point (J^-T g, J the columns x, y and z of the geometry; for
+//! a per-slice geometry z is the local stacking direction and the derivative along it the
+//! second-order difference for uneven steps). At a vertex the grid points' vectors are
+//! interpolated trilinearly over its cell (on a grid edge, where MC33 puts every vertex but
+//! the interior ones of tunnel cases, that is linear along the edge), then normalised. It
+//! does not smooth or average over triangles.
+
+use crate::volume::{Geometry, Sample, Samples, Volume};
+
+fn solve_transpose(j: [[f64; 3]; 3], g: [f64; 3]) -> [f64; 3] {
+    // Solve J^T x = g, with J's columns j[0], j[1], j[2]: rows of J^T are the columns.
+    let [a, b, c] = j;
+    let cross = |u: [f64; 3], v: [f64; 3]| {
+        [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
+    };
+    let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+        + a[2] * (b[0] * c[1] - b[1] * c[0]);
+    // x = g0 (b x c) + g1 (c x a) + g2 (a x b), over det (Cramer's rule for J^T).
+    let (bc, ca, ab) = (cross(b, c), cross(c, a), cross(a, b));
+    [0, 1, 2].map(|k| (g[0] * bc[k] + g[1] * ca[k] + g[2] * ab[k]) / det)
+}
+
+fn normalize(v: [f64; 3]) -> [f32; 3] {
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if n > 0.0 && n.is_finite() {
+        v.map(|c| (c / n) as f32)
+    } else {
+        [0.0; 3]
+    }
+}
+
+/// Outward direction (the negative gradient of `f`) at grid point `p`, in patient space
+/// (`patient`) or index space. x and y: central differences (one-sided at the border). z on
+/// a per-slice geometry: the second-order difference for uneven steps along the local
+/// stacking direction, `(h-^2 f+ - h+^2 f- + (h+^2 - h-^2) f0) / (h+ h- (h+ + h-))`.
+fn grid_outward(f: &impl Fn(usize) -> f64, volume: &Volume, p: [usize; 3], patient: bool) -> [f64; 3] {
+    let dims = volume.dims();
+    let index = |q: [usize; 3]| (q[2] * dims[1] + q[1]) * dims[0] + q[0];
+    let central = |axis: usize| {
+        let (lo, hi) = (p[axis].saturating_sub(1), (p[axis] + 1).min(dims[axis] - 1));
+        let (mut a, mut b) = (p, p);
+        a[axis] = lo;
+        b[axis] = hi;
+        (f(index(b)) - f(index(a))) / (hi - lo) as f64
+    };
+    let (gx, gy) = (central(0), central(1));
+    if !patient {
+        return [-gx, -gy, -central(2)];
+    }
+    match volume.geometry() {
+        Geometry::Affine { axes, .. } => solve_transpose(*axes, [-gx, -gy, -central(2)]),
+        Geometry::Slices { axes, origins } => {
+            let k = p[2];
+            let at = |z: usize| f(index([p[0], p[1], z]));
+            let step = |a: usize, b: usize| [0, 1, 2].map(|c| origins[b][c] - origins[a][c]);
+            let len = |d: [f64; 3]| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let (dir, along) = if k == 0 || k + 1 == origins.len() {
+                let (a, b) = if k == 0 { (0, 1) } else { (k - 1, k) };
+                let d = step(a, b);
+                (d, (at(b) - at(a)) / len(d))
+            } else {
+                let (dm, dp) = (step(k - 1, k), step(k, k + 1));
+                let (hm, hp) = (len(dm), len(dp));
+                let derivative = (hm * hm * at(k + 1) - hp * hp * at(k - 1) + (hp * hp - hm * hm) * at(k))
+                    / (hp * hm * (hp + hm));
+                ([0, 1, 2].map(|c| dm[c] / hm + dp[c] / hp), derivative)
+            };
+            let unit = {
+                let l = len(dir);
+                dir.map(|c| c / l)
+            };
+            solve_transpose([axes[0], axes[1], unit], [-gx, -gy, -along])
+        }
+    }
+}
+
+fn normals_with<T: Sample>(
+    volume: &Volume,
+    samples: &[T],
+    index_positions: &[[f32; 3]],
+    patient: bool,
+) -> Vec<[f32; 3]> {
+    use rayon::prelude::*;
+    let dims = volume.dims();
+    let slope = volume.rescale().slope;
+    let f = |i: usize| samples[i].to_f64() * slope;
+    index_positions
+        .par_iter()
+        .map(|p| {
+            let q = [0, 1, 2].map(|k| f64::from(p[k]).clamp(0.0, (dims[k] - 1) as f64));
+            let base = [0, 1, 2].map(|k| (q[k].floor() as usize).min(dims[k].saturating_sub(2)));
+            let frac = [0, 1, 2].map(|k| q[k] - base[k] as f64);
+            let mut g = [0.0; 3];
+            for corner in 0..8 {
+                let off = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+                let w: f64 = (0..3).map(|k| if off[k] == 1 { frac[k] } else { 1.0 - frac[k] }).product();
+                if w == 0.0 {
+                    continue;
+                }
+                let corner_point = [base[0] + off[0], base[1] + off[1], base[2] + off[2]];
+                let gp = grid_outward(&f, volume, corner_point, patient);
+                for k in 0..3 {
+                    g[k] += w * gp[k];
+                }
+            }
+            normalize(g)
+        })
+        .collect()
+}
+
+/// Unit outward normals at vertices given by their index-space positions (the vertices of
+/// `extract` with `Space::Index`, in the same order as the patient-space extraction), in
+/// patient space (`patient`) or index space.
+///
+/// # Cost
+/// O(vertices), parallel: 8 central differences per vertex.
+pub fn vertex_normals(volume: &Volume, index_positions: &[[f32; 3]], patient: bool) -> Vec<[f32; 3]> {
+    match volume.samples() {
+        Samples::U8(v) => normals_with(volume, v, index_positions, patient),
+        Samples::I8(v) => normals_with(volume, v, index_positions, patient),
+        Samples::U16(v) => normals_with(volume, v, index_positions, patient),
+        Samples::I16(v) => normals_with(volume, v, index_positions, patient),
+        Samples::U32(v) => normals_with(volume, v, index_positions, patient),
+        Samples::I32(v) => normals_with(volume, v, index_positions, patient),
+        Samples::F32(v) => normals_with(volume, v, index_positions, patient),
+        Samples::F64(v) => normals_with(volume, v, index_positions, patient),
+    }
+}

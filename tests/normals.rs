@@ -1,0 +1,143 @@
+//! Vertex normals from the field's gradient point outward, along the analytic normal of a
+//! ball, through anisotropic, mirrored and per-slice (tilted) geometries and every frame.
+
+use crate::util::*;
+use mcube::io::{Frame, MeshFormat};
+use mcube::mc33::{extract, ExtractOptions};
+use mcube::pipeline::{vertex_normals, Config};
+use mcube::volume::{Geometry, Rescale, Samples, Volume};
+
+fn config(frame: Frame) -> Config {
+    Config {
+        input: "ball".into(),
+        input_format: None,
+        raw: None,
+        nifti: Default::default(),
+        dicom: Default::default(),
+        iso: 0.0,
+        cap: true,
+        frame,
+        format: MeshFormat::PlyBinary,
+        center: false,
+        normals: true,
+        allow_empty: false,
+        check: true,
+        strict: false,
+    }
+}
+
+/// A ball of radius 7 mm at `centre` (patient space), sampled through `geometry`.
+fn ball(geometry: Geometry, dims: [usize; 3], centre: [f64; 3]) -> Volume {
+    let values = sample(dims, |[x, y, z]| {
+        let p = geometry.index_to_patient([x as f64, y as f64, z as f64]);
+        let d = ((p[0] - centre[0]).powi(2) + (p[1] - centre[1]).powi(2) + (p[2] - centre[2]).powi(2)).sqrt();
+        1000.0 * ((7.0 - d) / 2.0).tanh()
+    });
+    Volume::new(dims, Samples::F64(values), geometry, Rescale::IDENTITY).unwrap()
+}
+
+fn assert_radial(volume: &Volume, centre: [f64; 3]) {
+    let mesh = extract(volume, &ExtractOptions::new()).unwrap();
+    let normals = vertex_normals(&config(Frame::Lps), volume, &mesh).unwrap();
+    assert_eq!(normals.len(), mesh.positions.len());
+    let mut worst: f64 = 1.0;
+    for (p, n) in mesh.positions.iter().zip(&normals) {
+        let r = [0, 1, 2].map(|k| f64::from(p[k]) - centre[k]);
+        let len = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+        let cos = (0..3).map(|k| r[k] / len * f64::from(n[k])).sum::<f64>();
+        worst = worst.min(cos);
+    }
+    // Measured 1.8 to 2.6 degrees at worst over the three geometries.
+    assert!(
+        worst > 3f64.to_radians().cos(),
+        "a normal is {:.2} deg from the radial direction",
+        worst.acos().to_degrees()
+    );
+}
+
+#[test]
+fn normals_follow_the_ball_through_every_geometry() {
+    let centre = [3.1, -2.4, 5.3];
+    // Anisotropic and axis-aligned.
+    let g = Geometry::Affine {
+        origin: [-10.0, -16.0, -8.0],
+        axes: [[0.8, 0.0, 0.0], [0.0, 0.9, 0.0], [0.0, 0.0, 1.2]],
+    };
+    assert_radial(&ball(g, [34, 32, 24], centre), centre);
+    // Mirrored (negative determinant) and rotated.
+    let (c, s) = (0.6f64, 0.8f64);
+    let axes = [[-0.8 * c, 0.8 * s, 0.0], [0.9 * s, 0.9 * c, 0.0], [0.0, 0.0, 1.2]];
+    // The ball's centre at index (17, 17, 12).
+    let origin = [0, 1, 2].map(|k| centre[k] - 17.0 * axes[0][k] - 17.0 * axes[1][k] - 12.0 * axes[2][k]);
+    let g = Geometry::Affine { origin, axes };
+    assert!(g.is_mirroring());
+    assert_radial(&ball(g, [34, 34, 24], centre), centre);
+    // Per-slice origins: a 20 degree tilt with uneven steps.
+    let t = 20f64.to_radians();
+    let (ax, ay) = ([0.8, 0.0, 0.0], [0.0, 0.9 * t.cos(), -0.9 * t.sin()]);
+    let mut origins = Vec::new();
+    let mut z = -12.0;
+    for k in 0..24 {
+        // Slice k's pixel (17, 20) lies on the vertical through the centre, z mm from it.
+        origins
+            .push([0, 1, 2].map(|i| centre[i] - 17.0 * ax[i] - 20.0 * ay[i] + if i == 2 { z } else { 0.0 }));
+        z += [0.9, 1.3, 1.1][k % 3];
+    }
+    let g = Geometry::Slices { axes: [ax, ay], origins };
+    assert_radial(&ball(g, [34, 40, 24], centre), centre);
+}
+
+#[test]
+fn the_command_writes_normals_in_the_output_frame() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &crate::cli::ball([20, 18, 16]));
+    let raw = [
+        "ball.raw",
+        "--dims",
+        "20,18,16",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "0.5,0.5,1",
+        "--iso",
+        "0",
+        "--normals",
+    ];
+    let run = |extra: &[&str]| {
+        let mut args = raw.to_vec();
+        args.extend_from_slice(extra);
+        cli.run(&args)
+    };
+    assert_eq!(run(&["-o", "lps.ply", "--ascii"]).code, 0);
+    assert_eq!(run(&["-o", "ras.obj", "--frame", "ras"]).code, 0);
+    let stl = run(&["-o", "x.stl"]);
+    assert_eq!(stl.code, 2, "{stl}");
+    assert!(stl.stderr.contains("STL carries facet normals only"), "{stl}");
+    // ASCII PLY: x y z nx ny nz per vertex line.
+    let ply = std::fs::read_to_string(cli.path("lps.ply")).unwrap();
+    assert!(ply.contains("property float nx\nproperty float ny\nproperty float nz\n"));
+    let body = ply.split("end_header\n").nth(1).unwrap();
+    let lps: Vec<[f32; 6]> = body
+        .lines()
+        .filter(|l| !l.starts_with("3 "))
+        .map(|l| {
+            let v: Vec<f32> = l.split(' ').map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2], v[3], v[4], v[5]]
+        })
+        .collect();
+    let obj = std::fs::read_to_string(cli.path("ras.obj")).unwrap();
+    let vn: Vec<[f32; 3]> = obj
+        .lines()
+        .filter(|l| l.starts_with("vn "))
+        .map(|l| {
+            let v: Vec<f32> = l[3..].split(' ').map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    assert_eq!(vn.len(), lps.len());
+    for (a, b) in lps.iter().zip(&vn) {
+        assert_eq!([-a[3], -a[4], a[5]], *b);
+        assert!(((a[3] * a[3] + a[4] * a[4] + a[5] * a[5]) - 1.0).abs() < 1e-5);
+    }
+    assert!(obj.lines().any(|l| l.starts_with("f ") && l.contains("//")));
+}
