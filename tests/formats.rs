@@ -209,4 +209,99 @@ fn the_command_picks_the_format_from_the_extension_or_the_flags() {
     }
     assert_watertight(&ply);
     assert!(!cli.files().iter().any(|f| f.starts_with(".mcube-") || f == "f.vtk"), "{:?}", cli.files());
+    // --estimate writes nothing and gives the exact binary sizes.
+    let before = cli.files();
+    let est = run(&["--estimate"]);
+    assert_eq!(est.code, 0, "{est}");
+    let text = String::from_utf8(est.stdout).unwrap();
+    let stl_size = std::fs::metadata(cli.path("a.ply")).unwrap().len();
+    assert!(text.contains(&format!("binary PLY  {stl_size:>13} bytes")), "{text}");
+    assert_eq!(cli.files(), before);
+}
+
+#[test]
+fn frames_agree_on_a_mirrored_nifti() {
+    // anatomical.nii maps x to -2 mm in RAS, +2 mm in LPS with y reversed: a mirror.
+    let Some(input) = testdata("nibabel/anatomical.nii") else { return };
+    let cli = Cli::new();
+    let input = input.to_str().unwrap();
+    for frame in ["lps", "ras", "voxel"] {
+        let run = cli.run(&[input, "--iso", "5000", "--frame", frame, "-o", &format!("{frame}.obj")]);
+        assert_eq!(run.code, 0, "{run}");
+    }
+    let read = |name: &str| read_obj_bytes(&std::fs::read(cli.path(name)).unwrap());
+    let (lps, ras, voxel) = (read("lps.obj"), read("ras.obj"), read("voxel.obj"));
+    assert_eq!(lps.triangles, ras.triangles);
+    for (a, b) in lps.positions.iter().zip(&ras.positions) {
+        assert_eq!([-a[0], -a[1], a[2]], *b);
+    }
+    // Voxel positions map to LPS through the file's geometry.
+    let volume = mcube::io::read_nifti(Path::new(input), &Default::default()).unwrap();
+    assert!(volume.geometry().is_mirroring());
+    assert_eq!(voxel.positions.len(), lps.positions.len());
+    for (v, l) in voxel.positions.iter().zip(&lps.positions) {
+        let p = volume.geometry().index_to_patient(v.map(f64::from));
+        assert!((0..3).all(|k| (p[k] - f64::from(l[k])).abs() < 1e-3), "{v:?} -> {p:?}, written {l:?}");
+    }
+    // Outward in every frame: the enclosed volume is positive.
+    for (name, mesh) in [("lps", &lps), ("ras", &ras), ("voxel", &voxel)] {
+        let (_, v) = mcube::mesh::area_and_volume(mesh);
+        assert!(v > 0.0, "{name}: enclosed volume {v}");
+    }
+}
+
+#[test]
+fn estimates_match_the_written_sizes() {
+    // A gyroid of 150 000 triangles at an odd spacing: varied coordinate text.
+    let n = 56;
+    let t = |i: usize| i as f64 * (2.0 * std::f64::consts::PI / 14.0);
+    let values = sample([n; 3], |[x, y, z]| {
+        t(x).sin() * t(y).cos() + t(y).sin() * t(z).cos() + t(z).sin() * t(x).cos()
+    });
+    let volume = mcube::volume::Volume::new(
+        [n; 3],
+        mcube::volume::Samples::F64(values),
+        mcube::volume::Geometry::scaled([0.7137, 0.7137, 1.25]),
+        mcube::volume::Rescale::IDENTITY,
+    )
+    .unwrap();
+    let mesh = mcube::mc33::extract(&volume, &mcube::mc33::ExtractOptions::new()).unwrap();
+    assert!(mesh.triangle_count() > 100_000);
+    let placement = Placement::new(Frame::Ras);
+    for normals in [false, true] {
+        let vn: Vec<[f32; 3]> = if normals {
+            mcube::mc33::vertex_normals(
+                &volume,
+                &mcube::mc33::extract(
+                    &volume,
+                    &mcube::mc33::ExtractOptions::new().space(mcube::mc33::Space::Index),
+                )
+                .unwrap()
+                .positions,
+                true,
+            )
+        } else {
+            Vec::new()
+        };
+        for e in mcube::io::estimate_sizes(&mesh, &placement, normals.then_some(vn.as_slice())) {
+            let stl = matches!(e.format, MeshFormat::StlBinary | MeshFormat::StlAscii);
+            if normals && stl {
+                continue;
+            }
+            let out = mcube::io::MeshOut { mesh: &mesh, normals: normals.then_some(vn.as_slice()) };
+            let mut bytes = Vec::new();
+            write_mesh(out, e.format, &placement, &mut bytes).unwrap();
+            let actual = bytes.len() as f64;
+            if e.exact {
+                assert_eq!(e.bytes as usize, bytes.len(), "{:?}", e.format);
+            } else {
+                assert!(
+                    (e.bytes as f64 / actual - 1.0).abs() < 0.01,
+                    "{:?} normals {normals}: {} vs {actual}",
+                    e.format,
+                    e.bytes
+                );
+            }
+        }
+    }
 }

@@ -18,3 +18,4 @@ mod normals;
 mod properties;
 mod report;
 mod tables;
+mod write_failures;

@@ -37,10 +37,11 @@ pub struct Args {
     pub iso: Option<f64>,
 
     /// Output mesh; the format follows the extension (.stl, .ply, .obj) unless --format.
-    /// "-" writes to standard output (binary STL unless --format). Written to a temporary
+    /// "-" writes to standard output, and a device or named pipe is written directly
+    /// (binary STL unless --format). Written to a temporary
     /// file in the same folder and renamed into place, so a failure leaves no partial file
     /// (symbolic links are followed; devices and named pipes are written directly).
-    #[arg(short = 'o', long, required = true, value_name = "OUT")]
+    #[arg(short = 'o', long, required_unless_present = "estimate", value_name = "OUT")]
     pub output: Option<PathBuf>,
 
     /// Coordinate frame of the output: lps (DICOM patient, mm), ras (NIfTI world, mm),
@@ -56,6 +57,11 @@ pub struct Args {
     /// Write text instead of binary: ASCII STL or ASCII PLY (OBJ is always text).
     #[arg(long)]
     pub ascii: bool,
+
+    /// Print the triangle and vertex counts and the size each output format would have,
+    /// and write nothing (-o is then optional).
+    #[arg(long)]
+    pub estimate: bool,
 
     /// Write per-vertex normals (PLY and OBJ), from the gradient of the scalar field at each
     /// vertex, pointing outward; STL carries facet normals only.

@@ -24,6 +24,8 @@ pub struct Settings {
     pub verbose: bool,
     /// Where the JSON report goes.
     pub report: Option<Output>,
+    /// Print counts and sizes instead of writing.
+    pub estimate: bool,
 }
 
 fn sample_type(d: DtypeArg) -> SampleType {
@@ -54,6 +56,8 @@ fn output_format(
                 Some("stl") => OutputFormatArg::Stl,
                 Some("ply") => OutputFormatArg::Ply,
                 Some("obj") => OutputFormatArg::Obj,
+                // A device or named pipe (/dev/null, a FIFO) has no extension: binary STL.
+                _ if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) => OutputFormatArg::Stl,
                 _ => {
                     return Err(format!(
                         "cannot tell the output format from {}: name it .stl, .ply or .obj, or give --format stl|ply|obj",
@@ -79,9 +83,12 @@ pub fn settings(args: Args) -> Result<Settings, String> {
     if !iso.is_finite() {
         return Err(format!("--iso must be a finite number, found {iso}"));
     }
-    let output = match args.output.ok_or("-o/--output is required")? {
-        p if p.as_os_str() == "-" => Output::Stdout,
-        p => Output::File(p),
+    let output = match (args.output, args.estimate) {
+        (Some(p), _) if p.as_os_str() == "-" => Output::Stdout,
+        (Some(p), _) => Output::File(p),
+        // --estimate writes nothing; the format is only needed for its extension rules.
+        (None, true) => Output::Stdout,
+        (None, false) => return Err("-o/--output is required".into()),
     };
     let format = output_format(&output, args.format, args.ascii)?;
     if args.normals && matches!(format, MeshFormat::StlBinary | MeshFormat::StlAscii) {
@@ -169,5 +176,6 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         quiet: args.quiet,
         verbose: args.verbose,
         report,
+        estimate: args.estimate,
     })
 }

@@ -120,6 +120,19 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
     summary.timings.load = load_time;
     summary.input = input_info;
+    if settings.estimate {
+        let normals = if config.normals {
+            Some(
+                pipeline::vertex_normals(config, &volume, &mesh)
+                    .context("cannot compute the vertex normals")?,
+            )
+        } else {
+            None
+        };
+        drop(volume);
+        print_estimate(config, &mesh, normals.as_deref());
+        return Ok(ExitCode::SUCCESS);
+    }
     let normals = if config.normals {
         Some(pipeline::vertex_normals(config, &volume, &mesh).context("cannot compute the vertex normals")?)
     } else {
@@ -200,6 +213,21 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         eprintln!("mcube: {}", summary_line(&summary, config.frame, started.elapsed().as_secs_f64()));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--estimate`: counts, then the size of each format (exact for binary formats).
+fn print_estimate(config: &mcube::pipeline::Config, mesh: &mcube::mesh::Mesh, normals: Option<&[[f32; 3]]>) {
+    let placement = if config.center {
+        mcube::io::Placement::centred(config.frame, mesh)
+    } else {
+        mcube::io::Placement::new(config.frame)
+    };
+    println!("{} triangles, {} vertices", mesh.triangle_count(), mesh.vertex_count());
+    for e in mcube::io::estimate_sizes(mesh, &placement, normals) {
+        let mib = e.bytes as f64 / (1 << 20) as f64;
+        let how = if e.exact { "exact" } else { "estimated" };
+        println!("{:<11} {:>13} bytes ({mib:.1} MiB, {how})", e.format.name(), e.bytes);
+    }
 }
 
 /// Writes the JSON report to a file (atomically) or standard output.

@@ -6,6 +6,7 @@
 //! target folder that is renamed into place, so a failure never leaves a partial file.
 
 pub mod dicom;
+mod estimate;
 mod nifti;
 mod obj;
 mod ply;
@@ -14,6 +15,7 @@ mod stl;
 mod write;
 
 pub use self::dicom::DicomOptions;
+pub use self::estimate::{estimate_sizes, SizeEstimate};
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
 pub use self::write::{

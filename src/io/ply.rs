@@ -11,7 +11,7 @@ use super::write::{push_floats, MeshOut, Placement};
 use crate::mesh::Mesh;
 use std::io::Write;
 
-fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
+pub(super) fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
     let format = if binary { "binary_little_endian" } else { "ascii" };
     // int indices are what most readers expect; uint only when int cannot count them.
     let index = if mesh.vertex_count() <= i32::MAX as usize { "int" } else { "uint" };

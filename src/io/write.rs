@@ -243,8 +243,9 @@ pub(super) fn push_floats(text: &mut Vec<u8>, values: &[f32]) {
 }
 
 /// Formats `items` in parallel blocks of `block` items with `format(first index, block,
-/// text)` and writes the blocks in order, holding at most a few blocks per thread at a time
-/// (text formats).
+/// text)` and writes the blocks in order. Two sets of text buffers (a few blocks per thread
+/// each) alternate: one window is written while the next is formatted, and the buffers are
+/// reused, so memory stays flat.
 pub(super) fn write_blocks<T: Sync>(
     items: &[T],
     block: usize,
@@ -252,20 +253,36 @@ pub(super) fn write_blocks<T: Sync>(
     format: impl Fn(usize, &[T], &mut Vec<u8>) + Sync,
 ) -> std::io::Result<()> {
     use rayon::prelude::*;
-    let window = block * 2 * rayon::current_num_threads().max(1);
-    for (g, group) in items.chunks(window).enumerate() {
-        let texts: Vec<Vec<u8>> = group
-            .par_chunks(block)
-            .enumerate()
-            .map(|(c, chunk)| {
-                let mut text = Vec::with_capacity(chunk.len() * 64);
-                format(g * window + c * block, chunk, &mut text);
-                text
-            })
-            .collect();
-        for t in &texts {
-            out.write_all(t)?;
-        }
+    let per_window = 2 * rayon::current_num_threads().max(1);
+    let window = block * per_window;
+    let fill = |buffers: &mut Vec<Vec<u8>>, g: usize| {
+        let group = &items[(g * window).min(items.len())..((g + 1) * window).min(items.len())];
+        buffers.par_iter_mut().enumerate().for_each(|(c, text)| {
+            text.clear();
+            if let Some(chunk) = group.chunks(block).nth(c) {
+                format(g * window + c * block, chunk, text);
+            }
+        });
+    };
+    let windows = items.len().div_ceil(window);
+    let (mut ready, mut next): (Vec<Vec<u8>>, Vec<Vec<u8>>) =
+        (vec![Vec::new(); per_window], vec![Vec::new(); per_window]);
+    if windows > 0 {
+        fill(&mut ready, 0);
+    }
+    for g in 0..windows {
+        let mut written = Ok(());
+        // The writer stays on this thread (the stream need not be Send); the pool formats.
+        rayon::in_place_scope(|scope| {
+            if g + 1 < windows {
+                let next = &mut next;
+                let fill = &fill;
+                scope.spawn(move |_| fill(next, g + 1));
+            }
+            written = ready.iter().try_for_each(|text| out.write_all(text));
+        });
+        written?;
+        std::mem::swap(&mut ready, &mut next);
     }
     Ok(())
 }
