@@ -114,4 +114,29 @@ fn strict_passes_good_meshes_and_excludes_no_check() {
     let mut args = raw.to_vec();
     args.extend_from_slice(&["--strict", "--no-check", "-o", "no.stl"]);
     assert_eq!(cli.run(&args).code, 2);
+    // A spacing so large that positions overflow f32: the gate catches the infinite
+    // vertices; --strict exits 3, keeps no file, and the report says why.
+    let huge =
+        ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e38,1e38,1e38", "--iso", "0"];
+    let mut args = huge.to_vec();
+    args.extend_from_slice(&["--strict", "-o", "huge.stl", "--report", "huge.json"]);
+    let run = cli.run(&args);
+    assert_eq!(run.code, 3, "{run}");
+    assert!(
+        run.stderr.contains("non-finite positions") && run.stderr.contains("--strict kept no output"),
+        "{run}"
+    );
+    assert!(!cli.path("huge.stl").exists());
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("huge.json")).unwrap()).unwrap();
+    assert_eq!(
+        (doc["output"]["kept"].as_bool(), doc["mesh"]["checks"]["passed"].as_bool()),
+        (Some(false), Some(false))
+    );
+    // Without --strict the same run warns and writes.
+    let mut args = huge.to_vec();
+    args.extend_from_slice(&["-o", "huge.stl"]);
+    let run = cli.run(&args);
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("warning: the mesh failed its check"), "{run}");
 }

@@ -68,16 +68,55 @@ pub fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write)
     out.flush()
 }
 
+/// Every vertex's coordinates as text ("x y z"), formatted once, in parallel blocks.
+struct VertexText {
+    /// Per block of `BLOCK` vertices: the text and the end offset of each vertex in it.
+    blocks: Vec<(Vec<u8>, Vec<u32>)>,
+}
+
+impl VertexText {
+    const BLOCK: usize = 1 << 14;
+
+    fn new(mesh: &Mesh, placement: &Placement) -> VertexText {
+        use rayon::prelude::*;
+        let blocks = mesh
+            .positions
+            .par_chunks(Self::BLOCK)
+            .map(|chunk| {
+                let mut text = Vec::with_capacity(chunk.len() * 32);
+                let mut ends = Vec::with_capacity(chunk.len());
+                for p in chunk {
+                    push_floats(&mut text, &placement.apply(*p));
+                    ends.push(text.len() as u32);
+                }
+                (text, ends)
+            })
+            .collect();
+        VertexText { blocks }
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> &[u8] {
+        let (text, ends) = &self.blocks[i / Self::BLOCK];
+        let k = i % Self::BLOCK;
+        let start = if k == 0 { 0 } else { ends[k - 1] as usize };
+        &text[start..ends[k] as usize]
+    }
+}
+
 /// Writes `mesh` as ASCII STL to `out`.
 ///
 /// # Errors
 /// What `out` returns.
 ///
 /// # Cost
-/// O(triangles), formatted in parallel blocks and written in order.
+/// O(triangles), formatted in parallel blocks and written in order; the vertices' text is
+/// held once (about 30 bytes per vertex) while writing.
 pub fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let name = format!("mcube {}", placement.contract());
     writeln!(out, "solid {name}")?;
+    // Each vertex appears in about six triangles: format its coordinates once.
+    let vertices = VertexText::new(mesh, placement);
     super::write::write_blocks(&mesh.triangles, 8192, out, |_, chunk, text| {
         for t in chunk {
             let [a, b, c] = t.map(|i| placement.apply(mesh.positions[i as usize]));
@@ -85,9 +124,9 @@ pub fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) 
             text.extend_from_slice(b"  facet normal ");
             push_floats(text, &n);
             text.extend_from_slice(b"\n    outer loop\n");
-            for p in [a, b, c] {
+            for &i in t {
                 text.extend_from_slice(b"      vertex ");
-                push_floats(text, &p);
+                text.extend_from_slice(vertices.get(i as usize));
                 text.push(b'\n');
             }
             text.extend_from_slice(b"    endloop\n  endfacet\n");
