@@ -427,8 +427,10 @@ pub fn check_and_write(
         let started = Instant::now();
         let mut checked = None;
         let mut join = Some(checker);
+        let mut data_written = None;
         // Called by the file writer after the data is written, before the rename.
         let mut keep = || {
+            data_written = Some(started.elapsed());
             let result = join.take().map(|c| c.join().expect("the mesh checker does not panic"));
             let passes = result.as_ref().is_none_or(|(r, _)| !config.strict || gate(r).is_empty());
             checked = result;
@@ -440,11 +442,13 @@ pub fn check_and_write(
                     .map_err(Error::Write)
             }
             Destination::Stream(out) => {
-                { io::write_mesh_counted(mesh, config.format, &placement, out).map_err(Error::Stream) }
+                io::write_mesh_counted(io::MeshOut { mesh, normals }, config.format, &placement, out)
+                    .map_err(Error::Stream)
                     .map(|bytes| io::Written { bytes, kept: true })
             }
         };
-        let write_time = started.elapsed();
+        // The time to write the data, not the wait for the checker before the rename.
+        let write_time = data_written.unwrap_or_else(|| started.elapsed());
         let (report, check_time) = match (checked, join) {
             (Some(r), _) => r,
             (None, Some(c)) => c.join().expect("the mesh checker does not panic"),

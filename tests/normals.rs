@@ -140,4 +140,8 @@ fn the_command_writes_normals_in_the_output_frame() {
         assert!(((a[3] * a[3] + a[4] * a[4] + a[5] * a[5]) - 1.0).abs() < 1e-5);
     }
     assert!(obj.lines().any(|l| l.starts_with("f ") && l.contains("//")));
+    // To standard output too.
+    let piped = run(&["-o", "-", "--format", "obj", "--frame", "ras", "-q"]);
+    assert_eq!(piped.code, 0, "{piped}");
+    assert_eq!(String::from_utf8(piped.stdout).unwrap(), obj);
 }
