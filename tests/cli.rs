@@ -268,15 +268,13 @@ fn four_d_input_warns_which_volume_it_meshes() {
 /// The library's front door does what the command does.
 #[test]
 fn pipeline_run_writes_the_same_mesh_as_the_command() {
-    use mcube::io::{Endian, Frame, NiftiOptions, RawOptions, SampleType};
+    use mcube::io::{Endian, RawOptions, SampleType};
     use mcube::pipeline::{run, Config, Destination, NoProgress};
     let cli = Cli::new();
     write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
     let command = cli.run(&raw_args("ball.raw", "cli.stl"));
     assert_eq!(command.code, 0, "{command}");
     let config = Config {
-        input: cli.path("ball.raw"),
-        input_format: None,
         raw: Some(RawOptions {
             dims: [20, 18, 16],
             sample_type: SampleType::I16,
@@ -284,17 +282,7 @@ fn pipeline_run_writes_the_same_mesh_as_the_command() {
             spacing_mm: [0.5, 0.5, 1.0],
             header_bytes: 0,
         }),
-        nifti: NiftiOptions::default(),
-        dicom: Default::default(),
-        iso: 0.0,
-        cap: true,
-        frame: Frame::Lps,
-        format: mcube::io::MeshFormat::StlBinary,
-        center: false,
-        normals: false,
-        allow_empty: false,
-        check: true,
-        strict: false,
+        ..crate::util::config(cli.path("ball.raw"))
     };
     let out = cli.path("lib.stl");
     let summary = run(&config, Destination::File(&out), &NoProgress).unwrap();

@@ -35,7 +35,8 @@ fn read_stl_bytes(bytes: &[u8]) -> Mesh {
     }
 }
 
-fn read_ply_bytes(bytes: &[u8]) -> (Mesh, Vec<String>) {
+/// Reads a PLY with ply-rs-bw: the mesh, and the header's comments.
+pub fn read_ply_bytes(bytes: &[u8]) -> (Mesh, Vec<String>) {
     use ply_rs_bw::parser::Parser;
     use ply_rs_bw::ply::{DefaultElement, Property};
     let ply = Parser::<DefaultElement>::new().read_ply(&mut std::io::Cursor::new(bytes)).unwrap();

@@ -3,7 +3,7 @@
 //! with the defects listed.
 
 use crate::util::*;
-use mcube::io::{Frame, MeshFormat};
+use mcube::io::MeshFormat;
 use mcube::mesh::{area_and_volume, Mesh};
 use mcube::pipeline::{check_and_write, Config, Destination, Error, NoProgress, Summary};
 
@@ -15,22 +15,7 @@ fn tetrahedron() -> Mesh {
 }
 
 fn config(strict: bool) -> Config {
-    Config {
-        input: "in.nii".into(),
-        input_format: None,
-        raw: None,
-        nifti: Default::default(),
-        dicom: Default::default(),
-        iso: 0.0,
-        cap: true,
-        frame: Frame::Lps,
-        format: MeshFormat::PlyBinary,
-        center: false,
-        normals: false,
-        allow_empty: false,
-        check: true,
-        strict,
-    }
+    Config { format: MeshFormat::PlyBinary, strict, ..crate::util::config("in.nii") }
 }
 
 fn summary(mesh: &Mesh) -> Summary {

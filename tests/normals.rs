@@ -8,22 +8,7 @@ use mcube::pipeline::{vertex_normals, Config};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 
 fn config(frame: Frame) -> Config {
-    Config {
-        input: "ball".into(),
-        input_format: None,
-        raw: None,
-        nifti: Default::default(),
-        dicom: Default::default(),
-        iso: 0.0,
-        cap: true,
-        frame,
-        format: MeshFormat::PlyBinary,
-        center: false,
-        normals: true,
-        allow_empty: false,
-        check: true,
-        strict: false,
-    }
+    Config { frame, format: MeshFormat::PlyBinary, normals: true, ..crate::util::config("ball") }
 }
 
 /// A ball of radius 7 mm at `centre` (patient space), sampled through `geometry`.

@@ -5,23 +5,7 @@ use crate::util::*;
 use mcube::mesh::{area_and_volume, Mesh};
 
 fn read_ply(path: &std::path::Path) -> Mesh {
-    use ply_rs_bw::parser::Parser;
-    use ply_rs_bw::ply::{DefaultElement, Property};
-    let ply = Parser::<DefaultElement>::new().read_ply(&mut std::fs::File::open(path).unwrap()).unwrap();
-    let f = |e: &DefaultElement, k: &str| match e.get(k) {
-        Some(Property::Float(v)) => *v,
-        other => panic!("{other:?}"),
-    };
-    Mesh {
-        positions: ply.payload["vertex"].iter().map(|v| [f(v, "x"), f(v, "y"), f(v, "z")]).collect(),
-        triangles: ply.payload["face"]
-            .iter()
-            .map(|t| match t.get("vertex_indices") {
-                Some(Property::ListInt(v)) => [v[0] as u32, v[1] as u32, v[2] as u32],
-                other => panic!("{other:?}"),
-            })
-            .collect(),
-    }
+    crate::formats::read_ply_bytes(&std::fs::read(path).unwrap()).0
 }
 
 fn close(a: f64, b: f64, rel: f64) -> bool {

@@ -5,6 +5,7 @@
 //! measured on up to 4096 evenly spaced vertices (or triangles, for ASCII STL, whose normals
 //! are recomputed) formatted exactly as the writers format them, and scaled up.
 
+use super::stl::unit_normal;
 use super::write::{push_floats, MeshFormat, Placement};
 use crate::mesh::Mesh;
 
@@ -49,19 +50,6 @@ fn scaled(n: usize, mut line: impl FnMut(usize, &mut Vec<u8>)) -> u64 {
         count += 1;
     }
     (bytes as f64 / count as f64 * n as f64).round() as u64
-}
-
-/// The facet normal ASCII STL writes.
-fn unit_normal(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> [f32; 3] {
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    if len > 0.0 {
-        n.map(|x| x * (1.0 / len))
-    } else {
-        [0.0; 3]
-    }
 }
 
 /// Expected sizes of every format for `mesh` placed by `placement`, with `normals` (one per

@@ -7,6 +7,8 @@
 mod geometry;
 
 pub use geometry::Geometry;
+/// Small 3-vector helpers shared with the readers.
+pub(crate) use geometry::{add, cross, dot, norm, normalize, scale, sub};
 
 /// Errors from building a volume.
 #[derive(Debug, thiserror::Error)]

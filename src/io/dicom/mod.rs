@@ -22,7 +22,7 @@ pub use pixels::{can_decode, decode_problem, transfer_syntax_name};
 pub use series::{Candidate, Stack, GAP_FACTOR};
 
 use crate::io::ReadError;
-use crate::volume::{Geometry, Rescale, Samples, Volume};
+use crate::volume::{add, dot, normalize, scale, sub, Geometry, Rescale, Samples, Volume};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -336,32 +336,20 @@ fn warn_about_geometry(c: &Candidate, stack: &Stack, allow_gaps: bool) {
 /// stack, else one origin per slice. Both are exact; neither resamples.
 fn geometry_of(slices: &[&SliceHeader]) -> Geometry {
     let s0 = slices[0];
-    let [row_dir, col_dir] = s0.orientation.map(series::normalize);
-    let x_axis = scaled(row_dir, s0.pixel_spacing[1]);
-    let y_axis = scaled(col_dir, s0.pixel_spacing[0]);
+    let [row_dir, col_dir] = s0.orientation.map(normalize);
+    let x_axis = scale(row_dir, s0.pixel_spacing[1]);
+    let y_axis = scale(col_dir, s0.pixel_spacing[0]);
     let origins: Vec<[f64; 3]> = slices.iter().map(|s| s.position).collect();
     let n = origins.len();
     let first = origins[0];
-    let step = scaled(sub(origins[n - 1], first), 1.0 / (n - 1) as f64);
+    let step = scale(sub(origins[n - 1], first), 1.0 / (n - 1) as f64);
     let even = origins.iter().enumerate().all(|(k, o)| {
-        let off = sub(*o, add(first, scaled(step, k as f64)));
-        series::dot(off, off).sqrt() < 1e-4
+        let off = sub(*o, add(first, scale(step, k as f64)));
+        dot(off, off).sqrt() < 1e-4
     });
     if even {
         Geometry::Affine { origin: first, axes: [x_axis, y_axis, step] }
     } else {
         Geometry::Slices { axes: [x_axis, y_axis], origins }
     }
-}
-
-fn scaled(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
 }

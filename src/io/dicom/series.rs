@@ -9,6 +9,7 @@
 //! normal, gantry tilt, gaps) and picks the default candidate; it reads no pixels.
 
 use super::header::SliceHeader;
+use crate::volume::{cross, dot, norm, normalize, scale, sub};
 
 /// Positions closer than this along the normal are the same slice position, mm.
 pub const SAME_POSITION_MM: f64 = 1e-3;
@@ -380,35 +381,6 @@ pub fn matching(candidates: &[Candidate], asked: &str) -> Vec<usize> {
         by_uid
     } else {
         Vec::new()
-    }
-}
-
-pub(super) fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-pub(super) fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn scale(a: [f64; 3], s: f64) -> [f64; 3] {
-    [a[0] * s, a[1] * s, a[2] * s]
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-
-pub(super) fn normalize(a: [f64; 3]) -> [f64; 3] {
-    let n = norm(a);
-    if n > 0.0 {
-        scale(a, 1.0 / n)
-    } else {
-        a
     }
 }
 
