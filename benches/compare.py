@@ -43,15 +43,15 @@ def ball(path):
     return dict(dims=(n, n, n), dtype="i16", spacing=tuple(sp), iso=0.0)
 
 
-def ct_phantom(path):
-    nx, ny, nz = 512, 512, 400
+def ct_phantom(path, nz=400):
+    nx, ny = 512, 512
     sp = (0.7, 0.7, 1.0)
     rng = np.random.default_rng(20261212)
     y, x = np.mgrid[0:ny, 0:nx].astype(np.float32)
     px, py = (x - 255.5) * sp[0], (y - 255.5) * sp[1]
     with open(path, "wb") as out:
         for k in range(nz):
-            pz = (k - 199.5) * sp[2]
+            pz = (k - (nz - 1) / 2) * sp[2]
             s = np.full((ny, nx), -1000.0, dtype=np.float32)
             body = (px / 160.0) ** 2 + (py / 120.0) ** 2 < 1.0
             s[body] = 40.0

@@ -5,33 +5,16 @@
 //! vertices.
 //! Built and run by `benches/compare.py`; not a test.
 
-use mcube::io::{read_raw, Endian, RawOptions, SampleType};
+#[path = "raw_volume.rs"]
+mod raw_volume;
+
 use mcube::mc33::{extract, ExtractOptions};
 use std::time::Instant;
-
-fn triple<T: std::str::FromStr>(s: &str) -> [T; 3] {
-    let v: Vec<T> = s.split(',').map(|p| p.parse().ok().expect("a number")).collect();
-    v.try_into().ok().expect("three values")
-}
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();
     assert_eq!(a.len(), 7, "usage: extract_timing RAW X,Y,Z DTYPE SX,SY,SZ ISO RUNS");
-    let sample_type = match a[3].as_str() {
-        "u8" => SampleType::U8,
-        "i16" => SampleType::I16,
-        "u16" => SampleType::U16,
-        "f32" => SampleType::F32,
-        other => panic!("unsupported dtype {other}"),
-    };
-    let options = RawOptions {
-        dims: triple(&a[2]),
-        sample_type,
-        endian: Endian::Little,
-        spacing_mm: triple(&a[4]),
-        header_bytes: 0,
-    };
-    let volume = read_raw(std::path::Path::new(&a[1]), &options).expect("readable raw volume");
+    let volume = raw_volume::read(&a[1..5]);
     let iso: f64 = a[5].parse().unwrap();
     let runs: usize = a[6].parse().unwrap();
     let mut times = Vec::new();

@@ -45,6 +45,38 @@ pub struct Config {
     pub check: bool,
     /// Make any defect the checker finds an error (`GateFailed`); a file is then not kept.
     pub strict: bool,
+    /// Print preparation: the mesh stages between extraction and writing.
+    pub prep: Prep,
+}
+
+/// The mesh stages, run in this order: components, smoothing, decimation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Prep {
+    /// Which components to keep.
+    pub select: mesh::SelectOptions,
+    /// Smoothing; `None` is off.
+    pub smooth: Option<mesh::SmoothOptions>,
+    /// Decimation; `None` is off.
+    pub decimate: Option<Decimation>,
+}
+
+impl Prep {
+    /// Whether any stage runs.
+    pub fn is_active(&self) -> bool {
+        self.select.is_active() || self.smooth.is_some() || self.decimate.is_some()
+    }
+}
+
+/// How far to decimate: to a fraction or a count of triangles, within an error budget;
+/// whichever limit comes first stops it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Decimation {
+    /// Keep this fraction of the triangles, in (0, 1].
+    pub ratio: Option<f64>,
+    /// Keep at most this many triangles.
+    pub target_triangles: Option<usize>,
+    /// Largest distance (mm) from the surface decimation starts from.
+    pub max_error_mm: Option<f64>,
 }
 
 /// Errors of a pipeline run.
@@ -103,8 +135,10 @@ pub enum Error {
         path: PathBuf,
     },
     /// The mesh failed the validation gate under `strict`.
-    #[error("the mesh failed the validation gate ({}); --strict kept no output", defects.join(", "))]
+    #[error("the mesh failed the validation gate after {after} ({}); --strict kept no output", defects.join(", "))]
     GateFailed {
+        /// The stage whose output failed ("extraction", "smoothing", ...).
+        after: &'static str,
         /// What was found ("3 boundary edges").
         defects: Vec<String>,
     },
@@ -149,10 +183,12 @@ pub struct Summary {
     pub value_range: (f64, f64),
     /// Iso value.
     pub iso: f64,
-    /// Triangles in the mesh.
+    /// Triangles in the mesh (after print preparation, if any).
     pub triangle_count: usize,
     /// Vertices in the mesh.
     pub vertex_count: usize,
+    /// Triangles and vertices as extracted, before print preparation.
+    pub extracted: (usize, usize),
     /// Surface area (mm^2, or voxel units in the voxel frame).
     pub area: f64,
     /// Enclosed volume (mm^3, or voxel units in the voxel frame).
@@ -171,6 +207,82 @@ pub struct Summary {
     pub center_offset: Option<[f32; 3]>,
     /// Time spent per stage.
     pub timings: Timings,
+    /// What each print-preparation stage did, in order.
+    pub prep: Vec<StageRecord>,
+}
+
+/// How far a stage's output is from the surface before smoothing (after component
+/// selection): volume and area change in percent, and the deviation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Accuracy {
+    /// Enclosed volume change, percent of the reference volume.
+    pub volume_change_pct: f64,
+    /// Area change, percent of the reference area.
+    pub area_change_pct: f64,
+    /// Distance from the output's vertices and centroids to the reference surface.
+    pub deviation: mesh::Deviation,
+}
+
+/// One print-preparation stage.
+#[derive(Clone, Debug)]
+pub struct StageRecord {
+    /// Time it took, gate included.
+    pub seconds: f64,
+    /// Triangles before and after.
+    pub triangles: (usize, usize),
+    /// What the validation gate found on its output.
+    pub defects: Vec<String>,
+    /// The stage and its own findings.
+    pub kind: StageKind,
+}
+
+/// What a stage was and found.
+#[derive(Clone, Debug)]
+pub enum StageKind {
+    /// Component selection: every component with its verdict.
+    Components(Vec<mesh::Selected>),
+    /// Smoothing.
+    Smooth {
+        /// The filter.
+        options: mesh::SmoothOptions,
+        /// What it did.
+        stats: mesh::SmoothStats,
+        /// Against the unsmoothed surface.
+        accuracy: Accuracy,
+    },
+    /// Decimation.
+    Decimate {
+        /// The triangle count it aimed at (0: none).
+        target_triangles: usize,
+        /// The error budget, mm.
+        max_error_mm: Option<f64>,
+        /// What it did.
+        stats: mesh::DecimateStats,
+        /// Against the unsmoothed surface.
+        accuracy: Accuracy,
+        /// Against the surface decimation started from (what the budget bounds).
+        from_input: mesh::Deviation,
+    },
+}
+
+impl StageKind {
+    /// "components", "smooth", "decimate".
+    pub fn name(&self) -> &'static str {
+        match self {
+            StageKind::Components(_) => "components",
+            StageKind::Smooth { .. } => "smooth",
+            StageKind::Decimate { .. } => "decimate",
+        }
+    }
+
+    /// How the gate names the stage in errors: "component selection", ...
+    fn describe(&self) -> &'static str {
+        match self {
+            StageKind::Components(_) => "component selection",
+            StageKind::Smooth { .. } => "smoothing",
+            StageKind::Decimate { .. } => "decimation",
+        }
+    }
 }
 
 /// Wall time per stage.
@@ -180,7 +292,7 @@ pub struct Timings {
     pub load: Duration,
     /// Extracting the surface.
     pub extract: Duration,
-    /// Checking the mesh.
+    /// Checking the mesh as written.
     pub check: Duration,
     /// Writing the output.
     pub write: Duration,
@@ -352,6 +464,7 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         iso: config.iso,
         triangle_count: mesh.triangle_count(),
         vertex_count: mesh.vertex_count(),
+        extracted: (mesh.triangle_count(), mesh.vertex_count()),
         area,
         volume: enclosed,
         report: None,
@@ -360,6 +473,7 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
         bytes_written: 0,
         defects: Vec::new(),
         timings,
+        prep: Vec::new(),
     };
     Ok((mesh, summary))
 }
@@ -381,6 +495,146 @@ pub fn vertex_normals(config: &Config, volume: &Volume, mesh: &Mesh) -> Result<V
     let index = mc33::extract(volume, &options)?;
     debug_assert_eq!(index.positions.len(), mesh.positions.len());
     Ok(mc33::vertex_normals(volume, &index.positions, true))
+}
+
+/// The validation gate on `mesh`: what the checker finds (boundary edges only when
+/// capping), plus a negative enclosed volume on a closed mesh (inward normals).
+fn gate(config: &Config, report: &check::Report, volume: f64) -> Vec<String> {
+    let mut defects = report.defects(config.cap);
+    if report.is_closed() && volume < 0.0 {
+        defects.push(format!("negative enclosed volume {volume:.3} (inward normals)"));
+    }
+    defects
+}
+
+/// Area and volume change (percent of the reference's) and deviation from the reference.
+fn accuracy(mesh: &Mesh, reference: (f64, f64), index: &mesh::SurfaceIndex) -> Accuracy {
+    let (area, volume) = mesh::area_and_volume(mesh);
+    let pct = |now: f64, was: f64| if was != 0.0 { 100.0 * (now - was) / was } else { 0.0 };
+    Accuracy {
+        volume_change_pct: pct(volume, reference.1),
+        area_change_pct: pct(area, reference.0),
+        deviation: mesh::deviation(mesh, index),
+    }
+}
+
+/// Runs the print-preparation stages of `config.prep` on `mesh` in their fixed order
+/// (components, smoothing, decimation), each followed by the validation gate, and records
+/// what each did in `summary.prep`; the mesh's counts and measures in `summary` become
+/// those of the result. On a gate error `mesh` is the output of the stage that failed.
+///
+/// # Errors
+/// Under `strict`, `GateFailed` when a stage's output has a defect or smoothing flipped a
+/// triangle; without it those are warnings (and recorded).
+///
+/// # Cost
+/// Each stage's own (see `mesh`), plus a validation per stage. With smoothing or
+/// decimation, a grid of the unsmoothed surface (about 80 bytes per triangle) for the
+/// deviation, and with both a second one of the smoothed surface for the error budget.
+pub fn prepare(
+    config: &Config,
+    mesh: &mut Mesh,
+    summary: &mut Summary,
+    progress: &dyn Progress,
+) -> Result<(), Error> {
+    let prep = &config.prep;
+    if !prep.is_active() {
+        return Ok(());
+    }
+    let record = |summary: &mut Summary,
+                  mesh: &Mesh,
+                  started: Instant,
+                  before: usize,
+                  kind: StageKind,
+                  extra: Vec<String>| {
+        let (area, volume) = mesh::area_and_volume(mesh);
+        let mut defects = gate(config, &check::validate(mesh), volume);
+        defects.extend(extra);
+        let after = kind.describe();
+        summary.prep.push(StageRecord {
+            seconds: started.elapsed().as_secs_f64(),
+            triangles: (before, mesh.triangle_count()),
+            defects: defects.clone(),
+            kind,
+        });
+        summary.triangle_count = mesh.triangle_count();
+        summary.vertex_count = mesh.vertex_count();
+        summary.area = area;
+        summary.volume = volume;
+        if defects.is_empty() {
+            return Ok(());
+        }
+        if config.strict {
+            return Err(Error::GateFailed { after, defects });
+        }
+        log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
+        Ok(())
+    };
+    if prep.select.is_active() {
+        progress.stage("components");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let (kept, list) = mesh::select_components(mesh, &prep.select);
+        *mesh = kept;
+        record(summary, mesh, started, before, StageKind::Components(list), Vec::new())?;
+    }
+    if prep.smooth.is_none() && prep.decimate.is_none() {
+        return Ok(());
+    }
+    let reference = mesh::area_and_volume(mesh);
+    let reference_index = mesh::SurfaceIndex::new(mesh);
+    let mut smoothed = false;
+    if let Some(options) = &prep.smooth {
+        progress.stage("smooth");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let stats = mesh::smooth(mesh, options);
+        let accuracy = accuracy(mesh, reference, &reference_index);
+        let flips = if stats.flipped_triangles > 0 {
+            vec![format!("{} triangles flipped by smoothing", stats.flipped_triangles)]
+        } else {
+            Vec::new()
+        };
+        record(
+            summary,
+            mesh,
+            started,
+            before,
+            StageKind::Smooth { options: *options, stats, accuracy },
+            flips,
+        )?;
+        smoothed = true;
+    }
+    if let Some(d) = &prep.decimate {
+        progress.stage("decimate");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let by_ratio = d.ratio.map(|r| (before as f64 * r).floor() as usize);
+        let target_triangles = match (by_ratio, d.target_triangles) {
+            (Some(a), Some(b)) => a.max(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => 0,
+        };
+        let input_index = smoothed.then(|| mesh::SurfaceIndex::new(mesh));
+        let surface = input_index.as_ref().unwrap_or(&reference_index);
+        let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
+        let (out, stats) = mesh::decimate(mesh, &options, Some(surface));
+        *mesh = out;
+        let accuracy = accuracy(mesh, reference, &reference_index);
+        let from_input = match &input_index {
+            Some(index) => mesh::deviation(mesh, index),
+            None => accuracy.deviation,
+        };
+        let kind = StageKind::Decimate {
+            target_triangles,
+            max_error_mm: d.max_error_mm,
+            stats,
+            accuracy,
+            from_input,
+        };
+        record(summary, mesh, started, before, kind, Vec::new())?;
+    }
+    Ok(())
 }
 
 /// Where the mesh goes.
@@ -408,15 +662,9 @@ pub fn check_and_write(
     progress.stage("write");
     let placement =
         if config.center { Placement::centred(config.frame, mesh) } else { Placement::new(config.frame) };
-    // The gate: what the checker finds, plus an enclosed volume that must not be negative
-    // (outward normals) when the mesh is closed.
+    let volume = summary.volume;
     let gate = |report: &Option<check::Report>| -> Vec<String> {
-        let Some(r) = report else { return Vec::new() };
-        let mut defects = r.defects(config.cap);
-        if r.is_closed() && summary.volume < 0.0 {
-            defects.push(format!("negative enclosed volume {:.3} (inward normals)", summary.volume));
-        }
-        defects
+        report.as_ref().map_or_else(Vec::new, |r| gate(config, r, volume))
     };
     let (report, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
@@ -464,12 +712,27 @@ pub fn check_and_write(
     summary.timings.write = write_time;
     summary.bytes_written = written?.bytes;
     if config.strict && !defects.is_empty() {
-        return Err(Error::GateFailed { defects });
+        let after = summary.prep.last().map_or("extraction", |r| r.kind.describe());
+        return Err(Error::GateFailed { after, defects });
     }
     Ok(())
 }
 
-/// Loads, extracts, checks and writes (the volume is freed before checking and writing).
+/// The normals to write: from the field's gradient for an extracted mesh, from the mesh
+/// (area-weighted) once print preparation has moved or dropped vertices. `None` unless
+/// `config.normals`.
+///
+/// # Errors
+/// As `vertex_normals`.
+pub fn normals_for(config: &Config, volume: &Volume, mesh: &Mesh) -> Result<Option<Vec<[f32; 3]>>, Error> {
+    if !config.normals || config.prep.is_active() {
+        return Ok(None);
+    }
+    vertex_normals(config, volume, mesh).map(Some)
+}
+
+/// Loads, extracts, prepares (`config.prep`), checks and writes (the volume is freed before
+/// the mesh stages).
 ///
 /// # Errors
 /// Any error of the steps.
@@ -479,10 +742,14 @@ pub fn run(config: &Config, destination: Destination<'_>, progress: &dyn Progres
     let (volume, input) = load(config, progress)?;
     let load_time = started.elapsed();
     let (mesh, mut summary) = extract(config, &volume, progress)?;
-    let normals = if config.normals { Some(vertex_normals(config, &volume, &mesh)?) } else { None };
+    let field_normals = normals_for(config, &volume, &mesh)?;
     drop(volume);
     summary.timings.load = load_time;
     summary.input = input;
+    let mut mesh = mesh;
+    prepare(config, &mut mesh, &mut summary, progress)?;
+    let normals = field_normals
+        .or_else(|| (config.normals && config.prep.is_active()).then(|| mesh::vertex_normals(&mesh)));
     check_and_write(config, &mesh, normals.as_deref(), &mut summary, destination, progress)?;
     Ok(summary)
 }

@@ -6,11 +6,11 @@
 
 use crate::io::{MeshFormat, Placement};
 use crate::mesh::{self, Mesh};
-use crate::pipeline::{Config, Summary};
+use crate::pipeline::{Accuracy, Config, StageKind, StageRecord, Summary};
 use serde_json::{json, Value};
 
 /// Version of the report's layout.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Where the mesh went.
 #[derive(Clone, Debug)]
@@ -37,6 +37,94 @@ fn bounding_box(mesh: &Mesh, placement: &Placement) -> Value {
         }
     }
     json!({ "min": lo, "max": hi })
+}
+
+fn deviation(d: &mesh::Deviation) -> Value {
+    json!({ "mean": d.mean, "max": d.max, "samples": d.samples })
+}
+
+fn accuracy(a: &Accuracy) -> [(&'static str, Value); 3] {
+    [
+        ("volume_change_pct", json!(a.volume_change_pct)),
+        ("area_change_pct", json!(a.area_change_pct)),
+        ("deviation", deviation(&a.deviation)),
+    ]
+}
+
+/// One print-preparation stage: what it was asked, what it did, what the gate found.
+fn prep_stage(config: &Config, r: &StageRecord) -> Value {
+    let mut v = json!({
+        "name": r.kind.name(),
+        "seconds": r.seconds,
+        "triangles_before": r.triangles.0,
+        "triangles": r.triangles.1,
+    });
+    let o = v.as_object_mut().expect("an object");
+    match &r.kind {
+        StageKind::Components(list) => {
+            let s = &config.prep.select;
+            o.insert(
+                "options".into(),
+                json!({ "keep_largest": s.keep_largest, "min_volume": s.min_volume, "drop_inner": s.drop_inner }),
+            );
+            let kept = list.iter().filter(|c| c.verdict == mesh::Verdict::Kept).count();
+            o.insert("kept".into(), json!(kept));
+            o.insert("dropped".into(), json!(list.len() - kept));
+            let all: Vec<Value> = list
+                .iter()
+                .map(|c| {
+                    json!({
+                        "triangles": c.component.triangles,
+                        "vertices": c.component.vertices,
+                        "area": c.component.area,
+                        "volume": c.component.volume,
+                        "genus": c.component.genus,
+                        "closed": c.closed,
+                        "inside": c.inside,
+                        "part": c.part,
+                        "verdict": c.verdict.describe(),
+                    })
+                })
+                .collect();
+            o.insert("component_list".into(), Value::Array(all));
+        }
+        StageKind::Smooth { options, stats, accuracy: a } => {
+            o.insert("method".into(), json!(if options.mu == 0.0 { "laplacian" } else { "taubin" }));
+            o.insert("iterations".into(), json!(stats.iterations));
+            o.insert("lambda".into(), json!(options.lambda));
+            o.insert("mu".into(), json!(options.mu));
+            o.insert("pass_band".into(), json!(options.pass_band()));
+            o.insert("max_displacement".into(), json!(options.max_displacement));
+            o.insert("clamped_vertices".into(), json!(stats.clamped_vertices));
+            o.insert("held_vertices".into(), json!(stats.held_vertices));
+            o.insert("flipped_triangles".into(), json!(stats.flipped_triangles));
+            o.insert("max_moved".into(), json!(stats.max_moved));
+            for (k, val) in accuracy(a) {
+                o.insert(k.into(), val);
+            }
+        }
+        StageKind::Decimate { target_triangles, max_error_mm, stats, accuracy: a, from_input } => {
+            o.insert("target_triangles".into(), json!(target_triangles));
+            o.insert("max_error".into(), json!(max_error_mm));
+            o.insert("collapses".into(), json!(stats.collapses));
+            o.insert(
+                "refused".into(),
+                json!({ "topology": stats.refused_topology, "flip": stats.refused_flip, "error": stats.refused_error }),
+            );
+            o.insert("locked_vertices".into(), json!(stats.locked_vertices));
+            let stop = match stats.stop {
+                mesh::Stop::Target => "target",
+                mesh::Stop::NoCollapse => "no collapse",
+            };
+            o.insert("stopped_by".into(), json!(stop));
+            for (k, val) in accuracy(a) {
+                o.insert(k.into(), val);
+            }
+            o.insert("deviation_from_input".into(), deviation(from_input));
+        }
+    }
+    o.insert("defects".into(), json!(r.defects));
+    v
 }
 
 /// The report as JSON. `command_line` is the program's arguments as given.
@@ -81,6 +169,15 @@ pub fn build(
         })
     });
     let t = &summary.timings;
+    let extracted = summary.extracted;
+    let mut stages = vec![
+        json!({ "name": "load", "seconds": t.load.as_secs_f64() }),
+        json!({ "name": "extract", "seconds": t.extract.as_secs_f64(),
+                "triangles": extracted.0, "vertices": extracted.1, "capped": config.cap }),
+    ];
+    stages.extend(summary.prep.iter().map(|r| prep_stage(config, r)));
+    stages.push(json!({ "name": "check", "seconds": t.check.as_secs_f64(), "ran": r.is_some() }));
+    stages.push(json!({ "name": "write", "seconds": t.write.as_secs_f64(), "bytes": summary.bytes_written }));
     let checks = r.map(|r| {
         json!({
             "passed": summary.defects.is_empty(),
@@ -120,13 +217,7 @@ pub fn build(
             "value_range": [summary.value_range.0, summary.value_range.1],
         },
         "iso": summary.iso,
-        "stages": [
-            { "name": "load", "seconds": t.load.as_secs_f64() },
-            { "name": "extract", "seconds": t.extract.as_secs_f64(),
-              "triangles": summary.triangle_count, "vertices": summary.vertex_count, "capped": config.cap },
-            { "name": "check", "seconds": t.check.as_secs_f64(), "ran": r.is_some() },
-            { "name": "write", "seconds": t.write.as_secs_f64(), "bytes": summary.bytes_written },
-        ],
+        "stages": stages,
         "mesh": {
             "frame": frame.space_name(),
             "unit": unit,

@@ -28,6 +28,7 @@ fn summary(mesh: &Mesh) -> Summary {
         iso: 0.5,
         triangle_count: mesh.triangle_count(),
         vertex_count: mesh.vertex_count(),
+        extracted: (mesh.triangle_count(), mesh.vertex_count()),
         area,
         volume,
         report: None,
@@ -36,6 +37,7 @@ fn summary(mesh: &Mesh) -> Summary {
         bytes_written: 0,
         defects: Vec::new(),
         timings: Default::default(),
+        prep: Vec::new(),
     }
 }
 
@@ -67,7 +69,8 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
         let out = cli.path("out.ply");
         let mut s = summary(&mesh);
         match check_and_write(&config(true), &mesh, None, &mut s, Destination::File(&out), &NoProgress) {
-            Err(Error::GateFailed { defects }) => {
+            Err(Error::GateFailed { defects, after }) => {
+                assert_eq!(after, "extraction");
                 assert!(defects.iter().any(|d| d.contains(expected)), "{name}: {defects:?}")
             }
             other => panic!("{name}: {other:?}"),

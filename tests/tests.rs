@@ -15,6 +15,7 @@ mod gate;
 mod metamorphic;
 mod nifti;
 mod normals;
+mod prep;
 mod properties;
 mod report;
 mod tables;

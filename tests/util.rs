@@ -42,6 +42,7 @@ pub fn config(input: impl Into<std::path::PathBuf>) -> mcube::pipeline::Config {
         allow_empty: false,
         check: true,
         strict: false,
+        prep: Default::default(),
     }
 }
 

@@ -97,6 +97,10 @@ def main():
         write_raw(tmp / "gyroid.raw", gyroid)
         gy = ["--dims", "40,40,40", "--dtype", "f32", "--spacing", "0.5,0.5,0.5"]
         check("float32 gyroid", binary, [str(tmp / "gyroid.raw"), *gy, "--iso", "0"], tmp / "gyroid.stl")
+        # Print preparation: smoothing and decimation keep the gyroid's topology as pyvista
+        # sees it.
+        prepared = [*gy, "--iso", "0", "--smooth", "10", "--decimate", "0.2", "--max-error-mm", "0.1"]
+        check("float32 gyroid, smoothed and decimated", binary, [str(tmp / "gyroid.raw"), *prepared], tmp / "gyroid.ply")
 
         real = [
             ("niivue-demo-images/CT_AVM.nii.gz", "300"),
@@ -110,6 +114,9 @@ def main():
                 print(f"skipped {relative}: {path} is absent")
                 continue
             check(relative, binary, [str(path), "--iso", iso], tmp / "real.stl")
+        ge = TESTDATA / "dcm_qa_ct/In/GE"
+        if ge.exists():
+            check("GE head, --preset print", binary, [str(ge), "--iso", "300", "--preset", "print"], tmp / "print.stl", components=1)
     print("pyvista validation: all passed")
 
 

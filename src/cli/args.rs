@@ -10,14 +10,16 @@ use std::path::PathBuf;
 /// against the trilinear interpolant), closes objects cut by the volume border, checks the
 /// mesh (closed, manifold, oriented, no degenerate triangles) and writes STL, PLY or OBJ
 /// (by the output's extension) in patient coordinates (LPS, mm) unless --frame says
-/// otherwise. The input may be a DICOM folder, a NIfTI-1 file or a raw volume.
+/// otherwise. The input may be a DICOM folder, a NIfTI-1 file or a raw volume. For
+/// printing it can keep the largest parts, smooth and decimate the mesh without breaking
+/// it (--preset print).
 #[derive(Parser, Debug)]
 #[command(
     name = "mcube",
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl"
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of
@@ -63,8 +65,9 @@ pub struct Args {
     #[arg(long)]
     pub estimate: bool,
 
-    /// Write per-vertex normals (PLY and OBJ), from the gradient of the scalar field at each
-    /// vertex, pointing outward; STL carries facet normals only.
+    /// Write per-vertex normals (PLY and OBJ), pointing outward: from the gradient of the
+    /// scalar field at each vertex, or from the mesh after the print-preparation stages; STL
+    /// carries facet normals only.
     #[arg(long)]
     pub normals: bool,
 
@@ -96,6 +99,51 @@ pub struct Args {
     /// stream has already been written). Without it a defect is a warning.
     #[arg(long)]
     pub strict: bool,
+
+    /// Keep the N largest parts by enclosed volume (default 1) and drop the rest (table,
+    /// noise, loose fragments). A part is an outer surface with the walls of its cavities.
+    #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "1",
+          value_parser = clap::value_parser!(u32).range(1..), help_heading = "Print preparation")]
+    pub keep_largest: Option<u32>,
+
+    /// Drop parts whose enclosed volume is below MM3 cubic millimetres.
+    #[arg(long, value_name = "MM3", value_parser = parse_positive, help_heading = "Print preparation")]
+    pub min_volume: Option<f64>,
+
+    /// Drop closed surfaces that lie inside another (cavity walls and what floats in them),
+    /// so the print is solid.
+    #[arg(long, help_heading = "Print preparation")]
+    pub drop_inner: bool,
+
+    /// Smooth with N iterations of Taubin's lambda|mu filter (lambda 0.5, pass band 0.1),
+    /// which removes the voxel staircase without shrinking; 0 is off.
+    #[arg(long, value_name = "N", help_heading = "Print preparation")]
+    pub smooth: Option<u32>,
+
+    /// Smoothing moves no vertex further than D mm from where extraction put it.
+    #[arg(long, value_name = "D", value_parser = parse_positive, help_heading = "Print preparation")]
+    pub smooth_max_mm: Option<f64>,
+
+    /// Decimate to this fraction of the triangles (0 < RATIO <= 1), keeping the mesh closed,
+    /// manifold, oriented and of the same genus.
+    #[arg(long, value_name = "RATIO", value_parser = parse_ratio, conflicts_with = "target_triangles",
+          help_heading = "Print preparation")]
+    pub decimate: Option<f64>,
+
+    /// Decimate to at most N triangles.
+    #[arg(long, value_name = "N", help_heading = "Print preparation")]
+    pub target_triangles: Option<usize>,
+
+    /// Decimate only while the surface stays within E mm of the surface decimation started
+    /// from (checked at every merged vertex and changed triangle's centroid); alone, it
+    /// decimates as far as that allows.
+    #[arg(long, value_name = "E", value_parser = parse_positive, help_heading = "Print preparation")]
+    pub max_error_mm: Option<f64>,
+
+    /// A set of the options above. print: --keep-largest 1 --drop-inner --smooth 20
+    /// --max-error-mm 0.1 --strict; options given explicitly win.
+    #[arg(long, value_enum, value_name = "PRESET", help_heading = "Print preparation")]
+    pub preset: Option<PresetArg>,
 
     /// Worker threads (default: one per core). The output is the same for any count.
     #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
@@ -184,6 +232,14 @@ pub enum GenerateWhat {
     Completions,
 }
 
+/// Presets.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PresetArg {
+    /// One solid, smooth, light part for 3D printing: --keep-largest 1 --drop-inner
+    /// --smooth 20 --max-error-mm 0.1 --strict.
+    Print,
+}
+
 /// Output frames.
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FrameArg {
@@ -265,6 +321,20 @@ fn parse_dims(s: &str) -> Result<[usize; 3], String> {
         return Err(format!("every axis needs at least 2 samples, found {s}"));
     }
     Ok(d)
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("expected a finite number above 0, found {s:?}")),
+    }
+}
+
+fn parse_ratio(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v > 0.0 && v <= 1.0 => Ok(v),
+        _ => Err(format!("expected a fraction of the triangles to keep, above 0 and at most 1 (0.1 keeps 10 %), found {s:?}")),
+    }
 }
 
 fn parse_spacing(s: &str) -> Result<[f64; 3], String> {

@@ -1,8 +1,9 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
-use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg};
+use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg, PresetArg};
 use mcube::io::{DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, SampleType};
-use mcube::pipeline::Config;
+use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
+use mcube::pipeline::{Config, Decimation, Prep};
 use std::path::PathBuf;
 
 /// Where the mesh goes.
@@ -76,13 +77,58 @@ fn output_format(
     })
 }
 
+/// The print-preparation stages from the flags and the preset (explicit flags win).
+fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
+    let print = args.preset == Some(PresetArg::Print);
+    if frame == Frame::Voxel {
+        let in_mm = [
+            ("--min-volume", args.min_volume.is_some()),
+            ("--smooth-max-mm", args.smooth_max_mm.is_some()),
+            ("--max-error-mm", args.max_error_mm.is_some()),
+            ("--preset print", print),
+        ];
+        if let Some((flag, _)) = in_mm.iter().find(|(_, given)| *given) {
+            return Err(format!(
+                "{flag} is in millimetres, and --frame voxel meshes in sample units; use --frame lps or ras"
+            ));
+        }
+    }
+    let select = SelectOptions {
+        keep_largest: args.keep_largest.or(print.then_some(1)).map(|n| n as usize),
+        min_volume: args.min_volume,
+        drop_inner: args.drop_inner || print,
+    };
+    let iterations = args.smooth.unwrap_or(if print { 20 } else { 0 });
+    if iterations == 0 && args.smooth_max_mm.is_some() {
+        return Err("--smooth-max-mm limits smoothing; give --smooth N (N > 0) too".into());
+    }
+    let smooth = (iterations > 0).then(|| SmoothOptions {
+        max_displacement: args.smooth_max_mm,
+        ..SmoothOptions::taubin(iterations, DEFAULT_PASS_BAND)
+    });
+    let max_error_mm = args.max_error_mm.or(print.then_some(0.1));
+    let decimate =
+        (args.decimate.is_some() || args.target_triangles.is_some() || max_error_mm.is_some()).then_some(
+            Decimation { ratio: args.decimate, target_triangles: args.target_triangles, max_error_mm },
+        );
+    Ok(Prep { select, smooth, decimate })
+}
+
 /// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
-pub fn settings(args: Args) -> Result<Settings, String> {
-    let input = args.input.ok_or("an INPUT volume is required")?;
+pub fn settings(mut args: Args) -> Result<Settings, String> {
+    let input = args.input.take().ok_or("an INPUT volume is required")?;
     let iso = args.iso.ok_or("--iso is required")?;
     if !iso.is_finite() {
         return Err(format!("--iso must be a finite number, found {iso}"));
     }
+    let frame = match args.frame {
+        FrameArg::Lps => Frame::Lps,
+        FrameArg::Ras => Frame::Ras,
+        FrameArg::Voxel => Frame::Voxel,
+    };
+    let prep = prep(&args, frame)?;
+    // The print preset makes the gate strict unless the check is switched off.
+    let strict = args.strict || (args.preset == Some(PresetArg::Print) && !args.no_check);
     let output = match (args.output, args.estimate) {
         (Some(p), _) if p.as_os_str() == "-" => Output::Stdout,
         (Some(p), _) => Output::File(p),
@@ -145,11 +191,6 @@ pub fn settings(args: Args) -> Result<Settings, String> {
         }
         None
     };
-    let frame = match args.frame {
-        FrameArg::Lps => Frame::Lps,
-        FrameArg::Ras => Frame::Ras,
-        FrameArg::Voxel => Frame::Voxel,
-    };
     Ok(Settings {
         config: Config {
             input,
@@ -169,7 +210,8 @@ pub fn settings(args: Args) -> Result<Settings, String> {
             normals: args.normals,
             allow_empty: args.allow_empty,
             check: !args.no_check,
-            strict: args.strict,
+            strict,
+            prep,
         },
         output,
         threads: args.threads.map(usize::from),

@@ -120,25 +120,35 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
         pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
     summary.timings.load = load_time;
     summary.input = input_info;
+    let field_normals =
+        pipeline::normals_for(config, &volume, &mesh).context("cannot compute the vertex normals")?;
+    drop(volume);
+    let mut mesh = mesh;
+    let prepared = pipeline::prepare(config, &mut mesh, &mut summary, &progress);
+    if !settings.quiet {
+        for record in &summary.prep {
+            eprintln!("mcube: {}", stage_line(record, config.frame));
+        }
+    }
+    match prepared {
+        Ok(()) => {}
+        Err(e @ pipeline::Error::GateFailed { .. }) => {
+            if let Some(bar) = &progress.0 {
+                bar.finish_and_clear();
+            }
+            if let Some(target) = &settings.report {
+                write_report(settings, &summary, &mesh, target, false)?;
+            }
+            return Ok(gate_failed(&e));
+        }
+        Err(e) => return Err(e).context("cannot prepare the mesh"),
+    }
+    let normals = field_normals
+        .or_else(|| (config.normals && config.prep.is_active()).then(|| mcube::mesh::vertex_normals(&mesh)));
     if settings.estimate {
-        let normals = if config.normals {
-            Some(
-                pipeline::vertex_normals(config, &volume, &mesh)
-                    .context("cannot compute the vertex normals")?,
-            )
-        } else {
-            None
-        };
-        drop(volume);
         print_estimate(config, &mesh, normals.as_deref());
         return Ok(ExitCode::SUCCESS);
     }
-    let normals = if config.normals {
-        Some(pipeline::vertex_normals(config, &volume, &mesh).context("cannot compute the vertex normals")?)
-    } else {
-        None
-    };
-    drop(volume);
     let gate_error = match &settings.output {
         Output::File(path) => {
             match pipeline::check_and_write(
@@ -282,6 +292,65 @@ fn input_line(s: &Summary) -> String {
         "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {}..={}, iso {}",
         s.sample_type, s.value_range.0, s.value_range.1, s.iso
     )
+}
+
+/// One line per print-preparation stage: what it kept or changed and how far it moved the
+/// surface.
+fn stage_line(r: &pipeline::StageRecord, frame: Frame) -> String {
+    use mcube::mesh::Verdict;
+    let unit = if frame == Frame::Voxel { "voxel" } else { "mm" };
+    let (before, after) = r.triangles;
+    let moved = |a: &pipeline::Accuracy| {
+        format!(
+            "volume {:+.3} %, area {:+.2} %, from the unsmoothed surface mean {:.3} / max {:.3} {unit}",
+            a.volume_change_pct, a.area_change_pct, a.deviation.mean, a.deviation.max
+        )
+    };
+    match &r.kind {
+        pipeline::StageKind::Components(list) => {
+            let count = |v: Verdict| list.iter().filter(|s| s.verdict == v).count();
+            let dropped: Vec<String> = [Verdict::Inner, Verdict::BelowMinVolume, Verdict::NotLargest]
+                .into_iter()
+                .filter(|&v| count(v) > 0)
+                .map(|v| format!("{} {}", count(v), v.describe()))
+                .collect();
+            let dropped = if dropped.is_empty() { "none".to_string() } else { dropped.join(", ") };
+            format!(
+                "components: kept {} of {} ({before} -> {after} triangles); dropped: {dropped}",
+                count(Verdict::Kept),
+                list.len()
+            )
+        }
+        pipeline::StageKind::Smooth { stats, accuracy, .. } => {
+            let mut held = String::new();
+            if stats.clamped_vertices > 0 {
+                held += &format!(", {} vertices held at --smooth-max-mm", stats.clamped_vertices);
+            }
+            if stats.held_vertices > 0 {
+                held += &format!(", {} vertices pulled back so no triangle flips", stats.held_vertices);
+            }
+            format!(
+                "smooth: {} iterations, {}, {} flipped triangles{held}",
+                stats.iterations,
+                moved(accuracy),
+                stats.flipped_triangles
+            )
+        }
+        pipeline::StageKind::Decimate { stats, accuracy, from_input, max_error_mm, .. } => {
+            let why = match stats.stop {
+                mcube::mesh::Stop::Target => "target reached",
+                mcube::mesh::Stop::NoCollapse if max_error_mm.is_some() => {
+                    "no collapse left within the budget"
+                }
+                mcube::mesh::Stop::NoCollapse => "no collapse left that keeps the topology",
+            };
+            format!(
+                "decimate: {before} -> {after} triangles ({why}), max {:.3} {unit} from its input; {}",
+                from_input.max,
+                moved(accuracy)
+            )
+        }
+    }
 }
 
 /// The one-line summary: counts, area, volume, checks, time.

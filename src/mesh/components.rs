@@ -5,7 +5,7 @@
 //! triangle to its component. The genus (from V - E + F = 2 - 2g) is given only when the
 //! component is closed and edge-manifold, where every edge has two triangles, so E = 3F/2;
 //! the caller says so (from `check::validate`). Volume signs follow the winding: outward
-//! triangles give positive volumes. Used by the report; component filtering comes later.
+//! triangles give positive volumes. Used by the report and by component selection (`select.rs`).
 
 use super::Mesh;
 
@@ -33,13 +33,21 @@ fn find(parent: &mut [u32], mut v: u32) -> u32 {
     v
 }
 
-/// The components of `mesh`, largest enclosed volume first (ties: more triangles first,
-/// then first triangle index). `closed_manifold` enables the genus. Triangles with
-/// out-of-range indices are ignored.
+/// Every triangle's component, and each component's measures, in the order of their
+/// first triangles (component `k` is the `k`-th to appear).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Labels {
+    /// Component of each triangle; `u32::MAX` for a triangle with out-of-range indices.
+    pub of_triangle: Vec<u32>,
+    /// The components, indexed by label.
+    pub components: Vec<Component>,
+}
+
+/// Labels the components of `mesh` (see `Labels`); `closed_manifold` enables the genus.
 ///
 /// # Cost
-/// O(triangles + vertices), sequential; 8 bytes per vertex of scratch.
-pub fn components(mesh: &Mesh, closed_manifold: bool) -> Vec<Component> {
+/// O(triangles + vertices), sequential; 8 bytes per vertex and 4 per triangle.
+pub fn label_components(mesh: &Mesh, closed_manifold: bool) -> Labels {
     let n = mesh.positions.len();
     let valid = |t: &[u32; 3]| t.iter().all(|&i| (i as usize) < n);
     let mut parent: Vec<u32> = (0..n as u32).collect();
@@ -53,15 +61,17 @@ pub fn components(mesh: &Mesh, closed_manifold: bool) -> Vec<Component> {
     }
     // Component index per root, in order of the first triangle that reaches it.
     let mut index = vec![u32::MAX; n];
-    let mut out: Vec<(Component, usize)> = Vec::new();
+    let mut out: Vec<Component> = Vec::new();
+    let mut of_triangle = vec![u32::MAX; mesh.triangles.len()];
     let origin = mesh.positions.first().map_or([0.0; 3], |p| p.map(f64::from));
     for (ti, t) in mesh.triangles.iter().enumerate().filter(|(_, t)| valid(t)) {
         let root = find(&mut parent, t[0]) as usize;
         if index[root] == u32::MAX {
             index[root] = out.len() as u32;
-            out.push((Component { triangles: 0, vertices: 0, area: 0.0, volume: 0.0, genus: None }, ti));
+            out.push(Component { triangles: 0, vertices: 0, area: 0.0, volume: 0.0, genus: None });
         }
-        let c = &mut out[index[root] as usize].0;
+        of_triangle[ti] = index[root];
+        let c = &mut out[index[root] as usize];
         let [a, b, d] = t.map(|i| {
             let p = mesh.positions[i as usize].map(f64::from);
             [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]]
@@ -77,20 +87,32 @@ pub fn components(mesh: &Mesh, closed_manifold: bool) -> Vec<Component> {
     for v in 0..n as u32 {
         let root = find(&mut parent, v) as usize;
         if index[root] != u32::MAX {
-            out[index[root] as usize].0.vertices += 1;
+            out[index[root] as usize].vertices += 1;
         }
     }
     if closed_manifold {
-        for (c, _) in &mut out {
+        for c in &mut out {
             // V - E + F with E = 3F/2 on a closed manifold surface; genus = (2 - chi) / 2.
             let chi = c.vertices as i64 - (3 * c.triangles as i64) / 2 + c.triangles as i64;
             c.genus = Some((2 - chi) / 2);
         }
     }
-    out.sort_by(|(a, ia), (b, ib)| {
+    Labels { of_triangle, components: out }
+}
+
+/// The components of `mesh`, largest enclosed volume first (ties: more triangles first,
+/// then first triangle index). `closed_manifold` enables the genus. Triangles with
+/// out-of-range indices are ignored.
+///
+/// # Cost
+/// As `label_components`.
+pub fn components(mesh: &Mesh, closed_manifold: bool) -> Vec<Component> {
+    let mut out: Vec<(usize, Component)> =
+        label_components(mesh, closed_manifold).components.into_iter().enumerate().collect();
+    out.sort_by(|(ia, a), (ib, b)| {
         b.volume.total_cmp(&a.volume).then(b.triangles.cmp(&a.triangles)).then(ia.cmp(ib))
     });
-    out.into_iter().map(|(c, _)| c).collect()
+    out.into_iter().map(|(_, c)| c).collect()
 }
 
 #[cfg(test)]

@@ -74,10 +74,11 @@ pub fn enclosed_volume(mesh: &Mesh) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn unit_cube() -> Mesh {
+    /// The unit cube's surface, two triangles per face, wound outward.
+    pub(crate) fn unit_cube() -> Mesh {
         let positions =
             (0..8).map(|c| [(c & 1) as f32, ((c >> 1) & 1) as f32, ((c >> 2) & 1) as f32]).collect();
         // Two triangles per face, wound outward.

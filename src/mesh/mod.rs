@@ -1,14 +1,29 @@
 //! `Mesh`: an indexed triangle mesh (struct of arrays) and the algorithms that run on it.
 //!
-//! No file I/O here; writers live in `io`. The frame of `positions` is whatever the
+//! No file I/O here; writers live in `io`. The print-preparation stages run in a fixed
+//! order: `select_components` -> `smooth` -> `decimate` -> `vertex_normals`, each checked by
+//! `check::validate` in the pipeline; `deviation` measures how far a stage moved the surface. The frame of `positions` is whatever the
 //! producer states (the extractor documents LPS mm or index space).
 
+mod adjacency;
 pub mod check;
 mod components;
+mod decimate;
+mod distance;
+mod inside;
 mod measure;
+mod normals;
+mod select;
+mod smooth;
 
-pub use components::{components, Component};
+pub use adjacency::Adjacency;
+pub use components::{components, label_components, Component, Labels};
+pub use decimate::{decimate, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
+pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area};
+pub use normals::vertex_normals;
+pub use select::{select_components, SelectOptions, Selected, Verdict};
+pub use smooth::{smooth, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND};
 
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -35,6 +50,26 @@ impl Mesh {
     /// Whether the mesh has no triangles.
     pub fn is_empty(&self) -> bool {
         self.triangles.is_empty()
+    }
+
+    /// The mesh of `triangles` (indices into `positions`) with only the vertices they use,
+    /// in their order in `positions`; indices must be in range.
+    pub fn with_used_vertices(positions: &[[f32; 3]], triangles: Vec<[u32; 3]>) -> Mesh {
+        let mut remap = vec![u32::MAX; positions.len()];
+        for t in &triangles {
+            for &i in t {
+                remap[i as usize] = 0;
+            }
+        }
+        let mut kept = Vec::new();
+        for (i, p) in positions.iter().enumerate() {
+            if remap[i] == 0 {
+                remap[i] = kept.len() as u32;
+                kept.push(*p);
+            }
+        }
+        let triangles = triangles.into_iter().map(|t| t.map(|i| remap[i as usize])).collect();
+        Mesh { positions: kept, triangles }
     }
 
     /// Reverses the winding of every triangle (flips all normals).

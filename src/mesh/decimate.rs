@@ -1,0 +1,639 @@
+//! Topology-safe decimation: quadric-error edge collapse (Garland and Heckbert, "Surface
+//! simplification using quadric error metrics", SIGGRAPH 1997) that refuses every collapse
+//! that would change the surface's topology, flip a triangle or move the surface further than
+//! an error budget.
+//!
+//! Each vertex starts with the sum of the area-weighted plane quadrics of its triangles. An
+//! edge's cost is the quadric error at the best position for the merged vertex (the
+//! quadric's minimiser when it is well conditioned and near the edge, else the best point on
+//! the edge), rounded to f32 where it will be written. The work goes in passes, as in
+//! meshoptimizer's simplifier: each pass sorts the edges by cost, chooses cheapest first the
+//! collapses whose closed neighbourhoods (both endpoints and all their neighbours) do not
+//! overlap, checks the chosen ones in parallel (none can see another's change), and applies
+//! those that pass in vertex order. A collapse is refused when:
+//! - an endpoint is locked: on the border of an open mesh or non-manifold (its triangles do
+//!   not form one closed fan); such vertices never move;
+//! - the link condition fails (Dey, Edelsbrunner et al., "Topology preserving edge
+//!   contraction", 1999): the endpoints share a neighbour other than the two opposite the
+//!   edge (collapsing would pinch a tunnel or merge two sheets), or the merged vertex would
+//!   have fewer than three neighbours (a tetrahedron would go flat);
+//! - a triangle that stays turns by more than about 72 degrees (`MIN_NORMAL_COS`), which
+//!   includes flipping, or comes out with (almost) no area;
+//! - with an error budget, the merged vertex or the centroid of a triangle around it lies
+//!   further than the budget from the input surface (an exact nearest-triangle search in a
+//!   grid, `distance.rs`).
+//!
+//! A refused edge is not tried again until an endpoint changes. It stops at the target
+//! triangle count, or when a pass that tried every candidate collapsed nothing.
+//!
+//! On a closed manifold every collapse keeps the surface closed, manifold and consistently
+//! oriented, removes two triangles and keeps each component's genus. The choice is
+//! sequential and every tie is broken by index, so the result does not depend on the thread
+//! count. It does not preserve sharp features beyond what the quadrics give, does not
+//! prevent self-intersection between distant parts of the surface, and bounds the distance
+//! from the output to the input at the merged vertices and centroids it checks, not
+//! everywhere, and not from the input to the output.
+
+use super::distance::SurfaceIndex;
+use super::Mesh;
+use rayon::prelude::*;
+use std::cmp::Ordering;
+
+/// A triangle that stays must keep its normal within acos(0.3), about 72 degrees, of where
+/// it was before a collapse.
+pub const MIN_NORMAL_COS: f64 = 0.3;
+
+/// How far to decimate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DecimateOptions {
+    /// Stop at or below this many triangles (0: as far as the other limits allow).
+    pub target_triangles: usize,
+    /// Largest distance from the input surface that a merged vertex or the centroid of a
+    /// changed triangle may have (units of the positions).
+    pub max_error: Option<f64>,
+}
+
+/// Why decimation stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    /// The target triangle count was reached.
+    Target,
+    /// No remaining collapse passes the checks (topology, orientation, error budget).
+    NoCollapse,
+}
+
+/// What decimation did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DecimateStats {
+    /// Edges collapsed.
+    pub collapses: usize,
+    /// Collapses refused by the link condition or the valence rule.
+    pub refused_topology: usize,
+    /// Collapses refused because a triangle would flip or turn too far.
+    pub refused_flip: usize,
+    /// Collapses refused by the error budget.
+    pub refused_error: usize,
+    /// Vertices that were locked (border or non-manifold).
+    pub locked_vertices: usize,
+    /// Why it stopped.
+    pub stop: Stop,
+}
+
+type V3 = [f64; 3];
+
+fn sub(a: V3, b: V3) -> V3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn dot(a: V3, b: V3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn cross(a: V3, b: V3) -> V3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+/// A symmetric quadric `x^T A x + 2 b.x + c`: A as (xx, xy, xz, yy, yz, zz), then b, then c.
+#[derive(Clone, Copy, Debug, Default)]
+struct Quadric([f64; 10]);
+
+impl Quadric {
+    /// `weight` times the squared distance to the plane through `p` with unit normal `n`.
+    fn plane(n: V3, p: V3, weight: f64) -> Quadric {
+        let d = -dot(n, p);
+        let w = weight;
+        Quadric([
+            w * n[0] * n[0],
+            w * n[0] * n[1],
+            w * n[0] * n[2],
+            w * n[1] * n[1],
+            w * n[1] * n[2],
+            w * n[2] * n[2],
+            w * d * n[0],
+            w * d * n[1],
+            w * d * n[2],
+            w * d * d,
+        ])
+    }
+
+    fn add(&self, o: &Quadric) -> Quadric {
+        let mut q = self.0;
+        for (a, b) in q.iter_mut().zip(o.0) {
+            *a += b;
+        }
+        Quadric(q)
+    }
+
+    fn times(&self, x: V3) -> V3 {
+        let q = &self.0;
+        [
+            q[0] * x[0] + q[1] * x[1] + q[2] * x[2],
+            q[1] * x[0] + q[3] * x[1] + q[4] * x[2],
+            q[2] * x[0] + q[4] * x[1] + q[5] * x[2],
+        ]
+    }
+
+    fn error(&self, x: V3) -> f64 {
+        let q = &self.0;
+        (dot(x, self.times(x)) + 2.0 * (q[6] * x[0] + q[7] * x[1] + q[8] * x[2]) + q[9]).max(0.0)
+    }
+
+    /// The position minimising the error for merging `a` and `b`, and its error.
+    fn best(&self, a: V3, b: V3) -> (V3, f64) {
+        let q = &self.0;
+        let (xx, xy, xz, yy, yz, zz) = (q[0], q[1], q[2], q[3], q[4], q[5]);
+        let c0 = yy * zz - yz * yz;
+        let c1 = xz * yz - xy * zz;
+        let c2 = xy * yz - xz * yy;
+        let det = xx * c0 + xy * c1 + xz * c2;
+        let trace = xx + yy + zz;
+        let edge = sub(b, a);
+        let mid = [0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2])];
+        if det.abs() > 1e-9 * trace * trace * trace && trace > 0.0 {
+            // x = -A^-1 b by the adjugate.
+            let r = [-q[6], -q[7], -q[8]];
+            let c3 = xx * zz - xz * xz;
+            let c4 = xy * xz - xx * yz;
+            let c5 = xx * yy - xy * xy;
+            let x = [
+                (c0 * r[0] + c1 * r[1] + c2 * r[2]) / det,
+                (c1 * r[0] + c3 * r[1] + c4 * r[2]) / det,
+                (c2 * r[0] + c4 * r[1] + c5 * r[2]) / det,
+            ];
+            let off = sub(x, mid);
+            if dot(off, off) <= dot(edge, edge) {
+                return (x, self.error(x));
+            }
+        }
+        // The best point on the edge: the error is quadratic in t along a + t (b - a).
+        let slope = dot(edge, self.times(a)) + q[6] * edge[0] + q[7] * edge[1] + q[8] * edge[2];
+        let curve = dot(edge, self.times(edge));
+        let t = if curve > 0.0 { (-slope / curve).clamp(0.0, 1.0) } else { 0.5 };
+        let x = [a[0] + edge[0] * t, a[1] + edge[1] * t, a[2] + edge[2] * t];
+        (x, self.error(x))
+    }
+}
+
+/// Collapse state: positions (relative to `centre`), triangles, incidence, quadrics.
+struct State<'a> {
+    positions: Vec<V3>,
+    triangles: Vec<[u32; 3]>,
+    triangle_alive: Vec<bool>,
+    incident: Vec<Vec<u32>>,
+    quadrics: Vec<Quadric>,
+    vertex_alive: Vec<bool>,
+    locked: Vec<bool>,
+    /// Per vertex, a surface triangle (of the budget's index) found near it.
+    hint: Vec<u32>,
+    centre: V3,
+    surface: Option<(&'a SurfaceIndex, f64)>,
+}
+
+fn triangle_normal(p: &[V3], t: [u32; 3]) -> V3 {
+    let [a, b, c] = t.map(|i| p[i as usize]);
+    cross(sub(b, a), sub(c, a))
+}
+
+/// Whether vertex `v`'s triangles form one closed fan (an interior manifold vertex).
+fn closed_fan(v: u32, triangles: &[[u32; 3]], incident: &[u32]) -> bool {
+    // The link: for each triangle (v, x, y) in winding order, the directed edge x -> y.
+    let mut link: Vec<(u32, u32)> = incident
+        .iter()
+        .map(|&t| {
+            let t = triangles[t as usize];
+            let k = t.iter().position(|&i| i == v).unwrap_or(0);
+            (t[(k + 1) % 3], t[(k + 2) % 3])
+        })
+        .collect();
+    if link.len() < 3 {
+        return false;
+    }
+    link.sort_unstable();
+    // Each link vertex starts exactly one edge and ends exactly one; then walk the cycle.
+    if link.windows(2).any(|w| w[0].0 == w[1].0) {
+        return false;
+    }
+    let mut ends: Vec<u32> = link.iter().map(|e| e.1).collect();
+    ends.sort_unstable();
+    if ends.windows(2).any(|w| w[0] == w[1]) || link.iter().map(|e| e.0).ne(ends.iter().copied()) {
+        return false;
+    }
+    let next = |x: u32| link.binary_search_by(|e| e.0.cmp(&x)).ok().map(|i| link[i].1);
+    let first = link[0].0;
+    let mut at = first;
+    for step in 1..=link.len() {
+        match next(at) {
+            Some(n) if n == first => return step == link.len(),
+            Some(n) => at = n,
+            None => return false,
+        }
+    }
+    false
+}
+
+impl State<'_> {
+    /// The quadric error of collapsing (a, b).
+    fn cost(&self, a: u32, b: u32) -> f64 {
+        let q = self.quadrics[a as usize].add(&self.quadrics[b as usize]);
+        q.best(self.positions[a as usize], self.positions[b as usize]).1
+    }
+
+    /// Every live edge between unlocked vertices once (as its lower-to-higher directed
+    /// half, with its slot: triangle * 3 + corner), in triangle order, without those refused
+    /// (`refused[slot]`, the pass) since their endpoints last changed.
+    fn live_edges(&self, changed: &[u32], refused: &[u32]) -> Vec<(u32, u32, u32)> {
+        let usable = |&(a, b, slot): &(u32, u32, u32)| {
+            let p = refused[slot as usize];
+            a < b
+                && !self.locked[a as usize]
+                && !self.locked[b as usize]
+                && (p == 0 || changed[a as usize] >= p || changed[b as usize] >= p)
+        };
+        self.triangles
+            .par_iter()
+            .zip(&self.triangle_alive)
+            .enumerate()
+            .filter(|(_, (_, &alive))| alive)
+            .flat_map_iter(|(i, (t, _))| {
+                let s = 3 * i as u32;
+                [(t[0], t[1], s), (t[1], t[2], s + 1), (t[2], t[0], s + 2)]
+            })
+            .filter(usable)
+            .collect()
+    }
+
+    /// The live triangles around `v` (dropping dead ones from its list).
+    fn prune(&mut self, v: u32) {
+        let alive = &self.triangle_alive;
+        self.incident[v as usize].retain(|&t| alive[t as usize]);
+    }
+
+    /// Sorted distinct neighbours of `v`.
+    fn neighbours(&self, v: u32, out: &mut Vec<u32>) {
+        out.clear();
+        for t in self.around(v) {
+            out.extend(self.triangles[t as usize].iter().copied().filter(|&i| i != v));
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+
+    /// The live triangles around `v`.
+    fn around(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
+        self.incident[v as usize].iter().copied().filter(|&t| self.triangle_alive[t as usize])
+    }
+
+    /// Checks collapsing the edge (a, b) into `a` without changing anything: the plan, or
+    /// the check that refused it.
+    fn plan(&self, a: u32, b: u32, scratch: &mut Scratch) -> Result<Plan, Refusal> {
+        if !self.vertex_alive[a as usize] || !self.vertex_alive[b as usize] {
+            return Err(Refusal::Topology);
+        }
+        // The two triangles on the edge, and the vertices opposite it.
+        let mut shared = [u32::MAX; 2];
+        let mut count = 0;
+        for t in self.around(a) {
+            if self.triangles[t as usize].contains(&b) {
+                if count < 2 {
+                    shared[count] = t;
+                }
+                count += 1;
+            }
+        }
+        if count != 2 {
+            return Err(Refusal::Topology);
+        }
+        let opposite = |t: u32| {
+            let tri = self.triangles[t as usize];
+            tri.into_iter().find(|&i| i != a && i != b).unwrap_or(a)
+        };
+        let mut opp = [opposite(shared[0]), opposite(shared[1])];
+        opp.sort_unstable();
+        if opp[0] == opp[1] {
+            return Err(Refusal::Topology);
+        }
+        // Link condition: the common neighbours are exactly the two opposite vertices.
+        self.neighbours(a, &mut scratch.ring_a);
+        self.neighbours(b, &mut scratch.ring_b);
+        let mut common = 0;
+        let (mut i, mut j) = (0, 0);
+        while i < scratch.ring_a.len() && j < scratch.ring_b.len() {
+            match scratch.ring_a[i].cmp(&scratch.ring_b[j]) {
+                Ordering::Less => i += 1,
+                Ordering::Greater => j += 1,
+                Ordering::Equal => {
+                    let v = scratch.ring_a[i];
+                    if v != opp[0] && v != opp[1] {
+                        return Err(Refusal::Topology);
+                    }
+                    common += 1;
+                    i += 1;
+                    j += 1;
+                }
+            }
+        }
+        // Neighbours of the merged vertex: |A u B| minus a and b.
+        let merged_valence = scratch.ring_a.len() + scratch.ring_b.len() - common - 2;
+        if common != 2 || merged_valence < 3 {
+            return Err(Refusal::Topology);
+        }
+        let q = self.quadrics[a as usize].add(&self.quadrics[b as usize]);
+        let (x, _) = q.best(self.positions[a as usize], self.positions[b as usize]);
+        // Checked where it will be written: rounded to f32 in the input's frame.
+        let x = [0, 1, 2].map(|k| f64::from((x[k] + self.centre[k]) as f32) - self.centre[k]);
+        // Every remaining triangle around a or b, with the merged corner marked.
+        scratch.changed.clear();
+        for v in [a, b] {
+            for t in self.around(v) {
+                if !shared.contains(&t) && !scratch.changed.iter().any(|&(s, _)| s == t) {
+                    let tri = self.triangles[t as usize];
+                    scratch.changed.push((t, tri.map(|i| if i == a || i == b { u32::MAX } else { i })));
+                }
+            }
+        }
+        let hint = self.check_changed(a, b, &scratch.changed, x)?;
+        Ok(Plan { a, b, x, quadric: q, shared, hint })
+    }
+
+    /// Carries out a plan: `b` merges into `a` at the planned position.
+    fn apply(&mut self, plan: &Plan) {
+        let (keep, gone) = (plan.a, plan.b);
+        self.positions[keep as usize] = plan.x;
+        self.quadrics[keep as usize] = plan.quadric;
+        if let Some(h) = plan.hint {
+            self.hint[keep as usize] = h;
+        }
+        for &t in &plan.shared {
+            self.triangle_alive[t as usize] = false;
+        }
+        let moved = std::mem::take(&mut self.incident[gone as usize]);
+        for t in moved {
+            if self.triangle_alive[t as usize] {
+                for i in &mut self.triangles[t as usize] {
+                    if *i == gone {
+                        *i = keep;
+                    }
+                }
+                self.incident[keep as usize].push(t);
+            }
+        }
+        self.prune(keep);
+        self.vertex_alive[gone as usize] = false;
+    }
+
+    /// Orientation and error checks for merging `a` and `b` at `x`, over the triangles that
+    /// keep a corner at the merged vertex (that corner marked `u32::MAX`). With a budget,
+    /// the surface triangle found near `x`.
+    fn check_changed(
+        &self,
+        a: u32,
+        b: u32,
+        changed: &[(u32, [u32; 3])],
+        x: V3,
+    ) -> Result<Option<u32>, Refusal> {
+        let at = |i: u32| if i == u32::MAX { x } else { self.positions[i as usize] };
+        for &(t, tri) in changed {
+            let before = triangle_normal(&self.positions, self.triangles[t as usize]);
+            let [p, q, r] = tri.map(at);
+            let after = cross(sub(q, p), sub(r, p));
+            let (lb, la) = (dot(before, before).sqrt(), dot(after, after).sqrt());
+            let scale = dot(sub(q, p), sub(q, p)) + dot(sub(r, p), sub(r, p)) + dot(sub(r, q), sub(r, q));
+            if la <= 1e-9 * scale || dot(before, after) < MIN_NORMAL_COS * lb * la {
+                return Err(Refusal::Flip);
+            }
+        }
+        if let Some((surface, budget)) = self.surface {
+            let world = |p: V3| [p[0] + self.centre[0], p[1] + self.centre[1], p[2] + self.centre[2]];
+            // The triangles found near the endpoints before are tried first.
+            let (ha, hb) = (self.hint[a as usize], self.hint[b as usize]);
+            let near = |p: V3, hints: [u32; 3]| -> Option<u32> {
+                let p = world(p);
+                hints
+                    .into_iter()
+                    .find(|&h| surface.triangle_within(h, p, budget))
+                    .or_else(|| surface.find_within(p, budget))
+            };
+            let found = near(x, [ha, hb, u32::MAX]).ok_or(Refusal::Error)?;
+            for &(_, tri) in changed {
+                let [p, q, r] = tri.map(at);
+                let centroid = [0, 1, 2].map(|k| (p[k] + q[k] + r[k]) / 3.0);
+                let hints = tri.map(|i| if i == u32::MAX { found } else { self.hint[i as usize] });
+                near(centroid, hints).ok_or(Refusal::Error)?;
+            }
+            return Ok(Some(found));
+        }
+        Ok(None)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Refusal {
+    Topology,
+    Flip,
+    Error,
+}
+
+/// A checked collapse: `b` merges into `a` at `x`.
+struct Plan {
+    a: u32,
+    b: u32,
+    x: V3,
+    quadric: Quadric,
+    shared: [u32; 2],
+    hint: Option<u32>,
+}
+
+#[derive(Default)]
+struct Scratch {
+    ring_a: Vec<u32>,
+    ring_b: Vec<u32>,
+    changed: Vec<(u32, [u32; 3])>,
+}
+
+/// Decimates `mesh`. With `options.max_error`, `surface` is what the budget is measured
+/// against (normally `mesh` itself; without it there is no budget); it is unused otherwise.
+///
+/// Triangles with out-of-range indices are dropped; vertices of triangles that repeat an
+/// index are locked like border vertices.
+///
+/// # Cost
+/// One sort of the live edges per pass (a few dozen passes to reach 10 %), cost and checks in
+/// parallel; about 200 bytes per vertex.
+/// With a budget, one bounded grid search per changed triangle of each collapse tried.
+pub fn decimate(
+    mesh: &Mesh,
+    options: &DecimateOptions,
+    surface: Option<&SurfaceIndex>,
+) -> (Mesh, DecimateStats) {
+    let n = mesh.positions.len();
+    let triangles: Vec<[u32; 3]> =
+        mesh.triangles.iter().copied().filter(|t| t.iter().all(|&i| (i as usize) < n)).collect();
+    let centre = {
+        let mut s = [0.0f64; 3];
+        for p in &mesh.positions {
+            for k in 0..3 {
+                s[k] += f64::from(p[k]);
+            }
+        }
+        s.map(|v| if n > 0 { v / n as f64 } else { 0.0 })
+    };
+    let positions: Vec<V3> =
+        mesh.positions.iter().map(|p| [0, 1, 2].map(|k| f64::from(p[k]) - centre[k])).collect();
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (ti, t) in triangles.iter().enumerate() {
+        for &i in t {
+            incident[i as usize].push(ti as u32);
+        }
+    }
+    let mut locked = vec![false; n];
+    for t in &triangles {
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            t.iter().for_each(|&i| locked[i as usize] = true);
+        }
+    }
+    // Each vertex's quadric: its triangles' area-weighted planes, summed in list order.
+    let plane = |t: &[u32; 3]| {
+        let nrm = triangle_normal(&positions, *t);
+        let len = dot(nrm, nrm).sqrt();
+        (len > 0.0).then(|| Quadric::plane(nrm.map(|c| c / len), positions[t[0] as usize], 0.5 * len))
+    };
+    let quadrics: Vec<Quadric> = incident
+        .par_iter()
+        .map(|ts| {
+            ts.iter()
+                .filter_map(|&t| plane(&triangles[t as usize]))
+                .fold(Quadric::default(), |sum, q| sum.add(&q))
+        })
+        .collect();
+    let fans: Vec<bool> =
+        (0..n).into_par_iter().map(|v| closed_fan(v as u32, &triangles, &incident[v])).collect();
+    let mut locked_vertices = 0;
+    for v in 0..n {
+        if !fans[v] && !incident[v].is_empty() {
+            locked[v] = true;
+        }
+        locked_vertices += usize::from(locked[v] && !incident[v].is_empty());
+    }
+    let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
+    // A vertex of the mesh the budget's index was built from lies on its own triangles.
+    let hint: Vec<u32> = incident.iter().map(|ts| ts.first().copied().unwrap_or(u32::MAX)).collect();
+    let mut state = State {
+        positions,
+        triangle_alive: vec![true; triangles.len()],
+        triangles,
+        incident,
+        quadrics,
+        vertex_alive: vec![true; n],
+        locked,
+        hint,
+        centre,
+        surface: budget,
+    };
+    let mut alive = state.triangles.len();
+    let mut stats = DecimateStats {
+        collapses: 0,
+        refused_topology: 0,
+        refused_flip: 0,
+        refused_error: 0,
+        locked_vertices,
+        stop: Stop::NoCollapse,
+    };
+    // The pass in which each vertex last changed (moved, or had its ring changed), and the
+    // pass in which each refused edge was refused: it is not tried again until an endpoint
+    // changes.
+    let mut changed = vec![0u32; n];
+    let mut marked = vec![0u32; n];
+    let mut refused = vec![0u32; 3 * state.triangles.len()];
+    let mut pass = 0u32;
+    while alive > options.target_triangles {
+        pass += 1;
+        let edges = state.live_edges(&changed, &refused);
+        let mut keys: Vec<u64> = edges
+            .par_iter()
+            .enumerate()
+            .map(|(i, &(a, b, _))| (u64::from((state.cost(a, b) as f32).to_bits()) << 32) | i as u64)
+            .collect();
+        keys.par_sort_unstable();
+        // Choose, cheapest first, collapses whose closed neighbourhoods do not overlap; check
+        // them in parallel (each sees what it would see in sequence, since no other chosen
+        // collapse touches its triangles), then apply those that pass, in order.
+        let needed = if options.target_triangles > 0 {
+            (alive - options.target_triangles).div_ceil(2)
+        } else {
+            usize::MAX
+        };
+        let mut chosen = Vec::new();
+        for key in keys {
+            let (a, b, slot) = edges[(key & 0xffff_ffff) as usize];
+            if marked[a as usize] == pass || marked[b as usize] == pass {
+                continue;
+            }
+            for v in [a, b] {
+                for t in state.around(v) {
+                    for &w in &state.triangles[t as usize] {
+                        marked[w as usize] = pass;
+                    }
+                }
+            }
+            chosen.push((a, b, slot));
+            if chosen.len() >= needed {
+                break;
+            }
+        }
+        // In vertex order from here on: nearby in memory, and any fixed order gives the same
+        // result since the chosen collapses are independent.
+        chosen.par_sort_unstable();
+        let plans: Vec<Result<Plan, Refusal>> = chosen
+            .par_iter()
+            .with_min_len(256)
+            .map_init(Scratch::default, |scratch, &(a, b, _)| state.plan(a, b, scratch))
+            .collect();
+        let mut collapsed = false;
+        for (&(a, _, slot), plan) in chosen.iter().zip(plans) {
+            match plan {
+                Ok(plan) => {
+                    state.apply(&plan);
+                    stats.collapses += 1;
+                    alive -= 2;
+                    collapsed = true;
+                    for t in state.around(a) {
+                        for &w in &state.triangles[t as usize] {
+                            changed[w as usize] = pass;
+                        }
+                    }
+                }
+                Err(why) => {
+                    refused[slot as usize] = pass;
+                    match why {
+                        Refusal::Topology => stats.refused_topology += 1,
+                        Refusal::Flip => stats.refused_flip += 1,
+                        Refusal::Error => stats.refused_error += 1,
+                    }
+                }
+            }
+        }
+        // Nothing passed although every candidate was tried: nothing will.
+        if !collapsed && chosen.len() < needed {
+            break;
+        }
+    }
+    if alive <= options.target_triangles {
+        stats.stop = Stop::Target;
+    }
+    (state.into_mesh(), stats)
+}
+
+impl State<'_> {
+    /// The live triangles (in order) and the vertices they use (in order), back in the
+    /// input's frame.
+    fn into_mesh(self) -> Mesh {
+        let triangles: Vec<[u32; 3]> = self
+            .triangles
+            .iter()
+            .zip(&self.triangle_alive)
+            .filter(|(_, &alive)| alive)
+            .map(|(t, _)| *t)
+            .collect();
+        let positions: Vec<[f32; 3]> =
+            self.positions.iter().map(|p| [0, 1, 2].map(|k| (p[k] + self.centre[k]) as f32)).collect();
+        Mesh::with_used_vertices(&positions, triangles)
+    }
+}
