@@ -81,7 +81,7 @@ fn noisy_ball(r: f64) -> (Volume, [f64; 3]) {
 
 /// Taubin and a plain Laplacian (the same lambda steps without the inflating mu steps) on a
 /// noisy ball: (volume change %, largest distance from the sphere before and after) for each.
-fn smooth_both(r: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
+fn smooth_both(r: f64) -> [(f64, f64, f64); 2] {
     let (volume, c) = noisy_ball(r);
     let raw = patient_mesh(&volume, 0.0);
     let (_, v0) = mcube::mesh::area_and_volume(&raw);
@@ -96,12 +96,12 @@ fn smooth_both(r: f64) -> ((f64, f64, f64), (f64, f64, f64)) {
         assert_eq!(m.triangles, raw.triangles, "smoothing changed the connectivity");
         (100.0 * (mcube::mesh::area_and_volume(&m).1 / v0 - 1.0), e0, sphere_error(&m, c, r))
     };
-    let both = (run(SmoothOptions::taubin(20, DEFAULT_PASS_BAND)), run(SmoothOptions::laplacian(20)));
+    let all = [run(SmoothOptions::taubin(20, DEFAULT_PASS_BAND)), run(SmoothOptions::laplacian(20))];
     eprintln!(
-        "radius {r} mm: Taubin (volume %, max error before, after) {:?}, Laplacian {:?}",
-        both.0, both.1
+        "radius {r} mm: (volume %, max error before, after) Taubin {:?}, Laplacian {:?}",
+        all[0], all[1]
     );
-    both
+    all
 }
 
 #[test]
@@ -110,13 +110,13 @@ fn taubin_smoothing_keeps_the_volume_where_a_laplacian_shrinks_it() {
     // distance from the sphere (0.18 -> 0.09 mm). A Laplacian of the same 20 steps shrinks
     // this large ball by only about 0.13 % (the shrinkage goes as 1/radius^2), still twenty
     // times Taubin's change.
-    let ((taubin, e0, e1), (laplacian, _, _)) = smooth_both(80.0);
+    let [(taubin, e0, e1), (laplacian, _, _)] = smooth_both(80.0);
     assert!(taubin.abs() < 0.5, "Taubin changed the volume by {taubin} %");
     assert!(e1 < e0, "Taubin did not bring the surface closer to the sphere: {e1} vs {e0} mm");
     assert!(laplacian < -10.0 * taubin.abs(), "Laplacian {laplacian} %, Taubin {taubin} %");
     // Radius 8 mm (a small bone): the Laplacian shrinks it by several percent (measured
     // -11.8 %), Taubin changes it by well under one (+0.56 %).
-    let ((taubin, _, _), (laplacian, _, _)) = smooth_both(8.0);
+    let [(taubin, _, _), (laplacian, _, _)] = smooth_both(8.0);
     assert!(taubin.abs() < 1.0, "Taubin changed the small ball by {taubin} %");
     assert!(laplacian < -3.0, "the Laplacian shrank the small ball by only {laplacian} %");
 }
@@ -416,6 +416,8 @@ fn prep_flags_are_checked() {
     fails(&["--frame", "voxel", "--preset", "print"], "millimetres");
     fails(&["--min-volume=-3"], "above 0");
     fails(&["--decimate", "0.5", "--target-triangles", "10"], "cannot be used with");
+    fails(&["--target-triangles", "0"], "--target-triangles");
+    fails(&["--keep-largest", "0"], "--keep-largest");
     // Each stage runs and is reported.
     let args: Vec<&str> = base.iter().chain(&["--preset", "print", "--report", "r.json"]).copied().collect();
     let r = cli.run(&args);

@@ -131,8 +131,9 @@ pub struct Args {
     pub decimate: Option<f64>,
 
     /// Decimate to at most N triangles.
-    #[arg(long, value_name = "N", help_heading = "Print preparation")]
-    pub target_triangles: Option<usize>,
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..),
+          help_heading = "Print preparation")]
+    pub target_triangles: Option<u64>,
 
     /// Decimate only while the surface stays within E mm of the surface decimation started
     /// from (checked at every merged vertex and changed triangle's centroid); alone, it

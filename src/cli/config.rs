@@ -107,10 +107,12 @@ fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
         ..SmoothOptions::taubin(iterations, DEFAULT_PASS_BAND)
     });
     let max_error_mm = args.max_error_mm.or(print.then_some(0.1));
-    let decimate =
-        (args.decimate.is_some() || args.target_triangles.is_some() || max_error_mm.is_some()).then_some(
-            Decimation { ratio: args.decimate, target_triangles: args.target_triangles, max_error_mm },
-        );
+    let decimate = (args.decimate.is_some() || args.target_triangles.is_some() || max_error_mm.is_some())
+        .then_some(Decimation {
+            ratio: args.decimate,
+            target_triangles: args.target_triangles.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+            max_error_mm,
+        });
     Ok(Prep { select, smooth, decimate })
 }
 
