@@ -2,10 +2,11 @@
 //! vertices it shares an edge with), sorted, in one array.
 //!
 //! Built once from the triangles: two entries per triangle corner, each vertex's run sorted
-//! and deduplicated, then compacted. Out-of-range triangles are skipped. It does not track
+//! and deduplicated (in parallel over blocks of vertices), then compacted. Out-of-range triangles are skipped. It does not track
 //! changes: a mesh that changes connectivity builds a new one.
 
 use super::Mesh;
+use rayon::prelude::*;
 
 /// Each vertex's sorted, distinct neighbours.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -42,30 +43,47 @@ impl Adjacency {
                 *f += 2;
             }
         }
-        // Sort and deduplicate each run, compacting in place.
-        let mut write = 0usize;
-        let mut start = 0usize;
-        for i in 0..n {
-            let end = offsets[i + 1] as usize;
-            let run = &mut neighbours[start..end];
-            run.sort_unstable();
-            let mut last = u32::MAX;
-            let begin = write;
-            for j in start..end {
-                let v = neighbours[j];
-                if v != last && v as usize != i {
-                    neighbours[write] = v;
-                    write += 1;
-                    last = v;
-                }
-            }
-            offsets[i] = begin as u32;
-            start = end;
+        // Sort and deduplicate each vertex's run, in parallel over blocks of vertices (each
+        // block's runs are one contiguous slice), then compact.
+        const BLOCK: usize = 4096;
+        let mut blocks: Vec<(usize, &mut [u32])> = Vec::with_capacity(n.div_ceil(BLOCK));
+        let mut rest = neighbours.as_mut_slice();
+        for b in 0..n.div_ceil(BLOCK) {
+            let (lo, hi) = (offsets[b * BLOCK] as usize, offsets[((b + 1) * BLOCK).min(n)] as usize);
+            let (head, tail) = rest.split_at_mut(hi - lo);
+            blocks.push((b, head));
+            rest = tail;
         }
-        offsets[n] = write as u32;
-        neighbours.truncate(write);
-        neighbours.shrink_to_fit();
-        Adjacency { offsets, neighbours }
+        let lengths: Vec<u32> = blocks
+            .into_par_iter()
+            .flat_map_iter(|(b, slice)| {
+                let base = offsets[b * BLOCK] as usize;
+                let vertices = b * BLOCK..((b + 1) * BLOCK).min(n);
+                let mut lengths = Vec::with_capacity(vertices.len());
+                for v in vertices {
+                    let run = &mut slice[offsets[v] as usize - base..offsets[v + 1] as usize - base];
+                    run.sort_unstable();
+                    let mut kept = 0;
+                    for j in 0..run.len() {
+                        let w = run[j];
+                        if w as usize != v && (kept == 0 || run[kept - 1] != w) {
+                            run[kept] = w;
+                            kept += 1;
+                        }
+                    }
+                    lengths.push(kept as u32);
+                }
+                lengths
+            })
+            .collect();
+        let mut compact = Vec::with_capacity(lengths.iter().map(|&l| l as usize).sum());
+        let mut start = vec![0u32; n + 1];
+        for v in 0..n {
+            let from = offsets[v] as usize;
+            compact.extend_from_slice(&neighbours[from..from + lengths[v] as usize]);
+            start[v + 1] = compact.len() as u32;
+        }
+        Adjacency { offsets: start, neighbours: compact }
     }
 
     /// The neighbours of vertex `v`, sorted.

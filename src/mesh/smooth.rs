@@ -16,11 +16,11 @@
 //! each step a vertex beyond it is pulled back onto that sphere. Connectivity never changes.
 //! No triangle may flip: after filtering, the vertices of any triangle whose normal points
 //! more than 90 degrees away from its original normal are pulled back halfway to where they
-//! started, and the check repeats (after 30 rounds they go all the way back, where nothing
-//! was flipped); `held_vertices` counts the vertices pulled back. The filter itself stays
-//! linear and stable; the pull-back only touches the folds. The flips are counted again at
-//! the end (`flipped_triangles`; 0 unless the 30 rounds did not suffice), so none is hidden. Boundary vertices of an open mesh are
-//! smoothed like the others.
+//! started, and the check repeats (after 30 rounds such vertices go all the way back, and it
+//! ends because at the start nothing was flipped); `held_vertices` counts the vertices
+//! pulled back. The filter itself stays linear and stable; the pull-back only touches the
+//! folds. The flips are counted again at the end (`flipped_triangles`, 0 by construction) as
+//! a check. Boundary vertices of an open mesh are smoothed like the others.
 
 use super::adjacency::Adjacency;
 use super::Mesh;
@@ -93,31 +93,35 @@ fn step(
     f: f64,
     clamp: Option<(&[[f32; 3]], f64)>,
 ) {
-    next.par_iter_mut().enumerate().with_min_len(4096).for_each(|(v, out)| {
-        let ring = adjacency.neighbours(v);
-        let here = p[v].map(f64::from);
-        if ring.is_empty() {
-            *out = p[v];
-            return;
-        }
-        let mut sum = [0.0f64; 3];
-        for &w in ring {
-            let q = p[w as usize];
-            sum = [sum[0] + f64::from(q[0]), sum[1] + f64::from(q[1]), sum[2] + f64::from(q[2])];
-        }
-        let inv = 1.0 / ring.len() as f64;
-        let mut moved = [0usize, 1, 2].map(|k| here[k] + f * (sum[k] * inv - here[k]));
-        if let Some((origin, limit)) = clamp {
-            let o = origin[v].map(f64::from);
-            let d = [moved[0] - o[0], moved[1] - o[1], moved[2] - o[2]];
-            let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-            if len > limit {
-                // Just inside the limit, so rounding to f32 cannot take it beyond.
-                let s = limit * (1.0 - 1e-6) / len;
-                moved = [o[0] + d[0] * s, o[1] + d[1] * s, o[2] + d[2] * s];
+    const CHUNK: usize = 8192;
+    next.par_chunks_mut(CHUNK).enumerate().for_each(|(c, outs)| {
+        for (i, out) in outs.iter_mut().enumerate() {
+            let v = c * CHUNK + i;
+            let ring = adjacency.neighbours(v);
+            if ring.is_empty() {
+                *out = p[v];
+                continue;
             }
+            let here = p[v].map(f64::from);
+            let mut sum = [0.0f32; 3];
+            for &w in ring {
+                let q = p[w as usize];
+                sum = [sum[0] + q[0], sum[1] + q[1], sum[2] + q[2]];
+            }
+            let inv = 1.0 / ring.len() as f64;
+            let mut moved = [0usize, 1, 2].map(|k| here[k] + f * (f64::from(sum[k]) * inv - here[k]));
+            if let Some((origin, limit)) = clamp {
+                let o = origin[v].map(f64::from);
+                let d = [moved[0] - o[0], moved[1] - o[1], moved[2] - o[2]];
+                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                if len > limit {
+                    // Just inside the limit, so rounding to f32 cannot take it beyond.
+                    let s = limit * (1.0 - 1e-6) / len;
+                    moved = [o[0] + d[0] * s, o[1] + d[1] * s, o[2] + d[2] * s];
+                }
+            }
+            *out = moved.map(|c| c as f32);
         }
-        *out = moved.map(|c| c as f32);
     });
 }
 
@@ -127,11 +131,13 @@ fn flipped(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2] < 0.0
 }
 
-/// Pulls the vertices of flipped triangles back towards `origin` (halfway per round, all
-/// the way after `ROUNDS`) until no triangle is flipped; marks them in `held`.
+/// Pulls the vertices of flipped triangles back towards `origin` (halfway per round; after
+/// `HALVINGS` rounds all the way) until no triangle is flipped; marks them in `held`. It
+/// ends: once vertices go all the way back, each round returns at least one more vertex to
+/// its start (a flipped triangle has one that is not), and at the start nothing is flipped.
 fn pull_back_flips(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], held: &mut [bool]) {
-    const ROUNDS: usize = 30;
-    for round in 0..=ROUNDS {
+    const HALVINGS: usize = 30;
+    for round in 0.. {
         let bad: Vec<&[u32; 3]> = triangles.par_iter().filter(|t| flipped(origin, p, t)).collect();
         if bad.is_empty() {
             return;
@@ -139,7 +145,7 @@ fn pull_back_flips(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3
         for t in bad {
             for &v in t {
                 let v = v as usize;
-                p[v] = if round == ROUNDS {
+                p[v] = if round >= HALVINGS {
                     origin[v]
                 } else {
                     [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
