@@ -5,9 +5,10 @@
 //!
 //! - [`volume`]: samples in their native type and the index-to-patient geometry;
 //! - [`mc33`]: the Marching Cubes 33 extractor;
-//! - [`mesh`]: the triangle mesh, its measures and the invariant checker;
+//! - [`mesh`]: the triangle mesh, its measures, the invariant checker and the
+//!   print-preparation stages (component selection, smoothing, decimation, deviation);
 //! - [`io`]: readers (DICOM, NIfTI, raw) and writers (STL, PLY, OBJ);
-//! - [`pipeline`]: load, extract, check, write;
+//! - [`pipeline`]: load, extract, prepare, check, write;
 //! - [`report`]: the JSON report of a run.
 //!
 //! ```
@@ -25,6 +26,15 @@
 //! assert!(report.is_watertight() && report.genus() == 0);
 //! let exact = 4.0 / 3.0 * std::f64::consts::PI * 216.0;
 //! assert!((mesh::enclosed_volume(&m) - exact).abs() / exact < 0.02);
+//! // Smooth it without shrinking, then decimate to a third within 0.05 voxel units.
+//! let mut smooth = m.clone();
+//! mesh::smooth(&mut smooth, &mesh::SmoothOptions::taubin(10, mesh::DEFAULT_PASS_BAND));
+//! let index = mesh::SurfaceIndex::new(&smooth);
+//! let target = smooth.triangle_count() / 3;
+//! let options = mesh::DecimateOptions { target_triangles: target, max_error: Some(0.05) };
+//! let (light, _) = mesh::decimate(&smooth, &options, Some(&index));
+//! assert!(mesh::check::validate(&light).is_watertight());
+//! assert!(mesh::deviation(&light, &index).max <= 0.05);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 

@@ -19,8 +19,7 @@
 //! started, and the check repeats (after 30 rounds such vertices go all the way back, and it
 //! ends because at the start nothing was flipped); `held_vertices` counts the vertices
 //! pulled back. The filter itself stays linear and stable; the pull-back only touches the
-//! folds. The flips are counted again at the end (`flipped_triangles`, 0 by construction) as
-//! a check. Boundary vertices of an open mesh are smoothed like the others.
+//! folds. `flipped_triangles` is what the last check found: 0. Boundary vertices of an open mesh are smoothed like the others.
 
 use super::adjacency::Adjacency;
 use super::Mesh;
@@ -135,12 +134,19 @@ fn flipped(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
 /// `HALVINGS` rounds all the way) until no triangle is flipped; marks them in `held`. It
 /// ends: once vertices go all the way back, each round returns at least one more vertex to
 /// its start (a flipped triangle has one that is not), and at the start nothing is flipped.
-fn pull_back_flips(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], held: &mut [bool]) {
+/// Returns the number of triangles left flipped: 0.
+fn pull_back_flips(
+    triangles: &[[u32; 3]],
+    origin: &[[f32; 3]],
+    p: &mut [[f32; 3]],
+    held: &mut [bool],
+) -> usize {
     const HALVINGS: usize = 30;
-    for round in 0.. {
+    let mut round = 0;
+    loop {
         let bad: Vec<&[u32; 3]> = triangles.par_iter().filter(|t| flipped(origin, p, t)).collect();
         if bad.is_empty() {
-            return;
+            return 0;
         }
         for t in bad {
             for &v in t {
@@ -153,6 +159,7 @@ fn pull_back_flips(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3
                 held[v] = true;
             }
         }
+        round += 1;
     }
 }
 
@@ -190,17 +197,19 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
         }
     }
     drop(next);
-    pull_back_flips(&triangles, &origin, &mut p, &mut held);
-    let flipped_triangles = triangles.par_iter().filter(|t| flipped(&origin, &p, t)).count();
+    // Returns only once its last pass over the triangles found none flipped.
+    let flipped_triangles = pull_back_flips(&triangles, &origin, &mut p, &mut held);
     let held_vertices = held.iter().filter(|&&h| h).count();
-    let moved: Vec<f64> = p
+    let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
+    let (max_moved, clamped_vertices) = p
         .par_iter()
         .zip(&origin)
-        .map(|(q, o)| (0..3).map(|k| (f64::from(q[k]) - f64::from(o[k])).powi(2)).sum::<f64>().sqrt())
-        .collect();
-    let max_moved = moved.iter().copied().fold(0.0, f64::max);
-    let clamped_vertices =
-        options.max_displacement.map_or(0, |d| moved.iter().filter(|&&m| m >= d * (1.0 - 1e-5)).count());
+        .with_min_len(1 << 14)
+        .map(|(q, o)| {
+            let m = (0..3).map(|k| (f64::from(q[k]) - f64::from(o[k])).powi(2)).sum::<f64>().sqrt();
+            (m, usize::from(m >= limit))
+        })
+        .reduce(|| (0.0, 0), |a, b| (a.0.max(b.0), a.1 + b.1));
     mesh.positions = p;
     SmoothStats {
         iterations: options.iterations,
