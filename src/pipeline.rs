@@ -1,7 +1,8 @@
-//! The library's front door: load a volume, extract the isosurface, check it, write it.
+//! The library's front door: load a volume, extract the isosurface, prepare it for
+//! printing, check it, write it.
 //!
 //! `run(&Config, Destination, &dyn Progress)` is what the `mcube` command does; a Rust caller
-//! can use the steps (`load`, `extract`, `check_and_write`) on their own. Values are
+//! can use the steps (`load`, `extract`, `prepare`, `check_and_write`) on their own. Values are
 //! typed here; flag strings and the terminal belong to `cli`.
 
 use crate::io::{
@@ -159,7 +160,8 @@ fn short(v: f64) -> String {
 
 /// Receives progress; every method has a no-op default.
 pub trait Progress: Sync {
-    /// A stage starts ("scan", "decode", "load", "extract", "check", "write").
+    /// A stage starts ("scan", "decode", "load", "extract", "components", "smooth",
+    /// "decimate", "write").
     fn stage(&self, _name: &str) {}
     /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
     /// extracted).
