@@ -510,8 +510,14 @@ fn gate(config: &Config, report: &check::Report, volume: f64) -> Vec<String> {
 }
 
 /// Area and volume change (percent of the reference's) and deviation from the reference.
-fn accuracy(mesh: &Mesh, reference: (f64, f64), index: &mesh::SurfaceIndex) -> Accuracy {
-    let (area, volume) = mesh::area_and_volume(mesh);
+/// `measured` is the mesh's own (area, volume).
+fn accuracy(
+    mesh: &Mesh,
+    measured: (f64, f64),
+    reference: (f64, f64),
+    index: &mesh::SurfaceIndex,
+) -> Accuracy {
+    let (area, volume) = measured;
     let pct = |now: f64, was: f64| if was != 0.0 { 100.0 * (now - was) / was } else { 0.0 };
     Accuracy {
         volume_change_pct: pct(volume, reference.1),
@@ -543,15 +549,19 @@ pub fn prepare(
     if !prep.is_active() {
         return Ok(());
     }
+    // The gate on a stage's output (unless checking is off); its report stands for the
+    // final check when this is the last stage.
     let record = |summary: &mut Summary,
                   mesh: &Mesh,
+                  (area, volume): (f64, f64),
                   started: Instant,
                   before: usize,
                   kind: StageKind,
                   extra: Vec<String>| {
-        let (area, volume) = mesh::area_and_volume(mesh);
-        let mut defects = gate(config, &check::validate(mesh), volume);
+        let report = config.check.then(|| check::validate(mesh));
+        let mut defects = report.as_ref().map_or_else(Vec::new, |r| gate(config, r, volume));
         defects.extend(extra);
+        summary.report = report;
         let after = kind.describe();
         summary.prep.push(StageRecord {
             seconds: started.elapsed().as_secs_f64(),
@@ -578,7 +588,8 @@ pub fn prepare(
         let before = mesh.triangle_count();
         let (kept, list) = mesh::select_components(mesh, &prep.select);
         *mesh = kept;
-        record(summary, mesh, started, before, StageKind::Components(list), Vec::new())?;
+        let measured = mesh::area_and_volume(mesh);
+        record(summary, mesh, measured, started, before, StageKind::Components(list), Vec::new())?;
     }
     if prep.smooth.is_none() && prep.decimate.is_none() {
         return Ok(());
@@ -591,7 +602,8 @@ pub fn prepare(
         let started = Instant::now();
         let before = mesh.triangle_count();
         let stats = mesh::smooth(mesh, options);
-        let accuracy = accuracy(mesh, reference, &reference_index);
+        let measured = mesh::area_and_volume(mesh);
+        let accuracy = accuracy(mesh, measured, reference, &reference_index);
         let flips = if stats.flipped_triangles > 0 {
             vec![format!("{} triangles flipped by smoothing", stats.flipped_triangles)]
         } else {
@@ -600,6 +612,7 @@ pub fn prepare(
         record(
             summary,
             mesh,
+            measured,
             started,
             before,
             StageKind::Smooth { options: *options, stats, accuracy },
@@ -622,7 +635,8 @@ pub fn prepare(
         let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
         let (out, stats) = mesh::decimate(mesh, &options, Some(surface));
         *mesh = out;
-        let accuracy = accuracy(mesh, reference, &reference_index);
+        let measured = mesh::area_and_volume(mesh);
+        let accuracy = accuracy(mesh, measured, reference, &reference_index);
         let from_input = match &input_index {
             Some(index) => mesh::deviation(mesh, index),
             None => accuracy.deviation,
@@ -634,7 +648,7 @@ pub fn prepare(
             accuracy,
             from_input,
         };
-        record(summary, mesh, started, before, kind, Vec::new())?;
+        record(summary, mesh, measured, started, before, kind, Vec::new())?;
     }
     Ok(())
 }
@@ -648,8 +662,9 @@ pub enum Destination<'a> {
 }
 
 /// Checks the mesh (when the configuration asks for it) while writing it: the checker runs
-/// on a second thread (and the rayon pool) as the writer formats and writes. The report
-/// and both times go into `summary`.
+/// on a second thread (and the rayon pool) as the writer formats and writes. A report
+/// already in `summary.report` (the last mesh stage's gate, from `prepare`, on this same
+/// mesh) is used instead of checking again. The report and both times go into `summary`.
 ///
 /// # Errors
 /// `Write` for a file, `Stream` for a stream.
@@ -662,6 +677,7 @@ pub fn check_and_write(
     progress: &dyn Progress,
 ) -> Result<(), Error> {
     progress.stage("write");
+    let prepared = summary.report.take();
     let placement =
         if config.center { Placement::centred(config.frame, mesh) } else { Placement::new(config.frame) };
     let volume = summary.volume;
@@ -671,7 +687,7 @@ pub fn check_and_write(
     let (report, check_time, written, write_time) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
-            let report = config.check.then(|| check::validate(mesh));
+            let report = prepared.or_else(|| config.check.then(|| check::validate(mesh)));
             (report, started.elapsed())
         });
         let started = Instant::now();

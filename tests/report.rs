@@ -84,40 +84,14 @@ fn report_numbers_match_the_written_mesh() {
         doc["stages"].as_array().unwrap().iter().map(|s| s["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["load", "extract", "check", "write"]);
     // To standard output, and never together with the mesh there.
-    let run = cli.run(&[
-        "two.raw",
-        "--dims",
-        "40,30,24",
-        "--dtype",
-        "i16",
-        "--spacing",
-        "1,1,1",
-        "--iso",
-        "0",
-        "-q",
-        "-o",
-        "x.obj",
-        "--report",
-        "-",
-    ]);
+    // The same volume on a unit grid, for the standard-output cases.
+    let unit = ["two.raw", "--dims", "40,30,24", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0"];
+    let with = |extra: &[&'static str]| -> Vec<&'static str> { unit.iter().chain(extra).copied().collect() };
+    let run = cli.run(&with(&["-q", "-o", "x.obj", "--report", "-"]));
     assert_eq!(run.code, 0, "{run}");
     let doc: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     assert_eq!(doc["output"]["format"], "OBJ");
-    let run = cli.run(&[
-        "two.raw",
-        "--dims",
-        "40,30,24",
-        "--dtype",
-        "i16",
-        "--spacing",
-        "1,1,1",
-        "--iso",
-        "0",
-        "-o",
-        "-",
-        "--report",
-        "-",
-    ]);
+    let run = cli.run(&with(&["-o", "-", "--report", "-"]));
     assert_eq!(run.code, 2, "{run}");
 }
 
