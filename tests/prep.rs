@@ -206,8 +206,9 @@ fn gyroid() -> Volume {
 }
 
 /// Decimates `mesh` to 10 % alone and within a 0.1 mm budget; both keep every component
-/// closed, manifold, oriented and of its genus, and the budget holds.
-fn decimation_keeps_topology_and_budget(name: &str, mesh: &Mesh) {
+/// closed, manifold, oriented and of its genus, the budget holds, and without it the largest
+/// deviation (vertices and centroids) stays below `unbudgeted_max` mm.
+fn decimation_keeps_topology_and_budget(name: &str, mesh: &Mesh, unbudgeted_max: f64) {
     let before = genera(mesh);
     let index = SurfaceIndex::new(mesh);
     let target = mesh.triangle_count() / 10;
@@ -229,7 +230,10 @@ fn decimation_keeps_topology_and_budget(name: &str, mesh: &Mesh) {
         assert!(mcube::mesh::enclosed_volume(&out) > 0.0);
         assert_eq!(genera(&out), before, "{name}, budget {budget:?}: a component changed its genus");
         match budget {
-            None => assert!(out.triangle_count() <= target, "{name}: stopped at {}", out.triangle_count()),
+            None => {
+                assert!(out.triangle_count() <= target, "{name}: stopped at {}", out.triangle_count());
+                assert!(d.max < unbudgeted_max, "{name}: {} mm from the input at 10 %", d.max);
+            }
             Some(e) => {
                 assert!(d.max <= e * (1.0 + 1e-6), "{name}: {} mm from the input, budget {e}", d.max);
                 assert!(
@@ -246,14 +250,14 @@ fn decimation_keeps_topology_and_budget(name: &str, mesh: &Mesh) {
 fn decimating_a_ct_phantom_keeps_topology_and_budget() {
     let mesh = patient_mesh(&ct_phantom(120), 300.0);
     assert!(mesh.triangle_count() > 1_800_000, "the phantom has {} triangles", mesh.triangle_count());
-    decimation_keeps_topology_and_budget("CT phantom", &mesh);
+    decimation_keeps_topology_and_budget("CT phantom", &mesh, 0.6);
 }
 
 #[test]
 fn decimating_a_gyroid_keeps_every_tunnel() {
     let mesh = patient_mesh(&gyroid(), 0.0);
     assert!(genera(&mesh).iter().any(|&g| g > 20), "the gyroid is not many-handled: {:?}", genera(&mesh));
-    decimation_keeps_topology_and_budget("gyroid", &mesh);
+    decimation_keeps_topology_and_budget("gyroid", &mesh, 0.75);
 }
 
 /// A big ball, a hollow shell with a small ball floating in its cavity, and a speck.

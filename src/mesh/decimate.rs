@@ -7,10 +7,15 @@
 //! edge's cost is the quadric error at the best position for the merged vertex (the
 //! quadric's minimiser when it is well conditioned and near the edge, else the best point on
 //! the edge), rounded to f32 where it will be written. The work goes in passes, as in
-//! meshoptimizer's simplifier: each pass sorts the edges by cost, chooses cheapest first the
-//! collapses whose closed neighbourhoods (both endpoints and all their neighbours) do not
-//! overlap, checks the chosen ones in parallel (none can see another's change), and applies
-//! those that pass in vertex order. A collapse is refused when:
+//! meshoptimizer's simplifier: each pass costs the edges and orders them by cost bucket (an
+//! eighth of an octave; edge order within a bucket, which keeps nearby edges together in
+//! memory), and takes only those up to about 1.6 times the cost of the cheapest one the
+//! pass would need to reach the target. A pass then runs rounds: each round chooses, in
+//! that order, collapses whose closed neighbourhoods (both endpoints and all their
+//! neighbours) do not overlap and whose endpoints have not moved in this pass (so their
+//! costs are still exact), checks the chosen ones in parallel (none can see another's
+//! change) and applies those that pass; what a round's choice blocked waits for the next
+//! round. A collapse is refused when:
 //! - an endpoint is locked: on the border of an open mesh or non-manifold (its triangles do
 //!   not form one closed fan); such vertices never move;
 //! - the link condition fails (Dey, Edelsbrunner et al., "Topology preserving edge
@@ -26,6 +31,10 @@
 //! A refused edge is not tried again until an endpoint changes. It stops at the target
 //! triangle count, or when a pass that tried every candidate collapsed nothing.
 //!
+//! Limiting each pass to the cheap end matters: without it the first pass takes every
+//! unblocked collapse down to the most expensive (on the CT phantom: max deviation 0.90 mm
+//! against 0.36 mm with the limit, at 10 %).
+//!
 //! On a closed manifold every collapse keeps the surface closed, manifold and consistently
 //! oriented, removes two triangles and keeps each component's genus. The choice is
 //! sequential and every tie is broken by index, so the result does not depend on the thread
@@ -37,7 +46,6 @@
 use super::distance::SurfaceIndex;
 use super::Mesh;
 use rayon::prelude::*;
-use std::cmp::Ordering;
 
 /// A triangle that stays must keep its normal within acos(0.3), about 72 degrees, of where
 /// it was before a collapse.
@@ -177,7 +185,7 @@ struct State<'a> {
     positions: Vec<V3>,
     triangles: Vec<[u32; 3]>,
     triangle_alive: Vec<bool>,
-    incident: Vec<Vec<u32>>,
+    incident: Incidence,
     quadrics: Vec<Quadric>,
     vertex_alive: Vec<bool>,
     locked: Vec<bool>,
@@ -192,17 +200,117 @@ fn triangle_normal(p: &[V3], t: [u32; 3]) -> V3 {
     cross(sub(b, a), sub(c, a))
 }
 
+/// Each vertex's triangles, as runs in one array (no allocation per vertex). A list that
+/// outgrows its run moves to a new, larger run at the end; the old run is abandoned, so the
+/// array grows by a bounded amount per collapse.
+struct Incidence {
+    runs: Vec<Run>,
+    data: Vec<u32>,
+}
+
+/// Where a vertex's list is: one 16-byte record, so one cache line holds it.
+#[derive(Clone, Copy)]
+struct Run {
+    start: usize,
+    len: u32,
+    cap: u32,
+}
+
+impl Run {
+    fn range(self) -> std::ops::Range<usize> {
+        self.start..self.start + self.len as usize
+    }
+}
+
+impl Incidence {
+    /// Slack per run, so that most merges fit where they are.
+    const SLACK: u32 = 2;
+
+    fn new(n: usize, triangles: &[[u32; 3]]) -> Incidence {
+        let mut runs = vec![Run { start: 0, len: 0, cap: 0 }; n];
+        for t in triangles {
+            for &i in t {
+                runs[i as usize].cap += 1;
+            }
+        }
+        let mut at = 0;
+        for run in &mut runs {
+            run.cap += Self::SLACK;
+            run.start = at;
+            at += run.cap as usize;
+        }
+        let mut data = vec![u32::MAX; at];
+        for (ti, t) in triangles.iter().enumerate() {
+            for &i in t {
+                let run = &mut runs[i as usize];
+                data[run.start + run.len as usize] = ti as u32;
+                run.len += 1;
+            }
+        }
+        Incidence { runs, data }
+    }
+
+    fn of(&self, v: u32) -> &[u32] {
+        &self.data[self.runs[v as usize].range()]
+    }
+
+    /// Removes `dead` from `v`'s list, keeping the order of the rest.
+    fn remove(&mut self, v: u32, dead: [u32; 2]) {
+        let run = &mut self.runs[v as usize];
+        let list = &mut self.data[run.start..run.start + run.len as usize];
+        let mut kept = 0;
+        for i in 0..list.len() {
+            if !dead.contains(&list[i]) {
+                list[kept] = list[i];
+                kept += 1;
+            }
+        }
+        run.len = kept as u32;
+    }
+
+    /// `keep`'s list becomes its own then `gone`'s, without `dead`; `gone`'s is emptied.
+    fn merge(&mut self, keep: u32, gone: u32, dead: [u32; 2]) {
+        self.remove(keep, dead);
+        let from = self.runs[gone as usize].range();
+        let extra = from.clone().filter(|&i| !dead.contains(&self.data[i])).count() as u32;
+        let mut run = self.runs[keep as usize];
+        let total = run.len + extra;
+        if total > run.cap {
+            let at = self.data.len();
+            let cap = total + Self::SLACK;
+            self.data.extend_from_within(run.range());
+            self.data.resize(at + cap as usize, u32::MAX);
+            run.start = at;
+            run.cap = cap;
+        }
+        let mut end = run.start + run.len as usize;
+        for i in from {
+            let t = self.data[i];
+            if !dead.contains(&t) {
+                self.data[end] = t;
+                end += 1;
+            }
+        }
+        run.len = total;
+        self.runs[keep as usize] = run;
+        self.runs[gone as usize].len = 0;
+    }
+}
+
 /// Whether vertex `v`'s triangles form one closed fan (an interior manifold vertex).
-fn closed_fan(v: u32, triangles: &[[u32; 3]], incident: &[u32]) -> bool {
+fn closed_fan(
+    v: u32,
+    triangles: &[[u32; 3]],
+    incident: &[u32],
+    (link, ends): &mut (Vec<(u32, u32)>, Vec<u32>),
+) -> bool {
     // The link: for each triangle (v, x, y) in winding order, the directed edge x -> y.
-    let mut link: Vec<(u32, u32)> = incident
-        .iter()
-        .map(|&t| {
-            let t = triangles[t as usize];
-            let k = t.iter().position(|&i| i == v).unwrap_or(0);
-            (t[(k + 1) % 3], t[(k + 2) % 3])
-        })
-        .collect();
+    link.clear();
+    link.extend(incident.iter().map(|&t| {
+        let t = triangles[t as usize];
+        let k = t.iter().position(|&i| i == v).unwrap_or(0);
+        (t[(k + 1) % 3], t[(k + 2) % 3])
+    }));
     if link.len() < 3 {
         return false;
     }
@@ -211,7 +319,8 @@ fn closed_fan(v: u32, triangles: &[[u32; 3]], incident: &[u32]) -> bool {
     if link.windows(2).any(|w| w[0].0 == w[1].0) {
         return false;
     }
-    let mut ends: Vec<u32> = link.iter().map(|e| e.1).collect();
+    ends.clear();
+    ends.extend(link.iter().map(|e| e.1));
     ends.sort_unstable();
     if ends.windows(2).any(|w| w[0] == w[1]) || link.iter().map(|e| e.0).ne(ends.iter().copied()) {
         return false;
@@ -260,25 +369,32 @@ impl State<'_> {
             .collect()
     }
 
-    /// The live triangles around `v` (dropping dead ones from its list).
-    fn prune(&mut self, v: u32) {
-        let alive = &self.triangle_alive;
-        self.incident[v as usize].retain(|&t| alive[t as usize]);
+    /// The triangles around `v` (only live ones: a collapse prunes every list it kills a
+    /// triangle of).
+    fn around(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
+        self.incident.of(v).iter().copied()
     }
 
-    /// Sorted distinct neighbours of `v`.
-    fn neighbours(&self, v: u32, out: &mut Vec<u32>) {
+    /// The neighbours of an unlocked vertex `v`, each once: the corner after `v` in each of
+    /// its triangles, since they form one closed fan (which every collapse keeps). False if
+    /// a neighbour repeats, which would mean the fan is not closed.
+    fn ring(&self, v: u32, out: &mut Vec<u32>) -> bool {
         out.clear();
         for t in self.around(v) {
-            out.extend(self.triangles[t as usize].iter().copied().filter(|&i| i != v));
+            let [p, q, r] = self.triangles[t as usize];
+            let next = if p == v {
+                q
+            } else if q == v {
+                r
+            } else {
+                p
+            };
+            if out.contains(&next) {
+                return false;
+            }
+            out.push(next);
         }
-        out.sort_unstable();
-        out.dedup();
-    }
-
-    /// The live triangles around `v`.
-    fn around(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
-        self.incident[v as usize].iter().copied().filter(|&t| self.triangle_alive[t as usize])
+        true
     }
 
     /// Checks collapsing the edge (a, b) into `a` without changing anything: the plan, or
@@ -305,31 +421,15 @@ impl State<'_> {
             let tri = self.triangles[t as usize];
             tri.into_iter().find(|&i| i != a && i != b).unwrap_or(a)
         };
-        let mut opp = [opposite(shared[0]), opposite(shared[1])];
-        opp.sort_unstable();
+        let opp = [opposite(shared[0]), opposite(shared[1])];
         if opp[0] == opp[1] {
             return Err(Refusal::Topology);
         }
         // Link condition: the common neighbours are exactly the two opposite vertices.
-        self.neighbours(a, &mut scratch.ring_a);
-        self.neighbours(b, &mut scratch.ring_b);
-        let mut common = 0;
-        let (mut i, mut j) = (0, 0);
-        while i < scratch.ring_a.len() && j < scratch.ring_b.len() {
-            match scratch.ring_a[i].cmp(&scratch.ring_b[j]) {
-                Ordering::Less => i += 1,
-                Ordering::Greater => j += 1,
-                Ordering::Equal => {
-                    let v = scratch.ring_a[i];
-                    if v != opp[0] && v != opp[1] {
-                        return Err(Refusal::Topology);
-                    }
-                    common += 1;
-                    i += 1;
-                    j += 1;
-                }
-            }
+        if !self.ring(a, &mut scratch.ring_a) || !self.ring(b, &mut scratch.ring_b) {
+            return Err(Refusal::Topology);
         }
+        let common = scratch.ring_a.iter().filter(|v| scratch.ring_b.contains(v)).count();
         // Neighbours of the merged vertex: |A u B| minus a and b.
         let merged_valence = scratch.ring_a.len() + scratch.ring_b.len() - common - 2;
         if common != 2 || merged_valence < 3 {
@@ -339,18 +439,19 @@ impl State<'_> {
         let (x, _) = q.best(self.positions[a as usize], self.positions[b as usize]);
         // Checked where it will be written: rounded to f32 in the input's frame.
         let x = [0, 1, 2].map(|k| f64::from((x[k] + self.centre[k]) as f32) - self.centre[k]);
-        // Every remaining triangle around a or b, with the merged corner marked.
+        // Every remaining triangle around a or b (only the shared ones have both), with the
+        // merged corner marked.
         scratch.changed.clear();
         for v in [a, b] {
             for t in self.around(v) {
-                if !shared.contains(&t) && !scratch.changed.iter().any(|&(s, _)| s == t) {
+                if !shared.contains(&t) {
                     let tri = self.triangles[t as usize];
                     scratch.changed.push((t, tri.map(|i| if i == a || i == b { u32::MAX } else { i })));
                 }
             }
         }
         let hint = self.check_changed(a, b, &scratch.changed, x)?;
-        Ok(Plan { a, b, x, quadric: q, shared, hint })
+        Ok(Plan { a, b, x, quadric: q, shared, opposite: opp, hint })
     }
 
     /// Carries out a plan: `b` merges into `a` at the planned position.
@@ -364,18 +465,17 @@ impl State<'_> {
         for &t in &plan.shared {
             self.triangle_alive[t as usize] = false;
         }
-        let moved = std::mem::take(&mut self.incident[gone as usize]);
-        for t in moved {
-            if self.triangle_alive[t as usize] {
-                for i in &mut self.triangles[t as usize] {
-                    if *i == gone {
-                        *i = keep;
-                    }
+        for v in plan.opposite {
+            self.incident.remove(v, plan.shared);
+        }
+        for &t in self.incident.of(gone) {
+            for i in &mut self.triangles[t as usize] {
+                if *i == gone {
+                    *i = keep;
                 }
-                self.incident[keep as usize].push(t);
             }
         }
-        self.prune(keep);
+        self.incident.merge(keep, gone, plan.shared);
         self.vertex_alive[gone as usize] = false;
     }
 
@@ -438,6 +538,7 @@ struct Plan {
     x: V3,
     quadric: Quadric,
     shared: [u32; 2],
+    opposite: [u32; 2],
     hint: Option<u32>,
 }
 
@@ -455,8 +556,8 @@ struct Scratch {
 /// index are locked like border vertices.
 ///
 /// # Cost
-/// One sort of the live edges per pass (a few dozen passes to reach 10 %), cost and checks in
-/// parallel; about 200 bytes per vertex.
+/// One costing and counting sort of the live edges per pass (eight passes to reach 10 % of
+/// the CT phantom's surface), checks in parallel; about 300 bytes per vertex at peak.
 /// With a budget, one bounded grid search per changed triangle of each collapse tried.
 pub fn decimate(
     mesh: &Mesh,
@@ -477,12 +578,7 @@ pub fn decimate(
     };
     let positions: Vec<V3> =
         mesh.positions.iter().map(|p| [0, 1, 2].map(|k| f64::from(p[k]) - centre[k])).collect();
-    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
-    for (ti, t) in triangles.iter().enumerate() {
-        for &i in t {
-            incident[i as usize].push(ti as u32);
-        }
-    }
+    let incident = Incidence::new(n, &triangles);
     let mut locked = vec![false; n];
     for t in &triangles {
         if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
@@ -495,26 +591,31 @@ pub fn decimate(
         let len = dot(nrm, nrm).sqrt();
         (len > 0.0).then(|| Quadric::plane(nrm.map(|c| c / len), positions[t[0] as usize], 0.5 * len))
     };
-    let quadrics: Vec<Quadric> = incident
-        .par_iter()
-        .map(|ts| {
-            ts.iter()
+    let quadrics: Vec<Quadric> = (0..n)
+        .into_par_iter()
+        .map(|v| {
+            incident
+                .of(v as u32)
+                .iter()
                 .filter_map(|&t| plane(&triangles[t as usize]))
                 .fold(Quadric::default(), |sum, q| sum.add(&q))
         })
         .collect();
-    let fans: Vec<bool> =
-        (0..n).into_par_iter().map(|v| closed_fan(v as u32, &triangles, &incident[v])).collect();
+    let fans: Vec<bool> = (0..n)
+        .into_par_iter()
+        .map_init(Default::default, |buf, v| closed_fan(v as u32, &triangles, incident.of(v as u32), buf))
+        .collect();
     let mut locked_vertices = 0;
     for v in 0..n {
-        if !fans[v] && !incident[v].is_empty() {
+        let used = !incident.of(v as u32).is_empty();
+        if !fans[v] && used {
             locked[v] = true;
         }
-        locked_vertices += usize::from(locked[v] && !incident[v].is_empty());
+        locked_vertices += usize::from(locked[v] && used);
     }
     let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
     // A vertex of the mesh the budget's index was built from lies on its own triangles.
-    let hint: Vec<u32> = incident.iter().map(|ts| ts.first().copied().unwrap_or(u32::MAX)).collect();
+    let hint: Vec<u32> = (0..n).map(|v| incident.of(v as u32).first().copied().unwrap_or(u32::MAX)).collect();
     let mut state = State {
         positions,
         triangle_alive: vec![true; triangles.len()],
@@ -536,82 +637,63 @@ pub fn decimate(
         locked_vertices,
         stop: Stop::NoCollapse,
     };
-    // The pass in which each vertex last changed (moved, or had its ring changed), and the
-    // pass in which each refused edge was refused: it is not tried again until an endpoint
-    // changes.
-    let mut changed = vec![0u32; n];
-    let mut marked = vec![0u32; n];
-    let mut refused = vec![0u32; 3 * state.triangles.len()];
+    let mut marks = Marks {
+        changed: vec![0; n],
+        refused: vec![0; 3 * state.triangles.len()],
+        stamp: vec![0; n],
+        base: 0,
+    };
     let mut pass = 0u32;
     while alive > options.target_triangles {
         pass += 1;
-        let edges = state.live_edges(&changed, &refused);
-        let mut keys: Vec<u64> = edges
-            .par_iter()
-            .enumerate()
-            .map(|(i, &(a, b, _))| (u64::from((state.cost(a, b) as f32).to_bits()) << 32) | i as u64)
-            .collect();
-        keys.par_sort_unstable();
-        // Choose, cheapest first, collapses whose closed neighbourhoods do not overlap; check
-        // them in parallel (each sees what it would see in sequence, since no other chosen
-        // collapse touches its triangles), then apply those that pass, in order.
+        marks.next_pass();
         let needed = if options.target_triangles > 0 {
             (alive - options.target_triangles).div_ceil(2)
         } else {
             usize::MAX
         };
-        let mut chosen = Vec::new();
-        for key in keys {
-            let (a, b, slot) = edges[(key & 0xffff_ffff) as usize];
-            if marked[a as usize] == pass || marked[b as usize] == pass {
-                continue;
-            }
-            for v in [a, b] {
-                for t in state.around(v) {
-                    for &w in &state.triangles[t as usize] {
-                        marked[w as usize] = pass;
-                    }
-                }
-            }
-            chosen.push((a, b, slot));
-            if chosen.len() >= needed {
-                break;
-            }
+        // The candidates, cheapest (bucket) first.
+        let edges = state.live_edges(&marks.changed, &marks.refused);
+        let buckets: Vec<u16> = edges.par_iter().map(|&(a, b, _)| cost_bucket(state.cost(a, b))).collect();
+        let mut order = bucket_order(&buckets);
+        // As in meshoptimizer's passes: only costs up to about 1.5 times that of the
+        // `needed`-th cheapest, so that a pass does not reach for expensive collapses that a
+        // later, re-costed pass would not choose.
+        let mut held_back = 0;
+        let rank = needed.max(order.len() / 16);
+        if rank < order.len() {
+            let limit = buckets[order[rank] as usize].saturating_add(LIMIT_BUCKETS);
+            let keep = order.partition_point(|&i| buckets[i as usize] <= limit);
+            held_back = order.len() - keep;
+            order.truncate(keep);
         }
-        // In vertex order from here on: nearby in memory, and any fixed order gives the same
-        // result since the chosen collapses are independent.
-        chosen.par_sort_unstable();
-        let plans: Vec<Result<Plan, Refusal>> = chosen
-            .par_iter()
-            .with_min_len(256)
-            .map_init(Scratch::default, |scratch, &(a, b, _)| state.plan(a, b, scratch))
-            .collect();
-        let mut collapsed = false;
-        for (&(a, _, slot), plan) in chosen.iter().zip(plans) {
-            match plan {
-                Ok(plan) => {
-                    state.apply(&plan);
-                    stats.collapses += 1;
-                    alive -= 2;
-                    collapsed = true;
-                    for t in state.around(a) {
-                        for &w in &state.triangles[t as usize] {
-                            changed[w as usize] = pass;
-                        }
-                    }
-                }
-                Err(why) => {
-                    refused[slot as usize] = pass;
-                    match why {
-                        Refusal::Topology => stats.refused_topology += 1,
-                        Refusal::Flip => stats.refused_flip += 1,
-                        Refusal::Error => stats.refused_error += 1,
-                    }
-                }
+        let mut pending: Vec<(u32, u32, u32)> = order.par_iter().map(|&i| edges[i as usize]).collect();
+        drop(edges);
+        // Rounds: choose, cheapest first, collapses whose closed neighbourhoods do not overlap
+        // and whose endpoints have not moved in this pass (so their costs are still exact);
+        // check them in parallel (none can see another's change), then apply those that
+        // pass. The candidates a round's choice blocked wait for the next round.
+        let mut done = 0;
+        let mut round = 0;
+        while done < needed && !pending.is_empty() && round < Marks::ROUNDS {
+            let (mut chosen, rest) = marks.choose(&state, &pending, round, needed - done);
+            round += 1;
+            // In vertex order from here on: nearby in memory, and any fixed order gives the
+            // same result since the chosen collapses are independent.
+            chosen.par_sort_unstable();
+            let plans: Vec<Result<Plan, Refusal>> = chosen
+                .par_iter()
+                .with_min_len(256)
+                .map_init(Scratch::default, |scratch, &(a, b, _)| state.plan(a, b, scratch))
+                .collect();
+            for (&edge, plan) in chosen.iter().zip(plans) {
+                done += usize::from(record(&mut state, &mut stats, &mut marks, pass, edge, plan));
             }
+            pending = rest;
         }
+        alive -= 2 * done;
         // Nothing passed although every candidate was tried: nothing will.
-        if !collapsed && chosen.len() < needed {
+        if done == 0 && pending.is_empty() && held_back == 0 {
             break;
         }
     }
@@ -619,6 +701,142 @@ pub fn decimate(
         stats.stop = Stop::Target;
     }
     (state.into_mesh(), stats)
+}
+
+/// Buckets above the `needed`-th cheapest candidate's that a pass still takes: a factor
+/// of (1 + 1/8)^4, about 1.6.
+const LIMIT_BUCKETS: u16 = 4;
+
+/// The cost's bucket: its f32 exponent and top three mantissa bits (costs are not negative),
+/// so a bucket spans 12.5 % or less of its lower bound.
+fn cost_bucket(cost: f64) -> u16 {
+    ((cost as f32).to_bits() >> 20) as u16
+}
+
+/// The indices of `buckets` by increasing bucket, in index order within a bucket (a stable
+/// counting sort): near-greedy order whose runs stay nearby in memory.
+fn bucket_order(buckets: &[u16]) -> Vec<u32> {
+    let mut start = vec![0u32; (1 << 12) + 1];
+    for &k in buckets {
+        start[usize::from(k) + 1] += 1;
+    }
+    for i in 1..start.len() {
+        start[i] += start[i - 1];
+    }
+    let mut order = vec![0u32; buckets.len()];
+    for (i, &k) in buckets.iter().enumerate() {
+        let at = &mut start[usize::from(k)];
+        order[*at as usize] = i as u32;
+        *at += 1;
+    }
+    order
+}
+
+/// What the passes remember.
+struct Marks {
+    /// Per vertex, the pass in which it last changed (moved, or had its ring changed).
+    changed: Vec<u32>,
+    /// Per edge slot, the pass in which it was refused: it is not tried again until an
+    /// endpoint changes.
+    refused: Vec<u32>,
+    /// Per vertex, a stamp: round `r` of a pass marks the closed neighbourhoods it chose with
+    /// `base + r`, and a collapse marks its endpoints with `base + ROUNDS`, which holds for
+    /// the rest of the pass.
+    stamp: Vec<u32>,
+    base: u32,
+}
+
+impl Marks {
+    /// Rounds per pass at most; the candidates left wait for the next pass.
+    const ROUNDS: u32 = 1023;
+
+    /// Stamps for a new pass, above every earlier one.
+    fn next_pass(&mut self) {
+        if self.base > u32::MAX - 2 * (Self::ROUNDS + 1) {
+            self.stamp.fill(0);
+            self.base = 0;
+        }
+        self.base += Self::ROUNDS + 1;
+    }
+
+    fn merged(&self) -> u32 {
+        self.base + Self::ROUNDS
+    }
+
+    /// In order, up to `limit` candidates whose closed neighbourhoods do not overlap (marking
+    /// them), and the rest in order: those they blocked, and those after the limit. Those
+    /// with an endpoint that collapsed in this pass are dropped.
+    #[allow(clippy::type_complexity)]
+    fn choose(
+        &mut self,
+        state: &State,
+        pending: &[(u32, u32, u32)],
+        round: u32,
+        limit: usize,
+    ) -> (Vec<(u32, u32, u32)>, Vec<(u32, u32, u32)>) {
+        let (mark, merged) = (self.base + round, self.merged());
+        let mut chosen = Vec::new();
+        let mut rest = Vec::new();
+        for (k, &(a, b, slot)) in pending.iter().enumerate() {
+            let (sa, sb) = (self.stamp[a as usize], self.stamp[b as usize]);
+            if sa == merged || sb == merged {
+                continue;
+            }
+            if sa >= mark || sb >= mark {
+                rest.push((a, b, slot));
+                continue;
+            }
+            for v in [a, b] {
+                for t in state.around(v) {
+                    for &w in &state.triangles[t as usize] {
+                        let s = &mut self.stamp[w as usize];
+                        *s = (*s).max(mark);
+                    }
+                }
+            }
+            chosen.push((a, b, slot));
+            if chosen.len() >= limit {
+                rest.extend_from_slice(&pending[k + 1..]);
+                break;
+            }
+        }
+        (chosen, rest)
+    }
+}
+
+/// Applies or records the outcome of one planned collapse; whether it collapsed.
+fn record(
+    state: &mut State,
+    stats: &mut DecimateStats,
+    marks: &mut Marks,
+    pass: u32,
+    (a, b, slot): (u32, u32, u32),
+    plan: Result<Plan, Refusal>,
+) -> bool {
+    match plan {
+        Ok(plan) => {
+            state.apply(&plan);
+            stats.collapses += 1;
+            let merged = marks.merged();
+            marks.stamp[a as usize] = merged;
+            marks.stamp[b as usize] = merged;
+            for t in state.around(a) {
+                for &w in &state.triangles[t as usize] {
+                    marks.changed[w as usize] = pass;
+                }
+            }
+            true
+        }
+        Err(why) => {
+            marks.refused[slot as usize] = pass;
+            match why {
+                Refusal::Topology => stats.refused_topology += 1,
+                Refusal::Flip => stats.refused_flip += 1,
+                Refusal::Error => stats.refused_error += 1,
+            }
+            false
+        }
+    }
 }
 
 impl State<'_> {
@@ -635,5 +853,77 @@ impl State<'_> {
         let positions: Vec<[f32; 3]> =
             self.positions.iter().map(|p| [0, 1, 2].map(|k| (p[k] + self.centre[k]) as f32)).collect();
         Mesh::with_used_vertices(&positions, triangles)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bucket_order_is_a_stable_sort_by_bucket() {
+        // A fixed pseudo-random sequence with many ties.
+        let buckets: Vec<u16> =
+            (0u32..5000).map(|i| ((i.wrapping_mul(2_654_435_761) >> 7) % 97) as u16).collect();
+        let mut expected: Vec<u32> = (0..buckets.len() as u32).collect();
+        expected.sort_by_key(|&i| buckets[i as usize]);
+        assert_eq!(bucket_order(&buckets), expected);
+    }
+
+    #[test]
+    fn a_cost_bucket_spans_at_most_an_eighth_of_its_lower_bound() {
+        let costs: Vec<f64> = (0..4000).map(|i| 1e-9 * 1.01f64.powi(i)).collect();
+        for w in costs.windows(2) {
+            assert!(cost_bucket(w[0]) <= cost_bucket(w[1]), "not monotone at {}", w[0]);
+        }
+        for (i, &c) in costs.iter().enumerate() {
+            for &d in &costs[i..] {
+                if cost_bucket(d) != cost_bucket(c) {
+                    break;
+                }
+                assert!(d < c * 1.125, "{c} and {d} share a bucket");
+            }
+        }
+        assert_eq!(cost_bucket(0.0), 0);
+    }
+
+    #[test]
+    fn incidence_merges_and_removes_like_plain_lists() {
+        // Random triangles over 40 vertices, then merges and removals checked against
+        // plain per-vertex lists: runs that outgrow their space move, and nothing is lost.
+        let mut x = 12345u32;
+        let mut next = |m: u32| {
+            x = x.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            (x >> 8) % m
+        };
+        let triangles: Vec<[u32; 3]> = (0..120).map(|_| [next(40), next(40), next(40)]).collect();
+        let mut inc = Incidence::new(40, &triangles);
+        let mut model: Vec<Vec<u32>> = vec![Vec::new(); 40];
+        for (t, tri) in triangles.iter().enumerate() {
+            for &v in tri {
+                model[v as usize].push(t as u32);
+            }
+        }
+        let mut moved = 0;
+        for _ in 0..200 {
+            let (keep, gone) = (next(40), next(40));
+            let dead = [next(120), next(120)];
+            if keep == gone {
+                inc.remove(keep, dead);
+                model[keep as usize].retain(|t| !dead.contains(t));
+            } else {
+                let before = inc.runs[keep as usize].start;
+                inc.merge(keep, gone, dead);
+                moved += usize::from(inc.runs[keep as usize].start != before);
+                let taken = std::mem::take(&mut model[gone as usize]);
+                let list = &mut model[keep as usize];
+                list.retain(|t| !dead.contains(t));
+                list.extend(taken.into_iter().filter(|t| !dead.contains(t)));
+            }
+            for v in 0..40 {
+                assert_eq!(inc.of(v), model[v as usize].as_slice(), "vertex {v}");
+            }
+        }
+        assert!(moved > 10, "only {moved} runs moved");
     }
 }
