@@ -260,6 +260,36 @@ fn decimating_a_gyroid_keeps_every_tunnel() {
     decimation_keeps_topology_and_budget("gyroid", &mesh, 0.75);
 }
 
+#[test]
+fn decimation_is_safe_whatever_the_vertex_order() {
+    // The parallel choice splits candidates by vertex index; with the vertices shuffled,
+    // nearly every neighbourhood crosses the parts and must be caught and chosen in sequence.
+    let volume = mm_volume([48, 48, 48], [1.0; 3], |p| {
+        let (x, y, z) = (p[0] / 6.0, p[1] / 6.0, p[2] / 6.0);
+        (x.sin() * y.cos() + y.sin() * z.cos() + z.sin() * x.cos()) as f32
+    });
+    let mesh = patient_mesh(&volume, 0.0);
+    let n = mesh.positions.len();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut x = 7u64;
+    for i in (1..n).rev() {
+        x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        order.swap(i, (x >> 33) as usize % (i + 1));
+    }
+    let mut shuffled = Mesh { positions: vec![[0.0; 3]; n], triangles: Vec::new() };
+    for (old, &new) in order.iter().enumerate() {
+        shuffled.positions[new as usize] = mesh.positions[old];
+    }
+    shuffled.triangles = mesh.triangles.iter().map(|t| t.map(|i| order[i as usize])).collect();
+    let before = genera(&shuffled);
+    assert!(before.iter().any(|&g| g > 2), "not many-handled: {before:?}");
+    let target = shuffled.triangle_count() / 10;
+    let (out, _) = decimate(&shuffled, &DecimateOptions { target_triangles: target, max_error: None }, None);
+    assert!(check::validate(&out).is_watertight());
+    assert_eq!(genera(&out), before);
+    assert!(out.triangle_count() <= target, "stopped at {}", out.triangle_count());
+}
+
 /// A big ball, a hollow shell with a small ball floating in its cavity, and a speck.
 fn scene() -> Mesh {
     let volume = mm_volume([120, 80, 80], [1.0; 3], |p| {

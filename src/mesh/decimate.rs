@@ -15,7 +15,10 @@
 //! neighbours) do not overlap and whose endpoints have not moved in this pass (so their
 //! costs are still exact), checks the chosen ones in parallel (none can see another's
 //! change) and applies those that pass; what a round's choice blocked waits for the next
-//! round. A collapse is refused when:
+//! round. The choice itself runs in parallel over four fixed ranges of vertex indices
+//! (marching cubes output keeps neighbours close in index order): a candidate whose closed
+//! neighbourhood lies in one range is chosen there, the others afterwards in sequence. A
+//! collapse is refused when:
 //! - an endpoint is locked: on the border of an open mesh or non-manifold (its triangles do
 //!   not form one closed fan); such vertices never move;
 //! - the link condition fails (Dey, Edelsbrunner et al., "Topology preserving edge
@@ -36,9 +39,9 @@
 //! against 0.36 mm with the limit, at 10 %).
 //!
 //! On a closed manifold every collapse keeps the surface closed, manifold and consistently
-//! oriented, removes two triangles and keeps each component's genus. The choice is
-//! sequential and every tie is broken by index, so the result does not depend on the thread
-//! count. It does not preserve sharp features beyond what the quadrics give, does not
+//! oriented, removes two triangles and keeps each component's genus. The ranges are fixed,
+//! each range's choice is sequential and every tie is broken by index, so the result does
+//! not depend on the thread count. It does not preserve sharp features beyond what the quadrics give, does not
 //! prevent self-intersection between distant parts of the surface, and bounds the distance
 //! from the output to the input at the merged vertices and centroids it checks, not
 //! everywhere, and not from the input to the output.
@@ -369,6 +372,25 @@ impl State<'_> {
             .collect()
     }
 
+    /// The index distance between the corners of a live triangle that 99 % of them keep
+    /// within (over every 16th triangle): how far apart neighbours usually are in index
+    /// order. A few long triangles do not matter, since `Split` checks every choice.
+    fn bandwidth(&self) -> usize {
+        let mut spans: Vec<u32> = self
+            .triangles
+            .par_iter()
+            .zip(&self.triangle_alive)
+            .step_by(16)
+            .filter(|(_, &alive)| alive)
+            .map(|(t, _)| t.iter().max().unwrap_or(&0) - t.iter().min().unwrap_or(&0))
+            .collect();
+        if spans.is_empty() {
+            return 0;
+        }
+        let k = spans.len() * 99 / 100;
+        *spans.select_nth_unstable(k).1 as usize
+    }
+
     /// The triangles around `v` (only live ones: a collapse prunes every list it kills a
     /// triangle of).
     fn around(&self, v: u32) -> impl Iterator<Item = u32> + '_ {
@@ -494,9 +516,12 @@ impl State<'_> {
             let before = triangle_normal(&self.positions, self.triangles[t as usize]);
             let [p, q, r] = tri.map(at);
             let after = cross(sub(q, p), sub(r, p));
-            let (lb, la) = (dot(before, before).sqrt(), dot(after, after).sqrt());
+            // Squared: |after| <= 1e-9 scale, or cos(turn) = d / (|before| |after|) < MIN_NORMAL_COS.
+            let (lb2, la2) = (dot(before, before), dot(after, after));
             let scale = dot(sub(q, p), sub(q, p)) + dot(sub(r, p), sub(r, p)) + dot(sub(r, q), sub(r, q));
-            if la <= 1e-9 * scale || dot(before, after) < MIN_NORMAL_COS * lb * la {
+            let d = dot(before, after);
+            if la2 <= 1e-18 * scale * scale || d < 0.0 || d * d < MIN_NORMAL_COS * MIN_NORMAL_COS * lb2 * la2
+            {
                 return Err(Refusal::Flip);
             }
         }
@@ -667,16 +692,17 @@ pub fn decimate(
             held_back = order.len() - keep;
             order.truncate(keep);
         }
-        let mut pending: Vec<(u32, u32, u32)> = order.par_iter().map(|&i| edges[i as usize]).collect();
+        let pending: Vec<Edge> = order.par_iter().map(|&i| edges[i as usize]).collect();
         drop(edges);
+        let mut split = Split::new(pending, n, state.bandwidth());
         // Rounds: choose, cheapest first, collapses whose closed neighbourhoods do not overlap
         // and whose endpoints have not moved in this pass (so their costs are still exact);
         // check them in parallel (none can see another's change), then apply those that
         // pass. The candidates a round's choice blocked wait for the next round.
         let mut done = 0;
         let mut round = 0;
-        while done < needed && !pending.is_empty() && round < Marks::ROUNDS {
-            let (mut chosen, rest) = marks.choose(&state, &pending, round, needed - done);
+        while done < needed && !split.is_empty() && round < Marks::ROUNDS {
+            let mut chosen = split.choose(&state, &mut marks, round, needed - done);
             round += 1;
             // In vertex order from here on: nearby in memory, and any fixed order gives the
             // same result since the chosen collapses are independent.
@@ -689,11 +715,10 @@ pub fn decimate(
             for (&edge, plan) in chosen.iter().zip(plans) {
                 done += usize::from(record(&mut state, &mut stats, &mut marks, pass, edge, plan));
             }
-            pending = rest;
         }
         alive -= 2 * done;
         // Nothing passed although every candidate was tried: nothing will.
-        if done == 0 && pending.is_empty() && held_back == 0 {
+        if done == 0 && split.is_empty() && held_back == 0 {
             break;
         }
     }
@@ -762,45 +787,179 @@ impl Marks {
     fn merged(&self) -> u32 {
         self.base + Self::ROUNDS
     }
+}
 
-    /// In order, up to `limit` candidates whose closed neighbourhoods do not overlap (marking
-    /// them), and the rest in order: those they blocked, and those after the limit. Those
-    /// with an endpoint that collapsed in this pass are dropped.
-    #[allow(clippy::type_complexity)]
-    fn choose(
-        &mut self,
-        state: &State,
-        pending: &[(u32, u32, u32)],
-        round: u32,
-        limit: usize,
-    ) -> (Vec<(u32, u32, u32)>, Vec<(u32, u32, u32)>) {
-        let (mark, merged) = (self.base + round, self.merged());
-        let mut chosen = Vec::new();
-        let mut rest = Vec::new();
-        for (k, &(a, b, slot)) in pending.iter().enumerate() {
-            let (sa, sb) = (self.stamp[a as usize], self.stamp[b as usize]);
-            if sa == merged || sb == merged {
-                continue;
-            }
-            if sa >= mark || sb >= mark {
-                rest.push((a, b, slot));
-                continue;
-            }
-            for v in [a, b] {
-                for t in state.around(v) {
-                    for &w in &state.triangles[t as usize] {
-                        let s = &mut self.stamp[w as usize];
-                        *s = (*s).max(mark);
+/// A candidate collapse: the endpoints (a < b) and the edge's slot.
+type Edge = (u32, u32, u32);
+
+/// One list of candidates chosen from: `stamp` holds the stamps of vertices
+/// `first..first + stamp.len()`.
+struct Chooser<'s> {
+    stamp: &'s mut [u32],
+    first: usize,
+    mark: u32,
+    merged: u32,
+}
+
+/// What one list gave in a round: the chosen, the rest in order (those they blocked and
+/// those after the limit), and those whose closed neighbourhood left the stamps' range.
+#[derive(Default)]
+struct Choice {
+    chosen: Vec<Edge>,
+    rest: Vec<Edge>,
+    spilled: Vec<Edge>,
+}
+
+impl Chooser<'_> {
+    /// Where `v`'s stamp is, if it is in range.
+    fn index(&self, v: u32) -> Option<usize> {
+        let i = (v as usize).wrapping_sub(self.first);
+        (i < self.stamp.len()).then_some(i)
+    }
+
+    /// Whether the stamps cover the closed neighbourhood of `ends`.
+    fn covers(&self, state: &State, ends: [u32; 2]) -> bool {
+        for v in ends {
+            for &t in state.incident.of(v) {
+                for w in state.triangles[t as usize] {
+                    if self.index(w).is_none() {
+                        return false;
                     }
                 }
             }
-            chosen.push((a, b, slot));
-            if chosen.len() >= limit {
-                rest.extend_from_slice(&pending[k + 1..]);
+        }
+        true
+    }
+
+    /// In order, up to `limit` candidates whose closed neighbourhoods do not overlap those
+    /// chosen before in this round, marking them. Those with an endpoint that collapsed in
+    /// this pass are dropped.
+    fn choose(&mut self, state: &State, pending: &[Edge], limit: usize) -> Choice {
+        let mut out = Choice::default();
+        if limit == 0 {
+            out.rest = pending.to_vec();
+            return out;
+        }
+        out.rest.reserve(pending.len());
+        for (k, &(a, b, slot)) in pending.iter().enumerate() {
+            let (Some(ia), Some(ib)) = (self.index(a), self.index(b)) else {
+                out.spilled.push((a, b, slot));
+                continue;
+            };
+            let (sa, sb) = (self.stamp[ia], self.stamp[ib]);
+            if sa == self.merged || sb == self.merged {
+                continue;
+            }
+            if sa >= self.mark || sb >= self.mark {
+                out.rest.push((a, b, slot));
+                continue;
+            }
+            if !self.covers(state, [a, b]) {
+                out.spilled.push((a, b, slot));
+                continue;
+            }
+            for v in [a, b] {
+                for &t in state.incident.of(v) {
+                    for w in state.triangles[t as usize] {
+                        let s = &mut self.stamp[w as usize - self.first];
+                        *s = (*s).max(self.mark);
+                    }
+                }
+            }
+            out.chosen.push((a, b, slot));
+            if out.chosen.len() >= limit {
+                out.rest.extend_from_slice(&pending[k + 1..]);
                 break;
             }
         }
-        (chosen, rest)
+        out
+    }
+}
+
+/// The candidates of a pass split by vertex range, so that rounds can choose from the
+/// parts in parallel. A candidate goes to a part when both endpoints are inside it by a
+/// margin (the usual index distance between neighbours, at most an eighth of a part), so
+/// its closed neighbourhood normally is too; one whose neighbourhood is not is spilled to
+/// the boundary list when chosen, before anything is marked. Parts never share a vertex, so
+/// their choices are independent of each other; the boundary list is chosen from after
+/// them, in sequence. The split does not depend on the thread count.
+struct Split {
+    part: usize,
+    parts: Vec<Vec<Edge>>,
+    boundary: Vec<Edge>,
+}
+
+/// Parts of the vertex range (fixed, so that the result does not depend on the threads).
+const PARTS: usize = 4;
+
+impl Split {
+    fn new(pending: Vec<Edge>, n: usize, bandwidth: usize) -> Split {
+        let part = n.div_ceil(PARTS).max(1);
+        let bandwidth = bandwidth.min(part / 8);
+        let mut parts = vec![Vec::new(); n.div_ceil(part)];
+        let mut boundary = Vec::new();
+        for e in pending {
+            let k = e.0 as usize / part;
+            let inside = (e.0 as usize).checked_sub(bandwidth).is_some_and(|lo| lo >= k * part)
+                && (e.1 as usize) + bandwidth < (k + 1) * part;
+            if inside {
+                parts[k].push(e);
+            } else {
+                boundary.push(e);
+            }
+        }
+        Split { part, parts, boundary }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.boundary.is_empty() && self.parts.iter().all(Vec::is_empty)
+    }
+
+    /// One round: each part chooses (in parallel when `limit` leaves each a share), then the
+    /// boundary and what the parts spilled, in sequence; the chosen collapses.
+    fn choose(&mut self, state: &State, marks: &mut Marks, round: u32, limit: usize) -> Vec<Edge> {
+        let (mark, merged) = (marks.base + round, marks.merged());
+        let share = limit / self.parts.len().max(1);
+        let parts = std::mem::take(&mut self.parts);
+        let choices: Vec<Choice> = if share > 0 {
+            marks
+                .stamp
+                .par_chunks_mut(self.part)
+                .enumerate()
+                .zip(parts.par_iter())
+                .map(|((k, stamp), list)| {
+                    Chooser { stamp, first: k * self.part, mark, merged }.choose(state, list, share)
+                })
+                .collect()
+        } else {
+            let mut left = limit;
+            marks
+                .stamp
+                .chunks_mut(self.part)
+                .enumerate()
+                .zip(&parts)
+                .map(|((k, stamp), list)| {
+                    let c = Chooser { stamp, first: k * self.part, mark, merged }.choose(state, list, left);
+                    left -= c.chosen.len();
+                    c
+                })
+                .collect()
+        };
+        let mut chosen = Vec::new();
+        let mut spilled = Vec::new();
+        for c in choices {
+            chosen.extend(c.chosen);
+            self.parts.push(c.rest);
+            spilled.extend(c.spilled);
+        }
+        let boundary = std::mem::take(&mut self.boundary);
+        let mut all = Chooser { stamp: &mut marks.stamp, first: 0, mark, merged };
+        for list in [boundary, spilled] {
+            let c = all.choose(state, &list, limit - chosen.len());
+            chosen.extend(c.chosen);
+            self.boundary.extend(c.rest);
+        }
+        chosen
     }
 }
 
