@@ -681,9 +681,10 @@ pub fn decimate(
         let edges = state.live_edges(&marks.changed, &marks.refused);
         let buckets: Vec<u16> = edges.par_iter().map(|&(a, b, _)| cost_bucket(state.cost(a, b))).collect();
         let mut order = bucket_order(&buckets);
-        // As in meshoptimizer's passes: only costs up to about 1.5 times that of the
-        // `needed`-th cheapest, so that a pass does not reach for expensive collapses that a
-        // later, re-costed pass would not choose.
+        // As in meshoptimizer's passes: only costs up to about 1.6 times that of the
+        // `needed`-th cheapest (or the sixteenth of the candidates, if more), so that a pass
+        // does not reach for expensive collapses that a later, re-costed pass would not
+        // choose.
         let mut held_back = 0;
         let rank = needed.max(order.len() / 16);
         if rank < order.len() {
