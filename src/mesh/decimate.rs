@@ -41,10 +41,10 @@
 //! On a closed manifold every collapse keeps the surface closed, manifold and consistently
 //! oriented, removes two triangles and keeps each component's genus. The ranges are fixed,
 //! each range's choice is sequential and every tie is broken by index, so the result does
-//! not depend on the thread count. It does not preserve sharp features beyond what the quadrics give, does not
-//! prevent self-intersection between distant parts of the surface, and bounds the distance
-//! from the output to the input at the merged vertices and centroids it checks, not
-//! everywhere, and not from the input to the output.
+//! not depend on the thread count. It does not preserve sharp features beyond what the
+//! quadrics give, does not prevent self-intersection between distant parts of the surface,
+//! and bounds the distance from the output to the input at the merged vertices and
+//! centroids it checks, not everywhere, and not from the input to the output.
 
 use super::distance::SurfaceIndex;
 use super::Mesh;
