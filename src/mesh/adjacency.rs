@@ -2,8 +2,9 @@
 //! vertices it shares an edge with), sorted, in one array.
 //!
 //! Built once from the triangles: two entries per triangle corner, each vertex's run sorted
-//! and deduplicated (in parallel over blocks of vertices), then compacted. Out-of-range triangles are skipped. It does not track
-//! changes: a mesh that changes connectivity builds a new one.
+//! and deduplicated (in parallel over blocks of vertices), then compacted. Out-of-range
+//! triangles are skipped. It does not track changes: a mesh that changes connectivity builds
+//! a new one.
 
 use super::Mesh;
 use rayon::prelude::*;

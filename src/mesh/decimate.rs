@@ -35,8 +35,8 @@
 //! triangle count, or when a pass that tried every candidate collapsed nothing.
 //!
 //! Limiting each pass to the cheap end matters: without it the first pass takes every
-//! unblocked collapse down to the most expensive (on the CT phantom: max deviation 0.90 mm
-//! against 0.36 mm with the limit, at 10 %).
+//! unblocked collapse down to the most expensive (on the CT phantom at 10 %, a build without
+//! the limit: max deviation 0.90 mm against 0.36 mm with it).
 //!
 //! On a closed manifold every collapse keeps the surface closed, manifold and consistently
 //! oriented, removes two triangles and keeps each component's genus. The ranges are fixed,

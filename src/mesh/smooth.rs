@@ -19,7 +19,8 @@
 //! started, and the check repeats (after 30 rounds such vertices go all the way back, and it
 //! ends because at the start nothing was flipped); `held_vertices` counts the vertices
 //! pulled back. The filter itself stays linear and stable; the pull-back only touches the
-//! folds. `flipped_triangles` is what the last check found: 0. Boundary vertices of an open mesh are smoothed like the others.
+//! folds. `flipped_triangles` is what the last check found: 0. Boundary vertices of an open
+//! mesh are smoothed like the others.
 
 use super::adjacency::Adjacency;
 use super::Mesh;
