@@ -7,7 +7,7 @@
 
 use crate::io::{
     self, DicomOptions, Frame, InputFormat, MeshFormat, NiftiOptions, Placement, RawOptions, ReadError,
-    WriteError,
+    StackInfo, StackOptions, WriteError,
 };
 use crate::mc33::{self, ExtractOptions, Space};
 use crate::mesh::{self, check, Mesh};
@@ -24,6 +24,8 @@ pub struct Config {
     pub input_format: Option<InputFormat>,
     /// Layout of a raw input (required for raw).
     pub raw: Option<RawOptions>,
+    /// Slice-stack options: the spacing, and the layout of raw slices.
+    pub stack: StackOptions,
     /// NIfTI options.
     pub nifti: NiftiOptions,
     /// DICOM options.
@@ -99,6 +101,12 @@ pub enum Error {
     /// A raw input without its layout.
     #[error("{path} is read as raw but its layout is missing: give --dims, --dtype and --spacing")]
     MissingRawLayout {
+        /// The input.
+        path: PathBuf,
+    },
+    /// Slice-stack options for an input that is not a stack.
+    #[error("--spacing and --dims X,Y describe a slice stack (a folder of PNG, TIFF or raw slices, or a multi-page TIFF), and {path} is not one; for a raw volume file give --dims X,Y,Z and --dtype")]
+    NotAStack {
         /// The input.
         path: PathBuf,
     },
@@ -309,33 +317,70 @@ pub fn load(config: &Config, progress: &dyn Progress) -> Result<(Volume, InputIn
     let format = match config.input_format {
         Some(f) => f,
         None if config.raw.is_some() => InputFormat::Raw,
+        None if config.stack.raw.is_some() => InputFormat::Stack,
         None => io::detect_format(&config.input)?,
     };
     if format != InputFormat::Dicom && (config.dicom.series.is_some() || config.dicom.allow_gaps) {
         return Err(Error::NotDicom { path: config.input.clone() });
     }
-    let (volume, format_name, dicom) = match format {
+    if format != InputFormat::Stack && (config.stack.raw.is_some() || config.stack.spacing_mm.is_some()) {
+        return Err(Error::NotAStack { path: config.input.clone() });
+    }
+    let mut info = InputInfo::default();
+    let volume = match format {
         InputFormat::Dicom => {
-            let (volume, info) = load_dicom(config, progress)?;
-            (volume, "DICOM", Some(info))
+            let (volume, dicom) = load_dicom(config, progress)?;
+            info.format = "DICOM";
+            info.dicom = Some(dicom);
+            volume
         }
-        InputFormat::Nifti => (io::read_nifti(&config.input, &config.nifti)?, "NIfTI-1", None),
+        InputFormat::Nifti => {
+            info.format = "NIfTI-1";
+            io::read_nifti(&config.input, &config.nifti)?
+        }
         InputFormat::Raw => {
             let layout =
                 config.raw.as_ref().ok_or_else(|| Error::MissingRawLayout { path: config.input.clone() })?;
-            (io::read_raw(&config.input, layout)?, "raw", None)
+            info.format = "raw";
+            io::read_raw(&config.input, layout)?
+        }
+        InputFormat::Stack => {
+            let (volume, stack) = io::read_stack(&config.input, &config.stack)?;
+            log::info!("{}", describe_stack(&stack));
+            info.format = "stack";
+            info.stack = Some(stack);
+            volume
         }
     };
-    let per_slice = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
-    let info = InputInfo { format: format_name, per_slice_geometry: per_slice, dicom };
+    info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
     Ok((volume, info))
+}
+
+/// "raw stack of 113 slices CThead.<n>; skipped: desc.txt".
+fn describe_stack(stack: &StackInfo) -> String {
+    let pattern = if stack.pattern.is_empty() { String::new() } else { format!(" {}", stack.pattern) };
+    let mut line = format!(
+        "{} stack of {} slices{pattern}, spacing from {}",
+        stack.kind, stack.slices, stack.spacing_source
+    );
+    if !stack.skipped.is_empty() {
+        const SHOWN: usize = 5;
+        let mut names = stack.skipped.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+        if stack.skipped.len() > SHOWN {
+            names += &format!(" and {} more", stack.skipped.len() - SHOWN);
+        }
+        line += &format!("; skipped (not slices of the stack): {names}");
+    }
+    line
 }
 
 /// What was read, for the report.
 #[derive(Clone, Debug, Default)]
 pub struct InputInfo {
-    /// "DICOM", "NIfTI-1" or "raw".
+    /// "DICOM", "NIfTI-1", "raw" or "stack".
     pub format: &'static str,
+    /// For a slice stack, what it was made of.
+    pub stack: Option<StackInfo>,
     /// The geometry keeps one origin per slice (tilted or unevenly spaced stack).
     pub per_slice_geometry: bool,
     /// For DICOM, the series chosen and what else was there.

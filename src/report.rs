@@ -208,6 +208,13 @@ pub fn build(
             "path": config.input.display().to_string(),
             "format": summary.input.format,
             "dicom": dicom,
+            "stack": summary.input.stack.as_ref().map(|s| json!({
+                "kind": s.kind,
+                "pattern": s.pattern,
+                "slices": s.slices,
+                "skipped": s.skipped,
+                "spacing_source": s.spacing_source,
+            })),
         },
         "volume": {
             "dims": summary.dims,

@@ -116,6 +116,7 @@ fn usage_errors_exit_2() {
     assert_eq!(cli.run(&["x.nii", "--iso", "1"]).code, 2);
     let run = cli.run(&["x.raw", "--dims", "4,4,4", "--iso", "1", "-o", "y.stl"]);
     assert_fails_cleanly(&cli, &run, 2, "missing --dtype, --spacing");
+    std::fs::write(cli.path("x.raw"), [0u8; 64]).unwrap();
     let raw = |dims: &str, spacing: &str| cli.run(&raw_command("x.raw", dims, "u8", spacing, "1", "y.stl"));
     for (dims, spacing) in [("4,4", "1,1,1"), ("4,4,4", "1,0,1"), ("4,4,4", "1,nan,1"), ("1,4,4", "1,1,1")] {
         let run = raw(dims, spacing);
@@ -130,7 +131,7 @@ fn missing_and_unknown_inputs_fail_cleanly() {
     assert_fails_cleanly(&cli, &run, 1, "cannot open nope.nii");
     std::fs::write(cli.path("notes.txt"), "not a volume at all").unwrap();
     let run = cli.run(&["notes.txt", "--iso", "1", "-o", "out.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "NIfTI-1 (.nii, .nii.gz) and raw volumes");
+    assert_fails_cleanly(&cli, &run, 1, "NIfTI-1 (.nii, .nii.gz), multi-page TIFF");
     // A folder is read as a DICOM series; this one holds none.
     let run = cli.run(&[".", "--iso", "1", "-o", "out.stl"]);
     assert_fails_cleanly(&cli, &run, 1, "none of its 1 files is a DICOM image slice (skipped: 1 not DICOM)");

@@ -18,5 +18,6 @@ mod normals;
 mod prep;
 mod properties;
 mod report;
+mod stack;
 mod tables;
 mod write_failures;

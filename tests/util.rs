@@ -31,6 +31,7 @@ pub fn config(input: impl Into<std::path::PathBuf>) -> mcube::pipeline::Config {
         input: input.into(),
         input_format: None,
         raw: None,
+        stack: Default::default(),
         nifti: Default::default(),
         dicom: Default::default(),
         iso: 0.0,

@@ -10,7 +10,8 @@ use std::path::PathBuf;
 /// against the trilinear interpolant), closes objects cut by the volume border, checks the
 /// mesh (closed, manifold, oriented, no degenerate triangles) and writes STL, PLY or OBJ
 /// (by the output's extension) in patient coordinates (LPS, mm) unless --frame says
-/// otherwise. The input may be a DICOM folder, a NIfTI-1 file or a raw volume. For
+/// otherwise. The input may be a DICOM folder, a NIfTI-1 file, a raw volume or a stack of
+/// PNG, TIFF or raw slices. For
 /// printing it can keep the largest parts, smooth and decimate the mesh without breaking
 /// it (--preset print).
 #[derive(Parser, Debug)]
@@ -19,7 +20,7 @@ use std::path::PathBuf;
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 120 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl"
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of
@@ -28,8 +29,9 @@ pub struct Args {
     pub command: Option<Command>,
 
     /// Input volume: a DICOM folder (searched recursively; the largest CT/MR series unless
-    /// --series), a DICOM file, NIfTI-1 (.nii, .nii.gz) or a raw file (give --dims, --dtype,
-    /// --spacing).
+    /// --series), a DICOM file, NIfTI-1 (.nii, .nii.gz), a raw file (give --dims, --dtype,
+    /// --spacing), a folder or quoted wildcard pattern ('scan/*.png') of PNG/TIFF slices in
+    /// natural name order, a multi-page TIFF, or a folder of raw slices (--dims X,Y).
     #[arg(required = true, value_name = "INPUT")]
     pub input: Option<PathBuf>,
 
@@ -176,9 +178,10 @@ pub struct Args {
     #[arg(long, help_heading = "DICOM input")]
     pub allow_gaps: bool,
 
-    /// Raw input: samples per axis, x fastest (for example 512,512,400).
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_dims, help_heading = "Raw input")]
-    pub dims: Option<[usize; 3]>,
+    /// Raw input: samples per axis, x fastest (for example 512,512,400); for a folder of
+    /// headerless slices, samples per slice (X,Y: the slice count is the file count).
+    #[arg(long, value_name = "X,Y[,Z]", value_parser = parse_dims, help_heading = "Raw input")]
+    pub dims: Option<DimsArg>,
 
     /// Raw input: sample type.
     #[arg(long, value_enum, value_name = "TYPE", help_heading = "Raw input")]
@@ -188,11 +191,13 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = EndianArg::Little, help_heading = "Raw input")]
     pub endian: EndianArg,
 
-    /// Raw input: sample spacing in mm along x, y, z (for example 0.8,0.8,1).
+    /// Raw input and slice stacks: sample spacing in mm along x, y, z (for example
+    /// 0.8,0.8,1). Required for raw input and PNG stacks; a TIFF stack without it takes the
+    /// spacing from its resolution tags (ImageJ's slice spacing included), if they give it.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, help_heading = "Raw input")]
     pub spacing: Option<[f64; 3]>,
 
-    /// Raw input: bytes to skip before the first sample.
+    /// Raw input: bytes to skip before the first sample (of every file, for slices).
     #[arg(long, value_name = "N", default_value_t = 0, help_heading = "Raw input")]
     pub header_bytes: u64,
 }
@@ -272,6 +277,18 @@ pub enum FormatArg {
     Nifti,
     /// Raw samples (needs --dims, --dtype, --spacing).
     Raw,
+    /// A slice stack: a folder or wildcard pattern of PNG, TIFF or raw slices (raw needs
+    /// --dims X,Y), or a multi-page TIFF file.
+    Stack,
+}
+
+/// `--dims`: a whole raw volume, or one raw slice of a stack.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DimsArg {
+    /// X,Y,Z.
+    Volume([usize; 3]),
+    /// X,Y: one slice.
+    Slice([usize; 2]),
 }
 
 /// Raw sample types.
@@ -304,24 +321,32 @@ pub enum EndianArg {
     Big,
 }
 
-fn parse_triple<T: std::str::FromStr>(s: &str) -> Result<[T; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!("expected three comma-separated values like 512,512,400, found {s:?}"));
-    }
-    let mut out = Vec::with_capacity(3);
-    for p in parts {
-        out.push(p.parse::<T>().map_err(|_| format!("{p:?} is not a valid number"))?);
-    }
-    out.try_into().map_err(|_| unreachable!())
+fn parse_list<T: std::str::FromStr>(s: &str) -> Result<Vec<T>, String> {
+    s.split(',')
+        .map(str::trim)
+        .map(|p| p.parse::<T>().map_err(|_| format!("{p:?} is not a valid number")))
+        .collect()
 }
 
-fn parse_dims(s: &str) -> Result<[usize; 3], String> {
-    let d: [usize; 3] = parse_triple(s)?;
+fn parse_triple<T: std::str::FromStr + Copy>(s: &str) -> Result<[T; 3], String> {
+    match parse_list(s)?[..] {
+        [x, y, z] => Ok([x, y, z]),
+        _ => Err(format!("expected three comma-separated values like 512,512,400, found {s:?}")),
+    }
+}
+
+fn parse_dims(s: &str) -> Result<DimsArg, String> {
+    let d: Vec<usize> = parse_list(s)?;
     if d.iter().any(|&v| v < 2) {
         return Err(format!("every axis needs at least 2 samples, found {s}"));
     }
-    Ok(d)
+    match d[..] {
+        [x, y, z] => Ok(DimsArg::Volume([x, y, z])),
+        [x, y] => Ok(DimsArg::Slice([x, y])),
+        _ => Err(format!(
+            "expected X,Y,Z for a raw volume (like 512,512,400) or X,Y for a folder of raw slices, found {s:?}"
+        )),
+    }
 }
 
 fn parse_positive(s: &str) -> Result<f64, String> {
@@ -358,8 +383,10 @@ mod tests {
 
     #[test]
     fn triples_parse_and_reject() {
-        assert_eq!(parse_dims("512, 512,400"), Ok([512, 512, 400]));
-        assert!(parse_dims("512,512").is_err());
+        assert_eq!(parse_dims("512, 512,400"), Ok(DimsArg::Volume([512, 512, 400])));
+        assert_eq!(parse_dims("256,256"), Ok(DimsArg::Slice([256, 256])));
+        assert!(parse_dims("512").is_err());
+        assert!(parse_dims("2,2,2,2").is_err());
         assert!(parse_dims("1,2,2").is_err());
         assert!(parse_spacing("0.8,0.8,0").is_err());
         assert!(parse_spacing("0.8,nan,1").is_err());

@@ -1,7 +1,10 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
-use super::args::{Args, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg, PresetArg};
-use mcube::io::{DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, SampleType};
+use super::args::{Args, DimsArg, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg, PresetArg};
+use mcube::io::{
+    DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, RawSliceLayout,
+    SampleType, StackOptions,
+};
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
 use mcube::pipeline::{Config, Decimation, Prep};
 use std::path::PathBuf;
@@ -116,6 +119,77 @@ fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
     Ok(Prep { select, smooth, decimate })
 }
 
+/// The layout of a raw volume, or the options of a slice stack, from --dims, --dtype,
+/// --endian, --spacing and --header-bytes.
+fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOptions>, StackOptions), String> {
+    let endian = match args.endian {
+        EndianArg::Little => Endian::Little,
+        EndianArg::Big => Endian::Big,
+    };
+    let raw_wanted = args.input_format == Some(FormatArg::Raw) || args.dims.is_some() || args.dtype.is_some();
+    if !raw_wanted {
+        if args.header_bytes != 0 || args.endian != EndianArg::Little {
+            return Err(
+                "--header-bytes and --endian describe raw input; give --dims and --dtype (and --spacing) too"
+                    .into(),
+            );
+        }
+        if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) =
+            args.input_format.filter(|_| args.spacing.is_some())
+        {
+            let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
+            return Err(format!("--spacing is for raw input and slice stacks; {name} input carries its own"));
+        }
+        return Ok((None, StackOptions { spacing_mm: args.spacing, raw: None }));
+    }
+    if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) = args.input_format {
+        let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
+        return Err(format!(
+            "--dims and --dtype describe a raw input; they do not go with --input-format {name}"
+        ));
+    }
+    let (Some(dims), Some(dtype), Some(spacing_mm)) = (args.dims, args.dtype, args.spacing) else {
+        let missing: Vec<&str> = [
+            ("--dims", args.dims.is_none()),
+            ("--dtype", args.dtype.is_none()),
+            ("--spacing", args.spacing.is_none()),
+        ]
+        .into_iter()
+        .filter(|(_, m)| *m)
+        .map(|(n, _)| n)
+        .collect();
+        return Err(format!(
+            "a raw input needs --dims (X,Y,Z for a file, X,Y for a folder of slices), --dtype and --spacing; missing {}",
+            missing.join(", ")
+        ));
+    };
+    let sample_type = sample_type(dtype);
+    Ok(match dims {
+        DimsArg::Volume(dims) => {
+            if args.input_format == Some(FormatArg::Stack) {
+                return Err(
+                    "a raw slice stack takes --dims X,Y (per slice); the slice count is the file count"
+                        .into(),
+                );
+            }
+            (
+                Some(RawOptions { dims, sample_type, endian, spacing_mm, header_bytes: args.header_bytes }),
+                StackOptions::default(),
+            )
+        }
+        DimsArg::Slice(dims) => {
+            if input.is_file() {
+                return Err(
+                    "--dims X,Y describes the slices of a folder; for a raw volume file give --dims X,Y,Z"
+                        .into(),
+                );
+            }
+            let layout = RawSliceLayout { dims, sample_type, endian, header_bytes: args.header_bytes };
+            (None, StackOptions { spacing_mm: Some(spacing_mm), raw: Some(layout) })
+        }
+    })
+}
+
 /// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
 pub fn settings(mut args: Args) -> Result<Settings, String> {
     let input = args.input.take().ok_or("an INPUT volume is required")?;
@@ -129,6 +203,7 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
         FrameArg::Voxel => Frame::Voxel,
     };
     let prep = prep(&args, frame)?;
+    let (raw, stack) = raw_and_stack(&args, &input)?;
     // The print preset makes the gate strict unless the check is switched off.
     let strict = args.strict || (args.preset == Some(PresetArg::Print) && !args.no_check);
     let output = match (args.output, args.estimate) {
@@ -148,60 +223,18 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
             "--report - and -o - would both write to standard output; send one of them to a file".into()
         );
     }
-    let raw_wanted = args.input_format == Some(FormatArg::Raw)
-        || args.dims.is_some()
-        || args.dtype.is_some()
-        || args.spacing.is_some();
-    let raw = if raw_wanted {
-        if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) = args.input_format {
-            let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
-            return Err(format!(
-                "--dims, --dtype and --spacing describe a raw input; they do not go with --input-format {name}"
-            ));
-        }
-        let missing: Vec<&str> = [
-            ("--dims", args.dims.is_none()),
-            ("--dtype", args.dtype.is_none()),
-            ("--spacing", args.spacing.is_none()),
-        ]
-        .into_iter()
-        .filter(|(_, m)| *m)
-        .map(|(n, _)| n)
-        .collect();
-        if !missing.is_empty() {
-            return Err(format!(
-                "a raw input needs --dims, --dtype and --spacing; missing {}",
-                missing.join(", ")
-            ));
-        }
-        Some(RawOptions {
-            dims: args.dims.unwrap(),
-            sample_type: sample_type(args.dtype.unwrap()),
-            endian: match args.endian {
-                EndianArg::Little => Endian::Little,
-                EndianArg::Big => Endian::Big,
-            },
-            spacing_mm: args.spacing.unwrap(),
-            header_bytes: args.header_bytes,
-        })
-    } else {
-        if args.header_bytes != 0 || args.endian != EndianArg::Little {
-            return Err(
-                "--header-bytes and --endian describe a raw input; give --dims, --dtype and --spacing too"
-                    .into(),
-            );
-        }
-        None
-    };
     Ok(Settings {
         config: Config {
             input,
             input_format: args.input_format.map(|f| match f {
                 FormatArg::Dicom => InputFormat::Dicom,
                 FormatArg::Nifti => InputFormat::Nifti,
+                FormatArg::Raw if stack.raw.is_some() => InputFormat::Stack,
                 FormatArg::Raw => InputFormat::Raw,
+                FormatArg::Stack => InputFormat::Stack,
             }),
             raw,
+            stack,
             nifti: NiftiOptions { frame_index: args.frame_index },
             dicom: DicomOptions { series: args.series, allow_gaps: args.allow_gaps },
             iso,

@@ -1,4 +1,4 @@
-//! Readers (DICOM series, NIfTI-1, raw) that build a `Volume`, and writers (STL, PLY, OBJ)
+//! Readers (DICOM series, NIfTI-1, raw, slice stacks) that build a `Volume`, and writers (STL, PLY, OBJ)
 //! that save a `Mesh`.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
@@ -11,6 +11,8 @@ mod nifti;
 mod obj;
 mod ply;
 mod raw;
+mod slice_image;
+mod stack;
 mod stl;
 mod write;
 
@@ -18,6 +20,7 @@ pub use self::dicom::DicomOptions;
 pub use self::estimate::{estimate_sizes, SizeEstimate};
 pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
+pub use self::stack::{natural_cmp, read_stack, RawSliceLayout, StackInfo, StackOptions};
 pub use self::write::{
     write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Frame, MeshFormat, MeshOut, Placement,
     Written,
@@ -62,7 +65,7 @@ pub enum ReadError {
         found: u64,
     },
     /// The format could not be recognised.
-    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 (.nii, .nii.gz) and raw volumes (give --dims, --dtype and --spacing, or --input-format raw)")]
+    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 (.nii, .nii.gz), multi-page TIFF, folders of PNG/TIFF slices and raw volumes or slices (give --dims, --dtype and --spacing)")]
     UnknownFormat {
         /// The file.
         path: PathBuf,
@@ -234,6 +237,76 @@ pub enum ReadError {
         /// What does not match.
         detail: String,
     },
+    /// No file in the folder (or matching the pattern) can be a slice.
+    #[error("{path}: no {what} to read as a slice ({skipped} other files)")]
+    StackEmpty {
+        /// The folder or pattern.
+        path: PathBuf,
+        /// What was looked for.
+        what: &'static str,
+        /// Files that were not candidates.
+        skipped: usize,
+    },
+    /// Two slice names carry the same number, so their order is unknown.
+    #[error("{first} and {second} carry the same slice number; rename or remove one of them")]
+    StackAmbiguousOrder {
+        /// One file.
+        first: PathBuf,
+        /// The other.
+        second: PathBuf,
+    },
+    /// A slice whose size or type differs from the stack's.
+    #[error("slice {path} is {found}, expected {expected}")]
+    SliceSize {
+        /// The odd slice.
+        path: PathBuf,
+        /// What it is.
+        found: String,
+        /// What the stack needs.
+        expected: String,
+    },
+    /// A slice stack without a spacing.
+    #[error("{path}: give the spacing with --spacing X,Y,Z (mm): {reason}")]
+    MissingSpacing {
+        /// The stack.
+        path: PathBuf,
+        /// Why it is not known.
+        reason: &'static str,
+    },
+    /// One 2-D image is not a volume.
+    #[error("{path} is one {what}, not a volume; point mcube at the folder of slices")]
+    SingleImage {
+        /// The file.
+        path: PathBuf,
+        /// "PNG image", "single-page TIFF".
+        what: &'static str,
+    },
+    /// An image mcube does not read (colour, palette, low bit depth).
+    #[error("{path} is {found}")]
+    UnsupportedImage {
+        /// The file.
+        path: PathBuf,
+        /// What it is, and what mcube reads.
+        found: String,
+    },
+    /// A PNG could not be decoded.
+    #[error("cannot decode the PNG image {path}")]
+    PngDecode {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: png::DecodingError,
+    },
+    /// A TIFF could not be decoded.
+    #[error("cannot decode the TIFF image {path}")]
+    TiffDecode {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: tiff::TiffError,
+    },
     /// The data does not make a valid volume.
     #[error("{path} does not describe a usable volume")]
     InvalidVolume {
@@ -300,18 +373,26 @@ pub enum InputFormat {
     Nifti,
     /// Headerless (or fixed-header) samples; layout given by the caller.
     Raw,
+    /// A slice stack: a folder (or wildcard pattern) of PNG, TIFF or raw slices, or one
+    /// multi-page TIFF file.
+    Stack,
 }
 
 /// Recognises the format of `path` from its name and first bytes.
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile` when it cannot be read, `UnsupportedFormat` for formats mcube
-/// knows but does not read yet (NIfTI-2), `UnknownFormat` otherwise. A folder is a DICOM
-/// series.
+/// knows but does not read yet (NIfTI-2), `SingleImage` for one PNG, `UnknownFormat`
+/// otherwise. A folder is a slice stack when its top level holds more PNG/TIFF images than
+/// DICOM files (at least two), else a DICOM series; a wildcard pattern is a slice stack; a
+/// TIFF file is a multi-page stack.
 pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
     use std::io::Read;
+    if stack::is_pattern(path) {
+        return Ok(InputFormat::Stack);
+    }
     if path.is_dir() {
-        return Ok(InputFormat::Dicom);
+        return Ok(if folder_holds_images(path)? { InputFormat::Stack } else { InputFormat::Dicom });
     }
     let mut head = Vec::with_capacity(348);
     let (mut reader, _, _) = open_decompressed(path)?;
@@ -326,9 +407,49 @@ pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
             if dicom::looks_like_dicom(&head) {
                 return Ok(InputFormat::Dicom);
             }
-            Err(ReadError::UnknownFormat { path: path.to_path_buf() })
+            match slice_image::image_kind(&head) {
+                Some(slice_image::ImageKind::Tiff) => Ok(InputFormat::Stack),
+                Some(slice_image::ImageKind::Png) => {
+                    Err(ReadError::SingleImage { path: path.to_path_buf(), what: "PNG image" })
+                }
+                None => Err(ReadError::UnknownFormat { path: path.to_path_buf() }),
+            }
         }
     }
+}
+
+/// The first bytes of a file (up to `n`).
+fn file_head(path: &Path, n: u64) -> Result<Vec<u8>, ReadError> {
+    use std::io::Read;
+    let mut head = Vec::with_capacity(n as usize);
+    open(path)?
+        .take(n)
+        .read_to_end(&mut head)
+        .map_err(|source| ReadError::ReadFile { path: path.to_path_buf(), source })?;
+    Ok(head)
+}
+
+/// Whether the folder's top level holds at least two PNG/TIFF images and more of them
+/// than DICOM files.
+fn folder_holds_images(folder: &Path) -> Result<bool, ReadError> {
+    let entries = std::fs::read_dir(folder)
+        .map_err(|source| ReadError::OpenFile { path: folder.to_path_buf(), source })?;
+    let (mut images, mut dicoms) = (0usize, 0usize);
+    for entry in entries {
+        let entry = entry.map_err(|source| ReadError::ReadFile { path: folder.to_path_buf(), source })?;
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with('.') || !path.is_file() {
+            continue;
+        }
+        let head = file_head(&path, 132)?;
+        if stack::has_image_extension(&name) && slice_image::image_kind(&head).is_some() {
+            images += 1;
+        } else if dicom::looks_like_dicom(&head) {
+            dicoms += 1;
+        }
+    }
+    Ok(images >= 2 && images > dicoms)
 }
 
 fn open(path: &Path) -> Result<std::fs::File, ReadError> {

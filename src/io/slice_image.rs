@@ -1,0 +1,375 @@
+//! PNG and TIFF slices: one grayscale image per slice file, or one multi-page TIFF file
+//! per volume, decoded to samples in their stored type (8 or 16 bit; TIFF also signed and
+//! 32-bit integers and floats).
+//!
+//! Decoding goes through the `png` and `tiff` crates, not `image`: `image` refuses signed
+//! 16-bit TIFF and has no API for the pages of a multi-page TIFF (docs/formats.md). Colour,
+//! palette, alpha, 1- to 4-bit and white-is-zero images are refused with a message, never
+//! converted: a converted value would not be the value that was measured.
+//!
+//! Spacing: `--spacing` when given. Otherwise TIFF says it: the pixel size from
+//! XResolution/YResolution in the ResolutionUnit (inch or centimetre), or in the `unit=` of
+//! an ImageJ description, whose `spacing=` gives the slice distance. Without a slice
+//! distance the caller must give `--spacing`. The source is reported.
+
+use super::stack::{fill_slices, SliceFiles, StackInfo};
+use super::{open, ReadError};
+use crate::volume::{Geometry, Rescale, Samples, Volume};
+use std::io::{BufReader, Read, Seek};
+use std::path::Path;
+use tiff::decoder::{Decoder, DecodingResult};
+use tiff::tags::Tag;
+
+/// A decoded slice.
+struct Slice {
+    width: usize,
+    height: usize,
+    samples: Samples,
+}
+
+/// The image formats a slice can be in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum ImageKind {
+    Png,
+    Tiff,
+}
+
+/// Recognises PNG or TIFF (classic or BigTIFF) from a file's first bytes.
+pub(super) fn image_kind(head: &[u8]) -> Option<ImageKind> {
+    if head.starts_with(b"\x89PNG\r\n\x1a\n") {
+        return Some(ImageKind::Png);
+    }
+    let tiff = [b"II*\0", b"MM\0*", b"II+\0", b"MM\0+"];
+    tiff.iter().any(|m| head.starts_with(*m)).then_some(ImageKind::Tiff)
+}
+
+pub(super) fn kind_of_file(path: &Path) -> Result<ImageKind, ReadError> {
+    image_kind(&super::file_head(path, 8)?).ok_or_else(|| ReadError::UnsupportedImage {
+        path: path.to_path_buf(),
+        found: "not a PNG or TIFF file (by its first bytes)".into(),
+    })
+}
+
+fn unsupported(path: &Path, found: String) -> ReadError {
+    ReadError::UnsupportedImage { path: path.to_path_buf(), found }
+}
+
+fn decode_png(path: &Path) -> Result<Slice, ReadError> {
+    let decode_error = |source| ReadError::PngDecode { path: path.to_path_buf(), source };
+    let mut decoder = png::Decoder::new(BufReader::new(open(path)?));
+    decoder.set_transformations(png::Transformations::IDENTITY);
+    let mut reader = decoder.read_info().map_err(decode_error)?;
+    let info = reader.info();
+    let (width, height) = (info.width as usize, info.height as usize);
+    let (color, depth) = (info.color_type, info.bit_depth);
+    if color != png::ColorType::Grayscale {
+        return Err(unsupported(path, format!("a {color:?} PNG; mcube reads grayscale slices")));
+    }
+    let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    reader.next_frame(&mut buf).map_err(decode_error)?;
+    let samples = match depth {
+        png::BitDepth::Eight => Samples::U8(buf),
+        // PNG stores 16-bit samples big-endian.
+        png::BitDepth::Sixteen => {
+            Samples::U16(buf.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect())
+        }
+        other => {
+            return Err(unsupported(path, format!("a {other:?}-bit grayscale PNG; mcube reads 8 and 16 bit")))
+        }
+    };
+    Ok(Slice { width, height, samples })
+}
+
+fn tiff_error(path: &Path, source: tiff::TiffError) -> ReadError {
+    ReadError::TiffDecode { path: path.to_path_buf(), source }
+}
+
+fn open_tiff(path: &Path) -> Result<Decoder<BufReader<std::fs::File>>, ReadError> {
+    Decoder::new(BufReader::new(open(path)?)).map_err(|e| tiff_error(path, e))
+}
+
+/// Decodes the decoder's current page.
+fn decode_tiff_page<R: Read + Seek>(
+    decoder: &mut Decoder<R>,
+    path: &Path,
+    page: usize,
+) -> Result<Slice, ReadError> {
+    let err = |e| tiff_error(path, e);
+    let (width, height) = decoder.dimensions().map_err(err)?;
+    let color = decoder.colortype().map_err(err)?;
+    let at = if page > 0 { format!(" (page {})", page + 1) } else { String::new() };
+    if !matches!(color, tiff::ColorType::Gray(8 | 16 | 32 | 64)) {
+        return Err(unsupported(
+            path,
+            format!("a {color:?} TIFF{at}; mcube reads 8- to 64-bit grayscale slices"),
+        ));
+    }
+    if decoder.find_tag_unsigned::<u16>(Tag::PhotometricInterpretation).map_err(err)? == Some(0) {
+        return Err(unsupported(path, format!("a white-is-zero TIFF{at}; save it as black-is-zero")));
+    }
+    let samples = match decoder.read_image().map_err(err)? {
+        DecodingResult::U8(v) => Samples::U8(v),
+        DecodingResult::I8(v) => Samples::I8(v),
+        DecodingResult::U16(v) => Samples::U16(v),
+        DecodingResult::I16(v) => Samples::I16(v),
+        DecodingResult::U32(v) => Samples::U32(v),
+        DecodingResult::I32(v) => Samples::I32(v),
+        DecodingResult::F32(v) => Samples::F32(v),
+        DecodingResult::F64(v) => Samples::F64(v),
+        other => {
+            let name = match other {
+                DecodingResult::U64(_) => "u64",
+                DecodingResult::I64(_) => "i64",
+                _ => "f16",
+            };
+            return Err(ReadError::UnsupportedSampleType {
+                path: path.to_path_buf(),
+                found: format!("{name} (TIFF{at})"),
+            });
+        }
+    };
+    Ok(Slice { width: width as usize, height: height as usize, samples })
+}
+
+/// Decodes one slice file; a TIFF must have a single page.
+fn decode_slice(path: &Path, kind: ImageKind) -> Result<Slice, ReadError> {
+    match kind {
+        ImageKind::Png => decode_png(path),
+        ImageKind::Tiff => {
+            let mut decoder = open_tiff(path)?;
+            if decoder.more_images() {
+                return Err(unsupported(
+                    path,
+                    "a multi-page TIFF inside a folder of slices; give the file itself to read its pages as one volume"
+                        .into(),
+                ));
+            }
+            decode_tiff_page(&mut decoder, path, 0)
+        }
+    }
+}
+
+/// What the TIFF tags say about spacing: the pixel size (mm) and, from an ImageJ
+/// description, the slice distance (mm).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct TaggedSpacing {
+    pixel_mm: [f64; 2],
+    slice_mm: Option<f64>,
+    imagej: bool,
+}
+
+/// Millimetres per unit, for the units ImageJ and TIFF write.
+fn unit_mm(unit: &str) -> Option<f64> {
+    match unit.trim() {
+        "mm" | "millimeter" | "millimetre" => Some(1.0),
+        "cm" | "centimeter" | "centimetre" => Some(10.0),
+        "inch" | "in" => Some(25.4),
+        "um" | "micron" | "\u{b5}m" | "\u{3bc}m" | "\\u00B5m" => Some(1e-3),
+        "nm" => Some(1e-6),
+        "m" | "meter" | "metre" => Some(1e3),
+        _ => None,
+    }
+}
+
+fn rational(value: tiff::decoder::ifd::Value) -> Option<f64> {
+    use tiff::decoder::ifd::Value;
+    let v = match value {
+        Value::Rational(n, d) => n as f64 / d as f64,
+        Value::Float(f) => f as f64,
+        Value::Double(f) => f,
+        Value::Unsigned(u) => u as f64,
+        _ => return None,
+    };
+    (v.is_finite() && v > 0.0).then_some(v)
+}
+
+fn tagged_spacing<R: Read + Seek>(decoder: &mut Decoder<R>) -> Option<TaggedSpacing> {
+    let x = decoder.find_tag(Tag::XResolution).ok().flatten().and_then(rational)?;
+    let y = decoder.find_tag(Tag::YResolution).ok().flatten().and_then(rational).unwrap_or(x);
+    let description = decoder
+        .find_tag(Tag::ImageDescription)
+        .ok()
+        .flatten()
+        .and_then(|v| v.into_string().ok())
+        .filter(|d| d.starts_with("ImageJ="));
+    if let Some(d) = description {
+        let field = |key: &str| d.lines().find_map(|l| l.strip_prefix(key)).map(str::trim);
+        let mm = field("unit=").and_then(unit_mm)?;
+        let slice_mm =
+            field("spacing=").and_then(|s| s.parse::<f64>().ok()).filter(|s| s.is_finite() && *s > 0.0);
+        return Some(TaggedSpacing {
+            pixel_mm: [mm / x, mm / y],
+            slice_mm: slice_mm.map(|s| s * mm),
+            imagej: true,
+        });
+    }
+    // TIFF's default unit is the inch; 1 means "no absolute unit".
+    let mm = match decoder.find_tag_unsigned::<u16>(Tag::ResolutionUnit).ok().flatten().unwrap_or(2) {
+        2 => 25.4,
+        3 => 10.0,
+        _ => return None,
+    };
+    Some(TaggedSpacing { pixel_mm: [mm / x, mm / y], slice_mm: None, imagej: false })
+}
+
+/// The spacing to use and a description of where it came from.
+fn choose_spacing(
+    path: &Path,
+    given: Option<[f64; 3]>,
+    tagged: Option<TaggedSpacing>,
+) -> Result<([f64; 3], String), ReadError> {
+    let describe = |t: &TaggedSpacing| {
+        let source = if t.imagej { "the ImageJ description" } else { "XResolution/YResolution" };
+        format!("pixel {:.6} x {:.6} mm from {source}", t.pixel_mm[0], t.pixel_mm[1])
+    };
+    if let Some(s) = given {
+        if let Some(t) = tagged.filter(|t| (t.pixel_mm[0] - s[0]).abs() > 1e-6 * s[0]) {
+            log::info!("{}: using --spacing; the file's tags say {}", path.display(), describe(&t));
+        }
+        return Ok((s, "--spacing".into()));
+    }
+    let Some(t) = tagged else {
+        return Err(ReadError::MissingSpacing {
+            path: path.to_path_buf(),
+            reason: "its slices carry no resolution",
+        });
+    };
+    let Some(z) = t.slice_mm else {
+        return Err(ReadError::MissingSpacing {
+            path: path.to_path_buf(),
+            reason: "its TIFF tags give the pixel size but not the distance between slices",
+        });
+    };
+    // 72 and 96 dots per inch are what many programs write when they know nothing.
+    let dpi = 25.4 / t.pixel_mm[0];
+    if !t.imagej && ((dpi - 72.0).abs() < 1e-6 || (dpi - 96.0).abs() < 1e-6) {
+        log::warn!(
+            "{}: the TIFF resolution is {dpi} dpi, a common default; check the pixel size",
+            path.display()
+        );
+    }
+    let spacing = [t.pixel_mm[0], t.pixel_mm[1], z];
+    let source = format!("{}, slice distance {z:.6} mm from the ImageJ description", describe(&t));
+    log::info!("{}: spacing {:?} mm ({source})", path.display(), spacing);
+    Ok((spacing, source))
+}
+
+fn size_mismatch(path: &Path, slice: &Slice, first: &Slice, first_path: &Path) -> ReadError {
+    ReadError::SliceSize {
+        path: path.to_path_buf(),
+        found: format!("{}x{} pixels of {}", slice.width, slice.height, slice.samples.type_name()),
+        expected: format!(
+            "{}x{} pixels of {} like the first slice, {}",
+            first.width,
+            first.height,
+            first.samples.type_name(),
+            first_path.display()
+        ),
+    }
+}
+
+fn build(input: &Path, dims: [usize; 3], samples: Samples, spacing: [f64; 3]) -> Result<Volume, ReadError> {
+    Volume::new(dims, samples, Geometry::scaled(spacing), Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })
+}
+
+/// Reads a folder (or pattern) of PNG or TIFF slices, chosen by `select_slices`.
+pub(super) fn read_image_stack(
+    input: &Path,
+    slices: SliceFiles,
+    spacing: Option<[f64; 3]>,
+) -> Result<(Volume, StackInfo), ReadError> {
+    let files = &slices.files;
+    let kind = kind_of_file(&files[0])?;
+    let first = decode_slice(&files[0], kind)?;
+    let tagged = match kind {
+        ImageKind::Tiff => tagged_spacing(&mut open_tiff(&files[0])?),
+        ImageKind::Png => None,
+    };
+    let (spacing, spacing_source) = choose_spacing(&files[0], spacing, tagged)?;
+    let dims = [first.width, first.height, files.len()];
+    Volume::check_layout(dims, &Geometry::scaled(spacing))
+        .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
+    super::raw::sample_bytes(input, &dims, 8)?;
+    let check = |k: usize| -> Result<Samples, ReadError> {
+        let slice = decode_slice(&files[k], kind_of_file(&files[k])?)?;
+        if slice.width != first.width
+            || slice.height != first.height
+            || slice.samples.type_name() != first.samples.type_name()
+        {
+            return Err(size_mismatch(&files[k], &slice, &first, &files[0]));
+        }
+        Ok(slice.samples)
+    };
+    let samples = fill_slices(first.samples.clone(), files, &check)?;
+    let volume = build(input, dims, samples, spacing)?;
+    let kind = if kind == ImageKind::Png { "PNG" } else { "TIFF" };
+    let info = StackInfo {
+        kind,
+        pattern: slices.pattern,
+        slices: files.len(),
+        skipped: slices.skipped,
+        spacing_source,
+    };
+    Ok((volume, info))
+}
+
+/// Reads one multi-page TIFF file as a volume, one page per slice.
+pub(super) fn read_multipage_tiff(
+    input: &Path,
+    spacing: Option<[f64; 3]>,
+) -> Result<(Volume, StackInfo), ReadError> {
+    if kind_of_file(input)? == ImageKind::Png {
+        return Err(ReadError::SingleImage { path: input.to_path_buf(), what: "PNG image" });
+    }
+    let mut decoder = open_tiff(input)?;
+    let tagged = tagged_spacing(&mut decoder);
+    let first = decode_tiff_page(&mut decoder, input, 0)?;
+    if !decoder.more_images() {
+        return Err(ReadError::SingleImage { path: input.to_path_buf(), what: "single-page TIFF" });
+    }
+    let (spacing, spacing_source) = choose_spacing(input, spacing, tagged)?;
+    let mut all = first.samples.clone();
+    let mut pages = 1;
+    while decoder.more_images() {
+        decoder.next_image().map_err(|e| tiff_error(input, e))?;
+        let page = decode_tiff_page(&mut decoder, input, pages)?;
+        if page.width != first.width
+            || page.height != first.height
+            || page.samples.type_name() != first.samples.type_name()
+        {
+            let mut e = size_mismatch(input, &page, &first, input);
+            if let ReadError::SliceSize { found, .. } = &mut e {
+                *found = format!("page {}: {found}", pages + 1);
+            }
+            return Err(e);
+        }
+        append(&mut all, page.samples);
+        pages += 1;
+    }
+    let dims = [first.width, first.height, pages];
+    let volume = build(input, dims, all, spacing)?;
+    let info = StackInfo {
+        kind: "multi-page TIFF",
+        pattern: String::new(),
+        slices: pages,
+        skipped: Vec::new(),
+        spacing_source,
+    };
+    Ok((volume, info))
+}
+
+/// Appends samples of the same type (the caller checked the type).
+fn append(all: &mut Samples, more: Samples) {
+    match (all, more) {
+        (Samples::U8(a), Samples::U8(b)) => a.extend(b),
+        (Samples::I8(a), Samples::I8(b)) => a.extend(b),
+        (Samples::U16(a), Samples::U16(b)) => a.extend(b),
+        (Samples::I16(a), Samples::I16(b)) => a.extend(b),
+        (Samples::U32(a), Samples::U32(b)) => a.extend(b),
+        (Samples::I32(a), Samples::I32(b)) => a.extend(b),
+        (Samples::F32(a), Samples::F32(b)) => a.extend(b),
+        (Samples::F64(a), Samples::F64(b)) => a.extend(b),
+        _ => {}
+    }
+}
