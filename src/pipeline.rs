@@ -15,6 +15,9 @@ use crate::volume::Volume;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+mod labels;
+pub use labels::{mesh_labels, run_labels, LabelOptions, LabelResult, LabelsSummary};
+
 /// What to do, fully resolved.
 #[derive(Clone, Debug)]
 pub struct Config {
@@ -104,6 +107,38 @@ pub enum Error {
         /// The input.
         path: PathBuf,
     },
+    /// The volume is not a label map.
+    #[error("{path} is not a label map")]
+    LabelMap {
+        /// The input.
+        path: PathBuf,
+        /// What was found.
+        #[source]
+        source: crate::volume::Error,
+    },
+    /// A label map whose samples are all 0.
+    #[error("{path} holds no label: every sample is 0 (the background)")]
+    NoLabels {
+        /// The input.
+        path: PathBuf,
+    },
+    /// A label asked for that the map does not hold.
+    #[error("label {label} is not in the volume; it holds: {present}")]
+    LabelNotFound {
+        /// The label asked for.
+        label: i64,
+        /// The labels present.
+        present: String,
+    },
+    /// The output folder could not be made.
+    #[error("cannot create the output folder {path}")]
+    CreateFolder {
+        /// The folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
     /// Slice-stack options for an input that is not a stack.
     #[error("--spacing and --dims X,Y describe a slice stack (a folder of PNG, TIFF or raw slices, or a multi-page TIFF), and {path} is not one; for a raw volume file give --dims X,Y,Z and --dtype")]
     NotAStack {
@@ -169,10 +204,10 @@ fn short(v: f64) -> String {
 /// Receives progress; every method has a no-op default.
 pub trait Progress: Sync {
     /// A stage starts ("scan", "decode", "load", "extract", "components", "smooth",
-    /// "decimate", "write").
+    /// "decimate", "write"; for label maps "labels", then "mesh").
     fn stage(&self, _name: &str) {}
     /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
-    /// extracted).
+    /// extracted, labels meshed).
     fn advance(&self, _done: usize, _total: usize) {}
 }
 
@@ -335,8 +370,17 @@ pub fn load(config: &Config, progress: &dyn Progress) -> Result<(Volume, InputIn
             volume
         }
         InputFormat::Nifti => {
-            info.format = "NIfTI-1";
-            io::read_nifti(&config.input, &config.nifti)?
+            let (volume, version) = io::read_nifti_versioned(&config.input, &config.nifti)?;
+            info.format = version;
+            volume
+        }
+        InputFormat::Nrrd => {
+            info.format = "NRRD";
+            io::read_nrrd(&config.input)?
+        }
+        InputFormat::MetaImage => {
+            info.format = "MetaImage";
+            io::read_metaimage(&config.input)?
         }
         InputFormat::Raw => {
             let layout =
@@ -377,7 +421,7 @@ fn describe_stack(stack: &StackInfo) -> String {
 /// What was read, for the report.
 #[derive(Clone, Debug, Default)]
 pub struct InputInfo {
-    /// "DICOM", "NIfTI-1", "raw" or "stack".
+    /// "DICOM", "NIfTI-1", "NIfTI-2", "NRRD", "MetaImage", "raw" or "stack".
     pub format: &'static str,
     /// For a slice stack, what it was made of.
     pub stack: Option<StackInfo>,

@@ -6,7 +6,7 @@
 
 use crate::io::{MeshFormat, Placement};
 use crate::mesh::{self, Mesh};
-use crate::pipeline::{Accuracy, Config, StageKind, StageRecord, Summary};
+use crate::pipeline::{Accuracy, Config, InputInfo, LabelsSummary, StageKind, StageRecord, Summary};
 use serde_json::{json, Value};
 
 /// Version of the report's layout.
@@ -49,6 +49,96 @@ fn accuracy(a: &Accuracy) -> [(&'static str, Value); 3] {
         ("area_change_pct", json!(a.area_change_pct)),
         ("deviation", deviation(&a.deviation)),
     ]
+}
+
+/// What was read: path, format, and the DICOM series or slice stack.
+fn input_json(config: &Config, input: &InputInfo) -> Value {
+    let dicom = input.dicom.as_ref().map(|d| {
+        json!({
+            "series": d.label,
+            "series_instance_uid": d.series_uid,
+            "series_number": d.series_number,
+            "modality": d.modality,
+            "description": d.description,
+            "slices": d.slices,
+            "tilt_deg": d.tilt_deg,
+            "slice_step_mm": d.step_mm.map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi})),
+            "gaps": d.gaps,
+            "transfer_syntaxes": d.transfer_syntaxes,
+            "other_candidates": d.others,
+            "skipped": d.skipped.iter().map(|(why, n)| json!({"reason": why, "count": n})).collect::<Vec<_>>(),
+        })
+    });
+    json!({
+        "path": config.input.display().to_string(),
+        "format": input.format,
+        "dicom": dicom,
+        "stack": input.stack.as_ref().map(|s| json!({
+            "kind": s.kind,
+            "pattern": s.pattern,
+            "slices": s.slices,
+            "skipped": s.skipped,
+            "spacing_source": s.spacing_source,
+        })),
+    })
+}
+
+/// The report of a label run (`--labels`): the input, the label map, and per label its
+/// file, region, counts, measures, stages and check (docs/report.md, "Label runs").
+pub fn build_labels(config: &Config, summary: &LabelsSummary, command_line: &[String]) -> Value {
+    let unit = if config.frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
+    let labels: Vec<Value> = summary
+        .labels
+        .iter()
+        .map(|l| {
+            let s = &l.summary;
+            let r = s.report.as_ref();
+            json!({
+                "label": l.label,
+                "name": l.name,
+                "path": l.path.display().to_string(),
+                "kept": l.kept,
+                "voxels": l.region.voxels,
+                "index_box": { "min": l.region.min, "max": l.region.max },
+                "seconds": l.seconds,
+                "extracted": { "triangles": s.extracted.0, "vertices": s.extracted.1 },
+                "stages": s.prep.iter().map(|r| prep_stage(config, r)).collect::<Vec<_>>(),
+                "triangles": s.triangle_count,
+                "vertices": s.vertex_count,
+                "area": s.area,
+                "volume": s.volume,
+                "volume_ml": if unit == "mm" { Some(s.volume / 1000.0) } else { None },
+                "bounding_box": l.bounding_box.map(|(lo, hi)| json!({ "min": lo, "max": hi })),
+                "checks": r.map(|r| json!({
+                    "passed": s.defects.is_empty(),
+                    "defects": s.defects,
+                    "closed": r.is_closed(),
+                    "manifold": r.is_manifold(),
+                    "oriented": r.is_oriented(),
+                    "components": r.components,
+                    "euler_characteristic": r.euler_characteristic,
+                })),
+                "bytes": s.bytes_written,
+            })
+        })
+        .collect();
+    json!({
+        "schema_version": SCHEMA_VERSION,
+        "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
+        "input": input_json(config, &summary.input),
+        "volume": {
+            "dims": summary.dims,
+            "sample_type": summary.sample_type,
+            "spacing_mm": summary.spacing_mm,
+            "geometry": if summary.input.per_slice_geometry { "per-slice" } else { "affine" },
+        },
+        "seconds": { "load": summary.load_seconds, "scan": summary.scan_seconds, "mesh": summary.mesh_seconds },
+        "frame": config.frame.space_name(),
+        "unit": unit,
+        "format": config.format.name(),
+        "labels_present": summary.labels_present,
+        "labels": labels,
+    })
 }
 
 /// One print-preparation stage: what it was asked, what it did, what the gate found.
@@ -152,22 +242,7 @@ pub fn build(
             })
         })
         .collect();
-    let dicom = summary.input.dicom.as_ref().map(|d| {
-        json!({
-            "series": d.label,
-            "series_instance_uid": d.series_uid,
-            "series_number": d.series_number,
-            "modality": d.modality,
-            "description": d.description,
-            "slices": d.slices,
-            "tilt_deg": d.tilt_deg,
-            "slice_step_mm": d.step_mm.map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi})),
-            "gaps": d.gaps,
-            "transfer_syntaxes": d.transfer_syntaxes,
-            "other_candidates": d.others,
-            "skipped": d.skipped.iter().map(|(why, n)| json!({"reason": why, "count": n})).collect::<Vec<_>>(),
-        })
-    });
+    let input = input_json(config, &summary.input);
     let t = &summary.timings;
     let extracted = summary.extracted;
     let mut stages = vec![
@@ -204,18 +279,7 @@ pub fn build(
     json!({
         "schema_version": SCHEMA_VERSION,
         "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
-        "input": {
-            "path": config.input.display().to_string(),
-            "format": summary.input.format,
-            "dicom": dicom,
-            "stack": summary.input.stack.as_ref().map(|s| json!({
-                "kind": s.kind,
-                "pattern": s.pattern,
-                "slices": s.slices,
-                "skipped": s.skipped,
-                "spacing_source": s.spacing_source,
-            })),
-        },
+        "input": input,
         "volume": {
             "dims": summary.dims,
             "sample_type": summary.sample_type,

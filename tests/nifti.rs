@@ -222,13 +222,6 @@ fn four_d_frames_are_selectable() {
     assert!(err.to_string().contains("20 volumes"), "{err}");
 }
 
-#[test]
-fn nifti2_is_refused_clearly() {
-    let Some(path) = testdata("nibabel/example_nifti2.nii.gz") else { return };
-    let err = read_nifti(&path, &NiftiOptions::default()).unwrap_err();
-    assert!(err.to_string().contains("NIfTI-2"), "{err}");
-}
-
 /// A real CT (uint8 windowed) meshes into a closed, manifold, clean surface.
 #[test]
 fn real_ct_meshes_watertight() {

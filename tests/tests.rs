@@ -12,6 +12,8 @@ mod dicom;
 mod dicom_fixtures;
 mod formats;
 mod gate;
+mod headers;
+mod labels;
 mod metamorphic;
 mod nifti;
 mod normals;

@@ -25,6 +25,7 @@ import pyvista as pv
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTDATA = ROOT.parent / "shared" / "testdata"
 SCHEMA = json.loads((ROOT / "docs" / "report.schema.json").read_text())
+LABELS_SCHEMA = json.loads((ROOT / "docs" / "report-labels.schema.json").read_text())
 SUMMARY = re.compile(r"area ([0-9.]+) mm\^2, volume ([0-9.]+) mL, closed (\w+), manifold (\w+), oriented (\w+), (\d+) components")
 
 
@@ -65,6 +66,28 @@ def check(name, binary, args, stl, components=None):
     print(f"ok {name}: {mesh.n_cells} triangles, area {mesh.area:.1f} mm^2, volume {mesh.volume / 1000:.3f} mL")
 
 
+def check_labels(name, binary, args, folder, voxel_mm3, counts):
+    """A label run: the report validates, and every label's file is closed, manifold, has
+    the report's area and volume, and encloses its voxels' volume within 0.5 %."""
+    report_path = folder.with_name(folder.name + ".report.json")
+    done = subprocess.run([binary, *args, "-o", str(folder), "--report", str(report_path)], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise AssertionError(f"mcube {' '.join(args)} failed ({done.returncode}):\n{done.stderr}")
+    report = json.loads(report_path.read_text())
+    jsonschema.validate(report, LABELS_SCHEMA)
+    assert [l["label"] for l in report["labels"]] == sorted(counts), f"{name}: labels {report['labels']}"
+    for entry in report["labels"]:
+        mesh = pv.read(entry["path"])
+        label = entry["label"]
+        assert entry["checks"]["passed"], f"{name} label {label}: {entry['checks']['defects']}"
+        assert mesh.n_cells == entry["triangles"], f"{name} label {label}: {mesh.n_cells} cells"
+        assert mesh.n_open_edges == 0 and mesh.is_manifold, f"{name} label {label}: not closed and manifold"
+        assert abs(mesh.volume / entry["volume"] - 1) < 1e-6, f"{name} label {label}: volume {mesh.volume}"
+        expected = counts[label] * voxel_mm3
+        assert abs(mesh.volume / expected - 1) < 0.005, f"{name} label {label}: {mesh.volume} mm^3, voxels {expected}"
+    print(f"ok {name}: {len(report['labels'])} labels, closed and manifold, volumes within 0.5 % of their voxels")
+
+
 def write_raw(path, array):
     # mcube's raw layout is x fastest: a (z, y, x) C-order array.
     path.write_bytes(np.ascontiguousarray(array).tobytes())
@@ -102,6 +125,16 @@ def main():
         prepared = [*gy, "--iso", "0", "--smooth", "10", "--decimate", "0.2", "--max-error-mm", "0.1"]
         check("float32 gyroid, smoothed and decimated", binary, [str(tmp / "gyroid.raw"), *prepared], tmp / "gyroid.ply")
 
+        # A label map: three touching boxes (x fastest), meshed per label.
+        labels = np.zeros((70, 40, 70), "<u2")
+        labels[3:33, 3:37, 3:33] = 1
+        labels[3:33, 3:37, 33:66] = 2
+        labels[33:66, 3:37, 3:66] = 3
+        write_raw(tmp / "labels.raw", labels)
+        counts = {k: int((labels == k).sum()) for k in (1, 2, 3)}
+        lab = [str(tmp / "labels.raw"), "--dims", "70,40,70", "--dtype", "u16", "--spacing", "0.6,0.8,1.2", "--labels"]
+        check_labels("three touching labels", binary, lab, tmp / "labels", 0.6 * 0.8 * 1.2, counts)
+
         real = [
             ("niivue-demo-images/CT_AVM.nii.gz", "300"),
             ("nibabel/anatomical.nii", "5000"),
@@ -114,6 +147,10 @@ def main():
                 print(f"skipped {relative}: {path} is absent")
                 continue
             check(relative, binary, [str(path), "--iso", iso], tmp / "real.stl")
+        cthead = TESTDATA / "stanford-cthead/CThead"
+        if cthead.exists():
+            stack = ["--dims", "256,256", "--dtype", "i16", "--endian", "big", "--spacing", "1,1,2", "--iso", "1150"]
+            check("CThead raw slices", binary, [str(cthead), *stack], tmp / "cthead.stl")
         ge = TESTDATA / "dcm_qa_ct/In/GE"
         if ge.exists():
             check("GE head, --preset print", binary, [str(ge), "--iso", "300", "--preset", "print"], tmp / "print.stl", components=1)

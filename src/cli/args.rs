@@ -10,8 +10,8 @@ use std::path::PathBuf;
 /// against the trilinear interpolant), closes objects cut by the volume border, checks the
 /// mesh (closed, manifold, oriented, no degenerate triangles) and writes STL, PLY or OBJ
 /// (by the output's extension) in patient coordinates (LPS, mm) unless --frame says
-/// otherwise. The input may be a DICOM folder, a NIfTI-1 file, a raw volume or a stack of
-/// PNG, TIFF or raw slices. For
+/// otherwise. The input may be a DICOM folder, a NIfTI-1 or -2, NRRD or MetaImage file, a
+/// raw volume or a stack of PNG, TIFF or raw slices. For
 /// printing it can keep the largest parts, smooth and decimate the mesh without breaking
 /// it (--preset print).
 #[derive(Parser, Debug)]
@@ -20,7 +20,7 @@ use std::path::PathBuf;
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 120 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 120 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl\n  mcube segmentation.nii.gz --labels --label-names names.txt -o organs/"
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of
@@ -29,7 +29,8 @@ pub struct Args {
     pub command: Option<Command>,
 
     /// Input volume: a DICOM folder (searched recursively; the largest CT/MR series unless
-    /// --series), a DICOM file, NIfTI-1 (.nii, .nii.gz), a raw file (give --dims, --dtype,
+    /// --series), a DICOM file, NIfTI-1 or -2 (.nii, .nii.gz), NRRD (.nrrd, .nhdr),
+    /// MetaImage (.mha, .mhd), a raw file (give --dims, --dtype,
     /// --spacing), a folder or quoted wildcard pattern ('scan/*.png') of PNG/TIFF slices in
     /// natural name order, a multi-page TIFF, or a folder of raw slices (--dims X,Y).
     #[arg(required = true, value_name = "INPUT")]
@@ -37,10 +38,12 @@ pub struct Args {
 
     /// Iso value in physical units after rescale (Hounsfield units for CT: about 300 for
     /// bone, -500 for skin). Samples above it are inside; a sample equal to it is outside.
-    #[arg(long, required = true, allow_negative_numbers = true, value_name = "VALUE")]
+    #[arg(long, required_unless_present_any = ["labels", "label", "label_names"], allow_negative_numbers = true,
+          value_name = "VALUE")]
     pub iso: Option<f64>,
 
     /// Output mesh; the format follows the extension (.stl, .ply, .obj) unless --format.
+    /// With --labels, the folder the meshes go to (STL unless --format).
     /// "-" writes to standard output, and a device or named pipe is written directly
     /// (binary STL unless --format). Written to a temporary
     /// file in the same folder and renamed into place, so a failure leaves no partial file
@@ -147,6 +150,31 @@ pub struct Args {
     /// --max-error-mm 0.1 --strict; options given explicitly win.
     #[arg(long, value_enum, value_name = "PRESET", help_heading = "Print preparation")]
     pub preset: Option<PresetArg>,
+
+    /// Mesh every label of a label map (an integer volume such as a segmentation) on its
+    /// own, as the 0.5 isosurface of the label's indicator, into the folder -o names
+    /// (label_<n>.stl, or the names of --label-names); touching labels share their faces
+    /// exactly. Labels are meshed in parallel; --smooth and the other print-preparation
+    /// options apply to each label. --iso does not apply.
+    #[arg(long, help_heading = "Label maps")]
+    pub labels: bool,
+
+    /// Only these labels, comma-separated (for example 3,7,12); implies --labels. A label
+    /// that is not in the volume is an error, found before anything is written.
+    #[arg(
+        long,
+        value_name = "N,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        help_heading = "Label maps"
+    )]
+    pub label: Option<Vec<i64>>,
+
+    /// Names for the labels: a file with one "<n> <name>" per line (# starts a comment); each
+    /// mesh is named after its label, made safe for a file name (letters, digits, - _ .;
+    /// anything else, path separators included, becomes _); implies --labels.
+    #[arg(long, value_name = "FILE", help_heading = "Label maps")]
+    pub label_names: Option<PathBuf>,
 
     /// Worker threads (default: one per core). The output is the same for any count.
     #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
@@ -273,8 +301,12 @@ pub enum OutputFormatArg {
 pub enum FormatArg {
     /// DICOM: a folder holding a series, or a DICOM file.
     Dicom,
-    /// NIfTI-1 (.nii, .nii.gz).
+    /// NIfTI-1 or NIfTI-2 (.nii, .nii.gz).
     Nifti,
+    /// NRRD (.nrrd, .nhdr).
+    Nrrd,
+    /// MetaImage (.mha, .mhd).
+    Metaimage,
     /// Raw samples (needs --dims, --dtype, --spacing).
     Raw,
     /// A slice stack: a folder or wildcard pattern of PNG, TIFF or raw slices (raw needs

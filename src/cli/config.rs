@@ -18,9 +18,19 @@ pub enum Output {
     Stdout,
 }
 
+/// A label-map run: which labels, the names file, the folder.
+#[derive(Debug)]
+pub struct LabelRequest {
+    pub only: Option<Vec<i64>>,
+    pub names_file: Option<PathBuf>,
+    pub folder: PathBuf,
+}
+
 /// Everything a mesh run needs.
 #[derive(Debug)]
 pub struct Settings {
+    /// With --labels: the label run (then `output` is unused).
+    pub labels: Option<LabelRequest>,
     pub config: Config,
     pub output: Output,
     pub threads: Option<usize>,
@@ -119,6 +129,48 @@ fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
     Ok(Prep { select, smooth, decimate })
 }
 
+/// The label run from --labels, --label, --label-names and -o; `None` without them.
+fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
+    if !(args.labels || args.label.is_some() || args.label_names.is_some()) {
+        return Ok(None);
+    }
+    let refused = [
+        ("--estimate", args.estimate),
+        ("--center", args.center),
+        ("--no-cap", args.no_cap),
+        ("--allow-empty", args.allow_empty),
+    ];
+    if let Some((flag, _)) = refused.iter().find(|(_, given)| *given) {
+        return Err(format!(
+            "{flag} does not go with --labels (each label is meshed closed, in place, into its own file)"
+        ));
+    }
+    let folder =
+        match args.output.take() {
+            None => return Err("--labels writes one mesh per label: give the folder with -o DIR".into()),
+            Some(p) if p.as_os_str() == "-" => return Err(
+                "--labels writes one mesh per label into a folder; -o - (standard output) cannot hold them"
+                    .into(),
+            ),
+            Some(p) if p.is_file() => {
+                return Err(format!("--labels writes into a folder, and {} is a file", p.display()))
+            }
+            Some(p) => p,
+        };
+    Ok(Some(LabelRequest { only: args.label.take(), names_file: args.label_names.take(), folder }))
+}
+
+/// The name of an input format whose header carries its own layout and spacing.
+fn headed_format(format: FormatArg) -> Option<&'static str> {
+    match format {
+        FormatArg::Dicom => Some("dicom"),
+        FormatArg::Nifti => Some("nifti"),
+        FormatArg::Nrrd => Some("nrrd"),
+        FormatArg::Metaimage => Some("metaimage"),
+        FormatArg::Raw | FormatArg::Stack => None,
+    }
+}
+
 /// The layout of a raw volume, or the options of a slice stack, from --dims, --dtype,
 /// --endian, --spacing and --header-bytes.
 fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOptions>, StackOptions), String> {
@@ -134,16 +186,12 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
                     .into(),
             );
         }
-        if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) =
-            args.input_format.filter(|_| args.spacing.is_some())
-        {
-            let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
+        if let Some(name) = args.input_format.and_then(headed_format).filter(|_| args.spacing.is_some()) {
             return Err(format!("--spacing is for raw input and slice stacks; {name} input carries its own"));
         }
         return Ok((None, StackOptions { spacing_mm: args.spacing, raw: None }));
     }
-    if let Some(f @ (FormatArg::Nifti | FormatArg::Dicom)) = args.input_format {
-        let name = if f == FormatArg::Nifti { "nifti" } else { "dicom" };
+    if let Some(name) = args.input_format.and_then(headed_format) {
         return Err(format!(
             "--dims and --dtype describe a raw input; they do not go with --input-format {name}"
         ));
@@ -193,7 +241,15 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
 /// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
 pub fn settings(mut args: Args) -> Result<Settings, String> {
     let input = args.input.take().ok_or("an INPUT volume is required")?;
-    let iso = args.iso.ok_or("--iso is required")?;
+    let labels = label_request(&mut args)?;
+    let iso = match (args.iso, &labels) {
+        (Some(_), Some(_)) => {
+            return Err("--iso does not go with --labels: each label is meshed at 0.5 of its indicator".into())
+        }
+        (None, Some(_)) => 0.5,
+        (Some(iso), None) => iso,
+        (None, None) => return Err("--iso is required".into()),
+    };
     if !iso.is_finite() {
         return Err(format!("--iso must be a finite number, found {iso}"));
     }
@@ -207,13 +263,19 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
     // The print preset makes the gate strict unless the check is switched off.
     let strict = args.strict || (args.preset == Some(PresetArg::Print) && !args.no_check);
     let output = match (args.output, args.estimate) {
+        // A label run writes into its folder (`labels.folder`); this is not used.
+        _ if labels.is_some() => Output::File(PathBuf::new()),
         (Some(p), _) if p.as_os_str() == "-" => Output::Stdout,
         (Some(p), _) => Output::File(p),
         // --estimate writes nothing; the format is only needed for its extension rules.
         (None, true) => Output::Stdout,
         (None, false) => return Err("-o/--output is required".into()),
     };
-    let format = output_format(&output, args.format, args.ascii)?;
+    let format = if labels.is_some() {
+        output_format(&Output::Stdout, args.format, args.ascii)?
+    } else {
+        output_format(&output, args.format, args.ascii)?
+    };
     if args.normals && matches!(format, MeshFormat::StlBinary | MeshFormat::StlAscii) {
         return Err("--normals needs PLY or OBJ output: STL carries facet normals only".into());
     }
@@ -224,11 +286,14 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
         );
     }
     Ok(Settings {
+        labels,
         config: Config {
             input,
             input_format: args.input_format.map(|f| match f {
                 FormatArg::Dicom => InputFormat::Dicom,
                 FormatArg::Nifti => InputFormat::Nifti,
+                FormatArg::Nrrd => InputFormat::Nrrd,
+                FormatArg::Metaimage => InputFormat::MetaImage,
                 FormatArg::Raw if stack.raw.is_some() => InputFormat::Stack,
                 FormatArg::Raw => InputFormat::Raw,
                 FormatArg::Stack => InputFormat::Stack,

@@ -46,6 +46,7 @@ impl Progress for Bar {
             let template = match name {
                 "scan" => "{msg:8} [{bar:40}] {pos}/{len} files",
                 "decode" | "extract" => "{msg:8} [{bar:40}] {pos}/{len} slices",
+                "mesh" => "{msg:8} [{bar:40}] {pos}/{len} labels",
                 _ => "{msg:8} {spinner}",
             };
             bar.set_style(
@@ -104,7 +105,97 @@ pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
         }
         builder.build().context("failed to start the worker threads")?
     };
-    pool.install(|| mesh(&settings))
+    match &settings.labels {
+        Some(request) => pool.install(|| mesh_labels(&settings, request)),
+        None => pool.install(|| mesh(&settings)),
+    }
+}
+
+/// `--labels`: one mesh per label into the folder, a line per label, the report.
+fn mesh_labels(settings: &Settings, request: &config::LabelRequest) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let config = &settings.config;
+    let names = match &request.names_file {
+        Some(path) => mcube::io::read_label_names(path).context("cannot read the label names")?,
+        None => Default::default(),
+    };
+    let options =
+        pipeline::LabelOptions { only: request.only.clone(), names, folder: request.folder.clone() };
+    let progress = bar(settings.quiet);
+    let result = pipeline::run_labels(config, &options, &progress);
+    if let Some(bar) = &progress.0 {
+        bar.finish_and_clear();
+    }
+    let summary = result.with_context(|| format!("cannot mesh the labels of {}", config.input.display()))?;
+    if let Some(target) = &settings.report {
+        let command_line: Vec<String> = std::env::args().collect();
+        let doc = mcube::report::build_labels(config, &summary, &command_line);
+        let text = serde_json::to_string_pretty(&doc).context("failed to format the report")? + "\n";
+        match target {
+            Output::File(path) => {
+                mcube::io::write_text_file(path, &text).context("cannot write the report")?
+            }
+            Output::Stdout => {
+                let stdout = std::io::stdout();
+                let mut out = stdout.lock();
+                out.write_all(text.as_bytes())
+                    .and_then(|()| out.flush())
+                    .context("cannot write the report")?;
+            }
+        }
+    }
+    let refused: Vec<String> =
+        summary.labels.iter().filter(|l| !l.kept).map(|l| l.label.to_string()).collect();
+    if !settings.quiet {
+        for l in &summary.labels {
+            eprintln!("mcube: {}", label_line(l, config.frame));
+        }
+        eprintln!(
+            "mcube: {} of {} labels meshed into {} ({}), {:.2} s",
+            summary.labels.len() - refused.len(),
+            summary.labels_present,
+            request.folder.display(),
+            config.format.name(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    if !refused.is_empty() {
+        eprintln!(
+            "mcube: the validation gate refused the meshes of labels {}; --strict kept no file for them",
+            refused.join(", ")
+        );
+        return Ok(ExitCode::from(3));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// "label 3 (liver): 1234 triangles, volume 1.234 mL, closed yes, ... -> organs/liver.stl".
+fn label_line(l: &pipeline::LabelResult, frame: Frame) -> String {
+    let s = &l.summary;
+    let name = l.name.as_deref().map(|n| format!(" ({n})")).unwrap_or_default();
+    let volume = if frame == Frame::Voxel {
+        format!("{:.1} voxel^3", s.volume)
+    } else {
+        format!("{:.3} mL", s.volume / 1000.0)
+    };
+    let checks = match &s.report {
+        Some(r) => format!(
+            "closed {}, manifold {}, oriented {}",
+            yes_no(r.is_closed()),
+            yes_no(r.is_manifold()),
+            yes_no(r.is_oriented())
+        ),
+        None => "not checked".to_string(),
+    };
+    let dest = if l.kept { format!("-> {}", l.path.display()) } else { "refused, not written".to_string() };
+    let defects =
+        if s.defects.is_empty() { String::new() } else { format!(", defects: {}", s.defects.join(", ")) };
+    let stages: Vec<&str> = s.prep.iter().map(|r| r.kind.name()).collect();
+    let stages = if stages.is_empty() { String::new() } else { format!(" after {}", stages.join(", ")) };
+    format!(
+        "label {}{name}: {} triangles{stages}, volume {volume}, {checks}{defects} {dest}",
+        l.label, s.triangle_count
+    )
 }
 
 fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {

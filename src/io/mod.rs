@@ -7,7 +7,10 @@
 
 pub mod dicom;
 mod estimate;
+mod label_names;
+mod metaimage;
 mod nifti;
+mod nrrd;
 mod obj;
 mod ply;
 mod raw;
@@ -18,7 +21,10 @@ mod write;
 
 pub use self::dicom::DicomOptions;
 pub use self::estimate::{estimate_sizes, SizeEstimate};
-pub use self::nifti::{read_nifti, read_nifti_affine, NiftiOptions};
+pub use self::label_names::{label_file_stem, read_label_names};
+pub use self::metaimage::read_metaimage;
+pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
+pub use self::nrrd::read_nrrd;
 pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
 pub use self::stack::{natural_cmp, read_stack, RawSliceLayout, StackInfo, StackOptions};
 pub use self::write::{
@@ -65,7 +71,7 @@ pub enum ReadError {
         found: u64,
     },
     /// The format could not be recognised.
-    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 (.nii, .nii.gz), multi-page TIFF, folders of PNG/TIFF slices and raw volumes or slices (give --dims, --dtype and --spacing)")]
+    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 and -2 (.nii, .nii.gz), NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), multi-page TIFF, folders of PNG/TIFF slices and raw volumes or slices (give --dims, --dtype and --spacing)")]
     UnknownFormat {
         /// The file.
         path: PathBuf,
@@ -307,6 +313,20 @@ pub enum ReadError {
         #[source]
         source: tiff::TiffError,
     },
+    /// A line of a label-names file that cannot be used.
+    #[error(
+        "{path}, line {line}: {reason} (found {found:?}); each line is <n> <name>, like \"3 left kidney\""
+    )]
+    LabelNamesLine {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// The line.
+        found: String,
+        /// What is wrong.
+        reason: &'static str,
+    },
     /// The data does not make a valid volume.
     #[error("{path} does not describe a usable volume")]
     InvalidVolume {
@@ -369,8 +389,12 @@ pub enum WriteError {
 pub enum InputFormat {
     /// A DICOM series: a folder (searched recursively) or one (multi-frame) file.
     Dicom,
-    /// NIfTI-1, `.nii` or `.nii.gz`.
+    /// NIfTI-1 or NIfTI-2, `.nii` or `.nii.gz`.
     Nifti,
+    /// NRRD, `.nrrd` (data attached) or `.nhdr` (data detached).
+    Nrrd,
+    /// MetaImage, `.mha` (data attached) or `.mhd` (data detached).
+    MetaImage,
     /// Headerless (or fixed-header) samples; layout given by the caller.
     Raw,
     /// A slice stack: a folder (or wildcard pattern) of PNG, TIFF or raw slices, or one
@@ -381,9 +405,9 @@ pub enum InputFormat {
 /// Recognises the format of `path` from its name and first bytes.
 ///
 /// # Errors
-/// `OpenFile`/`ReadFile` when it cannot be read, `UnsupportedFormat` for formats mcube
-/// knows but does not read yet (NIfTI-2), `SingleImage` for one PNG, `UnknownFormat`
-/// otherwise. A folder is a slice stack when its top level holds more PNG/TIFF images than
+/// `OpenFile`/`ReadFile` when it cannot be read, `SingleImage` for one PNG,
+/// `UnknownFormat` otherwise. NIfTI, NRRD and DICOM are known by their magic bytes (also
+/// inside gzip for NIfTI), MetaImage by its first key (`ObjectType`, `NDims`, ...). A folder is a slice stack when its top level holds more PNG/TIFF images than
 /// DICOM files (at least two), else a DICOM series; a wildcard pattern is a slice stack; a
 /// TIFF file is a multi-page stack.
 pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
@@ -399,13 +423,16 @@ pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
     // A .gz that is not gzip inside falls through to UnknownFormat.
     let _ = reader.by_ref().take(348).read_to_end(&mut head);
     match nifti::header_kind(&head) {
-        Some(nifti::HeaderKind::Nifti1) => Ok(InputFormat::Nifti),
-        Some(nifti::HeaderKind::Nifti2) => {
-            Err(ReadError::UnsupportedFormat { path: path.to_path_buf(), format: "NIfTI-2" })
-        }
+        Some(nifti::HeaderKind::Nifti1 | nifti::HeaderKind::Nifti2) => Ok(InputFormat::Nifti),
         None => {
             if dicom::looks_like_dicom(&head) {
                 return Ok(InputFormat::Dicom);
+            }
+            if nrrd::looks_like_nrrd(&head) {
+                return Ok(InputFormat::Nrrd);
+            }
+            if metaimage::looks_like_metaimage(&head) {
+                return Ok(InputFormat::MetaImage);
             }
             match slice_image::image_kind(&head) {
                 Some(slice_image::ImageKind::Tiff) => Ok(InputFormat::Stack),

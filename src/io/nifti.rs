@@ -1,5 +1,7 @@
-//! NIfTI-1 reader (`.nii`, `.nii.gz`): the header through the `nifti` crate, the samples
-//! and the geometry by our own code.
+//! NIfTI reader (`.nii`, `.nii.gz`): a NIfTI-1 header through the `nifti` crate, a
+//! NIfTI-2 header (540 bytes, 64-bit dimensions and offsets, f64 fields; the `nifti` crate
+//! reads only NIfTI-1) by our own code, and the samples and the geometry by our own code for
+//! both.
 //!
 //! Geometry: the sform when `sform_code > 0`, else the qform when `qform_code > 0` (the
 //! quaternion is turned into a rotation here, with |pixdim| as the voxel size, so negative
@@ -7,12 +9,114 @@
 //! file; a warning says so). NIfTI world space is RAS; it is converted once to LPS by
 //! negating x and y. `scl_slope = 0` (or not finite) means no scaling. For 4-D files one
 //! volume is read: the first, with a warning, or the one asked for. Header/image pairs
-//! (`.hdr` + `.img`) and NIfTI-2 are recognised and refused with a clear message.
+//! (`.hdr` + `.img`, NIfTI-1 `ni1` or NIfTI-2 `ni2`) are recognised and refused with a clear
+//! message.
 
 use super::raw::{read_samples, sample_bytes};
 use super::{open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
+
+/// The header fields the reader uses, from either version.
+struct Header {
+    /// "NIfTI-1" or "NIfTI-2".
+    version: &'static str,
+    /// Bytes of the header proper (348 or 540).
+    size: u64,
+    dim: [i64; 8],
+    datatype: i16,
+    pixdim: [f64; 8],
+    vox_offset: f64,
+    scl_slope: f64,
+    scl_inter: f64,
+    qform_code: i32,
+    sform_code: i32,
+    quatern: [f64; 3],
+    qoffset: [f64; 3],
+    srow: [[f64; 4]; 3],
+    endian: Endian,
+}
+
+impl Header {
+    fn from_nifti1(h: &NiftiHeader) -> Header {
+        Header {
+            version: "NIfTI-1",
+            size: 348,
+            dim: h.dim.map(i64::from),
+            datatype: h.datatype,
+            pixdim: h.pixdim.map(f64::from),
+            vox_offset: h.vox_offset.into(),
+            scl_slope: h.scl_slope.into(),
+            scl_inter: h.scl_inter.into(),
+            qform_code: h.qform_code.into(),
+            sform_code: h.sform_code.into(),
+            quatern: [h.quatern_b, h.quatern_c, h.quatern_d].map(f64::from),
+            qoffset: [h.quatern_x, h.quatern_y, h.quatern_z].map(f64::from),
+            srow: [h.srow_x, h.srow_y, h.srow_z].map(|r| r.map(f64::from)),
+            endian: match h.endianness {
+                Endianness::Little => Endian::Little,
+                Endianness::Big => Endian::Big,
+            },
+        }
+    }
+
+    /// Parses a NIfTI-2 header (the layout of nifti2.h: sizeof_hdr, magic, datatype,
+    /// bitpix, dim[8] i64, intent_p1..3, pixdim[8], vox_offset i64, scl_slope, scl_inter,
+    /// ..., qform_code, sform_code, quatern_b..d, qoffset_x..z, srow_x..z).
+    fn from_nifti2(head: &[u8; 540]) -> Header {
+        let endian = if i32::from_le_bytes(head[0..4].try_into().unwrap()) == 540 {
+            Endian::Little
+        } else {
+            Endian::Big
+        };
+        let bytes = |at: usize, n: usize| -> [u8; 8] {
+            let mut b = [0u8; 8];
+            let src = &head[at..at + n];
+            match endian {
+                Endian::Little => b[..n].copy_from_slice(src),
+                Endian::Big => {
+                    // Right-align so from_be_bytes on the full width reads the value.
+                    b[8 - n..].copy_from_slice(src)
+                }
+            }
+            b
+        };
+        let int = |at: usize, n: usize| -> i64 {
+            let b = bytes(at, n);
+            let v = match endian {
+                Endian::Little => i64::from_le_bytes(b),
+                Endian::Big => i64::from_be_bytes(b),
+            };
+            // Sign-extend the narrower fields.
+            let shift = 64 - 8 * n as u32;
+            (v << shift) >> shift
+        };
+        let real = |at: usize| -> f64 {
+            let b = bytes(at, 8);
+            match endian {
+                Endian::Little => f64::from_le_bytes(b),
+                Endian::Big => f64::from_be_bytes(b),
+            }
+        };
+        let reals = |at: usize| -> [f64; 4] { [0, 1, 2, 3].map(|i| real(at + 8 * i)) };
+        Header {
+            version: "NIfTI-2",
+            size: 540,
+            dim: [0, 1, 2, 3, 4, 5, 6, 7].map(|i| int(16 + 8 * i, 8)),
+            datatype: int(12, 2) as i16,
+            pixdim: [0, 1, 2, 3, 4, 5, 6, 7].map(|i| real(104 + 8 * i)),
+            vox_offset: int(168, 8) as f64,
+            scl_slope: real(176),
+            scl_inter: real(184),
+            qform_code: int(344, 4) as i32,
+            sform_code: int(348, 4) as i32,
+            quatern: [real(352), real(360), real(368)],
+            qoffset: [real(376), real(384), real(392)],
+            srow: [reals(400), reals(432), reals(464)],
+            endian,
+        }
+    }
+}
 use std::io::Read;
 use std::path::Path;
 
@@ -32,7 +136,7 @@ pub(super) fn header_kind(head: &[u8]) -> Option<HeaderKind> {
         i32::from_le_bytes(head[0..4].try_into().unwrap()),
         i32::from_be_bytes(head[0..4].try_into().unwrap()),
     ];
-    if size.contains(&540) && &head[4..7] == b"n+2" {
+    if size.contains(&540) && (&head[4..7] == b"n+2" || &head[4..7] == b"ni2") {
         return Some(HeaderKind::Nifti2);
     }
     if size.contains(&348) && head.len() >= 348 && (&head[344..347] == b"n+1" || &head[344..347] == b"ni1") {
@@ -97,19 +201,19 @@ fn quaternion_rotation(b: f64, c: f64, d: f64) -> [[f64; 3]; 3] {
 }
 
 /// The RAS affine as (columns per axis, origin), chosen as the module comment says.
-fn ras_affine(path: &Path, h: &NiftiHeader) -> ([[f64; 3]; 3], [f64; 3]) {
-    let pixdim = [1, 2, 3].map(|i| f64::from(h.pixdim[i]).abs());
+fn ras_affine(path: &Path, h: &Header) -> ([[f64; 3]; 3], [f64; 3]) {
+    let pixdim = [1, 2, 3].map(|i| h.pixdim[i].abs());
     if h.sform_code > 0 {
-        let rows = [h.srow_x, h.srow_y, h.srow_z].map(|r| r.map(f64::from));
+        let rows = h.srow;
         let columns = [0, 1, 2].map(|j| [rows[0][j], rows[1][j], rows[2][j]]);
         return (columns, [rows[0][3], rows[1][3], rows[2][3]]);
     }
     if h.qform_code > 0 {
-        let r = quaternion_rotation(h.quatern_b.into(), h.quatern_c.into(), h.quatern_d.into());
+        let r = quaternion_rotation(h.quatern[0], h.quatern[1], h.quatern[2]);
         let qfac = if h.pixdim[0] < 0.0 { -1.0 } else { 1.0 };
         let scale = [pixdim[0], pixdim[1], pixdim[2] * qfac];
         let columns = [0, 1, 2].map(|j| [r[0][j] * scale[j], r[1][j] * scale[j], r[2][j] * scale[j]]);
-        return (columns, [h.quatern_x, h.quatern_y, h.quatern_z].map(f64::from));
+        return (columns, h.qoffset);
     }
     log::warn!(
         "{}: no sform or qform (both codes are 0); assuming axes along RAS with voxel size {:?} mm",
@@ -120,20 +224,20 @@ fn ras_affine(path: &Path, h: &NiftiHeader) -> ([[f64; 3]; 3], [f64; 3]) {
 }
 
 /// The geometry in LPS: RAS with x and y negated.
-fn lps_geometry(path: &Path, h: &NiftiHeader) -> Geometry {
+fn lps_geometry(path: &Path, h: &Header) -> Geometry {
     let (columns, origin) = ras_affine(path, h);
     let lps = |v: [f64; 3]| [-v[0], -v[1], v[2]];
     Geometry::Affine { origin: lps(origin), axes: columns.map(lps) }
 }
 
 /// The RAS affine of a NIfTI header as the 3x4 matrix nibabel reports.
-fn nifti_ras_affine(path: &Path, h: &NiftiHeader) -> [[f64; 4]; 3] {
+fn nifti_ras_affine(path: &Path, h: &Header) -> [[f64; 4]; 3] {
     let (c, o) = ras_affine(path, h);
     [0, 1, 2].map(|i| [c[0][i], c[1][i], c[2][i], o[i]])
 }
 
-fn rescale(h: &NiftiHeader) -> Rescale {
-    let (slope, intercept) = (f64::from(h.scl_slope), f64::from(h.scl_inter));
+fn rescale(h: &Header) -> Rescale {
+    let (slope, intercept) = (h.scl_slope, h.scl_inter);
     if slope == 0.0 || !slope.is_finite() {
         return Rescale::IDENTITY;
     }
@@ -144,9 +248,9 @@ fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'s
     ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
 }
 
-/// An opened NIfTI-1 file: its header, and the stream positioned just after it.
+/// An opened NIfTI file: its header, and the stream positioned just after it.
 struct Opened {
-    header: NiftiHeader,
+    header: Header,
     reader: Box<dyn Read>,
     gzipped: bool,
     file_len: u64,
@@ -155,12 +259,26 @@ struct Opened {
 fn open_header(path: &Path) -> Result<Opened, ReadError> {
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let (mut reader, gzipped, file_len) = open_decompressed(path)?;
-    let mut head = Vec::with_capacity(348);
+    let mut head = Vec::with_capacity(540);
     reader.by_ref().take(348).read_to_end(&mut head).map_err(read_error)?;
     match header_kind(&head) {
         Some(HeaderKind::Nifti1) => {}
         Some(HeaderKind::Nifti2) => {
-            return Err(ReadError::UnsupportedFormat { path: path.to_path_buf(), format: "NIfTI-2" })
+            if &head[4..8] == b"ni2\0" {
+                return Err(ReadError::UnsupportedFormat {
+                    path: path.to_path_buf(),
+                    format: "a NIfTI-2 header/image pair (.hdr + .img)",
+                });
+            }
+            reader.by_ref().take(540 - 348).read_to_end(&mut head).map_err(read_error)?;
+            let Ok(full) = <&[u8; 540]>::try_from(&head[..]) else {
+                return Err(ReadError::Truncated {
+                    path: path.to_path_buf(),
+                    expected: 540,
+                    found: head.len() as u64,
+                });
+            };
+            return Ok(Opened { header: Header::from_nifti2(full), reader, gzipped, file_len });
         }
         None => return Err(ReadError::UnknownFormat { path: path.to_path_buf() }),
     }
@@ -172,27 +290,38 @@ fn open_header(path: &Path) -> Result<Opened, ReadError> {
     }
     let header = NiftiHeader::from_reader(&head[..])
         .map_err(|source| ReadError::NiftiHeader { path: path.to_path_buf(), source })?;
-    Ok(Opened { header, reader, gzipped, file_len })
+    Ok(Opened { header: Header::from_nifti1(&header), reader, gzipped, file_len })
 }
 
-/// Reads one 3-D volume from a NIfTI-1 file.
+/// Reads one 3-D volume from a NIfTI-1 or NIfTI-2 file.
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile`; `NiftiHeader` for an unparsable header; `InvalidHeader` for
 /// dimensions or offsets out of range; `UnsupportedSampleType`; `UnsupportedFormat` for a
-/// header/image pair or NIfTI-2; `FrameOutOfRange`; `TooLarge`; `Truncated` when the file
+/// header/image pair; `FrameOutOfRange`; `TooLarge`; `Truncated` when the file
 /// ends before the declared data; `InvalidVolume` for an unusable geometry.
 pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadError> {
+    read_nifti_versioned(path, options).map(|(volume, _)| volume)
+}
+
+/// As `read_nifti`, and says which version the file is ("NIfTI-1" or "NIfTI-2").
+///
+/// # Errors
+/// As `read_nifti`.
+pub fn read_nifti_versioned(
+    path: &Path,
+    options: &NiftiOptions,
+) -> Result<(Volume, &'static str), ReadError> {
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let Opened { header: h, mut reader, gzipped, file_len } = open_header(path)?;
-    let rank = h.dim[0] as usize;
-    if !(1..=7).contains(&rank) {
+    if !(1..=7).contains(&h.dim[0]) {
         return Err(invalid(path, "dim[0]", h.dim[0], "1 to 7"));
     }
-    let dim = |i: usize| if i <= rank { h.dim[i] as usize } else { 1 };
-    if (1..=rank).any(|i| dim(i) == 0) {
+    let rank = h.dim[0] as usize;
+    if (1..=rank).any(|i| h.dim[i] < 1 || h.dim[i] > 1 << 40) {
         return Err(invalid(path, "dim", format!("{:?}", &h.dim[1..=rank]), "at least 1 on every axis"));
     }
+    let dim = |i: usize| if i <= rank { h.dim[i] as usize } else { 1 };
     let dims = [dim(1), dim(2), dim(3)];
     let frames: usize = (4..=7).map(dim).product();
     let frame = options.frame_index.unwrap_or(0);
@@ -207,9 +336,14 @@ pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadErr
         );
     }
     let sample_type = sample_type(path, h.datatype)?;
-    let vox_offset = f64::from(h.vox_offset);
-    if !(vox_offset >= 348.0 && vox_offset.fract() == 0.0 && vox_offset < 1e12) {
-        return Err(invalid(path, "vox_offset", vox_offset, "a whole number of bytes from 348 on"));
+    let vox_offset = h.vox_offset;
+    if !(vox_offset >= h.size as f64 && vox_offset.fract() == 0.0 && vox_offset < 1e12) {
+        let expected = if h.size == 348 {
+            "a whole number of bytes from 348 on"
+        } else {
+            "a whole number of bytes from 540 on"
+        };
+        return Err(invalid(path, "vox_offset", vox_offset, expected));
     }
     let vox_offset = vox_offset as u64;
     let frame_bytes = sample_bytes(path, &dims, sample_type.width())?;
@@ -225,23 +359,22 @@ pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadErr
         });
     }
 
-    let skip = vox_offset - 348 + frame as u64 * frame_bytes;
+    let skip = vox_offset - h.size + frame as u64 * frame_bytes;
     let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
-    let endian = match h.endianness {
-        Endianness::Little => Endian::Little,
-        Endianness::Big => Endian::Big,
-    };
+    let endian = h.endian;
     let count = dims.iter().product();
     let samples = read_samples(&mut reader, count, sample_type, endian).map_err(read_error)?;
     if skipped < skip || samples.len() < count {
-        let found = skipped.saturating_sub(vox_offset - 348) + (samples.len() * sample_type.width()) as u64;
+        let found =
+            skipped.saturating_sub(vox_offset - h.size) + (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
     }
     Volume::new(dims, samples, geometry, rescale(&h))
+        .map(|v| (v, h.version))
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
 }
 
-/// Reads only the header of a NIfTI-1 file and returns its RAS affine (3x4), for tests
+/// Reads only the header of a NIfTI-1 or NIfTI-2 file and returns its RAS affine (3x4), for tests
 /// and reports.
 ///
 /// # Errors

@@ -84,6 +84,24 @@ pub struct RawOptions {
     pub header_bytes: u64,
 }
 
+/// How many samples of which type and byte order a stream holds.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct SampleLayout {
+    /// Samples to read.
+    pub count: usize,
+    /// Their type.
+    pub sample_type: SampleType,
+    /// Their byte order.
+    pub endian: Endian,
+}
+
+impl SampleLayout {
+    /// Bytes the samples take.
+    pub fn bytes(&self) -> u64 {
+        (self.count * self.sample_type.width()) as u64
+    }
+}
+
 /// Reads `count` samples of the given type and byte order from `reader`, decoding block
 /// by block into the final buffer (no second copy of the volume). The buffer grows only as
 /// data arrives, so a stream shorter than declared never causes a large allocation; the

@@ -344,7 +344,7 @@ pub(super) fn read_multipage_tiff(
             }
             return Err(e);
         }
-        append(&mut all, page.samples);
+        all.append(page.samples);
         pages += 1;
     }
     let dims = [first.width, first.height, pages];
@@ -357,19 +357,4 @@ pub(super) fn read_multipage_tiff(
         spacing_source,
     };
     Ok((volume, info))
-}
-
-/// Appends samples of the same type (the caller checked the type).
-fn append(all: &mut Samples, more: Samples) {
-    match (all, more) {
-        (Samples::U8(a), Samples::U8(b)) => a.extend(b),
-        (Samples::I8(a), Samples::I8(b)) => a.extend(b),
-        (Samples::U16(a), Samples::U16(b)) => a.extend(b),
-        (Samples::I16(a), Samples::I16(b)) => a.extend(b),
-        (Samples::U32(a), Samples::U32(b)) => a.extend(b),
-        (Samples::I32(a), Samples::I32(b)) => a.extend(b),
-        (Samples::F32(a), Samples::F32(b)) => a.extend(b),
-        (Samples::F64(a), Samples::F64(b)) => a.extend(b),
-        _ => {}
-    }
 }

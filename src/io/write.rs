@@ -128,6 +128,15 @@ impl MeshFormat {
         }
     }
 
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            MeshFormat::StlBinary | MeshFormat::StlAscii => "stl",
+            MeshFormat::PlyBinary | MeshFormat::PlyAscii => "ply",
+            MeshFormat::Obj => "obj",
+        }
+    }
+
     /// Largest triangle count the format can hold.
     fn max_triangles(self) -> usize {
         match self {

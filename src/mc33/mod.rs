@@ -21,6 +21,7 @@
 
 mod ambiguity;
 pub mod cube;
+mod label;
 mod normals;
 mod parallel;
 mod slab;
@@ -28,6 +29,7 @@ mod slab;
 mod tables;
 
 pub use ambiguity::{face_joins_inside, interior_bits};
+pub use label::extract_label;
 pub use normals::vertex_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
 

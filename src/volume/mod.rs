@@ -5,6 +5,7 @@
 //! build volumes, and `mc33` reads them. It does not resample, reorient or convert samples.
 
 mod geometry;
+pub mod labels;
 
 pub use geometry::Geometry;
 /// Small 3-vector helpers shared with the readers.
@@ -35,6 +36,12 @@ pub enum Error {
     InvalidGeometry {
         /// What is wrong, with the values found.
         reason: String,
+    },
+    /// A label map holds a sample that is not a whole number.
+    #[error("a label map holds whole numbers, and this volume holds {value}; mesh it with --iso instead of --labels")]
+    NotALabelMap {
+        /// The sample found.
+        value: f64,
     },
     /// The rescale slope or intercept is not usable.
     #[error("rescale slope {slope} and intercept {intercept} must be finite and the slope non-zero")]
@@ -135,6 +142,22 @@ impl Samples {
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Appends `more` when it holds the same sample type; returns whether it did.
+    pub fn append(&mut self, more: Samples) -> bool {
+        match (self, more) {
+            (Samples::U8(a), Samples::U8(b)) => a.extend(b),
+            (Samples::I8(a), Samples::I8(b)) => a.extend(b),
+            (Samples::U16(a), Samples::U16(b)) => a.extend(b),
+            (Samples::I16(a), Samples::I16(b)) => a.extend(b),
+            (Samples::U32(a), Samples::U32(b)) => a.extend(b),
+            (Samples::I32(a), Samples::I32(b)) => a.extend(b),
+            (Samples::F32(a), Samples::F32(b)) => a.extend(b),
+            (Samples::F64(a), Samples::F64(b)) => a.extend(b),
+            _ => return false,
+        }
+        true
     }
 
     /// Name of the sample type, as the `--dtype` flag spells it.

@@ -1,0 +1,315 @@
+//! MetaImage reader (`.mha` with the data after the header, `.mhd` with a data file), the
+//! format of ITK's MetaIO library.
+//!
+//! Reads 3-D scalar images: `NDims = 3`, `DimSize`, `ElementType` (MET_UCHAR, MET_CHAR,
+//! MET_USHORT, MET_SHORT, MET_UINT, MET_INT, MET_FLOAT, MET_DOUBLE), `ElementSpacing` (else
+//! `ElementSize`), `Offset` (or `Origin`, `Position`), `TransformMatrix` (or `Rotation`,
+//! `Orientation`), `ElementByteOrderMSB` (or `BinaryDataByteOrderMSB`), `CompressedData`
+//! (a zlib stream), `HeaderSize` (-1: the data ends the file, uncompressed only) and
+//! `ElementDataFile` (`LOCAL`, one file, a `%d` pattern with min max step, or `LIST`),
+//! which must be the last field. Multi-channel images, other element types and other
+//! dimensions are refused with the field and the value found.
+//!
+//! Geometry: as ITK reads it, the direction of axis i is row i of `TransformMatrix` (nine
+//! numbers, row by row), `p = Offset + sum_i index_i * ElementSpacing_i * row_i`, in ITK's
+//! world frame, which is LPS. `AnatomicalOrientation` is not used for geometry (ITK
+//! ignores it too).
+
+use super::raw::{read_samples, sample_bytes, SampleLayout};
+use super::{open, Endian, ReadError, SampleType};
+use crate::volume::{Geometry, Rescale, Samples, Volume};
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+
+fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
+    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
+}
+
+/// Parsed header: fields in file order (keys as written), and for `ElementDataFile = LIST`
+/// the lines after it.
+struct Header {
+    path: PathBuf,
+    fields: Vec<(String, String)>,
+    list: Vec<String>,
+}
+
+impl Header {
+    fn get(&self, names: &[&str]) -> Option<&str> {
+        self.fields
+            .iter()
+            .find(|(k, _)| names.iter().any(|n| k.eq_ignore_ascii_case(n)))
+            .map(|(_, v)| v.as_str())
+    }
+
+    fn numbers(&self, names: &[&str], field: &'static str, n: usize) -> Result<Option<Vec<f64>>, ReadError> {
+        let Some(text) = self.get(names) else { return Ok(None) };
+        let values: Vec<f64> =
+            text.split_whitespace().map(|t| t.parse::<f64>().unwrap_or(f64::NAN)).collect();
+        if values.len() != n || values.iter().any(|v| !v.is_finite()) {
+            let expected = if n == 9 { "nine finite numbers" } else { "three finite numbers" };
+            return Err(invalid(&self.path, field, text, expected));
+        }
+        Ok(Some(values))
+    }
+
+    fn flag(&self, names: &[&str], field: &'static str) -> Result<bool, ReadError> {
+        match self.get(names) {
+            None => Ok(false),
+            Some(v) if v.eq_ignore_ascii_case("true") || v == "1" => Ok(true),
+            Some(v) if v.eq_ignore_ascii_case("false") || v == "0" => Ok(false),
+            Some(v) => Err(invalid(&self.path, field, v, "True or False")),
+        }
+    }
+}
+
+/// Reads "Key = Value" lines up to and including `ElementDataFile`.
+fn read_header(path: &Path, reader: &mut BufReader<std::fs::File>) -> Result<Header, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let mut fields = Vec::new();
+    let mut line = Vec::new();
+    loop {
+        line.clear();
+        if reader.read_until(b'\n', &mut line).map_err(read_error)? == 0 {
+            return Err(invalid(
+                path,
+                "ElementDataFile",
+                "missing",
+                "the last field, naming the data (LOCAL for data after the header)",
+            ));
+        }
+        let text = String::from_utf8_lossy(&line);
+        let text = text.trim();
+        if text.is_empty() {
+            continue;
+        }
+        let Some((key, value)) = text.split_once('=') else {
+            return Err(invalid(path, "header line", text, "\"Key = Value\""));
+        };
+        let (key, value) = (key.trim().to_string(), value.trim().to_string());
+        let last = key.eq_ignore_ascii_case("ElementDataFile");
+        fields.push((key, value));
+        if last {
+            break;
+        }
+    }
+    let mut header = Header { path: path.to_path_buf(), fields, list: Vec::new() };
+    if header.get(&["ElementDataFile"]).is_some_and(|v| v.starts_with("LIST")) {
+        let mut rest = String::new();
+        reader.read_to_string(&mut rest).map_err(read_error)?;
+        header.list = rest.lines().map(str::trim).filter(|l| !l.is_empty()).map(String::from).collect();
+    }
+    Ok(header)
+}
+
+/// Whether the first bytes look like a MetaImage header (a known first key).
+pub(super) fn looks_like_metaimage(head: &[u8]) -> bool {
+    let text = String::from_utf8_lossy(&head[..head.len().min(64)]);
+    let key = text.split('=').next().unwrap_or_default().trim();
+    ["ObjectType", "NDims", "Comment", "ObjectSubType", "TransformType"]
+        .iter()
+        .any(|k| key.eq_ignore_ascii_case(k))
+        && text.contains('=')
+}
+
+fn sample_type(path: &Path, name: &str) -> Result<SampleType, ReadError> {
+    Ok(match name {
+        "MET_UCHAR" => SampleType::U8,
+        "MET_CHAR" => SampleType::I8,
+        "MET_USHORT" => SampleType::U16,
+        "MET_SHORT" => SampleType::I16,
+        "MET_UINT" => SampleType::U32,
+        "MET_INT" => SampleType::I32,
+        "MET_FLOAT" => SampleType::F32,
+        "MET_DOUBLE" => SampleType::F64,
+        other => {
+            return Err(ReadError::UnsupportedSampleType {
+                path: path.to_path_buf(),
+                found: format!("MetaImage ElementType {other}"),
+            })
+        }
+    })
+}
+
+fn geometry(h: &Header) -> Result<Geometry, ReadError> {
+    let spacing = match h.numbers(&["ElementSpacing"], "ElementSpacing", 3)? {
+        Some(s) => s,
+        None => h.numbers(&["ElementSize"], "ElementSize", 3)?.unwrap_or_else(|| vec![1.0; 3]),
+    };
+    if spacing.iter().any(|s| *s <= 0.0) {
+        return Err(invalid(&h.path, "ElementSpacing", format!("{spacing:?}"), "positive numbers"));
+    }
+    let origin = h.numbers(&["Offset", "Origin", "Position"], "Offset", 3)?.unwrap_or_else(|| vec![0.0; 3]);
+    let matrix = h
+        .numbers(&["TransformMatrix", "Rotation", "Orientation"], "TransformMatrix", 9)?
+        .unwrap_or_else(|| vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]);
+    let axis = |i: usize| [0, 1, 2].map(|j| matrix[3 * i + j] * spacing[i]);
+    Ok(Geometry::Affine { origin: [origin[0], origin[1], origin[2]], axes: [axis(0), axis(1), axis(2)] })
+}
+
+/// The data files; `None` for LOCAL.
+fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
+    let path = &h.path;
+    let spec = h.get(&["ElementDataFile"]).unwrap_or("LOCAL");
+    if spec.eq_ignore_ascii_case("LOCAL") {
+        return Ok(None);
+    }
+    let folder = path.parent().unwrap_or(Path::new("."));
+    let resolve =
+        |name: &str| if Path::new(name).is_absolute() { PathBuf::from(name) } else { folder.join(name) };
+    if spec.starts_with("LIST") {
+        if h.list.is_empty() {
+            return Err(invalid(path, "ElementDataFile", spec, "LIST followed by one file name per line"));
+        }
+        return Ok(Some(h.list.iter().map(|n| resolve(n)).collect()));
+    }
+    let parts: Vec<&str> = spec.split_whitespace().collect();
+    if parts.len() >= 3 && parts[0].contains('%') {
+        let n: Vec<i64> =
+            parts[1..].iter().take(3).map(|p| p.parse::<i64>()).collect::<Result<_, _>>().map_err(|_| {
+                invalid(path, "ElementDataFile", spec, "a format, then integer min, max and step")
+            })?;
+        let (min, max, step) = (n[0], n[1], n.get(2).copied().unwrap_or(1));
+        if step <= 0 || max < min || (max - min) / step > 1_000_000 {
+            return Err(invalid(path, "ElementDataFile", spec, "min max step with min <= max and step > 0"));
+        }
+        let files = (0..=(max - min) / step)
+            .map(|i| super::nrrd::format_number(parts[0], min + i * step).map(|n| resolve(&n)))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| {
+                invalid(path, "ElementDataFile", spec, "one %d (optionally %0Nd) in the file name")
+            })?;
+        return Ok(Some(files));
+    }
+    Ok(Some(vec![resolve(spec)]))
+}
+
+/// Reads `count` samples from one stream after `header_size` bytes (-1: from the end).
+fn read_part(
+    path: &Path,
+    reader: Box<dyn BufRead>,
+    file_len: Option<u64>,
+    header_size: i64,
+    compressed: bool,
+    layout: SampleLayout,
+) -> Result<Samples, ReadError> {
+    let SampleLayout { count, sample_type, endian } = layout;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let bytes = layout.bytes();
+    let mut reader = reader;
+    let skip = match (header_size, file_len) {
+        (-1, Some(len)) => len.checked_sub(bytes).ok_or(ReadError::Truncated {
+            path: path.to_path_buf(),
+            expected: bytes,
+            found: len,
+        })?,
+        (-1, None) => return Err(invalid(path, "HeaderSize", -1, "-1 only for data in its own file")),
+        (n, _) => n as u64,
+    };
+    let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+    let mut data: Box<dyn Read> =
+        if compressed { Box::new(flate2::bufread::ZlibDecoder::new(reader)) } else { reader };
+    let samples = read_samples(&mut data, count, sample_type, endian).map_err(read_error)?;
+    if skipped < skip || samples.len() < count {
+        let found = (samples.len() * sample_type.width()) as u64;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
+    }
+    Ok(samples)
+}
+
+/// Reads a 3-D scalar MetaImage.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
+/// and the value; `UnsupportedSampleType`; `TooLarge`; `Truncated` naming the data file
+/// that ends early; `InvalidVolume`.
+pub fn read_metaimage(path: &Path) -> Result<Volume, ReadError> {
+    let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
+    let h = read_header(path, &mut reader)?;
+    if let Some(t) = h.get(&["ObjectType"]).filter(|t| !t.eq_ignore_ascii_case("Image")) {
+        return Err(invalid(path, "ObjectType", t, "Image"));
+    }
+    let ndims = h.get(&["NDims"]).ok_or_else(|| invalid(path, "NDims", "missing", "3"))?;
+    if ndims != "3" {
+        return Err(invalid(path, "NDims", ndims, "3 (mcube reads 3-D images)"));
+    }
+    if let Some(c) = h.get(&["ElementNumberOfChannels"]).filter(|c| *c != "1") {
+        return Err(invalid(path, "ElementNumberOfChannels", c, "1 (mcube reads scalar images)"));
+    }
+    let size_text =
+        h.get(&["DimSize"]).ok_or_else(|| invalid(path, "DimSize", "missing", "three positive integers"))?;
+    let sizes: Vec<usize> = size_text
+        .split_whitespace()
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| invalid(path, "DimSize", size_text, "three positive integers"))?;
+    let dims: [usize; 3] =
+        sizes.try_into().map_err(|_| invalid(path, "DimSize", size_text, "three positive integers"))?;
+    let sample_type = sample_type(
+        path,
+        h.get(&["ElementType"])
+            .ok_or_else(|| invalid(path, "ElementType", "missing", "MET_UCHAR ... MET_DOUBLE"))?,
+    )?;
+    let msb = h.flag(&["ElementByteOrderMSB", "BinaryDataByteOrderMSB"], "ElementByteOrderMSB")?;
+    let endian = if msb { Endian::Big } else { Endian::Little };
+    let compressed = h.flag(&["CompressedData"], "CompressedData")?;
+    let header_size = match h.get(&["HeaderSize"]) {
+        None => 0,
+        Some(v) => v
+            .parse::<i64>()
+            .ok()
+            .filter(|n| *n >= -1)
+            .ok_or_else(|| invalid(path, "HeaderSize", v, "an integer from -1 up"))?,
+    };
+    if header_size == -1 && compressed {
+        return Err(invalid(path, "HeaderSize", -1, "0 or more for compressed data"));
+    }
+    let geometry = geometry(&h)?;
+    Volume::check_layout(dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
+    sample_bytes(path, &dims, sample_type.width())?;
+    let count: usize = dims.iter().product();
+    let samples = match data_files(&h)? {
+        None => read_part(
+            path,
+            Box::new(reader),
+            None,
+            header_size,
+            compressed,
+            SampleLayout { count, sample_type, endian },
+        )?,
+        Some(files) => {
+            if count % files.len() != 0 {
+                return Err(invalid(
+                    path,
+                    "ElementDataFile",
+                    format!("{} files", files.len()),
+                    "a number of files that divides the sample count",
+                ));
+            }
+            let per_file = count / files.len();
+            let mut all: Option<Samples> = None;
+            for file in &files {
+                let f = open(file)?;
+                let len =
+                    f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
+                let part = read_part(
+                    file,
+                    Box::new(BufReader::with_capacity(1 << 20, f)),
+                    Some(len),
+                    header_size,
+                    compressed,
+                    SampleLayout { count: per_file, sample_type, endian },
+                )?;
+                match &mut all {
+                    None => all = Some(part),
+                    Some(a) => {
+                        a.append(part);
+                    }
+                }
+            }
+            all.unwrap_or(Samples::U8(Vec::new()))
+        }
+    };
+    Volume::new(dims, samples, geometry, Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}

@@ -1,0 +1,514 @@
+//! NRRD reader (`.nrrd` with attached data, `.nhdr` with detached data), after the NRRD
+//! file format specification (teem, NRRD0001 to NRRD0005).
+//!
+//! Reads 3-D scalar volumes: `dimension: 3`, the integer and float `type`s mcube holds,
+//! `encoding` raw or gzip, `endian`, `sizes`, the geometry from `space` (or `space
+//! dimension: 3`), `space directions` and `space origin` (or, without a space, `spacings`),
+//! `space units` (mm, cm, m, um), and for the data `data file` (one file, a `%d` pattern
+//! with min max step, or `LIST`), `line skip` and `byte skip` (-1: the data ends the file,
+//! raw only). Line skip applies to the file before decompression, byte skip after it, as
+//! the specification says. Anything else a 3-D scalar reader needs to know is refused with
+//! the field and the value found: 4-D or vector volumes, `block` and 64-bit types, bzip2,
+//! text and hex encodings.
+//!
+//! Geometry: `p = origin + i * d0 + j * d1 + k * d2` in the named space, converted once to
+//! LPS (RAS negates x and y, LAS y). A space with no anatomical meaning (`scanner-xyz`,
+//! `3D-right-handed`, `3D-left-handed`, or only `spacings`) is taken as LPS, with a note.
+//! Key/value pairs (`key:=value`) and comments are ignored.
+
+use super::raw::{read_samples, sample_bytes, SampleLayout};
+use super::{open, Endian, ReadError, SampleType};
+use crate::volume::{Geometry, Rescale, Samples, Volume};
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+
+/// Parsed header fields, keys lower-cased with their values trimmed, in file order.
+struct Header {
+    path: PathBuf,
+    fields: Vec<(String, String)>,
+}
+
+fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
+    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
+}
+
+impl Header {
+    /// The value of the first field among `names` (the spellings the specification allows).
+    fn get(&self, names: &[&str]) -> Option<&str> {
+        self.fields.iter().find(|(k, _)| names.contains(&k.as_str())).map(|(_, v)| v.as_str())
+    }
+
+    fn required(&self, name: &'static str) -> Result<&str, ReadError> {
+        self.get(&[name])
+            .ok_or_else(|| invalid(&self.path, name, "missing", "a value (the field is required)"))
+    }
+}
+
+/// Whether the first bytes are an NRRD magic line.
+pub(super) fn looks_like_nrrd(head: &[u8]) -> bool {
+    head.len() >= 8 && head.starts_with(b"NRRD000") && (b'1'..=b'5').contains(&head[7])
+}
+
+/// Reads the header lines: up to a blank line (data attached) or the end (detached).
+fn read_header(path: &Path, reader: &mut BufReader<std::fs::File>) -> Result<Header, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let mut line = Vec::new();
+    reader.read_until(b'\n', &mut line).map_err(read_error)?;
+    if !looks_like_nrrd(&line) {
+        return Err(invalid(
+            path,
+            "magic",
+            String::from_utf8_lossy(&line[..line.len().min(16)]).trim(),
+            "NRRD0001 to NRRD0005",
+        ));
+    }
+    let mut fields = Vec::new();
+    loop {
+        line.clear();
+        if reader.read_until(b'\n', &mut line).map_err(read_error)? == 0 {
+            break;
+        }
+        let text = String::from_utf8_lossy(&line);
+        let text = text.trim_end_matches(['\n', '\r']);
+        if text.is_empty() {
+            break;
+        }
+        if text.starts_with('#') || text.contains(":=") {
+            continue;
+        }
+        let Some((key, value)) = text.split_once(": ") else {
+            return Err(invalid(
+                path,
+                "header line",
+                text,
+                "\"field: value\", \"key:=value\" or a # comment",
+            ));
+        };
+        fields.push((key.trim().to_ascii_lowercase(), value.trim().to_string()));
+        // The list of data files runs to the end of the header.
+        if matches!(key.trim(), "data file" | "datafile") && value.trim().starts_with("LIST") {
+            let mut rest = String::new();
+            reader.read_to_string(&mut rest).map_err(read_error)?;
+            fields.push(("data file list".into(), rest));
+            break;
+        }
+    }
+    Ok(Header { path: path.to_path_buf(), fields })
+}
+
+fn sample_type(path: &Path, name: &str) -> Result<SampleType, ReadError> {
+    Ok(match name {
+        "signed char" | "int8" | "int8_t" => SampleType::I8,
+        "uchar" | "unsigned char" | "uint8" | "uint8_t" => SampleType::U8,
+        "short" | "short int" | "signed short" | "signed short int" | "int16" | "int16_t" => SampleType::I16,
+        "ushort" | "unsigned short" | "unsigned short int" | "uint16" | "uint16_t" => SampleType::U16,
+        "int" | "signed int" | "int32" | "int32_t" => SampleType::I32,
+        "uint" | "unsigned int" | "uint32" | "uint32_t" => SampleType::U32,
+        "float" => SampleType::F32,
+        "double" => SampleType::F64,
+        other => {
+            return Err(ReadError::UnsupportedSampleType {
+                path: path.to_path_buf(),
+                found: format!("NRRD type \"{other}\""),
+            })
+        }
+    })
+}
+
+/// How the data is compressed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Encoding {
+    Raw,
+    Gzip,
+}
+
+fn encoding(path: &Path, name: &str) -> Result<Encoding, ReadError> {
+    match name {
+        "raw" => Ok(Encoding::Raw),
+        "gzip" | "gz" => Ok(Encoding::Gzip),
+        "bzip2" | "bz2" | "text" | "txt" | "ascii" | "hex" => {
+            Err(invalid(path, "encoding", name, "raw or gzip (mcube does not read bzip2, text or hex data; re-save the file with raw or gzip encoding)"))
+        }
+        other => Err(invalid(path, "encoding", other, "raw or gzip")),
+    }
+}
+
+/// Parses "(a,b,c)"; `none` is `None`.
+fn parse_vector(path: &Path, field: &'static str, text: &str) -> Result<Option<[f64; 3]>, ReadError> {
+    if text == "none" {
+        return Ok(None);
+    }
+    let bad = || invalid(path, field, text, "vectors like (0.5,0,0), one per axis");
+    let inner = text.strip_prefix('(').and_then(|t| t.strip_suffix(')')).ok_or_else(bad)?;
+    let values: Vec<f64> =
+        inner.split(',').map(|v| v.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad())?;
+    match values[..] {
+        [x, y, z] if values.iter().all(|v| v.is_finite()) => Ok(Some([x, y, z])),
+        _ => Err(bad()),
+    }
+}
+
+/// Splits "(a,b,c) (d,e,f) none" into its vectors (spaces inside parentheses allowed).
+fn vector_list(text: &str) -> Vec<String> {
+    let mut items = Vec::new();
+    let mut current = String::new();
+    let mut depth = 0;
+    for c in text.chars() {
+        match c {
+            '(' => depth += 1,
+            ')' => depth -= 1,
+            _ => {}
+        }
+        if c.is_whitespace() && depth == 0 {
+            if !current.is_empty() {
+                items.push(std::mem::take(&mut current));
+            }
+        } else if !c.is_whitespace() {
+            current.push(c);
+        }
+    }
+    if !current.is_empty() {
+        items.push(current);
+    }
+    items
+}
+
+/// The map from the named space to LPS, per axis (+1 or -1); a space without anatomical
+/// meaning is taken as LPS, with a note.
+fn space_to_lps(path: &Path, space: &str) -> Result<[f64; 3], ReadError> {
+    match space.to_ascii_lowercase().as_str() {
+        "right-anterior-superior" | "ras" => Ok([-1.0, -1.0, 1.0]),
+        "left-anterior-superior" | "las" => Ok([1.0, -1.0, 1.0]),
+        "left-posterior-superior" | "lps" => Ok([1.0, 1.0, 1.0]),
+        "scanner-xyz" | "3d-right-handed" | "3d-left-handed" => {
+            log::info!("{}: space \"{space}\" names no patient axes; its x, y, z are taken as LPS", path.display());
+            Ok([1.0, 1.0, 1.0])
+        }
+        other => Err(invalid(
+            path,
+            "space",
+            other,
+            "a 3-D space: right-anterior-superior, left-anterior-superior, left-posterior-superior, scanner-xyz, 3D-right-handed or 3D-left-handed",
+        )),
+    }
+}
+
+/// Millimetres per unit of `space units`.
+fn unit_mm(path: &Path, units: &str) -> Result<f64, ReadError> {
+    let names: Vec<&str> = units.split_whitespace().map(|u| u.trim_matches('"')).collect();
+    let first = names.first().copied().unwrap_or("mm");
+    if names.iter().any(|u| *u != first) {
+        return Err(invalid(path, "space units", units, "one unit for all three axes"));
+    }
+    match first {
+        "mm" | "" => Ok(1.0),
+        "cm" => Ok(10.0),
+        "m" => Ok(1000.0),
+        "um" | "micron" => Ok(1e-3),
+        other => Err(invalid(path, "space units", other, "mm, cm, m or um")),
+    }
+}
+
+/// The geometry in LPS mm.
+fn geometry(h: &Header) -> Result<Geometry, ReadError> {
+    let path = &h.path;
+    let directions = h.get(&["space directions"]);
+    let space = h.get(&["space"]);
+    let space_dimension = h.get(&["space dimension"]);
+    if let Some(d) = space_dimension.filter(|d| *d != "3") {
+        return Err(invalid(path, "space dimension", d, "3"));
+    }
+    let flip = match space {
+        Some(s) => space_to_lps(path, s)?,
+        None => {
+            if space_dimension.is_some() {
+                log::info!(
+                    "{}: space dimension 3 without a space name; x, y, z taken as LPS",
+                    path.display()
+                );
+            }
+            [1.0; 3]
+        }
+    };
+    let mm = unit_mm(path, h.get(&["space units"]).unwrap_or("mm"))?;
+    let origin = match h.get(&["space origin"]) {
+        Some(o) => parse_vector(path, "space origin", o)?
+            .ok_or_else(|| invalid(path, "space origin", o, "a vector like (0,0,0)"))?,
+        None => [0.0; 3],
+    };
+    let to_lps = |v: [f64; 3]| [v[0] * flip[0] * mm, v[1] * flip[1] * mm, v[2] * flip[2] * mm];
+    let Some(directions) = directions else {
+        // No directions: axis-aligned steps of `spacings` (or 1) along the space's axes.
+        let spacings = match h.get(&["spacings"]) {
+            Some(s) => {
+                let v: Vec<f64> =
+                    s.split_whitespace().map(|t| t.parse::<f64>().unwrap_or(f64::NAN)).collect();
+                match v[..] {
+                    [x, y, z] if v.iter().all(|s| s.is_finite() && *s != 0.0) => [x, y, z],
+                    _ => return Err(invalid(path, "spacings", s, "three finite, non-zero numbers")),
+                }
+            }
+            None => {
+                log::warn!("{}: no space directions or spacings; taking steps of 1 mm", path.display());
+                [1.0; 3]
+            }
+        };
+        if space.is_none() && space_dimension.is_none() {
+            log::info!(
+                "{}: no world space in the header; axes taken as LPS, spacings {spacings:?} mm",
+                path.display()
+            );
+        }
+        let [x, y, z] = spacings;
+        return Ok(Geometry::Affine {
+            origin: to_lps(origin),
+            axes: [to_lps([x, 0.0, 0.0]), to_lps([0.0, y, 0.0]), to_lps([0.0, 0.0, z])],
+        });
+    };
+    let list = vector_list(directions);
+    let axes: Vec<[f64; 3]> = list
+        .iter()
+        .map(|v| parse_vector(path, "space directions", v))
+        .collect::<Result<Vec<_>, _>>()?
+        .into_iter()
+        .collect::<Option<Vec<_>>>()
+        .filter(|a| a.len() == 3)
+        .ok_or_else(|| {
+            invalid(
+                path,
+                "space directions",
+                directions,
+                "three vectors, one per axis (no \"none\": mcube reads scalar 3-D volumes)",
+            )
+        })?;
+    Ok(Geometry::Affine { origin: to_lps(origin), axes: [to_lps(axes[0]), to_lps(axes[1]), to_lps(axes[2])] })
+}
+
+/// The data files: `None` for data attached after the header.
+fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
+    let path = &h.path;
+    let Some(spec) = h.get(&["data file", "datafile"]) else { return Ok(None) };
+    let folder = path.parent().unwrap_or(Path::new("."));
+    let resolve = |name: &str| {
+        let p = Path::new(name);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            folder.join(p)
+        }
+    };
+    if spec.starts_with("LIST") {
+        let list = h.get(&["data file list"]).unwrap_or_default();
+        let files: Vec<PathBuf> =
+            list.lines().map(str::trim).filter(|l| !l.is_empty()).map(resolve).collect();
+        if files.is_empty() {
+            return Err(invalid(
+                path,
+                "data file",
+                "LIST with no file names after it",
+                "one file name per line",
+            ));
+        }
+        return Ok(Some(files));
+    }
+    let parts: Vec<&str> = spec.split_whitespace().collect();
+    if parts.len() >= 4 && parts[0].contains('%') {
+        let numbers: Vec<i64> = parts[1..4]
+            .iter()
+            .map(|p| p.parse::<i64>())
+            .collect::<Result<_, _>>()
+            .map_err(|_| invalid(path, "data file", spec, "a format, then integer min, max and step"))?;
+        let (min, max, step) = (numbers[0], numbers[1], numbers[2]);
+        if step == 0 || (max - min).signum() * step.signum() < 0 || (max - min) / step > 1_000_000 {
+            return Err(invalid(path, "data file", spec, "min max step that reach max from min"));
+        }
+        let count = (max - min) / step + 1;
+        let files = (0..count)
+            .map(|i| format_number(parts[0], min + i * step).map(|n| resolve(&n)))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| invalid(path, "data file", spec, "one %d (optionally %0Nd) in the file name"))?;
+        return Ok(Some(files));
+    }
+    Ok(Some(vec![resolve(spec)]))
+}
+
+/// Substitutes `n` for the one `%d`, `%Nd` or `%0Nd` in `format`.
+pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
+    let start = format.find('%')?;
+    let rest = &format[start + 1..];
+    let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+    if rest.as_bytes().get(digits) != Some(&b'd') || rest[digits + 1..].contains('%') {
+        return None;
+    }
+    let spec = &rest[..digits];
+    let width: usize = spec.parse().unwrap_or(0);
+    let number = if spec.starts_with('0') { format!("{n:0width$}") } else { format!("{n:width$}") };
+    Some(format!("{}{number}{}", &format[..start], &rest[digits + 1..]))
+}
+
+/// Reads `count` samples from one data stream: line skip on the stored bytes, then byte skip
+/// after decompression (from the end for -1, raw only).
+fn read_part(
+    path: &Path,
+    mut reader: Box<dyn BufRead>,
+    file_len: Option<u64>,
+    line_skip: u64,
+    byte_skip: i64,
+    encoding: Encoding,
+    layout: SampleLayout,
+) -> Result<Samples, ReadError> {
+    let SampleLayout { count, sample_type, endian } = layout;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let bytes = layout.bytes();
+    let mut line = Vec::new();
+    let mut consumed = 0u64;
+    for _ in 0..line_skip {
+        line.clear();
+        consumed += reader.read_until(b'\n', &mut line).map_err(read_error)? as u64;
+    }
+    let mut data: Box<dyn Read> = match encoding {
+        Encoding::Raw => reader,
+        Encoding::Gzip => Box::new(flate2::bufread::MultiGzDecoder::new(reader)),
+    };
+    let skip = if byte_skip == -1 {
+        let Some(len) = file_len else {
+            return Err(invalid(path, "byte skip", -1, "-1 only for data in its own file"));
+        };
+        len.checked_sub(consumed + bytes).ok_or(ReadError::Truncated {
+            path: path.to_path_buf(),
+            expected: bytes,
+            found: len.saturating_sub(consumed),
+        })?
+    } else {
+        byte_skip as u64
+    };
+    let skipped = std::io::copy(&mut data.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+    let samples = read_samples(&mut data, count, sample_type, endian).map_err(read_error)?;
+    if skipped < skip || samples.len() < count {
+        let found = (samples.len() * sample_type.width()) as u64;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
+    }
+    Ok(samples)
+}
+
+/// Reads a 3-D scalar NRRD volume, data attached or detached.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
+/// and the value for anything outside the module comment's list; `UnsupportedSampleType`;
+/// `TooLarge`; `Truncated` naming the data file that ends early; `InvalidVolume`.
+pub fn read_nrrd(path: &Path) -> Result<Volume, ReadError> {
+    let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
+    let h = read_header(path, &mut reader)?;
+    let dimension = h.required("dimension")?;
+    if dimension != "3" {
+        return Err(invalid(path, "dimension", dimension, "3 (mcube reads scalar 3-D volumes)"));
+    }
+    let sample_type = sample_type(path, h.required("type")?)?;
+    let sizes_text = h.required("sizes")?;
+    let sizes: Vec<usize> = sizes_text
+        .split_whitespace()
+        .map(|s| s.parse::<usize>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| invalid(path, "sizes", sizes_text, "three positive integers"))?;
+    let dims: [usize; 3] =
+        sizes.try_into().map_err(|_| invalid(path, "sizes", sizes_text, "three positive integers"))?;
+    let encoding = encoding(path, h.required("encoding")?)?;
+    let endian = match (h.get(&["endian"]), sample_type.width()) {
+        (Some("little"), _) => Endian::Little,
+        (Some("big"), _) => Endian::Big,
+        (Some(other), _) => return Err(invalid(path, "endian", other, "little or big")),
+        (None, 1) => Endian::Little,
+        (None, _) => {
+            return Err(invalid(path, "endian", "missing", "little or big (required for multi-byte types)"))
+        }
+    };
+    let number = |names: &[&str], field: &'static str| -> Result<i64, ReadError> {
+        match h.get(names) {
+            None => Ok(0),
+            Some(v) => v
+                .parse::<i64>()
+                .ok()
+                .filter(|n| *n >= -1)
+                .ok_or_else(|| invalid(path, field, v, "an integer from -1 up")),
+        }
+    };
+    let line_skip = number(&["line skip", "lineskip"], "line skip")?;
+    let byte_skip = number(&["byte skip", "byteskip"], "byte skip")?;
+    if line_skip < 0 {
+        return Err(invalid(path, "line skip", line_skip, "0 or more"));
+    }
+    if byte_skip == -1 && encoding != Encoding::Raw {
+        return Err(invalid(path, "byte skip", -1, "0 or more with gzip encoding (-1 is for raw data only)"));
+    }
+    let geometry = geometry(&h)?;
+    Volume::check_layout(dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
+    sample_bytes(path, &dims, sample_type.width())?;
+    let count: usize = dims.iter().product();
+    let samples = match data_files(&h)? {
+        None => read_part(
+            path,
+            Box::new(reader),
+            None,
+            line_skip as u64,
+            byte_skip,
+            encoding,
+            SampleLayout { count, sample_type, endian },
+        )?,
+        Some(files) => {
+            if count % files.len() != 0 {
+                return Err(invalid(
+                    path,
+                    "data file",
+                    format!("{} files", files.len()),
+                    "a number of files that divides the sample count",
+                ));
+            }
+            let per_file = count / files.len();
+            let mut all: Option<Samples> = None;
+            for file in &files {
+                let f = open(file)?;
+                let len =
+                    f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
+                let part_reader = Box::new(BufReader::with_capacity(1 << 20, f));
+                let part = read_part(
+                    file,
+                    part_reader,
+                    Some(len),
+                    line_skip as u64,
+                    byte_skip,
+                    encoding,
+                    SampleLayout { count: per_file, sample_type, endian },
+                )?;
+                match &mut all {
+                    None => all = Some(part),
+                    Some(a) => {
+                        a.append(part);
+                    }
+                }
+            }
+            all.unwrap_or(Samples::U8(Vec::new()))
+        }
+    };
+    Volume::new(dims, samples, geometry, Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formats_fill_in_numbers() {
+        assert_eq!(format_number("quarter.%d", 7).as_deref(), Some("quarter.7"));
+        assert_eq!(format_number("s%03d.raw", 7).as_deref(), Some("s007.raw"));
+        assert_eq!(format_number("s%d%d", 7), None);
+        assert_eq!(format_number("s%s", 7), None);
+    }
+
+    #[test]
+    fn vector_lists_split_on_outer_spaces() {
+        assert_eq!(vector_list("(1, 0,0) (0,1,0)  none"), ["(1,0,0)", "(0,1,0)", "none"]);
+    }
+}
