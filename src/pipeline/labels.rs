@@ -147,7 +147,10 @@ fn mesh_one(
     let mut kept = true;
     match prepare(config, &mut mesh, &mut summary, &quiet) {
         Ok(()) => {}
-        Err(Error::GateFailed { .. }) => kept = false,
+        Err(Error::GateFailed { defects, .. }) => {
+            summary.defects = defects;
+            kept = false;
+        }
         Err(e) => return Err(e),
     }
     if kept {
