@@ -290,7 +290,7 @@ pub(super) fn read_image_stack(
     let dims = [first.width, first.height, files.len()];
     Volume::check_layout(dims, &Geometry::scaled(spacing))
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
-    super::raw::sample_bytes(input, &dims, 8)?;
+    super::raw::sample_bytes(input, &dims, first.samples.width())?;
     let check = |k: usize| -> Result<Samples, ReadError> {
         let slice = decode_slice(&files[k], kind_of_file(&files[k])?)?;
         if slice.width != first.width

@@ -144,6 +144,16 @@ impl Samples {
         self.len() == 0
     }
 
+    /// Bytes per sample.
+    pub fn width(&self) -> usize {
+        match self {
+            Samples::U8(_) | Samples::I8(_) => 1,
+            Samples::U16(_) | Samples::I16(_) => 2,
+            Samples::U32(_) | Samples::I32(_) | Samples::F32(_) => 4,
+            Samples::F64(_) => 8,
+        }
+    }
+
     /// Appends `more` when it holds the same sample type; returns whether it did.
     pub fn append(&mut self, more: Samples) -> bool {
         match (self, more) {
