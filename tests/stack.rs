@@ -328,6 +328,12 @@ fn stacks_refuse_what_they_cannot_read() {
     let err = read_stack(colour.path(), &StackOptions { spacing_mm: Some([1.0; 3]), raw: None }).unwrap_err();
     assert!(matches!(err, ReadError::UnsupportedImage { .. }), "{err}");
     assert!(err.to_string().contains("grayscale"), "{err}");
+    // An ImageJ hyperstack (two channels between the slices) is not one volume.
+    let hyper = colour.path().join("hyper.tif");
+    let description = "ImageJ=1.54f\nimages=4\nchannels=2\nslices=2\nhyperstack=true\nunit=mm\nspacing=1\n";
+    write_tiff_i16(&hyper, 2, 2, &[&[1; 4], &[2; 4], &[3; 4], &[4; 4]], Some(description));
+    let err = read_stack(&hyper, &StackOptions::default()).unwrap_err();
+    assert!(err.to_string().contains("2 channels"), "{err}");
     // A single-page TIFF file is not a volume.
     let single = colour.path().join("one.tif");
     write_tiff_i16(&single, 2, 2, &[&[1, 2, 3, 4]], None);

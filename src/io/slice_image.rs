@@ -6,6 +6,7 @@
 //! 16-bit TIFF and has no API for the pages of a multi-page TIFF (docs/formats.md). Colour,
 //! palette, alpha, 1- to 4-bit and white-is-zero images are refused with a message, never
 //! converted: a converted value would not be the value that was measured.
+//! An ImageJ hyperstack (channels or time points between the slices) is refused too.
 //!
 //! Spacing: `--spacing` when given. Otherwise TIFF says it: the pixel size from
 //! XResolution/YResolution in the ResolutionUnit (inch or centimetre), or in the `unit=` of
@@ -183,16 +184,39 @@ fn rational(value: tiff::decoder::ifd::Value) -> Option<f64> {
     (v.is_finite() && v > 0.0).then_some(v)
 }
 
-fn tagged_spacing<R: Read + Seek>(decoder: &mut Decoder<R>) -> Option<TaggedSpacing> {
-    let x = decoder.find_tag(Tag::XResolution).ok().flatten().and_then(rational)?;
-    let y = decoder.find_tag(Tag::YResolution).ok().flatten().and_then(rational).unwrap_or(x);
-    let description = decoder
+/// The ImageJ description of the current page (it starts with `ImageJ=`), if any.
+fn imagej_description<R: Read + Seek>(decoder: &mut Decoder<R>) -> Option<String> {
+    decoder
         .find_tag(Tag::ImageDescription)
         .ok()
         .flatten()
         .and_then(|v| v.into_string().ok())
-        .filter(|d| d.starts_with("ImageJ="));
-    if let Some(d) = description {
+        .filter(|d| d.starts_with("ImageJ="))
+}
+
+/// An ImageJ hyperstack holds channels or time points between its slices: refused, since its
+/// pages are not one volume.
+fn check_hyperstack<R: Read + Seek>(decoder: &mut Decoder<R>, path: &Path) -> Result<(), ReadError> {
+    let Some(d) = imagej_description(decoder) else { return Ok(()) };
+    let count = |key: &str| {
+        d.lines().find_map(|l| l.strip_prefix(key)).and_then(|v| v.trim().parse::<u64>().ok()).unwrap_or(1)
+    };
+    let (channels, frames) = (count("channels="), count("frames="));
+    if channels > 1 || frames > 1 {
+        return Err(unsupported(
+            path,
+            format!(
+                "an ImageJ hyperstack with {channels} channels and {frames} time points; save one channel at one time point as a stack"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn tagged_spacing<R: Read + Seek>(decoder: &mut Decoder<R>) -> Option<TaggedSpacing> {
+    let x = decoder.find_tag(Tag::XResolution).ok().flatten().and_then(rational)?;
+    let y = decoder.find_tag(Tag::YResolution).ok().flatten().and_then(rational).unwrap_or(x);
+    if let Some(d) = imagej_description(decoder) {
         let field = |key: &str| d.lines().find_map(|l| l.strip_prefix(key)).map(str::trim);
         let mm = field("unit=").and_then(unit_mm)?;
         let slice_mm =
@@ -323,6 +347,7 @@ pub(super) fn read_multipage_tiff(
         return Err(ReadError::SingleImage { path: input.to_path_buf(), what: "PNG image" });
     }
     let mut decoder = open_tiff(input)?;
+    check_hyperstack(&mut decoder, input)?;
     let tagged = tagged_spacing(&mut decoder);
     let first = decode_tiff_page(&mut decoder, input, 0)?;
     if !decoder.more_images() {
