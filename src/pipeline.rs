@@ -256,6 +256,33 @@ pub struct Summary {
     pub prep: Vec<StageRecord>,
 }
 
+impl Summary {
+    /// The summary of `mesh` as extracted from `volume` (values spanning `value_range`) at
+    /// `iso`: its counts, area and volume; nothing checked, written or timed yet.
+    fn of_extracted(volume: &Volume, mesh: &Mesh, value_range: (f64, f64), iso: f64) -> Summary {
+        let (area, enclosed) = mesh::area_and_volume(mesh);
+        Summary {
+            dims: volume.dims(),
+            sample_type: volume.samples().type_name(),
+            spacing_mm: volume.spacing_mm(),
+            value_range,
+            iso,
+            triangle_count: mesh.triangle_count(),
+            vertex_count: mesh.vertex_count(),
+            extracted: (mesh.triangle_count(), mesh.vertex_count()),
+            area,
+            volume: enclosed,
+            report: None,
+            center_offset: None,
+            input: InputInfo::default(),
+            bytes_written: 0,
+            defects: Vec::new(),
+            timings: Timings::default(),
+            prep: Vec::new(),
+        }
+    }
+}
+
 /// How far a stage's output is from the surface before smoothing (after component
 /// selection): volume and area change in percent, and the deviation.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -546,26 +573,8 @@ pub fn extract(config: &Config, volume: &Volume, progress: &dyn Progress) -> Res
     if mesh.is_empty() && !config.allow_empty {
         return Err(Error::EmptySurface { iso: config.iso });
     }
-    let (area, enclosed) = mesh::area_and_volume(&mesh);
-    let summary = Summary {
-        dims: volume.dims(),
-        sample_type: volume.samples().type_name(),
-        spacing_mm: volume.spacing_mm(),
-        value_range: (min, max),
-        iso: config.iso,
-        triangle_count: mesh.triangle_count(),
-        vertex_count: mesh.vertex_count(),
-        extracted: (mesh.triangle_count(), mesh.vertex_count()),
-        area,
-        volume: enclosed,
-        report: None,
-        center_offset: None,
-        input: InputInfo::default(),
-        bytes_written: 0,
-        defects: Vec::new(),
-        timings,
-        prep: Vec::new(),
-    };
+    let mut summary = Summary::of_extracted(volume, &mesh, (min, max), config.iso);
+    summary.timings = timings;
     Ok((mesh, summary))
 }
 

@@ -24,19 +24,7 @@ pub struct OutputInfo {
 }
 
 fn bounding_box(mesh: &Mesh, placement: &Placement) -> Value {
-    if mesh.positions.is_empty() {
-        return Value::Null;
-    }
-    let mut lo = [f32::INFINITY; 3];
-    let mut hi = [f32::NEG_INFINITY; 3];
-    for p in &mesh.positions {
-        let q = placement.apply(*p);
-        for k in 0..3 {
-            lo[k] = lo[k].min(q[k]);
-            hi[k] = hi[k].max(q[k]);
-        }
-    }
-    json!({ "min": lo, "max": hi })
+    placement.bounds(mesh).map_or(Value::Null, |(lo, hi)| json!({ "min": lo, "max": hi }))
 }
 
 fn deviation(d: &mesh::Deviation) -> Value {

@@ -15,7 +15,7 @@
 //! world frame, which is LPS. `AnatomicalOrientation` is not used for geometry (ITK
 //! ignores it too).
 
-use super::raw::{read_samples, sample_bytes, SampleLayout};
+use super::raw::{read_samples, read_split, sample_bytes, SampleLayout};
 use super::{open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
@@ -277,38 +277,13 @@ pub fn read_metaimage(path: &Path) -> Result<Volume, ReadError> {
             compressed,
             SampleLayout { count, sample_type, endian },
         )?,
-        Some(files) => {
-            if count % files.len() != 0 {
-                return Err(invalid(
-                    path,
-                    "ElementDataFile",
-                    format!("{} files", files.len()),
-                    "a number of files that divides the sample count",
-                ));
-            }
-            let per_file = count / files.len();
-            let mut all: Option<Samples> = None;
-            for file in &files {
-                let f = open(file)?;
-                let len =
-                    f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
-                let part = read_part(
-                    file,
-                    Box::new(BufReader::with_capacity(1 << 20, f)),
-                    Some(len),
-                    header_size,
-                    compressed,
-                    SampleLayout { count: per_file, sample_type, endian },
-                )?;
-                match &mut all {
-                    None => all = Some(part),
-                    Some(a) => {
-                        a.append(part);
-                    }
-                }
-            }
-            all.unwrap_or(Samples::U8(Vec::new()))
-        }
+        Some(files) => read_split(
+            path,
+            "ElementDataFile",
+            &files,
+            SampleLayout { count, sample_type, endian },
+            &|file, reader, len, share| read_part(file, reader, Some(len), header_size, compressed, share),
+        )?,
     };
     Volume::new(dims, samples, geometry, Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })

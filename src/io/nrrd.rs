@@ -16,7 +16,7 @@
 //! `3D-right-handed`, `3D-left-handed`, or only `spacings`) is taken as LPS, with a note.
 //! Key/value pairs (`key:=value`) and comments are ignored.
 
-use super::raw::{read_samples, sample_bytes, SampleLayout};
+use super::raw::{read_samples, read_split, sample_bytes, SampleLayout};
 use super::{open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
@@ -456,40 +456,15 @@ pub fn read_nrrd(path: &Path) -> Result<Volume, ReadError> {
             encoding,
             SampleLayout { count, sample_type, endian },
         )?,
-        Some(files) => {
-            if count % files.len() != 0 {
-                return Err(invalid(
-                    path,
-                    "data file",
-                    format!("{} files", files.len()),
-                    "a number of files that divides the sample count",
-                ));
-            }
-            let per_file = count / files.len();
-            let mut all: Option<Samples> = None;
-            for file in &files {
-                let f = open(file)?;
-                let len =
-                    f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
-                let part_reader = Box::new(BufReader::with_capacity(1 << 20, f));
-                let part = read_part(
-                    file,
-                    part_reader,
-                    Some(len),
-                    line_skip as u64,
-                    byte_skip,
-                    encoding,
-                    SampleLayout { count: per_file, sample_type, endian },
-                )?;
-                match &mut all {
-                    None => all = Some(part),
-                    Some(a) => {
-                        a.append(part);
-                    }
-                }
-            }
-            all.unwrap_or(Samples::U8(Vec::new()))
-        }
+        Some(files) => read_split(
+            path,
+            "data file",
+            &files,
+            SampleLayout { count, sample_type, endian },
+            &|file, reader, len, share| {
+                read_part(file, reader, Some(len), line_skip as u64, byte_skip, encoding, share)
+            },
+        )?,
     };
     Volume::new(dims, samples, geometry, Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })

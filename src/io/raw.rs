@@ -102,6 +102,47 @@ impl SampleLayout {
     }
 }
 
+/// Reads one data file's share of the samples: (the file, its opened stream, its length in
+/// bytes, the share).
+pub(super) type ReadPart<'a> =
+    dyn Fn(&Path, Box<dyn std::io::BufRead>, u64, SampleLayout) -> Result<Samples, ReadError> + 'a;
+
+/// Reads the samples of a volume split evenly over `files` (the data-file lists and
+/// patterns of NRRD and MetaImage), in order: `read_part` reads one file's share from the
+/// opened file, given its length. `field` names the header field in the error for a file
+/// count that does not divide the samples.
+pub(super) fn read_split(
+    header: &Path,
+    field: &'static str,
+    files: &[std::path::PathBuf],
+    layout: SampleLayout,
+    read_part: &ReadPart<'_>,
+) -> Result<Samples, ReadError> {
+    if files.is_empty() || layout.count % files.len() != 0 {
+        return Err(ReadError::InvalidHeader {
+            path: header.to_path_buf(),
+            field,
+            found: format!("{} files", files.len()),
+            expected: "a number of files that divides the sample count",
+        });
+    }
+    let share = SampleLayout { count: layout.count / files.len(), ..layout };
+    let mut all: Option<Samples> = None;
+    for file in files {
+        let f = open(file)?;
+        let len = f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
+        let part = read_part(file, Box::new(std::io::BufReader::with_capacity(1 << 20, f)), len, share)?;
+        match &mut all {
+            None => all = Some(part),
+            // Every part is decoded to `layout.sample_type`, so the types match.
+            Some(a) => {
+                a.append(part);
+            }
+        }
+    }
+    Ok(all.unwrap_or(Samples::U8(Vec::new())))
+}
+
 /// Reads `count` samples of the given type and byte order from `reader`, decoding block
 /// by block into the final buffer (no second copy of the volume). The buffer grows only as
 /// data arrives, so a stream shorter than declared never causes a large allocation; the

@@ -316,7 +316,8 @@ pub(super) fn read_image_stack(
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
     super::raw::sample_bytes(input, &dims, first.samples.width())?;
     let check = |k: usize| -> Result<Samples, ReadError> {
-        let slice = decode_slice(&files[k], kind_of_file(&files[k])?)?;
+        // Every slice shares the first one's extension (its name pattern), so its kind too.
+        let slice = decode_slice(&files[k], kind)?;
         if slice.width != first.width
             || slice.height != first.height
             || slice.samples.type_name() != first.samples.type_name()

@@ -64,21 +64,25 @@ impl Placement {
     /// The frame, translated so that the bounding box of `mesh` in that frame is centred at
     /// the origin (the offset is the centre before the translation).
     pub fn centred(frame: Frame, mesh: &Mesh) -> Placement {
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in &mesh.positions {
-            let q = frame.apply(*p);
+        let offset = match Placement::new(frame).bounds(mesh) {
+            None => [0.0; 3],
+            Some((lo, hi)) => [0, 1, 2].map(|k| ((f64::from(lo[k]) + f64::from(hi[k])) / 2.0) as f32),
+        };
+        Placement { frame, offset }
+    }
+
+    /// The smallest and largest written coordinate per axis of `mesh`; `None` when it has
+    /// no vertices.
+    pub fn bounds(&self, mesh: &Mesh) -> Option<([f32; 3], [f32; 3])> {
+        let first = self.apply(*mesh.positions.first()?);
+        Some(mesh.positions.iter().fold((first, first), |(mut lo, mut hi), p| {
+            let q = self.apply(*p);
             for k in 0..3 {
                 lo[k] = lo[k].min(q[k]);
                 hi[k] = hi[k].max(q[k]);
             }
-        }
-        let offset = if mesh.positions.is_empty() {
-            [0.0; 3]
-        } else {
-            [0, 1, 2].map(|k| ((f64::from(lo[k]) + f64::from(hi[k])) / 2.0) as f32)
-        };
-        Placement { frame, offset }
+            (lo, hi)
+        }))
     }
 
     /// The written position of internal position `p`.

@@ -8,7 +8,7 @@
 //! a single mesh (`prepare`, `check_and_write`), to `<folder>/label_<n>.<ext>` or to the
 //! label's sanitised name. The output does not depend on the thread count.
 
-use super::{check_and_write, prepare, Config, Destination, Error, InputInfo, Progress, Summary, Timings};
+use super::{check_and_write, prepare, Config, Destination, Error, InputInfo, Progress, Summary};
 use crate::io::{self, Frame};
 use crate::mc33::{self, Space};
 use crate::mesh;
@@ -103,33 +103,6 @@ fn present_list(boxes: &[LabelBox]) -> String {
     format!("{} .. {} ({} labels)", labels[..SHOWN - 1].join(", "), labels[labels.len() - 1], labels.len())
 }
 
-/// A summary for one label's mesh, as `extract` makes one for a single mesh.
-fn label_summary(volume: &Volume, mesh: &mesh::Mesh, input: &InputInfo, extract_seconds: f64) -> Summary {
-    let (area, enclosed) = mesh::area_and_volume(mesh);
-    Summary {
-        dims: volume.dims(),
-        sample_type: volume.samples().type_name(),
-        spacing_mm: volume.spacing_mm(),
-        value_range: (0.0, 1.0),
-        iso: 0.5,
-        triangle_count: mesh.triangle_count(),
-        vertex_count: mesh.vertex_count(),
-        extracted: (mesh.triangle_count(), mesh.vertex_count()),
-        area,
-        volume: enclosed,
-        report: None,
-        input: input.clone(),
-        bytes_written: 0,
-        defects: Vec::new(),
-        center_offset: None,
-        timings: Timings {
-            extract: std::time::Duration::from_secs_f64(extract_seconds),
-            ..Timings::default()
-        },
-        prep: Vec::new(),
-    }
-}
-
 /// Meshes one label and writes it.
 fn mesh_one(
     config: &Config,
@@ -142,7 +115,9 @@ fn mesh_one(
     let started = Instant::now();
     let space = if config.frame == Frame::Voxel { Space::Index } else { Space::Patient };
     let mut mesh = mc33::extract_label(volume, region, space)?;
-    let mut summary = label_summary(volume, &mesh, input, started.elapsed().as_secs_f64());
+    let mut summary = Summary::of_extracted(volume, &mesh, (0.0, 1.0), 0.5);
+    summary.input = input.clone();
+    summary.timings.extract = started.elapsed();
     let quiet = super::NoProgress;
     let mut kept = true;
     match prepare(config, &mut mesh, &mut summary, &quiet) {
@@ -168,15 +143,7 @@ fn mesh_one(
             Err(e) => return Err(e),
         }
     }
-    let placement = io::Placement::new(config.frame);
-    let bounding_box = mesh.positions.iter().map(|p| placement.apply(*p)).fold(None, |acc, q| {
-        let (mut lo, mut hi) = acc.unwrap_or((q, q));
-        for k in 0..3 {
-            lo[k] = lo[k].min(q[k]);
-            hi[k] = hi[k].max(q[k]);
-        }
-        Some((lo, hi))
-    });
+    let bounding_box = io::Placement::new(config.frame).bounds(&mesh);
     Ok(LabelResult {
         bounding_box,
         label: region.label,
