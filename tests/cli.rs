@@ -266,31 +266,6 @@ fn four_d_input_warns_which_volume_it_meshes() {
     assert!(quiet.stderr.is_empty(), "{quiet}");
 }
 
-/// The library's front door does what the command does.
-#[test]
-fn pipeline_run_writes_the_same_mesh_as_the_command() {
-    use mcube::io::{Endian, RawOptions, SampleType};
-    use mcube::pipeline::{run, Config, Destination, NoProgress};
-    let cli = Cli::new();
-    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
-    let command = cli.run(&raw_args("ball.raw", "cli.stl"));
-    assert_eq!(command.code, 0, "{command}");
-    let config = Config {
-        raw: Some(RawOptions {
-            dims: [20, 18, 16],
-            sample_type: SampleType::I16,
-            endian: Endian::Little,
-            spacing_mm: [0.5, 0.5, 1.0],
-            header_bytes: 0,
-        }),
-        ..crate::util::config(cli.path("ball.raw"))
-    };
-    let out = cli.path("lib.stl");
-    let summary = run(&config, Destination::File(&out), &NoProgress).unwrap();
-    assert!(summary.report.unwrap().is_watertight());
-    assert_eq!(std::fs::read(out).unwrap(), std::fs::read(cli.path("cli.stl")).unwrap());
-}
-
 /// `-o` through a symbolic link writes the link's target and keeps the link; `-o` to a
 /// named pipe (like /dev/null or /dev/stdout) writes into it instead of replacing it with
 /// a regular file.

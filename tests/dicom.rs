@@ -202,7 +202,7 @@ fn the_mesh_command_reads_a_dicom_folder_and_says_which_series() {
     assert!(run.stderr.contains("one slice position"), "{run}");
     let run = cli.run(&[dir.to_str().unwrap(), "--series", "77", "--iso", "300", "-o", "none.stl"]);
     assert_eq!(run.code, 1, "{run}");
-    assert!(run.stderr.contains("no series matches --series 77") && run.stderr.contains("201"), "{run}");
+    assert!(run.stderr.contains("no series matches the choice 77") && run.stderr.contains("201"), "{run}");
     assert_eq!(cli.files(), vec!["bone.stl"]);
     // DICOM options on other input are an error, not ignored.
     write_raw_i16(&cli.path("x.raw"), &[0; 8]);

@@ -271,7 +271,7 @@ fn estimates_match_the_written_sizes() {
     let placement = Placement::new(Frame::Ras);
     for normals in [false, true] {
         let vn: Vec<[f32; 3]> = if normals {
-            mcube::mc33::vertex_normals(
+            mcube::mc33::gradient_normals(
                 &volume,
                 &mcube::mc33::extract(
                     &volume,
@@ -279,7 +279,7 @@ fn estimates_match_the_written_sizes() {
                 )
                 .unwrap()
                 .positions,
-                true,
+                mcube::mc33::Space::Patient,
             )
         } else {
             Vec::new()

@@ -5,7 +5,7 @@
 use crate::util::*;
 use mcube::io::MeshFormat;
 use mcube::mesh::{area_and_volume, Mesh};
-use mcube::pipeline::{check_and_write, Config, Destination, Error, NoProgress, Summary};
+use mcube::pipeline::{check_and_write, Destination, Error, Settings, Silent, Summary};
 
 fn tetrahedron() -> Mesh {
     Mesh {
@@ -14,8 +14,8 @@ fn tetrahedron() -> Mesh {
     }
 }
 
-fn config(strict: bool) -> Config {
-    Config { format: MeshFormat::PlyBinary, strict, ..crate::util::config("in.nii") }
+fn settings(strict: bool) -> Settings {
+    Settings { format: MeshFormat::PlyBinary, strict, ..Settings::default() }
 }
 
 fn summary(mesh: &Mesh) -> Summary {
@@ -31,8 +31,10 @@ fn summary(mesh: &Mesh) -> Summary {
         extracted: (mesh.triangle_count(), mesh.vertex_count()),
         area,
         volume,
-        report: None,
+        findings: None,
         center_offset: None,
+        bounding_box: None,
+        components: Vec::new(),
         input: Default::default(),
         bytes_written: 0,
         defects: Vec::new(),
@@ -68,7 +70,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
     for (name, mesh, expected) in cases {
         let out = cli.path("out.ply");
         let mut s = summary(&mesh);
-        match check_and_write(&config(true), &mesh, None, &mut s, Destination::File(&out), &NoProgress) {
+        match check_and_write(&settings(true), &mesh, None, &mut s, Destination::File(&out), &Silent) {
             Err(Error::GateFailed { defects, after }) => {
                 assert_eq!(after, "extraction");
                 assert!(defects.iter().any(|d| d.contains(expected)), "{name}: {defects:?}")
@@ -78,7 +80,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
         assert!(cli.files().is_empty(), "{name}: {:?} left behind", cli.files());
         // Without strict the file is written and the defects are in the summary.
         let mut s = summary(&mesh);
-        check_and_write(&config(false), &mesh, None, &mut s, Destination::File(&out), &NoProgress).unwrap();
+        check_and_write(&settings(false), &mesh, None, &mut s, Destination::File(&out), &Silent).unwrap();
         assert!(s.defects.iter().any(|d| d.contains(expected)), "{name}: {:?}", s.defects);
         assert!(s.bytes_written > 0 && out.exists());
         std::fs::remove_file(&out).unwrap();
@@ -86,7 +88,7 @@ fn each_defect_fails_the_strict_gate_and_keeps_no_file() {
     // A good mesh passes the strict gate.
     let mesh = tetrahedron();
     let mut s = summary(&mesh);
-    check_and_write(&config(true), &mesh, None, &mut s, Destination::File(&cli.path("ok.ply")), &NoProgress)
+    check_and_write(&settings(true), &mesh, None, &mut s, Destination::File(&cli.path("ok.ply")), &Silent)
         .unwrap();
     assert_eq!((s.defects.len(), s.bytes_written), (0, std::fs::metadata(cli.path("ok.ply")).unwrap().len()));
 }

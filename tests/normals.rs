@@ -4,11 +4,11 @@
 use crate::util::*;
 use mcube::io::{Frame, MeshFormat};
 use mcube::mc33::{extract, ExtractOptions};
-use mcube::pipeline::{vertex_normals, Config};
+use mcube::pipeline::{field_normals, Settings};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 
-fn config(frame: Frame) -> Config {
-    Config { frame, format: MeshFormat::PlyBinary, normals: true, ..crate::util::config("ball") }
+fn settings(frame: Frame) -> Settings {
+    Settings { frame, format: MeshFormat::PlyBinary, normals: true, ..Settings::default() }
 }
 
 /// A ball of radius 7 mm at `centre` (patient space), sampled through `geometry`.
@@ -23,7 +23,7 @@ fn ball(geometry: Geometry, dims: [usize; 3], centre: [f64; 3]) -> Volume {
 
 fn assert_radial(volume: &Volume, centre: [f64; 3]) {
     let mesh = extract(volume, &ExtractOptions::new()).unwrap();
-    let normals = vertex_normals(&config(Frame::Lps), volume, &mesh).unwrap();
+    let normals = field_normals(&settings(Frame::Lps), volume, &mesh).unwrap();
     assert_eq!(normals.len(), mesh.positions.len());
     let mut worst: f64 = 1.0;
     for (p, n) in mesh.positions.iter().zip(&normals) {

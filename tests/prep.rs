@@ -79,6 +79,24 @@ fn noisy_ball(r: f64) -> (Volume, [f64; 3]) {
     (volume, c)
 }
 
+/// Triangles of `smoothed` whose normal points more than 90 degrees away from the same
+/// triangle's normal in `start` (the two share their connectivity).
+fn flipped_triangles(start: &Mesh, smoothed: &Mesh) -> usize {
+    let normal = |m: &Mesh, t: &[u32; 3]| {
+        let [a, b, c] = t.map(|i| m.positions[i as usize].map(f64::from));
+        let (u, w) = ([0, 1, 2].map(|k| b[k] - a[k]), [0, 1, 2].map(|k| c[k] - a[k]));
+        [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]]
+    };
+    start
+        .triangles
+        .iter()
+        .filter(|t| {
+            let (p, q) = (normal(start, t), normal(smoothed, t));
+            p[0] * q[0] + p[1] * q[1] + p[2] * q[2] < 0.0
+        })
+        .count()
+}
+
 /// Taubin and a plain Laplacian (the same lambda steps without the inflating mu steps) on a
 /// noisy ball: (volume change %, largest distance from the sphere before and after) for each.
 fn smooth_both(r: f64) -> [(f64, f64, f64); 2] {
@@ -91,7 +109,8 @@ fn smooth_both(r: f64) -> [(f64, f64, f64); 2] {
     let run = |options: SmoothOptions| {
         let mut m = raw.clone();
         let stats = smooth(&mut m, &options);
-        assert_eq!(stats.flipped_triangles, 0);
+        assert_eq!(flipped_triangles(&raw, &m), 0, "a triangle faces away from its start");
+        assert_eq!(stats.held_vertices == 0, stats.flips_repaired == 0, "{stats:?}");
         assert_watertight(&m);
         assert_eq!(m.triangles, raw.triangles, "smoothing changed the connectivity");
         (100.0 * (mcube::mesh::area_and_volume(&m).1 / v0 - 1.0), e0, sphere_error(&m, c, r))

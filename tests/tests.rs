@@ -11,6 +11,7 @@ mod cli;
 mod dicom;
 mod dicom_fixtures;
 mod formats;
+mod front_door;
 mod gate;
 mod headers;
 mod labels;

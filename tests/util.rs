@@ -24,29 +24,6 @@ pub fn sample(dims: [usize; 3], f: impl Fn([usize; 3]) -> f64) -> Vec<f64> {
     v
 }
 
-/// A pipeline configuration with the command's defaults (iso 0, capped, LPS, binary STL,
-/// checked), for `input`; tests change what they exercise with struct update syntax.
-pub fn config(input: impl Into<std::path::PathBuf>) -> mcube::pipeline::Config {
-    mcube::pipeline::Config {
-        input: input.into(),
-        input_format: None,
-        raw: None,
-        stack: Default::default(),
-        nifti: Default::default(),
-        dicom: Default::default(),
-        iso: 0.0,
-        cap: true,
-        frame: mcube::io::Frame::Lps,
-        format: mcube::io::MeshFormat::StlBinary,
-        center: false,
-        normals: false,
-        allow_empty: false,
-        check: true,
-        strict: false,
-        prep: Default::default(),
-    }
-}
-
 /// Extracts in index space with capping.
 pub fn extract_index(volume: &Volume, iso: f64) -> Mesh {
     extract(volume, &ExtractOptions::new().iso(iso).space(Space::Index)).unwrap()
@@ -54,7 +31,7 @@ pub fn extract_index(volume: &Volume, iso: f64) -> Mesh {
 
 /// Asserts the mesh is closed, manifold, oriented and clean, and returns its report.
 #[track_caller]
-pub fn assert_watertight(mesh: &Mesh) -> check::Report {
+pub fn assert_watertight(mesh: &Mesh) -> check::Findings {
     let r = check::validate(mesh);
     assert!(r.is_watertight(), "mesh is not watertight: {r:#?}");
     r

@@ -20,7 +20,7 @@ use std::path::PathBuf;
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 120 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl\n  mcube segmentation.nii.gz --labels --label-names names.txt -o organs/"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 12000 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl\n  mcube segmentation.nii.gz --labels --label-names names.txt -o organs/\n\nExit codes:\n  0  success (a mesh that failed its check without --strict is written, with a warning)\n  1  runtime failure: unreadable input, iso outside the data, unwritable output\n  2  usage error\n  3  the mesh failed the validation gate under --strict (no file is kept)"
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of

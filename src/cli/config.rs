@@ -6,7 +6,7 @@ use mcube::io::{
     SampleType, StackOptions,
 };
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
-use mcube::pipeline::{Config, Decimation, Prep};
+use mcube::pipeline::{Decimation, LabelSelection, Prep, Settings};
 use std::path::PathBuf;
 
 /// Where the mesh goes.
@@ -20,26 +20,34 @@ pub enum Output {
 
 /// A label-map run: which labels, the names file, the folder.
 #[derive(Debug)]
-pub struct LabelRequest {
-    pub only: Option<Vec<i64>>,
-    pub names_file: Option<PathBuf>,
-    pub folder: PathBuf,
+struct LabelRequest {
+    selection: LabelSelection,
+    folder: PathBuf,
 }
 
-/// Everything a mesh run needs.
+/// Where the mesh goes, as the user asked.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Destination {
+    /// One file, or standard output.
+    Mesh(Output),
+    /// A folder of label meshes.
+    Folder(PathBuf),
+    /// Nothing: print the sizes (`--estimate`).
+    Estimate,
+}
+
+/// Everything a run needs: the pipeline's settings, the job's paths, and what only the
+/// terminal cares about.
 #[derive(Debug)]
-pub struct Settings {
-    /// With --labels: the label run (then `output` is unused).
-    pub labels: Option<LabelRequest>,
-    pub config: Config,
-    pub output: Output,
+pub struct Request {
+    pub settings: Settings,
+    pub input: PathBuf,
+    pub destination: Destination,
+    /// Where the JSON report goes.
+    pub report: Option<Output>,
     pub threads: Option<usize>,
     pub quiet: bool,
     pub verbose: bool,
-    /// Where the JSON report goes.
-    pub report: Option<Output>,
-    /// Print counts and sizes instead of writing.
-    pub estimate: bool,
 }
 
 fn sample_type(d: DtypeArg) -> SampleType {
@@ -157,7 +165,8 @@ fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
             }
             Some(p) => p,
         };
-    Ok(Some(LabelRequest { only: args.label.take(), names_file: args.label_names.take(), folder }))
+    let selection = LabelSelection { only: args.label.take(), names_file: args.label_names.take() };
+    Ok(Some(LabelRequest { selection, folder }))
 }
 
 /// The name of an input format whose header carries its own layout and spacing.
@@ -239,7 +248,7 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
 }
 
 /// Resolves the arguments; `Err` is a usage error (exit code 2) with its message.
-pub fn settings(mut args: Args) -> Result<Settings, String> {
+pub fn request(mut args: Args) -> Result<Request, String> {
     let input = args.input.take().ok_or("an INPUT volume is required")?;
     let labels = label_request(&mut args)?;
     let iso = match (args.iso, &labels) {
@@ -285,10 +294,14 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
             "--report - and -o - would both write to standard output; send one of them to a file".into()
         );
     }
-    Ok(Settings {
-        labels,
-        config: Config {
-            input,
+    let destination = match (&labels, args.estimate, &output) {
+        (Some(l), _, _) => Destination::Folder(l.folder.clone()),
+        (None, true, _) => Destination::Estimate,
+        (None, false, o) => Destination::Mesh(o.clone()),
+    };
+    Ok(Request {
+        settings: Settings {
+            labels: labels.map(|l| l.selection),
             input_format: args.input_format.map(|f| match f {
                 FormatArg::Dicom => InputFormat::Dicom,
                 FormatArg::Nifti => InputFormat::Nifti,
@@ -313,11 +326,11 @@ pub fn settings(mut args: Args) -> Result<Settings, String> {
             strict,
             prep,
         },
-        output,
+        input,
+        destination,
+        report,
         threads: args.threads.map(usize::from),
         quiet: args.quiet,
         verbose: args.verbose,
-        report,
-        estimate: args.estimate,
     })
 }

@@ -1,18 +1,20 @@
 //! The command line: the only code that knows about clap, anyhow, the terminal, standard
-//! streams and progress bars. It resolves the arguments, runs the pipeline (on a thread
-//! pool of the requested size) and prints a one-line summary.
+//! streams and progress bars. It resolves the arguments into settings and a job, runs the
+//! job through `pipeline::run` (on a thread pool of the requested size) and prints what the
+//! outcome says; it strings no stages together itself.
 
 pub mod args;
 mod config;
 mod generate;
+mod hint;
 mod info;
 
 use anyhow::Context;
-use config::{Output, Settings};
+use config::{Destination, Output, Request};
 use indicatif::{ProgressBar, ProgressStyle};
 use mcube::io::Frame;
-use mcube::pipeline::{self, Destination, Progress, Summary};
-use std::io::{IsTerminal, Write};
+use mcube::pipeline::{self, Job, Observer, Outcome, Summary, Target};
+use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -25,7 +27,11 @@ impl log::Log for StderrLogger {
     }
     fn log(&self, record: &log::Record) {
         match record.level() {
-            log::Level::Error | log::Level::Warn => eprintln!("mcube: warning: {}", record.args()),
+            log::Level::Error | log::Level::Warn => eprintln!(
+                "mcube: warning: {}{}",
+                record.args(),
+                hint::for_log_target(record.target()).unwrap_or_default()
+            ),
             log::Level::Info => eprintln!("mcube: {}", record.args()),
             _ => {}
         }
@@ -35,12 +41,17 @@ impl log::Log for StderrLogger {
 
 static LOGGER: StderrLogger = StderrLogger;
 
-/// A progress bar on stderr, shown only when stderr is a terminal.
-struct Bar(Option<ProgressBar>);
+/// What the terminal shows while a job runs: a progress bar on stderr (only when stderr is
+/// a terminal) and, unless `--quiet`, a line as each mesh stage ends.
+struct Bar {
+    bar: Option<ProgressBar>,
+    quiet: bool,
+    frame: Frame,
+}
 
-impl Progress for Bar {
+impl Observer for Bar {
     fn stage(&self, name: &str) {
-        if let Some(bar) = &self.0 {
+        if let Some(bar) = &self.bar {
             // Scanning counts files, decoding and extraction slices; the other stages only
             // say what is running.
             let template = match name {
@@ -59,24 +70,33 @@ impl Progress for Bar {
         }
     }
     fn advance(&self, done: usize, total: usize) {
-        if let Some(bar) = &self.0 {
+        if let Some(bar) = &self.bar {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         }
     }
+    fn stage_done(&self, record: &pipeline::StageRecord) {
+        if self.quiet {
+            return;
+        }
+        let line = stage_line(record, self.frame);
+        match &self.bar {
+            Some(bar) => bar.suspend(|| eprintln!("mcube: {line}")),
+            None => eprintln!("mcube: {line}"),
+        }
+    }
 }
 
-fn bar(quiet: bool) -> Bar {
-    if quiet || !std::io::stderr().is_terminal() {
-        return Bar(None);
-    }
-    Bar(Some(ProgressBar::new(1)))
+fn bar(quiet: bool, frame: Frame) -> Bar {
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| ProgressBar::new(1));
+    Bar { bar, quiet, frame }
 }
 
 /// Runs the command. `Ok` carries the exit code; `Err` is a runtime failure (exit 1).
 ///
 /// # Errors
-/// Any pipeline error, with the step that failed as context.
+/// Any pipeline error, with the step that failed as context and the advice that names a
+/// flag.
 pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
     match args.command {
         Some(args::Command::Generate { what, shell }) => {
@@ -88,85 +108,119 @@ pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
         Some(args::Command::Info { input, stats, json }) => return info::info(&input, stats, json),
         None => {}
     }
-    let settings = match config::settings(args) {
-        Ok(s) => s,
+    let request = match config::request(args) {
+        Ok(r) => r,
         Err(message) => {
             eprintln!("mcube: {message}");
             return Ok(ExitCode::from(2));
         }
     };
-    if !settings.quiet {
+    if !request.quiet {
         let _ = log::set_logger(&LOGGER).map(|()| log::set_max_level(log::LevelFilter::Info));
     }
     let pool = {
         let mut builder = rayon::ThreadPoolBuilder::new();
-        if let Some(n) = settings.threads {
+        if let Some(n) = request.threads {
             builder = builder.num_threads(n);
         }
         builder.build().context("failed to start the worker threads")?
     };
-    match &settings.labels {
-        Some(request) => pool.install(|| mesh_labels(&settings, request)),
-        None => pool.install(|| mesh(&settings)),
+    pool.install(|| mesh(&request))
+}
+
+/// The job the request describes: its input, where the mesh and the report go, and the
+/// command line for the report.
+fn job(request: &Request) -> Job {
+    let output = match &request.destination {
+        Destination::Mesh(Output::File(path)) => pipeline::Output::File(path.clone()),
+        Destination::Mesh(Output::Stdout) => pipeline::Output::Stream(Box::new(std::io::stdout())),
+        Destination::Folder(path) => pipeline::Output::Folder(path.clone()),
+        Destination::Estimate => pipeline::Output::Estimate,
+    };
+    let report = request.report.as_ref().map(|target| match target {
+        Output::File(path) => Target::File(path.clone()),
+        Output::Stdout => Target::Stream(Box::new(std::io::stdout())),
+    });
+    Job { input: request.input.clone(), output, report, command_line: std::env::args().collect() }
+}
+
+/// Runs the job through the pipeline and prints its outcome.
+fn mesh(request: &Request) -> anyhow::Result<ExitCode> {
+    let started = Instant::now();
+    let settings = &request.settings;
+    let observer = bar(request.quiet, settings.frame);
+    let result = pipeline::run(settings, job(request), &observer);
+    if let Some(bar) = &observer.bar {
+        bar.finish_and_clear();
+    }
+    let outcome = match result {
+        Ok(outcome) => outcome,
+        // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
+        Err(pipeline::Error::Stream(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+            return Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => return Err(explain(e, &request.input)),
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    match outcome {
+        Outcome::Labels(summary) => Ok(print_labels(request, &summary, seconds)),
+        Outcome::Mesh(outcome) => Ok(print_mesh(request, &outcome, seconds)),
+        _ => Ok(ExitCode::SUCCESS),
     }
 }
 
-/// `--labels`: one mesh per label into the folder, a line per label, the report.
-fn mesh_labels(settings: &Settings, request: &config::LabelRequest) -> anyhow::Result<ExitCode> {
-    let started = Instant::now();
-    let config = &settings.config;
-    let names = match &request.names_file {
-        Some(path) => mcube::io::read_label_names(path).context("cannot read the label names")?,
-        None => Default::default(),
-    };
-    let options =
-        pipeline::LabelOptions { only: request.only.clone(), names, folder: request.folder.clone() };
-    let progress = bar(settings.quiet);
-    let result = pipeline::run_labels(config, &options, &progress);
-    if let Some(bar) = &progress.0 {
-        bar.finish_and_clear();
-    }
-    let summary = result.with_context(|| format!("cannot mesh the labels of {}", config.input.display()))?;
-    if let Some(target) = &settings.report {
-        let command_line: Vec<String> = std::env::args().collect();
-        let doc = mcube::report::build_labels(config, &summary, &command_line);
-        let text = serde_json::to_string_pretty(&doc).context("failed to format the report")? + "\n";
-        match target {
-            Output::File(path) => {
-                mcube::io::write_text_file(path, &text).context("cannot write the report")?
-            }
-            Output::Stdout => {
-                let stdout = std::io::stdout();
-                let mut out = stdout.lock();
-                out.write_all(text.as_bytes())
-                    .and_then(|()| out.flush())
-                    .context("cannot write the report")?;
-            }
+/// A pipeline error as the command says it: the step that failed, the error chain, and the
+/// advice when it names a flag.
+fn explain(e: pipeline::Error, input: &std::path::Path) -> anyhow::Error {
+    use pipeline::Error as E;
+    let step = match &e {
+        E::Read(_) | E::MissingRawLayout { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
+            "cannot read the input volume".to_string()
         }
+        E::LabelNames(_) => "cannot read the label names".to_string(),
+        E::Write(_) => "cannot write the mesh".to_string(),
+        E::Stream(_) => "cannot write the mesh to standard output".to_string(),
+        E::Report(_) | E::ReportStream(_) => "cannot write the report".to_string(),
+        E::LabelMap { .. } | E::NoLabels { .. } | E::LabelNotFound { .. } | E::CreateFolder { .. } => {
+            format!("cannot mesh the labels of {}", input.display())
+        }
+        _ => format!("cannot mesh {}", input.display()),
+    };
+    // One line: the step, then each error of the chain, then the advice.
+    let mut line = step;
+    let mut cause: Option<&dyn std::error::Error> = Some(&e);
+    while let Some(c) = cause {
+        line += &format!(": {c}");
+        cause = c.source();
     }
-    let refused: Vec<String> =
-        summary.labels.iter().filter(|l| !l.kept).map(|l| l.label.to_string()).collect();
-    if !settings.quiet {
+    line += &hint::for_error(&e).unwrap_or_default();
+    anyhow::Error::msg(line)
+}
+
+/// The outcome of a label run: a line per label, a total, exit 3 when the gate refused any.
+fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f64) -> ExitCode {
+    let settings = &request.settings;
+    if !request.quiet {
         for l in &summary.labels {
-            eprintln!("mcube: {}", label_line(l, config.frame));
+            eprintln!("mcube: {}", label_line(l, settings.frame));
         }
         eprintln!(
-            "mcube: {} of {} labels meshed into {} ({}), {:.2} s",
-            summary.labels.len() - refused.len(),
+            "mcube: {} of {} labels meshed into {} ({}), {seconds:.2} s",
+            summary.labels.len() - summary.refused.len(),
             summary.labels_present,
-            request.folder.display(),
-            config.format.name(),
-            started.elapsed().as_secs_f64()
+            summary.folder.display(),
+            settings.format.name(),
         );
     }
-    if !refused.is_empty() {
+    if !summary.refused.is_empty() {
+        let refused: Vec<String> = summary.refused.iter().map(i64::to_string).collect();
         eprintln!(
             "mcube: the validation gate refused the meshes of labels {}; --strict kept no file for them",
             refused.join(", ")
         );
-        return Ok(ExitCode::from(3));
+        return ExitCode::from(3);
     }
-    Ok(ExitCode::SUCCESS)
+    ExitCode::SUCCESS
 }
 
 /// "label 3 (liver): 1234 triangles, volume 1.234 mL, closed yes, ... -> organs/liver.stl".
@@ -178,7 +232,7 @@ fn label_line(l: &pipeline::LabelResult, frame: Frame) -> String {
     } else {
         format!("{:.3} mL", s.volume / 1000.0)
     };
-    let checks = match &s.report {
+    let checks = match &s.findings {
         Some(r) => format!(
             "closed {}, manifold {}, oriented {}",
             yes_no(r.is_closed()),
@@ -198,97 +252,19 @@ fn label_line(l: &pipeline::LabelResult, frame: Frame) -> String {
     )
 }
 
-fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
-    let started = Instant::now();
-    let config = &settings.config;
-    let progress = bar(settings.quiet);
-    let input = config.input.display();
-    progress.stage("load");
-    let loaded = Instant::now();
-    let (volume, input_info) = pipeline::load(config, &progress).context("cannot read the input volume")?;
-    let load_time = loaded.elapsed();
-    let (mesh, mut summary) =
-        pipeline::extract(config, &volume, &progress).with_context(|| format!("cannot mesh {input}"))?;
-    summary.timings.load = load_time;
-    summary.input = input_info;
-    let field_normals =
-        pipeline::normals_for(config, &volume, &mesh).context("cannot compute the vertex normals")?;
-    drop(volume);
-    let mut mesh = mesh;
-    let prepared = pipeline::prepare(config, &mut mesh, &mut summary, &progress);
-    if !settings.quiet {
-        for record in &summary.prep {
-            eprintln!("mcube: {}", stage_line(record, config.frame));
-        }
+/// The outcome of a single-mesh run: the estimate, or the refusal (exit 3), or the verbose
+/// lines, a warning for defects and the summary line.
+fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) -> ExitCode {
+    let summary = &outcome.summary;
+    if let Some(refusal) = &outcome.refused {
+        return gate_failed(refusal);
     }
-    match prepared {
-        Ok(()) => {}
-        Err(e @ pipeline::Error::GateFailed { .. }) => {
-            if let Some(bar) = &progress.0 {
-                bar.finish_and_clear();
-            }
-            if let Some(target) = &settings.report {
-                write_report(settings, &summary, &mesh, target, false)?;
-            }
-            return Ok(gate_failed(&e));
-        }
-        Err(e) => return Err(e).context("cannot prepare the mesh"),
+    if let Some(estimate) = &outcome.estimate {
+        print_estimate(summary, estimate);
+        return ExitCode::SUCCESS;
     }
-    let normals = field_normals
-        .or_else(|| (config.normals && config.prep.is_active()).then(|| mcube::mesh::vertex_normals(&mesh)));
-    if settings.estimate {
-        print_estimate(config, &mesh, normals.as_deref());
-        return Ok(ExitCode::SUCCESS);
-    }
-    let gate_error = match &settings.output {
-        Output::File(path) => {
-            match pipeline::check_and_write(
-                config,
-                &mesh,
-                normals.as_deref(),
-                &mut summary,
-                Destination::File(path),
-                &progress,
-            ) {
-                Ok(()) => None,
-                Err(e @ pipeline::Error::GateFailed { .. }) => Some(e),
-                Err(e) => return Err(e).context("cannot write the mesh"),
-            }
-        }
-        Output::Stdout => {
-            let stdout = std::io::stdout();
-            let mut out = std::io::BufWriter::with_capacity(1 << 20, stdout.lock());
-            let result = pipeline::check_and_write(
-                config,
-                &mesh,
-                normals.as_deref(),
-                &mut summary,
-                Destination::Stream(&mut out),
-                &progress,
-            )
-            .and_then(|()| out.flush().map_err(pipeline::Error::Stream));
-            match result {
-                Ok(()) => None,
-                // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
-                Err(pipeline::Error::Stream(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
-                    return Ok(ExitCode::SUCCESS)
-                }
-                Err(e @ pipeline::Error::GateFailed { .. }) => Some(e),
-                Err(e) => return Err(e).context("cannot write the mesh to standard output"),
-            }
-        }
-    };
-    if let Some(bar) = &progress.0 {
-        bar.finish_and_clear();
-    }
-    if let Some(target) = &settings.report {
-        write_report(settings, &summary, &mesh, target, gate_error.is_none())?;
-    }
-    if let Some(e) = gate_error {
-        return Ok(gate_failed(&e));
-    }
-    if settings.verbose {
-        eprintln!("mcube: {}", input_line(&summary));
+    if request.verbose {
+        eprintln!("mcube: {}", input_line(summary));
         let t = &summary.timings;
         eprintln!(
             "mcube: load {:.3} s, extract {:.3} s, check {:.3} s, write {:.3} s",
@@ -310,60 +286,29 @@ fn mesh(settings: &Settings) -> anyhow::Result<ExitCode> {
             summary.defects.join(", ")
         );
     }
-    if !settings.quiet {
-        eprintln!("mcube: {}", summary_line(&summary, config.frame, started.elapsed().as_secs_f64()));
+    if !request.quiet {
+        eprintln!("mcube: {}", summary_line(summary, request.settings.frame, seconds));
     }
-    Ok(ExitCode::SUCCESS)
+    ExitCode::SUCCESS
 }
 
 /// `--estimate`: counts, then the size of each format (exact for binary formats).
-fn print_estimate(config: &mcube::pipeline::Config, mesh: &mcube::mesh::Mesh, normals: Option<&[[f32; 3]]>) {
-    let placement = if config.center {
-        mcube::io::Placement::centred(config.frame, mesh)
-    } else {
-        mcube::io::Placement::new(config.frame)
-    };
-    println!("{} triangles, {} vertices", mesh.triangle_count(), mesh.vertex_count());
-    for e in mcube::io::estimate_sizes(mesh, &placement, normals) {
+fn print_estimate(summary: &Summary, estimate: &[mcube::io::SizeEstimate]) {
+    println!("{} triangles, {} vertices", summary.triangle_count, summary.vertex_count);
+    for e in estimate {
         let mib = e.bytes as f64 / (1 << 20) as f64;
         let how = if e.exact { "exact" } else { "estimated" };
         println!("{:<11} {:>13} bytes ({mib:.1} MiB, {how})", e.format.name(), e.bytes);
     }
 }
 
-/// Writes the JSON report to a file (atomically) or standard output.
-fn write_report(
-    settings: &Settings,
-    summary: &Summary,
-    mesh: &mcube::mesh::Mesh,
-    target: &Output,
-    kept: bool,
-) -> anyhow::Result<()> {
-    let output = mcube::report::OutputInfo {
-        path: match &settings.output {
-            Output::File(p) => p.display().to_string(),
-            Output::Stdout => "-".to_string(),
-        },
-        format: settings.config.format,
-        kept,
-    };
-    let command_line: Vec<String> = std::env::args().collect();
-    let doc = mcube::report::build(&settings.config, summary, mesh, &output, &command_line);
-    let text = serde_json::to_string_pretty(&doc).context("failed to format the report")? + "\n";
-    match target {
-        Output::File(path) => mcube::io::write_text_file(path, &text).context("cannot write the report")?,
-        Output::Stdout => {
-            let stdout = std::io::stdout();
-            let mut out = stdout.lock();
-            out.write_all(text.as_bytes()).and_then(|()| out.flush()).context("cannot write the report")?;
-        }
-    }
-    Ok(())
-}
-
 /// The exit for a mesh that failed the validation gate under --strict: the reason, code 3.
-fn gate_failed(e: &pipeline::Error) -> ExitCode {
-    eprintln!("mcube: {e}");
+fn gate_failed(refusal: &pipeline::Refusal) -> ExitCode {
+    eprintln!(
+        "mcube: the mesh failed the validation gate after {} ({}); --strict kept no output",
+        refusal.after,
+        refusal.defects.join(", ")
+    );
     ExitCode::from(3)
 }
 
@@ -421,10 +366,10 @@ fn stage_line(r: &pipeline::StageRecord, frame: Frame) -> String {
                 held += &format!(", {} vertices pulled back so no triangle flips", stats.held_vertices);
             }
             format!(
-                "smooth: {} iterations, {}, {} flipped triangles{held}",
+                "smooth: {} iterations, {}, {} flipped triangles repaired{held}",
                 stats.iterations,
                 moved(accuracy),
-                stats.flipped_triangles
+                stats.flips_repaired
             )
         }
         pipeline::StageKind::Decimate { stats, accuracy, from_input, max_error_mm, .. } => {
@@ -451,7 +396,7 @@ fn summary_line(s: &Summary, frame: Frame, seconds: f64) -> String {
     } else {
         (format!("{:.1} mm^2", s.area), format!("{:.3} mL", s.volume / 1000.0))
     };
-    let checks = match &s.report {
+    let checks = match &s.findings {
         Some(r) => format!(
             "closed {}, manifold {}, oriented {}, {} components",
             yes_no(r.is_closed()),

@@ -1,5 +1,6 @@
-//! Readers (DICOM series, NIfTI-1, raw, slice stacks) that build a `Volume`, and writers (STL, PLY, OBJ)
-//! that save a `Mesh`.
+//! Readers (DICOM series, NIfTI-1 and -2, NRRD, MetaImage, raw volumes, PNG, TIFF and raw
+//! slice stacks) that build a `Volume`, and writers (binary and ASCII STL, binary and ASCII
+//! PLY, OBJ) that save a `Mesh`.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
 //! they set no policy (iso, smoothing). Writers write through a temporary file in the
@@ -38,6 +39,20 @@ use std::path::{Path, PathBuf};
 /// rejected before any allocation.
 pub const MAX_SAMPLE_BYTES: u64 = 64 << 30;
 
+/// A layout that a raw file's size would fit, offered when the given one does not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum RawFit {
+    /// The same x and y with this many slices.
+    Dims([usize; 3]),
+    /// The same dimensions after a header of this many bytes.
+    HeaderBytes(u64),
+}
+
+/// Log target of the warning that a 4-D file holds several volumes and the first is read;
+/// a caller can add how to choose another.
+pub const LOG_TARGET_FRAMES: &str = "mcube::frames";
+
 /// Errors from reading a volume. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -71,7 +86,7 @@ pub enum ReadError {
         found: u64,
     },
     /// The format could not be recognised.
-    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 and -2 (.nii, .nii.gz), NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), multi-page TIFF, folders of PNG/TIFF slices and raw volumes or slices (give --dims, --dtype and --spacing)")]
+    #[error("cannot tell the format of {path}: mcube reads DICOM series (a folder, or a DICOM file), NIfTI-1 and -2 (.nii, .nii.gz), NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), multi-page TIFF, folders of PNG/TIFF slices and raw volumes or slices")]
     UnknownFormat {
         /// The file.
         path: PathBuf,
@@ -126,7 +141,7 @@ pub enum ReadError {
         limit: u64,
     },
     /// The requested 4-D frame does not exist.
-    #[error("{path} has {frames} volumes; --frame-index {frame} is out of range (0..{frames})")]
+    #[error("{path} has {frames} volumes; volume {frame} is out of range (0..{frames})")]
     FrameOutOfRange {
         /// The file.
         path: PathBuf,
@@ -136,7 +151,7 @@ pub enum ReadError {
         frames: usize,
     },
     /// A raw file whose size does not match the given layout.
-    #[error("{path} has {found} bytes, but --dims {dims:?} of {dtype} after {header_bytes} header bytes need {expected}{hint}")]
+    #[error("{path} has {found} bytes, but dimensions {dims:?} of {dtype} after {header_bytes} header bytes need {expected}")]
     RawSize {
         /// The file.
         path: PathBuf,
@@ -150,8 +165,8 @@ pub enum ReadError {
         dtype: SampleType,
         /// Header bytes given.
         header_bytes: u64,
-        /// A suggestion, when one is plausible.
-        hint: String,
+        /// A layout the size would fit, when one is plausible.
+        fits: Option<RawFit>,
     },
     /// No file under the folder is a DICOM image slice.
     #[error("{path}: none of its {files} files is a DICOM image slice (skipped: {skipped}); point mcube at the folder of a CT or MR series")]
@@ -172,7 +187,7 @@ pub enum ReadError {
         found: String,
     },
     /// `--series` names no candidate.
-    #[error("{path}: no series matches --series {asked}; there are: {available}")]
+    #[error("{path}: no series matches the choice {asked}; there are: {available}")]
     DicomSeriesNotFound {
         /// The folder.
         path: PathBuf,
@@ -182,7 +197,7 @@ pub enum ReadError {
         available: String,
     },
     /// One series and orientation with slices of different sizes or spacings.
-    #[error("series {series} mixes {detail} ({path} is one of the odd ones); choose one with {labels}")]
+    #[error("series {series} mixes {detail} ({path} is one of the odd ones); choose series {} or {}", choices[0], choices[1])]
     DicomMixedSeries {
         /// A file of the other group.
         path: PathBuf,
@@ -190,11 +205,11 @@ pub enum ReadError {
         series: String,
         /// The two groups.
         detail: String,
-        /// How to choose.
-        labels: String,
+        /// The labels of the two groups, either of which can be chosen.
+        choices: [String; 2],
     },
     /// A missing slice.
-    #[error("missing slice between {before} and {after}: they are {step:.3} mm apart where the median step is {median:.3} mm; pass --allow-gaps to mesh across the gap on the true positions")]
+    #[error("missing slice between {before} and {after}: they are {step:.3} mm apart where the median step is {median:.3} mm")]
     DicomGap {
         /// The slice before the gap.
         before: PathBuf,
@@ -272,7 +287,7 @@ pub enum ReadError {
         expected: String,
     },
     /// A slice stack without a spacing.
-    #[error("{path}: give the spacing with --spacing X,Y,Z (mm): {reason}")]
+    #[error("{path}: the spacing is not known: {reason}")]
     MissingSpacing {
         /// The stack.
         path: PathBuf,

@@ -330,7 +330,8 @@ pub fn read_nifti_versioned(
     }
     if frames > 1 && options.frame_index.is_none() {
         log::warn!(
-            "{}: {} volumes in the file; meshing the first (choose another with --frame-index N)",
+            target: super::LOG_TARGET_FRAMES,
+            "{}: {} volumes in the file; meshing the first",
             path.display(),
             frames
         );

@@ -5,7 +5,7 @@
 //! size was expected, never a silent misread. The geometry is axis-aligned LPS with the
 //! origin at the first sample.
 
-use super::{open, ReadError, MAX_SAMPLE_BYTES};
+use super::{open, RawFit, ReadError, MAX_SAMPLE_BYTES};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{Read, Seek, SeekFrom};
 use std::path::Path;
@@ -211,23 +211,17 @@ pub(super) fn sample_bytes(path: &Path, dims: &[usize], width: usize) -> Result<
     Ok(bytes)
 }
 
-/// A plausible layout for a raw file of `found` bytes, for the error message.
-fn size_hint(options: &RawOptions, found: u64) -> String {
+/// A plausible layout for a raw file of `found` bytes: more or fewer slices of the same
+/// size, or a header before the samples.
+fn size_fit(options: &RawOptions, found: u64) -> Option<RawFit> {
     let [x, y, _] = options.dims;
     let plane = (x * y * options.sample_type.width()) as u64;
     let body = found.saturating_sub(options.header_bytes);
     if plane > 0 && body % plane == 0 && body > 0 {
-        return format!("; the size fits --dims {x},{y},{}", body / plane);
+        return Some(RawFit::Dims([x, y, (body / plane) as usize]));
     }
     let extra = found as i64 - (options.header_bytes + plane * options.dims[2] as u64) as i64;
-    if extra > 0 {
-        return format!(
-            "; if the file has a header of {} bytes, pass --header-bytes {}",
-            extra as u64 + options.header_bytes,
-            extra as u64 + options.header_bytes
-        );
-    }
-    String::new()
+    (extra > 0).then(|| RawFit::HeaderBytes(extra as u64 + options.header_bytes))
 }
 
 /// Reads a raw volume.
@@ -249,7 +243,7 @@ pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> 
             dims: options.dims,
             dtype: options.sample_type,
             header_bytes: options.header_bytes,
-            hint: size_hint(options, found),
+            fits: size_fit(options, found),
         });
     }
     let geometry = Geometry::scaled(options.spacing_mm);

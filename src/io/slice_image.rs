@@ -248,9 +248,9 @@ fn choose_spacing(
     };
     if let Some(s) = given {
         if let Some(t) = tagged.filter(|t| (t.pixel_mm[0] - s[0]).abs() > 1e-6 * s[0]) {
-            log::info!("{}: using --spacing; the file's tags say {}", path.display(), describe(&t));
+            log::info!("{}: using the given spacing; the file's tags say {}", path.display(), describe(&t));
         }
-        return Ok((s, "--spacing".into()));
+        return Ok((s, "given".into()));
     }
     let Some(t) = tagged else {
         return Err(ReadError::MissingSpacing {

@@ -59,7 +59,7 @@ pub struct StackInfo {
     pub slices: usize,
     /// Names of the files in the folder that are not slices of the stack.
     pub skipped: Vec<String>,
-    /// Where the spacing came from: "--spacing" or a description of the TIFF tags.
+    /// Where the spacing came from: "given" (by the caller) or a description of the TIFF tags.
     pub spacing_source: String,
 }
 
@@ -326,7 +326,7 @@ fn read_raw_slice(path: &Path, layout: &RawSliceLayout) -> Result<Samples, ReadE
             path: path.to_path_buf(),
             found: format!("{found} bytes"),
             expected: format!(
-                "{expected} bytes ({}x{} {} samples after {} header bytes, as --dims and --dtype say)",
+                "{expected} bytes ({}x{} {} samples after {} header bytes, as the given layout says)",
                 layout.dims[0], layout.dims[1], layout.sample_type, layout.header_bytes
             ),
         });
@@ -366,7 +366,7 @@ fn read_raw_stack(
         pattern: slices.pattern,
         slices: files.len(),
         skipped: slices.skipped,
-        spacing_source: "--spacing".into(),
+        spacing_source: "given".into(),
     };
     Ok((volume, info))
 }
@@ -377,7 +377,7 @@ fn read_raw_stack(
 /// # Errors
 /// `OpenFile`/`ReadFile`; `StackEmpty`; `StackAmbiguousOrder`; `SliceSize` naming the
 /// first slice whose size or type differs from the first slice's; `MissingSpacing` when
-/// neither `--spacing` nor the TIFF tags give it; `ImageDecode`/`UnsupportedImage` for an
+/// neither the options nor the TIFF tags give it; `PngDecode`/`TiffDecode`/`UnsupportedImage` for an
 /// image mcube cannot read; `InvalidVolume` for fewer than 2 slices.
 ///
 /// # Cost

@@ -30,7 +30,7 @@ mod tables;
 
 pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;
-pub use normals::vertex_normals;
+pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
 
 use crate::mesh::Mesh;

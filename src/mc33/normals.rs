@@ -10,6 +10,7 @@
 //! the interior ones of tunnel cases, that is linear along the edge), then normalised. It
 //! does not smooth or average over triangles.
 
+use super::Space;
 use crate::volume::{Geometry, Sample, Samples, Volume};
 
 fn solve_transpose(j: [[f64; 3]; 3], g: [f64; 3]) -> [f64; 3] {
@@ -115,11 +116,12 @@ fn normals_with<T: Sample>(
 
 /// Unit outward normals at vertices given by their index-space positions (the vertices of
 /// `extract` with `Space::Index`, in the same order as the patient-space extraction), in
-/// patient space (`patient`) or index space.
+/// `space` (patient mm, or index units).
 ///
 /// # Cost
 /// O(vertices), parallel: 8 central differences per vertex.
-pub fn vertex_normals(volume: &Volume, index_positions: &[[f32; 3]], patient: bool) -> Vec<[f32; 3]> {
+pub fn gradient_normals(volume: &Volume, index_positions: &[[f32; 3]], space: Space) -> Vec<[f32; 3]> {
+    let patient = space == Space::Patient;
     match volume.samples() {
         Samples::U8(v) => normals_with(volume, v, index_positions, patient),
         Samples::I8(v) => normals_with(volume, v, index_positions, patient),

@@ -4,13 +4,15 @@
 //! edges, non-manifold vertices (two sheets touching at a point), duplicate, degenerate and
 //! zero-area triangles, coincident and unused vertices, and the connected components with
 //! their Euler characteristic (2 - 2 * genus for a closed component). The validation gate
-//! in the pipeline and the tests read this report.
+//! in the pipeline and the tests read these findings.
 
+use super::union_find::UnionFind;
 use super::Mesh;
+use crate::geom::triangle_cross;
 
 /// What `validate` found.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Report {
+pub struct Findings {
     /// Triangles whose indices are out of range or not distinct.
     pub invalid_triangles: usize,
     /// Positions with a NaN or infinite coordinate.
@@ -39,7 +41,7 @@ pub struct Report {
     pub euler_characteristic: i64,
 }
 
-impl Report {
+impl Findings {
     /// Closed: no boundary edges.
     pub fn is_closed(&self) -> bool {
         self.boundary_edges == 0
@@ -93,37 +95,8 @@ impl Report {
     }
 }
 
-/// Union-find over vertex ids, with path halving.
-struct Components {
-    parent: Vec<u32>,
-}
-
-impl Components {
-    fn new(n: usize) -> Self {
-        Components { parent: (0..n as u32).collect() }
-    }
-    fn find(&mut self, mut v: u32) -> u32 {
-        while self.parent[v as usize] != v {
-            let p = self.parent[self.parent[v as usize] as usize];
-            self.parent[v as usize] = p;
-            v = p;
-        }
-        v
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            self.parent[ra.max(rb) as usize] = ra.min(rb);
-        }
-    }
-}
-
 fn zero_area(mesh: &Mesh, t: &[u32; 3]) -> bool {
-    let [a, b, c] = t.map(|i| mesh.positions[i as usize].map(f64::from));
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-    n == [0.0; 3]
+    triangle_cross(&mesh.positions, t) == [0.0; 3]
 }
 
 /// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
@@ -197,7 +170,7 @@ struct VertexScratch {
     /// (other endpoint, outgoing from v) for edges to larger vertices.
     edges: Vec<(u32, bool)>,
     neighbours: Vec<u32>,
-    parent: Vec<usize>,
+    sets: UnionFind,
     keys: Vec<[u32; 2]>,
 }
 
@@ -237,13 +210,13 @@ fn check_vertex(v: u32, link: &[[u32; 2]], s: &mut VertexScratch, c: &mut LocalC
     }
     s.keys.sort_unstable();
     c.duplicates += s.keys.windows(2).filter(|w| w[0] == w[1]).count();
-    c.bad_fans += !fan_is_connected(link, &mut s.neighbours, &mut s.parent) as usize;
+    c.bad_fans += !fan_is_connected(link, &mut s.neighbours, &mut s.sets) as usize;
 }
 
 /// Whether the link of a vertex (the edges `[next, prev]` opposite it in its triangles) is
 /// connected. The common case, a consistently wound fan, is a single cycle and is walked
 /// directly; anything else goes through a small union-find.
-fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, parent: &mut Vec<usize>) -> bool {
+fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut UnionFind) -> bool {
     // Walk: from each triangle go to the one whose `next` is this one's `prev`.
     let mut at = 0;
     let mut steps = 0;
@@ -274,21 +247,13 @@ fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, parent: &mut V
     neighbours.extend(link.iter().flatten());
     neighbours.sort_unstable();
     neighbours.dedup();
-    parent.clear();
-    parent.extend(0..neighbours.len());
-    fn root(p: &[usize], mut x: usize) -> usize {
-        while p[x] != x {
-            x = p[x];
-        }
-        x
-    }
+    sets.reset(neighbours.len());
     for &[a, b] in link {
         let ia = neighbours.binary_search(&a).unwrap();
         let ib = neighbours.binary_search(&b).unwrap();
-        let (ra, rb) = (root(parent, ia), root(parent, ib));
-        parent[ra] = rb;
+        sets.union(ia as u32, ib as u32);
     }
-    (0..parent.len()).filter(|&x| parent[x] == x).count() == 1
+    sets.set_count() == 1
 }
 
 /// Measures the invariants of `mesh`.
@@ -296,7 +261,7 @@ fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, parent: &mut V
 /// # Cost
 /// O(T) for T triangles plus a sort of the positions; parallel over vertices. Scratch:
 /// about 27 bytes per triangle and 16 per vertex.
-pub fn validate(mesh: &Mesh) -> Report {
+pub fn validate(mesh: &Mesh) -> Findings {
     use rayon::prelude::*;
     let n = mesh.positions.len();
     let triangles = &mesh.triangles;
@@ -309,11 +274,11 @@ pub fn validate(mesh: &Mesh) -> Report {
         })
         .collect();
     let valid: Vec<bool> = flags.iter().map(|f| f.0).collect();
-    let mut report = Report {
+    let mut findings = Findings {
         invalid_triangles: valid.iter().filter(|ok| !**ok).count(),
         zero_area_triangles: flags.iter().filter(|f| f.1).count(),
         non_finite_positions: mesh.positions.par_iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
-        ..Report::default()
+        ..Findings::default()
     };
     drop(flags);
 
@@ -335,31 +300,31 @@ pub fn validate(mesh: &Mesh) -> Report {
         .map(|(_, counts)| counts)
         .reduce(LocalCounts::default, LocalCounts::add);
     drop(links);
-    report.edge_count = counts.edges;
-    report.boundary_edges = counts.boundary;
-    report.non_manifold_edges = counts.non_manifold;
-    report.misoriented_edges = counts.misoriented;
-    report.non_manifold_vertices = counts.bad_fans;
-    report.duplicate_triangles = counts.duplicates;
-    report.unused_vertices = counts.unused;
-    report.components = roots - report.unused_vertices;
+    findings.edge_count = counts.edges;
+    findings.boundary_edges = counts.boundary;
+    findings.non_manifold_edges = counts.non_manifold;
+    findings.misoriented_edges = counts.misoriented;
+    findings.non_manifold_vertices = counts.bad_fans;
+    findings.duplicate_triangles = counts.duplicates;
+    findings.unused_vertices = counts.unused;
+    findings.components = roots - findings.unused_vertices;
     let face_count = valid.iter().filter(|ok| **ok).count();
-    let used_count = n - report.unused_vertices;
-    report.euler_characteristic = used_count as i64 - report.edge_count as i64 + face_count as i64;
-    report.coincident_vertices = coincident;
-    report
+    let used_count = n - findings.unused_vertices;
+    findings.euler_characteristic = used_count as i64 - findings.edge_count as i64 + face_count as i64;
+    findings.coincident_vertices = coincident;
+    findings
 }
 
 /// Connected sets of vertices (an unused vertex counts as its own set).
 fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
-    let mut components = Components::new(n);
+    let mut components = UnionFind::new(n);
     for (t, ok) in triangles.iter().zip(valid) {
         if *ok {
             components.union(t[0], t[1]);
             components.union(t[1], t[2]);
         }
     }
-    (0..n as u32).filter(|&v| components.find(v) == v).count()
+    components.set_count()
 }
 
 /// Vertices that share their exact position with another (one per extra copy).

@@ -7,6 +7,8 @@
 //! the caller says so (from `check::validate`). Volume signs follow the winding: outward
 //! triangles give positive volumes. Used by the report and by component selection (`select.rs`).
 
+use super::measure::triangle_measures;
+use super::union_find::UnionFind;
 use super::Mesh;
 
 /// One connected component.
@@ -24,13 +26,11 @@ pub struct Component {
     pub genus: Option<i64>,
 }
 
-fn find(parent: &mut [u32], mut v: u32) -> u32 {
-    while parent[v as usize] != v {
-        let p = parent[parent[v as usize] as usize];
-        parent[v as usize] = p;
-        v = p;
-    }
-    v
+/// The genus of a closed, manifold component of `vertices` and `triangles`: V - E + F =
+/// 2 - 2g, with E = 3F/2 on a closed triangle surface.
+pub(crate) fn closed_genus(vertices: usize, triangles: usize) -> i64 {
+    let chi = vertices as i64 - (3 * triangles as i64) / 2 + triangles as i64;
+    (2 - chi) / 2
 }
 
 /// Every triangle's component, and each component's measures, in the order of their
@@ -50,14 +50,10 @@ pub struct Labels {
 pub fn label_components(mesh: &Mesh, closed_manifold: bool) -> Labels {
     let n = mesh.positions.len();
     let valid = |t: &[u32; 3]| t.iter().all(|&i| (i as usize) < n);
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut sets = UnionFind::new(n);
     for t in mesh.triangles.iter().filter(|t| valid(t)) {
-        for k in 1..3 {
-            let (a, b) = (find(&mut parent, t[0]), find(&mut parent, t[k]));
-            if a != b {
-                parent[a.max(b) as usize] = a.min(b);
-            }
-        }
+        sets.union(t[0], t[1]);
+        sets.union(t[0], t[2]);
     }
     // Component index per root, in order of the first triangle that reaches it.
     let mut index = vec![u32::MAX; n];
@@ -65,36 +61,27 @@ pub fn label_components(mesh: &Mesh, closed_manifold: bool) -> Labels {
     let mut of_triangle = vec![u32::MAX; mesh.triangles.len()];
     let origin = mesh.positions.first().map_or([0.0; 3], |p| p.map(f64::from));
     for (ti, t) in mesh.triangles.iter().enumerate().filter(|(_, t)| valid(t)) {
-        let root = find(&mut parent, t[0]) as usize;
+        let root = sets.find(t[0]) as usize;
         if index[root] == u32::MAX {
             index[root] = out.len() as u32;
             out.push(Component { triangles: 0, vertices: 0, area: 0.0, volume: 0.0, genus: None });
         }
         of_triangle[ti] = index[root];
         let c = &mut out[index[root] as usize];
-        let [a, b, d] = t.map(|i| {
-            let p = mesh.positions[i as usize].map(f64::from);
-            [p[0] - origin[0], p[1] - origin[1], p[2] - origin[2]]
-        });
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [d[0] - a[0], d[1] - a[1], d[2] - a[2]];
-        let cross = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-        c.area += 0.5 * (cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2]).sqrt();
-        let bd = [b[1] * d[2] - b[2] * d[1], b[2] * d[0] - b[0] * d[2], b[0] * d[1] - b[1] * d[0]];
-        c.volume += (a[0] * bd[0] + a[1] * bd[1] + a[2] * bd[2]) / 6.0;
+        let (area, volume) = triangle_measures(mesh, t, origin);
+        c.area += area;
+        c.volume += volume;
         c.triangles += 1;
     }
     for v in 0..n as u32 {
-        let root = find(&mut parent, v) as usize;
+        let root = sets.find(v) as usize;
         if index[root] != u32::MAX {
             out[index[root] as usize].vertices += 1;
         }
     }
     if closed_manifold {
         for c in &mut out {
-            // V - E + F with E = 3F/2 on a closed manifold surface; genus = (2 - chi) / 2.
-            let chi = c.vertices as i64 - (3 * c.triangles as i64) / 2 + c.triangles as i64;
-            c.genus = Some((2 - chi) / 2);
+            c.genus = Some(closed_genus(c.vertices, c.triangles));
         }
     }
     Labels { of_triangle, components: out }

@@ -90,17 +90,7 @@ pub struct DecimateStats {
     pub stop: Stop,
 }
 
-type V3 = [f64; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-fn cross(a: V3, b: V3) -> V3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
+use crate::geom::{cross, dot, sub, V3};
 
 /// A symmetric quadric `x^T A x + 2 b.x + c`: A as (xx, xy, xz, yy, yz, zz), then b, then c.
 #[derive(Clone, Copy, Debug, Default)]

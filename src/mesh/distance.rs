@@ -22,14 +22,7 @@ pub const MAX_SAMPLES: usize = 1 << 21;
 
 const MAX_CELLS: f64 = (1u64 << 24) as f64;
 
-type V3 = [f64; 3];
-
-fn sub(a: V3, b: V3) -> V3 {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn dot(a: V3, b: V3) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
+use crate::geom::{dot, sub, V3};
 fn along(a: V3, d: V3, t: f64) -> V3 {
     [a[0] + d[0] * t, a[1] + d[1] * t, a[2] + d[2] * t]
 }

@@ -6,6 +6,7 @@
 //! fixed-size chunks added in order, so the result does not depend on the thread count.
 
 use super::Mesh;
+use crate::geom::{cross, dot, sub};
 use rayon::prelude::*;
 
 const CHUNK: usize = 1 << 16;
@@ -14,22 +15,12 @@ fn corners(mesh: &Mesh, t: &[u32; 3]) -> [[f64; 3]; 3] {
     t.map(|i| mesh.positions[i as usize].map(f64::from))
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
 /// Area and signed volume contributions of one triangle (volume against origin `o`).
 #[inline]
-fn triangle_measures(mesh: &Mesh, t: &[u32; 3], o: [f64; 3]) -> (f64, f64) {
+pub(super) fn triangle_measures(mesh: &Mesh, t: &[u32; 3], o: [f64; 3]) -> (f64, f64) {
     let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
     let n = cross(sub(b, a), sub(c, a));
-    let area = 0.5 * (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    let bc = cross(b, c);
-    (area, (a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2]) / 6.0)
+    (0.5 * dot(n, n).sqrt(), dot(a, cross(b, c)) / 6.0)
 }
 
 /// Surface area and signed enclosed volume in one pass.

@@ -1,7 +1,7 @@
 //! `Mesh`: an indexed triangle mesh (struct of arrays) and the algorithms that run on it.
 //!
 //! No file I/O here; writers live in `io`. The print-preparation stages run in a fixed
-//! order: `select_components` -> `smooth` -> `decimate` -> `vertex_normals`, each checked by
+//! order: `select_components` -> `smooth` -> `decimate` -> `area_weighted_normals`, each checked by
 //! `check::validate` in the pipeline; `deviation` measures how far a stage moved the surface. The frame of `positions` is whatever the
 //! producer states (the extractor documents LPS mm or index space).
 
@@ -15,13 +15,14 @@ mod measure;
 mod normals;
 mod select;
 mod smooth;
+mod union_find;
 
 pub use adjacency::Adjacency;
 pub use components::{components, label_components, Component, Labels};
 pub use decimate::{decimate, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area};
-pub use normals::vertex_normals;
+pub use normals::area_weighted_normals;
 pub use select::{select_components, SelectOptions, Selected, Verdict};
 pub use smooth::{smooth, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND};
 

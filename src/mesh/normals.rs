@@ -7,19 +7,17 @@
 //! are skipped.
 
 use super::Mesh;
+use crate::geom::triangle_cross;
 
 /// Unit outward vertex normals (the winding's side), area-weighted.
 ///
 /// # Cost
 /// O(triangles + vertices), sequential; 24 bytes per vertex.
-pub fn vertex_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
+pub fn area_weighted_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
     let n = mesh.positions.len();
     let mut sum = vec![[0.0f64; 3]; n];
     for t in mesh.triangles.iter().filter(|t| t.iter().all(|&i| (i as usize) < n)) {
-        let [a, b, c] = t.map(|i| mesh.positions[i as usize].map(f64::from));
-        let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-        let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-        let w = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+        let w = triangle_cross(&mesh.positions, t);
         for &i in t {
             let s = &mut sum[i as usize];
             *s = [s[0] + w[0], s[1] + w[1], s[2] + w[2]];

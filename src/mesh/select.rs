@@ -16,7 +16,7 @@
 //! volume first. It does not repair open components (they are never containers and never
 //! dropped as inner) and does not split components that touch.
 
-use super::components::{label_components, Component};
+use super::components::{closed_genus, label_components, Component};
 use super::inside::points_inside;
 use super::Mesh;
 
@@ -211,8 +211,7 @@ pub fn select_components(mesh: &Mesh, options: &SelectOptions) -> (Mesh, Vec<Sel
     let closed = closed_flags(mesh, &labels.of_triangle, count);
     for (c, &is_closed) in comps.iter_mut().zip(&closed) {
         if is_closed {
-            let chi = c.vertices as i64 - (3 * c.triangles as i64) / 2 + c.triangles as i64;
-            c.genus = Some((2 - chi) / 2);
+            c.genus = Some(closed_genus(c.vertices, c.triangles));
         }
     }
     let inside = containers(mesh, &labels.of_triangle, &comps, &closed);

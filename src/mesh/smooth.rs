@@ -10,7 +10,8 @@
 //! those above; a plain Laplacian (`mu = 0`) damps every frequency, the sphere's shape too,
 //! and shrinks. Neighbours come from a CSR adjacency built once; every step reads the old
 //! positions and writes new ones in parallel, so the result does not depend on the thread
-//! count. Positions stay f32 between steps (each step computes in f64 and rounds once).
+//! count. Positions stay f32 between steps: each step sums the neighbours in f32, then
+//! takes the mean and the step in f64 and rounds once.
 //!
 //! Optionally no vertex may end further than `max_displacement` from where it started: after
 //! each step a vertex beyond it is pulled back onto that sphere. Connectivity never changes.
@@ -19,11 +20,12 @@
 //! started, and the check repeats (after 30 rounds such vertices go all the way back, and it
 //! ends because at the start nothing was flipped); `held_vertices` counts the vertices
 //! pulled back. The filter itself stays linear and stable; the pull-back only touches the
-//! folds. `flipped_triangles` is what the last check found: 0. Boundary vertices of an open
-//! mesh are smoothed like the others.
+//! folds. `flips_repaired` counts the triangles the filter had flipped before the pull-back
+//! (none is left flipped). Boundary vertices of an open mesh are smoothed like the others.
 
 use super::adjacency::Adjacency;
 use super::Mesh;
+use crate::geom::{dot, triangle_cross};
 use rayon::prelude::*;
 
 /// The default pass band `k_pb`: frequencies below it (wavelengths of more than about
@@ -75,8 +77,9 @@ impl SmoothOptions {
 pub struct SmoothStats {
     /// Iterations run.
     pub iterations: u32,
-    /// Triangles whose normal turned by more than 90 degrees (after rounding to f32).
-    pub flipped_triangles: usize,
+    /// Triangles the filter turned by more than 90 degrees (after rounding to f32), before
+    /// the pull-back repaired them; none is flipped in the result.
+    pub flips_repaired: usize,
     /// Vertices pulled back towards their start to keep a triangle from flipping.
     pub held_vertices: usize,
     /// Vertices held at `max_displacement`.
@@ -127,15 +130,14 @@ fn step(
 
 /// Whether `t` faces away (more than 90 degrees) from its normal in `origin`.
 fn flipped(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
-    let (a, b) = (normal(origin, t), normal(p, t));
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2] < 0.0
+    dot(triangle_cross(origin, t), triangle_cross(p, t)) < 0.0
 }
 
 /// Pulls the vertices of flipped triangles back towards `origin` (halfway per round; after
 /// `HALVINGS` rounds all the way) until no triangle is flipped; marks them in `held`. It
 /// ends: once vertices go all the way back, each round returns at least one more vertex to
 /// its start (a flipped triangle has one that is not), and at the start nothing is flipped.
-/// Returns the number of triangles left flipped: 0.
+/// Returns the number of triangles flipped before the first pull-back.
 fn pull_back_flips(
     triangles: &[[u32; 3]],
     origin: &[[f32; 3]],
@@ -144,10 +146,12 @@ fn pull_back_flips(
 ) -> usize {
     const HALVINGS: usize = 30;
     let mut round = 0;
+    let mut first = None;
     loop {
         let bad: Vec<&[u32; 3]> = triangles.par_iter().filter(|t| flipped(origin, p, t)).collect();
+        let found = *first.get_or_insert(bad.len());
         if bad.is_empty() {
-            return 0;
+            return found;
         }
         for t in bad {
             for &v in t {
@@ -162,13 +166,6 @@ fn pull_back_flips(
         }
         round += 1;
     }
-}
-
-fn normal(p: &[[f32; 3]], t: &[u32; 3]) -> [f64; 3] {
-    let [a, b, c] = t.map(|i| p[i as usize].map(f64::from));
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let w = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    [u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2], u[0] * w[1] - u[1] * w[0]]
 }
 
 /// Smooths `mesh` in place.
@@ -199,7 +196,7 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
     }
     drop(next);
     // Returns only once its last pass over the triangles found none flipped.
-    let flipped_triangles = pull_back_flips(&triangles, &origin, &mut p, &mut held);
+    let flips_repaired = pull_back_flips(&triangles, &origin, &mut p, &mut held);
     let held_vertices = held.iter().filter(|&&h| h).count();
     let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
     let (max_moved, clamped_vertices) = p
@@ -212,11 +209,5 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
         })
         .reduce(|| (0.0, 0), |a, b| (a.0.max(b.0), a.1 + b.1));
     mesh.positions = p;
-    SmoothStats {
-        iterations: options.iterations,
-        flipped_triangles,
-        held_vertices,
-        clamped_vertices,
-        max_moved,
-    }
+    SmoothStats { iterations: options.iterations, flips_repaired, held_vertices, clamped_vertices, max_moved }
 }

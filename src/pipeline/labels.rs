@@ -6,11 +6,13 @@
 //! labels share their faces exactly and no value is interpolated across labels. Each mesh
 //! then goes through the same print-preparation stages, validation gate and atomic write as
 //! a single mesh (`prepare`, `check_and_write`), to `<folder>/label_<n>.<ext>` or to the
-//! label's sanitised name. The output does not depend on the thread count.
+//! label's sanitised name. The output does not depend on the thread count. `run` calls
+//! this for a job whose settings ask for labels; it writes no report (`run` does).
 
-use super::{check_and_write, prepare, Config, Destination, Error, InputInfo, Progress, Summary};
-use crate::io::{self, Frame};
-use crate::mc33::{self, Space};
+use super::LabelSelection;
+use super::{check_and_write, prepare, Destination, Error, InputInfo, Observer, Settings, Silent, Summary};
+use crate::io;
+use crate::mc33;
 use crate::mesh;
 use crate::volume::labels::{label_boxes, LabelBox};
 use crate::volume::Volume;
@@ -19,17 +21,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
-
-/// Which labels to mesh, what to call them and where their meshes go.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct LabelOptions {
-    /// Only these labels, in this order (every label but 0 when `None`).
-    pub only: Option<Vec<i64>>,
-    /// Names by label (a `--label-names` file); a label without one is `label_<n>`.
-    pub names: BTreeMap<i64, String>,
-    /// The folder the meshes are written to (created when missing).
-    pub folder: PathBuf,
-}
 
 /// What became of one label.
 #[derive(Clone, Debug)]
@@ -46,9 +37,6 @@ pub struct LabelResult {
     pub summary: Summary,
     /// False when `strict` refused the mesh (no file was left).
     pub kept: bool,
-    /// Smallest and largest written coordinate per axis, in the output frame; `None` for an
-    /// empty mesh.
-    pub bounding_box: Option<([f32; 3], [f32; 3])>,
     /// Wall time for this label, seconds.
     pub seconds: f64,
 }
@@ -58,6 +46,8 @@ pub struct LabelResult {
 pub struct LabelsSummary {
     /// What was read.
     pub input: InputInfo,
+    /// The folder the meshes went to.
+    pub folder: PathBuf,
     /// Samples per axis of the label map.
     pub dims: [usize; 3],
     /// Sample type of the label map.
@@ -68,6 +58,8 @@ pub struct LabelsSummary {
     pub labels_present: usize,
     /// One entry per label meshed, in label order (or the order asked for).
     pub labels: Vec<LabelResult>,
+    /// Labels whose mesh `strict` refused (no file was kept for them).
+    pub refused: Vec<i64>,
     /// Reading the input.
     pub load_seconds: f64,
     /// Finding the labels and their boxes.
@@ -105,7 +97,7 @@ fn present_list(boxes: &[LabelBox]) -> String {
 
 /// Meshes one label and writes it.
 fn mesh_one(
-    config: &Config,
+    settings: &Settings,
     volume: &Volume,
     region: &LabelBox,
     name: Option<&str>,
@@ -113,14 +105,12 @@ fn mesh_one(
     input: &InputInfo,
 ) -> Result<LabelResult, Error> {
     let started = Instant::now();
-    let space = if config.frame == Frame::Voxel { Space::Index } else { Space::Patient };
-    let mut mesh = mc33::extract_label(volume, region, space)?;
+    let mut mesh = mc33::extract_label(volume, region, settings.space())?;
     let mut summary = Summary::of_extracted(volume, &mesh, (0.0, 1.0), 0.5);
     summary.input = input.clone();
     summary.timings.extract = started.elapsed();
-    let quiet = super::NoProgress;
     let mut kept = true;
-    match prepare(config, &mut mesh, &mut summary, &quiet) {
+    match prepare(settings, &mut mesh, &mut summary, &Silent) {
         Ok(()) => {}
         Err(Error::GateFailed { defects, .. }) => {
             summary.defects = defects;
@@ -129,23 +119,24 @@ fn mesh_one(
         Err(e) => return Err(e),
     }
     if kept {
-        let normals = config.normals.then(|| mesh::vertex_normals(&mesh));
+        let normals = settings.normals.then(|| mesh::area_weighted_normals(&mesh));
         match check_and_write(
-            config,
+            settings,
             &mesh,
             normals.as_deref(),
             &mut summary,
             Destination::File(path),
-            &quiet,
+            &Silent,
         ) {
             Ok(()) => {}
             Err(Error::GateFailed { .. }) => kept = false,
             Err(e) => return Err(e),
         }
     }
-    let bounding_box = io::Placement::new(config.frame).bounds(&mesh);
+    if !kept {
+        summary.bounding_box = io::Placement::new(settings.frame).bounds(&mesh);
+    }
     Ok(LabelResult {
-        bounding_box,
         label: region.label,
         name: name.map(str::to_string),
         path: path.to_path_buf(),
@@ -178,8 +169,8 @@ fn file_paths(
         .collect()
 }
 
-/// Meshes the labels of `volume` (as `load` read it from `config.input`) into
-/// `options.folder`.
+/// Meshes the labels of `volume` (as `load` read it from `input.path`) chosen by `selection`,
+/// named by `names`, into `folder`.
 ///
 /// # Errors
 /// `LabelMap` when the volume is not a label map; `NoLabels` when every sample is 0;
@@ -191,47 +182,51 @@ fn file_paths(
 /// One pass over the volume for the boxes; per label, one byte per sample of its box and
 /// one extraction over it; labels run in parallel, each mesh freed once written.
 pub fn mesh_labels(
-    config: &Config,
+    settings: &Settings,
     volume: &Volume,
     input: &InputInfo,
-    options: &LabelOptions,
-    progress: &dyn Progress,
+    selection: &LabelSelection,
+    names: &BTreeMap<i64, String>,
+    folder: &Path,
+    observer: &dyn Observer,
 ) -> Result<LabelsSummary, Error> {
-    progress.stage("labels");
+    observer.stage("labels");
     let started = Instant::now();
-    let boxes =
-        label_boxes(volume).map_err(|source| Error::LabelMap { path: config.input.clone(), source })?;
+    let boxes = label_boxes(volume).map_err(|source| Error::LabelMap { path: input.path.clone(), source })?;
     if boxes.is_empty() {
-        return Err(Error::NoLabels { path: config.input.clone() });
+        return Err(Error::NoLabels { path: input.path.clone() });
     }
     if volume.rescale() != crate::volume::Rescale::IDENTITY {
         log::warn!(
             "{}: the labels are the stored values; the file's rescale (slope {}, intercept {}) is not applied to them",
-            config.input.display(),
+            input.path.display(),
             volume.rescale().slope,
             volume.rescale().intercept
         );
     }
-    let labels = chosen(&boxes, options.only.as_deref())?;
+    let labels = chosen(&boxes, selection.only.as_deref())?;
     let scan_seconds = started.elapsed().as_secs_f64();
-    std::fs::create_dir_all(&options.folder)
-        .map_err(|source| Error::CreateFolder { path: options.folder.clone(), source })?;
-    let paths = file_paths(&options.folder, &labels, &options.names, config.format.extension());
-    progress.stage("mesh");
+    std::fs::create_dir_all(folder)
+        .map_err(|source| Error::CreateFolder { path: folder.to_path_buf(), source })?;
+    let paths = file_paths(folder, &labels, names, settings.format.extension());
+    observer.stage("mesh");
     let done = AtomicUsize::new(0);
     let results: Vec<Result<LabelResult, Error>> = labels
         .par_iter()
         .zip(&paths)
         .map(|(region, path)| {
-            let name = options.names.get(&region.label).map(String::as_str);
-            let result = mesh_one(config, volume, region, name, path, input);
-            progress.advance(done.fetch_add(1, Ordering::Relaxed) + 1, labels.len());
+            let name = names.get(&region.label).map(String::as_str);
+            let result = mesh_one(settings, volume, region, name, path, input);
+            observer.advance(done.fetch_add(1, Ordering::Relaxed) + 1, labels.len());
             result
         })
         .collect();
     let labels = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let refused = labels.iter().filter(|l| !l.kept).map(|l| l.label).collect();
     Ok(LabelsSummary {
         input: input.clone(),
+        folder: folder.to_path_buf(),
+        refused,
         dims: volume.dims(),
         sample_type: volume.samples().type_name(),
         spacing_mm: volume.spacing_mm(),
@@ -241,22 +236,4 @@ pub fn mesh_labels(
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,
     })
-}
-
-/// What `mcube --labels` does: loads the input and meshes its labels.
-///
-/// # Errors
-/// As `load` and `mesh_labels`.
-pub fn run_labels(
-    config: &Config,
-    options: &LabelOptions,
-    progress: &dyn Progress,
-) -> Result<LabelsSummary, Error> {
-    progress.stage("load");
-    let started = Instant::now();
-    let (volume, input) = super::load(config, progress)?;
-    let load_seconds = started.elapsed().as_secs_f64();
-    let mut summary = mesh_labels(config, &volume, &input, options, progress)?;
-    summary.load_seconds = load_seconds;
-    Ok(summary)
 }

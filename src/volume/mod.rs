@@ -8,9 +8,6 @@ mod geometry;
 pub mod labels;
 
 pub use geometry::Geometry;
-/// Small 3-vector helpers shared with the readers.
-pub(crate) use geometry::{add, cross, dot, norm, normalize, scale, sub};
-
 /// Errors from building a volume.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -38,7 +35,7 @@ pub enum Error {
         reason: String,
     },
     /// A label map holds a sample that is not a whole number.
-    #[error("a label map holds whole numbers, and this volume holds {value}; mesh it with --iso instead of --labels")]
+    #[error("a label map holds whole numbers, and this volume holds {value}")]
     NotALabelMap {
         /// The sample found.
         value: f64,

@@ -21,8 +21,9 @@ pub use header::{looks_like_dicom, Skip, SliceHeader};
 pub use pixels::{can_decode, decode_problem, transfer_syntax_name};
 pub use series::{Candidate, Stack, GAP_FACTOR};
 
+use crate::geom::{add, dot, normalize, scale, sub};
 use crate::io::ReadError;
-use crate::volume::{add, dot, normalize, scale, sub, Geometry, Rescale, Samples, Volume};
+use crate::volume::{Geometry, Rescale, Samples, Volume};
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 
@@ -65,7 +66,7 @@ impl Scan {
 }
 
 /// Options of the DICOM reader.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct DicomOptions {
     /// SeriesNumber, candidate label ("3.2") or SeriesInstanceUID prefix; `None` picks the
     /// largest CT/MR volume.
@@ -165,7 +166,7 @@ pub fn choose(scan: &Scan, series: Option<&str>) -> Result<usize, ReadError> {
                 path: o.slices[0].path.clone(),
                 series: c.series_number.map_or_else(|| c.series_uid.clone(), |n| n.to_string()),
                 detail: format!("{} ({}) and {} ({})", size(c), c.label, size(o), o.label),
-                labels: format!("--series {} or --series {}", c.label, o.label),
+                choices: [c.label.clone(), o.label.clone()],
             });
         }
     }
@@ -206,7 +207,7 @@ fn pick(scan: &Scan, series: Option<&str>) -> Result<usize, ReadError> {
         Some(k) => {
             if matches.len() > 1 {
                 log::warn!(
-                    "--series {asked} matches {} candidates; using {} (the largest); name one as {}",
+                    "the series choice {asked} matches {} candidates; using {} (the largest); name one as {}",
                     matches.len(),
                     among[k].label,
                     among.iter().map(|c| c.label.as_str()).collect::<Vec<_>>().join(" or ")
@@ -324,7 +325,7 @@ fn warn_about_geometry(c: &Candidate, stack: &Stack, allow_gaps: bool) {
     }
     if allow_gaps && !stack.gaps.is_empty() {
         log::warn!(
-            "series {}: {} missing-slice gaps meshed across (--allow-gaps)",
+            "series {}: {} missing-slice gaps meshed across (gaps allowed)",
             c.label,
             stack.gaps.len()
         );

@@ -254,7 +254,7 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
         return Err(ReadError::DicomMismatch {
             path: path.to_path_buf(),
             detail: format!(
-                "signed samples in {} are not decoded correctly by mcube's JPEG 2000 decoder; convert the series to uncompressed or JPEG 2000 (for example with gdcmconv --raw)",
+                "signed samples in {} are not decoded correctly by mcube's JPEG 2000 decoder; convert the series to uncompressed or JPEG 2000 (for example with gdcmconv --raw)", // layering: gdcmconv's flag, not ours
                 transfer_syntax_name(job.transfer_syntax)
             ),
         });

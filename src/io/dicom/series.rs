@@ -9,7 +9,7 @@
 //! normal, gantry tilt, gaps) and picks the default candidate; it reads no pixels.
 
 use super::header::SliceHeader;
-use crate::volume::{cross, dot, norm, normalize, scale, sub};
+use crate::geom::{cross, dot, norm, normalize, scale, sub};
 
 /// Positions closer than this along the normal are the same slice position, mm.
 pub const SAME_POSITION_MM: f64 = 1e-3;

@@ -1,16 +1,17 @@
-//! The JSON report of a run (`--report`): what was read, what each stage did and how long
-//! it took, what the mesh is (counts, area, volume, bounding box, components, the
-//! validation gate's findings) and what was written. The schema is documented in
-//! docs/report.md and docs/report.schema.json; `schema_version` changes when a field's
-//! meaning does.
+//! The JSON report of a run's outcome: what was read, what each stage did and how long it
+//! took, what the mesh is (counts, area, volume, bounding box, components, the validation
+//! gate's findings) and what was written. It is built from the outcome alone (no mesh, no
+//! file); `run` writes it. The schema is documented in docs/report.md,
+//! docs/report.schema.json and docs/report-labels.schema.json; `schema_version` changes
+//! when a field's meaning does.
 
-use crate::io::{MeshFormat, Placement};
-use crate::mesh::{self, Mesh};
-use crate::pipeline::{Accuracy, Config, InputInfo, LabelsSummary, StageKind, StageRecord, Summary};
+use super::{Accuracy, InputInfo, LabelsSummary, Settings, StageKind, StageRecord, Summary};
+use crate::io::MeshFormat;
+use crate::mesh;
 use serde_json::{json, Value};
 
 /// Version of the report's layout.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// Where the mesh went.
 #[derive(Clone, Debug)]
@@ -23,8 +24,8 @@ pub struct OutputInfo {
     pub kept: bool,
 }
 
-fn bounding_box(mesh: &Mesh, placement: &Placement) -> Value {
-    placement.bounds(mesh).map_or(Value::Null, |(lo, hi)| json!({ "min": lo, "max": hi }))
+fn bounding_box(bounds: Option<([f32; 3], [f32; 3])>) -> Value {
+    bounds.map_or(Value::Null, |(lo, hi)| json!({ "min": lo, "max": hi }))
 }
 
 fn deviation(d: &mesh::Deviation) -> Value {
@@ -40,7 +41,7 @@ fn accuracy(a: &Accuracy) -> [(&'static str, Value); 3] {
 }
 
 /// What was read: path, format, and the DICOM series or slice stack.
-fn input_json(config: &Config, input: &InputInfo) -> Value {
+fn input_json(input: &InputInfo) -> Value {
     let dicom = input.dicom.as_ref().map(|d| {
         json!({
             "series": d.label,
@@ -58,7 +59,7 @@ fn input_json(config: &Config, input: &InputInfo) -> Value {
         })
     });
     json!({
-        "path": config.input.display().to_string(),
+        "path": input.path.display().to_string(),
         "format": input.format,
         "dicom": dicom,
         "stack": input.stack.as_ref().map(|s| json!({
@@ -73,14 +74,14 @@ fn input_json(config: &Config, input: &InputInfo) -> Value {
 
 /// The report of a label run (`--labels`): the input, the label map, and per label its
 /// file, region, counts, measures, stages and check (docs/report.md, "Label runs").
-pub fn build_labels(config: &Config, summary: &LabelsSummary, command_line: &[String]) -> Value {
-    let unit = if config.frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
+pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: &[String]) -> Value {
+    let unit = if settings.frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
     let labels: Vec<Value> = summary
         .labels
         .iter()
         .map(|l| {
             let s = &l.summary;
-            let r = s.report.as_ref();
+            let r = s.findings.as_ref();
             json!({
                 "label": l.label,
                 "name": l.name,
@@ -90,13 +91,13 @@ pub fn build_labels(config: &Config, summary: &LabelsSummary, command_line: &[St
                 "index_box": { "min": l.region.min, "max": l.region.max },
                 "seconds": l.seconds,
                 "extracted": { "triangles": s.extracted.0, "vertices": s.extracted.1 },
-                "stages": s.prep.iter().map(|r| prep_stage(config, r)).collect::<Vec<_>>(),
+                "stages": s.prep.iter().map(|r| prep_stage(settings, r)).collect::<Vec<_>>(),
                 "triangles": s.triangle_count,
                 "vertices": s.vertex_count,
                 "area": s.area,
                 "volume": s.volume,
                 "volume_ml": if unit == "mm" { Some(s.volume / 1000.0) } else { None },
-                "bounding_box": l.bounding_box.map(|(lo, hi)| json!({ "min": lo, "max": hi })),
+                "bounding_box": bounding_box(s.bounding_box),
                 "checks": r.map(|r| json!({
                     "passed": s.defects.is_empty(),
                     "defects": s.defects,
@@ -113,7 +114,7 @@ pub fn build_labels(config: &Config, summary: &LabelsSummary, command_line: &[St
     json!({
         "schema_version": SCHEMA_VERSION,
         "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
-        "input": input_json(config, &summary.input),
+        "input": input_json(&summary.input),
         "volume": {
             "dims": summary.dims,
             "sample_type": summary.sample_type,
@@ -121,16 +122,16 @@ pub fn build_labels(config: &Config, summary: &LabelsSummary, command_line: &[St
             "geometry": if summary.input.per_slice_geometry { "per-slice" } else { "affine" },
         },
         "seconds": { "load": summary.load_seconds, "scan": summary.scan_seconds, "mesh": summary.mesh_seconds },
-        "frame": config.frame.space_name(),
+        "frame": settings.frame.space_name(),
         "unit": unit,
-        "format": config.format.name(),
+        "format": settings.format.name(),
         "labels_present": summary.labels_present,
         "labels": labels,
     })
 }
 
 /// One print-preparation stage: what it was asked, what it did, what the gate found.
-fn prep_stage(config: &Config, r: &StageRecord) -> Value {
+fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
     let mut v = json!({
         "name": r.kind.name(),
         "seconds": r.seconds,
@@ -140,7 +141,7 @@ fn prep_stage(config: &Config, r: &StageRecord) -> Value {
     let o = v.as_object_mut().expect("an object");
     match &r.kind {
         StageKind::Components(list) => {
-            let s = &config.prep.select;
+            let s = &settings.prep.select;
             o.insert(
                 "options".into(),
                 json!({ "keep_largest": s.keep_largest, "min_volume": s.min_volume, "drop_inner": s.drop_inner }),
@@ -175,7 +176,7 @@ fn prep_stage(config: &Config, r: &StageRecord) -> Value {
             o.insert("max_displacement".into(), json!(options.max_displacement));
             o.insert("clamped_vertices".into(), json!(stats.clamped_vertices));
             o.insert("held_vertices".into(), json!(stats.held_vertices));
-            o.insert("flipped_triangles".into(), json!(stats.flipped_triangles));
+            o.insert("flips_repaired".into(), json!(stats.flips_repaired));
             o.insert("max_moved".into(), json!(stats.max_moved));
             for (k, val) in accuracy(a) {
                 o.insert(k.into(), val);
@@ -205,23 +206,16 @@ fn prep_stage(config: &Config, r: &StageRecord) -> Value {
     v
 }
 
-/// The report as JSON. `command_line` is the program's arguments as given.
-///
-/// # Cost
-/// A components pass over the mesh (union-find, O(triangles)) and a bounding-box pass.
-pub fn build(
-    config: &Config,
-    summary: &Summary,
-    mesh: &Mesh,
-    output: &OutputInfo,
-    command_line: &[String],
-) -> Value {
-    let frame = config.frame;
-    let placement = Placement { frame, offset: summary.center_offset.unwrap_or([0.0; 3]) };
+/// The report of a single-mesh run as JSON. `command_line` is the program's arguments as
+/// given; `summary.components` and `summary.bounding_box` are what `run` measured on the
+/// final mesh.
+pub fn build(settings: &Settings, summary: &Summary, output: &OutputInfo, command_line: &[String]) -> Value {
+    let frame = settings.frame;
     let unit = if frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
-    let r = summary.report.as_ref();
+    let r = summary.findings.as_ref();
     let closed_manifold = r.is_some_and(|r| r.is_closed() && r.is_manifold());
-    let components: Vec<Value> = mesh::components(mesh, closed_manifold)
+    let components: Vec<Value> = summary
+        .components
         .iter()
         .map(|c| {
             json!({
@@ -230,15 +224,15 @@ pub fn build(
             })
         })
         .collect();
-    let input = input_json(config, &summary.input);
+    let input = input_json(&summary.input);
     let t = &summary.timings;
     let extracted = summary.extracted;
     let mut stages = vec![
         json!({ "name": "load", "seconds": t.load.as_secs_f64() }),
         json!({ "name": "extract", "seconds": t.extract.as_secs_f64(),
-                "triangles": extracted.0, "vertices": extracted.1, "capped": config.cap }),
+                "triangles": extracted.0, "vertices": extracted.1, "capped": settings.cap }),
     ];
-    stages.extend(summary.prep.iter().map(|r| prep_stage(config, r)));
+    stages.extend(summary.prep.iter().map(|r| prep_stage(settings, r)));
     stages.push(json!({ "name": "check", "seconds": t.check.as_secs_f64(), "ran": r.is_some() }));
     stages.push(json!({ "name": "write", "seconds": t.write.as_secs_f64(), "bytes": summary.bytes_written }));
     let checks = r.map(|r| {
@@ -285,7 +279,7 @@ pub fn build(
             "area": summary.area,
             "volume": summary.volume,
             "volume_ml": if unit == "mm" { Some(summary.volume / 1000.0) } else { None },
-            "bounding_box": bounding_box(mesh, &placement),
+            "bounding_box": bounding_box(summary.bounding_box),
             "center_offset": summary.center_offset,
             "components": components.len(),
             "component_list": components,

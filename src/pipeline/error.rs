@@ -1,0 +1,156 @@
+//! The errors of a pipeline run. They carry typed data (the path, the value found, the range
+//! expected) and name no command-line flag: the caller words the advice.
+
+use crate::io::{ReadError, WriteError};
+use crate::mc33;
+use std::path::PathBuf;
+
+/// Errors of a pipeline run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// Reading the input failed.
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    /// Writing the output file failed.
+    #[error(transparent)]
+    Write(#[from] WriteError),
+    /// Extraction failed.
+    #[error(transparent)]
+    Extract(#[from] mc33::Error),
+    /// Writing to the output stream failed.
+    #[error("cannot write the mesh to the output stream")]
+    Stream(#[source] std::io::Error),
+    /// Writing the report file failed.
+    #[error("cannot write the report")]
+    Report(#[source] WriteError),
+    /// The label-names file could not be read.
+    #[error("cannot read the label names")]
+    LabelNames(#[source] ReadError),
+    /// Writing the report to its stream failed.
+    #[error("cannot write the report to its stream")]
+    ReportStream(#[source] std::io::Error),
+    /// A raw input without its layout.
+    #[error("{path} is read as raw, but its layout (dimensions, sample type, spacing) is missing")]
+    MissingRawLayout {
+        /// The input.
+        path: PathBuf,
+    },
+    /// The volume is not a label map.
+    #[error("{path} is not a label map")]
+    LabelMap {
+        /// The input.
+        path: PathBuf,
+        /// What was found.
+        #[source]
+        source: crate::volume::Error,
+    },
+    /// A label map whose samples are all 0.
+    #[error("{path} holds no label: every sample is 0 (the background)")]
+    NoLabels {
+        /// The input.
+        path: PathBuf,
+    },
+    /// A label asked for that the map does not hold.
+    #[error("label {label} is not in the volume; it holds: {present}")]
+    LabelNotFound {
+        /// The label asked for.
+        label: i64,
+        /// The labels present.
+        present: String,
+    },
+    /// The output folder could not be made.
+    #[error("cannot create the output folder {path}")]
+    CreateFolder {
+        /// The folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A label run whose output is not a folder, or a folder output without labels.
+    #[error("{}", if *labels { "a label run writes one mesh per label into a folder, and its output is not one" } else { "one mesh goes to a file, a stream or an estimate, not a folder (folders hold label meshes)" })]
+    OutputKind {
+        /// Whether the settings asked for a label run.
+        labels: bool,
+    },
+    /// Slice-stack options for an input that is not a stack.
+    #[error("{path} is not a slice stack (a folder of PNG, TIFF or raw slices, or a multi-page TIFF), so a slice spacing or a raw slice layout does not apply to it")]
+    NotAStack {
+        /// The input.
+        path: PathBuf,
+    },
+    /// DICOM options for an input that is not DICOM.
+    #[error("{path} is not DICOM, so a series choice or a gap allowance does not apply to it")]
+    NotDicom {
+        /// The input.
+        path: PathBuf,
+    },
+    /// The iso value lies outside the data.
+    #[error(
+        "no surface at iso {iso}: values span {}..={}; choose an iso from {} up to (not including) {}{}",
+        short(*min), short(*max), short(*min), short(*max),
+        if self.looks_like_ct() { " (about 300 for bone and -500 for skin on CT)" } else { "" }
+    )]
+    IsoOutOfRange {
+        /// The iso asked for.
+        iso: f64,
+        /// Smallest value.
+        min: f64,
+        /// Largest value.
+        max: f64,
+    },
+    /// Every sample has the same value.
+    #[error("every sample is {}, so there is no surface to extract", short(*value))]
+    ConstantVolume {
+        /// The value.
+        value: f64,
+    },
+    /// Every sample is NaN.
+    #[error("{path} has no finite samples (all are NaN)")]
+    NoValues {
+        /// The input.
+        path: PathBuf,
+    },
+    /// The mesh failed the validation gate under `strict` (from the step functions; `run`
+    /// returns a refused outcome instead).
+    #[error("the mesh failed the validation gate after {after} ({}); no output was kept", defects.join(", "))]
+    GateFailed {
+        /// The stage whose output failed ("extraction", "smoothing", ...).
+        after: &'static str,
+        /// What was found ("3 boundary edges").
+        defects: Vec<String>,
+    },
+    /// The surface came out empty.
+    #[error("the surface at iso {iso} is empty")]
+    EmptySurface {
+        /// The iso value.
+        iso: f64,
+    },
+}
+
+impl Error {
+    /// For `IsoOutOfRange`: whether the values span what a CT in HU does (so bone and skin
+    /// values are worth suggesting).
+    fn looks_like_ct(&self) -> bool {
+        matches!(self, Error::IsoOutOfRange { min, max, .. } if *min < -500.0 && *max > 500.0)
+    }
+}
+
+/// A value printed with at most 4 decimals and no trailing zeros.
+pub(crate) fn short(v: f64) -> String {
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn errors_are_send_sync_static() {
+        fn check<T: Send + Sync + 'static>() {}
+        check::<super::Error>();
+        check::<crate::io::ReadError>();
+        check::<crate::io::WriteError>();
+    }
+}

@@ -1,0 +1,79 @@
+//! One input and where its results go: the mesh (a file, a stream, a folder of label
+//! meshes, or only a size estimate) and the JSON report. A batch makes one `Job` per input
+//! and runs each with the same `Settings`.
+
+use std::path::{Path, PathBuf};
+
+/// One run's input and outputs.
+pub struct Job {
+    /// The input: a file, a folder (DICOM series, slice stack) or a wildcard pattern.
+    pub input: PathBuf,
+    /// Where the mesh goes.
+    pub output: Output,
+    /// Where the JSON report goes (docs/report.md); `None` writes none.
+    pub report: Option<Target>,
+    /// The command line that asked for the run, recorded in the report.
+    pub command_line: Vec<String>,
+}
+
+impl Job {
+    /// A job that reads `input` and writes its mesh to `output`, with no report.
+    pub fn new(input: impl Into<PathBuf>, output: Output) -> Job {
+        Job { input: input.into(), output, report: None, command_line: Vec::new() }
+    }
+
+    /// The same job, with its report going to `report`.
+    pub fn report(self, report: Target) -> Job {
+        Job { report: Some(report), ..self }
+    }
+
+    /// The same job, recording `command_line` in its report.
+    pub fn command_line(self, command_line: Vec<String>) -> Job {
+        Job { command_line, ..self }
+    }
+}
+
+/// Where a job's mesh goes.
+pub enum Output {
+    /// A file, written through a temporary file renamed into place.
+    File(PathBuf),
+    /// A stream, such as standard output; it is flushed before the run returns.
+    Stream(Box<dyn std::io::Write + Send>),
+    /// A folder that receives one file per label (label maps only; created when missing).
+    Folder(PathBuf),
+    /// Nothing is written: the outcome carries the size each format would have.
+    Estimate,
+}
+
+impl Output {
+    /// A file output.
+    pub fn file(path: impl Into<PathBuf>) -> Output {
+        Output::File(path.into())
+    }
+
+    /// The path the report records: the file or folder, "-" for a stream, `None` for an
+    /// estimate.
+    pub(crate) fn display_path(&self) -> Option<String> {
+        match self {
+            Output::File(p) | Output::Folder(p) => Some(p.display().to_string()),
+            Output::Stream(_) => Some("-".to_string()),
+            Output::Estimate => None,
+        }
+    }
+
+    /// The file, when the mesh goes to one.
+    pub fn path(&self) -> Option<&Path> {
+        match self {
+            Output::File(p) | Output::Folder(p) => Some(p),
+            Output::Stream(_) | Output::Estimate => None,
+        }
+    }
+}
+
+/// Where a text output (the report) goes.
+pub enum Target {
+    /// A file, written through a temporary file renamed into place.
+    File(PathBuf),
+    /// A stream, such as standard output.
+    Stream(Box<dyn std::io::Write + Send>),
+}

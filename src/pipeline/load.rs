@@ -1,0 +1,144 @@
+//! Loading: detect the input's format, refuse options that do not apply to it, read it into
+//! a `Volume`, and say what was read (`InputInfo`). The readers are in `io`; this only
+//! chooses among them and logs what it chose (the DICOM series, the stack's slices).
+
+use super::{DicomInfo, Error, InputInfo, Observer, Settings};
+use crate::io::{self, InputFormat, StackInfo};
+use crate::volume::Volume;
+use std::path::Path;
+
+/// Loads the input volume, and says what it was.
+///
+/// # Errors
+/// `Read` for any reader error; `MissingRawLayout` for raw input without a layout;
+/// `NotDicom` for DICOM options on another format.
+pub fn load(
+    settings: &Settings,
+    input: &Path,
+    observer: &dyn Observer,
+) -> Result<(Volume, InputInfo), Error> {
+    let format = match settings.input_format {
+        Some(f) => f,
+        None if settings.raw.is_some() => InputFormat::Raw,
+        None if settings.stack.raw.is_some() => InputFormat::Stack,
+        None => io::detect_format(input)?,
+    };
+    if format != InputFormat::Dicom && (settings.dicom.series.is_some() || settings.dicom.allow_gaps) {
+        return Err(Error::NotDicom { path: input.to_path_buf() });
+    }
+    if format != InputFormat::Stack && (settings.stack.raw.is_some() || settings.stack.spacing_mm.is_some()) {
+        return Err(Error::NotAStack { path: input.to_path_buf() });
+    }
+    let mut info = InputInfo { path: input.to_path_buf(), ..InputInfo::default() };
+    let volume = match format {
+        InputFormat::Dicom => {
+            let (volume, dicom) = load_dicom(settings, input, observer)?;
+            info.format = "DICOM";
+            info.dicom = Some(dicom);
+            volume
+        }
+        InputFormat::Nifti => {
+            let (volume, version) = io::read_nifti_versioned(input, &settings.nifti)?;
+            info.format = version;
+            volume
+        }
+        InputFormat::Nrrd => {
+            info.format = "NRRD";
+            io::read_nrrd(input)?
+        }
+        InputFormat::MetaImage => {
+            info.format = "MetaImage";
+            io::read_metaimage(input)?
+        }
+        InputFormat::Raw => {
+            let layout =
+                settings.raw.as_ref().ok_or_else(|| Error::MissingRawLayout { path: input.to_path_buf() })?;
+            info.format = "raw";
+            io::read_raw(input, layout)?
+        }
+        InputFormat::Stack => {
+            let (volume, stack) = io::read_stack(input, &settings.stack)?;
+            log::info!("{}", describe_stack(&stack));
+            info.format = "stack";
+            info.stack = Some(stack);
+            volume
+        }
+    };
+    info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
+    Ok((volume, info))
+}
+
+/// "raw stack of 113 slices CThead.<n>; skipped: desc.txt".
+fn describe_stack(stack: &StackInfo) -> String {
+    let pattern = if stack.pattern.is_empty() { String::new() } else { format!(" {}", stack.pattern) };
+    let mut line = format!(
+        "{} stack of {} slices{pattern}, spacing from {}",
+        stack.kind, stack.slices, stack.spacing_source
+    );
+    if !stack.skipped.is_empty() {
+        const SHOWN: usize = 5;
+        let mut names = stack.skipped.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+        if stack.skipped.len() > SHOWN {
+            names += &format!(" and {} more", stack.skipped.len() - SHOWN);
+        }
+        line += &format!("; skipped (not slices of the stack): {names}");
+    }
+    line
+}
+
+/// Scans the DICOM folder, chooses a series (saying which, and what else was there) and
+/// reads it.
+fn load_dicom(
+    settings: &Settings,
+    input: &Path,
+    observer: &dyn Observer,
+) -> Result<(Volume, DicomInfo), Error> {
+    observer.stage("scan");
+    let scan = io::dicom::scan(input, &|done, total| observer.advance(done, total))?;
+    let chosen = io::dicom::choose(&scan, settings.dicom.series.as_deref())?;
+    let c = &scan.candidates[chosen];
+    log::info!("{}", describe_choice(&scan, chosen));
+    observer.stage("decode");
+    let volume = io::dicom::read_candidate(c, settings.dicom.allow_gaps, &|done, total| {
+        observer.advance(done, total)
+    })?;
+    let stack = c.stack();
+    let info = DicomInfo {
+        label: c.label.clone(),
+        series_uid: c.series_uid.clone(),
+        series_number: c.series_number,
+        modality: c.modality.clone(),
+        description: c.description.clone(),
+        slices: c.slices.len(),
+        tilt_deg: stack.tilt_deg,
+        step_mm: stack.step_stats(),
+        gaps: stack.gaps.len(),
+        transfer_syntaxes: c.transfer_syntaxes().iter().map(|t| io::dicom::transfer_syntax_name(t)).collect(),
+        others: scan.candidates.iter().filter(|o| o.label != c.label).map(|o| o.label.clone()).collect(),
+        skipped: scan.skipped.iter().map(|s| (s.reason.describe().to_string(), s.count)).collect(),
+    };
+    Ok((volume, info))
+}
+
+/// "DICOM series 2 (CT, "Head", 28 slices); also there: ...; skipped: ...".
+fn describe_choice(scan: &io::dicom::Scan, chosen: usize) -> String {
+    let c = &scan.candidates[chosen];
+    let name = |c: &io::dicom::Candidate| {
+        let desc = if c.description.is_empty() { String::new() } else { format!(" \"{}\"", c.description) };
+        let part = c.part.as_deref().map(|p| format!(", {p}")).unwrap_or_default();
+        let kind = if c.localizer { ", localizer" } else { "" };
+        let n = c.slices.len();
+        let slices = if n == 1 { "1 slice".to_string() } else { format!("{n} slices") };
+        format!("series {} ({}{desc}, {slices}{part}{kind})", c.label, c.modality)
+    };
+    let others: Vec<String> =
+        scan.candidates.iter().enumerate().filter(|(i, _)| *i != chosen).map(|(_, c)| name(c)).collect();
+    let mut line = format!("DICOM {}", name(c));
+    if !others.is_empty() {
+        line += &format!("; also there: {}", others.join(", "));
+    }
+    if !scan.skipped.is_empty() {
+        line += &format!("; skipped: {}", scan.skipped_summary());
+    }
+    line
+}

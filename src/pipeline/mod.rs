@@ -1,0 +1,53 @@
+//! The library's front door: everything the `mcube` command does, for one job at a time.
+//!
+//! `run(&Settings, Job, &dyn Observer)` loads the input, extracts the isosurface (or one
+//! mesh per label), runs the print-preparation stages, checks and writes the mesh, writes
+//! the JSON report, and returns the `Outcome`: everything the command prints and the report
+//! records. `Settings` is what a batch shares; a `Job` is one input and its outputs. A Rust
+//! caller can also use the steps on their own (`load`, `extract`, `prepare`,
+//! `check_and_write`).
+//!
+//! Values are typed here and errors carry data: flag names, the terminal, exit codes and the
+//! advice that names a flag belong to the caller (`cli`).
+
+mod check;
+mod error;
+mod job;
+mod labels;
+mod load;
+mod outcome;
+mod prepare;
+pub mod report;
+mod run;
+mod settings;
+mod surface;
+
+pub use check::{check_and_write, Destination};
+pub use error::Error;
+pub use job::{Job, Output, Target};
+pub use labels::{mesh_labels, LabelResult, LabelsSummary};
+pub use load::load;
+pub use outcome::{
+    Accuracy, DicomInfo, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord, Summary, Timings,
+};
+pub use prepare::prepare;
+pub use run::run;
+pub use settings::{Decimation, LabelSelection, Prep, Settings};
+pub use surface::{extract, field_normals, normals_for};
+
+/// Receives what a run is doing; every method has a no-op default. Called from worker
+/// threads too (label runs), hence `Sync`.
+pub trait Observer: Sync {
+    /// A stage starts ("scan", "decode", "load", "extract", "components", "smooth",
+    /// "decimate", "write"; for label maps "labels", then "mesh").
+    fn stage(&self, _name: &str) {}
+    /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
+    /// extracted, labels meshed).
+    fn advance(&self, _done: usize, _total: usize) {}
+    /// A print-preparation stage ended (single-mesh runs), with what it did.
+    fn stage_done(&self, _record: &StageRecord) {}
+}
+
+/// An observer that ignores everything.
+pub struct Silent;
+impl Observer for Silent {}

@@ -1,0 +1,251 @@
+//! What a run returns: what was read, what each stage did and measured, the check's
+//! findings and verdict, what was written (or would be: the estimate), and the times. The
+//! command prints from it and the JSON report is built from it; nothing is printed here.
+
+use crate::io::{SizeEstimate, StackInfo};
+use crate::mesh::{self, check, Mesh};
+use crate::volume::Volume;
+use std::time::Duration;
+
+use super::labels::LabelsSummary;
+
+/// What `run` did with a job.
+// One is made per job and matched at once, so boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
+#[derive(Clone, Debug)]
+#[non_exhaustive]
+pub enum Outcome {
+    /// One isosurface.
+    Mesh(MeshOutcome),
+    /// One mesh per label of a label map.
+    Labels(LabelsSummary),
+}
+
+/// The outcome of a single-mesh run.
+#[derive(Clone, Debug)]
+pub struct MeshOutcome {
+    /// Counts, measures, stages, the check and the times.
+    pub summary: Summary,
+    /// Set when `strict` refused the mesh (no file was kept; a stream may hold what was sent
+    /// before the check ended).
+    pub refused: Option<Refusal>,
+    /// For an `Output::Estimate` job: the size of the file each format would write.
+    pub estimate: Option<Vec<SizeEstimate>>,
+}
+
+/// Why the validation gate refused a mesh under `strict`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Refusal {
+    /// The stage whose output failed: "extraction", "component selection", "smoothing" or
+    /// "decimation".
+    pub after: &'static str,
+    /// What was found ("3 boundary edges").
+    pub defects: Vec<String>,
+}
+
+/// What a run produced and measured.
+#[derive(Clone, Debug)]
+pub struct Summary {
+    /// Samples per axis.
+    pub dims: [usize; 3],
+    /// Sample type of the input.
+    pub sample_type: &'static str,
+    /// Spacing in mm.
+    pub spacing_mm: [f64; 3],
+    /// Physical value range of the input.
+    pub value_range: (f64, f64),
+    /// Iso value.
+    pub iso: f64,
+    /// Triangles in the mesh (after print preparation, if any).
+    pub triangle_count: usize,
+    /// Vertices in the mesh.
+    pub vertex_count: usize,
+    /// Triangles and vertices as extracted, before print preparation.
+    pub extracted: (usize, usize),
+    /// Surface area (mm^2, or voxel units in the voxel frame).
+    pub area: f64,
+    /// Enclosed volume (mm^3, or voxel units in the voxel frame).
+    pub volume: f64,
+    /// The invariant checker's findings, when checking was on.
+    pub findings: Option<check::Findings>,
+    /// What was read.
+    pub input: InputInfo,
+    /// Bytes of mesh written.
+    pub bytes_written: u64,
+    /// What the validation gate found ("3 boundary edges"); empty when it passed or did
+    /// not run.
+    pub defects: Vec<String>,
+    /// With `center`, the bounding-box centre (in the output frame) subtracted from every
+    /// written position.
+    pub center_offset: Option<[f32; 3]>,
+    /// Smallest and largest written coordinate per axis, in the output frame (after the
+    /// centring); `None` for an empty mesh.
+    pub bounding_box: Option<([f32; 3], [f32; 3])>,
+    /// Connected components with their measures and genus (filled when a report is
+    /// written).
+    pub components: Vec<mesh::Component>,
+    /// Time spent per stage.
+    pub timings: Timings,
+    /// What each print-preparation stage did, in order.
+    pub prep: Vec<StageRecord>,
+}
+
+impl Summary {
+    /// The summary of `mesh` as extracted from `volume` (values spanning `value_range`) at
+    /// `iso`: its counts, area and volume; nothing checked, written or timed yet.
+    pub(crate) fn of_extracted(volume: &Volume, mesh: &Mesh, value_range: (f64, f64), iso: f64) -> Summary {
+        let (area, enclosed) = mesh::area_and_volume(mesh);
+        Summary {
+            dims: volume.dims(),
+            sample_type: volume.samples().type_name(),
+            spacing_mm: volume.spacing_mm(),
+            value_range,
+            iso,
+            triangle_count: mesh.triangle_count(),
+            vertex_count: mesh.vertex_count(),
+            extracted: (mesh.triangle_count(), mesh.vertex_count()),
+            area,
+            volume: enclosed,
+            findings: None,
+            center_offset: None,
+            bounding_box: None,
+            components: Vec::new(),
+            input: InputInfo::default(),
+            bytes_written: 0,
+            defects: Vec::new(),
+            timings: Timings::default(),
+            prep: Vec::new(),
+        }
+    }
+}
+
+/// How far a stage's output is from the surface before smoothing (after component
+/// selection): volume and area change in percent, and the deviation.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Accuracy {
+    /// Enclosed volume change, percent of the reference volume.
+    pub volume_change_pct: f64,
+    /// Area change, percent of the reference area.
+    pub area_change_pct: f64,
+    /// Distance from the output's vertices and centroids to the reference surface.
+    pub deviation: mesh::Deviation,
+}
+
+/// One print-preparation stage.
+#[derive(Clone, Debug)]
+pub struct StageRecord {
+    /// Time it took, gate included.
+    pub seconds: f64,
+    /// Triangles before and after.
+    pub triangles: (usize, usize),
+    /// What the validation gate found on its output.
+    pub defects: Vec<String>,
+    /// The stage and its own findings.
+    pub kind: StageKind,
+}
+
+/// What a stage was and found.
+#[derive(Clone, Debug)]
+pub enum StageKind {
+    /// Component selection: every component with its verdict.
+    Components(Vec<mesh::Selected>),
+    /// Smoothing.
+    Smooth {
+        /// The filter.
+        options: mesh::SmoothOptions,
+        /// What it did.
+        stats: mesh::SmoothStats,
+        /// Against the unsmoothed surface.
+        accuracy: Accuracy,
+    },
+    /// Decimation.
+    Decimate {
+        /// The triangle count it aimed at (0: none).
+        target_triangles: usize,
+        /// The error budget, mm.
+        max_error_mm: Option<f64>,
+        /// What it did.
+        stats: mesh::DecimateStats,
+        /// Against the unsmoothed surface.
+        accuracy: Accuracy,
+        /// Against the surface decimation started from (what the budget bounds).
+        from_input: mesh::Deviation,
+    },
+}
+
+impl StageKind {
+    /// "components", "smooth", "decimate".
+    pub fn name(&self) -> &'static str {
+        match self {
+            StageKind::Components(_) => "components",
+            StageKind::Smooth { .. } => "smooth",
+            StageKind::Decimate { .. } => "decimate",
+        }
+    }
+
+    /// How the gate names the stage: "component selection", "smoothing", "decimation".
+    pub fn describe(&self) -> &'static str {
+        match self {
+            StageKind::Components(_) => "component selection",
+            StageKind::Smooth { .. } => "smoothing",
+            StageKind::Decimate { .. } => "decimation",
+        }
+    }
+}
+
+/// Wall time per stage.
+#[derive(Clone, Debug, Default)]
+pub struct Timings {
+    /// Reading the input.
+    pub load: Duration,
+    /// Extracting the surface.
+    pub extract: Duration,
+    /// Checking the mesh as written.
+    pub check: Duration,
+    /// Writing the output.
+    pub write: Duration,
+}
+
+/// What was read, for the report.
+#[derive(Clone, Debug, Default)]
+pub struct InputInfo {
+    /// The input as given.
+    pub path: std::path::PathBuf,
+    /// "DICOM", "NIfTI-1", "NIfTI-2", "NRRD", "MetaImage", "raw" or "stack".
+    pub format: &'static str,
+    /// For a slice stack, what it was made of.
+    pub stack: Option<StackInfo>,
+    /// The geometry keeps one origin per slice (tilted or unevenly spaced stack).
+    pub per_slice_geometry: bool,
+    /// For DICOM, the series chosen and what else was there.
+    pub dicom: Option<DicomInfo>,
+}
+
+/// The DICOM series read and the rest of the folder.
+#[derive(Clone, Debug, Default)]
+pub struct DicomInfo {
+    /// The candidate's label (the series choice accepts it).
+    pub label: String,
+    /// SeriesInstanceUID.
+    pub series_uid: String,
+    /// SeriesNumber.
+    pub series_number: Option<i64>,
+    /// Modality.
+    pub modality: String,
+    /// SeriesDescription.
+    pub description: String,
+    /// Slices in the candidate (before dropping identical repeats).
+    pub slices: usize,
+    /// Gantry tilt from the positions, degrees.
+    pub tilt_deg: f64,
+    /// Smallest, median and largest slice step, mm.
+    pub step_mm: Option<(f64, f64, f64)>,
+    /// Steps longer than about twice their neighbours (meshed across when gaps are allowed).
+    pub gaps: usize,
+    /// Transfer syntax names.
+    pub transfer_syntaxes: Vec<String>,
+    /// Labels of the other candidates.
+    pub others: Vec<String>,
+    /// Files skipped, by reason.
+    pub skipped: Vec<(String, usize)>,
+}

@@ -1,0 +1,156 @@
+//! Print preparation: the mesh stages between extraction and writing, in their fixed order
+//! (component selection, smoothing, decimation), each followed by the validation gate, and
+//! each measured against the unsmoothed surface. The algorithms are in `mesh`; this runs
+//! them, records what they did (`StageRecord`) and tells the observer as each one ends.
+
+use super::{Accuracy, Error, Observer, Settings, StageKind, StageRecord, Summary};
+use crate::mesh::{self, check, Mesh};
+use std::time::Instant;
+
+/// The validation gate on `mesh`: what the checker finds (boundary edges only when
+/// capping), plus a negative enclosed volume on a closed mesh (inward normals).
+pub(crate) fn gate(settings: &Settings, findings: &check::Findings, volume: f64) -> Vec<String> {
+    let mut defects = findings.defects(settings.cap);
+    if findings.is_closed() && volume < 0.0 {
+        defects.push(format!("negative enclosed volume {volume:.3} (inward normals)"));
+    }
+    defects
+}
+
+/// Area and volume change (percent of the reference's) and deviation from the reference.
+/// `measured` is the mesh's own (area, volume).
+fn accuracy(
+    mesh: &Mesh,
+    measured: (f64, f64),
+    reference: (f64, f64),
+    index: &mesh::SurfaceIndex,
+) -> Accuracy {
+    let (area, volume) = measured;
+    let pct = |now: f64, was: f64| if was != 0.0 { 100.0 * (now - was) / was } else { 0.0 };
+    Accuracy {
+        volume_change_pct: pct(volume, reference.1),
+        area_change_pct: pct(area, reference.0),
+        deviation: mesh::deviation(mesh, index),
+    }
+}
+
+/// Runs the print-preparation stages of `settings.prep` on `mesh` in their fixed order
+/// (components, smoothing, decimation), each followed by the validation gate, and records
+/// what each did in `summary.prep`; the mesh's counts and measures in `summary` become
+/// those of the result. On a gate error `mesh` is the output of the stage that failed.
+///
+/// # Errors
+/// Under `strict`, `GateFailed` when a stage's output has a defect; without it the defects
+/// are a warning (and recorded).
+///
+/// # Cost
+/// Each stage's own (see `mesh`), plus a validation per stage. With smoothing or
+/// decimation, a grid of the unsmoothed surface (about 96 bytes per triangle, `SurfaceIndex`) for the
+/// deviation, and with both a second one of the smoothed surface for the error budget.
+pub fn prepare(
+    settings: &Settings,
+    mesh: &mut Mesh,
+    summary: &mut Summary,
+    observer: &dyn Observer,
+) -> Result<(), Error> {
+    let prep = &settings.prep;
+    if !prep.is_active() {
+        return Ok(());
+    }
+    // The gate on a stage's output (unless checking is off); its findings stand for the
+    // final check when this is the last stage.
+    let record = |summary: &mut Summary,
+                  mesh: &Mesh,
+                  (area, volume): (f64, f64),
+                  started: Instant,
+                  before: usize,
+                  kind: StageKind| {
+        let findings = settings.check.then(|| check::validate(mesh));
+        let defects = findings.as_ref().map_or_else(Vec::new, |r| gate(settings, r, volume));
+        summary.findings = findings;
+        let after = kind.describe();
+        let record = StageRecord {
+            seconds: started.elapsed().as_secs_f64(),
+            triangles: (before, mesh.triangle_count()),
+            defects: defects.clone(),
+            kind,
+        };
+        observer.stage_done(&record);
+        summary.prep.push(record);
+        summary.triangle_count = mesh.triangle_count();
+        summary.vertex_count = mesh.vertex_count();
+        summary.area = area;
+        summary.volume = volume;
+        if defects.is_empty() {
+            return Ok(());
+        }
+        if settings.strict {
+            return Err(Error::GateFailed { after, defects });
+        }
+        log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
+        Ok(())
+    };
+    if prep.select.is_active() {
+        observer.stage("components");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let (kept, list) = mesh::select_components(mesh, &prep.select);
+        *mesh = kept;
+        let measured = mesh::area_and_volume(mesh);
+        record(summary, mesh, measured, started, before, StageKind::Components(list))?;
+    }
+    if prep.smooth.is_none() && prep.decimate.is_none() {
+        return Ok(());
+    }
+    let reference = mesh::area_and_volume(mesh);
+    let reference_index = mesh::SurfaceIndex::new(mesh);
+    let mut smoothed = false;
+    if let Some(options) = &prep.smooth {
+        observer.stage("smooth");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let stats = mesh::smooth(mesh, options);
+        let measured = mesh::area_and_volume(mesh);
+        let accuracy = accuracy(mesh, measured, reference, &reference_index);
+        record(
+            summary,
+            mesh,
+            measured,
+            started,
+            before,
+            StageKind::Smooth { options: *options, stats, accuracy },
+        )?;
+        smoothed = true;
+    }
+    if let Some(d) = &prep.decimate {
+        observer.stage("decimate");
+        let started = Instant::now();
+        let before = mesh.triangle_count();
+        let by_ratio = d.ratio.map(|r| (before as f64 * r).floor() as usize);
+        let target_triangles = match (by_ratio, d.target_triangles) {
+            (Some(a), Some(b)) => a.max(b),
+            (Some(a), None) | (None, Some(a)) => a,
+            (None, None) => 0,
+        };
+        let input_index = smoothed.then(|| mesh::SurfaceIndex::new(mesh));
+        let surface = input_index.as_ref().unwrap_or(&reference_index);
+        let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
+        let (out, stats) = mesh::decimate(mesh, &options, Some(surface));
+        *mesh = out;
+        let measured = mesh::area_and_volume(mesh);
+        let accuracy = accuracy(mesh, measured, reference, &reference_index);
+        let from_input = match &input_index {
+            Some(index) => mesh::deviation(mesh, index),
+            None => accuracy.deviation,
+        };
+        let kind = StageKind::Decimate {
+            target_triangles,
+            max_error_mm: d.max_error_mm,
+            stats,
+            accuracy,
+            from_input,
+        };
+        record(summary, mesh, measured, started, before, kind)?;
+    }
+    Ok(())
+}
