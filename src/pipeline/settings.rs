@@ -122,7 +122,7 @@ pub struct Decimation {
 pub struct LabelSelection {
     /// Only these labels, in this order (every label but 0 when `None`).
     pub only: Option<Vec<i64>>,
-    /// A file of "<label> <name>" lines naming the meshes (`io::read_label_names`); a label
+    /// A file of `<label> <name>` lines naming the meshes (`io::read_label_names`); a label
     /// without a name is `label_<n>`.
     pub names_file: Option<PathBuf>,
 }
