@@ -297,3 +297,25 @@ fn links_and_special_files_are_written_through() {
     assert_eq!(reader.join().unwrap(), expected);
     assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
 }
+
+/// A failed report write and an unreadable names file say their step once, on one line.
+#[test]
+fn wrapped_errors_name_their_step_once() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
+    let mut args = raw_args("ball.raw", "a.stl");
+    args.extend_from_slice(&["--report", "no/such/r.json"]);
+    let run = cli.run(&args);
+    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.stderr.lines().count(), 1, "{run}");
+    assert_eq!(run.stderr.matches("cannot write the report").count(), 1, "{run}");
+    assert!(run.stderr.contains("no/such"), "{run}");
+    std::fs::write(cli.path("names.txt"), "x y\n").unwrap();
+    let labels = ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1,1,1", "--labels"];
+    let mut args = labels.to_vec();
+    args.extend_from_slice(&["--label-names", "names.txt", "-o", "out"]);
+    let run = cli.run(&args);
+    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.stderr.matches("cannot read the label names").count(), 1, "{run}");
+    assert!(run.stderr.contains("names.txt, line 1"), "{run}");
+}

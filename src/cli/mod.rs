@@ -173,28 +173,40 @@ fn mesh(request: &Request) -> anyhow::Result<ExitCode> {
 /// advice when it names a flag.
 fn explain(e: pipeline::Error, input: &std::path::Path) -> anyhow::Error {
     use pipeline::Error as E;
-    let step = match &e {
-        E::Read(_) | E::MissingRawLayout { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
-            "cannot read the input volume".to_string()
+    // The wrapper variants say only what the step says; their chain starts at the cause.
+    let (step, first): (String, &dyn std::error::Error) = match &e {
+        E::Stream(cause) | E::ReportStream(cause) => {
+            let what = if matches!(e, E::Stream(_)) { "the mesh" } else { "the report" };
+            (format!("cannot write {what} to standard output"), cause)
         }
-        E::LabelNames(_) => "cannot read the label names".to_string(),
-        E::Write(_) => "cannot write the mesh".to_string(),
-        E::Stream(_) => "cannot write the mesh to standard output".to_string(),
-        E::Report(_) | E::ReportStream(_) => "cannot write the report".to_string(),
-        E::LabelMap { .. } | E::NoLabels { .. } | E::LabelNotFound { .. } | E::CreateFolder { .. } => {
-            format!("cannot mesh the labels of {}", input.display())
-        }
-        _ => format!("cannot mesh {}", input.display()),
+        E::Report(cause) => ("cannot write the report".to_string(), cause),
+        E::LabelNames(cause) => ("cannot read the label names".to_string(), cause),
+        _ => (step_of(&e, input), &e),
     };
     // One line: the step, then each error of the chain, then the advice.
     let mut line = step;
-    let mut cause: Option<&dyn std::error::Error> = Some(&e);
+    let mut cause = Some(first);
     while let Some(c) = cause {
         line += &format!(": {c}");
         cause = c.source();
     }
     line += &hint::for_error(&e).unwrap_or_default();
     anyhow::Error::msg(line)
+}
+
+/// The step a pipeline error happened in, as the command names it.
+fn step_of(e: &pipeline::Error, input: &std::path::Path) -> String {
+    use pipeline::Error as E;
+    match e {
+        E::Read(_) | E::MissingRawLayout { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
+            "cannot read the input volume".to_string()
+        }
+        E::Write(_) => "cannot write the mesh".to_string(),
+        E::LabelMap { .. } | E::NoLabels { .. } | E::LabelNotFound { .. } | E::CreateFolder { .. } => {
+            format!("cannot mesh the labels of {}", input.display())
+        }
+        _ => format!("cannot mesh {}", input.display()),
+    }
 }
 
 /// The outcome of a label run: a line per label, a total, exit 3 when the gate refused any.

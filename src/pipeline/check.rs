@@ -19,8 +19,8 @@ pub enum Destination<'a> {
 /// Checks the mesh (when the settings ask for it) while writing it: the checker runs on a
 /// second thread (and the rayon pool) as the writer formats and writes. Findings already in
 /// `summary.findings` (the last mesh stage's gate, from `prepare`, on this same mesh) are
-/// used instead of checking again. The findings, the gate's defects, the written bounding
-/// box and both times go into `summary`.
+/// used instead of checking again. The findings, the gate's defects, the centring offset
+/// and both times go into `summary`.
 ///
 /// # Errors
 /// `Write` for a file, `Stream` for a stream; under `strict`, `GateFailed` when the gate
@@ -87,7 +87,6 @@ pub fn check_and_write(
         (findings, check_time, written, write_time)
     });
     summary.center_offset = settings.center.then_some(placement.offset);
-    summary.bounding_box = placement.bounds(mesh);
     let defects = gate(&findings);
     summary.defects = defects.clone();
     summary.findings = findings;

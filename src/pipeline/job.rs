@@ -2,7 +2,7 @@
 //! meshes, or only a size estimate) and the JSON report. A batch makes one `Job` per input
 //! and runs each with the same `Settings`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// One run's input and outputs.
 pub struct Job {
@@ -58,14 +58,6 @@ impl Output {
             Output::File(p) | Output::Folder(p) => Some(p.display().to_string()),
             Output::Stream(_) => Some("-".to_string()),
             Output::Estimate => None,
-        }
-    }
-
-    /// The file, when the mesh goes to one.
-    pub fn path(&self) -> Option<&Path> {
-        match self {
-            Output::File(p) | Output::Folder(p) => Some(p),
-            Output::Stream(_) | Output::Estimate => None,
         }
     }
 }

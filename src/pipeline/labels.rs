@@ -133,9 +133,8 @@ fn mesh_one(
             Err(e) => return Err(e),
         }
     }
-    if !kept {
-        summary.bounding_box = io::Placement::new(settings.frame).bounds(&mesh);
-    }
+    // Label runs refuse centring, so the written coordinates are the frame's.
+    summary.bounding_box = io::Placement::new(settings.frame).bounds(&mesh);
     Ok(LabelResult {
         label: region.label,
         name: name.map(str::to_string),

@@ -79,7 +79,8 @@ pub struct Summary {
     /// written position.
     pub center_offset: Option<[f32; 3]>,
     /// Smallest and largest written coordinate per axis, in the output frame (after the
-    /// centring); `None` for an empty mesh.
+    /// centring); `None` for an empty mesh, and until measured (`run` measures it for the
+    /// report and for every label).
     pub bounding_box: Option<([f32; 3], [f32; 3])>,
     /// Connected components with their measures and genus (filled when a report is
     /// written).

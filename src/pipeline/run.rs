@@ -56,12 +56,11 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
     let (mesh, mut outcome) = mesh_one(settings, volume, info, output, observer)?;
     outcome.summary.timings.load = load_time;
     if let Some(target) = report.filter(|_| outcome.estimate.is_none()) {
+        // Measured here, only for the report: the command's summary line needs neither.
         let summary = &mut outcome.summary;
-        if summary.bounding_box.is_none() {
-            let placement =
-                Placement { frame: settings.frame, offset: summary.center_offset.unwrap_or([0.0; 3]) };
-            summary.bounding_box = placement.bounds(&mesh);
-        }
+        let placement =
+            Placement { frame: settings.frame, offset: summary.center_offset.unwrap_or([0.0; 3]) };
+        summary.bounding_box = placement.bounds(&mesh);
         let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
         summary.components = mesh::components(&mesh, closed_manifold);
         drop(mesh);
