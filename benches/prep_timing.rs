@@ -11,7 +11,7 @@
 #[path = "raw_volume.rs"]
 mod raw_volume;
 
-use mcube::io::{write_mesh_file, Frame, MeshFormat, Placement};
+use mcube::io::{write_mesh_file, Frame, Placement};
 use mcube::mc33::{extract, ExtractOptions};
 use mcube::mesh::{decimate, smooth, DecimateOptions, Mesh, SmoothOptions, SurfaceIndex, DEFAULT_PASS_BAND};
 use std::time::Instant;
@@ -33,7 +33,7 @@ fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 }
 
 fn write(mesh: &Mesh, path: String) {
-    write_mesh_file(mesh, MeshFormat::PlyBinary, &Placement::new(Frame::Lps), path.as_ref(), || true)
+    write_mesh_file(mesh, mcube::io::ply::BINARY, &Placement::new(Frame::Lps), path.as_ref(), || true)
         .expect("writable output");
 }
 

@@ -7,11 +7,13 @@
 //! must group the crossed edges into surface pieces exactly the same way. Orientation is
 //! checked against the gradient. Samples whose sampled topology changes with the sampling
 //! resolution (a saddle too close to the iso value to resolve) are skipped, and counted.
+//! Every checked cell is meshed again with capping, which must close each piece: closed,
+//! manifold, oriented, positive volume.
 
 use crate::util::*;
 use mcube::mc33::cube::{corner_offset, edge_corners, face_corners, CORNER_COUNT};
 use mcube::mc33::{extract, face_joins_inside, interior_bits, ExtractOptions, Space};
-use mcube::mesh::Mesh;
+use mcube::mesh::{check, Mesh};
 use std::collections::{BTreeMap, BTreeSet};
 
 fn trilinear(f: &[f64; 8], p: [f64; 3]) -> f64 {
@@ -128,6 +130,32 @@ fn vertex_edge(p: [f32; 3]) -> Option<usize> {
         _ => (p[0], p[1]),
     };
     Some(axis * 4 + u as usize + 2 * v as usize)
+}
+
+/// The cell meshed alone with capping: every piece of the surface closed by the caps on
+/// the cube's faces. Asserts it is closed, manifold, oriented and clean, that each part
+/// encloses positive volume within the capped cube, and that the Euler characteristic is that of
+/// closed orientable parts (even, at most 2 per part: case 7.4 joins three corners through
+/// three faces into a ring, a part with one handle).
+#[track_caller]
+fn assert_capped_cell_is_closed(f: &[f64; 8], config: usize) {
+    let volume = f64_volume([2, 2, 2], f.to_vec());
+    let mesh = extract(&volume, &ExtractOptions::new().iso(0.0).space(Space::Index)).unwrap();
+    if config == 0 {
+        assert!(mesh.triangles.is_empty(), "pattern 0 gave triangles");
+        return;
+    }
+    let r = check::validate(&mesh);
+    assert!(r.is_watertight(), "capped cell {f:?} (pattern {config:#010b}) is not watertight: {r:#?}");
+    let chi = r.euler_characteristic;
+    assert!(
+        chi % 2 == 0 && chi <= 2 * r.components as i64,
+        "capped cell {f:?} (pattern {config:#010b}): {r:#?}"
+    );
+    let enclosed = mcube::mesh::enclosed_volume(&mesh);
+    // The caps lie 1/256 of an edge outside the cube (docs/mc33.md, "Capping").
+    let most = (1.0f64 + 2.0 / 256.0).powi(3);
+    assert!(enclosed > 0.0 && enclosed <= most + 1e-6, "capped cell {f:?} encloses {enclosed}");
 }
 
 fn mesh_cell(f: &[f64; 8]) -> Mesh {
@@ -299,6 +327,7 @@ fn every_sign_pattern_matches_the_trilinear_topology() {
                 "cell {f:?}: a trilinear cell produced contradictory interior outcomes {interior:#06b}"
             );
             seen.entry(config).or_default().insert((faces, interior & mask));
+            assert_capped_cell_is_closed(&f, config);
             checked += 1;
             // The 47 other symmetries of the cube and the complement of each: the image of
             // the cell must give the image of the grouping. This reaches every sign

@@ -285,7 +285,7 @@ fn links_and_special_files_are_written_through() {
     let fifo = cli.path("pipe.stl");
     let made = std::process::Command::new("mkfifo").arg(&fifo).status();
     if !made.is_ok_and(|s| s.success()) {
-        eprintln!("skipped the FIFO case: mkfifo is not available");
+        skip("the FIFO case: mkfifo is not available");
         return;
     }
     let reader = {

@@ -128,9 +128,9 @@ fn ge_tilted_uneven_head_is_meshed_on_the_true_grid() {
     let Some(dir) = testdata("dcm_qa_ct/In/GE") else { return };
     let s = scan(&dir);
     assert_eq!(s.candidates.len(), 1);
-    let stack = s.candidates[0].stack();
-    assert!((stack.tilt_deg - 18.5).abs() < 0.05, "tilt {}", stack.tilt_deg);
-    assert!(stack.is_irregular() && stack.gaps.is_empty(), "{stack:?}");
+    let positions = s.candidates[0].positions();
+    assert!((positions.tilt_deg - 18.5).abs() < 0.05, "tilt {}", positions.tilt_deg);
+    assert!(positions.is_irregular() && positions.gaps.is_empty(), "{positions:?}");
     assert!(matches!(read_default(&dir).samples(), Samples::I16(_)));
     check_true_grid(&dir, 2, 300.0);
 }
@@ -138,9 +138,9 @@ fn ge_tilted_uneven_head_is_meshed_on_the_true_grid() {
 #[test]
 fn philips_tilted_stack_is_meshed_on_the_true_grid() {
     let Some(dir) = testdata("dcm_qa_ct/In/Philips/S21610/S2010") else { return };
-    let stack = scan(&dir).candidates[0].stack();
-    assert!((stack.tilt_deg - 18.5).abs() < 0.05, "tilt {}", stack.tilt_deg);
-    assert!(!stack.is_irregular());
+    let positions = scan(&dir).candidates[0].positions();
+    assert!((positions.tilt_deg - 18.5).abs() < 0.05, "tilt {}", positions.tilt_deg);
+    assert!(!positions.is_irregular());
     check_true_grid(&dir, 201, 300.0);
 }
 
@@ -150,7 +150,7 @@ fn philips_study_folder_picks_the_5mm_series_and_skips_the_rest() {
     let s = scan(&dir);
     let chosen = &s.candidates[dicom::choose(&s, None).unwrap()];
     assert_eq!((chosen.slices.len(), chosen.modality.as_str()), (28, "CT"));
-    let (lo, med, hi) = chosen.stack().step_stats().unwrap();
+    let (lo, med, hi) = chosen.positions().step_stats().unwrap();
     assert!((lo - 5.0).abs() < 1e-3 && (med - 5.0).abs() < 1e-3 && (hi - 5.0).abs() < 1e-3);
     let localizer = s.candidates.iter().find(|c| c.localizer).expect("the localizer is listed");
     assert_eq!(localizer.slices.len(), 1);
@@ -359,8 +359,8 @@ fn info_marks_what_cannot_be_decoded() {
 #[test]
 fn dicom2nifti_tilted_series_is_meshed_on_the_true_grid() {
     let Some(dir) = testdata("dicom2nifti/tests/data/failing/gantrytilting") else { return };
-    let stack = scan(&dir).candidates[0].stack();
-    assert!((stack.tilt_deg - 14.0).abs() < 0.05, "tilt {}", stack.tilt_deg);
+    let positions = scan(&dir).candidates[0].positions();
+    assert!((positions.tilt_deg - 14.0).abs() < 0.05, "tilt {}", positions.tilt_deg);
     check_true_grid(&dir, 4, -900.0);
 }
 
@@ -696,7 +696,7 @@ fn htj2k_lossless_decodes_to_the_encoded_samples() {
     // The shared data has no HTJ2K file; OpenJPH's encoder (Debian openjph-tools, which
     // scripts/setup installs) makes one from samples known here.
     let Ok(encoder) = which("ojph_compress") else {
-        eprintln!("skipped: ojph_compress is not installed (Debian package openjph-tools)");
+        skip("ojph_compress is not installed (Debian package openjph-tools)");
         return;
     };
     let cli = Cli::new();

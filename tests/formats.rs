@@ -94,17 +94,17 @@ fn every_format_reads_back_exactly() {
     .unwrap();
     let mesh = mcube::mc33::extract(&volume, &mcube::mc33::ExtractOptions::new()).unwrap();
     let place = Placement::new(Frame::Lps);
-    for format in [MeshFormat::StlBinary, MeshFormat::StlAscii] {
+    for format in [mcube::io::stl::BINARY, mcube::io::stl::ASCII] {
         let back = read_stl_bytes(&written(&mesh, format, &place));
         assert_eq!(soup(&back), soup(&mesh), "{format:?}");
     }
-    for format in [MeshFormat::PlyBinary, MeshFormat::PlyAscii] {
+    for format in [mcube::io::ply::BINARY, mcube::io::ply::ASCII] {
         let (back, comments) = read_ply_bytes(&written(&mesh, format, &place));
         assert_eq!(back.positions, mesh.positions, "{format:?}");
         assert_eq!(back.triangles, mesh.triangles, "{format:?}");
         assert!(comments.iter().any(|c| c == "SPACE=LPS UNITS=mm"), "{comments:?}");
     }
-    let back = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &place));
+    let back = read_obj_bytes(&written(&mesh, mcube::io::obj::OBJ, &place));
     assert_eq!((back.positions, back.triangles), (mesh.positions.clone(), mesh.triangles.clone()));
 }
 
@@ -116,15 +116,15 @@ fn every_file_states_its_frame_and_unit() {
     {
         let statement = format!("SPACE={space} UNITS={unit}");
         let place = Placement::new(frame);
-        let stl = written(&mesh, MeshFormat::StlBinary, &place);
+        let stl = written(&mesh, mcube::io::stl::BINARY, &place);
         assert!(String::from_utf8_lossy(&stl[..80]).contains(&statement));
         assert!(!stl.starts_with(b"solid"));
-        let ascii = String::from_utf8(written(&mesh, MeshFormat::StlAscii, &place)).unwrap();
+        let ascii = String::from_utf8(written(&mesh, mcube::io::stl::ASCII, &place)).unwrap();
         assert!(ascii.starts_with(&format!("solid mcube {statement}\n")), "{ascii}");
         assert!(ascii.trim_end().ends_with(&format!("endsolid mcube {statement}")));
-        let ply = String::from_utf8_lossy(&written(&mesh, MeshFormat::PlyBinary, &place)).into_owned();
+        let ply = String::from_utf8_lossy(&written(&mesh, mcube::io::ply::BINARY, &place)).into_owned();
         assert!(ply.contains(&format!("\ncomment {statement}\n")));
-        let obj = String::from_utf8(written(&mesh, MeshFormat::Obj, &place)).unwrap();
+        let obj = String::from_utf8(written(&mesh, mcube::io::obj::OBJ, &place)).unwrap();
         assert!(obj.lines().next().unwrap().ends_with(&statement), "{obj}");
     }
 }
@@ -135,9 +135,9 @@ fn small_ascii_outputs_match_golden_files() {
     let version = env!("CARGO_PKG_VERSION");
     let place = Placement::new(Frame::Ras);
     for (format, name) in [
-        (MeshFormat::StlAscii, "tetra.stl"),
-        (MeshFormat::PlyAscii, "tetra.ply"),
-        (MeshFormat::Obj, "tetra.obj"),
+        (mcube::io::stl::ASCII, "tetra.stl"),
+        (mcube::io::ply::ASCII, "tetra.ply"),
+        (mcube::io::obj::OBJ, "tetra.obj"),
     ] {
         let text =
             String::from_utf8(written(&tetrahedron(), format, &place)).unwrap().replace(version, "VERSION");
@@ -154,15 +154,15 @@ fn small_ascii_outputs_match_golden_files() {
 #[test]
 fn ras_negates_x_and_y_and_centring_moves_the_box_centre_to_the_origin() {
     let mesh = tetrahedron();
-    let lps = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &Placement::new(Frame::Lps)));
-    let ras = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &Placement::new(Frame::Ras)));
+    let lps = read_obj_bytes(&written(&mesh, mcube::io::obj::OBJ, &Placement::new(Frame::Lps)));
+    let ras = read_obj_bytes(&written(&mesh, mcube::io::obj::OBJ, &Placement::new(Frame::Ras)));
     for (a, b) in lps.positions.iter().zip(&ras.positions) {
         assert_eq!([-a[0], -a[1], a[2]], *b);
     }
     assert_eq!(lps.triangles, ras.triangles, "a rotation keeps the winding");
     let centred = Placement::centred(Frame::Ras, &mesh);
     assert_eq!(centred.offset, [-5.425, -2.3125, 7.65]);
-    let moved = read_obj_bytes(&written(&mesh, MeshFormat::Obj, &centred));
+    let moved = read_obj_bytes(&written(&mesh, mcube::io::obj::OBJ, &centred));
     let (mut lo, mut hi) = ([f32::MAX; 3], [f32::MIN; 3]);
     for p in &moved.positions {
         for k in 0..3 {
@@ -173,7 +173,7 @@ fn ras_negates_x_and_y_and_centring_moves_the_box_centre_to_the_origin() {
     for k in 0..3 {
         assert!((lo[k] + hi[k]).abs() < 1e-5, "axis {k}: {lo:?}..{hi:?}");
     }
-    let statement = String::from_utf8(written(&mesh, MeshFormat::Obj, &centred)).unwrap();
+    let statement = String::from_utf8(written(&mesh, mcube::io::obj::OBJ, &centred)).unwrap();
     assert!(statement.lines().next().unwrap().contains("CENTERED_BY=-5.425,-2.3125,7.65"), "{statement}");
 }
 
@@ -285,11 +285,9 @@ fn estimates_match_the_written_sizes() {
             Vec::new()
         };
         for e in mcube::io::estimate_sizes(&mesh, &placement, normals.then_some(vn.as_slice())) {
-            let stl = matches!(e.format, MeshFormat::StlBinary | MeshFormat::StlAscii);
-            if normals && stl {
-                continue;
-            }
-            let out = mcube::io::MeshOut { mesh: &mesh, normals: normals.then_some(vn.as_slice()) };
+            // A format without vertex normals is estimated, and written, without them.
+            let with = normals && e.format.vertex_normals();
+            let out = mcube::io::MeshOut { mesh: &mesh, normals: with.then_some(vn.as_slice()) };
             let mut bytes = Vec::new();
             write_mesh(out, e.format, &placement, &mut bytes).unwrap();
             let actual = bytes.len() as f64;

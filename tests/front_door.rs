@@ -6,7 +6,7 @@
 
 use crate::cli::ball;
 use crate::util::*;
-use mcube::io::{Endian, Frame, MeshFormat, RawOptions, SampleType};
+use mcube::io::{Endian, Frame, RawOptions, SampleType};
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
 use mcube::pipeline::{
     run, Decimation, Job, LabelSelection, Outcome, Output, Prep, Settings, Silent, Target,
@@ -79,18 +79,18 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
         (
             "b.stl",
             vec!["--ascii", "--center"],
-            Settings { format: MeshFormat::StlAscii, center: true, ..base.clone() },
+            Settings { format: mcube::io::stl::ASCII, center: true, ..base.clone() },
         ),
         (
             "c.ply",
             vec!["--normals"],
-            Settings { format: MeshFormat::PlyBinary, normals: true, ..base.clone() },
+            Settings { format: mcube::io::ply::BINARY, normals: true, ..base.clone() },
         ),
         (
             "d.ply",
             vec!["--ascii", "--normals", "--frame", "ras", "--no-cap"],
             Settings {
-                format: MeshFormat::PlyAscii,
+                format: mcube::io::ply::ASCII,
                 normals: true,
                 frame: Frame::Ras,
                 cap: false,
@@ -100,7 +100,7 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
         (
             "e.obj",
             vec!["--normals", "--frame", "voxel"],
-            Settings { format: MeshFormat::Obj, normals: true, frame: Frame::Voxel, ..base.clone() },
+            Settings { format: mcube::io::obj::OBJ, normals: true, frame: Frame::Voxel, ..base.clone() },
         ),
         (
             "f.ply",
@@ -116,13 +116,13 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
                 "0.2",
                 "--normals",
             ],
-            Settings { format: MeshFormat::PlyBinary, normals: true, prep: stages.clone(), ..base.clone() },
+            Settings { format: mcube::io::ply::BINARY, normals: true, prep: stages.clone(), ..base.clone() },
         ),
         (
             "g.obj",
             vec!["--preset", "print", "--center"],
             Settings {
-                format: MeshFormat::Obj,
+                format: mcube::io::obj::OBJ,
                 center: true,
                 strict: true,
                 prep: Prep {
@@ -168,7 +168,7 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
     let command = cli.run(&args);
     assert_eq!(command.code, 0, "{command}");
     let stream = Shared::default();
-    let settings = Settings { format: MeshFormat::PlyBinary, ..base.clone() };
+    let settings = Settings { format: mcube::io::ply::BINARY, ..base.clone() };
     run(&settings, Job::new(cli.path("ball.raw"), Output::Stream(Box::new(stream.clone()))), &Silent)
         .unwrap();
     assert_eq!(command.stdout, *stream.0.lock().unwrap());
@@ -179,7 +179,7 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
     args.extend_from_slice(&["--iso", "0", "--estimate", "--normals", "--format", "obj"]);
     let command = cli.run(&args);
     assert_eq!(command.code, 0, "{command}");
-    let settings = Settings { format: MeshFormat::Obj, normals: true, ..base.clone() };
+    let settings = Settings { format: mcube::io::obj::OBJ, normals: true, ..base.clone() };
     let Outcome::Mesh(outcome) =
         run(&settings, Job::new(cli.path("ball.raw"), Output::Estimate), &Silent).unwrap()
     else {
@@ -244,7 +244,7 @@ fn label_runs_go_through_the_same_door() {
             spacing_mm: [0.7, 0.8, 1.1],
             header_bytes: 0,
         }),
-        format: MeshFormat::PlyBinary,
+        format: mcube::io::ply::BINARY,
         normals: true,
         prep: Prep { smooth: Some(SmoothOptions::taubin(3, DEFAULT_PASS_BAND)), ..Prep::default() },
         labels: Some(LabelSelection { only: None, names_file: Some(cli.path("names.txt")) }),

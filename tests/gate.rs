@@ -3,7 +3,6 @@
 //! with the defects listed.
 
 use crate::util::*;
-use mcube::io::MeshFormat;
 use mcube::mesh::{area_and_volume, Mesh};
 use mcube::pipeline::{check_and_write, Destination, Error, Settings, Silent, Summary};
 
@@ -15,7 +14,7 @@ fn tetrahedron() -> Mesh {
 }
 
 fn settings(strict: bool) -> Settings {
-    Settings { format: MeshFormat::PlyBinary, strict, ..Settings::default() }
+    Settings { format: mcube::io::ply::BINARY, strict, ..Settings::default() }
 }
 
 fn summary(mesh: &Mesh) -> Summary {

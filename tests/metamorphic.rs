@@ -169,3 +169,59 @@ fn tilted_and_uneven_slice_stacks() {
     assert_watertight(&c);
     assert!(enclosed_volume(&c) > 0.0);
 }
+
+#[test]
+fn permuting_the_axes_with_the_permuted_geometry_gives_the_same_surface() {
+    let dims = [17, 13, 11];
+    let spacing = [0.7, 0.9, 1.3];
+    let values = blob(dims);
+    let original = with_geometry(dims, values.clone(), Geometry::scaled(spacing));
+    // New axis a is old axis perm[a]: a swap of x and y (the geometry mirrors, so the
+    // extraction must reverse the winding) and a cyclic shift (a rotation).
+    for perm in [[1, 0, 2], [2, 0, 1]] {
+        let new_dims = perm.map(|a| dims[a]);
+        let mut permuted = vec![0.0; values.len()];
+        for z in 0..new_dims[2] {
+            for y in 0..new_dims[1] {
+                for x in 0..new_dims[0] {
+                    let n = [x, y, z];
+                    let mut o = [0; 3];
+                    for a in 0..3 {
+                        o[perm[a]] = n[a];
+                    }
+                    permuted[(z * new_dims[1] + y) * new_dims[0] + x] =
+                        values[(o[2] * dims[1] + o[1]) * dims[0] + o[0]];
+                }
+            }
+        }
+        let axes = perm.map(|b| {
+            let mut e = [0.0; 3];
+            e[b] = spacing[b];
+            e
+        });
+        let moved = with_geometry(new_dims, permuted, Geometry::Affine { origin: [0.0; 3], axes });
+        let options = ExtractOptions::new().iso(0.2);
+        let (a, b) = (extract(&original, &options).unwrap(), extract(&moved, &options).unwrap());
+        let (ra, rb) = (assert_watertight(&a), assert_watertight(&b));
+        assert_eq!(
+            (ra.components, ra.euler_characteristic),
+            (rb.components, rb.euler_characteristic),
+            "{perm:?}"
+        );
+        assert_eq!(a.triangle_count(), b.triangle_count(), "{perm:?}");
+        // The same vertices in patient space (edge crossings exactly; interior vertices of
+        // tunnel cells up to the order of their sums).
+        let sorted = |m: &mcube::mesh::Mesh| {
+            let mut p = m.positions.clone();
+            p.sort_by(|x, y| x.partial_cmp(y).unwrap());
+            p
+        };
+        for (p, q) in sorted(&a).iter().zip(&sorted(&b)) {
+            assert!((0..3).all(|k| (p[k] - q[k]).abs() < 1e-5), "{perm:?}: {p:?} vs {q:?}");
+        }
+        let area = (surface_area(&a) - surface_area(&b)).abs() / surface_area(&a);
+        let volume = (enclosed_volume(&a) - enclosed_volume(&b)).abs() / enclosed_volume(&a);
+        assert!(area < 2e-3 && volume < 2e-3, "{perm:?}: area differs by {area:e}, volume by {volume:e}");
+        assert!(enclosed_volume(&b) > 0.0, "{perm:?}: the winding is inside out");
+    }
+}

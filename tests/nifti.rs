@@ -158,7 +158,7 @@ fn value_at(volume: &Volume, voxel: [usize; 3]) -> f64 {
         Samples::U8(v) => v[i].to_f64(),
         Samples::I16(v) => v[i].to_f64(),
         Samples::F32(v) => v[i].to_f64(),
-        other => panic!("unexpected sample type {}", other.type_name()),
+        other => panic!("unexpected sample type {}", other.sample_type().name()),
     };
     volume.rescale().apply(raw)
 }
@@ -166,11 +166,11 @@ fn value_at(volume: &Volume, voxel: [usize; 3]) -> f64 {
 #[test]
 fn real_nifti_files_match_nibabel() {
     for e in FILES {
-        let Some(path) = testdata(e.file) else { return };
+        let Some(path) = testdata(e.file) else { continue };
         let volume =
             read_nifti(&path, &NiftiOptions::default()).unwrap_or_else(|err| panic!("{}: {err}", e.file));
         assert_eq!(volume.dims(), e.dims, "{}", e.file);
-        assert_eq!(volume.samples().type_name(), e.sample_type, "{}", e.file);
+        assert_eq!(volume.samples().sample_type().name(), e.sample_type, "{}", e.file);
         assert_affine(read_nifti_affine(&path).unwrap(), e.affine, e.file);
         let v = value_at(&volume, e.voxel);
         assert!(
@@ -200,7 +200,7 @@ fn real_nifti_files_match_nibabel() {
 #[test]
 fn qform_matches_nibabel_when_sform_is_off() {
     for (file, expected) in QFORMS {
-        let Some(path) = testdata(file) else { return };
+        let Some(path) = testdata(file) else { continue };
         let mut bytes = Vec::new();
         flate2::read::GzDecoder::new(std::fs::File::open(&path).unwrap()).read_to_end(&mut bytes).unwrap();
         // sform_code is the i16 at byte 254; these files are little-endian.

@@ -2,13 +2,13 @@
 //! ball, through anisotropic, mirrored and per-slice (tilted) geometries and every frame.
 
 use crate::util::*;
-use mcube::io::{Frame, MeshFormat};
+use mcube::io::Frame;
 use mcube::mc33::{extract, ExtractOptions};
 use mcube::pipeline::{field_normals, Settings};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 
 fn settings(frame: Frame) -> Settings {
-    Settings { frame, format: MeshFormat::PlyBinary, normals: true, ..Settings::default() }
+    Settings { frame, format: mcube::io::ply::BINARY, normals: true, ..Settings::default() }
 }
 
 /// A ball of radius 7 mm at `centre` (patient space), sampled through `geometry`.

@@ -2,7 +2,7 @@
 //! equal to the iso value) and ambiguous cells are everywhere.
 
 use crate::util::*;
-use mcube::io::{write_mesh, Frame, MeshFormat, Placement};
+use mcube::io::{write_mesh, Frame, Placement};
 use mcube::mc33::{extract, ExtractOptions, Space};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 use proptest::prelude::*;
@@ -44,7 +44,7 @@ proptest! {
     fn binary_stl_reads_back_unchanged((volume, iso) in level_volume()) {
         let mesh = extract(&volume, &ExtractOptions::new().iso(iso).space(Space::Patient)).unwrap();
         let mut bytes = Vec::new();
-        write_mesh(&mesh, MeshFormat::StlBinary, &Placement::new(Frame::Lps), &mut bytes).unwrap();
+        write_mesh(&mesh, mcube::io::stl::BINARY, &Placement::new(Frame::Lps), &mut bytes).unwrap();
         prop_assert_eq!(bytes.len(), 84 + 50 * mesh.triangle_count());
         let read = stl_io::read_stl(&mut std::io::Cursor::new(&bytes)).unwrap();
         prop_assert_eq!(read.faces.len(), mesh.triangle_count());

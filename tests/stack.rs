@@ -13,7 +13,7 @@ fn raw_layout(dims: [usize; 2], sample_type: SampleType, endian: Endian) -> RawS
 fn i16_samples(v: &Volume) -> &[i16] {
     match v.samples() {
         Samples::I16(s) => s,
-        other => panic!("expected i16 samples, found {}", other.type_name()),
+        other => panic!("expected i16 samples, found {}", other.sample_type().name()),
     }
 }
 
@@ -30,7 +30,7 @@ fn slice_bytes(v: &Volume, z: usize, big: bool) -> Vec<u8> {
             .iter()
             .flat_map(|&s| if big { s.to_be_bytes() } else { s.to_le_bytes() })
             .collect(),
-        other => panic!("unexpected {}", other.type_name()),
+        other => panic!("unexpected {}", other.sample_type().name()),
     }
 }
 

@@ -57,15 +57,30 @@ impl Rng {
     }
 }
 
-/// Where the shared real scans live, or `None` (with a message) when they are absent.
+/// Where the shared real scans live, or `None` (with a line on the terminal) when they
+/// are absent. Under `MCUBE_NO_SKIPS=1` (set by scripts/test when ../shared/testdata is
+/// installed) an absent file fails the test instead.
 pub fn testdata(relative: &str) -> Option<std::path::PathBuf> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/testdata").join(relative);
     if path.exists() {
         Some(path)
     } else {
-        eprintln!("skipped: {} is absent (the shared test data is not installed)", path.display());
+        skip(&format!("{} is absent (the shared test data is not installed)", path.display()));
         None
     }
+}
+
+/// Says on the terminal that the running test skips (part of) its work and why: one line,
+/// written past the test harness's capture so it shows for passing tests too. Under
+/// `MCUBE_NO_SKIPS=1` a skip is a failure.
+pub fn skip(why: &str) {
+    let thread = std::thread::current();
+    let test = thread.name().unwrap_or("a test");
+    if std::env::var_os("MCUBE_NO_SKIPS").is_some_and(|v| v == "1") {
+        panic!("{test} would skip, and MCUBE_NO_SKIPS=1 forbids it: {why}");
+    }
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "skipped: {test}: {why}");
 }
 
 /// A finished run of the `mcube` binary.

@@ -56,7 +56,7 @@ fn a_full_disk_fails_cleanly() {
         .output()
         .is_ok_and(|o| o.status.success());
     if !mounted {
-        eprintln!("skipped the tmpfs half: cannot mount a tmpfs here (not root?)");
+        skip("the tmpfs half: cannot mount a tmpfs here (not root?)");
         return;
     }
     let a = args(48, "small/mesh.stl");
@@ -79,15 +79,28 @@ fn a_killed_write_leaves_no_partial_file_under_the_final_name() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(400));
-    let _ = child.kill();
-    let _ = child.wait();
-    // Either the run finished first (then the file is whole) or nothing has the name.
-    let path = cli.path("mesh.stl");
-    if path.exists() {
-        let text = std::fs::read_to_string(&path).unwrap();
-        assert!(text.trim_end().ends_with("endsolid mcube SPACE=LPS UNITS=mm"), "a partial mesh.stl");
-        eprintln!("note: the run finished before it was killed");
+    // Kill it once the temporary file holds data: the write is under way.
+    let started = std::time::Instant::now();
+    let writing = |cli: &Cli| {
+        cli.files()
+            .iter()
+            .any(|f| f.starts_with(".mcube-") && std::fs::metadata(cli.path(f)).is_ok_and(|m| m.len() > 0))
+    };
+    while !writing(&cli) {
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) before its temporary file held data; mesh a larger volume");
+        }
+        assert!(started.elapsed().as_secs() < 120, "no temporary file after two minutes");
+        std::thread::sleep(std::time::Duration::from_millis(1));
     }
-    assert!(cli.files().iter().all(|f| f == "gyroid.raw" || f == "mesh.stl" || f.starts_with(".mcube-")));
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(status.signal(), Some(9), "the kill did not end the run: {status}");
+    }
+    assert!(!cli.path("mesh.stl").exists(), "a partial mesh.stl");
+    let left: Vec<String> = cli.files().into_iter().filter(|f| f != "gyroid.raw").collect();
+    assert!(left.len() == 1 && left[0].starts_with(".mcube-") && left[0].ends_with(".part"), "{left:?}");
 }

@@ -56,10 +56,9 @@ pub struct Args {
     #[arg(long, value_enum, default_value_t = FrameArg::Lps)]
     pub frame: FrameArg,
 
-    /// Output format, instead of the one the extension of OUT names: stl (binary STL), ply
-    /// (binary little-endian PLY, shared vertices), obj (shared vertices).
-    #[arg(long, value_enum, value_name = "FORMAT")]
-    pub format: Option<OutputFormatArg>,
+    /// Output format, instead of the one the extension of OUT names (binary unless --ascii).
+    #[arg(long, value_name = "FORMAT", value_parser = output_formats())]
+    pub format: Option<String>,
 
     /// Write text instead of binary: ASCII STL or ASCII PLY (OBJ is always text).
     #[arg(long)]
@@ -212,8 +211,8 @@ pub struct Args {
     pub dims: Option<DimsArg>,
 
     /// Raw input: sample type.
-    #[arg(long, value_enum, value_name = "TYPE", help_heading = "Raw input")]
-    pub dtype: Option<DtypeArg>,
+    #[arg(long, value_name = "TYPE", value_parser = sample_types(), help_heading = "Raw input")]
+    pub dtype: Option<mcube::volume::SampleType>,
 
     /// Raw input: byte order of multi-byte samples.
     #[arg(long, value_enum, default_value_t = EndianArg::Little, help_heading = "Raw input")]
@@ -285,15 +284,29 @@ pub enum FrameArg {
     Voxel,
 }
 
-/// Output formats.
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum OutputFormatArg {
-    /// STL (binary unless --ascii).
-    Stl,
-    /// PLY (binary little endian unless --ascii).
-    Ply,
-    /// Wavefront OBJ (text).
-    Obj,
+/// The `--format` values: one per extension in the library's list of formats, each with
+/// the formats it names ("binary STL; ASCII STL with --ascii").
+fn output_formats() -> clap::builder::PossibleValuesParser {
+    let mut values: Vec<clap::builder::PossibleValue> = Vec::new();
+    for f in mcube::io::FORMATS {
+        if values.iter().any(|v| v.get_name() == f.extension()) {
+            continue;
+        }
+        let named: Vec<_> = mcube::io::FORMATS.iter().filter(|g| g.extension() == f.extension()).collect();
+        let help = match named[..] {
+            [only] => format!("{} ({})", only.name(), only.about()),
+            _ => named
+                .iter()
+                .map(|g| {
+                    let with = if g.text() { " with --ascii" } else { "" };
+                    format!("{} ({}){with}", g.name(), g.about())
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+        };
+        values.push(clap::builder::PossibleValue::new(f.extension()).help(help));
+    }
+    clap::builder::PossibleValuesParser::new(values)
 }
 
 /// Input formats.
@@ -323,25 +336,12 @@ pub enum DimsArg {
     Slice([usize; 2]),
 }
 
-/// Raw sample types.
-#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum DtypeArg {
-    /// Unsigned 8-bit.
-    U8,
-    /// Signed 8-bit.
-    I8,
-    /// Unsigned 16-bit.
-    U16,
-    /// Signed 16-bit (most CT).
-    I16,
-    /// Unsigned 32-bit.
-    U32,
-    /// Signed 32-bit.
-    I32,
-    /// 32-bit float.
-    F32,
-    /// 64-bit float.
-    F64,
+/// The `--dtype` values: the library's sample types by their short names.
+fn sample_types() -> impl clap::builder::TypedValueParser<Value = mcube::volume::SampleType> {
+    use clap::builder::TypedValueParser;
+    let values = mcube::volume::SampleType::ALL
+        .map(|t| clap::builder::PossibleValue::new(t.name()).help(t.describe()));
+    clap::builder::PossibleValuesParser::new(values).try_map(|s| s.parse::<mcube::volume::SampleType>())
 }
 
 /// Byte orders.

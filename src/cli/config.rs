@@ -1,9 +1,9 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
-use super::args::{Args, DimsArg, DtypeArg, EndianArg, FormatArg, FrameArg, OutputFormatArg, PresetArg};
+use super::args::{Args, DimsArg, EndianArg, FormatArg, FrameArg, PresetArg};
 use mcube::io::{
     DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, RawSliceLayout,
-    SampleType, StackOptions,
+    StackOptions,
 };
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
 use mcube::pipeline::{Decimation, LabelSelection, Prep, Settings};
@@ -50,52 +50,48 @@ pub struct Request {
     pub verbose: bool,
 }
 
-fn sample_type(d: DtypeArg) -> SampleType {
-    match d {
-        DtypeArg::U8 => SampleType::U8,
-        DtypeArg::I8 => SampleType::I8,
-        DtypeArg::U16 => SampleType::U16,
-        DtypeArg::I16 => SampleType::I16,
-        DtypeArg::U32 => SampleType::U32,
-        DtypeArg::I32 => SampleType::I32,
-        DtypeArg::F32 => SampleType::F32,
-        DtypeArg::F64 => SampleType::F64,
-    }
-}
-
 /// The output format: `--format`, else the extension of `output`; `--ascii` picks text.
-fn output_format(
-    output: &Output,
-    format: Option<OutputFormatArg>,
-    ascii: bool,
-) -> Result<MeshFormat, String> {
-    let format = match (format, output) {
-        (Some(f), _) => f,
-        (None, Output::Stdout) => OutputFormatArg::Stl,
+fn output_format(output: &Output, format: Option<&str>, ascii: bool) -> Result<MeshFormat, String> {
+    let extensions = || {
+        let mut all: Vec<&str> = mcube::io::FORMATS.iter().map(|f| f.extension()).collect();
+        all.dedup();
+        all
+    };
+    let extension = match (format, output) {
+        (Some(f), _) => f.to_string(),
+        // A stream, a device or a named pipe (/dev/null, a FIFO) has no extension: STL.
+        (None, Output::Stdout) => "stl".into(),
+        (None, Output::File(path)) if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) => {
+            "stl".into()
+        }
         (None, Output::File(path)) => {
-            let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-            match ext.as_deref() {
-                Some("stl") => OutputFormatArg::Stl,
-                Some("ply") => OutputFormatArg::Ply,
-                Some("obj") => OutputFormatArg::Obj,
-                // A device or named pipe (/dev/null, a FIFO) has no extension: binary STL.
-                _ if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) => OutputFormatArg::Stl,
-                _ => {
-                    return Err(format!(
-                        "cannot tell the output format from {}: name it .stl, .ply or .obj, or give --format stl|ply|obj",
-                        path.display()
-                    ))
-                }
+            let ext = path.extension().and_then(|e| e.to_str()).unwrap_or_default();
+            if mcube::io::format_for(ext, false).is_none() {
+                let names: Vec<String> = extensions().iter().map(|e| format!(".{e}")).collect();
+                return Err(format!(
+                    "cannot tell the output format from {}: name it {}, or give --format {}",
+                    path.display(),
+                    or_list(&names),
+                    extensions().join("|")
+                ));
             }
+            ext.to_string()
         }
     };
-    Ok(match (format, ascii) {
-        (OutputFormatArg::Stl, false) => MeshFormat::StlBinary,
-        (OutputFormatArg::Stl, true) => MeshFormat::StlAscii,
-        (OutputFormatArg::Ply, false) => MeshFormat::PlyBinary,
-        (OutputFormatArg::Ply, true) => MeshFormat::PlyAscii,
-        (OutputFormatArg::Obj, _) => MeshFormat::Obj,
+    mcube::io::format_for(&extension, ascii).ok_or_else(|| {
+        let binary =
+            mcube::io::format_for(&extension, false).map_or(extension.clone(), |f| f.name().to_string());
+        format!("--ascii: {binary} has no text form")
     })
+}
+
+/// "a, b or c".
+fn or_list(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [one] => one.clone(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    }
 }
 
 /// The print-preparation stages from the flags and the preset (explicit flags win).
@@ -220,7 +216,7 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
             missing.join(", ")
         ));
     };
-    let sample_type = sample_type(dtype);
+    let sample_type = dtype;
     Ok(match dims {
         DimsArg::Volume(dims) => {
             if args.input_format == Some(FormatArg::Stack) {
@@ -281,12 +277,22 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         (None, false) => return Err("-o/--output is required".into()),
     };
     let format = if labels.is_some() {
-        output_format(&Output::Stdout, args.format, args.ascii)?
+        output_format(&Output::Stdout, args.format.as_deref(), args.ascii)?
     } else {
-        output_format(&output, args.format, args.ascii)?
+        output_format(&output, args.format.as_deref(), args.ascii)?
     };
-    if args.normals && matches!(format, MeshFormat::StlBinary | MeshFormat::StlAscii) {
-        return Err("--normals needs PLY or OBJ output: STL carries facet normals only".into());
+    if args.normals && !format.vertex_normals() {
+        let mut with: Vec<String> = mcube::io::FORMATS
+            .iter()
+            .filter(|f| f.vertex_normals())
+            .map(|f| f.extension().to_ascii_uppercase())
+            .collect();
+        with.dedup();
+        return Err(format!(
+            "--normals needs {} output: {} carries facet normals only",
+            or_list(&with),
+            format.extension().to_ascii_uppercase()
+        ));
     }
     let report = args.report.map(|p| if p.as_os_str() == "-" { Output::Stdout } else { Output::File(p) });
     if report == Some(Output::Stdout) && output == Output::Stdout {

@@ -94,10 +94,10 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
         rows[0].push("values".to_string());
     }
     for (i, c) in scan.candidates.iter().enumerate() {
-        let stack = c.stack();
+        let positions = c.positions();
         let [x, y] = c.slice_dims();
         let s0 = &c.slices[0];
-        let steps = stack
+        let steps = positions
             .step_stats()
             .map(|(lo, med, hi)| format!("{lo:.3}/{med:.3}/{hi:.3}"))
             .unwrap_or_else(|| "-".to_string());
@@ -108,11 +108,11 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
         if c.localizer {
             notes.push("localizer".to_string());
         }
-        if !stack.duplicates.is_empty() {
-            notes.push(format!("{} repeated positions", stack.duplicates.len()));
+        if !positions.duplicates.is_empty() {
+            notes.push(format!("{} repeated positions", positions.duplicates.len()));
         }
-        if !stack.gaps.is_empty() {
-            notes.push(format!("{} gaps", stack.gaps.len()));
+        if !positions.gaps.is_empty() {
+            notes.push(format!("{} gaps", positions.gaps.len()));
         }
         let mut description = c.description.clone();
         if !notes.is_empty() {
@@ -126,7 +126,7 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
             format!("{x}x{y}x{}", c.slices.len()),
             format!("{:.4}x{:.4}", s0.pixel_spacing[1], s0.pixel_spacing[0]),
             steps,
-            format!("{:.2}", stack.tilt_deg),
+            format!("{:.2}", positions.tilt_deg),
             syntaxes(c),
         ];
         match &stats[i] {
@@ -173,10 +173,11 @@ fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
         .iter()
         .enumerate()
         .map(|(i, c)| {
-            let stack = c.stack();
+            let positions = c.positions();
             let [x, y] = c.slice_dims();
             let s0 = &c.slices[0];
-            let steps = stack.step_stats().map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi}));
+            let steps =
+                positions.step_stats().map(|(lo, med, hi)| json!({"min": lo, "median": med, "max": hi}));
             let mut v = json!({
                 "label": c.label,
                 "default": Some(i) == chosen,
@@ -190,9 +191,9 @@ fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
                 "dims": [x, y, c.slices.len()],
                 "pixel_spacing_mm": [s0.pixel_spacing[1], s0.pixel_spacing[0]],
                 "slice_step_mm": steps,
-                "tilt_deg": stack.tilt_deg,
-                "repeated_positions": stack.duplicates.len(),
-                "gaps": stack.gaps.len(),
+                "tilt_deg": positions.tilt_deg,
+                "repeated_positions": positions.duplicates.len(),
+                "gaps": positions.gaps.len(),
                 "transfer_syntaxes": c.transfer_syntaxes().iter().map(|t| json!({
                     "uid": t,
                     "name": dicom::transfer_syntax_name(t),

@@ -346,7 +346,7 @@ fn input_line(s: &Summary) -> String {
 /// surface.
 fn stage_line(r: &pipeline::StageRecord, frame: Frame) -> String {
     use mcube::mesh::Verdict;
-    let unit = if frame == Frame::Voxel { "voxel" } else { "mm" };
+    let unit = frame.unit();
     let (before, after) = r.triangles;
     let moved = |a: &pipeline::Accuracy| {
         format!(

@@ -1,4 +1,4 @@
-//! Label names: the `--label-names` file (one `<n> <name>` per line) and the file name each
+//! Label names: the names file of a label map (one `<n> <name>` per line) and the file name each
 //! label's mesh gets.
 //!
 //! Lines are a whole number, white space and the name (the rest of the line, trimmed);

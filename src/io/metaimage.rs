@@ -15,15 +15,11 @@
 //! world frame, which is LPS. `AnatomicalOrientation` is not used for geometry (ITK
 //! ignores it too).
 
-use super::raw::{read_samples, read_split, sample_bytes, SampleLayout};
-use super::{open, Endian, ReadError, SampleType};
+use super::samples::{format_number, read_samples, read_split, sample_bytes, SampleLayout};
+use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-
-fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
-    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
-}
 
 /// Parsed header: fields in file order (keys as written), and for `ElementDataFile = LIST`
 /// the lines after it.
@@ -173,7 +169,7 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
             return Err(invalid(path, "ElementDataFile", spec, "min max step with min <= max and step > 0"));
         }
         let files = (0..=(max - min) / step)
-            .map(|i| super::nrrd::format_number(parts[0], min + i * step).map(|n| resolve(&n)))
+            .map(|i| format_number(parts[0], min + i * step).map(|n| resolve(&n)))
             .collect::<Option<Vec<_>>>()
             .ok_or_else(|| {
                 invalid(path, "ElementDataFile", spec, "one %d (optionally %0Nd) in the file name")

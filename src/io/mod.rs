@@ -7,33 +7,51 @@
 //! target folder that is renamed into place, so a failure never leaves a partial file.
 
 pub mod dicom;
-mod estimate;
+mod format;
 mod label_names;
 mod metaimage;
 mod nifti;
 mod nrrd;
-mod obj;
-mod ply;
+pub mod obj;
+mod placement;
+pub mod ply;
 mod raw;
+mod samples;
 mod slice_image;
+mod slices;
 mod stack;
-mod stl;
+pub mod stl;
+mod text;
 mod write;
 
 pub use self::dicom::DicomOptions;
-pub use self::estimate::{estimate_sizes, SizeEstimate};
+pub use self::format::{MeshFormat, MeshOut, MeshWriter, SizeEstimate};
 pub use self::label_names::{label_file_stem, read_label_names};
 pub use self::metaimage::read_metaimage;
 pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::read_nrrd;
-pub use self::raw::{read_raw, Endian, RawOptions, SampleType};
-pub use self::stack::{natural_cmp, read_stack, RawSliceLayout, StackInfo, StackOptions};
+pub use self::placement::{Affine, Frame, Placement};
+pub use self::raw::{read_raw, RawOptions};
+pub use self::samples::Endian;
+pub use self::slices::{natural_cmp, StackInfo};
+pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
 pub use self::write::{
-    write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Frame, MeshFormat, MeshOut, Placement,
-    Written,
+    estimate_sizes, format_for, write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Written,
+    FORMATS,
 };
+pub use crate::volume::SampleType;
 
 use std::path::{Path, PathBuf};
+
+/// An `InvalidHeader` error: `field` of the header `path` holds `found`, not `expected`.
+pub(super) fn invalid(
+    path: &Path,
+    field: &'static str,
+    found: impl ToString,
+    expected: &'static str,
+) -> ReadError {
+    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
+}
 
 /// Largest sample buffer a reader allocates (64 GiB): a header that declares more is
 /// rejected before any allocation.
@@ -186,7 +204,7 @@ pub enum ReadError {
         /// What was found.
         found: String,
     },
-    /// `--series` names no candidate.
+    /// The series choice names no candidate.
     #[error("{path}: no series matches the choice {asked}; there are: {available}")]
     DicomSeriesNotFound {
         /// The folder.
@@ -427,7 +445,7 @@ pub enum InputFormat {
 /// TIFF file is a multi-page stack.
 pub fn detect_format(path: &Path) -> Result<InputFormat, ReadError> {
     use std::io::Read;
-    if stack::is_pattern(path) {
+    if slices::is_pattern(path) {
         return Ok(InputFormat::Stack);
     }
     if path.is_dir() {
@@ -485,7 +503,7 @@ fn folder_holds_images(folder: &Path) -> Result<bool, ReadError> {
             continue;
         }
         let head = file_head(&path, 132)?;
-        if stack::has_image_extension(&name) && slice_image::image_kind(&head).is_some() {
+        if slices::has_image_extension(&name) && slice_image::image_kind(&head).is_some() {
             images += 1;
         } else if dicom::looks_like_dicom(&head) {
             dicoms += 1;

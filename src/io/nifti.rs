@@ -12,8 +12,8 @@
 //! (`.hdr` + `.img`, NIfTI-1 `ni1` or NIfTI-2 `ni2`) are recognised and refused with a clear
 //! message.
 
-use super::raw::{read_samples, sample_bytes};
-use super::{open_decompressed, Endian, ReadError, SampleType};
+use super::samples::{read_samples, sample_bytes};
+use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
 
@@ -242,10 +242,6 @@ fn rescale(h: &Header) -> Rescale {
         return Rescale::IDENTITY;
     }
     Rescale { slope, intercept: if intercept.is_finite() { intercept } else { 0.0 } }
-}
-
-fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
-    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
 }
 
 /// An opened NIfTI file: its header, and the stream positioned just after it.

@@ -16,8 +16,8 @@
 //! `3D-right-handed`, `3D-left-handed`, or only `spacings`) is taken as LPS, with a note.
 //! Key/value pairs (`key:=value`) and comments are ignored.
 
-use super::raw::{read_samples, read_split, sample_bytes, SampleLayout};
-use super::{open, Endian, ReadError, SampleType};
+use super::samples::{format_number, read_samples, read_split, sample_bytes, SampleLayout};
+use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -26,10 +26,6 @@ use std::path::{Path, PathBuf};
 struct Header {
     path: PathBuf,
     fields: Vec<(String, String)>,
-}
-
-fn invalid(path: &Path, field: &'static str, found: impl ToString, expected: &'static str) -> ReadError {
-    ReadError::InvalidHeader { path: path.to_path_buf(), field, found: found.to_string(), expected }
 }
 
 impl Header {
@@ -332,20 +328,6 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
     Ok(Some(vec![resolve(spec)]))
 }
 
-/// Substitutes `n` for the one `%d`, `%Nd` or `%0Nd` in `format`.
-pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
-    let start = format.find('%')?;
-    let rest = &format[start + 1..];
-    let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
-    if rest.as_bytes().get(digits) != Some(&b'd') || rest[digits + 1..].contains('%') {
-        return None;
-    }
-    let spec = &rest[..digits];
-    let width: usize = spec.parse().unwrap_or(0);
-    let number = if spec.starts_with('0') { format!("{n:0width$}") } else { format!("{n:width$}") };
-    Some(format!("{}{number}{}", &format[..start], &rest[digits + 1..]))
-}
-
 /// Reads `count` samples from one data stream: line skip on the stored bytes, then byte skip
 /// after decompression (from the end for -1, raw only).
 fn read_part(
@@ -473,14 +455,6 @@ pub fn read_nrrd(path: &Path) -> Result<Volume, ReadError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn formats_fill_in_numbers() {
-        assert_eq!(format_number("quarter.%d", 7).as_deref(), Some("quarter.7"));
-        assert_eq!(format_number("s%03d.raw", 7).as_deref(), Some("s007.raw"));
-        assert_eq!(format_number("s%d%d", 7), None);
-        assert_eq!(format_number("s%s", 7), None);
-    }
 
     #[test]
     fn vector_lists_split_on_outer_spaces() {

@@ -7,11 +7,71 @@
 //! reads back to the same f32 (Ryu). Follows the format as Turk (1994) describes it; the blocks
 //! are streamed from the mesh, never copied whole.
 
-use super::write::{push_floats, MeshOut, Placement};
+use super::format::{MeshFormat, MeshOut, MeshWriter};
+use super::placement::Placement;
+use super::text::{index_digits, push_floats, scaled, write_blocks};
 use crate::mesh::Mesh;
 use std::io::Write;
 
-pub(super) fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
+/// Binary little-endian PLY.
+pub const BINARY: MeshFormat = MeshFormat(&Ply { binary: true });
+/// ASCII PLY.
+pub const ASCII: MeshFormat = MeshFormat(&Ply { binary: false });
+
+struct Ply {
+    binary: bool,
+}
+
+impl MeshWriter for Ply {
+    fn name(&self) -> &'static str {
+        if self.binary {
+            "binary PLY"
+        } else {
+            "ASCII PLY"
+        }
+    }
+    fn about(&self) -> &'static str {
+        if self.binary {
+            "shared vertices, little endian"
+        } else {
+            "shared vertices"
+        }
+    }
+    fn extension(&self) -> &'static str {
+        "ply"
+    }
+    fn text(&self) -> bool {
+        !self.binary
+    }
+    fn vertex_normals(&self) -> bool {
+        true
+    }
+    fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+        write_ply(m, placement, self.binary, out)
+    }
+    /// Binary: exact (12 bytes a vertex, 12 more with normals, 13 a face). ASCII: the
+    /// vertex lines measured on a sample, "3 a b c\n" counted digit by digit.
+    fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
+        let mesh = m.mesh;
+        let (v, t) = (mesh.vertex_count() as u64, mesh.triangle_count() as u64);
+        let head = header(mesh, m.normals.is_some(), placement, self.binary).len() as u64;
+        if self.binary {
+            let normals = if m.normals.is_some() { 12 * v } else { 0 };
+            return (head + 12 * v + normals + 13 * t, true);
+        }
+        let vertices = scaled(mesh.positions.len(), |i, text| {
+            push_floats(text, &placement.apply(mesh.positions[i]));
+            if let Some(n) = m.normals {
+                text.push(b' ');
+                push_floats(text, &placement.apply_direction(n[i]));
+            }
+            text.push(b'\n');
+        });
+        (head + vertices + 5 * t + index_digits(&mesh.triangles, 0), false)
+    }
+}
+
+fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
     let format = if binary { "binary_little_endian" } else { "ascii" };
     // int indices are what most readers expect; uint only when int cannot count them.
     let index = if mesh.vertex_count() <= i32::MAX as usize { "int" } else { "uint" };
@@ -32,7 +92,7 @@ pub(super) fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: 
 ///
 /// # Cost
 /// O(vertices + triangles); binary in 1 MiB blocks, ASCII formatted in parallel blocks.
-pub fn write_ply(
+fn write_ply(
     m: MeshOut<'_>,
     placement: &Placement,
     binary: bool,
@@ -68,7 +128,7 @@ pub fn write_ply(
             out.write_all(&block)?;
         }
     } else {
-        super::write::write_blocks(&mesh.positions, 16384, out, |first, chunk, text| {
+        write_blocks(&mesh.positions, 16384, out, |first, chunk, text| {
             for (k, p) in chunk.iter().enumerate() {
                 push_floats(text, &placement.apply(*p));
                 if let Some(n) = normal(first + k) {
@@ -78,7 +138,7 @@ pub fn write_ply(
                 text.push(b'\n');
             }
         })?;
-        super::write::write_blocks(&mesh.triangles, 16384, out, |_, chunk, text| {
+        write_blocks(&mesh.triangles, 16384, out, |_, chunk, text| {
             for [a, b, c] in chunk {
                 let _ = writeln!(text, "3 {a} {b} {c}");
             }

@@ -8,12 +8,12 @@
 //! converted: a converted value would not be the value that was measured.
 //! An ImageJ hyperstack (channels or time points between the slices) is refused too.
 //!
-//! Spacing: `--spacing` when given. Otherwise TIFF says it: the pixel size from
+//! Spacing: the caller's when given (`StackOptions::spacing_mm`). Otherwise TIFF says it: the pixel size from
 //! XResolution/YResolution in the ResolutionUnit (inch or centimetre), or in the `unit=` of
 //! an ImageJ description, whose `spacing=` gives the slice distance. Without a slice
-//! distance the caller must give `--spacing`. The source is reported.
+//! distance the caller must give the spacing. The source is reported.
 
-use super::stack::{fill_slices, SliceFiles, StackInfo};
+use super::slices::{fill_slices, SliceFiles, StackInfo};
 use super::{open, ReadError};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufReader, Read, Seek};
@@ -281,12 +281,12 @@ fn choose_spacing(
 fn size_mismatch(path: &Path, slice: &Slice, first: &Slice, first_path: &Path) -> ReadError {
     ReadError::SliceSize {
         path: path.to_path_buf(),
-        found: format!("{}x{} pixels of {}", slice.width, slice.height, slice.samples.type_name()),
+        found: format!("{}x{} pixels of {}", slice.width, slice.height, slice.samples.sample_type().name()),
         expected: format!(
             "{}x{} pixels of {} like the first slice, {}",
             first.width,
             first.height,
-            first.samples.type_name(),
+            first.samples.sample_type().name(),
             first_path.display()
         ),
     }
@@ -314,13 +314,13 @@ pub(super) fn read_image_stack(
     let dims = [first.width, first.height, files.len()];
     Volume::check_layout(dims, &Geometry::scaled(spacing))
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
-    super::raw::sample_bytes(input, &dims, first.samples.width())?;
+    super::samples::sample_bytes(input, &dims, first.samples.width())?;
     let check = |k: usize| -> Result<Samples, ReadError> {
         // Every slice shares the first one's extension (its name pattern), so its kind too.
         let slice = decode_slice(&files[k], kind)?;
         if slice.width != first.width
             || slice.height != first.height
-            || slice.samples.type_name() != first.samples.type_name()
+            || slice.samples.sample_type().name() != first.samples.sample_type().name()
         {
             return Err(size_mismatch(&files[k], &slice, &first, &files[0]));
         }
@@ -362,7 +362,7 @@ pub(super) fn read_multipage_tiff(
         let page = decode_tiff_page(&mut decoder, input, pages)?;
         if page.width != first.width
             || page.height != first.height
-            || page.samples.type_name() != first.samples.type_name()
+            || page.samples.sample_type().name() != first.samples.sample_type().name()
         {
             let mut e = size_mismatch(input, &page, &first, input);
             if let ReadError::SliceSize { found, .. } = &mut e {

@@ -8,22 +8,104 @@
 //! to the same f32 (Ryu, Adams 2018). Normals are recomputed from the written positions. STL has no shared
 //! vertices; PLY and OBJ keep them.
 
-use super::write::{push_floats, Placement};
+use super::format::{MeshFormat, MeshOut, MeshWriter};
+use super::placement::Placement;
+use super::text::{push_floats, scaled, write_blocks};
+use crate::geom::unit_normal_f32;
 use crate::mesh::Mesh;
 use std::io::Write;
 
-/// The unit facet normal of triangle `a b c` (zero for a degenerate triangle).
-pub(super) fn unit_normal(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> [f32; 3] {
-    let u = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-    let v = [c[0] - a[0], c[1] - a[1], c[2] - a[2]];
-    let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-    if len > 0.0 {
-        let inv = 1.0 / len;
-        n.map(|c| c * inv)
-    } else {
-        [0.0; 3]
+/// Binary STL.
+pub const BINARY: MeshFormat = MeshFormat(&BinaryStl);
+/// ASCII STL.
+pub const ASCII: MeshFormat = MeshFormat(&AsciiStl);
+
+struct BinaryStl;
+struct AsciiStl;
+
+impl MeshWriter for BinaryStl {
+    fn name(&self) -> &'static str {
+        "binary STL"
     }
+    fn about(&self) -> &'static str {
+        "a record per triangle, no shared vertices"
+    }
+    fn extension(&self) -> &'static str {
+        "stl"
+    }
+    fn text(&self) -> bool {
+        false
+    }
+    fn vertex_normals(&self) -> bool {
+        false
+    }
+    fn max_triangles(&self) -> u64 {
+        u64::from(u32::MAX)
+    }
+    fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+        write_binary_stl(m.mesh, placement, out)
+    }
+    fn estimate(&self, m: MeshOut<'_>, _: &Placement) -> (u64, bool) {
+        (84 + 50 * m.mesh.triangle_count() as u64, true)
+    }
+}
+
+impl MeshWriter for AsciiStl {
+    fn name(&self) -> &'static str {
+        "ASCII STL"
+    }
+    fn about(&self) -> &'static str {
+        "a facet per triangle, no shared vertices"
+    }
+    fn extension(&self) -> &'static str {
+        "stl"
+    }
+    fn text(&self) -> bool {
+        true
+    }
+    fn vertex_normals(&self) -> bool {
+        false
+    }
+    fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+        write_ascii_stl(m.mesh, placement, out)
+    }
+    /// The facet text measured on a sample of triangles (their normals recomputed as the
+    /// writer does), plus the solid's first and last lines.
+    fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
+        let mesh = m.mesh;
+        let facets = scaled(mesh.triangles.len(), |i, text| {
+            let [a, b, c] = mesh.triangles[i].map(|k| placement.apply(mesh.positions[k as usize]));
+            push_facet(
+                text,
+                unit_normal_f32(a, b, c),
+                [a, b, c].iter().map(|p| {
+                    let mut v = Vec::new();
+                    push_floats(&mut v, p);
+                    v
+                }),
+            );
+        });
+        let name = solid_name(placement).len() as u64;
+        (facets + "solid \n".len() as u64 + "endsolid \n".len() as u64 + 2 * name, false)
+    }
+}
+
+/// The name of the ASCII solid, which states the frame and unit.
+fn solid_name(placement: &Placement) -> String {
+    format!("mcube {}", placement.contract())
+}
+
+/// One ASCII facet: its normal and the text of its three vertices.
+fn push_facet<V: AsRef<[u8]>>(text: &mut Vec<u8>, normal: [f32; 3], vertices: impl Iterator<Item = V>) {
+    text.extend_from_slice(b"  facet normal ");
+    push_floats(text, &normal);
+    text.extend_from_slice(b"\n    outer loop\n");
+    for v in vertices {
+        text.extend_from_slice(b"      vertex ");
+        text.extend_from_slice(v.as_ref());
+        text.push(b'\n');
+    }
+    text.extend_from_slice(b"    endloop\n  endfacet\n");
 }
 
 /// The 80-byte header naming the frame and unit (and the centring offset, when it fits).
@@ -45,18 +127,33 @@ fn header(placement: &Placement) -> [u8; 80] {
 ///
 /// # Cost
 /// O(triangles); 50 bytes per triangle written in 1 MiB blocks.
-pub fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let count = u32::try_from(mesh.triangle_count()).map_err(|_| {
         std::io::Error::new(std::io::ErrorKind::InvalidInput, "more than 4294967295 triangles")
     })?;
     out.write_all(&header(placement))?;
     out.write_all(&count.to_le_bytes())?;
+    // The default placement changes nothing: skip it (bit-exact, see `is_identity`).
+    if placement.is_identity() {
+        binary_records(mesh, |p| p, out)?;
+    } else {
+        binary_records(mesh, |p| placement.apply(p), out)?;
+    }
+    out.flush()
+}
+
+/// The 50-byte records of every triangle, positions mapped by `place`, in 1 MB blocks.
+fn binary_records(
+    mesh: &Mesh,
+    place: impl Fn([f32; 3]) -> [f32; 3],
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
     let mut block = Vec::with_capacity(50 * 20_000);
     for chunk in mesh.triangles.chunks(20_000) {
         block.clear();
         for t in chunk {
-            let [a, b, c] = t.map(|i| placement.apply(mesh.positions[i as usize]));
-            let n = unit_normal(a, b, c);
+            let [a, b, c] = t.map(|i| place(mesh.positions[i as usize]));
+            let n = unit_normal_f32(a, b, c);
             let values = [n[0], n[1], n[2], a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]];
             let mut record = [0u8; 50];
             for (k, x) in values.iter().enumerate() {
@@ -66,7 +163,7 @@ pub fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write)
         }
         out.write_all(&block)?;
     }
-    out.flush()
+    Ok(())
 }
 
 /// Every vertex's coordinates as text ("x y z"), formatted once, in parallel blocks.
@@ -113,24 +210,15 @@ impl VertexText {
 /// # Cost
 /// O(triangles), formatted in parallel blocks and written in order; the vertices' text is
 /// held once (about 30 bytes per vertex) while writing.
-pub fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
-    let name = format!("mcube {}", placement.contract());
+fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+    let name = solid_name(placement);
     writeln!(out, "solid {name}")?;
     // Each vertex appears in about six triangles: format its coordinates once.
     let vertices = VertexText::new(mesh, placement);
-    super::write::write_blocks(&mesh.triangles, 8192, out, |_, chunk, text| {
+    write_blocks(&mesh.triangles, 8192, out, |_, chunk, text| {
         for t in chunk {
             let [a, b, c] = t.map(|i| placement.apply(mesh.positions[i as usize]));
-            let n = unit_normal(a, b, c);
-            text.extend_from_slice(b"  facet normal ");
-            push_floats(text, &n);
-            text.extend_from_slice(b"\n    outer loop\n");
-            for &i in t {
-                text.extend_from_slice(b"      vertex ");
-                text.extend_from_slice(vertices.get(i as usize));
-                text.push(b'\n');
-            }
-            text.extend_from_slice(b"    endloop\n  endfacet\n");
+            push_facet(text, unit_normal_f32(a, b, c), t.iter().map(|&i| vertices.get(i as usize)));
         }
     })?;
     writeln!(out, "endsolid {name}")?;

@@ -11,28 +11,16 @@
 //! does not smooth or average over triangles.
 
 use super::Space;
+use crate::geom::{cross, dot, norm, unit_f32};
 use crate::volume::{Geometry, Sample, Samples, Volume};
 
 fn solve_transpose(j: [[f64; 3]; 3], g: [f64; 3]) -> [f64; 3] {
     // Solve J^T x = g, with J's columns j[0], j[1], j[2]: rows of J^T are the columns.
     let [a, b, c] = j;
-    let cross = |u: [f64; 3], v: [f64; 3]| {
-        [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]
-    };
-    let det = a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
-        + a[2] * (b[0] * c[1] - b[1] * c[0]);
     // x = g0 (b x c) + g1 (c x a) + g2 (a x b), over det (Cramer's rule for J^T).
     let (bc, ca, ab) = (cross(b, c), cross(c, a), cross(a, b));
+    let det = dot(a, bc);
     [0, 1, 2].map(|k| (g[0] * bc[k] + g[1] * ca[k] + g[2] * ab[k]) / det)
-}
-
-fn normalize(v: [f64; 3]) -> [f32; 3] {
-    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if n > 0.0 && n.is_finite() {
-        v.map(|c| (c / n) as f32)
-    } else {
-        [0.0; 3]
-    }
 }
 
 /// Outward direction (the negative gradient of `f`) at grid point `p`, in patient space
@@ -41,7 +29,7 @@ fn normalize(v: [f64; 3]) -> [f32; 3] {
 /// stacking direction, `(h-^2 f+ - h+^2 f- + (h+^2 - h-^2) f0) / (h+ h- (h+ + h-))`.
 fn grid_outward(f: &impl Fn(usize) -> f64, volume: &Volume, p: [usize; 3], patient: bool) -> [f64; 3] {
     let dims = volume.dims();
-    let index = |q: [usize; 3]| (q[2] * dims[1] + q[1]) * dims[0] + q[0];
+    let index = |q: [usize; 3]| volume.index(q);
     let central = |axis: usize| {
         let (lo, hi) = (p[axis].saturating_sub(1), (p[axis] + 1).min(dims[axis] - 1));
         let (mut a, mut b) = (p, p);
@@ -59,20 +47,19 @@ fn grid_outward(f: &impl Fn(usize) -> f64, volume: &Volume, p: [usize; 3], patie
             let k = p[2];
             let at = |z: usize| f(index([p[0], p[1], z]));
             let step = |a: usize, b: usize| [0, 1, 2].map(|c| origins[b][c] - origins[a][c]);
-            let len = |d: [f64; 3]| (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
             let (dir, along) = if k == 0 || k + 1 == origins.len() {
                 let (a, b) = if k == 0 { (0, 1) } else { (k - 1, k) };
                 let d = step(a, b);
-                (d, (at(b) - at(a)) / len(d))
+                (d, (at(b) - at(a)) / norm(d))
             } else {
                 let (dm, dp) = (step(k - 1, k), step(k, k + 1));
-                let (hm, hp) = (len(dm), len(dp));
+                let (hm, hp) = (norm(dm), norm(dp));
                 let derivative = (hm * hm * at(k + 1) - hp * hp * at(k - 1) + (hp * hp - hm * hm) * at(k))
                     / (hp * hm * (hp + hm));
                 ([0, 1, 2].map(|c| dm[c] / hm + dp[c] / hp), derivative)
             };
             let unit = {
-                let l = len(dir);
+                let l = norm(dir);
                 dir.map(|c| c / l)
             };
             solve_transpose([axes[0], axes[1], unit], [-gx, -gy, -along])
@@ -109,7 +96,7 @@ fn normals_with<T: Sample>(
                     g[k] += w * gp[k];
                 }
             }
-            normalize(g)
+            unit_f32(g)
         })
         .collect()
 }

@@ -19,7 +19,7 @@
 
 use super::ambiguity::{face_bits, interior_bits};
 use super::tables::{CASES, INTERIOR, MAX_INTERIOR, MAX_TRIANGLES, SUBCASES, TRIANGLES, VARIANTS};
-use crate::volume::{Geometry, Rescale, Sample};
+use crate::volume::{linear_index, Geometry, Rescale, Sample};
 
 /// Tag on a vertex id that refers to the slab's bottom plane by raster rank.
 pub(super) const BOTTOM: u32 = 1 << 31;
@@ -77,7 +77,7 @@ impl<T: Sample> Grid<'_, T> {
         {
             return Row { samples: None };
         }
-        let start = ((gz - p) * self.dims[1] + (gy - p)) * self.dims[0];
+        let start = linear_index(self.dims, [0, gy - p, gz - p]);
         Row { samples: Some(&self.data[start..start + self.dims[0]]) }
     }
 
@@ -428,6 +428,11 @@ fn emit_z_edges<T: Sample>(
     }
 }
 
+/// The triangles of the cells between grid planes `gz` and `gz + 1`, row by row, in
+/// phases: skip runs of eight cells on one side of the surface, read each other cell's
+/// corner configuration, resolve it to an MC33 variant (`resolve_variant`), collect the
+/// vertex ids it uses (`cell_vertex_ids`, which also adds its interior vertices) and emit
+/// its triangles.
 fn emit_cells<T: Sample>(
     grid: &Grid<'_, T>,
     gz: usize,
@@ -437,7 +442,7 @@ fn emit_cells<T: Sample>(
     out: &mut SlabMesh,
     bottom_positions: &[[f32; 3]],
 ) {
-    let [sx, sy, sz] = grid.size;
+    let [sx, sy, _] = grid.size;
     for gy in 0..sy - 1 {
         let rows = [lo.spans[gy], lo.spans[gy + 1], hi.spans[gy], hi.spans[gy + 1]];
         let Some((start, end)) = span_of(&rows, sx - 2) else {
@@ -449,28 +454,15 @@ fn emit_cells<T: Sample>(
         let side = |x: usize| a[x] | a[x + sx] << 2 | b[x] << 4 | b[x + sx] << 6;
         let value_rows =
             [grid.row(gy, gz), grid.row(gy + 1, gz), grid.row(gy, gz + 1), grid.row(gy + 1, gz + 1)];
-        const ALL_INSIDE: u64 = 0x0101_0101_0101_0101;
         let mut gx = start;
         let mut left = side(start);
         while gx <= end {
-            // Eight cells whose 36 corners are all inside or all outside: skip them.
-            if gx + 9 <= sx {
-                let w = word(a, gx);
-                if (w == 0 || w == ALL_INSIDE)
-                    && w == word(a, gx + 1)
-                    && w == word(a, gx + sx)
-                    && w == word(a, gx + sx + 1)
-                    && w == word(b, gx)
-                    && w == word(b, gx + 1)
-                    && w == word(b, gx + sx)
-                    && w == word(b, gx + sx + 1)
-                {
-                    gx += 8;
-                    if gx <= end {
-                        left = side(gx);
-                    }
-                    continue;
+            if gx + 9 <= sx && uniform_eight(a, b, gx, sx) {
+                gx += 8;
+                if gx <= end {
+                    left = side(gx);
                 }
+                continue;
             }
             let right = side(gx + 1);
             let config = (left | right << 1) as usize;
@@ -479,68 +471,121 @@ fn emit_cells<T: Sample>(
             if config == 0 || config == 255 {
                 continue;
             }
-            let gx = gx - 1;
-            let i = i0 + gx;
-            let (ambiguous, first_subcase) = CASES[config];
-            let mut f = [0.0f64; 8];
-            if ambiguous != 0 || SUBCASES[first_subcase as usize].0 != 0 {
-                for (c, v) in f.iter_mut().enumerate() {
-                    *v = grid.value(value_rows[(c >> 1) & 3], gx + (c & 1));
-                }
-            }
-            let subcase = first_subcase as usize
-                + if ambiguous != 0 { pack_bits(face_bits(&f, ambiguous), ambiguous) } else { 0 };
-            let (mask, first_variant) = SUBCASES[subcase];
-            let pad_cell = grid.pad == 1
-                && (gx == 0 || gy == 0 || gz == 0 || gx + 2 == sx || gy + 2 == sy || gz + 2 == sz);
-            let variant = first_variant as usize
-                + if mask != 0 && !pad_cell { pack_bits(interior_bits(&f, mask), mask) } else { 0 };
-            let (first_triangle, triangle_count, first_interior, interior_count) = VARIANTS[variant];
-            debug_assert!(triangle_count as usize <= MAX_TRIANGLES);
-
-            // Vertex ids of the 12 edges (meaningful on crossed edges) and the interior ones.
+            let cell = [gx - 1, gy, gz];
+            let variant = resolve_variant(grid, &value_rows, cell, config);
+            let (first, count, first_interior, interior_count) = VARIANTS[variant];
+            debug_assert!(count as usize <= MAX_TRIANGLES);
+            let edges = Edges { lo, hi, z_edges, i: i0 + cell[0], sx };
             let mut ids = [0u32; 12 + MAX_INTERIOR];
-            ids[..12].copy_from_slice(&[
-                lo.x_edges[i],
-                lo.x_edges[i + sx],
-                hi.x_edges[i],
-                hi.x_edges[i + sx],
-                lo.y_edges[i],
-                lo.y_edges[i + 1],
-                hi.y_edges[i],
-                hi.y_edges[i + 1],
-                z_edges[i],
-                z_edges[i + 1],
-                z_edges[i + sx],
-                z_edges[i + sx + 1],
-            ]);
-            for k in 0..interior_count as usize {
-                let (own, piece) = INTERIOR[first_interior as usize + k];
-                let mean = |mask: u16| {
-                    let mut sum = [0.0f64; 3];
-                    for (e, &id) in ids[..12].iter().enumerate() {
-                        if mask & (1 << e) != 0 {
-                            let p = if id & BOTTOM != 0 {
-                                bottom_positions[(id & !BOTTOM) as usize]
-                            } else {
-                                out.positions[id as usize]
-                            };
-                            for a in 0..3 {
-                                sum[a] += f64::from(p[a]);
-                            }
-                        }
-                    }
-                    sum.map(|s| s / f64::from(mask.count_ones()))
-                };
-                let (p, q) = (mean(own), mean(piece));
-                ids[12 + k] = out.positions.len() as u32;
-                out.positions.push([0, 1, 2].map(|a| (0.5 * (p[a] + q[a])) as f32));
-            }
-            let first = first_triangle as usize;
-            for t in &TRIANGLES[first..first + triangle_count as usize] {
+            let interior = first_interior as usize..first_interior as usize + interior_count as usize;
+            cell_vertex_ids(&edges, interior, &mut ids, out, bottom_positions);
+            for t in &TRIANGLES[first as usize..first as usize + count as usize] {
                 let [a, b, c] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
                 out.triangles.push(if grid.flip { [a, c, b] } else { [a, b, c] });
             }
         }
+    }
+}
+
+/// Whether the eight cells from column `gx` of the two planes' rows `a` and `b` (each two
+/// rows of `sx` flags) have their 36 corners all inside or all outside. Needs `gx + 9 <= sx`.
+#[inline(always)]
+fn uniform_eight(a: &[u8], b: &[u8], gx: usize, sx: usize) -> bool {
+    const ALL_INSIDE: u64 = 0x0101_0101_0101_0101;
+    let w = word(a, gx);
+    (w == 0 || w == ALL_INSIDE)
+        && w == word(a, gx + 1)
+        && w == word(a, gx + sx)
+        && w == word(a, gx + sx + 1)
+        && w == word(b, gx)
+        && w == word(b, gx + 1)
+        && w == word(b, gx + sx)
+        && w == word(b, gx + sx + 1)
+}
+
+/// The MC33 variant of a crossed cell: its case from `config`, the subcase from the face
+/// tests and the variant from the interior tests, both on the corner values (read only
+/// when the case has a test). Cells of the pad layer skip the interior test.
+#[inline(always)]
+fn resolve_variant<T: Sample>(
+    grid: &Grid<'_, T>,
+    value_rows: &[Row<'_, T>; 4],
+    cell: [usize; 3],
+    config: usize,
+) -> usize {
+    let [sx, sy, sz] = grid.size;
+    let [gx, gy, gz] = cell;
+    let (ambiguous, first_subcase) = CASES[config];
+    let mut f = [0.0f64; 8];
+    if ambiguous != 0 || SUBCASES[first_subcase as usize].0 != 0 {
+        for (c, v) in f.iter_mut().enumerate() {
+            *v = grid.value(value_rows[(c >> 1) & 3], gx + (c & 1));
+        }
+    }
+    let subcase = first_subcase as usize
+        + if ambiguous != 0 { pack_bits(face_bits(&f, ambiguous), ambiguous) } else { 0 };
+    let (mask, first_variant) = SUBCASES[subcase];
+    let pad_cell =
+        grid.pad == 1 && (gx == 0 || gy == 0 || gz == 0 || gx + 2 == sx || gy + 2 == sy || gz + 2 == sz);
+    first_variant as usize + if mask != 0 && !pad_cell { pack_bits(interior_bits(&f, mask), mask) } else { 0 }
+}
+
+/// Where a cell's edge vertices are: the two planes' x and y edges and the z edges
+/// between them, at grid index `i` of a plane `sx` wide.
+struct Edges<'a> {
+    lo: &'a Plane,
+    hi: &'a Plane,
+    z_edges: &'a [u32],
+    i: usize,
+    sx: usize,
+}
+
+/// The vertex ids a cell's triangles use, into `ids`: its 12 edges' (meaningful on crossed
+/// edges), then one per interior vertex (`interior`, indices into `INTERIOR`), each added
+/// to `out` at the mean of the means of its two groups of edge vertices.
+#[inline(always)]
+fn cell_vertex_ids(
+    e: &Edges<'_>,
+    interior: std::ops::Range<usize>,
+    ids: &mut [u32; 12 + MAX_INTERIOR],
+    out: &mut SlabMesh,
+    bottom_positions: &[[f32; 3]],
+) {
+    let (i, sx, lo, hi, z) = (e.i, e.sx, e.lo, e.hi, e.z_edges);
+    ids[..12].copy_from_slice(&[
+        lo.x_edges[i],
+        lo.x_edges[i + sx],
+        hi.x_edges[i],
+        hi.x_edges[i + sx],
+        lo.y_edges[i],
+        lo.y_edges[i + 1],
+        hi.y_edges[i],
+        hi.y_edges[i + 1],
+        z[i],
+        z[i + 1],
+        z[i + sx],
+        z[i + sx + 1],
+    ]);
+    for (k, j) in interior.enumerate() {
+        let (own, piece) = INTERIOR[j];
+        let mean = |mask: u16| {
+            let mut sum = [0.0f64; 3];
+            for (e, &id) in ids[..12].iter().enumerate() {
+                if mask & (1 << e) != 0 {
+                    let p = if id & BOTTOM != 0 {
+                        bottom_positions[(id & !BOTTOM) as usize]
+                    } else {
+                        out.positions[id as usize]
+                    };
+                    for a in 0..3 {
+                        sum[a] += f64::from(p[a]);
+                    }
+                }
+            }
+            sum.map(|s| s / f64::from(mask.count_ones()))
+        };
+        let (p, q) = (mean(own), mean(piece));
+        ids[12 + k] = out.positions.len() as u32;
+        out.positions.push([0, 1, 2].map(|a| (0.5 * (p[a] + q[a])) as f32));
     }
 }

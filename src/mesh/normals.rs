@@ -20,17 +20,8 @@ pub fn area_weighted_normals(mesh: &Mesh) -> Vec<[f32; 3]> {
         let w = triangle_cross(&mesh.positions, t);
         for &i in t {
             let s = &mut sum[i as usize];
-            *s = [s[0] + w[0], s[1] + w[1], s[2] + w[2]];
+            *s = crate::geom::add(*s, w);
         }
     }
-    sum.iter()
-        .map(|s| {
-            let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-            if len > 0.0 {
-                s.map(|c| (c / len) as f32)
-            } else {
-                [0.0; 3]
-            }
-        })
-        .collect()
+    sum.iter().map(|&s| crate::geom::unit_f32(s)).collect()
 }

@@ -115,8 +115,8 @@ fn step(
             let mut moved = [0usize, 1, 2].map(|k| here[k] + f * (f64::from(sum[k]) * inv - here[k]));
             if let Some((origin, limit)) = clamp {
                 let o = origin[v].map(f64::from);
-                let d = [moved[0] - o[0], moved[1] - o[1], moved[2] - o[2]];
-                let len = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let d = crate::geom::sub(moved, o);
+                let len = crate::geom::norm(d);
                 if len > limit {
                     // Just inside the limit, so rounding to f32 cannot take it beyond.
                     let s = limit * (1.0 - 1e-6) / len;

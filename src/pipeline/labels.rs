@@ -227,7 +227,7 @@ pub fn mesh_labels(
         folder: folder.to_path_buf(),
         refused,
         dims: volume.dims(),
-        sample_type: volume.samples().type_name(),
+        sample_type: volume.samples().sample_type().name(),
         spacing_mm: volume.spacing_mm(),
         labels_present: boxes.len(),
         labels,

@@ -102,7 +102,7 @@ fn load_dicom(
     let volume = io::dicom::read_candidate(c, settings.dicom.allow_gaps, &|done, total| {
         observer.advance(done, total)
     })?;
-    let stack = c.stack();
+    let positions = c.positions();
     let info = DicomInfo {
         label: c.label.clone(),
         series_uid: c.series_uid.clone(),
@@ -110,9 +110,9 @@ fn load_dicom(
         modality: c.modality.clone(),
         description: c.description.clone(),
         slices: c.slices.len(),
-        tilt_deg: stack.tilt_deg,
-        step_mm: stack.step_stats(),
-        gaps: stack.gaps.len(),
+        tilt_deg: positions.tilt_deg,
+        step_mm: positions.step_stats(),
+        gaps: positions.gaps.len(),
         transfer_syntaxes: c.transfer_syntaxes().iter().map(|t| io::dicom::transfer_syntax_name(t)).collect(),
         others: scan.candidates.iter().filter(|o| o.label != c.label).map(|o| o.label.clone()).collect(),
         skipped: scan.skipped.iter().map(|s| (s.reason.describe().to_string(), s.count)).collect(),

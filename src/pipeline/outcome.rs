@@ -98,7 +98,7 @@ impl Summary {
         let (area, enclosed) = mesh::area_and_volume(mesh);
         Summary {
             dims: volume.dims(),
-            sample_type: volume.samples().type_name(),
+            sample_type: volume.samples().sample_type().name(),
             spacing_mm: volume.spacing_mm(),
             value_range,
             iso,

@@ -72,10 +72,10 @@ fn input_json(input: &InputInfo) -> Value {
     })
 }
 
-/// The report of a label run (`--labels`): the input, the label map, and per label its
+/// The report of a label run (`Job` on a label map): the input, the label map, and per label its
 /// file, region, counts, measures, stages and check (docs/report.md, "Label runs").
 pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: &[String]) -> Value {
-    let unit = if settings.frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
+    let unit = settings.frame.unit();
     let labels: Vec<Value> = summary
         .labels
         .iter()
@@ -211,7 +211,7 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
 /// final mesh.
 pub fn build(settings: &Settings, summary: &Summary, output: &OutputInfo, command_line: &[String]) -> Value {
     let frame = settings.frame;
-    let unit = if frame == crate::io::Frame::Voxel { "voxel" } else { "mm" };
+    let unit = frame.unit();
     let r = summary.findings.as_ref();
     let closed_manifold = r.is_some_and(|r| r.is_closed() && r.is_manifold());
     let components: Vec<Value> = summary

@@ -58,8 +58,7 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
     if let Some(target) = report.filter(|_| outcome.estimate.is_none()) {
         // Measured here, only for the report: the command's summary line needs neither.
         let summary = &mut outcome.summary;
-        let placement =
-            Placement { frame: settings.frame, offset: summary.center_offset.unwrap_or([0.0; 3]) };
+        let placement = Placement::offset(settings.frame, summary.center_offset.unwrap_or([0.0; 3]));
         summary.bounding_box = placement.bounds(&mesh);
         let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
         summary.components = mesh::components(&mesh, closed_manifold);

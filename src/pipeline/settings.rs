@@ -7,7 +7,7 @@ use crate::mesh;
 use std::path::PathBuf;
 
 /// What to do with an input, fully resolved and typed. `Settings::default()` is what the
-/// command does with no options but `--iso 0`: capped, LPS mm, binary STL, checked.
+/// command does when given only an iso value of 0: capped, LPS mm, binary STL, checked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Settings {
     /// The input format; `None` detects it from the name and content.
@@ -59,7 +59,7 @@ impl Default for Settings {
             iso: 0.0,
             cap: true,
             frame: Frame::Lps,
-            format: MeshFormat::StlBinary,
+            format: crate::io::stl::BINARY,
             center: false,
             normals: false,
             allow_empty: false,

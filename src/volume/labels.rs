@@ -151,7 +151,7 @@ fn fill_indicator<T: AsLabel>(
     out.par_chunks_mut(size[0] * size[1]).enumerate().for_each(|(dz, plane)| {
         let z = start[2] + dz;
         for (dy, row) in plane.chunks_exact_mut(size[0]).enumerate() {
-            let from = (z * dims[1] + start[1] + dy) * dims[0] + start[0];
+            let from = super::linear_index(dims, [start[0], start[1] + dy, z]);
             for (o, &s) in row.iter_mut().zip(&samples[from..from + size[0]]) {
                 *o = (s.as_label() == Some(label)) as u8;
             }

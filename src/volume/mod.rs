@@ -99,6 +99,105 @@ macro_rules! impl_float_sample {
 }
 impl_float_sample!(f32, f64);
 
+/// The position of sample `[x, y, z]` in a buffer of `dims` samples, x fastest, then y,
+/// then z (the order of `Samples`).
+#[inline(always)]
+pub fn linear_index(dims: [usize; 3], [x, y, z]: [usize; 3]) -> usize {
+    (z * dims[1] + y) * dims[0] + x
+}
+
+/// The type of the stored samples: one per `Samples` variant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum SampleType {
+    /// Unsigned 8-bit.
+    U8,
+    /// Signed 8-bit.
+    I8,
+    /// Unsigned 16-bit.
+    U16,
+    /// Signed 16-bit (most CT).
+    I16,
+    /// Unsigned 32-bit.
+    U32,
+    /// Signed 32-bit.
+    I32,
+    /// 32-bit float.
+    F32,
+    /// 64-bit float.
+    F64,
+}
+
+impl SampleType {
+    /// Every sample type, narrowest first.
+    pub const ALL: [SampleType; 8] = [
+        SampleType::U8,
+        SampleType::I8,
+        SampleType::U16,
+        SampleType::I16,
+        SampleType::U32,
+        SampleType::I32,
+        SampleType::F32,
+        SampleType::F64,
+    ];
+
+    /// Bytes per sample.
+    pub fn width(self) -> usize {
+        match self {
+            SampleType::U8 | SampleType::I8 => 1,
+            SampleType::U16 | SampleType::I16 => 2,
+            SampleType::U32 | SampleType::I32 | SampleType::F32 => 4,
+            SampleType::F64 => 8,
+        }
+    }
+
+    /// The short name: "u8", "i16", "f32".
+    pub fn name(self) -> &'static str {
+        match self {
+            SampleType::U8 => "u8",
+            SampleType::I8 => "i8",
+            SampleType::U16 => "u16",
+            SampleType::I16 => "i16",
+            SampleType::U32 => "u32",
+            SampleType::I32 => "i32",
+            SampleType::F32 => "f32",
+            SampleType::F64 => "f64",
+        }
+    }
+
+    /// What it is, in words ("signed 16-bit integer").
+    pub fn describe(self) -> &'static str {
+        match self {
+            SampleType::U8 => "unsigned 8-bit integer",
+            SampleType::I8 => "signed 8-bit integer",
+            SampleType::U16 => "unsigned 16-bit integer",
+            SampleType::I16 => "signed 16-bit integer (most CT)",
+            SampleType::U32 => "unsigned 32-bit integer",
+            SampleType::I32 => "signed 32-bit integer",
+            SampleType::F32 => "32-bit float",
+            SampleType::F64 => "64-bit float",
+        }
+    }
+}
+
+impl std::fmt::Display for SampleType {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for SampleType {
+    type Err = String;
+
+    /// Reads the short name (`name`), in any case.
+    fn from_str(s: &str) -> Result<SampleType, String> {
+        SampleType::ALL.into_iter().find(|t| t.name().eq_ignore_ascii_case(s)).ok_or_else(|| {
+            let names: Vec<&str> = SampleType::ALL.iter().map(|t| t.name()).collect();
+            format!("expected one of {}, found {s:?}", names.join(", "))
+        })
+    }
+}
+
 /// The samples of a volume in the type the file stores, x fastest, then y, then z.
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -141,14 +240,23 @@ impl Samples {
         self.len() == 0
     }
 
+    /// The type of the samples.
+    pub fn sample_type(&self) -> SampleType {
+        match self {
+            Samples::U8(_) => SampleType::U8,
+            Samples::I8(_) => SampleType::I8,
+            Samples::U16(_) => SampleType::U16,
+            Samples::I16(_) => SampleType::I16,
+            Samples::U32(_) => SampleType::U32,
+            Samples::I32(_) => SampleType::I32,
+            Samples::F32(_) => SampleType::F32,
+            Samples::F64(_) => SampleType::F64,
+        }
+    }
+
     /// Bytes per sample.
     pub fn width(&self) -> usize {
-        match self {
-            Samples::U8(_) | Samples::I8(_) => 1,
-            Samples::U16(_) | Samples::I16(_) => 2,
-            Samples::U32(_) | Samples::I32(_) | Samples::F32(_) => 4,
-            Samples::F64(_) => 8,
-        }
+        self.sample_type().width()
     }
 
     /// Appends `more` when it holds the same sample type; returns whether it did.
@@ -165,20 +273,6 @@ impl Samples {
             _ => return false,
         }
         true
-    }
-
-    /// Name of the sample type, as the `--dtype` flag spells it.
-    pub fn type_name(&self) -> &'static str {
-        match self {
-            Samples::U8(_) => "u8",
-            Samples::I8(_) => "i8",
-            Samples::U16(_) => "u16",
-            Samples::I16(_) => "i16",
-            Samples::U32(_) => "u32",
-            Samples::I32(_) => "i32",
-            Samples::F32(_) => "f32",
-            Samples::F64(_) => "f64",
-        }
     }
 }
 
@@ -284,8 +378,8 @@ impl Volume {
 
     /// Linear index of sample `[x, y, z]`.
     #[inline(always)]
-    pub fn index(&self, [x, y, z]: [usize; 3]) -> usize {
-        (z * self.dims[1] + y) * self.dims[0] + x
+    pub fn index(&self, p: [usize; 3]) -> usize {
+        linear_index(self.dims, p)
     }
 
     /// Smallest and largest physical value (NaN samples ignored); `None` when all are NaN.

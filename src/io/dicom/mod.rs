@@ -3,8 +3,8 @@
 //!
 //! `scan` walks the folder and reads every file's header in parallel (`header.rs`), skips
 //! what is not an image slice with a reason, and groups the rest into candidate volumes
-//! (`series.rs`). `choose` picks one (the largest CT/MR stack unless `--series` says
-//! otherwise). `read_candidate` checks the stack (duplicates, gaps), decodes the pixels
+//! (`series.rs`). `choose` picks one (the largest CT/MR stack unless the caller's series
+//! choice says otherwise). `read_candidate` checks the stack (duplicates, gaps), decodes the pixels
 //! (`pixels.rs`) and builds the geometry: one origin per slice from ImagePositionPatient,
 //! so a gantry-tilted or unevenly spaced stack is described exactly, never resampled.
 //!
@@ -19,7 +19,7 @@ mod series;
 
 pub use header::{looks_like_dicom, Skip, SliceHeader};
 pub use pixels::{can_decode, decode_problem, transfer_syntax_name};
-pub use series::{Candidate, Stack, GAP_FACTOR};
+pub use series::{Candidate, SlicePositions, GAP_FACTOR};
 
 use crate::geom::{add, dot, normalize, scale, sub};
 use crate::io::ReadError;
@@ -247,8 +247,8 @@ pub fn read_candidate(
     allow_gaps: bool,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Volume, ReadError> {
-    let stack = c.stack();
-    let keep = distinct_slices(c, &stack)?;
+    let positions = c.positions();
+    let keep = distinct_slices(c, &positions)?;
     if keep.len() < 2 {
         return Err(ReadError::DicomNotAVolume {
             path: c.slices[0].path.clone(),
@@ -256,18 +256,18 @@ pub fn read_candidate(
         });
     }
     if !allow_gaps {
-        if let Some(&k) = stack.gaps.first() {
+        if let Some(&k) = positions.gaps.first() {
             let (a, b) = (keep[k], keep[k + 1]);
-            let (_, median, _) = stack.step_stats().unwrap_or((0.0, 0.0, 0.0));
+            let (_, median, _) = positions.step_stats().unwrap_or((0.0, 0.0, 0.0));
             return Err(ReadError::DicomGap {
                 before: c.slices[a].path.clone(),
                 after: c.slices[b].path.clone(),
-                step: stack.steps[k],
+                step: positions.steps[k],
                 median,
             });
         }
     }
-    warn_about_geometry(c, &stack, allow_gaps);
+    warn_about_geometry(c, &positions, allow_gaps);
     let slices: Vec<&SliceHeader> = keep.iter().map(|&k| &c.slices[k]).collect();
     let total = slices.len();
     let samples = pixels::decode(&slices, &|done| progress(done, total))?;
@@ -288,9 +288,9 @@ pub fn decode_all(c: &Candidate) -> Result<Samples, ReadError> {
 
 /// Indices of the slices to read: duplicates with identical pixels are dropped (with a
 /// warning), duplicates with different pixels are an error.
-fn distinct_slices(c: &Candidate, stack: &Stack) -> Result<Vec<usize>, ReadError> {
+fn distinct_slices(c: &Candidate, positions: &SlicePositions) -> Result<Vec<usize>, ReadError> {
     let mut dropped = vec![false; c.slices.len()];
-    for &(a, b) in &stack.duplicates {
+    for &(a, b) in &positions.duplicates {
         let (sa, sb) = (&c.slices[a], &c.slices[b]);
         if pixels::same_pixels(sa, sb)? {
             dropped[b] = true;
@@ -298,7 +298,7 @@ fn distinct_slices(c: &Candidate, stack: &Stack) -> Result<Vec<usize>, ReadError
             return Err(ReadError::DicomDuplicate {
                 first: sa.path.clone(),
                 second: sb.path.clone(),
-                height: stack.heights[a],
+                height: positions.heights[a],
             });
         }
     }
@@ -309,25 +309,25 @@ fn distinct_slices(c: &Candidate, stack: &Stack) -> Result<Vec<usize>, ReadError
     Ok((0..c.slices.len()).filter(|&k| !dropped[k]).collect())
 }
 
-fn warn_about_geometry(c: &Candidate, stack: &Stack, allow_gaps: bool) {
-    if stack.tilt_deg.abs() > 0.01 {
+fn warn_about_geometry(c: &Candidate, positions: &SlicePositions, allow_gaps: bool) {
+    if positions.tilt_deg.abs() > 0.01 {
         log::warn!(
             "series {}: gantry tilt {:.2} deg; meshed on the true slice positions (no resampling)",
             c.label,
-            stack.tilt_deg
+            positions.tilt_deg
         );
     }
-    if let Some((lo, median, hi)) = stack.step_stats().filter(|_| stack.is_irregular()) {
+    if let Some((lo, median, hi)) = positions.step_stats().filter(|_| positions.is_irregular()) {
         log::warn!(
             "series {}: uneven slice spacing {lo:.3}..{hi:.3} mm (median {median:.3}); meshed on the true positions",
             c.label
         );
     }
-    if allow_gaps && !stack.gaps.is_empty() {
+    if allow_gaps && !positions.gaps.is_empty() {
         log::warn!(
             "series {}: {} missing-slice gaps meshed across (gaps allowed)",
             c.label,
-            stack.gaps.len()
+            positions.gaps.len()
         );
     }
 }

@@ -19,7 +19,7 @@ pub const GAP_FACTOR: f64 = 1.9;
 /// Slices that may form one volume.
 #[derive(Clone, Debug)]
 pub struct Candidate {
-    /// How `--series` names it: the SeriesNumber, with ".k" when several candidates share it.
+    /// How a caller names it (`DicomOptions::series`): the SeriesNumber, with ".k" when several candidates share it.
     pub label: String,
     /// SeriesInstanceUID.
     pub series_uid: String,
@@ -60,15 +60,15 @@ impl Candidate {
         out
     }
 
-    /// The stack's measured geometry.
-    pub fn stack(&self) -> Stack {
-        Stack::measure(&self.slices, self.normal())
+    /// What the slice positions say: heights, repeats, steps, gaps, tilt.
+    pub fn positions(&self) -> SlicePositions {
+        SlicePositions::measure(&self.slices, self.normal())
     }
 }
 
 /// What the positions of a candidate's slices say.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Stack {
+pub struct SlicePositions {
     /// Each slice's distance along the normal, mm, ascending.
     pub heights: Vec<f64>,
     /// Pairs of slice indices at the same position.
@@ -83,8 +83,8 @@ pub struct Stack {
     pub gaps: Vec<usize>,
 }
 
-impl Stack {
-    fn measure(slices: &[SliceHeader], normal: [f64; 3]) -> Stack {
+impl SlicePositions {
+    fn measure(slices: &[SliceHeader], normal: [f64; 3]) -> SlicePositions {
         let heights: Vec<f64> = slices.iter().map(|s| dot(s.position, normal)).collect();
         let mut duplicates = Vec::new();
         let mut distinct: Vec<usize> = Vec::new();
@@ -105,7 +105,7 @@ impl Stack {
             _ => 0.0,
         };
         let gaps = find_gaps(&steps);
-        Stack { heights, duplicates, steps, tilt_deg, gaps }
+        SlicePositions { heights, duplicates, steps, tilt_deg, gaps }
     }
 
     /// Smallest, median and largest step, mm (`None` for a single position).
@@ -344,7 +344,7 @@ pub fn mixed_with(candidates: &[Candidate], i: usize) -> Option<usize> {
 
 /// Whether a candidate can be the default: a stack of two or more positions, not a localizer.
 pub fn is_volume(c: &Candidate) -> bool {
-    !c.localizer && c.stack().distinct_count() >= 2
+    !c.localizer && c.positions().distinct_count() >= 2
 }
 
 /// The default candidate: the volume with the most slices, CT and MR before other
@@ -355,10 +355,10 @@ pub fn default_choice(candidates: &[Candidate]) -> Option<usize> {
         .filter(|&i| is_volume(&candidates[i]))
         // max_by_key keeps the last maximum; iterate in reverse so the first wins ties.
         .rev()
-        .max_by_key(|&i| (ct_mr(&candidates[i]), candidates[i].stack().distinct_count()))
+        .max_by_key(|&i| (ct_mr(&candidates[i]), candidates[i].positions().distinct_count()))
 }
 
-/// Candidates that `--series` names: an exact label, a SeriesNumber, or a unique
+/// Candidates that a series choice names: an exact label, a SeriesNumber, or a unique
 /// SeriesInstanceUID prefix (all parts of that series).
 pub fn matching(candidates: &[Candidate], asked: &str) -> Vec<usize> {
     let exact: Vec<usize> = (0..candidates.len()).filter(|&i| candidates[i].label == asked).collect();

@@ -1,0 +1,136 @@
+//! What a mesh writer is: the `MeshWriter` trait every output format implements, the
+//! `MeshFormat` handle that settings and reports carry, the mesh it is given (`MeshOut`)
+//! and its size estimate.
+//!
+//! The formats themselves live one per file (`stl.rs`, `ply.rs`, `obj.rs`) and are listed
+//! once, in `write::FORMATS`; nothing else names them. A new format is a new file with a
+//! `MeshWriter` and one line in that list: the command line's format values, the
+//! extension rule, the vertex-normal check and the size estimates all read the list.
+
+use super::placement::Placement;
+use crate::mesh::Mesh;
+use std::io::Write;
+
+/// One output format: what it is called, what it can hold, how it is written, and how
+/// large it would be.
+pub trait MeshWriter: Sync {
+    /// Human-readable name ("binary STL").
+    fn name(&self) -> &'static str;
+
+    /// What sets it apart, in a few words ("shared vertices, little endian").
+    fn about(&self) -> &'static str;
+
+    /// The file extension, without the dot ("stl"); formats that share it (binary and
+    /// ASCII STL) are told apart by `text`.
+    fn extension(&self) -> &'static str;
+
+    /// Whether the file is text (ASCII STL, ASCII PLY, OBJ).
+    fn text(&self) -> bool;
+
+    /// Whether the format stores one normal per vertex (PLY, OBJ; STL stores facet normals).
+    fn vertex_normals(&self) -> bool;
+
+    /// Largest triangle count the format can hold.
+    fn max_triangles(&self) -> u64 {
+        u64::MAX
+    }
+
+    /// Writes the mesh to `out`. The caller has checked `vertex_normals` and
+    /// `max_triangles`.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    fn write(&self, mesh: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()>;
+
+    /// The number of bytes `write` would write, and whether that is exact (binary formats)
+    /// or measured on a sample of the values (text).
+    fn estimate(&self, mesh: MeshOut<'_>, placement: &Placement) -> (u64, bool);
+}
+
+/// A handle on one output format (copyable, compared by name).
+#[derive(Clone, Copy)]
+pub struct MeshFormat(pub(super) &'static dyn MeshWriter);
+
+impl MeshFormat {
+    /// The format's writer.
+    pub fn writer(self) -> &'static dyn MeshWriter {
+        self.0
+    }
+
+    /// Human-readable name ("binary STL").
+    pub fn name(self) -> &'static str {
+        self.0.name()
+    }
+
+    /// What sets it apart, in a few words.
+    pub fn about(self) -> &'static str {
+        self.0.about()
+    }
+
+    /// The file extension, without the dot.
+    pub fn extension(self) -> &'static str {
+        self.0.extension()
+    }
+
+    /// Whether the file is text.
+    pub fn text(self) -> bool {
+        self.0.text()
+    }
+
+    /// Whether the format stores vertex normals.
+    pub fn vertex_normals(self) -> bool {
+        self.0.vertex_normals()
+    }
+
+    /// Largest triangle count the format can hold.
+    pub fn max_triangles(self) -> u64 {
+        self.0.max_triangles()
+    }
+}
+
+impl PartialEq for MeshFormat {
+    fn eq(&self, other: &MeshFormat) -> bool {
+        self.name() == other.name()
+    }
+}
+
+impl Eq for MeshFormat {}
+
+impl std::fmt::Debug for MeshFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "MeshFormat({})", self.name())
+    }
+}
+
+impl std::fmt::Display for MeshFormat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A mesh to write: triangles and positions, and optional unit vertex normals (in the
+/// internal frame, one per position; only for formats with `vertex_normals`).
+#[derive(Clone, Copy, Debug)]
+pub struct MeshOut<'a> {
+    /// The mesh.
+    pub mesh: &'a Mesh,
+    /// Vertex normals, one per position.
+    pub normals: Option<&'a [[f32; 3]]>,
+}
+
+impl<'a> From<&'a Mesh> for MeshOut<'a> {
+    fn from(mesh: &'a Mesh) -> Self {
+        MeshOut { mesh, normals: None }
+    }
+}
+
+/// The expected size of one output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SizeEstimate {
+    /// The format.
+    pub format: MeshFormat,
+    /// Bytes.
+    pub bytes: u64,
+    /// Whether `bytes` is exact (binary formats) or measured on a sample (text).
+    pub exact: bool,
+}

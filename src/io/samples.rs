@@ -1,0 +1,170 @@
+//! Decoding stored samples, shared by every reader of uncompressed or inflated sample
+//! data (raw volumes and slices, NIfTI, NRRD, MetaImage): the byte order, the layout of a
+//! stream, block-by-block decoding into the final buffer, the size cap, and the data-file
+//! lists and `%d` patterns that NRRD and MetaImage split a volume over.
+//!
+//! It does not parse any header and sets no geometry.
+
+use super::{invalid, open, ReadError, MAX_SAMPLE_BYTES};
+use crate::volume::{SampleType, Samples};
+use std::io::Read;
+use std::path::Path;
+
+/// Byte order of multi-byte samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Endian {
+    /// Least significant byte first.
+    Little,
+    /// Most significant byte first.
+    Big,
+}
+
+/// How many samples of which type and byte order a stream holds.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct SampleLayout {
+    /// Samples to read.
+    pub count: usize,
+    /// Their type.
+    pub sample_type: SampleType,
+    /// Their byte order.
+    pub endian: Endian,
+}
+
+impl SampleLayout {
+    /// Bytes the samples take.
+    pub fn bytes(&self) -> u64 {
+        (self.count * self.sample_type.width()) as u64
+    }
+}
+
+/// Reads one data file's share of the samples: (the file, its opened stream, its length in
+/// bytes, the share).
+pub(super) type ReadPart<'a> =
+    dyn Fn(&Path, Box<dyn std::io::BufRead>, u64, SampleLayout) -> Result<Samples, ReadError> + 'a;
+
+/// Reads the samples of a volume split evenly over `files` (the data-file lists and
+/// patterns of NRRD and MetaImage), in order: `read_part` reads one file's share from the
+/// opened file, given its length. `field` names the header field in the error for a file
+/// count that does not divide the samples.
+pub(super) fn read_split(
+    header: &Path,
+    field: &'static str,
+    files: &[std::path::PathBuf],
+    layout: SampleLayout,
+    read_part: &ReadPart<'_>,
+) -> Result<Samples, ReadError> {
+    if files.is_empty() || layout.count % files.len() != 0 {
+        let found = format!("{} files", files.len());
+        return Err(invalid(header, field, found, "a number of files that divides the sample count"));
+    }
+    let share = SampleLayout { count: layout.count / files.len(), ..layout };
+    let mut all: Option<Samples> = None;
+    for file in files {
+        let f = open(file)?;
+        let len = f.metadata().map_err(|source| ReadError::ReadFile { path: file.clone(), source })?.len();
+        let part = read_part(file, Box::new(std::io::BufReader::with_capacity(1 << 20, f)), len, share)?;
+        match &mut all {
+            None => all = Some(part),
+            // Every part is decoded to `layout.sample_type`, so the types match.
+            Some(a) => {
+                a.append(part);
+            }
+        }
+    }
+    Ok(all.unwrap_or(Samples::U8(Vec::new())))
+}
+
+/// Reads `count` samples of the given type and byte order from `reader`, decoding block
+/// by block into the final buffer (no second copy of the volume). The buffer grows only as
+/// data arrives, so a stream shorter than declared never causes a large allocation; the
+/// result then holds fewer than `count` samples and the caller reports truncation.
+pub(super) fn read_samples(
+    reader: &mut dyn Read,
+    count: usize,
+    sample_type: SampleType,
+    endian: Endian,
+) -> std::io::Result<Samples> {
+    const BLOCK: usize = 1 << 20;
+    macro_rules! decode {
+        ($t:ty, $variant:ident) => {{
+            const W: usize = std::mem::size_of::<$t>();
+            let mut out: Vec<$t> = Vec::with_capacity(count.min(256 << 20));
+            let mut block = vec![0u8; BLOCK * W];
+            while out.len() < count {
+                let want = (count - out.len()).min(BLOCK) * W;
+                let got = read_full(reader, &mut block[..want])?;
+                out.extend(block[..got].chunks_exact(W).map(|c| {
+                    let a: [u8; W] = c.try_into().unwrap();
+                    match endian {
+                        Endian::Little => <$t>::from_le_bytes(a),
+                        Endian::Big => <$t>::from_be_bytes(a),
+                    }
+                }));
+                if got < want {
+                    break;
+                }
+            }
+            Samples::$variant(out)
+        }};
+    }
+    Ok(match sample_type {
+        SampleType::U8 => decode!(u8, U8),
+        SampleType::I8 => decode!(i8, I8),
+        SampleType::U16 => decode!(u16, U16),
+        SampleType::I16 => decode!(i16, I16),
+        SampleType::U32 => decode!(u32, U32),
+        SampleType::I32 => decode!(i32, I32),
+        SampleType::F32 => decode!(f32, F32),
+        SampleType::F64 => decode!(f64, F64),
+    })
+}
+
+/// Reads until `buf` is full or the stream ends; returns the bytes read.
+fn read_full(reader: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
+    let mut filled = 0;
+    while filled < buf.len() {
+        match reader.read(&mut buf[filled..]) {
+            Ok(0) => break,
+            Ok(n) => filled += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(filled)
+}
+
+/// Bytes that `dims` samples of `width` bytes take, or `TooLarge`.
+pub(super) fn sample_bytes(path: &Path, dims: &[usize], width: usize) -> Result<u64, ReadError> {
+    let bytes = dims.iter().try_fold(width as u64, |acc, &d| acc.checked_mul(d as u64)).unwrap_or(u64::MAX);
+    if bytes > MAX_SAMPLE_BYTES {
+        return Err(ReadError::TooLarge { path: path.to_path_buf(), bytes, limit: MAX_SAMPLE_BYTES });
+    }
+    Ok(bytes)
+}
+
+/// Substitutes `n` for the one `%d`, `%Nd` or `%0Nd` in `format`.
+pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
+    let start = format.find('%')?;
+    let rest = &format[start + 1..];
+    let digits = rest.bytes().take_while(u8::is_ascii_digit).count();
+    if rest.as_bytes().get(digits) != Some(&b'd') || rest[digits + 1..].contains('%') {
+        return None;
+    }
+    let spec = &rest[..digits];
+    let width: usize = spec.parse().unwrap_or(0);
+    let number = if spec.starts_with('0') { format!("{n:0width$}") } else { format!("{n:width$}") };
+    Some(format!("{}{number}{}", &format[..start], &rest[digits + 1..]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formats_fill_in_numbers() {
+        assert_eq!(format_number("quarter.%d", 7).as_deref(), Some("quarter.7"));
+        assert_eq!(format_number("s%03d.raw", 7).as_deref(), Some("s007.raw"));
+        assert_eq!(format_number("s%d%d", 7), None);
+        assert_eq!(format_number("s%s", 7), None);
+    }
+}
