@@ -10,7 +10,7 @@ fn main() -> ExitCode {
     match cli::run(args) {
         Ok(code) => code,
         Err(err) => {
-            eprintln!("mcube: {err:#}");
+            cli::terminal::say(format_args!("{err:#}"));
             ExitCode::from(1)
         }
     }

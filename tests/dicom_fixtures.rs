@@ -124,7 +124,8 @@ pub fn write_slice_encoded(path: &Path, s: &Slice, encoded: Option<(&str, Vec<u8
         let value = if s.signed { PrimitiveValue::from(p as i16) } else { PrimitiveValue::from(p as u16) };
         obj.put(DataElement::new(tags::PIXEL_PADDING_VALUE, if s.signed { VR::SS } else { VR::US }, value));
     }
-    assert_eq!(s.stored.len(), s.rows as usize * s.columns as usize);
+    // Fewer stored values than rows x columns make a lying header (tests/malformed.rs).
+    assert!(s.stored.len() <= s.rows as usize * s.columns as usize);
     let syntax = match encoded {
         Some((syntax, frame)) => {
             let fragments = dicom_core::value::PixelFragmentSequence::new_fragments(vec![frame]);

@@ -192,18 +192,18 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
         assert!(printed.contains(&format!("{} bytes", e.bytes)), "{} missing from {printed}", e.bytes);
     }
 
-    // The strict gate's refusal: positions overflow f32; no file either way, equal reports.
-    let mut args = vec!["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e38,1e38,1e38"];
+    // The strict gate's refusal: f32 positions collapse; no file either way, equal reports.
+    let mut args = vec!["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e-44,1e-44,1e-44"];
     args.extend_from_slice(&["--iso", "0", "--strict", "-o", "huge.stl", "--report", "cli.json"]);
     let command = cli.run(&args);
     assert_eq!(command.code, 3, "{command}");
-    let settings = Settings { strict: true, ..raw_settings([1e38; 3]) };
+    let settings = Settings { strict: true, ..raw_settings([1e-44; 3]) };
     let job = Job::new(cli.path("ball.raw"), Output::file(cli.path("lib-huge.stl")))
         .report(Target::File(cli.path("lib.json")));
     let Outcome::Mesh(outcome) = run(&settings, job, &Silent).unwrap() else { panic!("not a mesh outcome") };
     let refusal = outcome.refused.expect("refused by the strict gate");
     assert_eq!(refusal.after, "extraction");
-    assert!(refusal.defects.iter().any(|d| d.contains("non-finite positions")), "{refusal:?}");
+    assert!(refusal.defects.iter().any(|d| d.contains("zero-area triangles")), "{refusal:?}");
     assert!(!cli.path("huge.stl").exists() && !cli.path("lib-huge.stl").exists());
     let (a, mut b) =
         (comparable(read_json(&cli.path("cli.json"))), comparable(read_json(&cli.path("lib.json"))));

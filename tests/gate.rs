@@ -103,16 +103,17 @@ fn strict_passes_good_meshes_and_excludes_no_check() {
     let mut args = raw.to_vec();
     args.extend_from_slice(&["--strict", "--no-check", "-o", "no.stl"]);
     assert_eq!(cli.run(&args).code, 2);
-    // A spacing so large that positions overflow f32: the gate catches the infinite
-    // vertices; --strict exits 3, keeps no file, and the report says why.
+    // A spacing so small that f32 positions collapse (a spacing so large that they would
+    // overflow is refused when the volume is read): the gate catches the zero-area
+    // triangles; --strict exits 3, keeps no file, and the report says why.
     let huge =
-        ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e38,1e38,1e38", "--iso", "0"];
+        ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e-44,1e-44,1e-44", "--iso", "0"];
     let mut args = huge.to_vec();
     args.extend_from_slice(&["--strict", "-o", "huge.stl", "--report", "huge.json"]);
     let run = cli.run(&args);
     assert_eq!(run.code, 3, "{run}");
     assert!(
-        run.stderr.contains("non-finite positions") && run.stderr.contains("--strict kept no output"),
+        run.stderr.contains("zero-area triangles") && run.stderr.contains("--strict kept no output"),
         "{run}"
     );
     assert!(!cli.path("huge.stl").exists());

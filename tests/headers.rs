@@ -5,7 +5,7 @@
 
 use crate::util::testdata;
 use mcube::io::{
-    read_metaimage, read_nifti, read_nifti_affine, read_nrrd, read_stack, Endian, NiftiOptions,
+    read_metaimage, read_nifti, read_nifti_affine, read_nrrd, read_stack, DataFiles, Endian, NiftiOptions,
     RawSliceLayout, ReadError, SampleType, StackOptions,
 };
 use mcube::volume::{Samples, Volume};
@@ -167,13 +167,21 @@ fn nrrd_and_metaimage_fixtures_match_nifti() {
     let mut f = nrrd_header(false, "little", "raw", "\n").into_bytes();
     f.extend(&le);
     std::fs::write(at("a.nrrd"), f).unwrap();
-    assert_same_volume(&read_nrrd(&at("a.nrrd")).unwrap(), &reference, "attached raw RAS NRRD");
+    assert_same_volume(
+        &read_nrrd(&at("a.nrrd"), DataFiles::default()).unwrap(),
+        &reference,
+        "attached raw RAS NRRD",
+    );
 
     // Attached gzip, LPS, big endian.
     let mut f = nrrd_header(true, "big", "gzip", "\n").into_bytes();
     f.extend(gzip(&be));
     std::fs::write(at("b.nrrd"), f).unwrap();
-    assert_same_volume(&read_nrrd(&at("b.nrrd")).unwrap(), &reference, "attached gzip LPS NRRD");
+    assert_same_volume(
+        &read_nrrd(&at("b.nrrd"), DataFiles::default()).unwrap(),
+        &reference,
+        "attached gzip LPS NRRD",
+    );
 
     // Detached raw with two skipped lines and five skipped bytes.
     std::fs::write(
@@ -184,7 +192,11 @@ fn nrrd_and_metaimage_fixtures_match_nifti() {
     let mut data = b"first line\nsecond line\n12345".to_vec();
     data.extend(&le);
     std::fs::write(at("c.data"), data).unwrap();
-    assert_same_volume(&read_nrrd(&at("c.nhdr")).unwrap(), &reference, "detached NRRD with skips");
+    assert_same_volume(
+        &read_nrrd(&at("c.nhdr"), DataFiles::default()).unwrap(),
+        &reference,
+        "detached NRRD with skips",
+    );
 
     // Detached gzip, one file per slice by a %d pattern, and byte skip -1 (raw) by LIST.
     let plane = DIMS[0] * DIMS[1] * 2;
@@ -195,26 +207,42 @@ fn nrrd_and_metaimage_fixtures_match_nifti() {
         std::fs::write(at(&format!("r{z}.raw")), raw).unwrap();
     }
     std::fs::write(at("d.nhdr"), nrrd_header(false, "little", "gz", "data file: s%02d.gz 1 5 1\n")).unwrap();
-    assert_same_volume(&read_nrrd(&at("d.nhdr")).unwrap(), &reference, "NRRD with a data-file pattern");
+    assert_same_volume(
+        &read_nrrd(&at("d.nhdr"), DataFiles::default()).unwrap(),
+        &reference,
+        "NRRD with a data-file pattern",
+    );
     let list: String = (0..DIMS[2]).map(|z| format!("r{z}.raw\n")).collect();
     std::fs::write(
         at("e.nhdr"),
         nrrd_header(true, "little", "raw", &format!("byte skip: -1\ndata file: LIST\n{list}")),
     )
     .unwrap();
-    assert_same_volume(&read_nrrd(&at("e.nhdr")).unwrap(), &reference, "NRRD with a LIST of files");
+    assert_same_volume(
+        &read_nrrd(&at("e.nhdr"), DataFiles::default()).unwrap(),
+        &reference,
+        "NRRD with a LIST of files",
+    );
 
     // MetaImage: .mha with the data after the header, big endian.
     let mut f = metaimage_header(true, None, "LOCAL").into_bytes();
     f.extend(&be);
     std::fs::write(at("f.mha"), f).unwrap();
-    assert_same_volume(&read_metaimage(&at("f.mha")).unwrap(), &reference, "MetaImage .mha");
+    assert_same_volume(
+        &read_metaimage(&at("f.mha"), DataFiles::default()).unwrap(),
+        &reference,
+        "MetaImage .mha",
+    );
 
     // .mhd with a zlib-compressed data file.
     let packed = zlib(&le);
     std::fs::write(at("g.mhd"), metaimage_header(false, Some(packed.len()), "g.zraw")).unwrap();
     std::fs::write(at("g.zraw"), packed).unwrap();
-    assert_same_volume(&read_metaimage(&at("g.mhd")).unwrap(), &reference, "compressed MetaImage .mhd");
+    assert_same_volume(
+        &read_metaimage(&at("g.mhd"), DataFiles::default()).unwrap(),
+        &reference,
+        "compressed MetaImage .mhd",
+    );
 
     // The command detects each by its content.
     let cli = crate::util::Cli::new();
@@ -232,7 +260,7 @@ fn nrrd_and_metaimage_fixtures_match_nifti() {
 #[test]
 fn headmr_metaimage_loads_with_its_dims_spacing_and_values() {
     let Some(path) = testdata("vtk-data/Data/HeadMRVolume.mhd") else { return };
-    let volume = read_metaimage(&path).unwrap();
+    let volume = read_metaimage(&path, DataFiles::default()).unwrap();
     assert_eq!(volume.dims(), [48, 62, 42]);
     assert_eq!(volume.spacing_mm(), [4.0, 4.0, 4.0]);
     let raw = std::fs::read(path.with_file_name("HeadMRVolume.raw")).unwrap();
@@ -246,7 +274,7 @@ fn headmr_metaimage_loads_with_its_dims_spacing_and_values() {
 #[test]
 fn headsq_nhdr_pattern_matches_the_raw_slices() {
     let Some(folder) = testdata("vtk-data/Data/headsq") else { return };
-    let volume = read_nrrd(&folder.join("quarter.nhdr")).unwrap();
+    let volume = read_nrrd(&folder.join("quarter.nhdr"), DataFiles::default()).unwrap();
     assert_eq!(volume.dims(), [64, 64, 93]);
     assert_eq!(volume.spacing_mm(), [3.2, 3.2, 1.5]);
     let layout = RawSliceLayout {
@@ -289,7 +317,7 @@ fn bad_headers_name_the_field() {
     let mut f = nrrd_header(false, "little", "lz4", "\n").into_bytes();
     f.extend(&le);
     std::fs::write(at("u.nrrd"), f).unwrap();
-    let err = read_nrrd(&at("u.nrrd")).unwrap_err();
+    let err = read_nrrd(&at("u.nrrd"), DataFiles::default()).unwrap_err();
     assert!(
         matches!(&err, ReadError::InvalidHeader { field: "encoding", found, .. } if found == "lz4"),
         "{err}"
@@ -298,19 +326,19 @@ fn bad_headers_name_the_field() {
 
     let header = nrrd_header(false, "little", "raw", "\n").replace("endian: little\n", "");
     std::fs::write(at("e.nrrd"), header).unwrap();
-    let err = read_nrrd(&at("e.nrrd")).unwrap_err();
+    let err = read_nrrd(&at("e.nrrd"), DataFiles::default()).unwrap_err();
     assert!(matches!(err, ReadError::InvalidHeader { field: "endian", .. }), "{err}");
 
     let mut f = nrrd_header(false, "little", "raw", "\n").into_bytes();
     f.extend(&le[..le.len() - 10]);
     std::fs::write(at("t.nrrd"), f).unwrap();
-    let err = read_nrrd(&at("t.nrrd")).unwrap_err();
+    let err = read_nrrd(&at("t.nrrd"), DataFiles::default()).unwrap_err();
     assert!(matches!(err, ReadError::Truncated { .. }), "{err}");
 
     let header = metaimage_header(false, None, "LOCAL")
         .replace("NDims = 3\n", "NDims = 3\nElementNumberOfChannels = 3\n");
     std::fs::write(at("c.mha"), header).unwrap();
-    let err = read_metaimage(&at("c.mha")).unwrap_err();
+    let err = read_metaimage(&at("c.mha"), DataFiles::default()).unwrap_err();
     assert!(
         matches!(&err, ReadError::InvalidHeader { field: "ElementNumberOfChannels", found, .. } if found == "3"),
         "{err}"
@@ -318,6 +346,6 @@ fn bad_headers_name_the_field() {
 
     let header = metaimage_header(false, None, "missing.raw");
     std::fs::write(at("m.mhd"), header).unwrap();
-    let err = read_metaimage(&at("m.mhd")).unwrap_err();
+    let err = read_metaimage(&at("m.mhd"), DataFiles::default()).unwrap_err();
     assert!(matches!(&err, ReadError::OpenFile { path, .. } if path.ends_with("missing.raw")), "{err}");
 }

@@ -15,6 +15,7 @@ mod front_door;
 mod gate;
 mod headers;
 mod labels;
+mod malformed;
 mod metamorphic;
 mod nifti;
 mod normals;

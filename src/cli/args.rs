@@ -195,6 +195,12 @@ pub struct Args {
     #[arg(long, value_enum, value_name = "FORMAT")]
     pub input_format: Option<FormatArg>,
 
+    /// Let a detached NRRD or MetaImage header name data files outside its own folder
+    /// (by default a data file must lie in the header's folder or below it, after
+    /// symbolic links, so a header cannot make mcube read files elsewhere).
+    #[arg(long)]
+    pub allow_outside_data: bool,
+
     /// DICOM input: the series to mesh, by SeriesNumber, by the label `mcube info` shows
     /// (e.g. 3.2 when a series splits into acquisitions) or by a SeriesInstanceUID prefix.
     #[arg(long, value_name = "SERIES", help_heading = "DICOM input")]

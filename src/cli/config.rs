@@ -2,8 +2,8 @@
 
 use super::args::{Args, DimsArg, EndianArg, FormatArg, FrameArg, PresetArg};
 use mcube::io::{
-    DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, RawSliceLayout,
-    StackOptions,
+    DataFiles, DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions,
+    RawSliceLayout, StackOptions,
 };
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
 use mcube::pipeline::{Decimation, LabelSelection, Prep, Settings};
@@ -281,10 +281,10 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     } else {
         output_format(&output, args.format.as_deref(), args.ascii)?
     };
-    if args.normals && !format.vertex_normals() {
+    if args.normals && !format.stores_vertex_normals() {
         let mut with: Vec<String> = mcube::io::FORMATS
             .iter()
-            .filter(|f| f.vertex_normals())
+            .filter(|f| f.stores_vertex_normals())
             .map(|f| f.extension().to_ascii_uppercase())
             .collect();
         with.dedup();
@@ -321,6 +321,11 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             stack,
             nifti: NiftiOptions { frame_index: args.frame_index },
             dicom: DicomOptions { series: args.series, allow_gaps: args.allow_gaps },
+            data_files: if args.allow_outside_data {
+                DataFiles::Anywhere
+            } else {
+                DataFiles::BesideTheHeader
+            },
             iso,
             cap: !args.no_cap,
             frame,

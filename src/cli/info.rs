@@ -51,6 +51,9 @@ pub fn info(input: &Path, stats: bool, json: bool) -> anyhow::Result<ExitCode> {
     let stats: Vec<Stats> =
         scan.candidates.iter().map(|c| if stats { stats_of(c) } else { Stats::None }).collect();
     let text = if json { to_json(&scan, chosen, &stats) } else { to_table(&scan, chosen, &stats) };
+    // The table holds text from the files (descriptions, names): escaped line by line.
+    let text =
+        if json { text } else { text.lines().map(|l| super::terminal::escape_controls(l) + "\n").collect() };
     print!("{text}");
     Ok(ExitCode::SUCCESS)
 }

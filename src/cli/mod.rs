@@ -3,11 +3,19 @@
 //! job through `pipeline::run` (on a thread pool of the requested size) and prints what the
 //! outcome says; it strings no stages together itself.
 
+/// `mcube: <message>` on stderr, control characters escaped (`terminal::say`).
+macro_rules! say {
+    ($($arg:tt)*) => {
+        $crate::cli::terminal::say(format_args!($($arg)*))
+    };
+}
+
 pub mod args;
 mod config;
 mod generate;
 mod hint;
 mod info;
+pub mod terminal;
 
 use anyhow::Context;
 use config::{Destination, Output, Request};
@@ -27,12 +35,12 @@ impl log::Log for StderrLogger {
     }
     fn log(&self, record: &log::Record) {
         match record.level() {
-            log::Level::Error | log::Level::Warn => eprintln!(
-                "mcube: warning: {}{}",
+            log::Level::Error | log::Level::Warn => say!(
+                "warning: {}{}",
                 record.args(),
                 hint::for_log_target(record.target()).unwrap_or_default()
             ),
-            log::Level::Info => eprintln!("mcube: {}", record.args()),
+            log::Level::Info => say!("{}", record.args()),
             _ => {}
         }
     }
@@ -81,8 +89,8 @@ impl Observer for Bar {
         }
         let line = stage_line(record, self.frame);
         match &self.bar {
-            Some(bar) => bar.suspend(|| eprintln!("mcube: {line}")),
-            None => eprintln!("mcube: {line}"),
+            Some(bar) => bar.suspend(|| say!("{line}")),
+            None => say!("{line}"),
         }
     }
 }
@@ -111,7 +119,7 @@ pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
     let request = match config::request(args) {
         Ok(r) => r,
         Err(message) => {
-            eprintln!("mcube: {message}");
+            say!("{message}");
             return Ok(ExitCode::from(2));
         }
     };
@@ -214,10 +222,10 @@ fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f
     let settings = &request.settings;
     if !request.quiet {
         for l in &summary.labels {
-            eprintln!("mcube: {}", label_line(l, settings.frame));
+            say!("{}", label_line(l, settings.frame));
         }
-        eprintln!(
-            "mcube: {} of {} labels meshed into {} ({}), {seconds:.2} s",
+        say!(
+            "{} of {} labels meshed into {} ({}), {seconds:.2} s",
             summary.labels.len() - summary.refused.len(),
             summary.labels_present,
             summary.folder.display(),
@@ -226,8 +234,8 @@ fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f
     }
     if !summary.refused.is_empty() {
         let refused: Vec<String> = summary.refused.iter().map(i64::to_string).collect();
-        eprintln!(
-            "mcube: the validation gate refused the meshes of labels {}; --strict kept no file for them",
+        say!(
+            "the validation gate refused the meshes of labels {}; --strict kept no file for them",
             refused.join(", ")
         );
         return ExitCode::from(3);
@@ -276,19 +284,17 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
         return ExitCode::SUCCESS;
     }
     if request.verbose {
-        eprintln!("mcube: {}", input_line(summary));
+        say!("{}", input_line(summary));
         let t = &summary.timings;
-        eprintln!(
-            "mcube: load {:.3} s, extract {:.3} s, check {:.3} s, write {:.3} s",
+        say!(
+            "load {:.3} s, extract {:.3} s, check {:.3} s, write {:.3} s",
             t.load.as_secs_f64(),
             t.extract.as_secs_f64(),
             t.check.as_secs_f64(),
             t.write.as_secs_f64()
         );
         if let Some([x, y, z]) = summary.center_offset {
-            eprintln!(
-                "mcube: centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex"
-            );
+            say!("centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex");
         }
     }
     // Without capping, objects cut by the border are open by request; all else must hold.
@@ -299,7 +305,7 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
         );
     }
     if !request.quiet {
-        eprintln!("mcube: {}", summary_line(summary, request.settings.frame, seconds));
+        say!("{}", summary_line(summary, request.settings.frame, seconds));
     }
     ExitCode::SUCCESS
 }
@@ -316,8 +322,8 @@ fn print_estimate(summary: &Summary, estimate: &[mcube::io::SizeEstimate]) {
 
 /// The exit for a mesh that failed the validation gate under --strict: the reason, code 3.
 fn gate_failed(refusal: &pipeline::Refusal) -> ExitCode {
-    eprintln!(
-        "mcube: the mesh failed the validation gate after {} ({}); --strict kept no output",
+    say!(
+        "the mesh failed the validation gate after {} ({}); --strict kept no output",
         refusal.after,
         refusal.defects.join(", ")
     );

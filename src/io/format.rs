@@ -28,14 +28,14 @@ pub trait MeshWriter: Sync {
     fn text(&self) -> bool;
 
     /// Whether the format stores one normal per vertex (PLY, OBJ; STL stores facet normals).
-    fn vertex_normals(&self) -> bool;
+    fn stores_vertex_normals(&self) -> bool;
 
     /// Largest triangle count the format can hold.
     fn max_triangles(&self) -> u64 {
         u64::MAX
     }
 
-    /// Writes the mesh to `out`. The caller has checked `vertex_normals` and
+    /// Writes the mesh to `out`. The caller has checked `stores_vertex_normals` and
     /// `max_triangles`.
     ///
     /// # Errors
@@ -78,8 +78,8 @@ impl MeshFormat {
     }
 
     /// Whether the format stores vertex normals.
-    pub fn vertex_normals(self) -> bool {
-        self.0.vertex_normals()
+    pub fn stores_vertex_normals(self) -> bool {
+        self.0.stores_vertex_normals()
     }
 
     /// Largest triangle count the format can hold.
@@ -109,7 +109,7 @@ impl std::fmt::Display for MeshFormat {
 }
 
 /// A mesh to write: triangles and positions, and optional unit vertex normals (in the
-/// internal frame, one per position; only for formats with `vertex_normals`).
+/// internal frame, one per position; only for formats that `stores_vertex_normals`).
 #[derive(Clone, Copy, Debug)]
 pub struct MeshOut<'a> {
     /// The mesh.

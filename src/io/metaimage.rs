@@ -15,7 +15,10 @@
 //! world frame, which is LPS. `AnatomicalOrientation` is not used for geometry (ITK
 //! ignores it too).
 
-use super::samples::{format_number, read_samples, read_split, sample_bytes, SampleLayout};
+use super::samples::{
+    finish_compressed, format_number, pattern_numbers, read_samples, read_split, sample_bytes, DataFiles,
+    SampleLayout,
+};
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
@@ -165,14 +168,24 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
                 invalid(path, "ElementDataFile", spec, "a format, then integer min, max and step")
             })?;
         let (min, max, step) = (n[0], n[1], n.get(2).copied().unwrap_or(1));
-        if step <= 0 || max < min || (max - min) / step > 1_000_000 {
-            return Err(invalid(path, "ElementDataFile", spec, "min max step with min <= max and step > 0"));
-        }
-        let files = (0..=(max - min) / step)
-            .map(|i| format_number(parts[0], min + i * step).map(|n| resolve(&n)))
+        let numbers = pattern_numbers(min, max, step).filter(|_| step > 0).ok_or_else(|| {
+            invalid(
+                path,
+                "ElementDataFile",
+                spec,
+                "min max step with min <= max, step > 0, at most 1000000 files",
+            )
+        })?;
+        let files = numbers
+            .map(|n| format_number(parts[0], n).map(|n| resolve(&n)))
             .collect::<Option<Vec<_>>>()
             .ok_or_else(|| {
-                invalid(path, "ElementDataFile", spec, "one %d (optionally %0Nd) in the file name")
+                invalid(
+                    path,
+                    "ElementDataFile",
+                    spec,
+                    "one %d (optionally %0Nd, N at most 20) in the file name",
+                )
             })?;
         return Ok(Some(files));
     }
@@ -209,6 +222,9 @@ fn read_part(
         let found = (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
     }
+    if compressed {
+        finish_compressed(path, &mut data, bytes)?;
+    }
     Ok(samples)
 }
 
@@ -217,8 +233,9 @@ fn read_part(
 /// # Errors
 /// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
 /// and the value; `UnsupportedSampleType`; `TooLarge`; `Truncated` naming the data file
-/// that ends early; `InvalidVolume`.
-pub fn read_metaimage(path: &Path) -> Result<Volume, ReadError> {
+/// that ends early; `InvalidVolume`; `DataOutsideFolder` for a data file that
+/// `policy` does not allow.
+pub fn read_metaimage(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
     let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
     let h = read_header(path, &mut reader)?;
     if let Some(t) = h.get(&["ObjectType"]).filter(|t| !t.eq_ignore_ascii_case("Image")) {
@@ -277,6 +294,7 @@ pub fn read_metaimage(path: &Path) -> Result<Volume, ReadError> {
             path,
             "ElementDataFile",
             &files,
+            policy,
             SampleLayout { count, sample_type, endian },
             &|file, reader, len, share| read_part(file, reader, Some(len), header_size, compressed, share),
         )?,

@@ -32,7 +32,7 @@ pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, Nifti
 pub use self::nrrd::read_nrrd;
 pub use self::placement::{Affine, Frame, Placement};
 pub use self::raw::{read_raw, RawOptions};
-pub use self::samples::Endian;
+pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
 pub use self::write::{
@@ -75,6 +75,44 @@ pub const LOG_TARGET_FRAMES: &str = "mcube::frames";
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ReadError {
+    /// The memory for the samples could not be reserved.
+    #[error("{path}: cannot reserve {bytes} bytes for the samples (not enough memory)")]
+    OutOfMemory {
+        /// The file.
+        path: PathBuf,
+        /// Bytes asked for.
+        bytes: u64,
+    },
+    /// A detached header names a data file outside its folder (`DataFiles`).
+    #[error("{header} names the data file {file}, which lies outside the header's folder {folder}")]
+    DataOutsideFolder {
+        /// The header.
+        header: PathBuf,
+        /// The data file as named.
+        file: PathBuf,
+        /// The header's folder, resolved.
+        folder: PathBuf,
+    },
+    /// A compressed stream holds more than its header declares (a decompression bomb, or a
+    /// header that does not describe the data).
+    #[error("{path} expands to more than the {declared} bytes of samples its header declares (over {limit} more); the header does not describe the data")]
+    TooMuchData {
+        /// The file.
+        path: PathBuf,
+        /// Sample bytes the header declares.
+        declared: u64,
+        /// Bytes past them that are tolerated.
+        limit: u64,
+    },
+    /// The path is a device, a named pipe, a socket or a folder where a file's bytes are
+    /// read: only regular files are data (a device never ends, a pipe may never start).
+    #[error("{path} is {kind}; mcube reads data only from regular files")]
+    NotAFile {
+        /// The path.
+        path: PathBuf,
+        /// What it is ("a named pipe").
+        kind: &'static str,
+    },
     /// The file could not be opened.
     #[error("cannot open {path}")]
     OpenFile {
@@ -513,7 +551,37 @@ fn folder_holds_images(folder: &Path) -> Result<bool, ReadError> {
 }
 
 fn open(path: &Path) -> Result<std::fs::File, ReadError> {
+    let metadata =
+        std::fs::metadata(path).map_err(|source| ReadError::OpenFile { path: path.to_path_buf(), source })?;
+    if !metadata.is_file() {
+        return Err(ReadError::NotAFile { path: path.to_path_buf(), kind: file_kind(&metadata) });
+    }
     std::fs::File::open(path).map_err(|source| ReadError::OpenFile { path: path.to_path_buf(), source })
+}
+
+/// What a path that is not a regular file is, in words.
+fn file_kind(metadata: &std::fs::Metadata) -> &'static str {
+    let kind = metadata.file_type();
+    if kind.is_dir() {
+        return "a folder";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if kind.is_fifo() {
+            return "a named pipe";
+        }
+        if kind.is_char_device() {
+            return "a character device";
+        }
+        if kind.is_block_device() {
+            return "a block device";
+        }
+        if kind.is_socket() {
+            return "a socket";
+        }
+    }
+    "not a regular file"
 }
 
 /// Opens `path` as a stream, through gzip when the file starts with its magic bytes.
@@ -529,6 +597,6 @@ fn open_decompressed(path: &Path) -> Result<(Box<dyn std::io::Read>, bool, u64),
     let gzipped = magic == [0x1f, 0x8b];
     let chained = std::io::Cursor::new(magic).chain(buffered);
     let reader: Box<dyn Read> =
-        if gzipped { Box::new(flate2::read::GzDecoder::new(chained)) } else { Box::new(chained) };
+        if gzipped { Box::new(flate2::read::MultiGzDecoder::new(chained)) } else { Box::new(chained) };
     Ok((reader, gzipped, file_len))
 }

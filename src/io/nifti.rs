@@ -7,12 +7,14 @@
 //! quaternion is turned into a rotation here, with |pixdim| as the voxel size, so negative
 //! pixdim values cannot make it fail), else a plain scaling by |pixdim| (an ANALYZE-style
 //! file; a warning says so). NIfTI world space is RAS; it is converted once to LPS by
-//! negating x and y. `scl_slope = 0` (or not finite) means no scaling. For 4-D files one
+//! negating x and y. `scl_slope = 0` means no scaling; a slope or intercept that is not
+//! finite is an error. A .nii.gz is read to its end: every declared frame must be there,
+//! at most 1 MiB more, and every gzip member's CRC-32 and length must match. For 4-D files one
 //! volume is read: the first, with a warning, or the one asked for. Header/image pairs
 //! (`.hdr` + `.img`, NIfTI-1 `ni1` or NIfTI-2 `ni2`) are recognised and refused with a clear
 //! message.
 
-use super::samples::{read_samples, sample_bytes};
+use super::samples::{finish_compressed, read_samples, sample_bytes};
 use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -42,7 +44,9 @@ impl Header {
         Header {
             version: "NIfTI-1",
             size: 348,
-            dim: h.dim.map(i64::from),
+            // The crate stores dim as u16; the standard's field is a signed short (-16 is
+            // -16, not 65520).
+            dim: h.dim.map(|d| i64::from(d as i16)),
             datatype: h.datatype,
             pixdim: h.pixdim.map(f64::from),
             vox_offset: h.vox_offset.into(),
@@ -236,12 +240,20 @@ fn nifti_ras_affine(path: &Path, h: &Header) -> [[f64; 4]; 3] {
     [0, 1, 2].map(|i| [c[0][i], c[1][i], c[2][i], o[i]])
 }
 
-fn rescale(h: &Header) -> Rescale {
+/// The header's scaling: none for `scl_slope = 0` (the standard's "no scaling"); a slope
+/// or (with a slope) an intercept that is not finite is an error, not a guess.
+fn rescale(path: &Path, h: &Header) -> Result<Rescale, ReadError> {
     let (slope, intercept) = (h.scl_slope, h.scl_inter);
-    if slope == 0.0 || !slope.is_finite() {
-        return Rescale::IDENTITY;
+    if slope == 0.0 {
+        return Ok(Rescale::IDENTITY);
     }
-    Rescale { slope, intercept: if intercept.is_finite() { intercept } else { 0.0 } }
+    if !slope.is_finite() {
+        return Err(invalid(path, "scl_slope", slope, "a finite number (0 for no scaling)"));
+    }
+    if !intercept.is_finite() {
+        return Err(invalid(path, "scl_inter", intercept, "a finite number"));
+    }
+    Ok(Rescale { slope, intercept })
 }
 
 /// An opened NIfTI file: its header, and the stream positioned just after it.
@@ -348,7 +360,9 @@ pub fn read_nifti_versioned(
     let geometry = lps_geometry(path, &h);
     Volume::check_layout(dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
-    if !gzipped && vox_offset + (frame as u64 + 1) * frame_bytes > file_len {
+    let rescale = rescale(path, &h)?;
+    // Every frame the header declares must be there, not only the one read.
+    if !gzipped && vox_offset + declared > file_len {
         return Err(ReadError::Truncated {
             path: path.to_path_buf(),
             expected: declared,
@@ -366,9 +380,30 @@ pub fn read_nifti_versioned(
             skipped.saturating_sub(vox_offset - h.size) + (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
     }
-    Volume::new(dims, samples, geometry, rescale(&h))
+    if gzipped {
+        verify_gzip_rest(path, &mut reader, declared - (frame as u64 + 1) * frame_bytes, declared)?;
+    }
+    Volume::new(dims, samples, geometry, rescale)
         .map(|v| (v, h.version))
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+/// Reads the rest of a gzipped file: the `frames_left` bytes of the frames after the one
+/// read must be there, then the stream must end (`finish_compressed`).
+fn verify_gzip_rest(
+    path: &Path,
+    mut reader: &mut dyn Read,
+    frames_left: u64,
+    declared: u64,
+) -> Result<(), ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let rest =
+        std::io::copy(&mut (&mut reader).take(frames_left), &mut std::io::sink()).map_err(read_error)?;
+    if rest < frames_left {
+        let found = declared - frames_left + rest;
+        return Err(ReadError::Truncated { path: path.to_path_buf(), expected: declared, found });
+    }
+    finish_compressed(path, reader, declared)
 }
 
 /// Reads only the header of a NIfTI-1 or NIfTI-2 file and returns its RAS affine (3x4), for tests

@@ -16,7 +16,10 @@
 //! `3D-right-handed`, `3D-left-handed`, or only `spacings`) is taken as LPS, with a note.
 //! Key/value pairs (`key:=value`) and comments are ignored.
 
-use super::samples::{format_number, read_samples, read_split, sample_bytes, SampleLayout};
+use super::samples::{
+    finish_compressed, format_number, pattern_numbers, read_samples, read_split, sample_bytes, DataFiles,
+    SampleLayout,
+};
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read};
@@ -315,14 +318,15 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
             .collect::<Result<_, _>>()
             .map_err(|_| invalid(path, "data file", spec, "a format, then integer min, max and step"))?;
         let (min, max, step) = (numbers[0], numbers[1], numbers[2]);
-        if step == 0 || (max - min).signum() * step.signum() < 0 || (max - min) / step > 1_000_000 {
-            return Err(invalid(path, "data file", spec, "min max step that reach max from min"));
-        }
-        let count = (max - min) / step + 1;
-        let files = (0..count)
-            .map(|i| format_number(parts[0], min + i * step).map(|n| resolve(&n)))
+        let numbers = pattern_numbers(min, max, step).ok_or_else(|| {
+            invalid(path, "data file", spec, "min max step that reach max from min in at most 1000000 files")
+        })?;
+        let files = numbers
+            .map(|n| format_number(parts[0], n).map(|n| resolve(&n)))
             .collect::<Option<Vec<_>>>()
-            .ok_or_else(|| invalid(path, "data file", spec, "one %d (optionally %0Nd) in the file name"))?;
+            .ok_or_else(|| {
+                invalid(path, "data file", spec, "one %d (optionally %0Nd, N at most 20) in the file name")
+            })?;
         return Ok(Some(files));
     }
     Ok(Some(vec![resolve(spec)]))
@@ -346,7 +350,12 @@ fn read_part(
     let mut consumed = 0u64;
     for _ in 0..line_skip {
         line.clear();
-        consumed += reader.read_until(b'\n', &mut line).map_err(read_error)? as u64;
+        let n = reader.read_until(b'\n', &mut line).map_err(read_error)? as u64;
+        if n == 0 {
+            // The data ends before the lines to skip do.
+            return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found: 0 });
+        }
+        consumed += n;
     }
     let mut data: Box<dyn Read> = match encoding {
         Encoding::Raw => reader,
@@ -370,6 +379,9 @@ fn read_part(
         let found = (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
     }
+    if encoding == Encoding::Gzip {
+        finish_compressed(path, &mut data, bytes)?;
+    }
     Ok(samples)
 }
 
@@ -378,8 +390,9 @@ fn read_part(
 /// # Errors
 /// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
 /// and the value for anything outside the module comment's list; `UnsupportedSampleType`;
-/// `TooLarge`; `Truncated` naming the data file that ends early; `InvalidVolume`.
-pub fn read_nrrd(path: &Path) -> Result<Volume, ReadError> {
+/// `TooLarge`; `Truncated` naming the data file that ends early; `InvalidVolume`;
+/// `DataOutsideFolder` for a data file that `policy` does not allow.
+pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
     let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
     let h = read_header(path, &mut reader)?;
     let dimension = h.required("dimension")?;
@@ -442,6 +455,7 @@ pub fn read_nrrd(path: &Path) -> Result<Volume, ReadError> {
             path,
             "data file",
             &files,
+            policy,
             SampleLayout { count, sample_type, endian },
             &|file, reader, len, share| {
                 read_part(file, reader, Some(len), line_skip as u64, byte_skip, encoding, share)

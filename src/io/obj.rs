@@ -29,7 +29,7 @@ impl MeshWriter for Obj {
     fn text(&self) -> bool {
         true
     }
-    fn vertex_normals(&self) -> bool {
+    fn stores_vertex_normals(&self) -> bool {
         true
     }
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {

@@ -43,7 +43,7 @@ impl MeshWriter for Ply {
     fn text(&self) -> bool {
         !self.binary
     }
-    fn vertex_normals(&self) -> bool {
+    fn stores_vertex_normals(&self) -> bool {
         true
     }
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {

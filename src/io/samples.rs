@@ -37,6 +37,40 @@ impl SampleLayout {
     }
 }
 
+/// Where the data files a detached header names may be.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DataFiles {
+    /// Inside the header's folder or below it, after following symbolic links (the
+    /// default: a header from elsewhere cannot make mcube read `/etc/passwd` or `../x`).
+    #[default]
+    BesideTheHeader,
+    /// Anywhere (for data kept apart from its headers).
+    Anywhere,
+}
+
+/// Checks a data file against the policy: a regular file (see `open`), and, unless
+/// `Anywhere`, inside the header's folder once both are resolved.
+///
+/// # Errors
+/// `OpenFile` when it does not exist; `DataOutsideFolder`.
+pub(super) fn check_data_file(header: &Path, file: &Path, policy: DataFiles) -> Result<(), ReadError> {
+    if policy == DataFiles::Anywhere {
+        return Ok(());
+    }
+    let open_error = |source| ReadError::OpenFile { path: file.to_path_buf(), source };
+    let folder = header.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let folder = std::fs::canonicalize(folder).map_err(open_error)?;
+    let resolved = std::fs::canonicalize(file).map_err(open_error)?;
+    if !resolved.starts_with(&folder) {
+        return Err(ReadError::DataOutsideFolder {
+            header: header.to_path_buf(),
+            file: file.to_path_buf(),
+            folder,
+        });
+    }
+    Ok(())
+}
+
 /// Reads one data file's share of the samples: (the file, its opened stream, its length in
 /// bytes, the share).
 pub(super) type ReadPart<'a> =
@@ -45,14 +79,18 @@ pub(super) type ReadPart<'a> =
 /// Reads the samples of a volume split evenly over `files` (the data-file lists and
 /// patterns of NRRD and MetaImage), in order: `read_part` reads one file's share from the
 /// opened file, given its length. `field` names the header field in the error for a file
-/// count that does not divide the samples.
+/// count that does not divide the samples. Every file is checked against `policy` first.
 pub(super) fn read_split(
     header: &Path,
     field: &'static str,
     files: &[std::path::PathBuf],
+    policy: DataFiles,
     layout: SampleLayout,
     read_part: &ReadPart<'_>,
 ) -> Result<Samples, ReadError> {
+    for file in files {
+        check_data_file(header, file, policy)?;
+    }
     if files.is_empty() || layout.count % files.len() != 0 {
         let found = format!("{} files", files.len());
         return Err(invalid(header, field, found, "a number of files that divides the sample count"));
@@ -142,7 +180,52 @@ pub(super) fn sample_bytes(path: &Path, dims: &[usize], width: usize) -> Result<
     Ok(bytes)
 }
 
-/// Substitutes `n` for the one `%d`, `%Nd` or `%0Nd` in `format`.
+/// Bytes a compressed stream may hold past the samples its header declares before it is
+/// refused (a decompression bomb declares little and expands to much).
+pub(super) const MAX_TRAILING_BYTES: u64 = 1 << 20;
+
+/// Reads a decompressing stream to its end after the samples: at most `MAX_TRAILING_BYTES`
+/// more, then the end, where the decoder checks the stream's checksum and length (gzip's
+/// CRC-32 and ISIZE of every member, zlib's Adler-32). A damaged stream is an error, never
+/// samples.
+///
+/// # Errors
+/// `ReadFile` with the decoder's complaint; `TooMuchData` past the tolerance.
+pub(super) fn finish_compressed(
+    path: &Path,
+    mut reader: &mut dyn Read,
+    declared: u64,
+) -> Result<(), ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let sink = &mut std::io::sink();
+    let extra = std::io::copy(&mut (&mut reader).take(MAX_TRAILING_BYTES + 1), sink).map_err(read_error)?;
+    if extra > MAX_TRAILING_BYTES {
+        return Err(ReadError::TooMuchData { path: path.to_path_buf(), declared, limit: MAX_TRAILING_BYTES });
+    }
+    Ok(())
+}
+
+/// Widest `%Nd` a data-file pattern may ask for: an i64 has at most 20 characters.
+const MAX_NUMBER_WIDTH: usize = 20;
+
+/// Most files a numbered data-file list may name.
+pub(super) const MAX_DATA_FILES: i128 = 1_000_000;
+
+/// The numbers `min`, `min + step`, ... up to `max` (inclusive) of a data-file pattern, in
+/// exact arithmetic; `None` unless the step is not zero, leads from `min` toward `max` and
+/// gives at most `MAX_DATA_FILES` numbers.
+pub(super) fn pattern_numbers(min: i64, max: i64, step: i64) -> Option<impl Iterator<Item = i64>> {
+    let (lo, hi, by) = (i128::from(min), i128::from(max), i128::from(step));
+    if by == 0 || (hi - lo).signum() * by.signum() < 0 {
+        return None;
+    }
+    let count = (hi - lo) / by + 1;
+    // Every number lies between min and max, so it fits in an i64.
+    (count <= MAX_DATA_FILES).then(|| (0..count).map(move |i| (lo + i * by) as i64))
+}
+
+/// Substitutes `n` for the one `%d`, `%Nd` or `%0Nd` in `format`; `None` for any other
+/// pattern, or a width over 20.
 pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
     let start = format.find('%')?;
     let rest = &format[start + 1..];
@@ -151,7 +234,11 @@ pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
         return None;
     }
     let spec = &rest[..digits];
-    let width: usize = spec.parse().unwrap_or(0);
+    let width: usize = spec.parse().unwrap_or(usize::MAX);
+    let width = if spec.is_empty() { 0 } else { width };
+    if width > MAX_NUMBER_WIDTH {
+        return None;
+    }
     let number = if spec.starts_with('0') { format!("{n:0width$}") } else { format!("{n:width$}") };
     Some(format!("{}{number}{}", &format[..start], &rest[digits + 1..]))
 }
@@ -166,5 +253,20 @@ mod tests {
         assert_eq!(format_number("s%03d.raw", 7).as_deref(), Some("s007.raw"));
         assert_eq!(format_number("s%d%d", 7), None);
         assert_eq!(format_number("s%s", 7), None);
+        assert_eq!(format_number("s%0999999999d.raw", 7), None);
+        assert_eq!(format_number("s%099999999999999999999999d.raw", 7), None);
+        assert_eq!(format_number("s%020d", -1).map(|s| s.len()), Some(21));
+    }
+
+    #[test]
+    fn pattern_ranges_are_exact() {
+        assert_eq!(pattern_numbers(1, 3, 1).map(Iterator::collect::<Vec<_>>), Some(vec![1, 2, 3]));
+        assert_eq!(pattern_numbers(3, 1, -1).map(Iterator::collect::<Vec<_>>), Some(vec![3, 2, 1]));
+        assert_eq!(pattern_numbers(1, 7, 3).map(Iterator::collect::<Vec<_>>), Some(vec![1, 4, 7]));
+        assert!(pattern_numbers(1, 3, 0).is_none() && pattern_numbers(1, 3, -1).is_none());
+        assert!(pattern_numbers(i64::MIN, i64::MAX, 1).is_none());
+        assert!(pattern_numbers(i64::MAX, i64::MIN, -1).is_none());
+        let last = pattern_numbers(i64::MIN, i64::MIN, -1).map(|n| n.collect::<Vec<_>>());
+        assert_eq!(last, Some(vec![i64::MIN]));
     }
 }

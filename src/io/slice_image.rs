@@ -55,6 +55,9 @@ fn unsupported(path: &Path, found: String) -> ReadError {
     ReadError::UnsupportedImage { path: path.to_path_buf(), found }
 }
 
+/// The most deflate can expand its input (a run of one byte value, 258 bytes per 2 bits).
+const DEFLATE_MAX_RATIO: u64 = 1032;
+
 fn decode_png(path: &Path) -> Result<Slice, ReadError> {
     let decode_error = |source| ReadError::PngDecode { path: path.to_path_buf(), source };
     let mut decoder = png::Decoder::new(BufReader::new(open(path)?));
@@ -66,7 +69,17 @@ fn decode_png(path: &Path) -> Result<Slice, ReadError> {
     if color != png::ColorType::Grayscale {
         return Err(unsupported(path, format!("a {color:?} PNG; mcube reads grayscale slices")));
     }
-    let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    // Deflate expands at most 1032-fold, so a header that claims more pixels than its file
+    // could hold is refused before the frame buffer is allocated.
+    let file_len = std::fs::metadata(path)
+        .map_err(|source| ReadError::ReadFile { path: path.to_path_buf(), source })?
+        .len();
+    let size = reader.output_buffer_size().unwrap_or(usize::MAX) as u64;
+    if size > DEFLATE_MAX_RATIO * file_len + 4096 {
+        let found = format!("a PNG whose header claims {width}x{height} pixels in {file_len} bytes");
+        return Err(unsupported(path, found));
+    }
+    let mut buf = vec![0; size as usize];
     reader.next_frame(&mut buf).map_err(decode_error)?;
     let samples = match depth {
         png::BitDepth::Eight => Samples::U8(buf),

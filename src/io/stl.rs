@@ -36,7 +36,7 @@ impl MeshWriter for BinaryStl {
     fn text(&self) -> bool {
         false
     }
-    fn vertex_normals(&self) -> bool {
+    fn stores_vertex_normals(&self) -> bool {
         false
     }
     fn max_triangles(&self) -> u64 {
@@ -63,7 +63,7 @@ impl MeshWriter for AsciiStl {
     fn text(&self) -> bool {
         true
     }
-    fn vertex_normals(&self) -> bool {
+    fn stores_vertex_normals(&self) -> bool {
         false
     }
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {

@@ -41,7 +41,7 @@ pub fn write_mesh<'a>(
         if n.len() != m.mesh.positions.len() {
             return invalid("vertex normals do not match the vertices".into());
         }
-        if !format.vertex_normals() {
+        if !format.stores_vertex_normals() {
             return invalid(format!("{} has no vertex normals", format.name()));
         }
     }
@@ -64,7 +64,7 @@ pub fn estimate_sizes(
     FORMATS
         .iter()
         .map(|&format| {
-            let m = MeshOut { mesh, normals: normals.filter(|_| format.vertex_normals()) };
+            let m = MeshOut { mesh, normals: normals.filter(|_| format.stores_vertex_normals()) };
             let (bytes, exact) = format.writer().estimate(m, placement);
             SizeEstimate { format, bytes, exact }
         })

@@ -88,8 +88,8 @@ pub enum Error {
     },
     /// The iso value lies outside the data.
     #[error(
-        "no surface at iso {iso}: values span {}..={}; choose an iso from {} up to (not including) {}{}",
-        short(*min), short(*max), short(*min), short(*max),
+        "no surface at iso {}: values span {}..={}; choose an iso from {} up to (not including) {}{}",
+        short(*iso), short(*min), short(*max), short(*min), short(*max),
         if self.looks_like_ct() { " (about 300 for bone and -500 for skin on CT)" } else { "" }
     )]
     IsoOutOfRange {
@@ -122,7 +122,7 @@ pub enum Error {
         defects: Vec<String>,
     },
     /// The surface came out empty.
-    #[error("the surface at iso {iso} is empty")]
+    #[error("the surface at iso {} is empty", short(*iso))]
     EmptySurface {
         /// The iso value.
         iso: f64,
@@ -138,7 +138,12 @@ impl Error {
 }
 
 /// A value printed with at most 4 decimals and no trailing zeros.
+/// A value for a message: up to four decimals without trailing zeros ("300", "0.5"), and
+/// in exponent form when that would be long or lose it all ("1e308", "2.5e-7").
 pub(crate) fn short(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        return format!("{v:e}");
+    }
     let s = format!("{v:.4}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     s.to_string()
@@ -152,5 +157,14 @@ mod tests {
         check::<super::Error>();
         check::<crate::io::ReadError>();
         check::<crate::io::WriteError>();
+    }
+
+    #[test]
+    fn values_print_short() {
+        let s = super::short;
+        assert_eq!(
+            [s(300.0), s(-0.5), s(1e308), s(2.5e-7), s(0.0), s(1e14)],
+            ["300", "-0.5", "1e308", "2.5e-7", "0", "100000000000000"]
+        );
     }
 }

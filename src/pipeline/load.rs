@@ -44,11 +44,11 @@ pub fn load(
         }
         InputFormat::Nrrd => {
             info.format = "NRRD";
-            io::read_nrrd(input)?
+            io::read_nrrd(input, settings.data_files)?
         }
         InputFormat::MetaImage => {
             info.format = "MetaImage";
-            io::read_metaimage(input)?
+            io::read_metaimage(input, settings.data_files)?
         }
         InputFormat::Raw => {
             let layout =
@@ -65,6 +65,11 @@ pub fn load(
         }
     };
     info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
+    // NaN samples count as outside (NaN > iso is false): say how many there are.
+    let nan = volume.samples().nan_count();
+    if nan > 0 {
+        log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
+    }
     Ok((volume, info))
 }
 

@@ -2,7 +2,9 @@
 //! and the output format. One `Settings` serves every job of a batch; what differs per job
 //! (the input, where the mesh and the report go) is a `Job`.
 
-use crate::io::{DicomOptions, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, StackOptions};
+use crate::io::{
+    DataFiles, DicomOptions, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions, StackOptions,
+};
 use crate::mesh;
 use std::path::PathBuf;
 
@@ -20,6 +22,8 @@ pub struct Settings {
     pub nifti: NiftiOptions,
     /// DICOM options.
     pub dicom: DicomOptions,
+    /// Where the data files of a detached NRRD or MetaImage header may be.
+    pub data_files: DataFiles,
     /// Iso value in physical units (HU for CT); unused for label maps (each label is meshed
     /// at 0.5 of its indicator).
     pub iso: f64,
@@ -56,6 +60,7 @@ impl Default for Settings {
             stack: StackOptions::default(),
             nifti: NiftiOptions::default(),
             dicom: DicomOptions::default(),
+            data_files: DataFiles::default(),
             iso: 0.0,
             cap: true,
             frame: Frame::Lps,

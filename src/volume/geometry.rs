@@ -8,6 +8,10 @@
 use super::Error;
 use crate::geom::{add, cross, dot, norm, scale, sub};
 
+/// Largest coordinate, in mm, a grid may reach: far beyond any scanner (1000 km), and far
+/// inside f32, so that edge lengths, cross products and areas of the mesh stay finite.
+pub const MAX_COORDINATE_MM: f64 = 1e9;
+
 /// Index-to-patient map. Positions are LPS+ millimetres (DICOM patient coordinates).
 #[derive(Clone, Debug, PartialEq)]
 #[non_exhaustive]
@@ -92,7 +96,9 @@ impl Geometry {
         dot(cross(ax, ay), self.z_step(0)) < 0.0
     }
 
-    /// Checks the map against the volume's dimensions.
+    /// Checks the map against the volume's dimensions: finite, positive spacing, slices in
+    /// order, and every position of the grid (one sample beyond each border, where caps lie)
+    /// within `MAX_COORDINATE_MM`.
     pub(super) fn validate(&self, dims: [usize; 3]) -> Result<(), Error> {
         let invalid = |reason: String| Err(Error::InvalidGeometry { reason });
         let [ax, ay] = self.in_plane_axes();
@@ -115,6 +121,17 @@ impl Geometry {
         let spacing = self.spacing_mm();
         if spacing.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
             return invalid(format!("spacing {spacing:?} mm must be finite and positive on every axis"));
+        }
+        // Every vertex lies in the box of the grid's corners (and the caps just outside):
+        // its coordinates must stay far inside f32, where meshes are stored and measured.
+        for corner in 0..8 {
+            let index = [0, 1, 2].map(|k| if corner >> k & 1 == 1 { dims[k] as f64 } else { -1.0 });
+            let p = self.index_to_patient(index);
+            if p.iter().any(|c| c.is_nan() || c.abs() > MAX_COORDINATE_MM) {
+                return invalid(format!(
+                    "the grid reaches {p:?} mm; coordinates must stay within {MAX_COORDINATE_MM:e} mm (check the spacing and origin)"
+                ));
+            }
         }
         let normal = cross(ax, ay);
         let steps = match self {

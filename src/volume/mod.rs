@@ -394,6 +394,19 @@ impl Volume {
 }
 
 impl Samples {
+    /// How many samples are NaN (none for integer samples).
+    ///
+    /// # Cost
+    /// One parallel pass over float samples; nothing for integers.
+    pub fn nan_count(&self) -> usize {
+        use rayon::prelude::*;
+        match self {
+            Samples::F32(v) => v.par_chunks(1 << 16).map(|c| c.iter().filter(|x| x.is_nan()).count()).sum(),
+            Samples::F64(v) => v.par_chunks(1 << 16).map(|c| c.iter().filter(|x| x.is_nan()).count()).sum(),
+            _ => 0,
+        }
+    }
+
     /// Smallest and largest stored value (NaN samples ignored); `None` when all are NaN
     /// or there are no samples.
     ///

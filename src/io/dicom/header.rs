@@ -239,6 +239,10 @@ fn headers_of(
     let (Some(rows), Some(columns)) = (int(obj, tags::ROWS), int(obj, tags::COLUMNS)) else {
         return FileHeader::Skipped(Skip::NoImage);
     };
+    // Rows or Columns of 0 hold no pixels (and more than u16 allows is not DICOM).
+    if !(1..=i64::from(u16::MAX)).contains(&rows) || !(1..=i64::from(u16::MAX)).contains(&columns) {
+        return FileHeader::Skipped(Skip::NoImage);
+    }
     let photometric = text(obj, tags::PHOTOMETRIC_INTERPRETATION).unwrap_or_default();
     let samples_per_pixel = int(obj, tags::SAMPLES_PER_PIXEL).unwrap_or(1);
     if samples_per_pixel != 1 || !photometric.starts_with("MONOCHROME") {

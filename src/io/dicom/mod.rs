@@ -77,23 +77,53 @@ pub struct DicomOptions {
 
 /// Every regular file under `root` (following links), in path order.
 fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
+    // Each folder and each file once, however many links lead to it (a link to `.` or to a
+    // parent would otherwise repeat the series or never end).
+    let mut seen = std::collections::HashSet::new();
     let mut files = Vec::new();
     let mut pending = vec![root.to_path_buf()];
     while let Some(dir) = pending.pop() {
+        match std::fs::metadata(&dir) {
+            Ok(m) if seen.insert(identity(&dir, &m)) => {}
+            _ => continue,
+        }
         let entries =
             std::fs::read_dir(&dir).map_err(|source| ReadError::ReadFile { path: dir.clone(), source })?;
+        let mut paths = Vec::new();
         for entry in entries {
             let entry = entry.map_err(|source| ReadError::ReadFile { path: dir.clone(), source })?;
-            let path = entry.path();
+            paths.push(entry.path());
+        }
+        paths.sort();
+        let mut folders = Vec::new();
+        for path in paths {
             match std::fs::metadata(&path) {
-                Ok(m) if m.is_dir() => pending.push(path),
-                Ok(m) if m.is_file() => files.push(path),
+                Ok(m) if m.is_dir() => folders.push(path),
+                Ok(m) if m.is_file() && seen.insert(identity(&path, &m)) => files.push(path),
                 _ => {}
             }
         }
+        // Depth first, in name order: files reached directly come before their links.
+        pending.extend(folders.into_iter().rev());
     }
     files.sort();
     Ok(files)
+}
+
+/// What makes two paths the same file or folder: the device and inode on Unix, the
+/// canonical path elsewhere.
+fn identity(path: &Path, metadata: &std::fs::Metadata) -> (u64, u64, PathBuf) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let _ = path;
+        (metadata.dev(), metadata.ino(), PathBuf::new())
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = metadata;
+        (0, 0, std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()))
+    }
 }
 
 /// Reads the headers of every file under `root` (or of the one file `root`) and groups the
@@ -107,8 +137,7 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
     let files = if root.is_dir() {
         walk(root)?
     } else {
-        std::fs::File::open(root)
-            .map_err(|source| ReadError::OpenFile { path: root.to_path_buf(), source })?;
+        crate::io::open(root)?;
         vec![root.to_path_buf()]
     };
     let total = files.len();

@@ -192,13 +192,50 @@ pub fn decode(slices: &[&SliceHeader], done: &(dyn Fn(usize) + Sync)) -> Result<
     Ok(Samples::F32(samples))
 }
 
+/// Transfer syntaxes whose pixel data is stored as is (implicit and explicit VR little
+/// endian, explicit VR big endian): their files must hold every frame's bytes.
+const NATIVE_SYNTAXES: [&str; 3] = ["1.2.840.10008.1.2", "1.2.840.10008.1.2.1", "1.2.840.10008.1.2.2"];
+
+/// Before anything is allocated from Rows and Columns: a file in a native transfer syntax
+/// must be at least as long as the pixels its header declares for the frames it holds.
+fn prove_native_pixels(slices: &[&SliceHeader]) -> Result<(), ReadError> {
+    // Per file, in slice order (so the file named does not depend on hashing).
+    let mut declared: Vec<(&Path, u64)> = Vec::new();
+    let mut at: std::collections::HashMap<&Path, usize> = Default::default();
+    for s in slices.iter().filter(|s| NATIVE_SYNTAXES.contains(&s.transfer_syntax.as_str())) {
+        let bytes = u64::from(s.rows) * u64::from(s.columns) * u64::from(s.bits_allocated.max(1)).div_ceil(8);
+        let k = *at.entry(s.path.as_path()).or_insert_with(|| {
+            declared.push((s.path.as_path(), 0));
+            declared.len() - 1
+        });
+        declared[k].1 += bytes;
+    }
+    for (path, bytes) in declared {
+        let found = std::fs::metadata(path)
+            .map_err(|source| ReadError::ReadFile { path: path.to_path_buf(), source })?
+            .len();
+        if found < bytes {
+            return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
+        }
+    }
+    Ok(())
+}
+
 /// `None` when some value does not fit `T`.
 fn decode_as<T: Target>(
     slices: &[&SliceHeader],
     done: &(dyn Fn(usize) + Sync),
 ) -> Result<Option<Vec<T>>, ReadError> {
     let per_slice = slices[0].rows as usize * slices[0].columns as usize;
-    let mut out = vec![T::default(); per_slice * slices.len()];
+    prove_native_pixels(slices)?;
+    let total = per_slice * slices.len();
+    crate::io::samples::sample_bytes(&slices[0].path, &[total], std::mem::size_of::<T>())?;
+    let mut out: Vec<T> = Vec::new();
+    out.try_reserve_exact(total).map_err(|_| ReadError::OutOfMemory {
+        path: slices[0].path.clone(),
+        bytes: (total * std::mem::size_of::<T>()) as u64,
+    })?;
+    out.resize(total, T::default());
     let mut jobs: Vec<FileJob<T>> = Vec::new();
     let mut by_path: std::collections::HashMap<&Path, usize> = Default::default();
     for (s, chunk) in slices.iter().zip(out.chunks_mut(per_slice)) {
