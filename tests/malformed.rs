@@ -263,7 +263,22 @@ fn cases() -> Vec<Case> {
             &["scan", "--iso", "100"],
             "scan",
         ),
-        // 2. Lying sizes.
+        // 2. Lying sizes. An element after the pixels that declares 3.5 GB in a small file
+        // (found by the dicom_file fuzzer: dicom-rs reserves and fills what is declared).
+        case(
+            "dicom element longer than the file",
+            dicom_series(3, |_| {})
+                .into_iter()
+                .map(|(name, mut bytes)| {
+                    bytes.extend_from_slice(&[0x09, 0x00, 0x10, 0x00, b'O', b'B', 0, 0]);
+                    bytes.extend_from_slice(&0xD500_0000u32.to_le_bytes());
+                    bytes.extend_from_slice(&[0; 64]);
+                    (name, bytes)
+                })
+                .collect(),
+            &["scan", "--iso", "100"],
+            "declares 3573547008 bytes",
+        ),
         case(
             "dicom rows and columns 60000 on small files",
             dicom_series(8, |s| {

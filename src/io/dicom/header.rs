@@ -159,6 +159,10 @@ pub fn read_file_header(path: &Path) -> FileHeader {
     if !looks_like_dicom(&head[..n]) {
         return FileHeader::Skipped(Skip::NotDicom);
     }
+    // A declared length beyond the file would make dicom-rs allocate it (lengths.rs).
+    if super::lengths::check_file(path, true).is_err() {
+        return FileHeader::Skipped(Skip::Unreadable);
+    }
     match OpenFileOptions::new().read_until(tags::PIXEL_DATA).open_file(path) {
         Ok(obj) => {
             let ts = obj.meta().transfer_syntax().trim_end_matches(['\0', ' ']).to_string();

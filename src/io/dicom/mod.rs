@@ -14,6 +14,7 @@
 //! spaced by the first PixelSpacing value), z the slice order along row x column.
 
 mod header;
+mod lengths;
 mod pixels;
 mod series;
 

@@ -296,6 +296,9 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
             ),
         });
     }
+    // A declared length beyond the file would make dicom-rs allocate it (lengths.rs).
+    super::lengths::check_file(path, false)
+        .map_err(|detail| ReadError::DicomMismatch { path: path.to_path_buf(), detail })?;
     let obj = dicom_object::OpenFileOptions::new()
         .open_file(path)
         .map_err(|source| ReadError::DicomOpen { path: path.to_path_buf(), source: Box::new(source) })?;
