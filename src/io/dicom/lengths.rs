@@ -7,8 +7,9 @@
 //! the data set in that syntax: explicit or implicit VR, little or big endian. Sequences
 //! and items are walked into, not skipped, so lengths inside them are checked too; an
 //! implicit-VR value is taken as a sequence when it starts with an item tag. The fragments
-//! of encapsulated pixel data are skipped by their lengths. A deflated data set is not
-//! scanned (its lengths refer to inflated bytes). It checks lengths only: it does not
+//! of encapsulated pixel data are skipped by their lengths. A deflated data set is
+//! inflated first (at most 1032-fold, deflate's limit) and its lengths checked against
+//! the inflated bytes. It checks lengths only: it does not
 //! validate VRs, values or element order, which dicom-rs does.
 
 /// Undefined length (sequences, items and encapsulated pixel data).
@@ -112,9 +113,34 @@ pub fn check(bytes: &[u8], file_len: u64, until_pixels: bool) -> Result<Scan, St
         }
     }
     if syntax == DEFLATED {
-        return Ok(Scan::Fits);
+        return check_deflated(&c, until_pixels);
     }
     let e = Encoding { explicit: syntax != "1.2.840.10008.1.2", little: syntax != "1.2.840.10008.1.2.2" };
+    scan_dataset(c, e, until_pixels)
+}
+
+/// A deflated data set: inflated here (deflate expands at most 1032-fold, which bounds
+/// the buffer by the file), then scanned as explicit VR little endian, the lengths
+/// against the inflated bytes.
+fn check_deflated(c: &Cursor<'_>, until_pixels: bool) -> Result<Scan, String> {
+    use std::io::Read;
+    if c.bytes.len() < c.file_len {
+        return Ok(Scan::NeedMore);
+    }
+    let raw = &c.bytes[c.at..];
+    let mut inflated = Vec::new();
+    let limit = (raw.len() as u64).saturating_mul(1032) + 1024;
+    if flate2::read::DeflateDecoder::new(raw).take(limit).read_to_end(&mut inflated).is_err() {
+        return Err("the deflated data set does not inflate".to_string());
+    }
+    let inner = Cursor { bytes: &inflated, at: 0, file_len: inflated.len() };
+    scan_dataset(inner, Encoding { explicit: true, little: true }, until_pixels)
+}
+
+/// The data set from the cursor on, in encoding `e`.
+fn scan_dataset(mut c: Cursor<'_>, e: Encoding, until_pixels: bool) -> Result<Scan, String> {
+    let more = |c: &Cursor<'_>| if c.bytes.len() < c.file_len { Scan::NeedMore } else { Scan::Fits };
+    let bytes = c.bytes;
     let mut fragments = false;
     while c.at < c.bytes.len() {
         // A header cut by the prefix asks for more; one cut by the end of the file is
@@ -240,5 +266,16 @@ mod tests {
         pixels.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 2, 0, 0, 0, 0xAB, 0xCD]);
         pixels.extend_from_slice(&[0xFE, 0xFF, 0xDD, 0xE0, 0, 0, 0, 0]);
         assert_eq!(whole(&file("1.2.840.10008.1.2.4.90", &pixels)), Ok(Scan::Fits));
+        // A deflated data set is scanned once inflated (found by the dicom_file fuzzer).
+        let deflate = |b: &[u8]| {
+            use std::io::Write;
+            let mut e = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+            e.write_all(b).unwrap();
+            e.finish().unwrap()
+        };
+        let deflated = "1.2.840.10008.1.2.1.99";
+        assert!(whole(&file(deflated, &deflate(&body))).unwrap_err().contains("declares 3573547008 bytes"));
+        let fine = explicit(0x0010, 0x0010, b"PN", b"DOE^JOHN");
+        assert_eq!(whole(&file(deflated, &deflate(&fine))), Ok(Scan::Fits));
     }
 }
