@@ -3,13 +3,12 @@
 //! shared files (HeadMRVolume.mhd, headsq's quarter.nhdr, nibabel's NIfTI-2 example) load
 //! with the right dimensions, spacing and values; bad headers name the field.
 
-use crate::util::testdata;
+use crate::util::{gzip, testdata, zlib};
 use mcube::io::{
     read_metaimage, read_nifti, read_nifti_affine, read_nrrd, read_stack, DataFiles, Endian, NiftiOptions,
     RawSliceLayout, ReadError, SampleType, StackOptions,
 };
 use mcube::volume::{Samples, Volume};
-use std::io::Write;
 use std::path::Path;
 
 const DIMS: [usize; 3] = [7, 6, 5];
@@ -67,18 +66,6 @@ fn vector(v: [f64; 3]) -> String {
 
 fn lps(v: [f64; 3]) -> [f64; 3] {
     [-v[0], -v[1], v[2]]
-}
-
-fn gzip(data: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
-}
-
-fn zlib(data: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::default());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
 }
 
 /// NRRD header lines for the fixture, in RAS or LPS.

@@ -4,7 +4,6 @@
 
 use crate::dicom_fixtures::*;
 use crate::util::*;
-use std::io::Write;
 
 /// Address space a hostile run may use: enough for the small real work, far below what a
 /// lying header asks for.
@@ -91,18 +90,6 @@ fn run_case(c: &Case) {
     let run = run_limited(&cli, &args);
     eprintln!("{}: {}", c.name, run.stderr.trim_end());
     assert_refused(&cli, &inputs, &run, &c.needle);
-}
-
-fn gzip(data: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
-}
-
-fn zlib(data: &[u8]) -> Vec<u8> {
-    let mut e = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
-    e.write_all(data).unwrap();
-    e.finish().unwrap()
 }
 
 /// A NIfTI-1 header (352 bytes, vox_offset 352) for `dims` of int16, spacing 1, scaled

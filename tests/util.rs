@@ -153,3 +153,19 @@ pub fn read_stl(path: &std::path::Path) -> Mesh {
         triangles: read.faces.iter().map(|f| f.vertices.map(|i| i as u32)).collect(),
     }
 }
+
+/// `data` gzipped (one member).
+pub fn gzip(data: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut e = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    e.write_all(data).unwrap();
+    e.finish().unwrap()
+}
+
+/// `data` in a zlib stream.
+pub fn zlib(data: &[u8]) -> Vec<u8> {
+    use std::io::Write;
+    let mut e = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::fast());
+    e.write_all(data).unwrap();
+    e.finish().unwrap()
+}

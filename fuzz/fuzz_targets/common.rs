@@ -7,7 +7,7 @@
 
 use mcube::mc33::{extract, ExtractOptions};
 use mcube::volume::Volume;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// A temporary folder holding `files` (name, bytes).
 pub fn folder(files: &[(&str, &[u8])]) -> (tempfile::TempDir, Vec<PathBuf>) {
@@ -56,14 +56,4 @@ pub fn parts(data: &[u8], n: usize) -> Vec<&[u8]> {
     }
     out.push(rest);
     out
-}
-
-/// The path of a file in the folder.
-pub fn at(dir: &tempfile::TempDir, name: &str) -> PathBuf {
-    dir.path().join(name)
-}
-
-/// Whether `path` exists (for targets that write optional files).
-pub fn exists(path: &Path) -> bool {
-    path.exists()
 }

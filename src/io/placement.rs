@@ -151,9 +151,7 @@ pub struct Placement {
     pub frame: Frame,
     /// Subtracted from every position after the frame is applied.
     pub offset: [f32; 3],
-    /// The map after the frame and the offset, when the format needs one (`None`: none).
-    after: Option<Affine>,
-    /// Frame, offset and `after` composed.
+    /// Frame, offset and any further map (`then`) composed.
     map: Affine,
 }
 
@@ -166,7 +164,7 @@ impl Placement {
     /// The frame, then `offset` subtracted.
     pub fn offset(frame: Frame, offset: [f32; 3]) -> Placement {
         let map = frame.affine().translated(offset.map(|x| -x));
-        Placement { frame, offset, after: None, map }
+        Placement { frame, offset, map }
     }
 
     /// The frame, translated so that the bounding box of `mesh` in that frame is centred at
@@ -187,12 +185,7 @@ impl Placement {
             return None;
         }
         let map = self.map.then(after);
-        Some(Placement { after: Some(self.after.map_or(after, |a| a.then(after))), map, ..self })
-    }
-
-    /// The map after the frame and offset, if any (see `then`).
-    pub fn after(&self) -> Option<Affine> {
-        self.after
+        Some(Placement { map, ..self })
     }
 
     /// The smallest and largest written coordinate per axis of `mesh`; `None` when it has
