@@ -2,95 +2,8 @@
 //! that names the file (or load correctly, where the file is valid), within bounded memory
 //! and time, leaving nothing in the output folder. The classes follow issue 14.
 
-use crate::dicom_fixtures::*;
+use crate::hostile::*;
 use crate::util::*;
-
-/// Address space a hostile run may use: enough for the small real work, far below what a
-/// lying header asks for.
-const MEMORY_LIMIT: &str = "--as=3221225472";
-/// Seconds a run may take.
-const TIME_LIMIT: u64 = 60;
-
-/// A run of `mcube` under the memory and time limits.
-fn run_limited(cli: &Cli, args: &[&str]) -> Run {
-    let mut child = std::process::Command::new("prlimit")
-        .arg(MEMORY_LIMIT)
-        .arg(env!("CARGO_BIN_EXE_mcube"))
-        .args(args)
-        .current_dir(cli.dir.path())
-        .env_clear()
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("prlimit (util-linux) runs");
-    let started = std::time::Instant::now();
-    loop {
-        if child.try_wait().unwrap().is_some() {
-            break;
-        }
-        if started.elapsed().as_secs() > TIME_LIMIT {
-            let _ = child.kill();
-            panic!("mcube {} ran for more than {TIME_LIMIT} s", args.join(" "));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    let out = child.wait_with_output().unwrap();
-    Run {
-        command: format!("mcube {} (in {})", args.join(" "), cli.dir.path().display()),
-        code: out.status.code().unwrap_or(-1),
-        stdout: out.stdout,
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// Asserts a refusal: exit 1, exactly one line on stderr, no control characters, the
-/// `needle` (the file, usually) in it, and no file left but the inputs.
-#[track_caller]
-fn assert_refused(cli: &Cli, inputs: &[String], run: &Run, needle: &str) {
-    assert_eq!(run.code, 1, "{run}");
-    let lines: Vec<&str> = run.stderr.lines().collect();
-    assert_eq!(lines.len(), 1, "expected one line:\n{run}");
-    assert!(lines[0].starts_with("mcube: "), "{run}");
-    assert!(!lines[0].chars().any(char::is_control), "control characters in: {:?}", lines[0]);
-    assert!(run.stderr.contains(needle), "expected {needle:?} in:\n{run}");
-    let left: Vec<String> = cli.files().into_iter().filter(|f| !inputs.contains(f)).collect();
-    assert!(left.is_empty(), "files left: {left:?}\n{run}");
-}
-
-/// One hostile case: files to write, the arguments (with `-q -o out.stl` added), and what the
-/// error line must contain.
-struct Case {
-    name: &'static str,
-    files: Vec<(String, Vec<u8>)>,
-    args: Vec<String>,
-    needle: String,
-}
-
-fn case<N: ToString>(name: &'static str, files: Vec<(N, Vec<u8>)>, args: &[&str], needle: &str) -> Case {
-    Case {
-        name,
-        files: files.into_iter().map(|(n, b)| (n.to_string(), b)).collect(),
-        args: args.iter().map(|s| s.to_string()).collect(),
-        needle: needle.to_string(),
-    }
-}
-
-fn run_case(c: &Case) {
-    let cli = Cli::new();
-    for (name, bytes) in &c.files {
-        let path = cli.path(name);
-        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
-        std::fs::write(path, bytes).unwrap();
-    }
-    let inputs: Vec<String> = cli.files();
-    // Quiet: notes and warnings before the failure (the series chosen, a 4-D file) are not
-    // the error line this checks.
-    let mut args: Vec<&str> = c.args.iter().map(String::as_str).collect();
-    args.extend(["-q", "-o", "out.stl"]);
-    let run = run_limited(&cli, &args);
-    eprintln!("{}: {}", c.name, run.stderr.trim_end());
-    assert_refused(&cli, &inputs, &run, &c.needle);
-}
 
 /// A NIfTI-1 header (352 bytes, vox_offset 352) for `dims` of int16, spacing 1, scaled
 /// 1, and `set` applied last; then the samples (a ball of those dims, if not absurd).
@@ -152,22 +65,6 @@ fn ball_bytes(n: usize) -> Vec<u8> {
     crate::cli::ball([n, n, n]).iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
-/// A DICOM series of `count` slices with `edit` applied to each slice before it is written.
-fn dicom_series(count: usize, edit: impl Fn(&mut Slice)) -> Vec<(String, Vec<u8>)> {
-    let dir = tempfile::tempdir().unwrap();
-    (0..count)
-        .map(|k| {
-            let mut s = Slice::axial(1.5 * k as f64);
-            s.instance = k as i32 + 1;
-            s.stored = (0..12).map(|i| if i % 5 == 0 { 400 } else { 0 }).collect();
-            edit(&mut s);
-            let path = dir.path().join(format!("s{k}.dcm"));
-            write_slice(&path, &s);
-            (format!("scan/s{k}.dcm"), std::fs::read(&path).unwrap())
-        })
-        .collect()
-}
-
 /// A 4x4 grayscale PNG whose IHDR then claims `width` x `height` (its CRC fixed up).
 fn lying_png(width: u32, height: u32) -> Vec<u8> {
     let mut bytes = Vec::new();
@@ -184,6 +81,14 @@ fn lying_png(width: u32, height: u32) -> Vec<u8> {
     crc.update(&bytes[12..29]);
     bytes[29..33].copy_from_slice(&crc.sum().to_be_bytes());
     bytes
+}
+
+/// A 4x4 RGB TIFF of 16-bit samples.
+fn rgb_tiff() -> Vec<u8> {
+    use tiff::encoder::{colortype::RGB16, TiffEncoder};
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    TiffEncoder::new(&mut bytes).unwrap().write_image::<RGB16>(4, 4, &[300u16; 48]).unwrap();
+    bytes.into_inner()
 }
 
 fn gz_nifti() -> Vec<u8> {
@@ -250,22 +155,7 @@ fn cases() -> Vec<Case> {
             &["scan", "--iso", "100"],
             "scan",
         ),
-        // 2. Lying sizes. An element after the pixels that declares 3.5 GB in a small file
-        // (found by the dicom_file fuzzer: dicom-rs reserves and fills what is declared).
-        case(
-            "dicom element longer than the file",
-            dicom_series(3, |_| {})
-                .into_iter()
-                .map(|(name, mut bytes)| {
-                    bytes.extend_from_slice(&[0x09, 0x00, 0x10, 0x00, b'O', b'B', 0, 0]);
-                    bytes.extend_from_slice(&0xD500_0000u32.to_le_bytes());
-                    bytes.extend_from_slice(&[0; 64]);
-                    (name, bytes)
-                })
-                .collect(),
-            &["scan", "--iso", "100"],
-            "declares 3573547008 bytes",
-        ),
+        // 2. Lying sizes (and tests/regression.rs, for what the fuzzers found).
         case(
             "dicom rows and columns 60000 on small files",
             dicom_series(8, |s| {
@@ -274,6 +164,19 @@ fn cases() -> Vec<Case> {
             }),
             &["scan", "--iso", "100"],
             "scan",
+        ),
+        case(
+            "dicom compressed frames of 60000x60000 from small files",
+            dicom_series_encoded(
+                4,
+                |s| {
+                    s.rows = 60000;
+                    s.columns = 60000;
+                },
+                |_| Some(("1.2.840.10008.1.2.4.90", vec![0; 24])),
+            ),
+            &["scan", "--iso", "100"],
+            "more than 64 times",
         ),
         case(
             "nrrd sizes far beyond the data",
@@ -504,6 +407,121 @@ fn cases() -> Vec<Case> {
             "u.nrrd",
         ),
         case("empty file", vec![("e.nii", Vec::new())], &["e.nii", "--iso", "1"], "e.nii"),
+        // Header values out of range.
+        case(
+            "nrrd dimension 0",
+            vec![("d0.nrrd", b"NRRD0004\ntype: short\ndimension: 0\nsizes: \nencoding: raw\n\n".to_vec())],
+            &["d0.nrrd", "--iso", "1"],
+            "dimension is 0, expected 3",
+        ),
+        case(
+            "metaimage NDims 9",
+            vec![("n9.mha", b"ObjectType = Image\nNDims = 9\nDimSize = 2 2 2 2 2 2 2 2 2\nElementType = MET_UCHAR\nElementDataFile = LOCAL\n".to_vec())],
+            &["n9.mha", "--iso", "1"],
+            "NDims is 9, expected 3",
+        ),
+        case(
+            "metaimage data file is a folder",
+            vec![
+                ("dir.mhd", b"ObjectType = Image\nNDims = 3\nDimSize = 2 2 2\nElementType = MET_UCHAR\nElementDataFile = sub\n".to_vec()),
+                ("sub/keep", Vec::new()),
+            ],
+            &["dir.mhd", "--iso", "1"],
+            "sub is a folder",
+        ),
+        // 3. The memory limit, before anything is allocated or inflated.
+        case(
+            "raw volume over --max-memory",
+            vec![("v.raw", ball_bytes(4))],
+            &with_raw(&["v.raw", "--max-memory", "100"]),
+            "needs 128 bytes for its samples, more than the memory limit of 100 bytes",
+        ),
+        case(
+            "nii.gz over --max-memory",
+            vec![("g.nii.gz", gzip(&nifti([200, 200, 200, 1], |_| {})))],
+            &["g.nii.gz", "--iso", "1", "--max-memory", "8M"],
+            "needs 15.3 MB for its samples, more than the memory limit of 8 MB",
+        ),
+        // 4. Stack depth: 2000 nested sequences (75 KB) overflowed dicom-rs's parser.
+        case(
+            "dicom sequences nested 2000 deep",
+            dicom_series(3, |_| {})
+                .into_iter()
+                .map(|(n, b)| (n, before_pixels(b, &nested_sequences(2000))))
+                .collect(),
+            &["scan", "--iso", "100"],
+            "3 damaged DICOM header",
+        ),
+        // 9. Sample layouts mcube would misread.
+        case(
+            "dicom bits allocated 12",
+            dicom_series(3, |_| {})
+                .into_iter()
+                .map(|(n, b)| {
+                    (
+                        n,
+                        b.replace_first(
+                            &[0x28, 0, 0, 1, b'U', b'S', 2, 0, 16, 0],
+                            &[0x28, 0, 0, 1, b'U', b'S', 2, 0, 12, 0],
+                        ),
+                    )
+                })
+                .collect(),
+            &["scan", "--iso", "100"],
+            "BitsAllocated 12",
+        ),
+        case(
+            "dicom bits stored beyond bits allocated",
+            dicom_series(3, |s| s.bits_stored = 17),
+            &["scan", "--iso", "100"],
+            "BitsStored 17 with BitsAllocated 16",
+        ),
+        case(
+            "dicom high bit not bits stored - 1",
+            dicom_series(3, |s| s.bits_stored = 12)
+                .into_iter()
+                .map(|(n, b)| {
+                    (
+                        n,
+                        b.replace_first(
+                            &[0x28, 0, 2, 1, b'U', b'S', 2, 0, 11, 0],
+                            &[0x28, 0, 2, 1, b'U', b'S', 2, 0, 15, 0],
+                        ),
+                    )
+                })
+                .collect(),
+            &["scan", "--iso", "100"],
+            "HighBit 15 with BitsStored 12",
+        ),
+        case(
+            "dicom rescale slope 1e308",
+            dicom_series(3, |s| s.slope = 1e308),
+            &["scan", "--iso", "100"],
+            "beyond single precision",
+        ),
+        // 11. Messages that misled.
+        case(
+            "dicom unknown transfer syntax",
+            // Written as JPEG 2000, then renamed in the meta group (same length).
+            dicom_series_encoded(3, |_| {}, |_| Some(("1.2.840.10008.1.2.4.91", vec![0; 24])))
+                .into_iter()
+                .map(|(n, b)| (n, b.replace_first(b"1.2.840.10008.1.2.4.91", b"1.2.840.99999.1.2.4.91")))
+                .collect(),
+            &["scan", "--iso", "100"],
+            "1.2.840.99999.1.2.4.91",
+        ),
+        case(
+            "nifti dim[0] 9 named as stored",
+            vec![("d.nii", nifti([4, 4, 4, 1], |h| put_i16(h, 40, 9)))],
+            &["d.nii", "--iso", "1"],
+            "dim[0] is 9, expected 1 to 7",
+        ),
+        case(
+            "tiff rgb named by its tags",
+            vec![("rgb/s1.tif", rgb_tiff()), ("rgb/s2.tif", rgb_tiff()), ("rgb/s3.tif", rgb_tiff())],
+            &["rgb", "--iso", "1"],
+            "3 samples per pixel of 16 bits, RGB",
+        ),
     ];
     // Raw samples read as the first element of arrays: every raw dtype with a short file.
     for dtype in ["u8", "i8", "u16", "i16", "u32", "i32", "f32", "f64"] {
@@ -519,30 +537,9 @@ fn cases() -> Vec<Case> {
     v
 }
 
-/// `replace_first` for byte vectors.
-trait ReplaceFirst {
-    fn replace_first(self, from: &[u8], to: &[u8]) -> Vec<u8>;
-}
-
-impl ReplaceFirst for Vec<u8> {
-    fn replace_first(mut self, from: &[u8], to: &[u8]) -> Vec<u8> {
-        if let Some(i) = self.windows(from.len()).position(|w| w == from) {
-            self.splice(i..i + from.len(), to.iter().copied());
-        }
-        self
-    }
-}
-
 #[test]
 fn hostile_inputs_are_refused_in_one_clean_line() {
-    let mut failed = Vec::new();
-    for c in cases() {
-        if let Err(e) = std::panic::catch_unwind(|| run_case(&c)) {
-            let why = e.downcast_ref::<String>().cloned().unwrap_or_default();
-            failed.push(format!("{}: {}", c.name, why.lines().take(6).collect::<Vec<_>>().join(" | ")));
-        }
-    }
-    assert!(failed.is_empty(), "{} cases failed:\n{}", failed.len(), failed.join("\n"));
+    run_cases(cases());
 }
 
 #[test]

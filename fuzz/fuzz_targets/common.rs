@@ -11,6 +11,9 @@ use std::path::PathBuf;
 
 /// A temporary folder holding `files` (name, bytes).
 pub fn folder(files: &[(&str, &[u8])]) -> (tempfile::TempDir, Vec<PathBuf>) {
+    // The command always runs with a memory limit (the memory available); 1 GiB here keeps
+    // a run within libFuzzer's RSS limit.
+    mcube::io::set_memory_limit(1 << 30);
     let dir = tempfile::tempdir().expect("a temporary folder");
     let paths = files
         .iter()

@@ -201,6 +201,12 @@ pub struct Args {
     #[arg(long)]
     pub allow_outside_data: bool,
 
+    /// The most memory the volume's samples may take, in bytes or with a unit (8G, 512M,
+    /// 1.5GiB: powers of 1024). A file whose header declares more is refused before
+    /// anything is allocated. Default: the memory available when the run starts.
+    #[arg(long, value_name = "SIZE", value_parser = mcube::io::parse_size)]
+    pub max_memory: Option<u64>,
+
     /// DICOM input: the series to mesh, by SeriesNumber, by the label `mcube info` shows
     /// (e.g. 3.2 when a series splits into acquisitions) or by a SeriesInstanceUID prefix.
     #[arg(long, value_name = "SERIES", help_heading = "DICOM input")]

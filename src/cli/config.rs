@@ -321,6 +321,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             stack,
             nifti: NiftiOptions { frame_index: args.frame_index },
             dicom: DicomOptions { series: args.series, allow_gaps: args.allow_gaps },
+            max_memory: args.max_memory,
             data_files: if args.allow_outside_data {
                 DataFiles::Anywhere
             } else {

@@ -47,6 +47,10 @@ fn for_read_error(e: &ReadError) -> Option<String> {
             "; pass --allow-gaps to mesh across the gap on the true positions".to_string()
         }
         ReadError::MissingSpacing { .. } => "; give it with --spacing X,Y,Z (mm)".to_string(),
+        ReadError::OverMemoryLimit { .. } => {
+            "; free memory, or set the limit with --max-memory SIZE (default: the memory available at start)"
+                .to_string()
+        }
         ReadError::DataOutsideFolder { .. } => {
             "; move the data beside the header, or pass --allow-outside-data if you trust the header"
                 .to_string()

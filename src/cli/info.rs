@@ -45,6 +45,8 @@ fn error_chain(e: &dyn std::error::Error) -> String {
 /// # Errors
 /// The folder cannot be read or holds no DICOM image.
 pub fn info(input: &Path, stats: bool, json: bool) -> anyhow::Result<ExitCode> {
+    // Decoding for --stats allocates what the series declares: within what is free.
+    mcube::io::set_memory_limit(mcube::io::available_memory().unwrap_or(u64::MAX));
     let scan = dicom::scan(input, &|_, _| {})
         .with_context(|| format!("cannot list the DICOM series in {}", input.display()))?;
     let chosen = dicom::choose(&scan, None).ok();
@@ -64,7 +66,10 @@ fn syntaxes(c: &Candidate) -> String {
         .iter()
         .map(|uid| {
             let name = dicom::transfer_syntax_name(uid);
-            let name = name.split(" (").next().unwrap_or(&name).to_string();
+            let mut name = name.split(" (").next().unwrap_or(&name).to_string();
+            if inferred(c, uid) {
+                name += " (inferred: no file meta header)";
+            }
             match problem(c, uid) {
                 Some(why) => format!("{name} [cannot decode: {why}]"),
                 None => name,
@@ -72,6 +77,11 @@ fn syntaxes(c: &Candidate) -> String {
         })
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// Whether the slices in `uid` have no meta group, so the syntax was inferred.
+fn inferred(c: &Candidate, uid: &str) -> bool {
+    c.slices.iter().any(|s| s.transfer_syntax == uid && s.syntax_inferred)
 }
 
 fn problem(c: &Candidate, uid: &str) -> Option<&'static str> {
@@ -200,6 +210,7 @@ fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
                 "transfer_syntaxes": c.transfer_syntaxes().iter().map(|t| json!({
                     "uid": t,
                     "name": dicom::transfer_syntax_name(t),
+                    "inferred": inferred(c, t),
                     "decodable": problem(c, t).is_none(),
                     "problem": problem(c, t),
                 })).collect::<Vec<_>>(),

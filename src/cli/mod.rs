@@ -26,14 +26,19 @@ use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::time::Instant;
 
-/// Notes and warnings from the library, printed to stderr unless `--quiet`.
+/// Notes and warnings from the library, printed to stderr unless `--quiet`. Records of
+/// other crates are dropped: a decoder's chatter (OpenJPEG's lines on a damaged frame,
+/// through the jpeg2k crate) is not mcube's to print; the error it leads to is.
 struct StderrLogger;
 
 impl log::Log for StderrLogger {
     fn enabled(&self, metadata: &log::Metadata) -> bool {
-        metadata.level() <= log::Level::Info
+        metadata.level() <= log::Level::Info && metadata.target().split("::").next() == Some("mcube")
     }
     fn log(&self, record: &log::Record) {
+        if !self.enabled(record.metadata()) {
+            return;
+        }
         match record.level() {
             log::Level::Error | log::Level::Warn => say!(
                 "warning: {}{}",

@@ -9,6 +9,7 @@
 pub mod dicom;
 mod format;
 mod label_names;
+mod memory;
 mod metaimage;
 mod nifti;
 mod nrrd;
@@ -22,11 +23,13 @@ mod slices;
 mod stack;
 pub mod stl;
 mod text;
+pub(crate) use text::short_number;
 mod write;
 
 pub use self::dicom::DicomOptions;
 pub use self::format::{MeshFormat, MeshOut, MeshWriter, SizeEstimate};
 pub use self::label_names::{label_file_stem, read_label_names};
+pub use self::memory::{available_memory, describe_bytes, memory_limit, parse_size, set_memory_limit};
 pub use self::metaimage::read_metaimage;
 pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::read_nrrd;
@@ -192,6 +195,16 @@ pub enum ReadError {
         /// The file.
         path: PathBuf,
         /// Bytes declared.
+        bytes: u64,
+        /// The limit.
+        limit: u64,
+    },
+    /// The samples would take more memory than the run's limit (`memory.rs`).
+    #[error("{path} needs {} for its samples, more than the memory limit of {}", memory::describe_bytes(*bytes), memory::describe_bytes(*limit))]
+    OverMemoryLimit {
+        /// The file.
+        path: PathBuf,
+        /// Bytes the samples take.
         bytes: u64,
         /// The limit.
         limit: u64,

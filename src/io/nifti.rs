@@ -14,7 +14,7 @@
 //! (`.hdr` + `.img`, NIfTI-1 `ni1` or NIfTI-2 `ni2`) are recognised and refused with a clear
 //! message.
 
-use super::samples::{finish_compressed, read_samples, sample_bytes};
+use super::samples::{declared_bytes, finish_compressed, read_samples, sample_bytes};
 use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -298,7 +298,17 @@ fn open_header(path: &Path) -> Result<Opened, ReadError> {
     }
     let header = NiftiHeader::from_reader(&head[..])
         .map_err(|source| ReadError::NiftiHeader { path: path.to_path_buf(), source })?;
-    Ok(Opened { header: Header::from_nifti1(&header), reader, gzipped, file_len })
+    let mut header = Header::from_nifti1(&header);
+    // The crate guesses the byte order from dim[0]; sizeof_hdr (348) tells it for sure. When
+    // they disagree, dim[0] is out of range in the true order: report it as stored (9, not
+    // the byte-swapped 2304).
+    let little = i32::from_le_bytes([head[0], head[1], head[2], head[3]]) == 348;
+    if header.endian != if little { Endian::Little } else { Endian::Big } {
+        let stored = [head[40], head[41]];
+        header.dim[0] =
+            i64::from(if little { i16::from_le_bytes(stored) } else { i16::from_be_bytes(stored) });
+    }
+    Ok(Opened { header, reader, gzipped, file_len })
 }
 
 /// Reads one 3-D volume from a NIfTI-1 or NIfTI-2 file.
@@ -356,7 +366,7 @@ pub fn read_nifti_versioned(
     }
     let vox_offset = vox_offset as u64;
     let frame_bytes = sample_bytes(path, &dims, sample_type.width())?;
-    let declared = sample_bytes(path, &[dims[0], dims[1], dims[2], frames], sample_type.width())?;
+    let declared = declared_bytes(path, &[dims[0], dims[1], dims[2], frames], sample_type.width())?;
     let geometry = lps_geometry(path, &h);
     Volume::check_layout(dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;

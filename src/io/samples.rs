@@ -171,8 +171,20 @@ fn read_full(reader: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
     Ok(filled)
 }
 
-/// Bytes that `dims` samples of `width` bytes take, or `TooLarge`.
+/// Bytes that `dims` samples of `width` bytes take, before a buffer of them is allocated:
+/// `TooLarge` beyond `MAX_SAMPLE_BYTES`, `OverMemoryLimit` beyond the run's memory limit.
 pub(super) fn sample_bytes(path: &Path, dims: &[usize], width: usize) -> Result<u64, ReadError> {
+    let bytes = declared_bytes(path, dims, width)?;
+    let limit = super::memory::memory_limit();
+    if bytes > limit {
+        return Err(ReadError::OverMemoryLimit { path: path.to_path_buf(), bytes, limit });
+    }
+    Ok(bytes)
+}
+
+/// Bytes that `dims` samples of `width` bytes take, when not all of them are allocated at
+/// once (the frames of a 4-D file, of which one is read), or `TooLarge`.
+pub(super) fn declared_bytes(path: &Path, dims: &[usize], width: usize) -> Result<u64, ReadError> {
     let bytes = dims.iter().try_fold(width as u64, |acc, &d| acc.checked_mul(d as u64)).unwrap_or(u64::MAX);
     if bytes > MAX_SAMPLE_BYTES {
         return Err(ReadError::TooLarge { path: path.to_path_buf(), bytes, limit: MAX_SAMPLE_BYTES });

@@ -102,6 +102,29 @@ fn open_tiff(path: &Path) -> Result<Decoder<BufReader<std::fs::File>>, ReadError
     Decoder::new(BufReader::new(open(path)?)).map_err(|e| tiff_error(path, e))
 }
 
+/// The page's layout in the words of its tags ("4 samples per pixel of 16 bits, RGB"),
+/// not the decoder's colour-type guess.
+fn tiff_layout<R: Read + Seek>(decoder: &mut Decoder<R>) -> String {
+    let samples = decoder.find_tag_unsigned::<u16>(Tag::SamplesPerPixel).ok().flatten().unwrap_or(1);
+    let bits = decoder.find_tag_unsigned_vec::<u16>(Tag::BitsPerSample).ok().flatten().unwrap_or_default();
+    let bits = bits.first().map_or_else(|| "unknown bits".to_string(), |b| format!("{b} bits"));
+    let photometric = match decoder.find_tag_unsigned::<u16>(Tag::PhotometricInterpretation).ok().flatten() {
+        Some(0) => "white is zero".to_string(),
+        Some(1) => "black is zero".to_string(),
+        Some(2) => "RGB".to_string(),
+        Some(3) => "palette colour".to_string(),
+        Some(4) => "transparency mask".to_string(),
+        Some(5) => "CMYK".to_string(),
+        Some(6) => "YCbCr".to_string(),
+        Some(8) => "CIE L*a*b*".to_string(),
+        Some(other) => format!("photometric interpretation {other}"),
+        None => "no photometric interpretation".to_string(),
+    };
+    let per_pixel =
+        if samples == 1 { "1 sample per pixel".to_string() } else { format!("{samples} samples per pixel") };
+    format!("{per_pixel} of {bits}, {photometric}")
+}
+
 /// Decodes the decoder's current page.
 fn decode_tiff_page<R: Read + Seek>(
     decoder: &mut Decoder<R>,
@@ -113,9 +136,10 @@ fn decode_tiff_page<R: Read + Seek>(
     let color = decoder.colortype().map_err(err)?;
     let at = if page > 0 { format!(" (page {})", page + 1) } else { String::new() };
     if !matches!(color, tiff::ColorType::Gray(8 | 16 | 32 | 64)) {
+        let layout = tiff_layout(decoder);
         return Err(unsupported(
             path,
-            format!("a {color:?} TIFF{at}; mcube reads 8- to 64-bit grayscale slices"),
+            format!("a TIFF of {layout}{at}; mcube reads 8- to 64-bit grayscale slices"),
         ));
     }
     if decoder.find_tag_unsigned::<u16>(Tag::PhotometricInterpretation).map_err(err)? == Some(0) {

@@ -8,6 +8,17 @@
 
 use std::io::Write;
 
+/// A value for a message: up to four decimals without trailing zeros ("300", "0.5"), and
+/// in exponent form when that would be long or lose it all ("1e308", "2.5e-7").
+pub(crate) fn short_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        return format!("{v:e}");
+    }
+    let s = format!("{v:.4}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
+
 /// Appends `values` to `text`, separated by single spaces, each in the shortest decimal
 /// form that reads back to the same f32 ("3.0", "-0.1", "1e-7").
 #[inline]
@@ -103,6 +114,15 @@ pub(super) fn scaled(n: usize, mut line: impl FnMut(usize, &mut Vec<u8>)) -> u64
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn values_print_short() {
+        let s = super::short_number;
+        assert_eq!(
+            [s(300.0), s(-0.5), s(1e308), s(2.5e-7), s(0.0), s(1e14)],
+            ["300", "-0.5", "1e308", "2.5e-7", "0", "100000000000000"]
+        );
+    }
+
     #[test]
     fn digits_count() {
         assert_eq!([0, 9, 10, 99, 100, 4294967295].map(super::digits), [1, 1, 2, 2, 3, 10]);

@@ -1,6 +1,7 @@
 //! The errors of a pipeline run. They carry typed data (the path, the value found, the range
 //! expected) and name no command-line flag: the caller words the advice.
 
+use crate::io::short_number as short;
 use crate::io::{ReadError, WriteError};
 use crate::mc33;
 use std::path::PathBuf;
@@ -137,18 +138,6 @@ impl Error {
     }
 }
 
-/// A value printed with at most 4 decimals and no trailing zeros.
-/// A value for a message: up to four decimals without trailing zeros ("300", "0.5"), and
-/// in exponent form when that would be long or lose it all ("1e308", "2.5e-7").
-pub(crate) fn short(v: f64) -> String {
-    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
-        return format!("{v:e}");
-    }
-    let s = format!("{v:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    s.to_string()
-}
-
 #[cfg(test)]
 mod tests {
     #[test]
@@ -157,14 +146,5 @@ mod tests {
         check::<super::Error>();
         check::<crate::io::ReadError>();
         check::<crate::io::WriteError>();
-    }
-
-    #[test]
-    fn values_print_short() {
-        let s = super::short;
-        assert_eq!(
-            [s(300.0), s(-0.5), s(1e308), s(2.5e-7), s(0.0), s(1e14)],
-            ["300", "-0.5", "1e308", "2.5e-7", "0", "100000000000000"]
-        );
     }
 }

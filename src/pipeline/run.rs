@@ -40,6 +40,7 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
         Some(path) => io::read_label_names(path).map_err(Error::LabelNames)?,
         None => Default::default(),
     };
+    io::set_memory_limit(settings.max_memory.or_else(io::available_memory).unwrap_or(u64::MAX));
     observer.stage("load");
     let started = Instant::now();
     let (volume, info) = load(settings, &input, observer)?;

@@ -24,6 +24,9 @@ pub struct Settings {
     pub dicom: DicomOptions,
     /// Where the data files of a detached NRRD or MetaImage header may be.
     pub data_files: DataFiles,
+    /// The most bytes the volume's samples may take (`io::set_memory_limit`); `None`: the
+    /// memory available when the run starts.
+    pub max_memory: Option<u64>,
     /// Iso value in physical units (HU for CT); unused for label maps (each label is meshed
     /// at 0.5 of its indicator).
     pub iso: f64,
@@ -61,6 +64,7 @@ impl Default for Settings {
             nifti: NiftiOptions::default(),
             dicom: DicomOptions::default(),
             data_files: DataFiles::default(),
+            max_memory: None,
             iso: 0.0,
             cap: true,
             frame: Frame::Lps,

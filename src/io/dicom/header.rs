@@ -13,7 +13,7 @@
 use dicom_core::header::HasLength;
 use dicom_dictionary_std::tags;
 use dicom_object::mem::InMemElement;
-use dicom_object::{InMemDicomObject, OpenFileOptions};
+use dicom_object::InMemDicomObject;
 use std::path::{Path, PathBuf};
 
 /// Why a file found in the folder is not used as a slice.
@@ -71,6 +71,8 @@ pub struct SliceHeader {
     pub frame_count: u32,
     /// Transfer syntax UID.
     pub transfer_syntax: String,
+    /// The file has no meta group (ACR-NEMA style): the syntax was inferred.
+    pub syntax_inferred: bool,
     /// SOP Class UID.
     pub sop_class: String,
     /// Modality (CT, MR, ...), empty when absent.
@@ -103,8 +105,12 @@ pub struct SliceHeader {
     pub orientation: [[f64; 3]; 2],
     /// PixelSpacing: [between rows, between columns], mm.
     pub pixel_spacing: [f64; 2],
-    /// RescaleSlope (1 when absent).
+    /// RescaleSlope (1 when absent, 0 or not finite).
     pub slope: f64,
+    /// The RescaleSlope found when it was 0 or not finite (and read as 1).
+    pub slope_replaced: Option<f64>,
+    /// HighBit, when present.
+    pub high_bit: Option<u16>,
     /// RescaleIntercept (0 when absent).
     pub intercept: f64,
     /// PixelPaddingValue and PixelPaddingRangeLimit, as stored values.
@@ -142,11 +148,19 @@ const SECONDARY_CAPTURE_CLASS: &str = "1.2.840.10008.5.1.4.1.1.7";
 const STRUCTURED_REPORT_CLASSES: &str = "1.2.840.10008.5.1.4.1.1.88.";
 const PRESENTATION_STATE_CLASSES: &str = "1.2.840.10008.5.1.4.1.1.11.";
 
-/// Whether the file's first bytes look like DICOM: a 128-byte preamble and "DICM", or a
-/// file meta group (0002,xxxx) at the very start (a file written without the preamble).
+/// Whether the file's first bytes look like DICOM: a 128-byte preamble and "DICM", a
+/// file meta group (0002,xxxx) at the very start (a file written without the preamble),
+/// or an ACR-NEMA style data set: an element of group 0008 first, with a VR code after
+/// its tag or a short implicit-VR length.
 pub fn looks_like_dicom(head: &[u8]) -> bool {
+    let acr_nema = head.len() >= 8 && head[0..2] == [8, 0] && {
+        let vr = &head[4..6];
+        let implicit_len = u32::from_le_bytes([head[4], head[5], head[6], head[7]]);
+        (vr[0].is_ascii_uppercase() && vr[1].is_ascii_uppercase()) || implicit_len < 1024
+    };
     (head.len() >= 132 && &head[128..132] == b"DICM")
         || (head.len() >= 4 && head[0..2] == [2, 0] && head[3] == 0)
+        || acr_nema
 }
 
 /// Reads the header of `path` (stopping before Pixel Data).
@@ -159,15 +173,16 @@ pub fn read_file_header(path: &Path) -> FileHeader {
     if !looks_like_dicom(&head[..n]) {
         return FileHeader::Skipped(Skip::NotDicom);
     }
-    // A declared length beyond the file would make dicom-rs allocate it (lengths.rs).
-    if super::lengths::check_file(path, true).is_err() {
-        return FileHeader::Skipped(Skip::Unreadable);
-    }
-    match OpenFileOptions::new().read_until(tags::PIXEL_DATA).open_file(path) {
-        Ok(obj) => {
-            let ts = obj.meta().transfer_syntax().trim_end_matches(['\0', ' ']).to_string();
-            let class = obj.meta().media_storage_sop_class_uid().trim_end_matches(['\0', ' ']).to_string();
-            headers_of(path, &obj, ts, class)
+    match super::open::open(path, true) {
+        Ok(opened) => {
+            let meta = opened.obj.meta();
+            let ts = meta.transfer_syntax().trim_end_matches(['\0', ' ']).to_string();
+            let class = meta.media_storage_sop_class_uid().trim_end_matches(['\0', ' ']).to_string();
+            let mut header = headers_of(path, &opened.obj, ts, class);
+            if let FileHeader::Slices(slices) = &mut header {
+                slices.iter_mut().for_each(|s| s.syntax_inferred = opened.inferred);
+            }
+            header
         }
         Err(_) => FileHeader::Skipped(Skip::Unreadable),
     }
@@ -308,9 +323,15 @@ impl SliceBase<'_> {
             return None;
         }
         let rescale = tags::PIXEL_VALUE_TRANSFORMATION_SEQUENCE;
-        let slope = grouped(groups, obj, rescale, |s| float(s, tags::RESCALE_SLOPE))
-            .filter(|s| *s != 0.0)
-            .unwrap_or(1.0);
+        // A slope of 0 would make every value the intercept, and one that is not a number
+        // every value NaN: both are read as 1 (as dcm2niix does), and the series warns.
+        let found = grouped(groups, obj, rescale, |s| {
+            element(s, tags::RESCALE_SLOPE)
+                .and_then(|e| e.to_multi_float64().ok())
+                .and_then(|v| v.first().copied())
+        });
+        let slope_replaced = found.filter(|s| *s == 0.0 || !s.is_finite());
+        let slope = found.filter(|_| slope_replaced.is_none()).unwrap_or(1.0);
         let intercept = grouped(groups, obj, rescale, |s| float(s, tags::RESCALE_INTERCEPT)).unwrap_or(0.0);
         let content = groups[0].and_then(|f| item(f, tags::FRAME_CONTENT_SEQUENCE));
         let padding =
@@ -320,6 +341,7 @@ impl SliceBase<'_> {
             frame,
             frame_count: self.frame_count,
             transfer_syntax: self.transfer_syntax.to_string(),
+            syntax_inferred: false,
             sop_class: self.sop_class.to_string(),
             modality: text(obj, tags::MODALITY).unwrap_or_default(),
             series_uid: text(obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
@@ -344,6 +366,8 @@ impl SliceBase<'_> {
             ],
             pixel_spacing: [spacing[0], spacing[1]],
             slope,
+            slope_replaced,
+            high_bit: int(obj, tags::HIGH_BIT).and_then(|v| u16::try_from(v).ok()),
             intercept,
             padding,
             acquisition: AcquisitionKeys {

@@ -1,16 +1,26 @@
 //! A scan of a DICOM file's element lengths before dicom-rs parses it: every defined
-//! length must fit in the bytes left in the file. dicom-rs reserves (and fills) a buffer of
-//! the declared length before it reads a value, so a 10 KB file that declares a 3.5 GB
-//! element would cost 3.5 GB (the fuzzer found one); this scan refuses it first.
+//! length must fit in the bytes left in the file, and sequences may not nest deeper than
+//! `MAX_NESTING`. dicom-rs reserves (and fills) a buffer of the declared length before it
+//! reads a value, so a 10 KB file that declares a 3.5 GB element would cost 3.5 GB (the
+//! fuzzer found one), and it parses sequences recursively, so a 75 KB file of 2000 nested
+//! sequences overflows its stack; this scan refuses both first.
 //!
 //! It walks the file meta group (explicit VR little endian) for the transfer syntax, then
-//! the data set in that syntax: explicit or implicit VR, little or big endian. Sequences
-//! and items are walked into, not skipped, so lengths inside them are checked too; an
-//! implicit-VR value is taken as a sequence when it starts with an item tag. The fragments
-//! of encapsulated pixel data are skipped by their lengths. A deflated data set is
-//! inflated first (at most 1032-fold, deflate's limit) and its lengths checked against
-//! the inflated bytes. It checks lengths only: it does not
-//! validate VRs, values or element order, which dicom-rs does.
+//! the data set in that syntax: explicit or implicit VR, little or big endian. A file
+//! without a meta group (ACR-NEMA style, as old scanners wrote) is little endian, with
+//! explicit VR when a VR code follows the first tag (PS3.5 6.2) and implicit VR otherwise.
+//! Sequences and items are walked into, not skipped, so lengths inside them are checked
+//! too; an implicit-VR value is taken as a sequence when it starts with an item tag. The
+//! fragments of encapsulated pixel data are skipped by their lengths. A deflated data set
+//! is inflated first (at most 1032-fold, deflate's limit) and its lengths checked against
+//! the inflated bytes.
+//!
+//! It records where the top-level Pixel Data element starts and ends (`Layout`), so the
+//! reader can hand dicom-rs the header alone or the file up to the end of the pixels;
+//! bytes after the pixel data that are not whole elements (zero padding, an element cut
+//! by the end of the file, as some scanners write) are a damaged tail, not a damaged
+//! file. It checks lengths and nesting only: it does not validate VRs (except in that
+//! tail), values or element order, which dicom-rs does.
 
 /// Undefined length (sequences, items and encapsulated pixel data).
 const UNDEFINED: u32 = 0xFFFF_FFFF;
@@ -67,10 +77,25 @@ fn header(c: &mut Cursor<'_>, e: Encoding) -> Option<(Tag, Option<[u8; 2]>, u32)
         return Some((tag, None, c.u32(e.little)?));
     }
     let vr: [u8; 2] = c.take(2)?.try_into().ok()?;
-    let long = matches!(
-        &vr,
-        b"OB" | b"OD" | b"OF" | b"OL" | b"OV" | b"OW" | b"SQ" | b"UC" | b"UN" | b"UR" | b"UT" | b"SV" | b"UV"
-    );
+    // An unknown VR code is read as UN, with a 4-byte length, as dicom-rs reads it (the
+    // dicom_file fuzzer found a file whose unknown VR made dicom-rs allocate 4.2 GB).
+    let long = !is_vr(&vr)
+        || matches!(
+            &vr,
+            b"OB"
+                | b"OD"
+                | b"OF"
+                | b"OL"
+                | b"OV"
+                | b"OW"
+                | b"SQ"
+                | b"UC"
+                | b"UN"
+                | b"UR"
+                | b"UT"
+                | b"SV"
+                | b"UV"
+        );
     let len = if long {
         c.take(2)?;
         c.u32(e.little)?
@@ -80,49 +105,112 @@ fn header(c: &mut Cursor<'_>, e: Encoding) -> Option<(Tag, Option<[u8; 2]>, u32)
     Some((tag, Some(vr), len))
 }
 
+/// Deepest nesting of sequences and items the scan accepts: real files nest fewer than
+/// ten sequences (each sequence and each of its items counts one here); a 2000-deep file
+/// would overflow dicom-rs's recursive parser.
+pub const MAX_NESTING: usize = 64;
+
+/// Where things are in a file whose lengths fit.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Layout {
+    /// The transfer syntax UID: from the file meta group, or inferred without one.
+    pub syntax: String,
+    /// The file has a file meta group (Part 10); without one (ACR-NEMA style) the syntax
+    /// is inferred from the first element: explicit VR when a VR follows its tag, else
+    /// implicit VR, little endian either way.
+    pub meta: bool,
+    /// Where the data set starts (after the preamble and the meta group).
+    pub data_start: usize,
+    /// Where the top-level Pixel Data element starts, once the scan reached it.
+    pub pixels_at: Option<usize>,
+    /// Where it ends, when the scan went past it.
+    pub pixels_end: Option<usize>,
+    /// What follows the pixel data is not whole elements (padding, a cut element): the
+    /// file is read up to `pixels_end` only.
+    pub damaged_tail: bool,
+}
+
+impl Layout {
+    /// The data set is deflated: offsets refer to the inflated bytes.
+    pub fn deflated(&self) -> bool {
+        self.syntax == DEFLATED
+    }
+}
+
 /// What the scan of a prefix found.
 #[derive(Debug, PartialEq, Eq)]
 pub enum Scan {
     /// Every length up to the end of the file (or up to the pixel data, with
     /// `until_pixels`) fits.
-    Fits,
+    Fits(Layout),
     /// The prefix ended first: give more of the file.
     NeedMore,
 }
 
 /// Whether every defined length in `bytes` (the first bytes of a DICOM file of `file_len`
-/// bytes) fits in what follows it in the file; with `until_pixels`, only up to the Pixel
-/// Data element. `Err` names the first element that does not: "element (9E06,4906)
-/// declares 3573982470 bytes, 9000 left in the file".
+/// bytes) fits in what follows it in the file, and sequences nest at most `MAX_NESTING`
+/// deep; with `until_pixels`, only up to the top-level Pixel Data element. `Err` names the
+/// first element that does not fit: "element (9E06,4906) declares 3573982470 bytes, 9000
+/// left in the file".
 pub fn check(bytes: &[u8], file_len: u64, until_pixels: bool) -> Result<Scan, String> {
     let file_len = usize::try_from(file_len).unwrap_or(usize::MAX);
     let start = if bytes.len() >= 132 && &bytes[128..132] == b"DICM" { 132 } else { 0 };
     let mut c = Cursor { bytes, at: start, file_len };
-    let more = |c: &Cursor<'_>| if c.bytes.len() < c.file_len { Scan::NeedMore } else { Scan::Fits };
     let meta = Encoding { explicit: true, little: true };
-    let mut syntax = String::new();
+    let mut syntax = None;
     // The file meta group: (0002,xxxx), explicit VR little endian.
     while bytes.get(c.at..c.at + 2) == Some(&[0x02, 0x00]) {
-        let Some((tag, _, len)) = header(&mut c, meta) else { return Ok(more(&c)) };
+        let cut = |c: &Cursor<'_>| match more(c) {
+            Scan::NeedMore => Ok(Scan::NeedMore),
+            Scan::Fits(_) => Err("the file ends inside its meta header".to_string()),
+        };
+        let Some((tag, _, len)) = header(&mut c, meta) else { return cut(&c) };
         if len == UNDEFINED || len as usize > c.left() {
             return Err(too_long(tag, len, c.left()));
         }
-        let Some(value) = c.take(len as usize) else { return Ok(more(&c)) };
+        let Some(value) = c.take(len as usize) else { return cut(&c) };
         if tag == (0x0002, 0x0010) {
-            syntax = String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string();
+            syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
         }
     }
-    if syntax == DEFLATED {
-        return check_deflated(&c, until_pixels);
+    let has_meta = syntax.is_some();
+    let syntax = syntax.unwrap_or_else(|| {
+        let explicit = bytes.get(c.at + 4..c.at + 6).is_some_and(is_vr);
+        if explicit { "1.2.840.10008.1.2.1" } else { "1.2.840.10008.1.2" }.to_string()
+    });
+    let layout = Layout { syntax, meta: has_meta, data_start: c.at, ..Layout::default() };
+    if layout.deflated() {
+        return check_deflated(&c, until_pixels, layout);
     }
-    let e = Encoding { explicit: syntax != "1.2.840.10008.1.2", little: syntax != "1.2.840.10008.1.2.2" };
-    scan_dataset(c, e, until_pixels)
+    let e = Encoding {
+        explicit: layout.syntax != "1.2.840.10008.1.2",
+        little: layout.syntax != "1.2.840.10008.1.2.2",
+    };
+    scan_dataset(c, e, until_pixels, layout)
+}
+
+/// Whether `v` is one of the two-letter value representations of PS3.5 6.2.
+fn is_vr(v: &[u8]) -> bool {
+    const VRS: [&[u8; 2]; 34] = [
+        b"AE", b"AS", b"AT", b"CS", b"DA", b"DS", b"DT", b"FD", b"FL", b"IS", b"LO", b"LT", b"OB", b"OD",
+        b"OF", b"OL", b"OV", b"OW", b"PN", b"SH", b"SL", b"SQ", b"SS", b"ST", b"SV", b"TM", b"UC", b"UI",
+        b"UL", b"UN", b"UR", b"US", b"UT", b"UV",
+    ];
+    VRS.iter().any(|r| r.as_slice() == v)
+}
+
+fn more(c: &Cursor<'_>) -> Scan {
+    if c.bytes.len() < c.file_len {
+        Scan::NeedMore
+    } else {
+        Scan::Fits(Layout::default())
+    }
 }
 
 /// A deflated data set: inflated here (deflate expands at most 1032-fold, which bounds
 /// the buffer by the file), then scanned as explicit VR little endian, the lengths
 /// against the inflated bytes.
-fn check_deflated(c: &Cursor<'_>, until_pixels: bool) -> Result<Scan, String> {
+fn check_deflated(c: &Cursor<'_>, until_pixels: bool, layout: Layout) -> Result<Scan, String> {
     use std::io::Read;
     if c.bytes.len() < c.file_len {
         return Ok(Scan::NeedMore);
@@ -134,64 +222,138 @@ fn check_deflated(c: &Cursor<'_>, until_pixels: bool) -> Result<Scan, String> {
         return Err("the deflated data set does not inflate".to_string());
     }
     let inner = Cursor { bytes: &inflated, at: 0, file_len: inflated.len() };
-    scan_dataset(inner, Encoding { explicit: true, little: true }, until_pixels)
+    let scan =
+        scan_dataset(inner, Encoding { explicit: true, little: true }, until_pixels, Layout::default())?;
+    // Offsets into the inflated bytes mean nothing in the file.
+    Ok(match scan {
+        Scan::Fits(_) => Scan::Fits(layout),
+        Scan::NeedMore => Scan::NeedMore,
+    })
 }
 
 /// The data set from the cursor on, in encoding `e`.
-fn scan_dataset(mut c: Cursor<'_>, e: Encoding, until_pixels: bool) -> Result<Scan, String> {
-    let more = |c: &Cursor<'_>| if c.bytes.len() < c.file_len { Scan::NeedMore } else { Scan::Fits };
+fn scan_dataset(
+    mut c: Cursor<'_>,
+    e: Encoding,
+    until_pixels: bool,
+    mut layout: Layout,
+) -> Result<Scan, String> {
     let bytes = c.bytes;
+    let whole = c.bytes.len() >= c.file_len;
     let mut fragments = false;
+    // The ends of the sequences and items the cursor is inside (`None`: undefined length,
+    // closed by a delimitation item).
+    let mut open: Vec<Option<usize>> = Vec::new();
+    let finish = |layout: Layout, c: &Cursor<'_>| match more(c) {
+        Scan::NeedMore => Scan::NeedMore,
+        Scan::Fits(_) => Scan::Fits(layout),
+    };
     while c.at < c.bytes.len() {
+        while let Some(Some(end)) = open.last() {
+            if c.at < *end {
+                break;
+            }
+            open.pop();
+        }
+        let at = c.at;
+        let top = open.is_empty() && !fragments;
+        // After the pixel data, anything that is not a whole element is a damaged tail:
+        // the file is read up to the end of the pixels.
+        let tail = layout.pixels_end.is_some() && top;
+        let damaged = |mut layout: Layout| {
+            layout.damaged_tail = true;
+            Ok(Scan::Fits(layout))
+        };
         // A header cut by the prefix asks for more; one cut by the end of the file is
         // dicom-rs's to report.
-        let Some((tag, vr, len)) = header(&mut c, e) else { return Ok(more(&c)) };
-        if until_pixels && tag == PIXEL_DATA {
-            return Ok(Scan::Fits);
+        let Some((tag, vr, len)) = header(&mut c, e) else {
+            return if tail && whole { damaged(layout) } else { Ok(finish(layout, &c)) };
+        };
+        if tail && vr.is_some_and(|v| !is_vr(&v)) {
+            return damaged(layout);
         }
-        match (tag, len) {
-            ((0xFFFE, 0xE0DD), _) => fragments = false,
-            ((0xFFFE, 0xE000), UNDEFINED) if !fragments => {}
-            ((0xFFFE, 0xE000), _) if !fragments => {
-                // An item of defined length: its elements follow, and are scanned.
-                if len as usize > c.left() {
-                    return Err(too_long(tag, len, c.left()));
+        if top && tag == PIXEL_DATA {
+            layout.pixels_at = Some(at);
+            if until_pixels {
+                return Ok(Scan::Fits(layout));
+            }
+        }
+        let fits = len == UNDEFINED || len as usize <= c.left();
+        if !fits {
+            return if tail { damaged(layout) } else { Err(too_long(tag, len, c.left())) };
+        }
+        let end = (len != UNDEFINED).then(|| c.at + len as usize);
+        match tag {
+            (0xFFFE, 0xE0DD) if fragments => {
+                fragments = false;
+                layout.pixels_end = Some(c.at);
+            }
+            (0xFFFE, 0xE0DD | 0xE00D) => {
+                if open.last() == Some(&None) {
+                    open.pop();
                 }
             }
-            ((0xFFFE, _), _) if len as usize > c.left() => return Err(too_long(tag, len, c.left())),
-            ((0xFFFE, _), _) => {
+            (0xFFFE, 0xE000) if !fragments => open.push(end), // an item: its elements follow
+            (0xFFFE, _) if len == UNDEFINED => {
+                return Err(format!(
+                    "item ({:04X},{:04X}) of undefined length inside pixel data",
+                    tag.0, tag.1
+                ))
+            }
+            (0xFFFE, _) => {
                 if c.take(len as usize).is_none() {
-                    return Ok(more(&c));
+                    return Ok(finish(layout, &c));
                 }
             }
-            (PIXEL_DATA, UNDEFINED) => fragments = true,
-            (_, UNDEFINED) => {} // a sequence (or UN of undefined length): walk into it
-            _ if len as usize > c.left() => return Err(too_long(tag, len, c.left())),
+            PIXEL_DATA if top && len == UNDEFINED => fragments = true,
+            _ if len == UNDEFINED => open.push(None), // a sequence (or UN of undefined length)
             _ => {
-                let sequence = vr.map_or_else(|| bytes[c.at..].starts_with(&item_tag(e)), |v| &v == b"SQ");
-                if !sequence && c.take(len as usize).is_none() {
-                    return Ok(more(&c));
+                let sequence = tag != PIXEL_DATA
+                    && vr.map_or_else(|| bytes[c.at..].starts_with(&item_tag(e)), |v| &v == b"SQ");
+                if sequence {
+                    open.push(end);
+                } else if c.take(len as usize).is_none() {
+                    return Ok(finish(layout, &c));
+                } else if top && tag == PIXEL_DATA {
+                    layout.pixels_end = Some(c.at);
                 }
             }
+        }
+        if open.len() > MAX_NESTING {
+            return Err(format!(
+                "sequences and items nest more than {MAX_NESTING} deep at byte {at}; real files nest fewer than 20"
+            ));
         }
     }
-    Ok(more(&c))
+    Ok(finish(layout, &c))
 }
 
 /// `check` on the file at `path`: its first MiB, then all of it if the scan needs more.
-/// `Ok` also when the file cannot be read (dicom-rs then says why).
-pub fn check_file(path: &std::path::Path, until_pixels: bool) -> Result<(), String> {
+/// Returns the bytes read with the layout.
+pub fn read_checked(path: &std::path::Path, until_pixels: bool) -> Result<(Vec<u8>, Layout), LengthError> {
     use std::io::Read;
-    let Ok(mut file) = std::fs::File::open(path) else { return Ok(()) };
-    let Ok(file_len) = file.metadata().map(|m| m.len()) else { return Ok(()) };
+    let mut file = std::fs::File::open(path).map_err(LengthError::Io)?;
+    let file_len = file.metadata().map_err(LengthError::Io)?.len();
     let mut prefix = Vec::new();
-    if (&mut file).take(1 << 20).read_to_end(&mut prefix).is_err() {
-        return Ok(());
+    (&mut file).take(1 << 20).read_to_end(&mut prefix).map_err(LengthError::Io)?;
+    let mut scan = check(&prefix, file_len, until_pixels).map_err(LengthError::Damaged)?;
+    if scan == Scan::NeedMore {
+        file.read_to_end(&mut prefix).map_err(LengthError::Io)?;
+        scan = check(&prefix, prefix.len() as u64, until_pixels).map_err(LengthError::Damaged)?;
     }
-    if check(&prefix, file_len, until_pixels)? == Scan::NeedMore && file.read_to_end(&mut prefix).is_ok() {
-        check(&prefix, prefix.len() as u64, until_pixels)?;
+    match scan {
+        Scan::Fits(layout) => Ok((prefix, layout)),
+        Scan::NeedMore => unreachable!("the whole file was read"),
     }
-    Ok(())
+}
+
+/// Why `read_checked` failed.
+#[derive(Debug)]
+pub enum LengthError {
+    /// The file could not be read.
+    Io(std::io::Error),
+    /// A length does not fit, or sequences nest too deep.
+    Damaged(String),
 }
 
 /// The bytes of the item tag (FFFE,E000) in this encoding.
@@ -212,7 +374,14 @@ mod tests {
     use super::{check, Scan};
 
     fn whole(b: &[u8]) -> Result<Scan, String> {
-        check(b, b.len() as u64, false)
+        check(b, b.len() as u64, false).map(|s| match s {
+            Scan::Fits(_) => Scan::Fits(Default::default()),
+            more => more,
+        })
+    }
+
+    fn fits() -> Scan {
+        Scan::Fits(Default::default())
     }
 
     /// A file: preamble, DICM, a meta group naming `syntax`, then `body`.
@@ -242,7 +411,7 @@ mod tests {
     #[test]
     fn declared_lengths_must_fit() {
         let ok = file("1.2.840.10008.1.2.1", &explicit(0x0010, 0x0010, b"PN", b"DOE^JOHN"));
-        assert_eq!(whole(&ok), Ok(Scan::Fits));
+        assert_eq!(whole(&ok), Ok(fits()));
         // A prefix that ends inside a value asks for more.
         assert_eq!(check(&ok[..ok.len() - 3], ok.len() as u64, false), Ok(Scan::NeedMore));
         // An OB of 0xD5000000 bytes in a tiny file.
@@ -265,7 +434,7 @@ mod tests {
         pixels.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 4, 0, 0, 0, 0xFE, 0xFF, 0x00, 0xE0]);
         pixels.extend_from_slice(&[0xFE, 0xFF, 0x00, 0xE0, 2, 0, 0, 0, 0xAB, 0xCD]);
         pixels.extend_from_slice(&[0xFE, 0xFF, 0xDD, 0xE0, 0, 0, 0, 0]);
-        assert_eq!(whole(&file("1.2.840.10008.1.2.4.90", &pixels)), Ok(Scan::Fits));
+        assert_eq!(whole(&file("1.2.840.10008.1.2.4.90", &pixels)), Ok(fits()));
         // A deflated data set is scanned once inflated (found by the dicom_file fuzzer).
         let deflate = |b: &[u8]| {
             use std::io::Write;
@@ -276,6 +445,6 @@ mod tests {
         let deflated = "1.2.840.10008.1.2.1.99";
         assert!(whole(&file(deflated, &deflate(&body))).unwrap_err().contains("declares 3573547008 bytes"));
         let fine = explicit(0x0010, 0x0010, b"PN", b"DOE^JOHN");
-        assert_eq!(whole(&file(deflated, &deflate(&fine))), Ok(Scan::Fits));
+        assert_eq!(whole(&file(deflated, &deflate(&fine))), Ok(fits()));
     }
 }

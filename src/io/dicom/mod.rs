@@ -15,7 +15,9 @@
 
 mod header;
 mod lengths;
+mod open;
 mod pixels;
+mod rle;
 mod series;
 
 pub use header::{looks_like_dicom, Skip, SliceHeader};
@@ -86,6 +88,7 @@ fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
     while let Some(dir) = pending.pop() {
         match std::fs::metadata(&dir) {
             Ok(m) if seen.insert(identity(&dir, &m)) => {}
+            Err(source) if too_long(&source) => return Err(ReadError::ReadFile { path: dir, source }),
             _ => continue,
         }
         let entries =
@@ -101,6 +104,9 @@ fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
             match std::fs::metadata(&path) {
                 Ok(m) if m.is_dir() => folders.push(path),
                 Ok(m) if m.is_file() && seen.insert(identity(&path, &m)) => files.push(path),
+                // A path too long to open holds files that would be missed: say so. Broken
+                // links and link loops are skipped.
+                Err(source) if too_long(&source) => return Err(ReadError::ReadFile { path, source }),
                 _ => {}
             }
         }
@@ -109,6 +115,13 @@ fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
     }
     files.sort();
     Ok(files)
+}
+
+/// The system refused a path as too long (ENAMETOOLONG: PATH_MAX, or a name beyond
+/// NAME_MAX). `ErrorKind::InvalidFilename` says so from Rust 1.87, past the MSRV.
+fn too_long(e: &std::io::Error) -> bool {
+    const ENAMETOOLONG: i32 = if cfg!(target_os = "linux") { 36 } else { 63 }; // 63: BSDs, macOS
+    cfg!(unix) && e.raw_os_error() == Some(ENAMETOOLONG)
 }
 
 /// What makes two paths the same file or folder: the device and inode on Unix, the
@@ -299,6 +312,17 @@ pub fn read_candidate(
     }
     warn_about_geometry(c, &positions, allow_gaps);
     let slices: Vec<&SliceHeader> = keep.iter().map(|&k| &c.slices[k]).collect();
+    let replaced: Vec<&&SliceHeader> = slices.iter().filter(|s| s.slope_replaced.is_some()).collect();
+    if let Some(first) = replaced.first() {
+        log::warn!(
+            "series {}: {} of {} slices have RescaleSlope {} (first: {}), which maps no values; read as 1",
+            c.label,
+            replaced.len(),
+            slices.len(),
+            crate::io::short_number(first.slope_replaced.unwrap_or(0.0)),
+            first.path.display()
+        );
+    }
     let total = slices.len();
     let samples = pixels::decode(&slices, &|done| progress(done, total))?;
     let [columns, rows] = c.slice_dims();

@@ -14,6 +14,7 @@
 //! Files are decoded in parallel, each opened once (all frames of an enhanced file).
 
 use super::header::SliceHeader;
+use super::open::OpenError;
 use crate::io::ReadError;
 use crate::volume::Samples;
 use dicom_pixeldata::PixelDecoder;
@@ -177,45 +178,143 @@ struct FileJob<'a, T> {
     path: &'a Path,
     transfer_syntax: &'a str,
     frames: Vec<(u32, Layout, &'a mut [T])>,
+    /// Files whose bytes after the pixel data were left out (`open.rs`).
+    tails: &'a Tails,
 }
 
+type Tails = std::sync::Mutex<Vec<std::path::PathBuf>>;
+
 /// Decodes `slices` (in this order) into one buffer of `rows * columns` samples per slice.
-/// `done` is called with the number of slices decoded so far.
+/// `done` is called with the number of slices decoded so far. Files with bytes after
+/// their pixel data that are not whole elements are read, with one warning.
 pub fn decode(slices: &[&SliceHeader], done: &(dyn Fn(usize) + Sync)) -> Result<Samples, ReadError> {
+    slices.iter().try_for_each(|s| check_layout(s))?;
+    let tails = Tails::default();
+    let samples = decode_with(slices, done, &tails)?;
+    let mut tails = tails.into_inner().unwrap_or_else(|e| e.into_inner());
+    tails.sort();
+    tails.dedup();
+    if let Some(first) = tails.first() {
+        log::warn!(
+            "{} of {} files end with bytes after their pixel data that are not whole DICOM elements (first: {}); they were left out",
+            tails.len(),
+            slices.iter().map(|s| &s.path).collect::<std::collections::HashSet<_>>().len(),
+            first.display()
+        );
+    }
+    Ok(samples)
+}
+
+fn decode_with(
+    slices: &[&SliceHeader],
+    done: &(dyn Fn(usize) + Sync),
+    tails: &Tails,
+) -> Result<Samples, ReadError> {
     let integral = slices.iter().all(|s| Layout::of(s).integral().is_some());
     if integral {
-        if let Some(samples) = decode_as::<i16>(slices, done)? {
+        if let Some(samples) = decode_as::<i16>(slices, done, tails)? {
             return Ok(Samples::I16(samples));
         }
+        tails.lock().unwrap_or_else(|e| e.into_inner()).clear(); // decoded again as f32
     }
-    let samples = decode_as::<f32>(slices, done)?.expect("every value fits f32");
+    let samples = decode_as::<f32>(slices, done, tails)?.expect("every value fits f32");
     Ok(Samples::F32(samples))
+}
+
+/// The sample layout of `s` is one mcube reads exactly: BitsAllocated 8, 16 or 32,
+/// BitsStored 1 to BitsAllocated, HighBit BitsStored - 1 (PS3.5 8.1.1: the stored bits
+/// are the low ones), and a rescale whose values stay within single precision.
+fn check_layout(s: &SliceHeader) -> Result<(), ReadError> {
+    let refuse = |detail: String| Err(ReadError::DicomMismatch { path: s.path.clone(), detail });
+    if !matches!(s.bits_allocated, 8 | 16 | 32) {
+        return refuse(format!(
+            "BitsAllocated {}; mcube reads 8, 16 and 32-bit samples (packed 12-bit and 1-bit pixels are not read)",
+            s.bits_allocated
+        ));
+    }
+    if !(1..=s.bits_allocated).contains(&s.bits_stored) {
+        return refuse(format!(
+            "BitsStored {} with BitsAllocated {}; expected 1 to {}",
+            s.bits_stored, s.bits_allocated, s.bits_allocated
+        ));
+    }
+    if let Some(high) = s.high_bit.filter(|&h| h + 1 != s.bits_stored) {
+        return refuse(format!(
+            "HighBit {high} with BitsStored {}; mcube reads the stored bits as the low ones (HighBit {})",
+            s.bits_stored,
+            s.bits_stored - 1
+        ));
+    }
+    let (lo, hi) = Layout::of(s).stored_range();
+    let stored = lo.unsigned_abs().max(hi.unsigned_abs());
+    let largest = (stored as f64) * s.slope.abs() + s.intercept.abs();
+    if largest.is_nan() || largest > f64::from(f32::MAX) {
+        return refuse(format!(
+            "RescaleSlope {} and RescaleIntercept {} map stored values up to {stored} beyond single precision (3.4e38)",
+            crate::io::short_number(s.slope),
+            crate::io::short_number(s.intercept)
+        ));
+    }
+    if !can_decode(&s.transfer_syntax) {
+        use dicom_encoding::TransferSyntaxIndex;
+        let syntax = match dicom_transfer_syntax_registry::TransferSyntaxRegistry.get(&s.transfer_syntax) {
+            Some(ts) => {
+                format!("transfer syntax {} ({}) has no decoder in mcube", ts.name(), s.transfer_syntax)
+            }
+            None => format!("transfer syntax {} is not one mcube knows", s.transfer_syntax),
+        };
+        return refuse(format!(
+            "its {syntax}; convert the series to an uncompressed syntax (for example with gdcmconv --raw)" // layering: gdcmconv's flag, not ours
+        ));
+    }
+    Ok(())
 }
 
 /// Transfer syntaxes whose pixel data is stored as is (implicit and explicit VR little
 /// endian, explicit VR big endian): their files must hold every frame's bytes.
 const NATIVE_SYNTAXES: [&str; 3] = ["1.2.840.10008.1.2", "1.2.840.10008.1.2.1", "1.2.840.10008.1.2.2"];
 
+/// A compressed frame this large must come from at least 1/64 of its size in the file
+/// (dicom-rs refuses to decode one that does not, after mcube would have allocated it).
+const LARGE_FRAME: u64 = 16 << 20;
+const MOST_COMPRESSION: u64 = 64;
+
 /// Before anything is allocated from Rows and Columns: a file in a native transfer syntax
-/// must be at least as long as the pixels its header declares for the frames it holds.
-fn prove_native_pixels(slices: &[&SliceHeader]) -> Result<(), ReadError> {
+/// must be at least as long as the pixels its header declares for the frames it holds; a
+/// compressed file, at least 1/64 of its frames of 16 MiB or more (the bound dicom-rs's
+/// decoders apply to each frame).
+fn prove_pixels(slices: &[&SliceHeader]) -> Result<(), ReadError> {
     // Per file, in slice order (so the file named does not depend on hashing).
-    let mut declared: Vec<(&Path, u64)> = Vec::new();
+    let mut declared: Vec<(&Path, u64, bool)> = Vec::new();
     let mut at: std::collections::HashMap<&Path, usize> = Default::default();
-    for s in slices.iter().filter(|s| NATIVE_SYNTAXES.contains(&s.transfer_syntax.as_str())) {
+    for s in slices {
+        let native = NATIVE_SYNTAXES.contains(&s.transfer_syntax.as_str());
         let bytes = u64::from(s.rows) * u64::from(s.columns) * u64::from(s.bits_allocated.max(1)).div_ceil(8);
+        let needed = match native {
+            true => bytes,
+            false if bytes >= LARGE_FRAME => bytes / MOST_COMPRESSION,
+            false => 0,
+        };
         let k = *at.entry(s.path.as_path()).or_insert_with(|| {
-            declared.push((s.path.as_path(), 0));
+            declared.push((s.path.as_path(), 0, native));
             declared.len() - 1
         });
-        declared[k].1 += bytes;
+        declared[k].1 += needed;
     }
-    for (path, bytes) in declared {
+    for (path, bytes, native) in declared.into_iter().filter(|d| d.1 > 0) {
         let found = std::fs::metadata(path)
             .map_err(|source| ReadError::ReadFile { path: path.to_path_buf(), source })?
             .len();
         if found < bytes {
-            return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
+            let detail = if native {
+                format!("the file is truncated: it holds {found} bytes in all, fewer than the {bytes} bytes of pixels its header declares")
+            } else {
+                format!(
+                    "its compressed frames declare {} bytes of pixels, more than {MOST_COMPRESSION} times the {found} bytes of the file",
+                    bytes * MOST_COMPRESSION
+                )
+            };
+            return Err(ReadError::DicomMismatch { path: path.to_path_buf(), detail });
         }
     }
     Ok(())
@@ -225,9 +324,10 @@ fn prove_native_pixels(slices: &[&SliceHeader]) -> Result<(), ReadError> {
 fn decode_as<T: Target>(
     slices: &[&SliceHeader],
     done: &(dyn Fn(usize) + Sync),
+    tails: &Tails,
 ) -> Result<Option<Vec<T>>, ReadError> {
     let per_slice = slices[0].rows as usize * slices[0].columns as usize;
-    prove_native_pixels(slices)?;
+    prove_pixels(slices)?;
     let total = per_slice * slices.len();
     crate::io::samples::sample_bytes(&slices[0].path, &[total], std::mem::size_of::<T>())?;
     let mut out: Vec<T> = Vec::new();
@@ -240,7 +340,12 @@ fn decode_as<T: Target>(
     let mut by_path: std::collections::HashMap<&Path, usize> = Default::default();
     for (s, chunk) in slices.iter().zip(out.chunks_mut(per_slice)) {
         let job = *by_path.entry(s.path.as_path()).or_insert_with(|| {
-            jobs.push(FileJob { path: &s.path, transfer_syntax: &s.transfer_syntax, frames: Vec::new() });
+            jobs.push(FileJob {
+                path: &s.path,
+                transfer_syntax: &s.transfer_syntax,
+                frames: Vec::new(),
+                tails,
+            });
             jobs.len() - 1
         });
         jobs[job].frames.push((s.frame, Layout::of(s), chunk));
@@ -296,12 +401,15 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
             ),
         });
     }
-    // A declared length beyond the file would make dicom-rs allocate it (lengths.rs).
-    super::lengths::check_file(path, false)
-        .map_err(|detail| ReadError::DicomMismatch { path: path.to_path_buf(), detail })?;
-    let obj = dicom_object::OpenFileOptions::new()
-        .open_file(path)
-        .map_err(|source| ReadError::DicomOpen { path: path.to_path_buf(), source: Box::new(source) })?;
+    let opened = super::open::open(path, false).map_err(|e| match e {
+        OpenError::Io(source) => ReadError::ReadFile { path: path.to_path_buf(), source },
+        OpenError::Damaged(detail) => ReadError::DicomMismatch { path: path.to_path_buf(), detail },
+        OpenError::Parse(source) => ReadError::DicomOpen { path: path.to_path_buf(), source },
+    })?;
+    if opened.damaged_tail {
+        job.tails.lock().unwrap_or_else(|e| e.into_inner()).push(path.to_path_buf());
+    }
+    let obj = opened.obj;
     let decode_error = |source| ReadError::DicomDecode {
         path: path.to_path_buf(),
         transfer_syntax: transfer_syntax_name(job.transfer_syntax),
@@ -309,25 +417,46 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
     };
     job.frames
         .into_par_iter()
-        .map(|(frame, layout, out)| match obj.decode_pixel_data_frame(frame) {
-            Ok(decoded) => {
-                let bytes = decoded.frame_data(0).map_err(decode_error)?;
-                check_decoded(path, &decoded, &layout, out.len(), bytes.len())?;
-                let layout = Layout { bits_allocated: decoded.bits_allocated(), ..layout };
-                Ok(convert(bytes, &layout, out))
+        .map(|(frame, layout, out)| {
+            if job.transfer_syntax == RLE_LOSSLESS {
+                check_rle(&obj, frame)
+                    .map_err(|detail| ReadError::DicomMismatch { path: path.to_path_buf(), detail })?;
             }
-            Err(e) => {
-                let retry =
-                    JPEG_LS.contains(&job.transfer_syntax).then(|| jpeg_ls_without_stray_zeros(&obj, frame));
-                let Some(Some(bytes)) = retry else { return Err(decode_error(e)) };
-                let width = (layout.bits_allocated as usize).div_ceil(8);
-                if bytes.len() != out.len() * width {
-                    return Err(decode_error(e));
+            match obj.decode_pixel_data_frame(frame) {
+                Ok(decoded) => {
+                    let bytes = decoded.frame_data(0).map_err(decode_error)?;
+                    check_decoded(path, &decoded, &layout, out.len(), bytes.len())?;
+                    let layout = Layout { bits_allocated: decoded.bits_allocated(), ..layout };
+                    Ok(convert(bytes, &layout, out))
                 }
-                Ok(convert(&bytes, &layout, out))
+                Err(e) => {
+                    let retry = JPEG_LS
+                        .contains(&job.transfer_syntax)
+                        .then(|| jpeg_ls_without_stray_zeros(&obj, frame));
+                    let Some(Some(bytes)) = retry else { return Err(decode_error(e)) };
+                    let width = (layout.bits_allocated as usize).div_ceil(8);
+                    if bytes.len() != out.len() * width {
+                        return Err(decode_error(e));
+                    }
+                    Ok(convert(&bytes, &layout, out))
+                }
             }
         })
         .collect()
+}
+
+const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+
+/// An RLE frame must be well formed before dicom-rs's decoder sees it (`rle.rs`).
+fn check_rle(obj: &dicom_object::DefaultDicomObject, frame: u32) -> Result<(), String> {
+    use dicom_encoding::adapters::PixelDataObject;
+    let (Some(rows), Some(columns), Some(fragment)) = (obj.rows(), obj.cols(), obj.fragment(frame as usize))
+    else {
+        return Ok(()); // dicom-rs says what is missing
+    };
+    let samples = usize::from(obj.samples_per_pixel().unwrap_or(1));
+    let bytes = usize::from(obj.bits_allocated().unwrap_or(16)).div_ceil(8);
+    super::rle::check_frame(&fragment, rows, columns, samples * bytes)
 }
 
 const JPEG_EXTENDED: &str = "1.2.840.10008.1.2.4.51";
@@ -425,7 +554,8 @@ pub fn decode_problem(s: &SliceHeader) -> Option<&'static str> {
 
 /// Compares the decoded values of two slices (duplicate positions).
 pub fn same_pixels(a: &SliceHeader, b: &SliceHeader) -> Result<bool, ReadError> {
-    let sa = decode(&[a], &|_| {})?;
-    let sb = decode(&[b], &|_| {})?;
+    // The series' own decoding warns about damaged tails, once.
+    let sa = decode_with(&[a], &|_| {}, &Tails::default())?;
+    let sb = decode_with(&[b], &|_| {}, &Tails::default())?;
     Ok(sa == sb)
 }

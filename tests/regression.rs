@@ -1,0 +1,128 @@
+//! What the fuzzers found (`fuzz/`, docs/reliability.md), one test per class, each input
+//! rebuilt here from what the crash showed: every one must be refused in one clean line
+//! (or load, where the damage is harmless), never panic, abort or exhaust memory.
+
+use crate::dicom_fixtures::*;
+use crate::hostile::*;
+use crate::util::*;
+
+/// An OB element (0009,0010) that declares 0xD5000000 bytes, with 64 bytes behind it.
+fn lying_element() -> Vec<u8> {
+    let mut e = vec![0x09, 0x00, 0x10, 0x00, b'O', b'B', 0, 0];
+    e.extend_from_slice(&0xD500_0000u32.to_le_bytes());
+    e.extend_from_slice(&[0; 64]);
+    e
+}
+
+/// One RLE Lossless frame (PS3.5 Annex G) of the given PackBits segments.
+pub fn rle_frame(segments: &[Vec<u8>]) -> Vec<u8> {
+    let mut frame = vec![0u8; 64];
+    frame[0..4].copy_from_slice(&(segments.len() as u32).to_le_bytes());
+    let mut at = 64u32;
+    for (k, s) in segments.iter().enumerate() {
+        frame[4 + 4 * k..8 + 4 * k].copy_from_slice(&at.to_le_bytes());
+        at += s.len() as u32;
+    }
+    frame.extend(segments.concat());
+    if frame.len() % 2 == 1 {
+        frame.push(0);
+    }
+    frame
+}
+
+/// The slice's 16-bit stored values as RLE: a literal run of the high bytes, then of the
+/// low bytes (12 samples: one run each).
+pub fn rle_of(s: &Slice) -> Vec<u8> {
+    let run = |bytes: Vec<u8>| -> Vec<u8> { std::iter::once(bytes.len() as u8 - 1).chain(bytes).collect() };
+    let high = run(s.stored.iter().map(|&v| (v as u16 >> 8) as u8).collect());
+    let low = run(s.stored.iter().map(|&v| v as u16 as u8).collect());
+    rle_frame(&[high, low])
+}
+
+const RLE: &str = "1.2.840.10008.1.2.5";
+
+#[test]
+fn dicom_element_longer_than_the_file() {
+    // dicom-rs reserves and fills what an element declares: a 10 KB file asked for 3.5 GB.
+    let files =
+        dicom_series(3, |_| {}).into_iter().map(|(n, b)| (n, before_pixels(b, &lying_element()))).collect();
+    run_cases(vec![case("dicom element longer than the file", files, &["scan", "--iso", "100"], "scan")]);
+    // The same element in a deflated data set (a 4 KB file that inflated to 3.6 GB) is
+    // the unit test of io/dicom/lengths.rs: the fixtures cannot write a deflated file.
+}
+
+#[test]
+fn dicom_unknown_vr_with_a_long_length() {
+    // dicom-rs reads an unknown VR code as UN, with a 4-byte length: a 73 KB file made it
+    // allocate 4.2 GB while the length scan read a 2-byte length.
+    let mut element = vec![0x09, 0x00, 0x11, 0x00, b'Z', b'Z', 0, 0];
+    element.extend_from_slice(&0xFD0B_170Bu32.to_le_bytes());
+    element.extend_from_slice(&[0; 32]);
+    let files = dicom_series(3, |_| {}).into_iter().map(|(n, b)| (n, before_pixels(b, &element))).collect();
+    run_cases(vec![case(
+        "dicom unknown vr with a long length",
+        files,
+        &["scan", "--iso", "100"],
+        "damaged DICOM header",
+    )]);
+}
+
+#[test]
+fn dicom_rle_frames_that_would_panic_the_decoder() {
+    let damaged = |name: &'static str, frame: fn(&Slice) -> Vec<u8>, needle: &str| {
+        case(
+            name,
+            dicom_series_encoded(3, |_| {}, |s| Some((RLE, frame(s)))),
+            &["scan", "--iso", "100"],
+            needle,
+        )
+    };
+    run_cases(vec![
+        // A literal run of 12 bytes, then a replicate run of 5: 4x3 pixels need 12.
+        damaged(
+            "rle segment shorter than the frame",
+            |_| rle_frame(&[vec![11u8; 13], vec![(-4i8) as u8, 7]]),
+            "RLE segment 2 decodes to 5 bytes",
+        ),
+        damaged(
+            "rle header of 200 segments",
+            |s| {
+                let mut f = rle_of(s);
+                f[0] = 200;
+                f
+            },
+            "declares 200 segments",
+        ),
+        damaged(
+            "rle frame shorter than its header",
+            |_| vec![2, 0, 0, 0, 64, 0],
+            "shorter than its 64-byte header",
+        ),
+        damaged(
+            "rle segment offsets beyond the frame",
+            |s| {
+                let mut f = rle_of(s);
+                f[8..12].copy_from_slice(&60_000u32.to_le_bytes());
+                f
+            },
+            "runs from byte",
+        ),
+    ]);
+}
+
+#[test]
+fn dicom_rle_frames_that_are_well_formed_decode_as_native() {
+    let cli = Cli::new();
+    let edit = |s: &mut Slice| s.stored = (0..12).map(|i| if i % 3 == 0 { 900 } else { -200 }).collect();
+    let mut files = dicom_series(4, edit);
+    for (name, _) in &mut files {
+        *name = name.replace("scan/", "native/");
+    }
+    files.extend(dicom_series_encoded(4, edit, |s| Some((RLE, rle_of(s)))));
+    put(&cli, &files);
+    let native = run_limited(&cli, &["native", "--iso", "100", "-o", "native.stl"]);
+    assert_eq!(native.code, 0, "{native}");
+    let rle = run_limited(&cli, &["scan", "--iso", "100", "-o", "rle.stl"]);
+    assert_eq!(rle.code, 0, "{rle}");
+    assert_eq!(std::fs::read(cli.path("native.stl")).unwrap(), std::fs::read(cli.path("rle.stl")).unwrap());
+}
