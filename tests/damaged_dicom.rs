@@ -123,7 +123,7 @@ fn deeply_nested_sequences_are_refused_by_info_too() {
     put(&cli, &files);
     let inputs = cli.files();
     let run = run_limited(&cli, &["info", "scan"]);
-    assert_refused(&cli, &inputs, &run, "damaged DICOM header");
+    assert_refused(&cli, &inputs, &run, "sequences nest more than 32 deep");
 }
 
 #[test]

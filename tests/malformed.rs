@@ -166,19 +166,6 @@ fn cases() -> Vec<Case> {
             "scan",
         ),
         case(
-            "dicom compressed frames of 60000x60000 from small files",
-            dicom_series_encoded(
-                4,
-                |s| {
-                    s.rows = 60000;
-                    s.columns = 60000;
-                },
-                |_| Some(("1.2.840.10008.1.2.4.90", vec![0; 24])),
-            ),
-            &["scan", "--iso", "100"],
-            "more than 64 times",
-        ),
-        case(
             "nrrd sizes far beyond the data",
             vec![("big.nrrd", nrrd("2000 2000 2000", "", &[0; 100]))],
             &["big.nrrd", "--iso", "1"],
@@ -450,7 +437,7 @@ fn cases() -> Vec<Case> {
                 .map(|(n, b)| (n, before_pixels(b, &nested_sequences(2000))))
                 .collect(),
             &["scan", "--iso", "100"],
-            "3 damaged DICOM header",
+            "sequences nest more than 32 deep",
         ),
         // 9. Sample layouts mcube would misread.
         case(
@@ -498,6 +485,14 @@ fn cases() -> Vec<Case> {
             dicom_series(3, |s| s.slope = 1e308),
             &["scan", "--iso", "100"],
             "beyond single precision",
+        ),
+        // 10. A third-party decoder's chatter (OpenJPEG logs on a damaged codestream) is
+        // not printed: one line.
+        case(
+            "dicom garbage jpeg 2000 frame",
+            dicom_series_encoded(3, |_| {}, |_| Some(("1.2.840.10008.1.2.4.90", vec![0xFF, 0x4F, 0xFF, 0x51, 0, 0x29, 7, 7]))),
+            &["scan", "--iso", "100"],
+            "scan/s0.dcm",
         ),
         // 11. Messages that misled.
         case(

@@ -46,7 +46,12 @@ fn dicom_element_longer_than_the_file() {
     // dicom-rs reserves and fills what an element declares: a 10 KB file asked for 3.5 GB.
     let files =
         dicom_series(3, |_| {}).into_iter().map(|(n, b)| (n, before_pixels(b, &lying_element()))).collect();
-    run_cases(vec![case("dicom element longer than the file", files, &["scan", "--iso", "100"], "scan")]);
+    run_cases(vec![case(
+        "dicom element longer than the file",
+        files,
+        &["scan", "--iso", "100"],
+        "declares 3573547008 bytes",
+    )]);
     // The same element in a deflated data set (a 4 KB file that inflated to 3.6 GB) is
     // the unit test of io/dicom/lengths.rs: the fixtures cannot write a deflated file.
 }
@@ -63,7 +68,50 @@ fn dicom_unknown_vr_with_a_long_length() {
         "dicom unknown vr with a long length",
         files,
         &["scan", "--iso", "100"],
-        "damaged DICOM header",
+        "declares 4245362443 bytes",
+    )]);
+}
+
+#[test]
+fn dicom_compressed_frames_far_beyond_the_file() {
+    // The dicom_folder fuzzer: a few small files whose compressed frames declared GBs, which
+    // mcube allocated (and zeroed) before dicom-rs refused to decode them.
+    run_cases(vec![case(
+        "dicom compressed frames of 60000x60000 from small files",
+        dicom_series_encoded(
+            4,
+            |s| {
+                s.rows = 60000;
+                s.columns = 60000;
+            },
+            |_| Some(("1.2.840.10008.1.2.4.90", vec![0; 24])),
+        ),
+        &["scan", "--iso", "100"],
+        "more than 64 times",
+    )]);
+}
+
+/// A JPEG 2000 codestream's SOC and SIZ for `width` x `height` of one 16-bit component,
+/// then EOC: enough for the size check, not for a decoder.
+fn j2k_header(width: u32, height: u32) -> Vec<u8> {
+    let mut b = vec![0xFF, 0x4F, 0xFF, 0x51, 0, 41, 0, 0];
+    for v in [width, height, 0, 0, width, height, 0, 0] {
+        b.extend_from_slice(&v.to_be_bytes());
+    }
+    b.extend_from_slice(&[0, 1, 15, 1, 1, 0xFF, 0xD9]);
+    b
+}
+
+#[test]
+fn dicom_jpeg_2000_frame_larger_than_the_image() {
+    // dicom-rs's JPEG 2000 adapter copied a 64x72 codestream into a 64x64 buffer and
+    // panicked; the fixtures' images are 4x3.
+    let files = dicom_series_encoded(3, |_| {}, |_| Some(("1.2.840.10008.1.2.4.90", j2k_header(4, 5))));
+    run_cases(vec![case(
+        "dicom jpeg 2000 frame larger than the image",
+        files,
+        &["scan", "--iso", "100"],
+        "the JPEG 2000 frame holds 4x5 pixels of 1 component; the header declares 4x3 of 1 component",
     )]);
 }
 

@@ -173,8 +173,13 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
     } else {
         out += "skipped:\n";
         for s in &scan.skipped {
-            out +=
-                &format!("  {:>5}  {} (for example {})\n", s.count, s.reason.describe(), s.example.display());
+            let why = s.detail.as_ref().map(|d| format!(": {d}")).unwrap_or_default();
+            out += &format!(
+                "  {:>5}  {} (for example {}{why})\n",
+                s.count,
+                s.reason.describe(),
+                s.example.display()
+            );
         }
     }
     out
@@ -226,7 +231,7 @@ fn to_json(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
     let skipped: Vec<serde_json::Value> = scan
         .skipped
         .iter()
-        .map(|s| json!({"reason": s.reason.describe(), "count": s.count, "example": s.example.display().to_string()}))
+        .map(|s| json!({"reason": s.reason.describe(), "count": s.count, "example": s.example.display().to_string(), "detail": s.detail}))
         .collect();
     let doc = json!({
         "path": scan.root.display().to_string(),

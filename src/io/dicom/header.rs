@@ -141,6 +141,8 @@ pub enum FileHeader {
     Slices(Vec<SliceHeader>),
     /// Not used, and why.
     Skipped(Skip),
+    /// A damaged header (`Skip::Unreadable`), and what is wrong with it.
+    Unreadable(String),
 }
 
 const DICOMDIR_CLASS: &str = "1.2.840.10008.1.3.10";
@@ -168,7 +170,7 @@ pub fn read_file_header(path: &Path) -> FileHeader {
     let mut head = [0u8; 132];
     let n = match std::fs::File::open(path).and_then(|mut f| read_up_to(&mut f, &mut head)) {
         Ok(n) => n,
-        Err(_) => return FileHeader::Skipped(Skip::Unreadable),
+        Err(e) => return FileHeader::Unreadable(e.to_string()),
     };
     if !looks_like_dicom(&head[..n]) {
         return FileHeader::Skipped(Skip::NotDicom);
@@ -184,7 +186,9 @@ pub fn read_file_header(path: &Path) -> FileHeader {
             }
             header
         }
-        Err(_) => FileHeader::Skipped(Skip::Unreadable),
+        Err(super::open::OpenError::Io(e)) => FileHeader::Unreadable(e.to_string()),
+        Err(super::open::OpenError::Damaged(why)) => FileHeader::Unreadable(why),
+        Err(super::open::OpenError::Parse(e)) => FileHeader::Unreadable(e.to_string()),
     }
 }
 

@@ -10,7 +10,8 @@
 //! without a meta group (ACR-NEMA style, as old scanners wrote) is little endian, with
 //! explicit VR when a VR code follows the first tag (PS3.5 6.2) and implicit VR otherwise.
 //! Sequences and items are walked into, not skipped, so lengths inside them are checked
-//! too; an implicit-VR value is taken as a sequence when it starts with an item tag. The
+//! too; an implicit-VR value is taken as a sequence when the data dictionary says SQ (as
+//! dicom-rs reads it) or when it starts with an item tag. The
 //! fragments of encapsulated pixel data are skipped by their lengths. A deflated data set
 //! is inflated first (at most 1032-fold, deflate's limit) and its lengths checked against
 //! the inflated bytes.
@@ -105,9 +106,9 @@ fn header(c: &mut Cursor<'_>, e: Encoding) -> Option<(Tag, Option<[u8; 2]>, u32)
     Some((tag, Some(vr), len))
 }
 
-/// Deepest nesting of sequences and items the scan accepts: real files nest fewer than
-/// ten sequences (each sequence and each of its items counts one here); a 2000-deep file
-/// would overflow dicom-rs's recursive parser.
+/// Deepest nesting of sequences and items the scan accepts (each sequence and each of its
+/// items counts one: 32 sequences); real files nest fewer than ten sequences, and a
+/// 2000-deep file would overflow dicom-rs's recursive parser.
 pub const MAX_NESTING: usize = 64;
 
 /// Where things are in a file whose lengths fit.
@@ -308,8 +309,23 @@ fn scan_dataset(
             PIXEL_DATA if top && len == UNDEFINED => fragments = true,
             _ if len == UNDEFINED => open.push(None), // a sequence (or UN of undefined length)
             _ => {
+                // Implicit VR: a sequence when the dictionary says SQ (as dicom-rs reads it:
+                // the dicom_folder fuzzer found a 407-byte file whose dictionary-SQ element
+                // held lengths of 4 GB the scan had skipped), or when it starts with an item.
+                let read_as = vr.or_else(|| dictionary_vr(tag));
                 let sequence = tag != PIXEL_DATA
-                    && vr.map_or_else(|| bytes[c.at..].starts_with(&item_tag(e)), |v| &v == b"SQ");
+                    && (read_as == Some(*b"SQ") || (vr.is_none() && bytes[c.at..].starts_with(&item_tag(e))));
+                let size = read_as.map_or(1, value_size);
+                if !sequence && len as usize % size != 0 {
+                    if tail {
+                        return damaged(layout);
+                    }
+                    let code = String::from_utf8_lossy(&read_as.unwrap_or_default()).into_owned();
+                    return Err(format!(
+                        "element ({:04X},{:04X}) of VR {code} holds {len} bytes, not a multiple of {size}",
+                        tag.0, tag.1
+                    ));
+                }
                 if sequence {
                     open.push(end);
                 } else if c.take(len as usize).is_none() {
@@ -321,7 +337,8 @@ fn scan_dataset(
         }
         if open.len() > MAX_NESTING {
             return Err(format!(
-                "sequences and items nest more than {MAX_NESTING} deep at byte {at}; real files nest fewer than 20"
+                "sequences nest more than {} deep at byte {at} (real files nest fewer than 10)",
+                MAX_NESTING / 2
             ));
         }
     }
@@ -354,6 +371,29 @@ pub enum LengthError {
     Io(std::io::Error),
     /// A length does not fit, or sequences nest too deep.
     Damaged(String),
+}
+
+/// The VR the data dictionary gives `tag`, as dicom-rs reads an implicit-VR element (its
+/// two-letter code); `None` for tags it does not know (read as UN).
+fn dictionary_vr(tag: Tag) -> Option<[u8; 2]> {
+    use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry};
+    if tag == PIXEL_DATA {
+        return Some(*b"OW"); // as dicom-rs reads it in implicit VR
+    }
+    let entry = dicom_dictionary_std::StandardDataDictionary.by_tag(dicom_core::Tag(tag.0, tag.1))?;
+    entry.vr().relaxed().to_string().as_bytes().try_into().ok()
+}
+
+/// The size of one value of a binary VR (dicom-rs reads `length / size` values and moves
+/// on by `length`, so a length that is not a multiple would put it off the element
+/// boundaries this scan walks).
+fn value_size(vr: [u8; 2]) -> usize {
+    match &vr {
+        b"OW" | b"SS" | b"US" => 2,
+        b"AT" | b"FL" | b"OF" | b"OL" | b"SL" | b"UL" => 4,
+        b"FD" | b"OD" | b"OV" | b"SV" | b"UV" => 8,
+        _ => 1,
+    }
 }
 
 /// The bytes of the item tag (FFFE,E000) in this encoding.
@@ -446,5 +486,51 @@ mod tests {
         assert!(whole(&file(deflated, &deflate(&body))).unwrap_err().contains("declares 3573547008 bytes"));
         let fine = explicit(0x0010, 0x0010, b"PN", b"DOE^JOHN");
         assert_eq!(whole(&file(deflated, &deflate(&fine))), Ok(fits()));
+        // Implicit VR: a tag the dictionary calls SQ (Referenced Series Sequence) is walked
+        // into even when its value does not start with an item, as dicom-rs reads it (the
+        // dicom_folder fuzzer's 407-byte file).
+        let mut sq = vec![0x08, 0x00, 0x15, 0x11, 12, 0, 0, 0];
+        sq.extend_from_slice(&[0x09, 0x00, 0x10, 0x00, 0x00, 0xFF, 0xFF, 0xFF, 0, 0, 0, 0]);
+        assert!(whole(&file("1.2.840.10008.1.2", &sq)).unwrap_err().contains("declares 4294967040 bytes"));
+        // A UL of 39 bytes: dicom-rs reads 9 values, moves on by 39 and reads the next
+        // header from bytes this scan skipped (the same fuzzer's find, at tag (0000,0000)).
+        let mut ul = vec![0x00, 0x00, 0x00, 0x00, 39, 0, 0, 0];
+        ul.extend_from_slice(&[0; 39]);
+        assert!(whole(&file("1.2.840.10008.1.2", &ul))
+            .unwrap_err()
+            .contains("of VR UL holds 39 bytes, not a multiple of 4"));
+        assert!(whole(&file("1.2.840.10008.1.2.1", &explicit(0x0028, 0x0010, b"US", &[1, 2, 3]))).is_err());
+    }
+
+    #[test]
+    fn nesting_tails_and_files_without_meta() {
+        // 40 nested sequences are refused; 8 are fine.
+        let nest = |depth: usize| {
+            let open = [
+                0x40, 0x00, 0x30, 0xA7, b'S', b'Q', 0, 0, 0xFF, 0xFF, 0xFF, 0xFF, 0xFE, 0xFF, 0x00, 0xE0,
+                0xFF, 0xFF, 0xFF, 0xFF,
+            ];
+            let close = [0xFE, 0xFF, 0x0D, 0xE0, 0, 0, 0, 0, 0xFE, 0xFF, 0xDD, 0xE0, 0, 0, 0, 0];
+            let mut b = open.repeat(depth);
+            b.extend(close.repeat(depth));
+            b
+        };
+        assert_eq!(whole(&file("1.2.840.10008.1.2.1", &nest(8))), Ok(fits()));
+        assert!(whole(&file("1.2.840.10008.1.2.1", &nest(40))).unwrap_err().contains("more than 32 deep"));
+        // Pixel data, then zeros: a damaged tail, read up to the end of the pixels.
+        // (A short-length VR keeps the helper simple; the scan reads the length the VR has.)
+        let mut body = explicit(0x7FE0, 0x0010, b"US", &[1, 2, 3, 4]);
+        body.extend_from_slice(&[0; 6]);
+        let padded = file("1.2.840.10008.1.2.1", &body);
+        let end = padded.len() - 6;
+        let Ok(Scan::Fits(layout)) = check(&padded, padded.len() as u64, false) else { panic!("fits") };
+        assert_eq!((layout.pixels_end, layout.damaged_tail), (Some(end), true));
+        // No meta group: explicit VR inferred from the VR code after the first tag.
+        let bare = explicit(0x0008, 0x0060, b"CS", b"CT");
+        let Ok(Scan::Fits(layout)) = check(&bare, bare.len() as u64, false) else { panic!("fits") };
+        assert_eq!(
+            (layout.meta, layout.syntax.as_str(), layout.data_start),
+            (false, "1.2.840.10008.1.2.1", 0)
+        );
     }
 }

@@ -14,6 +14,7 @@
 //! spaced by the first PixelSpacing value), z the slice order along row x column.
 
 mod header;
+mod j2k;
 mod lengths;
 mod open;
 mod pixels;
@@ -39,6 +40,8 @@ pub struct Skipped {
     pub count: usize,
     /// The first such file (in path order).
     pub example: PathBuf,
+    /// What is wrong with it, for a damaged header.
+    pub detail: Option<String>,
 }
 
 /// What a folder holds.
@@ -62,7 +65,12 @@ impl Scan {
         }
         self.skipped
             .iter()
-            .map(|s| format!("{} {}", s.count, s.reason.describe()))
+            .map(|s| match &s.detail {
+                Some(why) => {
+                    format!("{} {} (first: {}: {why})", s.count, s.reason.describe(), s.example.display())
+                }
+                None => format!("{} {}", s.count, s.reason.describe()),
+            })
             .collect::<Vec<_>>()
             .join(", ")
     }
@@ -169,10 +177,8 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
     for (path, h) in files.iter().zip(headers) {
         match h {
             header::FileHeader::Slices(s) => slices.extend(s),
-            header::FileHeader::Skipped(reason) => match skipped.iter_mut().find(|s| s.reason == reason) {
-                Some(s) => s.count += 1,
-                None => skipped.push(Skipped { reason, count: 1, example: path.clone() }),
-            },
+            header::FileHeader::Skipped(reason) => note_skip(&mut skipped, reason, path, None),
+            header::FileHeader::Unreadable(why) => note_skip(&mut skipped, Skip::Unreadable, path, Some(why)),
         }
     }
     skipped.sort_by_key(|s| s.reason);
@@ -185,6 +191,14 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
         });
     }
     Ok(scan)
+}
+
+/// Counts one skipped file; the first of each reason is the example.
+fn note_skip(skipped: &mut Vec<Skipped>, reason: Skip, path: &Path, detail: Option<String>) {
+    match skipped.iter_mut().find(|s| s.reason == reason) {
+        Some(s) => s.count += 1,
+        None => skipped.push(Skipped { reason, count: 1, example: path.to_path_buf(), detail }),
+    }
 }
 
 /// The candidate to read: the one `series` names, or the default.

@@ -418,10 +418,14 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
     job.frames
         .into_par_iter()
         .map(|(frame, layout, out)| {
-            if job.transfer_syntax == RLE_LOSSLESS {
+            let checked = if job.transfer_syntax == RLE_LOSSLESS {
                 check_rle(&obj, frame)
-                    .map_err(|detail| ReadError::DicomMismatch { path: path.to_path_buf(), detail })?;
-            }
+            } else if JPEG_2000.contains(&job.transfer_syntax) || HTJ2K.contains(&job.transfer_syntax) {
+                check_j2k(&obj, frame)
+            } else {
+                Ok(())
+            };
+            checked.map_err(|detail| ReadError::DicomMismatch { path: path.to_path_buf(), detail })?;
             match obj.decode_pixel_data_frame(frame) {
                 Ok(decoded) => {
                     let bytes = decoded.frame_data(0).map_err(decode_error)?;
@@ -446,6 +450,21 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
 }
 
 const RLE_LOSSLESS: &str = "1.2.840.10008.1.2.5";
+
+/// JPEG 2000 (lossless only, lossy; and their Part 2 multi-component forms).
+const JPEG_2000: [&str; 4] =
+    ["1.2.840.10008.1.2.4.90", "1.2.840.10008.1.2.4.91", "1.2.840.10008.1.2.4.92", "1.2.840.10008.1.2.4.93"];
+
+/// A JPEG 2000 frame must describe the image the header declares before dicom-rs's
+/// adapter sees it (`j2k.rs`).
+fn check_j2k(obj: &dicom_object::DefaultDicomObject, frame: u32) -> Result<(), String> {
+    use dicom_encoding::adapters::PixelDataObject;
+    let (Some(rows), Some(columns), Some(data)) = (obj.rows(), obj.cols(), obj.frame_pixel_data(frame))
+    else {
+        return Ok(()); // dicom-rs says what is missing
+    };
+    super::j2k::check_frame(&data, rows, columns, obj.samples_per_pixel().unwrap_or(1))
+}
 
 /// An RLE frame must be well formed before dicom-rs's decoder sees it (`rle.rs`).
 fn check_rle(obj: &dicom_object::DefaultDicomObject, frame: u32) -> Result<(), String> {
