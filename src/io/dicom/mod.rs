@@ -18,11 +18,13 @@ mod j2k;
 mod lengths;
 mod open;
 mod pixels;
+mod prove;
 mod rle;
 mod series;
 
 pub use header::{looks_like_dicom, Skip, SliceHeader};
-pub use pixels::{can_decode, decode_problem, transfer_syntax_name};
+pub use pixels::{decode_problem, transfer_syntax_name};
+pub use prove::can_decode;
 pub use series::{Candidate, SlicePositions, GAP_FACTOR};
 
 use crate::geom::{add, dot, normalize, scale, sub};
