@@ -174,3 +174,28 @@ fn dicom_rle_frames_that_are_well_formed_decode_as_native() {
     assert_eq!(rle.code, 0, "{rle}");
     assert_eq!(std::fs::read(cli.path("native.stl")).unwrap(), std::fs::read(cli.path("rle.stl")).unwrap());
 }
+
+#[test]
+fn nifti_2_frame_count_overflow() {
+    // The nifti fuzzer: a NIfTI-2 header whose dim[4..7] multiply past 2^64 (each may be
+    // up to 2^40); the product wrapped in the release build.
+    let mut h = vec![0u8; 544];
+    h[0..4].copy_from_slice(&540i32.to_le_bytes());
+    h[4..12].copy_from_slice(b"n+2\0\r\n\x1a\n");
+    h[12..14].copy_from_slice(&4i16.to_le_bytes()); // int16
+    h[14..16].copy_from_slice(&16i16.to_le_bytes());
+    let dims: [i64; 8] = [7, 2, 2, 2, 1 << 40, 1 << 40, 1 << 40, 1 << 40];
+    for (i, d) in dims.iter().enumerate() {
+        h[16 + 8 * i..24 + 8 * i].copy_from_slice(&d.to_le_bytes());
+    }
+    for i in 0..8 {
+        h[104 + 8 * i..112 + 8 * i].copy_from_slice(&1f64.to_le_bytes());
+    }
+    h[168..176].copy_from_slice(&544i64.to_le_bytes());
+    run_cases(vec![case(
+        "nifti-2 frame count overflow",
+        vec![("big.nii", h)],
+        &["big.nii", "--iso", "1"],
+        "expected a number of volumes that can exist",
+    )]);
+}

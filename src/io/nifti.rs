@@ -341,7 +341,15 @@ pub fn read_nifti_versioned(
     }
     let dim = |i: usize| if i <= rank { h.dim[i] as usize } else { 1 };
     let dims = [dim(1), dim(2), dim(3)];
-    let frames: usize = (4..=7).map(dim).product();
+    // Each dim is at most 2^40, so their product can overflow (found by the nifti fuzzer).
+    let Some(frames) = (4..=7).map(dim).try_fold(1usize, usize::checked_mul) else {
+        return Err(invalid(
+            path,
+            "dim",
+            format!("{:?}", &h.dim[1..=rank]),
+            "a number of volumes that can exist",
+        ));
+    };
     let frame = options.frame_index.unwrap_or(0);
     if frame >= frames {
         return Err(ReadError::FrameOutOfRange { path: path.to_path_buf(), frame, frames });
