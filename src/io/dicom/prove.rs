@@ -26,7 +26,7 @@ pub fn layout(s: &SliceHeader) -> Result<(), ReadError> {
             s.bits_stored, s.bits_allocated, s.bits_allocated
         ));
     }
-    if let Some(high) = s.high_bit.filter(|&h| h + 1 != s.bits_stored) {
+    if let Some(high) = s.high_bit.filter(|&h| u32::from(h) + 1 != u32::from(s.bits_stored)) {
         return refuse(format!(
             "HighBit {high} with BitsStored {}; mcube reads the stored bits as the low ones (HighBit {})",
             s.bits_stored,
