@@ -26,5 +26,6 @@ mod properties;
 mod regression;
 mod report;
 mod stack;
+mod stages;
 mod tables;
 mod write_failures;

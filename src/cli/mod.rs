@@ -335,6 +335,11 @@ fn gate_failed(refusal: &pipeline::Refusal) -> ExitCode {
     ExitCode::from(3)
 }
 
+/// "1 vertex", "3 vertices".
+fn count(n: usize, one: &str, many: &str) -> String {
+    format!("{n} {}", if n == 1 { one } else { many })
+}
+
 fn yes_no(b: bool) -> &'static str {
     if b {
         "yes"
@@ -386,13 +391,21 @@ fn stage_line(r: &pipeline::StageRecord, frame: Frame) -> String {
                 held += &format!(", {} vertices held at --smooth-max-mm", stats.clamped_vertices);
             }
             if stats.held_vertices > 0 {
-                held += &format!(", {} vertices pulled back so no triangle flips", stats.held_vertices);
+                held += &format!(
+                    ", {} pulled back so no triangle flips or collapses",
+                    count(stats.held_vertices, "vertex", "vertices")
+                );
             }
+            let collapsed = if stats.degenerate_repaired > 0 {
+                format!(", {} zero-area triangles or coincident vertices repaired", stats.degenerate_repaired)
+            } else {
+                String::new()
+            };
             format!(
-                "smooth: {} iterations, {}, {} flipped triangles repaired{held}",
+                "smooth: {} iterations, {}, {} repaired{collapsed}{held}",
                 stats.iterations,
                 moved(accuracy),
-                stats.flips_repaired
+                count(stats.flips_repaired, "flipped triangle", "flipped triangles"),
             )
         }
         pipeline::StageKind::Decimate { stats, accuracy, from_input, max_error_mm, .. } => {

@@ -95,8 +95,11 @@ impl Findings {
     }
 }
 
-fn zero_area(mesh: &Mesh, t: &[u32; 3]) -> bool {
-    triangle_cross(&mesh.positions, t) == [0.0; 3]
+/// Whether triangle `t` has zero area as the checker measures it: the cross product of its
+/// edges, in f64 from the f32 positions, is exactly zero. Smoothing tests its output with
+/// this same predicate.
+pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
+    triangle_cross(positions, t) == [0.0; 3]
 }
 
 /// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
@@ -270,7 +273,7 @@ pub fn validate(mesh: &Mesh) -> Findings {
         .par_iter()
         .map(|t| {
             let ok = t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
-            (ok, ok && zero_area(mesh, t))
+            (ok, ok && zero_area(&mesh.positions, t))
         })
         .collect();
     let valid: Vec<bool> = flags.iter().map(|f| f.0).collect();
@@ -328,10 +331,29 @@ fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
 }
 
 /// Vertices that share their exact position with another (one per extra copy).
-///
-/// Sorts 64-bit hashes of the positions; only vertices whose hash repeats (coincident ones,
-/// and rare collisions) are compared exactly.
 fn coincident_vertices(mesh: &Mesh) -> usize {
+    let suspects = suspects(&mesh.positions);
+    suspects.windows(2).filter(|w| w[0].0 == w[1].0).count()
+}
+
+/// Every vertex whose exact position (its f32 bits) another vertex has too, with those
+/// bits, sorted by them: each group of vertices at one position is a run. Smoothing pulls
+/// these back.
+pub(crate) fn coincident(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
+    let suspects = suspects(positions);
+    let repeated = |i: usize| {
+        (i > 0 && suspects[i - 1].0 == suspects[i].0)
+            || (i + 1 < suspects.len() && suspects[i + 1].0 == suspects[i].0)
+    };
+    (0..suspects.len()).filter(|&i| repeated(i)).map(|i| suspects[i]).collect()
+}
+
+/// The vertices whose position hash repeats (coincident ones, and rare collisions), with
+/// their positions' bits, sorted by those bits: equal positions end up side by side.
+///
+/// Sorts 64-bit hashes of the positions; only vertices whose hash repeats are compared
+/// exactly.
+fn suspects(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
     use rayon::prelude::*;
     let key = |p: &[f32; 3]| p.map(f32::to_bits);
     let hash = |p: &[f32; 3]| {
@@ -341,17 +363,21 @@ fn coincident_vertices(mesh: &Mesh) -> usize {
         h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         h ^ (h >> 31)
     };
-    let mut hashes: Vec<u64> = mesh.positions.par_iter().map(hash).collect();
+    let mut hashes: Vec<u64> = positions.par_iter().map(hash).collect();
     hashes.par_sort_unstable();
     let mut repeated: Vec<u64> = hashes.par_windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).collect();
     if repeated.is_empty() {
-        return 0;
+        return Vec::new();
     }
     repeated.dedup();
-    let mut suspects: Vec<[u32; 3]> =
-        mesh.positions.par_iter().filter(|p| repeated.binary_search(&hash(p)).is_ok()).map(key).collect();
+    let mut suspects: Vec<([u32; 3], u32)> = positions
+        .par_iter()
+        .enumerate()
+        .filter(|(_, p)| repeated.binary_search(&hash(p)).is_ok())
+        .map(|(v, p)| (key(p), v as u32))
+        .collect();
     suspects.par_sort_unstable();
-    suspects.windows(2).filter(|w| w[0] == w[1]).count()
+    suspects
 }
 
 #[cfg(test)]

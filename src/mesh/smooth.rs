@@ -15,16 +15,22 @@
 //!
 //! Optionally no vertex may end further than `max_displacement` from where it started: after
 //! each step a vertex beyond it is pulled back onto that sphere. Connectivity never changes.
-//! No triangle may flip: after filtering, the vertices of any triangle whose normal points
-//! more than 90 degrees away from its original normal are pulled back halfway to where they
-//! started, and the check repeats (after 30 rounds such vertices go all the way back, and it
-//! ends because at the start nothing was flipped); `held_vertices` counts the vertices
-//! pulled back. The filter itself stays linear and stable; the pull-back only touches the
-//! folds. `flips_repaired` counts the triangles the filter had flipped before the pull-back
-//! (none is left flipped). Boundary vertices of an open mesh are smoothed like the others.
+//! No triangle may flip or degenerate, and no two vertices may meet: after filtering, the
+//! vertices of any triangle whose normal points more than 90 degrees away from its original
+//! normal, or whose area is exactly zero (the checker's test), are pulled back halfway to
+//! where they started, and the check repeats; once the triangles are sound, so are the
+//! vertices at the exact position of another (heavy smoothing collapses thin parts onto
+//! themselves; a format without shared vertices, such as STL, would merge them into a
+//! non-manifold mesh). After 30 rounds such vertices go all the way back, and it ends because
+//! at the start nothing was flipped, degenerate or coincident. `held_vertices` counts the
+//! vertices pulled back. The filter itself stays linear and stable; the pull-back only
+//! touches the folds. `flips_repaired` and `degenerate_repaired` count what the filter had
+//! made before the pull-back (none is left). Boundary vertices of an open mesh are smoothed
+//! like the others. Near-coincident vertices and triangles of one part crossing another
+//! (self-intersection) are not looked for.
 
 use super::adjacency::Adjacency;
-use super::Mesh;
+use super::{check, Mesh};
 use crate::geom::{dot, triangle_cross};
 use rayon::prelude::*;
 
@@ -80,7 +86,12 @@ pub struct SmoothStats {
     /// Triangles the filter turned by more than 90 degrees (after rounding to f32), before
     /// the pull-back repaired them; none is flipped in the result.
     pub flips_repaired: usize,
-    /// Vertices pulled back towards their start to keep a triangle from flipping.
+    /// Zero-area triangles and vertices at the exact position of another (thin parts
+    /// collapsing onto themselves) the filter made, before the pull-back repaired them;
+    /// none is left in the result.
+    pub degenerate_repaired: usize,
+    /// Vertices pulled back towards their start to keep a triangle from flipping or
+    /// degenerating, or two vertices from meeting.
     pub held_vertices: usize,
     /// Vertices held at `max_displacement`.
     pub clamped_vertices: usize,
@@ -133,39 +144,84 @@ fn flipped(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
     dot(triangle_cross(origin, t), triangle_cross(p, t)) < 0.0
 }
 
-/// Pulls the vertices of flipped triangles back towards `origin` (halfway per round; after
-/// `HALVINGS` rounds all the way) until no triangle is flipped; marks them in `held`. It
-/// ends: once vertices go all the way back, each round returns at least one more vertex to
-/// its start (a flipped triangle has one that is not), and at the start nothing is flipped.
-/// Returns the number of triangles flipped before the first pull-back.
-fn pull_back_flips(
-    triangles: &[[u32; 3]],
-    origin: &[[f32; 3]],
-    p: &mut [[f32; 3]],
-    held: &mut [bool],
-) -> usize {
+/// Whether `t` is flipped (more than 90 degrees from its normal in `origin`) or of zero
+/// area (the checker's exact test).
+fn damaged(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
+    flipped(origin, p, t) || check::zero_area(p, t)
+}
+
+/// What the pull-back found.
+#[derive(Default)]
+struct Repairs {
+    /// Triangles flipped before the first pull-back.
+    flips: usize,
+    /// Zero-area triangles and coincident vertices the filter made, when each was first
+    /// looked for.
+    degenerate: usize,
+}
+
+/// Pulls back towards `origin` the vertices of every flipped or zero-area triangle, and then
+/// of every group of vertices at one exact position, halfway per round (after `HALVINGS`
+/// rounds all the way), until none is left that the filter made; marks them in `held`. A
+/// defect counts only if one of its vertices has moved: one already in `origin` (the gate
+/// reports it after the stage before) is left as it is. It ends: every counted defect has a
+/// vertex not yet back at its start, and once vertices go all the way back, each round
+/// returns at least one more for good.
+fn pull_back(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], held: &mut [bool]) -> Repairs {
     const HALVINGS: usize = 30;
-    let mut round = 0;
-    let mut first = None;
-    loop {
-        let bad: Vec<&[u32; 3]> = triangles.par_iter().filter(|t| flipped(origin, p, t)).collect();
-        let found = *first.get_or_insert(bad.len());
-        if bad.is_empty() {
-            return found;
-        }
-        for t in bad {
-            for &v in t {
-                let v = v as usize;
-                p[v] = if round >= HALVINGS {
-                    origin[v]
-                } else {
-                    [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
-                };
-                held[v] = true;
+    let moved =
+        |p: &[[f32; 3]], v: u32| p[v as usize].map(f32::to_bits) != origin[v as usize].map(f32::to_bits);
+    let mut repairs = Repairs::default();
+    let (mut triangles_counted, mut vertices_counted) = (false, false);
+    for round in 0.. {
+        let pull = |p: &mut [[f32; 3]], held: &mut [bool], v: u32| {
+            if !moved(p, v) {
+                return;
             }
+            let v = v as usize;
+            p[v] = if round >= HALVINGS {
+                origin[v]
+            } else {
+                [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
+            };
+            held[v] = true;
+        };
+        let bad: Vec<[u32; 3]> = triangles
+            .par_iter()
+            .filter(|t| damaged(origin, p, t) && t.iter().any(|&v| moved(p, v)))
+            .copied()
+            .collect();
+        if !triangles_counted {
+            repairs.flips = bad.iter().filter(|t| flipped(origin, p, t)).count();
+            repairs.degenerate += bad.len() - repairs.flips;
+            triangles_counted = true;
         }
-        round += 1;
+        if !bad.is_empty() {
+            for t in bad {
+                for v in t {
+                    pull(p, held, v);
+                }
+            }
+            continue;
+        }
+        // The triangles are sound; vertices sharing a position are the last defect (a file
+        // without shared vertices, such as STL, would merge them into a non-manifold mesh).
+        let same = check::coincident(p);
+        let groups: Vec<&[([u32; 3], u32)]> =
+            same.chunk_by(|a, b| a.0 == b.0).filter(|g| g.iter().any(|&(_, v)| moved(p, v))).collect();
+        if !vertices_counted {
+            repairs.degenerate += groups.iter().map(|g| g.len() - 1).sum::<usize>();
+            vertices_counted = true;
+        }
+        if groups.is_empty() {
+            break;
+        }
+        let pulled: Vec<u32> = groups.iter().flat_map(|g| g.iter().map(|&(_, v)| v)).collect();
+        for v in pulled {
+            pull(p, held, v);
+        }
     }
+    repairs
 }
 
 /// Smooths `mesh` in place.
@@ -195,8 +251,9 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
         }
     }
     drop(next);
-    // Returns only once its last pass over the triangles found none flipped.
-    let flips_repaired = pull_back_flips(&triangles, &origin, &mut p, &mut held);
+    // Returns only once its last passes found no triangle flipped or of zero area and no
+    // coincident vertices.
+    let repairs = pull_back(&triangles, &origin, &mut p, &mut held);
     let held_vertices = held.iter().filter(|&&h| h).count();
     let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
     let (max_moved, clamped_vertices) = p
@@ -209,5 +266,12 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
         })
         .reduce(|| (0.0, 0), |a, b| (a.0.max(b.0), a.1 + b.1));
     mesh.positions = p;
-    SmoothStats { iterations: options.iterations, flips_repaired, held_vertices, clamped_vertices, max_moved }
+    SmoothStats {
+        iterations: options.iterations,
+        flips_repaired: repairs.flips,
+        degenerate_repaired: repairs.degenerate,
+        held_vertices,
+        clamped_vertices,
+        max_moved,
+    }
 }

@@ -177,6 +177,7 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
             o.insert("clamped_vertices".into(), json!(stats.clamped_vertices));
             o.insert("held_vertices".into(), json!(stats.held_vertices));
             o.insert("flips_repaired".into(), json!(stats.flips_repaired));
+            o.insert("degenerate_repaired".into(), json!(stats.degenerate_repaired));
             o.insert("max_moved".into(), json!(stats.max_moved));
             for (k, val) in accuracy(a) {
                 o.insert(k.into(), val);
