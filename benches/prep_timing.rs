@@ -11,7 +11,7 @@
 #[path = "raw_volume.rs"]
 mod raw_volume;
 
-use mcube::io::{write_mesh_file, Frame, Placement};
+use mcube::io::{write_mesh_to, Frame, OutputFile, Placement};
 use mcube::mc33::{extract, ExtractOptions};
 use mcube::mesh::{decimate, smooth, DecimateOptions, Mesh, SmoothOptions, SurfaceIndex, DEFAULT_PASS_BAND};
 use std::time::Instant;
@@ -33,7 +33,9 @@ fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 }
 
 fn write(mesh: &Mesh, path: String) {
-    write_mesh_file(mesh, mcube::io::ply::BINARY, &Placement::new(Frame::Lps), path.as_ref(), || true)
+    let file = OutputFile::prepare(path.as_ref()).expect("a writable folder");
+    write_mesh_to(mesh, mcube::io::ply::BINARY, &Placement::new(Frame::Lps), file)
+        .and_then(|pending| pending.commit())
         .expect("writable output");
 }
 

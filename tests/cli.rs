@@ -52,7 +52,10 @@ fn raw_volume_to_stl() {
     write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
     let run = cli.run(&raw_args("ball.raw", "ball.stl"));
     assert_eq!(run.code, 0, "{run}");
-    assert!(run.stderr.contains("closed yes, manifold yes, oriented yes, 1 components"), "{run}");
+    assert!(
+        run.stderr.contains("closed yes, manifold yes, oriented yes, clean yes, 1 component, check passed"),
+        "{run}"
+    );
     let mesh = read_stl(&cli.path("ball.stl"));
     let r = assert_watertight(&mesh);
     assert_eq!(r.genus(), 0);
@@ -157,8 +160,8 @@ fn iso_outside_the_data_prints_the_range() {
     assert_fails_cleanly(
         &cli,
         &run,
-        1,
-        "values span -1000..=995; choose an iso from -1000 up to (not including) 995",
+        5,
+        "values span -1000 to 995; choose an iso from -1000 up to (not including) 995",
     );
     // With --allow-empty an iso above the data is an empty mesh, not a failure.
     args.push("--allow-empty");
@@ -167,13 +170,20 @@ fn iso_outside_the_data_prints_the_range() {
     assert!(run.stderr.contains("0 triangles"), "{run}");
     assert_eq!(std::fs::metadata(cli.path("b.stl")).unwrap().len(), 84);
     std::fs::remove_file(cli.path("b.stl")).unwrap();
+    // Below every sample is no surface too (all would be inside), and --allow-empty
+    // accepts it the same way.
     args[8] = "-5000";
     let run = cli.run(&args);
-    assert_fails_cleanly(&cli, &run, 1, "no surface at iso -5000");
+    assert_eq!(run.code, 0, "{run}");
+    assert_eq!(std::fs::metadata(cli.path("b.stl")).unwrap().len(), 84);
+    std::fs::remove_file(cli.path("b.stl")).unwrap();
+    args.pop();
+    let run = cli.run(&args);
+    assert_fails_cleanly(&cli, &run, 5, "no surface at iso -5000");
     let flat = cli.path("flat.raw");
     write_raw_i16(&flat, &[7; 20 * 18 * 16]);
     let run = cli.run(&raw_args("flat.raw", "b.stl"));
-    assert_fails_cleanly(&cli, &run, 1, "every sample is 7");
+    assert_fails_cleanly(&cli, &run, 5, "every sample is 7");
 }
 
 #[test]
@@ -181,11 +191,11 @@ fn unwritable_output_fails_cleanly() {
     let cli = Cli::new();
     write_raw_i16(&cli.path("ball.raw"), &ball([20, 18, 16]));
     let run = cli.run(&raw_args("ball.raw", "no/such/dir/b.stl"));
-    assert_fails_cleanly(&cli, &run, 1, "cannot create a file in no/such/dir");
+    assert_fails_cleanly(&cli, &run, 4, "cannot create a file in no/such/dir");
     std::fs::create_dir(cli.path("taken.stl")).unwrap();
     let run = cli.run(&raw_args("ball.raw", "taken.stl"));
-    assert_eq!(run.code, 1, "{run}");
-    assert!(run.stderr.contains("cannot move the finished mesh into place"), "{run}");
+    assert_eq!(run.code, 4, "{run}");
+    assert!(run.stderr.contains("taken.stl is a folder"), "{run}");
     assert!(!cli.files().iter().any(|f| f.ends_with(".part")), "{:?}", cli.files());
 }
 
@@ -306,7 +316,7 @@ fn wrapped_errors_name_their_step_once() {
     let mut args = raw_args("ball.raw", "a.stl");
     args.extend_from_slice(&["--report", "no/such/r.json"]);
     let run = cli.run(&args);
-    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.code, 4, "{run}");
     assert_eq!(run.stderr.lines().count(), 1, "{run}");
     assert_eq!(run.stderr.matches("cannot write the report").count(), 1, "{run}");
     assert!(run.stderr.contains("no/such"), "{run}");

@@ -221,7 +221,7 @@ fn the_mesh_command_reads_a_dicom_folder_and_says_which_series() {
         "-o",
         "x.stl",
     ]);
-    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.code, 2, "{run}");
     assert!(run.stderr.contains("apply to DICOM input"), "{run}");
 }
 

@@ -247,7 +247,7 @@ fn label_runs_go_through_the_same_door() {
         format: mcube::io::ply::BINARY,
         normals: true,
         prep: Prep { smooth: Some(SmoothOptions::taubin(3, DEFAULT_PASS_BAND)), ..Prep::default() },
-        labels: Some(LabelSelection { only: None, names_file: Some(cli.path("names.txt")) }),
+        labels: Some(LabelSelection { names_file: Some(cli.path("names.txt")), ..LabelSelection::default() }),
         ..Settings::default()
     };
     let job = Job::new(cli.path("labels.raw"), Output::Folder(cli.path("lib")))

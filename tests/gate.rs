@@ -123,10 +123,10 @@ fn strict_passes_good_meshes_and_excludes_no_check() {
         (doc["output"]["kept"].as_bool(), doc["mesh"]["checks"]["passed"].as_bool()),
         (Some(false), Some(false))
     );
-    // Without --strict the same run warns and writes.
+    // Without --strict the same run writes the mesh for inspection, and still exits 3.
     let mut args = huge.to_vec();
     args.extend_from_slice(&["-o", "huge.stl"]);
     let run = cli.run(&args);
-    assert_eq!(run.code, 0, "{run}");
-    assert!(run.stderr.contains("warning: the mesh failed its check"), "{run}");
+    assert_eq!(run.code, 3, "{run}");
+    assert!(run.stderr.contains("the mesh failed its check") && cli.path("huge.stl").exists(), "{run}");
 }

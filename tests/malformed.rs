@@ -627,6 +627,9 @@ fn an_absurd_iso_prints_a_short_number() {
             "out.stl",
         ],
     );
+    // No surface (exit 5), refused like a bad input otherwise.
+    assert_eq!(run.code, 5, "{run}");
+    let run = Run { code: 1, ..run };
     assert_refused(&cli, &inputs, &run, "v.raw");
     assert!(run.stderr.len() < 400 && run.stderr.contains("1e308"), "{run}");
 }

@@ -8,6 +8,7 @@ mod util;
 mod analytic;
 mod cells;
 mod cli;
+mod contract;
 mod damaged_dicom;
 mod dicom;
 mod dicom_fixtures;

@@ -26,7 +26,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTDATA = ROOT.parent / "shared" / "testdata"
 SCHEMA = json.loads((ROOT / "docs" / "report.schema.json").read_text())
 LABELS_SCHEMA = json.loads((ROOT / "docs" / "report-labels.schema.json").read_text())
-SUMMARY = re.compile(r"area ([0-9.]+) mm\^2, volume ([0-9.]+) mL, closed (\w+), manifold (\w+), oriented (\w+), (\d+) components")
+FAILED_SCHEMA = json.loads((ROOT / "docs" / "report-failed.schema.json").read_text())
+SUMMARY = re.compile(
+    r"area ([0-9.]+) mm\^2, volume ([0-9.]+) mL, closed (\w+), manifold (\w+), oriented (\w+), clean (\w+), (\d+) components?, check (\w+)"
+)
 
 
 def run_mcube(binary, args):
@@ -36,17 +39,18 @@ def run_mcube(binary, args):
     match = SUMMARY.search(done.stderr)
     if not match:
         raise AssertionError(f"no summary line in:\n{done.stderr}")
-    area, volume_ml, closed, manifold, oriented, components = match.groups()
-    return float(area), float(volume_ml) * 1000.0, (closed, manifold, oriented), int(components)
+    area, volume_ml, closed, manifold, oriented, clean, components, verdict = match.groups()
+    return float(area), float(volume_ml) * 1000.0, (closed, manifold, oriented, clean, verdict), int(components)
 
 
 def check(name, binary, args, stl, components=None):
     report_path = stl.with_name(stl.name + ".report.json")
     area, volume, flags, reported_components = run_mcube(binary, [*args, "-o", str(stl), "--report", str(report_path)])
-    assert flags == ("yes", "yes", "yes"), f"{name}: mcube reports {flags}"
+    assert flags == ("yes", "yes", "yes", "yes", "passed"), f"{name}: mcube reports {flags}"
     report = json.loads(report_path.read_text())
     jsonschema.validate(report, SCHEMA)
     assert report["mesh"]["checks"]["passed"], f"{name}: {report['mesh']['checks']['defects']}"
+    assert report["status"] == "ok" and report["error"] is None, f"{name}: status {report['status']}"
     assert report["output"]["bytes"] == stl.stat().st_size, f"{name}: report says {report['output']['bytes']} bytes"
     mesh = pv.read(str(stl))
     assert mesh.n_cells > 0, f"{name}: empty mesh"
@@ -124,6 +128,30 @@ def main():
         # sees it.
         prepared = [*gy, "--iso", "0", "--smooth", "10", "--decimate", "0.2", "--max-error-mm", "0.1"]
         check("float32 gyroid, smoothed and decimated", binary, [str(tmp / "gyroid.raw"), *prepared], tmp / "gyroid.ply")
+
+        # The reports of an estimate and of failed runs validate too, and say what happened.
+        est = tmp / "estimate.json"
+        done = subprocess.run([binary, str(tmp / "ball.raw"), *raw, "--iso", "0", "--estimate", "--report", str(est)], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        report = json.loads(est.read_text())
+        jsonschema.validate(report, SCHEMA)
+        assert report["output"] is None and len(report["estimate"]) == 5, report["estimate"]
+        failures = [
+            ("iso above the data", ["--iso", "5000"], 5, "no surface", "extract"),
+            ("missing output folder", ["--iso", "0", "-o", str(tmp / "none" / "b.stl")], 4, "output", "start"),
+        ]
+        for name, extra, code, kind, stage in failures:
+            out = tmp / "failed.json"
+            args = [str(tmp / "ball.raw"), *raw, *extra, "--report", str(out)]
+            if "-o" not in extra:
+                args += ["-o", str(tmp / "never.stl")]
+            done = subprocess.run([binary, *args], capture_output=True, text=True)
+            assert done.returncode == code, f"{name}: exit {done.returncode}: {done.stderr}"
+            report = json.loads(out.read_text())
+            jsonschema.validate(report, FAILED_SCHEMA)
+            assert (report["status"], report["error"]["kind"], report["error"]["stage"]) == ("failed", kind, stage), report["error"]
+            assert not (tmp / "never.stl").exists()
+            print(f"ok failed run, {name}: exit {code}, report says {kind} in {stage}")
 
         # A label map: three touching boxes (x fastest), meshed per label.
         labels = np.zeros((70, 40, 70), "<u2")

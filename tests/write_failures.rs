@@ -43,10 +43,10 @@ fn args(n: usize, out: &str) -> Vec<String> {
 fn a_full_disk_fails_cleanly() {
     let cli = Cli::new();
     gyroid(&cli, 48);
-    // /dev/full fails every write with "no space left": the error is reported, exit 1.
+    // /dev/full fails every write with "no space left": the error is reported, exit 4.
     let a = args(48, "/dev/full");
     let run = cli.run(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.code, 4, "{run}");
     assert!(run.stderr.contains("/dev/full") && run.stderr.to_lowercase().contains("space"), "{run}");
     // A real file system that fills up: a 256 KiB tmpfs, when this process may mount one.
     let small = cli.path("small");
@@ -63,7 +63,7 @@ fn a_full_disk_fails_cleanly() {
     let run = cli.run(&a.iter().map(String::as_str).collect::<Vec<_>>());
     let left: Vec<_> = std::fs::read_dir(&small).unwrap().map(|e| e.unwrap().file_name()).collect();
     let _ = std::process::Command::new("umount").arg(&small).status();
-    assert_eq!(run.code, 1, "{run}");
+    assert_eq!(run.code, 4, "{run}");
     assert!(run.stderr.contains("small/mesh.stl"), "{run}");
     assert!(left.is_empty(), "left behind on the full file system: {left:?}");
 }
@@ -82,9 +82,9 @@ fn a_killed_write_leaves_no_partial_file_under_the_final_name() {
     // Kill it once the temporary file holds data: the write is under way.
     let started = std::time::Instant::now();
     let writing = |cli: &Cli| {
-        cli.files()
-            .iter()
-            .any(|f| f.starts_with(".mcube-") && std::fs::metadata(cli.path(f)).is_ok_and(|m| m.len() > 0))
+        cli.files().iter().any(|f| {
+            f.starts_with(".mesh.stl.mcube-") && std::fs::metadata(cli.path(f)).is_ok_and(|m| m.len() > 0)
+        })
     };
     while !writing(&cli) {
         if let Some(status) = child.try_wait().unwrap() {
@@ -102,5 +102,8 @@ fn a_killed_write_leaves_no_partial_file_under_the_final_name() {
     }
     assert!(!cli.path("mesh.stl").exists(), "a partial mesh.stl");
     let left: Vec<String> = cli.files().into_iter().filter(|f| f != "gyroid.raw").collect();
-    assert!(left.len() == 1 && left[0].starts_with(".mcube-") && left[0].ends_with(".part"), "{left:?}");
+    assert!(
+        left.len() == 1 && left[0].starts_with(".mesh.stl.mcube-") && left[0].ends_with(".part"),
+        "{left:?}"
+    );
 }

@@ -20,7 +20,7 @@ use std::path::PathBuf;
     version,
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true,
-    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 12000 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl\n  mcube segmentation.nii.gz --labels --label-names names.txt -o organs/\n\nExit codes:\n  0  success (a mesh that failed its check without --strict is written, with a warning)\n  1  runtime failure: unreadable input, iso outside the data, unwritable output\n  2  usage error\n  3  the mesh failed the validation gate under --strict (no file is kept)"
+    after_help = "Examples:\n  mcube scan/ --iso 300 -o bone.stl\n  mcube info scan/\n  mcube head.nii.gz --iso 300 -o bone.stl\n  mcube ct.raw --dims 512,512,400 --dtype i16 --spacing 0.8,0.8,1 --iso 300 -o bone.stl\n  mcube CThead/ --dims 256,256 --dtype i16 --endian big --spacing 1,1,2 --iso 1150 -o head.stl\n  mcube slices/ --spacing 0.05,0.05,0.05 --iso 12000 -o sample.stl\n  mcube head.nii.gz --iso -500 --frame ras -o skin.ply\n  mcube scan/ --iso 300 --preset print -o skull.stl\n  mcube segmentation.nii.gz --labels --label-names names.txt -o organs/\n\nExit codes (mcube info uses the same):\n  0    success: the mesh was written and passed its check\n  1    the input cannot be read or understood, or lacks what was asked for (a label, a series)\n  2    usage error: options that do not fit each other or the input, the same file named twice\n  3    the mesh failed its check: written for inspection, or with --strict not kept\n  4    the mesh or the report cannot be written (checked before the input is read)\n  5    no surface at this iso, or no label in a label map (--allow-empty writes an empty mesh)\n  130  interrupted by SIGINT (143 SIGTERM, 129 SIGHUP); no partial file is left\nWith --report, every outcome writes a report, a failed run too (docs/report.md)."
 )]
 pub struct Args {
     /// List a DICOM folder's series, or make the man page or shell completions, instead of
@@ -59,6 +59,11 @@ pub struct Args {
     /// Output format, instead of the one the extension of OUT names (binary unless --ascii).
     #[arg(long, value_name = "FORMAT", value_parser = output_formats())]
     pub format: Option<String>,
+
+    /// Write binary output (-o - with a binary format) even when standard output is a
+    /// terminal.
+    #[arg(short = 'f', long)]
+    pub force: bool,
 
     /// Write text instead of binary: ASCII STL or ASCII PLY (OBJ is always text).
     #[arg(long)]
@@ -175,6 +180,12 @@ pub struct Args {
     #[arg(long, value_name = "FILE", help_heading = "Label maps")]
     pub label_names: Option<PathBuf>,
 
+    /// The most labels a label run meshes: a map with more is refused before anything is
+    /// written (an intensity image such as a CT read with --labels has thousands).
+    #[arg(long, value_name = "N", default_value_t = mcube::pipeline::DEFAULT_MAX_LABELS,
+          help_heading = "Label maps")]
+    pub max_labels: usize,
+
     /// Worker threads (default: one per core). The output is the same for any count.
     #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
@@ -241,6 +252,37 @@ pub struct Args {
     pub header_bytes: u64,
 }
 
+/// Parses the command line. Help and the version print and exit 0; a usage error prints
+/// one line, the first of clap's message, and a hint, and exits 2.
+pub fn parse() -> Args {
+    match Args::try_parse() {
+        Ok(args) => args,
+        Err(e) if !e.use_stderr() => e.exit(),
+        Err(e) => {
+            let text = e.render().to_string();
+            let mut lines = text.lines();
+            let first = lines.next().unwrap_or_default();
+            let mut line = first.strip_prefix("error: ").unwrap_or(first).to_string();
+            // "the following required arguments were not provided:" lists them below.
+            if line.ends_with(':') {
+                let listed: Vec<&str> =
+                    lines.clone().take_while(|l| l.starts_with(' ')).map(str::trim).collect();
+                line = format!("{} {}", line.trim_end_matches(':'), listed.join(", "));
+            }
+            // clap's tip on a misspelt flag names the flag meant; its others do not help.
+            let tip = lines
+                .filter_map(|l| l.trim().strip_prefix("tip: "))
+                .find(|t| t.contains("similar"))
+                .map(|t| format!("; {t}"));
+            super::terminal::say(format_args!(
+                "{line}{} (mcube --help lists the options)",
+                tip.unwrap_or_default()
+            ));
+            std::process::exit(2);
+        }
+    }
+}
+
 /// Subcommands.
 #[derive(Subcommand, Debug)]
 pub enum Command {
@@ -256,6 +298,9 @@ pub enum Command {
         /// Print JSON (for scripts) instead of a table.
         #[arg(long)]
         json: bool,
+        /// Also show each series' SeriesInstanceUID (what --series takes as a prefix).
+        #[arg(short = 'v', long)]
+        verbose: bool,
     },
     /// Write the man page or a shell completion script to standard output.
     Generate {

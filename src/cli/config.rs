@@ -7,6 +7,7 @@ use mcube::io::{
 };
 use mcube::mesh::{SelectOptions, SmoothOptions, DEFAULT_PASS_BAND};
 use mcube::pipeline::{Decimation, LabelSelection, Prep, Settings};
+use std::io::IsTerminal;
 use std::path::PathBuf;
 
 /// Where the mesh goes.
@@ -61,9 +62,8 @@ fn output_format(output: &Output, format: Option<&str>, ascii: bool) -> Result<M
         (Some(f), _) => f.to_string(),
         // A stream, a device or a named pipe (/dev/null, a FIFO) has no extension: STL.
         (None, Output::Stdout) => "stl".into(),
-        (None, Output::File(path)) if std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir()) => {
-            "stl".into()
-        }
+        // A folder is refused by the run as an output that cannot be written (exit 4).
+        (None, Output::File(path)) if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) => "stl".into(),
         (None, Output::File(path)) => {
             let ext = path.extension().and_then(|e| e.to_str()).unwrap_or_default();
             if mcube::io::format_for(ext, false).is_none() {
@@ -136,6 +136,9 @@ fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
 /// The label run from --labels, --label, --label-names and -o; `None` without them.
 fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
     if !(args.labels || args.label.is_some() || args.label_names.is_some()) {
+        if args.max_labels != mcube::pipeline::DEFAULT_MAX_LABELS {
+            return Err("--max-labels limits a label run; give --labels too".into());
+        }
         return Ok(None);
     }
     let refused = [
@@ -161,7 +164,11 @@ fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
             }
             Some(p) => p,
         };
-    let selection = LabelSelection { only: args.label.take(), names_file: args.label_names.take() };
+    let selection = LabelSelection {
+        only: args.label.take(),
+        names_file: args.label_names.take(),
+        max_labels: args.max_labels,
+    };
     Ok(Some(LabelRequest { selection, folder }))
 }
 
@@ -294,8 +301,16 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             format.extension().to_ascii_uppercase()
         ));
     }
+    let to_terminal = output == Output::Stdout && labels.is_none() && !args.estimate && !format.text();
+    if to_terminal && !args.force && std::io::stdout().is_terminal() {
+        return Err(format!(
+            "-o - would write {} to the terminal; redirect standard output (-o - > mesh.{}, or into a pipe), or pass --force",
+            format.name(),
+            format.extension()
+        ));
+    }
     let report = args.report.map(|p| if p.as_os_str() == "-" { Output::Stdout } else { Output::File(p) });
-    if report == Some(Output::Stdout) && output == Output::Stdout {
+    if report == Some(Output::Stdout) && output == Output::Stdout && !args.estimate {
         return Err(
             "--report - and -o - would both write to standard output; send one of them to a file".into()
         );

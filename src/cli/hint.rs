@@ -42,6 +42,7 @@ fn for_read_error(e: &ReadError) -> Option<String> {
             format!("; if the file has a header of {n} bytes, pass --header-bytes {n}")
         }
         ReadError::DicomSeriesNotFound { .. } => "; name one with --series".to_string(),
+        ReadError::DicomSeriesAmbiguous { .. } => "; give more of the UID, or the series number".to_string(),
         ReadError::DicomMixedSeries { choices: [a, b], .. } => format!(" (--series {a} or --series {b})"),
         ReadError::DicomGap { .. } => {
             "; pass --allow-gaps to mesh across the gap on the true positions".to_string()

@@ -4,9 +4,10 @@
 //! pixel spacing, slice steps, tilt, transfer syntax, and with --stats the value range
 //! after rescale), the default choice marked, then the skipped files by reason.
 
-use anyhow::Context;
 use mcube::io::dicom::{self, Candidate, Scan};
+use mcube::pipeline::{self, Status};
 use serde_json::json;
+use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
 
@@ -40,24 +41,32 @@ fn error_chain(e: &dyn std::error::Error) -> String {
     s
 }
 
-/// Runs `mcube info`.
-///
-/// # Errors
-/// The folder cannot be read or holds no DICOM image.
-pub fn info(input: &Path, stats: bool, json: bool) -> anyhow::Result<ExitCode> {
+/// Runs `mcube info`: exit 1 when the folder cannot be read or holds no DICOM image, 4 when
+/// standard output cannot take the listing (the run's table of exit codes).
+pub fn info(input: &Path, stats: bool, json: bool, verbose: bool) -> ExitCode {
     // Decoding for --stats allocates what the series declares: within what is free.
     mcube::io::set_memory_limit(mcube::io::available_memory().unwrap_or(u64::MAX));
-    let scan = dicom::scan(input, &|_, _| {})
-        .with_context(|| format!("cannot list the DICOM series in {}", input.display()))?;
+    let scan = match dicom::scan(input, &|_, _| {}) {
+        Ok(scan) => scan,
+        // The reader's error names the file.
+        Err(e) => {
+            super::terminal::say(format_args!("cannot list the DICOM series: {}", pipeline::message(&e)));
+            return super::exit_code(Status::Input);
+        }
+    };
     let chosen = dicom::choose(&scan, None).ok();
     let stats: Vec<Stats> =
         scan.candidates.iter().map(|c| if stats { stats_of(c) } else { Stats::None }).collect();
-    let text = if json { to_json(&scan, chosen, &stats) } else { to_table(&scan, chosen, &stats) };
+    let text = if json { to_json(&scan, chosen, &stats) } else { to_table(&scan, chosen, &stats, verbose) };
     // The table holds text from the files (descriptions, names): escaped line by line.
     let text =
         if json { text } else { text.lines().map(|l| super::terminal::escape_controls(l) + "\n").collect() };
-    print!("{text}");
-    Ok(ExitCode::SUCCESS)
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        super::terminal::say(format_args!("cannot write the listing to standard output: {e}"));
+        return super::exit_code(Status::Output);
+    }
+    ExitCode::SUCCESS
 }
 
 /// The candidate's transfer syntaxes by name, each marked when its slices cannot be decoded.
@@ -88,7 +97,7 @@ fn problem(c: &Candidate, uid: &str) -> Option<&'static str> {
     c.slices.iter().filter(|s| s.transfer_syntax == uid).find_map(dicom::decode_problem)
 }
 
-fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
+fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats], verbose: bool) -> String {
     let mut rows: Vec<Vec<String>> = vec![[
         "",
         "series",
@@ -105,6 +114,9 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
     .collect()];
     if stats.iter().any(|s| !matches!(s, Stats::None)) {
         rows[0].push("values".to_string());
+    }
+    if verbose {
+        rows[0].push("series instance UID".to_string());
     }
     for (i, c) in scan.candidates.iter().enumerate() {
         let positions = c.positions();
@@ -144,18 +156,22 @@ fn to_table(scan: &Scan, chosen: Option<usize>, stats: &[Stats]) -> String {
         ];
         match &stats[i] {
             Stats::None => {}
-            Stats::Range(lo, hi) => row.push(format!("{lo}..{hi}")),
+            Stats::Range(lo, hi) => row.push(format!("{lo} to {hi}")),
             Stats::Error(e) => row.push(format!("error: {e}")),
+        }
+        if verbose {
+            row.push(c.series_uid.clone());
         }
         rows.push(row);
     }
     let widths: Vec<usize> =
         (0..rows[0].len()).map(|k| rows.iter().map(|r| r[k].chars().count()).max().unwrap_or(0)).collect();
+    let plural = |n: usize, one: &str, many: &str| format!("{n} {}", if n == 1 { one } else { many });
     let mut out = format!(
-        "{}: {} files, {} candidate volumes\n",
+        "{}: {}, {}\n",
         scan.root.display(),
-        scan.files,
-        scan.candidates.len()
+        plural(scan.files, "file", "files"),
+        plural(scan.candidates.len(), "candidate volume", "candidate volumes")
     );
     for r in &rows {
         let cells: Vec<String> = r.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect();

@@ -15,13 +15,13 @@ mod config;
 mod generate;
 mod hint;
 mod info;
+mod signals;
 pub mod terminal;
 
-use anyhow::Context;
 use config::{Destination, Output, Request};
 use indicatif::{ProgressBar, ProgressStyle};
 use mcube::io::Frame;
-use mcube::pipeline::{self, Job, Observer, Outcome, Summary, Target};
+use mcube::pipeline::{self, Job, Observer, Outcome, Status, Summary, Target};
 use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -105,40 +105,64 @@ fn bar(quiet: bool, frame: Frame) -> Bar {
     Bar { bar, quiet, frame }
 }
 
-/// Runs the command. `Ok` carries the exit code; `Err` is a runtime failure (exit 1).
-///
-/// # Errors
-/// Any pipeline error, with the step that failed as context and the advice that names a
-/// flag.
-pub fn run(args: args::Args) -> anyhow::Result<ExitCode> {
+/// The exit code of each class of outcome (the man page and `--help` list them; so does
+/// docs/reliability.md). An interrupted run exits with 128 + the signal's number, as a
+/// shell reports a process killed by it.
+pub fn exit_code(status: Status) -> ExitCode {
+    ExitCode::from(match status {
+        Status::Ok => 0,
+        Status::Input => 1,
+        Status::Usage => 2,
+        Status::CheckFailed => 3,
+        Status::Output => 4,
+        Status::NoSurface => 5,
+        Status::Interrupted => signals::exit_status(),
+        _ => 1,
+    })
+}
+
+/// Runs the command and says how it ended.
+pub fn run(args: args::Args) -> ExitCode {
     match args.command {
         Some(args::Command::Generate { what, shell }) => {
             let stdout = std::io::stdout();
             let mut out = stdout.lock();
-            generate::generate(what, shell, &mut out).context("failed to write to standard output")?;
-            return Ok(ExitCode::SUCCESS);
+            if let Err(e) = generate::generate(what, shell, &mut out) {
+                say!("cannot write to standard output: {e}");
+                return exit_code(Status::Output);
+            }
+            return ExitCode::SUCCESS;
         }
-        Some(args::Command::Info { input, stats, json }) => return info::info(&input, stats, json),
+        Some(args::Command::Info { input, stats, json, verbose }) => {
+            return info::info(&input, stats, json, verbose)
+        }
         None => {}
     }
     let request = match config::request(args) {
         Ok(r) => r,
         Err(message) => {
             say!("{message}");
-            return Ok(ExitCode::from(2));
+            return exit_code(Status::Usage);
         }
     };
     if !request.quiet {
         let _ = log::set_logger(&LOGGER).map(|()| log::set_max_level(log::LevelFilter::Info));
     }
+    signals::install();
     let pool = {
         let mut builder = rayon::ThreadPoolBuilder::new();
         if let Some(n) = request.threads {
             builder = builder.num_threads(n);
         }
-        builder.build().context("failed to start the worker threads")?
+        builder.build()
     };
-    pool.install(|| mesh(&request))
+    match pool {
+        Ok(pool) => pool.install(|| mesh(&request)),
+        Err(e) => {
+            say!("cannot start the worker threads: {e}");
+            exit_code(Status::Input)
+        }
+    }
 }
 
 /// The job the request describes: its input, where the mesh and the report go, and the
@@ -158,7 +182,7 @@ fn job(request: &Request) -> Job {
 }
 
 /// Runs the job through the pipeline and prints its outcome.
-fn mesh(request: &Request) -> anyhow::Result<ExitCode> {
+fn mesh(request: &Request) -> ExitCode {
     let started = Instant::now();
     let settings = &request.settings;
     let observer = bar(request.quiet, settings.frame);
@@ -168,49 +192,47 @@ fn mesh(request: &Request) -> anyhow::Result<ExitCode> {
     }
     let outcome = match result {
         Ok(outcome) => outcome,
-        // A closed pipe (mcube ... -o - | head) is the reader's choice, not a failure.
-        Err(pipeline::Error::Stream(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => {
-            return Ok(ExitCode::SUCCESS)
+        Err(e) => {
+            say!("{}", explain(&e, &request.input));
+            return exit_code(e.status());
         }
-        Err(e) => return Err(explain(e, &request.input)),
     };
     let seconds = started.elapsed().as_secs_f64();
     match outcome {
-        Outcome::Labels(summary) => Ok(print_labels(request, &summary, seconds)),
-        Outcome::Mesh(outcome) => Ok(print_mesh(request, &outcome, seconds)),
-        _ => Ok(ExitCode::SUCCESS),
+        Outcome::Labels(summary) => print_labels(request, &summary, seconds),
+        Outcome::Mesh(outcome) => print_mesh(request, &outcome, seconds),
+        _ => ExitCode::SUCCESS,
     }
 }
 
-/// A pipeline error as the command says it: the step that failed, the error chain, and the
-/// advice when it names a flag.
-fn explain(e: pipeline::Error, input: &std::path::Path) -> anyhow::Error {
+/// A pipeline error as the command says it: one line with the step that failed, the error
+/// chain, and the advice when it names a flag.
+fn explain(e: &pipeline::Error, input: &std::path::Path) -> String {
     use pipeline::Error as E;
-    // The wrapper variants say only what the step says; their chain starts at the cause.
-    let (step, first): (String, &dyn std::error::Error) = match &e {
-        E::Stream(cause) | E::ReportStream(cause) => {
-            let what = if matches!(e, E::Stream(_)) { "the mesh" } else { "the report" };
-            (format!("cannot write {what} to standard output"), cause)
+    match e {
+        E::Stream { written, source } if source.kind() == std::io::ErrorKind::BrokenPipe => {
+            return format!("standard output closed after {written} bytes; the mesh is incomplete");
         }
+        E::Interrupted => return format!("interrupted by {}; no partial file was left", signals::name()),
+        _ => {}
+    }
+    // The wrapper variants say only what the step says; their chain starts at the cause.
+    let (step, first): (String, &dyn std::error::Error) = match e {
+        E::Stream { source, .. } => ("cannot write the mesh to standard output".to_string(), source),
+        E::ReportStream(cause) => ("cannot write the report to standard output".to_string(), cause),
         E::Report(cause) => ("cannot write the report".to_string(), cause),
         E::LabelNames(cause) => ("cannot read the label names".to_string(), cause),
-        _ => (step_of(&e, input), &e),
+        _ => (step_of(e, input), e),
     };
-    // One line: the step, then each error of the chain, then the advice.
-    let mut line = step;
-    let mut cause = Some(first);
-    while let Some(c) = cause {
-        line += &format!(": {c}");
-        cause = c.source();
-    }
-    line += &hint::for_error(&e).unwrap_or_default();
-    anyhow::Error::msg(line)
+    format!("{step}: {}{}", pipeline::message(first), hint::for_error(e).unwrap_or_default())
 }
 
 /// The step a pipeline error happened in, as the command names it.
 fn step_of(e: &pipeline::Error, input: &std::path::Path) -> String {
     use pipeline::Error as E;
     match e {
+        E::OutputIsInput { .. } | E::SameOutput { .. } => "refusing to write".to_string(),
+        E::OutputKind { .. } => "cannot write there".to_string(),
         E::Read(_) | E::MissingRawLayout { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
             "cannot read the input volume".to_string()
         }
@@ -222,7 +244,8 @@ fn step_of(e: &pipeline::Error, input: &std::path::Path) -> String {
     }
 }
 
-/// The outcome of a label run: a line per label, a total, exit 3 when the gate refused any.
+/// The outcome of a label run: a line per label, a total; exit 3 when any mesh failed its
+/// check (refused under --strict, else written with its defects), whatever --quiet says.
 fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f64) -> ExitCode {
     let settings = &request.settings;
     if !request.quiet {
@@ -230,22 +253,29 @@ fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f
             say!("{}", label_line(l, settings.frame));
         }
         say!(
-            "{} of {} labels meshed into {} ({}), {seconds:.2} s",
+            "{} of {} meshed into {} ({}), {seconds:.2} s",
             summary.labels.len() - summary.refused.len(),
-            summary.labels_present,
+            count(summary.labels_present, "label", "labels"),
             summary.folder.display(),
             settings.format.name(),
         );
     }
+    let list = |labels: Vec<i64>| labels.iter().map(i64::to_string).collect::<Vec<_>>().join(", ");
     if !summary.refused.is_empty() {
-        let refused: Vec<String> = summary.refused.iter().map(i64::to_string).collect();
         say!(
             "the validation gate refused the meshes of labels {}; --strict kept no file for them",
-            refused.join(", ")
+            list(summary.refused.clone())
         );
-        return ExitCode::from(3);
     }
-    ExitCode::SUCCESS
+    let defective: Vec<i64> =
+        summary.labels.iter().filter(|l| l.kept && !l.summary.defects.is_empty()).map(|l| l.label).collect();
+    if !defective.is_empty() {
+        say!(
+            "the meshes of labels {} failed their check; they were written for inspection (--strict keeps no file)",
+            list(defective)
+        );
+    }
+    exit_code(Outcome::Labels(summary.clone()).status())
 }
 
 /// "label 3 (liver): 1234 triangles, volume 1.234 mL, closed yes, ... -> organs/liver.stl".
@@ -277,12 +307,17 @@ fn label_line(l: &pipeline::LabelResult, frame: Frame) -> String {
     )
 }
 
-/// The outcome of a single-mesh run: the estimate, or the refusal (exit 3), or the verbose
-/// lines, a warning for defects and the summary line.
+/// The outcome of a single-mesh run: the estimate, or the refusal, or the verbose lines, a
+/// failed check and the summary line. A failed check exits 3 whatever --quiet says.
 fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) -> ExitCode {
     let summary = &outcome.summary;
     if let Some(refusal) = &outcome.refused {
-        return gate_failed(refusal);
+        say!(
+            "the mesh failed its check after {} ({}); --strict kept no output",
+            refusal.after,
+            refusal.defects.join(", ")
+        );
+        return exit_code(Status::CheckFailed);
     }
     if let Some(estimate) = &outcome.estimate {
         print_estimate(summary, estimate);
@@ -302,15 +337,22 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
             say!("centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex");
         }
     }
-    // Without capping, objects cut by the border are open by request; all else must hold.
-    if !summary.defects.is_empty() {
-        log::warn!(
-            "the mesh failed its check: {} (please report this with the input; --strict makes it an error)",
-            summary.defects.join(", ")
-        );
-    }
     if !request.quiet {
         say!("{}", summary_line(summary, request.settings.frame, seconds));
+    }
+    // Without capping, objects cut by the border are open by request; all else must hold.
+    if !summary.defects.is_empty() {
+        let written = match &request.destination {
+            Destination::Mesh(Output::File(path)) => {
+                format!("it was written to {} for inspection", path.display())
+            }
+            _ => "it was written for inspection".to_string(),
+        };
+        say!(
+            "the mesh failed its check: {}; {written} (--strict keeps no file; please report this with the input)",
+            summary.defects.join(", ")
+        );
+        return exit_code(Status::CheckFailed);
     }
     ExitCode::SUCCESS
 }
@@ -323,16 +365,6 @@ fn print_estimate(summary: &Summary, estimate: &[mcube::io::SizeEstimate]) {
         let how = if e.exact { "exact" } else { "estimated" };
         println!("{:<11} {:>13} bytes ({mib:.1} MiB, {how})", e.format.name(), e.bytes);
     }
-}
-
-/// The exit for a mesh that failed the validation gate under --strict: the reason, code 3.
-fn gate_failed(refusal: &pipeline::Refusal) -> ExitCode {
-    say!(
-        "the mesh failed the validation gate after {} ({}); --strict kept no output",
-        refusal.after,
-        refusal.defects.join(", ")
-    );
-    ExitCode::from(3)
 }
 
 /// "1 vertex", "3 vertices".
@@ -353,7 +385,7 @@ fn input_line(s: &Summary) -> String {
     let [x, y, z] = s.dims;
     let [sx, sy, sz] = s.spacing_mm;
     format!(
-        "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {}..={}, iso {}",
+        "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {} to {}, iso {}",
         s.sample_type, s.value_range.0, s.value_range.1, s.iso
     )
 }
@@ -379,8 +411,22 @@ fn stage_line(r: &pipeline::StageRecord, frame: Frame) -> String {
                 .map(|v| format!("{} {}", count(v), v.describe()))
                 .collect();
             let dropped = if dropped.is_empty() { "none".to_string() } else { dropped.join(", ") };
+            // A part is an outer surface with the walls of its cavities: say which are which.
+            let parts: std::collections::BTreeSet<usize> =
+                list.iter().filter(|s| s.verdict == Verdict::Kept).map(|s| s.part).collect();
+            let walls = count(Verdict::Kept) - parts.len();
+            let what = if walls == 0 {
+                self::count(parts.len(), "part", "parts")
+            } else {
+                format!(
+                    "{}: {} and {}",
+                    self::count(parts.len(), "part", "parts"),
+                    self::count(parts.len(), "outer surface", "outer surfaces"),
+                    self::count(walls, "cavity wall", "cavity walls")
+                )
+            };
             format!(
-                "components: kept {} of {} ({before} -> {after} triangles); dropped: {dropped}",
+                "components: kept {} of {} ({what}; {before} -> {after} triangles); dropped: {dropped}",
                 count(Verdict::Kept),
                 list.len()
             )
@@ -434,16 +480,19 @@ fn summary_line(s: &Summary, frame: Frame, seconds: f64) -> String {
     };
     let checks = match &s.findings {
         Some(r) => format!(
-            "closed {}, manifold {}, oriented {}, {} components",
+            "closed {}, manifold {}, oriented {}, clean {}, {}, check {}",
             yes_no(r.is_closed()),
             yes_no(r.is_manifold()),
             yes_no(r.is_oriented()),
-            r.components
+            yes_no(r.is_clean()),
+            count(r.components, "component", "components"),
+            if s.defects.is_empty() { "passed" } else { "FAILED" }
         ),
         None => "not checked".to_string(),
     };
     format!(
-        "{} triangles, {} vertices, area {area}, volume {volume}, {checks}, {seconds:.2} s",
-        s.triangle_count, s.vertex_count
+        "{}, {}, area {area}, volume {volume}, {checks}, {seconds:.2} s",
+        count(s.triangle_count, "triangle", "triangles"),
+        count(s.vertex_count, "vertex", "vertices")
     )
 }

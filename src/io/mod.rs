@@ -38,9 +38,10 @@ pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
+pub(crate) use self::write::resolve_links;
 pub use self::write::{
-    estimate_sizes, format_for, write_mesh, write_mesh_counted, write_mesh_file, write_text_file, Written,
-    FORMATS,
+    estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
+    write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, FORMATS,
 };
 pub use crate::volume::SampleType;
 
@@ -255,6 +256,18 @@ pub enum ReadError {
         /// What was found.
         found: String,
     },
+    /// A SeriesInstanceUID prefix that several series share.
+    #[error("{path}: the series choice {asked} is ambiguous: it matches {count} series ({matches})")]
+    DicomSeriesAmbiguous {
+        /// The folder.
+        path: PathBuf,
+        /// What was asked for.
+        asked: String,
+        /// How many series it matches.
+        count: usize,
+        /// Their SeriesInstanceUIDs.
+        matches: String,
+    },
     /// The series choice names no candidate.
     #[error("{path}: no series matches the choice {asked}; there are: {available}")]
     DicomSeriesNotFound {
@@ -447,13 +460,19 @@ pub enum WriteError {
         source: std::io::Error,
     },
     /// The finished file could not be renamed into place.
-    #[error("cannot move the finished mesh into place at {path}")]
+    #[error("cannot move the finished file into place at {path}")]
     Rename {
         /// The target.
         path: PathBuf,
         /// The cause.
         #[source]
         source: std::io::Error,
+    },
+    /// The output is a folder.
+    #[error("{path} is a folder; name a file in it")]
+    IsFolder {
+        /// The output.
+        path: PathBuf,
     },
     /// The mesh has more triangles than the format can count.
     #[error("{path}: {triangles} triangles do not fit in a {format} (binary STL holds at most 4294967295); write PLY or OBJ instead")]

@@ -1,6 +1,7 @@
 //! The formats mcube writes, listed once (`FORMATS`), and how a mesh reaches a file:
-//! the format's writer, through a temporary file in the target folder that is renamed into
-//! place only when complete.
+//! the format's writer, through a temporary file in the target folder (made before any
+//! work, so a missing or read-only folder fails at once) that is renamed into place only
+//! when complete and committed.
 //!
 //! The format modules (`stl.rs`, `ply.rs`, `obj.rs`) stream from the mesh in blocks; none
 //! builds a second copy of it.
@@ -9,7 +10,7 @@ use super::format::{MeshFormat, MeshOut, SizeEstimate};
 use super::placement::Placement;
 use super::WriteError;
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Every output format, one line each, in the order `estimate_sizes` lists them.
 pub const FORMATS: &[MeshFormat] =
@@ -71,55 +72,53 @@ pub fn estimate_sizes(
         .collect()
 }
 
-/// Writes `mesh` in `format` to `path`, through a temporary file in the same folder that is
-/// renamed into place only once complete and only if `keep()` then says yes (the
-/// validation gate); otherwise it is removed.
+/// Writes `mesh` in `format` into `file` (made by `OutputFile::prepare`), completely, to
+/// disk; the result goes into place when committed.
 ///
 /// # Errors
-/// `CreateFile` when the folder is not writable, `WriteFile`, `Rename`, `TooManyTriangles`.
-pub fn write_mesh_file<'a>(
+/// `WriteFile`; `TooManyTriangles` before anything is written.
+pub fn write_mesh_to<'a>(
     mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
     placement: &Placement,
-    path: &Path,
-    keep: impl FnOnce() -> bool,
-) -> Result<Written, WriteError> {
+    file: OutputFile,
+) -> Result<Pending, WriteError> {
     let mesh = mesh.into();
     if mesh.mesh.triangle_count() as u64 > format.max_triangles() {
         return Err(WriteError::TooManyTriangles {
-            path: path.to_path_buf(),
+            path: file.target().to_path_buf(),
             triangles: mesh.mesh.triangle_count(),
             format: format.name(),
         });
     }
-    write_atomically(path, |w| write_mesh(mesh, format, placement, w), keep)
+    file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable(w)))
 }
 
-/// Writes `text` to `path` through a temporary file renamed into place (for reports).
+/// Writes `text` to `path` through a temporary file renamed into place.
 ///
 /// # Errors
-/// As `write_mesh_file`.
+/// As `OutputFile::prepare`, `OutputFile::write` and `Pending::commit`.
 pub fn write_text_file(path: &Path, text: &str) -> Result<(), WriteError> {
-    write_atomically(path, |w| w.write_all(text.as_bytes()), || true).map(|_| ())
+    OutputFile::prepare(path)?.write(|w| w.write_all(text.as_bytes()))?.commit().map(|_| ())
 }
 
 /// `write_mesh` to a stream, returning the bytes written.
 ///
 /// # Errors
-/// What `out` returns.
+/// What `out` returns, with the bytes it had taken before.
 pub fn write_mesh_counted<'a>(
     mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
     placement: &Placement,
     out: &mut dyn Write,
-) -> std::io::Result<u64> {
+) -> Result<u64, (std::io::Error, u64)> {
     let mesh = mesh.into();
-    counted(out, |w| write_mesh(mesh, format, placement, w))
+    counted(out, |w| write_mesh(mesh, format, placement, &mut Stoppable(w)))
 }
 
 /// Follows symbolic links (up to 40) to the path that will really be written, so that the
 /// rename replaces the link's target, not the link.
-fn resolve_links(path: &Path) -> std::path::PathBuf {
+pub(crate) fn resolve_links(path: &Path) -> std::path::PathBuf {
     let mut p = path.to_path_buf();
     for _ in 0..40 {
         match std::fs::symlink_metadata(&p) {
@@ -134,19 +133,53 @@ fn resolve_links(path: &Path) -> std::path::PathBuf {
     p
 }
 
-/// What a file write did.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Written {
-    /// Bytes written.
-    pub bytes: u64,
-    /// Whether the file was kept (renamed into place); `false` when `keep` refused it.
-    pub kept: bool,
-}
-
 /// Counts the bytes that pass through.
 struct Counting<'a> {
     inner: &'a mut dyn Write,
     bytes: u64,
+}
+
+/// Set by `request_stop`.
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Asks every mesh write of this process to stop: the next block a writer hands on fails
+/// (`stop_requested` then tells why), and the pipeline stops at its next stage. For a
+/// signal handler.
+pub fn request_stop() {
+    STOP.store(true, std::sync::atomic::Ordering::SeqCst);
+}
+
+/// Whether `request_stop` was called.
+pub fn stop_requested() -> bool {
+    STOP.load(std::sync::atomic::Ordering::SeqCst)
+}
+
+/// The error a writer gets once a stop was requested. Not `ErrorKind::Interrupted`, which
+/// `write_all` retries.
+fn stopped() -> std::io::Error {
+    std::io::Error::other("stopped on request")
+}
+
+/// A mesh writer's output, which fails once a stop was requested (a report is still
+/// written after that, so the check is here and not in `Counting`).
+struct Stoppable<'a>(&'a mut dyn Write);
+
+impl Write for Stoppable<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if stop_requested() {
+            return Err(stopped());
+        }
+        self.0.write(buf)
+    }
+    fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
+        if stop_requested() {
+            return Err(stopped());
+        }
+        self.0.write_all(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush()
+    }
 }
 
 impl Write for Counting<'_> {
@@ -165,71 +198,211 @@ impl Write for Counting<'_> {
     }
 }
 
-/// Runs `write` on `out`, returning the bytes it wrote.
+/// Runs `write` on `out`, returning the bytes it wrote; on failure, the error and the bytes
+/// written before it.
 pub(super) fn counted(
     out: &mut dyn Write,
     write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-) -> std::io::Result<u64> {
+) -> Result<u64, (std::io::Error, u64)> {
     let mut counting = Counting { inner: out, bytes: 0 };
-    write(&mut counting)?;
-    Ok(counting.bytes)
+    match write(&mut counting) {
+        Ok(()) => Ok(counting.bytes),
+        Err(e) => Err((e, counting.bytes)),
+    }
 }
 
-/// Runs `write` on a temporary file next to `path`; once it is complete, asks `keep` and
-/// renames the file to `path` only if it says yes, else removes it. On failure the
-/// temporary file is removed. A path that is a device, a FIFO or a socket (`/dev/null`,
-/// `/dev/stdout`, a named pipe) is written directly (renaming over it would replace the
-/// special file with a regular one), so there `keep` cannot withdraw what was written.
-/// Symbolic links are followed.
-pub(super) fn write_atomically(
-    path: &Path,
-    write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
-    keep: impl FnOnce() -> bool,
-) -> Result<Written, WriteError> {
-    let special = std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir());
-    if special {
-        let write_error = |source| WriteError::WriteFile { path: path.to_path_buf(), source };
-        let file = std::fs::OpenOptions::new().write(true).open(path).map_err(write_error)?;
+/// The temporary files of this process not yet committed or removed, for `remove_temp_files`.
+static TEMP_FILES: std::sync::Mutex<Vec<PathBuf>> = std::sync::Mutex::new(Vec::new());
+
+fn temp_files() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    TEMP_FILES.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Removes every temporary file this process has open and not committed (for a signal
+/// handler: an interrupted run leaves no `.part` file behind). Returns how many it removed.
+/// Their writers fail at their next write or at the rename.
+pub fn remove_temp_files() -> usize {
+    let mut files = temp_files();
+    let removed = files.iter().filter(|p| std::fs::remove_file(p).is_ok()).count();
+    files.clear();
+    removed
+}
+
+/// The name of the temporary file for `target`: `.NAME.mcube-PID.part` in its folder, so a
+/// file left by a killed process is recognisably mcube's and, once that process is gone,
+/// stale (docs/reliability.md says how to clean them).
+pub fn temp_name(target: &Path) -> PathBuf {
+    let name = target.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    let temp = format!(".{name}.mcube-{}.part", std::process::id());
+    target.with_file_name(temp)
+}
+
+/// A temporary file beside its target, removed when dropped unless it was renamed into
+/// place.
+struct TempFile {
+    path: PathBuf,
+}
+
+impl TempFile {
+    /// Creates `temp_name(target)`, private (0600) until committed. A file of that name
+    /// already there was left by an earlier process with this process's id (ids are
+    /// reused), so it is stale and replaced.
+    fn create(target: &Path) -> std::io::Result<(TempFile, std::fs::File)> {
+        let path = temp_name(target);
+        let open = || {
+            let mut options = std::fs::OpenOptions::new();
+            options.write(true).create_new(true);
+            #[cfg(unix)]
+            std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+            options.open(&path)
+        };
+        let file = match open() {
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                std::fs::remove_file(&path)?;
+                open()?
+            }
+            other => other?,
+        };
+        temp_files().push(path.clone());
+        Ok((TempFile { path }, file))
+    }
+
+    /// Renames the file to `target`, with ordinary permissions.
+    fn persist(mut self, target: &Path) -> std::io::Result<()> {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let _ = std::fs::set_permissions(&self.path, std::fs::Permissions::from_mode(0o644));
+        }
+        std::fs::rename(&self.path, target)?;
+        forget(&self.path);
+        self.path = PathBuf::new();
+        Ok(())
+    }
+}
+
+/// Takes `path` off the list `remove_temp_files` works from.
+fn forget(path: &Path) {
+    let mut files = temp_files();
+    if let Some(i) = files.iter().position(|p| p == path) {
+        files.swap_remove(i);
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        if !self.path.as_os_str().is_empty() {
+            let _ = std::fs::remove_file(&self.path);
+            forget(&self.path);
+        }
+    }
+}
+
+/// Where a file output goes, checked before any work: a regular file whose folder was
+/// proven to take files (its temporary file was made and removed at once, so that it is
+/// not there for a folder scan to see), or a device, FIFO or socket (`/dev/null`,
+/// `/dev/stdout`, a named pipe), written directly (renaming over it would replace the
+/// special file with a regular one, so what was written there cannot be withdrawn).
+/// Symbolic links are followed: the rename replaces the link's target.
+pub struct OutputFile {
+    target: PathBuf,
+    special: bool,
+}
+
+impl OutputFile {
+    /// Checks `path` as an output: not a folder, and for a regular file a folder that
+    /// takes files.
+    ///
+    /// # Errors
+    /// `IsFolder` when `path` is a folder; `CreateFile` when its folder is missing or not
+    /// writable.
+    pub fn prepare(path: &Path) -> Result<OutputFile, WriteError> {
+        let metadata = std::fs::metadata(path);
+        if metadata.as_ref().is_ok_and(|m| m.is_dir()) {
+            return Err(WriteError::IsFolder { path: path.to_path_buf() });
+        }
+        if metadata.is_ok_and(|m| !m.is_file()) {
+            return Ok(OutputFile { target: path.to_path_buf(), special: true });
+        }
+        let target = resolve_links(path);
+        let dir = match target.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let create_error =
+            |source| WriteError::CreateFile { path: path.to_path_buf(), dir: dir.clone(), source };
+        if !dir.is_dir() {
+            return Err(create_error(std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder")));
+        }
+        drop(TempFile::create(&target).map_err(create_error)?);
+        Ok(OutputFile { target, special: false })
+    }
+
+    /// The file that will be written (after symbolic links).
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Runs `write` on a temporary file beside the target (or on a special file
+    /// directly), buffered, and makes the data reach the disk; a temporary file is renamed
+    /// into place only when the result is committed.
+    ///
+    /// # Errors
+    /// `CreateFile` when the temporary file cannot be made; `WriteFile` when `write` or the
+    /// flush fails (the temporary file is then removed).
+    pub fn write(
+        self,
+        write: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+    ) -> Result<Pending, WriteError> {
+        let OutputFile { target, special } = self;
+        let write_error = |source| WriteError::WriteFile { path: target.clone(), source };
+        let (file, temp) = if special {
+            (std::fs::OpenOptions::new().write(true).open(&target).map_err(write_error)?, None)
+        } else {
+            let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let (temp, file) = TempFile::create(&target).map_err(|source| WriteError::CreateFile {
+                path: target.clone(),
+                dir: dir.to_path_buf(),
+                source,
+            })?;
+            (file, Some(temp))
+        };
         let mut buffered = std::io::BufWriter::with_capacity(1 << 20, file);
-        let bytes =
-            counted(&mut buffered, write).and_then(|n| buffered.flush().map(|()| n)).map_err(write_error)?;
-        return Ok(Written { bytes, kept: keep() });
+        let bytes = counted(&mut buffered, write).map_err(|(e, _)| write_error(e))?;
+        let file = buffered.into_inner().map_err(|e| write_error(e.into_error()))?;
+        // Data reaches the disk before the name does, so a crash leaves the old file or the new.
+        if temp.is_some() {
+            file.sync_data().map_err(write_error)?;
+        }
+        Ok(Pending { target, temp, bytes })
     }
-    let target = resolve_links(path);
-    let path = target.as_path();
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    if !dir.is_dir() {
-        let source = std::io::Error::new(std::io::ErrorKind::NotFound, "no such folder");
-        return Err(WriteError::CreateFile { path: path.to_path_buf(), dir, source });
+}
+
+/// A file written completely, not yet in place: `commit` renames it to its target; dropping
+/// it removes it (a device or pipe output was written directly and stays written).
+pub struct Pending {
+    target: PathBuf,
+    temp: Option<TempFile>,
+    bytes: u64,
+}
+
+impl Pending {
+    /// Bytes written.
+    pub fn bytes(&self) -> u64 {
+        self.bytes
     }
-    let temp =
-        tempfile::Builder::new().prefix(".mcube-").suffix(".part").tempfile_in(&dir).map_err(|source| {
-            WriteError::CreateFile { path: path.to_path_buf(), dir: dir.clone(), source }
-        })?;
-    let mut buffered = std::io::BufWriter::with_capacity(1 << 20, temp);
-    let bytes = counted(&mut buffered, write)
-        .map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
-    let temp = buffered
-        .into_inner()
-        .map_err(|e| WriteError::WriteFile { path: path.to_path_buf(), source: e.into_error() })?;
-    // Data reaches the disk before the name does, so a crash leaves the old file or the new.
-    temp.as_file()
-        .sync_data()
-        .map_err(|source| WriteError::WriteFile { path: path.to_path_buf(), source })?;
-    if !keep() {
-        return Ok(Written { bytes, kept: false });
+
+    /// Renames the file into place; returns the bytes written.
+    ///
+    /// # Errors
+    /// `Rename`.
+    pub fn commit(self) -> Result<u64, WriteError> {
+        let Pending { target, temp, bytes } = self;
+        if let Some(temp) = temp {
+            temp.persist(&target).map_err(|source| WriteError::Rename { path: target.clone(), source })?;
+        }
+        Ok(bytes)
     }
-    // A temporary file is private (0600); the mesh gets ordinary permissions.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        let _ = temp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644));
-    }
-    temp.persist(path).map_err(|e| WriteError::Rename { path: path.to_path_buf(), source: e.error })?;
-    Ok(Written { bytes, kept: true })
 }
 
 #[cfg(test)]

@@ -1,18 +1,26 @@
 //! The last step: the invariant check, run on a second thread while the mesh is formatted
-//! and written, and the validation gate that decides whether the file is kept.
+//! and written, and the validation gate that decides whether the file is kept. Under
+//! `strict` a refused file is removed before it is renamed into place.
 
 use super::prepare::gate;
 use super::{Error, Observer, Settings, Summary};
 use crate::io::{self, Placement};
 use crate::mesh::{check, Mesh};
 use std::path::Path;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Where the mesh goes.
 pub enum Destination<'a> {
     /// A file, written through a temporary file renamed into place.
     File(&'a Path),
     /// A stream, such as standard output.
+    Stream(&'a mut dyn std::io::Write),
+}
+
+/// Where `stage` writes: a file output made before the work (`run` makes it before loading,
+/// so a bad path fails at once), or a stream.
+pub(crate) enum Sink<'a> {
+    File(io::OutputFile),
     Stream(&'a mut dyn std::io::Write),
 }
 
@@ -33,6 +41,27 @@ pub fn check_and_write(
     destination: Destination<'_>,
     observer: &dyn Observer,
 ) -> Result<(), Error> {
+    let sink = match destination {
+        Destination::File(path) => Sink::File(io::OutputFile::prepare(path)?),
+        Destination::Stream(out) => Sink::Stream(out),
+    };
+    if let Some(pending) = stage(settings, mesh, normals, summary, sink, observer)? {
+        pending.commit()?;
+    }
+    Ok(())
+}
+
+/// `check_and_write` up to the rename: a file's data is written and on disk, and the
+/// pending file is returned for the caller to commit (with the report, in `run`); `None`
+/// for a stream.
+pub(crate) fn stage(
+    settings: &Settings,
+    mesh: &Mesh,
+    normals: Option<&[[f32; 3]]>,
+    summary: &mut Summary,
+    sink: Sink<'_>,
+    observer: &dyn Observer,
+) -> Result<Option<io::Pending>, Error> {
     observer.stage("write");
     let prepared = summary.findings.take();
     let placement = if settings.center {
@@ -51,39 +80,18 @@ pub fn check_and_write(
             (findings, started.elapsed())
         });
         let started = Instant::now();
-        let mut checked = None;
-        let mut join = Some(checker);
-        let mut data_written = None;
-        // Called by the file writer after the data is written, before the rename.
-        let mut keep = || {
-            data_written = Some(started.elapsed());
-            let result = join.take().map(|c| c.join().expect("the mesh checker does not panic"));
-            let passes = result.as_ref().is_none_or(|(r, _)| !settings.strict || gate(r).is_empty());
-            checked = result;
-            passes
-        };
-        let written = match destination {
-            Destination::File(path) => io::write_mesh_file(
-                io::MeshOut { mesh, normals },
-                settings.format,
-                &placement,
-                path,
-                &mut keep,
-            )
-            .map_err(Error::Write),
-            Destination::Stream(out) => {
-                io::write_mesh_counted(io::MeshOut { mesh, normals }, settings.format, &placement, out)
-                    .map_err(Error::Stream)
-                    .map(|bytes| io::Written { bytes, kept: true })
+        let out = io::MeshOut { mesh, normals };
+        let written = match sink {
+            Sink::File(file) => {
+                io::write_mesh_to(out, settings.format, &placement, file).map(Some).map_err(Error::Write)
             }
+            Sink::Stream(stream) => io::write_mesh_counted(out, settings.format, &placement, stream)
+                .map(|_| None)
+                .map_err(|(source, written)| Error::Stream { written, source }),
         };
-        // The time to write the data, not the wait for the checker before the rename.
-        let write_time = data_written.unwrap_or_else(|| started.elapsed());
-        let (findings, check_time) = match (checked, join) {
-            (Some(r), _) => r,
-            (None, Some(c)) => c.join().expect("the mesh checker does not panic"),
-            (None, None) => (None, Duration::ZERO),
-        };
+        // The time to write the data, not the wait for the checker.
+        let write_time = started.elapsed();
+        let (findings, check_time) = checker.join().expect("the mesh checker does not panic");
         (findings, check_time, written, write_time)
     });
     summary.center_offset = settings.center.then_some(placement.offset);
@@ -92,10 +100,12 @@ pub fn check_and_write(
     summary.findings = findings;
     summary.timings.check = check_time;
     summary.timings.write = write_time;
-    summary.bytes_written = written?.bytes;
+    let pending = written?;
+    summary.bytes_written = pending.as_ref().map_or(0, io::Pending::bytes);
     if settings.strict && !defects.is_empty() {
+        // Dropping the pending file removes it.
         let after = summary.prep.last().map_or("extraction", |r| r.kind.describe());
         return Err(Error::GateFailed { after, defects });
     }
-    Ok(())
+    Ok(pending)
 }

@@ -20,8 +20,14 @@ pub enum Error {
     #[error(transparent)]
     Extract(#[from] mc33::Error),
     /// Writing to the output stream failed.
-    #[error("cannot write the mesh to the output stream")]
-    Stream(#[source] std::io::Error),
+    #[error("cannot write the mesh to the output stream after {written} bytes")]
+    Stream {
+        /// Bytes the stream had taken.
+        written: u64,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
     /// Writing the report file failed.
     #[error("cannot write the report")]
     Report(#[source] WriteError),
@@ -89,7 +95,7 @@ pub enum Error {
     },
     /// The iso value lies outside the data.
     #[error(
-        "no surface at iso {}: values span {}..={}; choose an iso from {} up to (not including) {}{}",
+        "no surface at iso {}: values span {} to {}; choose an iso from {} up to (not including) {}{}",
         short(*iso), short(*min), short(*max), short(*min), short(*max),
         if self.looks_like_ct() { " (about 300 for bone and -500 for skin on CT)" } else { "" }
     )]
@@ -122,12 +128,53 @@ pub enum Error {
         /// What was found ("3 boundary edges").
         defects: Vec<String>,
     },
+    /// The output names the input file.
+    #[error("the output {path} is the input file; writing it would destroy the input")]
+    OutputIsInput {
+        /// The output.
+        path: PathBuf,
+    },
+    /// The mesh and the report name the same file.
+    #[error("the mesh and the report would both be written to {path}")]
+    SameOutput {
+        /// The file.
+        path: PathBuf,
+    },
+    /// More labels than the limit: likely an intensity image read as a label map.
+    #[error(
+        "{path} holds {count} labels, more than the limit of {limit}{}",
+        if *negative { "; its values are signed and go below 0, so it looks like an intensity image, not a label map" } else { "" }
+    )]
+    TooManyLabels {
+        /// The input.
+        path: PathBuf,
+        /// Labels found (other than 0).
+        count: usize,
+        /// The limit.
+        limit: usize,
+        /// The map has negative values.
+        negative: bool,
+    },
+    /// The run was asked to stop (`crate::io::request_stop`).
+    #[error("stopped on request (a signal) before it ended")]
+    Interrupted,
     /// The surface came out empty.
     #[error("the surface at iso {} is empty", short(*iso))]
     EmptySurface {
         /// The iso value.
         iso: f64,
     },
+}
+
+/// `error` and its causes on one line, each after ": " (the report's `error.message`).
+pub fn message(error: &dyn std::error::Error) -> String {
+    let mut line = error.to_string();
+    let mut cause = error.source();
+    while let Some(c) = cause {
+        line += &format!(": {c}");
+        cause = c.source();
+    }
+    line
 }
 
 impl Error {

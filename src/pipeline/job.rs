@@ -51,13 +51,11 @@ impl Output {
         Output::File(path.into())
     }
 
-    /// The path the report records: the file or folder, "-" for a stream, `None` for an
-    /// estimate.
-    pub(crate) fn display_path(&self) -> Option<String> {
+    /// The file a file output names.
+    pub(crate) fn file_path(&self) -> Option<&std::path::Path> {
         match self {
-            Output::File(p) | Output::Folder(p) => Some(p.display().to_string()),
-            Output::Stream(_) => Some("-".to_string()),
-            Output::Estimate => None,
+            Output::File(p) => Some(p),
+            _ => None,
         }
     }
 }

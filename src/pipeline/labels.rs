@@ -71,7 +71,9 @@ pub struct LabelsSummary {
 /// The labels to mesh, in order, after checking that each one asked for is present.
 fn chosen(boxes: &[LabelBox], only: Option<&[i64]>) -> Result<Vec<LabelBox>, Error> {
     let Some(only) = only else { return Ok(boxes.to_vec()) };
+    let mut seen = std::collections::HashSet::new();
     only.iter()
+        .filter(|&&label| seen.insert(label))
         .map(|&label| {
             boxes
                 .iter()
@@ -173,7 +175,8 @@ fn file_paths(
 ///
 /// # Errors
 /// `LabelMap` when the volume is not a label map; `NoLabels` when every sample is 0;
-/// `LabelNotFound` for a label asked for that is not there (before anything is written);
+/// `LabelNotFound` for a label asked for that is not there, `TooManyLabels` for more labels
+/// than `selection.max_labels` (both before anything is written);
 /// `CreateFolder`; `Extract`; `Write` for a mesh that cannot be written. A mesh refused by
 /// the gate under `strict` is not an error here: its result says `kept: false`.
 ///
@@ -204,6 +207,14 @@ pub fn mesh_labels(
         );
     }
     let labels = chosen(&boxes, selection.only.as_deref())?;
+    if labels.len() > selection.max_labels {
+        return Err(Error::TooManyLabels {
+            path: input.path.clone(),
+            count: labels.len(),
+            limit: selection.max_labels,
+            negative: boxes.first().is_some_and(|b| b.label < 0),
+        });
+    }
     let scan_seconds = started.elapsed().as_secs_f64();
     std::fs::create_dir_all(folder)
         .map_err(|source| Error::CreateFolder { path: folder.to_path_buf(), source })?;

@@ -20,19 +20,22 @@ mod prepare;
 pub mod report;
 mod run;
 mod settings;
+mod status;
 mod surface;
 
 pub use check::{check_and_write, Destination};
-pub use error::Error;
+pub use error::{message, Error};
 pub use job::{Job, Output, Target};
 pub use labels::{mesh_labels, LabelResult, LabelsSummary};
 pub use load::load;
+pub(crate) use outcome::Known;
 pub use outcome::{
     Accuracy, DicomInfo, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord, Summary, Timings,
 };
 pub use prepare::prepare;
 pub use run::run;
-pub use settings::{Decimation, LabelSelection, Prep, Settings};
+pub use settings::{Decimation, LabelSelection, Prep, Settings, DEFAULT_MAX_LABELS};
+pub use status::Status;
 pub use surface::{extract, field_normals, normals_for};
 
 /// Receives what a run is doing; every method has a no-op default. Called from worker

@@ -9,6 +9,19 @@ use std::time::Duration;
 
 use super::labels::LabelsSummary;
 
+/// What was known when a run failed, for its report.
+#[derive(Default)]
+pub(crate) struct Known {
+    /// What was read, once loading ended.
+    pub(crate) input: Option<InputInfo>,
+    /// Samples per axis, sample type, spacing (mm), once loaded.
+    pub(crate) volume: Option<([usize; 3], &'static str, [f64; 3])>,
+    /// The value range, once extraction checked it.
+    pub(crate) value_range: Option<(f64, f64)>,
+    /// Triangles and vertices of the mesh after the last stage that ended.
+    pub(crate) mesh: Option<(usize, usize)>,
+}
+
 /// What `run` did with a job.
 // One is made per job and matched at once, so boxing the larger variant would buy nothing.
 #[allow(clippy::large_enum_variant)]
@@ -19,6 +32,24 @@ pub enum Outcome {
     Mesh(MeshOutcome),
     /// One mesh per label of a label map.
     Labels(LabelsSummary),
+}
+
+impl Outcome {
+    /// `CheckFailed` when a mesh failed its check (written for inspection, or refused under
+    /// `strict`), else `Ok`.
+    pub fn status(&self) -> super::Status {
+        let failed = match self {
+            Outcome::Mesh(m) => m.refused.is_some() || !m.summary.defects.is_empty(),
+            Outcome::Labels(l) => {
+                !l.refused.is_empty() || l.labels.iter().any(|r| !r.summary.defects.is_empty())
+            }
+        };
+        if failed {
+            super::Status::CheckFailed
+        } else {
+            super::Status::Ok
+        }
+    }
 }
 
 /// The outcome of a single-mesh run.

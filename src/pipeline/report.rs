@@ -5,13 +5,16 @@
 //! docs/report.schema.json and docs/report-labels.schema.json; `schema_version` changes
 //! when a field's meaning does.
 
-use super::{Accuracy, InputInfo, LabelsSummary, Settings, StageKind, StageRecord, Summary};
+use super::Outcome;
+use super::{
+    Accuracy, Error, InputInfo, Known, LabelsSummary, MeshOutcome, Settings, StageKind, StageRecord,
+};
 use crate::io::MeshFormat;
 use crate::mesh;
 use serde_json::{json, Value};
 
 /// Version of the report's layout.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Where the mesh went.
 #[derive(Clone, Debug)]
@@ -114,6 +117,8 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
     json!({
         "schema_version": SCHEMA_VERSION,
         "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
+        "status": Outcome::Labels(summary.clone()).status().name(),
+        "error": null,
         "input": input_json(&summary.input),
         "volume": {
             "dims": summary.dims,
@@ -209,8 +214,14 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
 
 /// The report of a single-mesh run as JSON. `command_line` is the program's arguments as
 /// given; `summary.components` and `summary.bounding_box` are what `run` measured on the
-/// final mesh.
-pub fn build(settings: &Settings, summary: &Summary, output: &OutputInfo, command_line: &[String]) -> Value {
+/// final mesh; `output` is `None` for an estimate (whose sizes the report then carries).
+pub fn build(
+    settings: &Settings,
+    outcome: &MeshOutcome,
+    output: Option<&OutputInfo>,
+    command_line: &[String],
+) -> Value {
+    let summary = &outcome.summary;
     let frame = settings.frame;
     let unit = frame.unit();
     let r = summary.findings.as_ref();
@@ -259,9 +270,16 @@ pub fn build(settings: &Settings, summary: &Summary, output: &OutputInfo, comman
             "genus": closed_manifold.then(|| r.genus()),
         })
     });
+    let estimate = outcome.estimate.as_ref().map(|list| {
+        list.iter()
+            .map(|e| json!({ "format": e.format.name(), "bytes": e.bytes, "exact": e.exact }))
+            .collect::<Vec<_>>()
+    });
     json!({
         "schema_version": SCHEMA_VERSION,
         "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
+        "status": Outcome::Mesh(outcome.clone()).status().name(),
+        "error": null,
         "input": input,
         "volume": {
             "dims": summary.dims,
@@ -286,11 +304,47 @@ pub fn build(settings: &Settings, summary: &Summary, output: &OutputInfo, comman
             "component_list": components,
             "checks": checks,
         },
-        "output": {
+        "output": output.map(|output| json!({
             "path": output.path,
             "format": output.format.name(),
             "bytes": summary.bytes_written,
             "kept": output.kept,
-        },
+        })),
+        "estimate": estimate,
+    })
+}
+
+/// The report of a run that failed with `error` during `stage` ("load", "extract",
+/// "smooth", ...; "start" before the first): its class and message, and what was known
+/// by then (docs/report.md, "Failed runs").
+pub(crate) fn build_failed(
+    settings: &Settings,
+    input: &std::path::Path,
+    known: &Known,
+    stage: &str,
+    error: &Error,
+    command_line: &[String],
+) -> Value {
+    let input = known.input.as_ref().map_or_else(
+        || json!({ "path": input.display().to_string(), "format": null, "dicom": null, "stack": null }),
+        input_json,
+    );
+    let volume = known.volume.map(|(dims, sample_type, spacing)| {
+        json!({
+            "dims": dims,
+            "sample_type": sample_type,
+            "spacing_mm": spacing,
+            "value_range": known.value_range.map(|(lo, hi)| [lo, hi]),
+        })
+    });
+    json!({
+        "schema_version": SCHEMA_VERSION,
+        "mcube": { "version": env!("CARGO_PKG_VERSION"), "command_line": command_line },
+        "status": "failed",
+        "error": { "kind": error.status().name(), "message": super::error::message(error), "stage": stage },
+        "input": input,
+        "volume": volume,
+        "iso": settings.labels.is_none().then_some(settings.iso),
+        "mesh": known.mesh.map(|(t, v)| json!({ "triangles": t, "vertices": v })),
     })
 }

@@ -1,143 +1,392 @@
 //! `run`: one job from input to outcome, through every stage, for a single mesh or a label
 //! map. The command, a batch and a Rust caller all come through here; nothing else strings
 //! the stages together.
+//!
+//! The run is a contract a script can rely on: every output path is checked (and its
+//! temporary file made) before the input is opened, so a mistake there costs no work; the
+//! mesh and the report are written completely beside their targets and renamed into place
+//! together at the end; a failed run still writes a report that says what failed, where,
+//! and what was known by then; and a stop requested by a signal handler
+//! (`io::request_stop`) ends the run at its next stage or write block.
 
 use super::report::{self, OutputInfo};
 use super::{
-    check_and_write, extract, labels, load, normals_for, prepare, Destination, Error, InputInfo, Job,
-    MeshOutcome, Observer, Outcome, Output, Refusal, Settings, Summary, Target,
+    check, extract, labels, load, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
+    Outcome, Output, Refusal, Settings, StageRecord, Summary, Target,
 };
 use crate::io::{self, Placement};
 use crate::mesh::{self, Mesh};
 use crate::volume::Volume;
 use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
-/// Runs `job` with `settings`: load, extract (or mesh each label), prepare, check, write the
-/// mesh and the report.
+/// Runs `job` with `settings`: check the outputs, load, extract (or mesh each label),
+/// prepare, check, write the mesh and the report.
 ///
 /// A mesh that the validation gate refuses under `settings.strict` is not an error: the
 /// outcome says so (`MeshOutcome::refused`, `LabelsSummary::refused`), no file is kept for
-/// it, and the report is still written. An `Output::Estimate` job writes neither mesh nor
-/// report; its outcome carries the sizes.
+/// it, and the report is still written. An `Output::Estimate` job writes no mesh; its
+/// outcome (and report) carries the sizes. When the run fails, the report (if asked for and
+/// its own path is sound) says so: `"status": "failed"`, the error's class and message, the
+/// stage, and what was known.
 ///
 /// # Errors
-/// `OutputKind` when the output does not fit the settings (a folder is for label maps and
-/// only for them); any error of `load`, `extract`, `prepare`, `check_and_write` and
-/// `mesh_labels`; `LabelNames` for an unreadable names file; `Report` or `ReportStream` when
-/// the report cannot be written.
+/// Before the input is opened: `SameOutput` when the mesh and the report name one file,
+/// `OutputIsInput`, `Write` (`IsFolder`, `CreateFile`) or `Report` for an output that
+/// cannot be written, `CreateFolder`, `OutputKind` when the output does not fit the
+/// settings (a folder is for label maps and only for them). Then any error of `load`,
+/// `extract`, `prepare`, `check_and_write` and `mesh_labels`; `LabelNames` for an
+/// unreadable names file; `TooManyLabels`; `Report` or `ReportStream` when the report
+/// cannot be written; `Interrupted` once a stop was requested.
 ///
 /// # Cost
 /// The stages' own; the volume is freed before the mesh stages. With a report, one
 /// components pass over the final mesh (union-find, O(triangles)).
 pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Outcome, Error> {
     let Job { input, output, report, command_line } = job;
+    if let (Some(Target::File(r)), Some(o)) = (&report, output.file_path()) {
+        if same_file(r, o) {
+            return Err(Error::SameOutput { path: r.clone() });
+        }
+    }
+    if let Some(Target::File(r)) = &report {
+        if same_file(r, &input) {
+            return Err(Error::OutputIsInput { path: r.clone() });
+        }
+    }
+    // The report's own file first: without it, nothing can say what failed.
+    let mut report = match report {
+        Some(Target::File(path)) => {
+            let file = io::OutputFile::prepare(&path).map_err(Error::Report)?;
+            Some(ReportSink::File { file: Some(file), path })
+        }
+        Some(Target::Stream(out)) => Some(ReportSink::Stream(out)),
+        None => None,
+    };
+    let tracker = Tracker { inner: observer, stage: Mutex::new("start".to_string()) };
+    let mut known = Known::default();
+    let with_report = report.is_some();
+    let result =
+        body(settings, &input, output, &tracker, &mut known, &command_line, with_report).and_then(|done| {
+            let Done { outcome, doc, mesh } = done;
+            finish(&mut report, &doc, mesh)?;
+            Ok(outcome)
+        });
+    result.map_err(|e| {
+        let e = if io::stop_requested() { Error::Interrupted } else { e };
+        if let Some(sink) = report.as_mut() {
+            let stage = tracker.stage.lock().map(|s| s.clone()).unwrap_or_default();
+            let doc = report::build_failed(settings, &input, &known, &stage, &e, &command_line);
+            // The run's own error says more than one about its report.
+            let _ =
+                sink.write(&doc).and_then(|p| p.map_or(Ok(0), io::Pending::commit).map_err(Error::Report));
+        }
+        e
+    })
+}
+
+/// What a run that worked leaves to write: its outcome, its report, and the mesh file not
+/// yet in place.
+struct Done {
+    outcome: Outcome,
+    doc: serde_json::Value,
+    mesh: Option<io::Pending>,
+}
+
+/// Every stage, after the outputs are checked. The report (when `with_report`) is built here
+/// (from the outcome and the final mesh) but written by `run`.
+fn body(
+    settings: &Settings,
+    input: &Path,
+    output: Output,
+    observer: &Tracker<'_>,
+    known: &mut Known,
+    command_line: &[String],
+    with_report: bool,
+) -> Result<Done, Error> {
     match (&settings.labels, &output) {
         (Some(_), Output::Folder(_)) | (None, Output::File(_) | Output::Stream(_) | Output::Estimate) => {}
         (labels, _) => return Err(Error::OutputKind { labels: labels.is_some() }),
     }
+    let sink = match output {
+        Output::File(path) => {
+            if same_file(&path, input) {
+                return Err(Error::OutputIsInput { path });
+            }
+            Sink::File(io::OutputFile::prepare(&path)?, path)
+        }
+        Output::Folder(folder) => {
+            prepare_folder(&folder)?;
+            Sink::Folder(folder)
+        }
+        Output::Stream(out) => Sink::Stream(out),
+        Output::Estimate => Sink::Estimate,
+    };
     let names = match settings.labels.as_ref().and_then(|l| l.names_file.as_deref()) {
         Some(path) => io::read_label_names(path).map_err(Error::LabelNames)?,
         None => Default::default(),
     };
     io::set_memory_limit(settings.max_memory.or_else(io::available_memory).unwrap_or(u64::MAX));
+    stop()?;
     observer.stage("load");
     let started = Instant::now();
-    let (volume, info) = load(settings, &input, observer)?;
+    let (volume, info) = load(settings, input, observer)?;
     let load_time = started.elapsed();
-    if let (Some(selection), Output::Folder(folder)) = (&settings.labels, &output) {
+    known.input = Some(info.clone());
+    known.volume = Some((volume.dims(), volume.samples().sample_type().name(), volume.spacing_mm()));
+    stop()?;
+    if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
         let mut summary = labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?;
         summary.load_seconds = load_time.as_secs_f64();
-        if let Some(target) = report {
-            write_report(&report::build_labels(settings, &summary, &command_line), target)?;
-        }
-        return Ok(Outcome::Labels(summary));
+        let doc = report::build_labels(settings, &summary, command_line);
+        return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
     }
-    let output_path = output.display_path().unwrap_or_default();
-    let (mesh, mut outcome) = mesh_one(settings, volume, info, output, observer)?;
+    let output_path = sink.display_path();
+    let (mesh, mut outcome, pending) = mesh_one(settings, volume, info, sink, observer, known)?;
     outcome.summary.timings.load = load_time;
-    if let Some(target) = report.filter(|_| outcome.estimate.is_none()) {
-        // Measured here, only for the report: the command's summary line needs neither.
-        let summary = &mut outcome.summary;
-        let placement = Placement::offset(settings.frame, summary.center_offset.unwrap_or([0.0; 3]));
-        summary.bounding_box = placement.bounds(&mesh);
-        let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
-        summary.components = mesh::components(&mesh, closed_manifold);
-        drop(mesh);
-        let written =
-            OutputInfo { path: output_path, format: settings.format, kept: outcome.refused.is_none() };
-        write_report(&report::build(settings, &outcome.summary, &written, &command_line), target)?;
+    if !with_report {
+        return Ok(Done { outcome: Outcome::Mesh(outcome), doc: serde_json::Value::Null, mesh: pending });
     }
-    Ok(Outcome::Mesh(outcome))
+    // Measured here, only for the report: the command's summary line needs neither.
+    let summary = &mut outcome.summary;
+    let placement = Placement::offset(settings.frame, summary.center_offset.unwrap_or([0.0; 3]));
+    summary.bounding_box = placement.bounds(&mesh);
+    let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
+    summary.components = mesh::components(&mesh, closed_manifold);
+    drop(mesh);
+    let written =
+        output_path.map(|path| OutputInfo { path, format: settings.format, kept: outcome.refused.is_none() });
+    let doc = report::build(settings, &outcome, written.as_ref(), command_line);
+    Ok(Done { outcome: Outcome::Mesh(outcome), doc, mesh: pending })
+}
+
+/// Writes the report and then renames the mesh and the report into place, both only once
+/// both are complete.
+fn finish(
+    report: &mut Option<ReportSink>,
+    doc: &serde_json::Value,
+    mesh: Option<io::Pending>,
+) -> Result<(), Error> {
+    let staged = match report.as_mut() {
+        Some(sink) => sink.write(doc)?,
+        None => None,
+    };
+    if let Some(mesh) = mesh {
+        mesh.commit()?;
+    }
+    if let Some(staged) = staged {
+        staged.commit().map_err(Error::Report)?;
+    }
+    Ok(())
+}
+
+/// `Interrupted` once a stop was requested.
+fn stop() -> Result<(), Error> {
+    if io::stop_requested() {
+        return Err(Error::Interrupted);
+    }
+    Ok(())
+}
+
+/// Whether `a` and `b` are one file: the same file on disk when both exist, else the same
+/// path once symbolic links are followed and it is made absolute.
+fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+            return x.dev() == y.dev() && x.ino() == y.ino();
+        }
+    }
+    let full = |p: &Path| std::path::absolute(io::resolve_links(p)).unwrap_or_else(|_| p.to_path_buf());
+    full(a) == full(b)
+}
+
+/// Proves before any work that the label folder takes files, or, when it is missing, that
+/// the nearest folder above it that exists does (`mesh_labels` makes it, once the labels
+/// are known to be there).
+fn prepare_folder(folder: &Path) -> Result<(), Error> {
+    let error = |source| Error::CreateFolder { path: folder.to_path_buf(), source };
+    if folder.exists() && !folder.is_dir() {
+        let file = std::io::Error::new(std::io::ErrorKind::AlreadyExists, "it is a file, not a folder");
+        return Err(error(file));
+    }
+    let absolute = std::path::absolute(folder).map_err(error)?;
+    let existing = absolute.ancestors().find(|p| p.is_dir()).unwrap_or(Path::new("/"));
+    // A temporary file made and removed at once: the folder takes files.
+    io::OutputFile::prepare(&existing.join("mcube-probe")).map(drop).map_err(|e| match e {
+        io::WriteError::CreateFile { source, .. } => error(source),
+        e => Error::Write(e),
+    })
+}
+
+/// Where the mesh goes, after the checks.
+enum Sink {
+    File(io::OutputFile, PathBuf),
+    Folder(PathBuf),
+    Stream(Box<dyn std::io::Write + Send>),
+    Estimate,
+}
+
+impl Sink {
+    /// The path the report records: the file or folder, "-" for a stream, `None` for an
+    /// estimate.
+    fn display_path(&self) -> Option<String> {
+        match self {
+            Sink::File(_, p) | Sink::Folder(p) => Some(p.display().to_string()),
+            Sink::Stream(_) => Some("-".to_string()),
+            Sink::Estimate => None,
+        }
+    }
+}
+
+/// Where the report goes.
+enum ReportSink {
+    /// A file: its temporary file (made before the work; `None` once used) and its path.
+    File {
+        file: Option<io::OutputFile>,
+        path: PathBuf,
+    },
+    Stream(Box<dyn std::io::Write + Send>),
+}
+
+impl ReportSink {
+    /// Writes `doc` (pretty JSON, one trailing newline): to a stream at once, to a file
+    /// completely beside its target, returned for the caller to commit.
+    fn write(&mut self, doc: &serde_json::Value) -> Result<Option<io::Pending>, Error> {
+        let text = serde_json::to_string_pretty(doc).expect("a JSON value always formats") + "\n";
+        match self {
+            ReportSink::File { file, path } => {
+                let file = match file.take() {
+                    Some(f) => f,
+                    None => io::OutputFile::prepare(path).map_err(Error::Report)?,
+                };
+                file.write(|w| w.write_all(text.as_bytes())).map(Some).map_err(Error::Report)
+            }
+            ReportSink::Stream(out) => {
+                out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(Error::ReportStream)?;
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// Passes everything on to the caller's observer and remembers the stage that runs (for
+/// the report of a failed run).
+struct Tracker<'a> {
+    inner: &'a dyn Observer,
+    stage: Mutex<String>,
+}
+
+impl Observer for Tracker<'_> {
+    fn stage(&self, name: &str) {
+        if let Ok(mut s) = self.stage.lock() {
+            name.clone_into(&mut s);
+        }
+        self.inner.stage(name);
+    }
+    fn advance(&self, done: usize, total: usize) {
+        self.inner.advance(done, total);
+    }
+    fn stage_done(&self, record: &StageRecord) {
+        self.inner.stage_done(record);
+    }
+}
+
+/// Counts what the stream has taken, below its buffer (what reached the reader).
+struct Tally<W> {
+    inner: W,
+    bytes: u64,
+}
+
+impl<W: std::io::Write> std::io::Write for Tally<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
 }
 
 /// The single-mesh stages: extract, normals from the field, prepare, then check and write
-/// (or estimate). Returns the final mesh (for the report's measures) and the outcome.
+/// (or estimate). Returns the final mesh (for the report's measures), the outcome and the
+/// mesh file not yet in place.
 fn mesh_one(
     settings: &Settings,
     volume: Volume,
     info: InputInfo,
-    output: Output,
+    sink: Sink,
     observer: &dyn Observer,
-) -> Result<(Mesh, MeshOutcome), Error> {
-    let (mut mesh, mut summary) = extract(settings, &info.path, &volume, observer)?;
+    known: &mut Known,
+) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
+    let (mut mesh, mut summary) = extract(settings, &info.path, &volume, observer).inspect_err(|e| {
+        if let Error::IsoOutOfRange { min, max, .. } = e {
+            known.value_range = Some((*min, *max));
+        }
+    })?;
+    known.value_range = Some(summary.value_range);
+    known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     summary.input = info;
     let field_normals = normals_for(settings, &volume, &mesh)?;
     // The checker's scratch can reuse the volume's memory.
     drop(volume);
+    stop()?;
     let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None };
-    match prepare(settings, &mut mesh, &mut summary, observer) {
+    let prepared = prepare(settings, &mut mesh, &mut summary, observer);
+    known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
+    match prepared {
         Ok(()) => {}
         Err(Error::GateFailed { after, defects }) => {
             summary.defects = defects.clone();
-            return Ok((mesh, outcome(summary, Some(Refusal { after, defects }))));
+            return Ok((mesh, outcome(summary, Some(Refusal { after, defects })), None));
         }
         Err(e) => return Err(e),
     }
+    stop()?;
     let normals = field_normals.or_else(|| {
         (settings.normals && settings.prep.is_active()).then(|| mesh::area_weighted_normals(&mesh))
     });
-    let written = match output {
-        Output::Estimate => {
+    let written = match sink {
+        Sink::Estimate => {
             let placement = if settings.center {
                 Placement::centred(settings.frame, &mesh)
             } else {
                 Placement::new(settings.frame)
             };
             let estimate = io::estimate_sizes(&mesh, &placement, normals.as_deref());
-            return Ok((mesh, MeshOutcome { summary, refused: None, estimate: Some(estimate) }));
+            return Ok((mesh, MeshOutcome { summary, refused: None, estimate: Some(estimate) }, None));
         }
-        Output::File(path) => check_and_write(
-            settings,
-            &mesh,
-            normals.as_deref(),
-            &mut summary,
-            Destination::File(&path),
-            observer,
-        ),
-        Output::Stream(stream) => {
-            let mut out = std::io::BufWriter::with_capacity(1 << 20, stream);
-            let destination = Destination::Stream(&mut out);
-            check_and_write(settings, &mesh, normals.as_deref(), &mut summary, destination, observer)
-                .and_then(|()| out.flush().map_err(Error::Stream))
+        Sink::File(file, _) => {
+            check::stage(settings, &mesh, normals.as_deref(), &mut summary, check::Sink::File(file), observer)
         }
-        Output::Folder(_) => return Err(Error::OutputKind { labels: false }),
+        Sink::Stream(stream) => {
+            let mut out = std::io::BufWriter::with_capacity(1 << 20, Tally { inner: stream, bytes: 0 });
+            let staged = check::stage(
+                settings,
+                &mesh,
+                normals.as_deref(),
+                &mut summary,
+                check::Sink::Stream(&mut out),
+                observer,
+            )
+            .and_then(|p| out.flush().map(|()| p).map_err(|source| Error::Stream { written: 0, source }));
+            // What reached the reader, not what the buffer took.
+            staged.map_err(|e| match e {
+                Error::Stream { source, .. } => Error::Stream { written: out.get_ref().bytes, source },
+                e => e,
+            })
+        }
+        Sink::Folder(_) => return Err(Error::OutputKind { labels: false }),
     };
-    let refused = match written {
-        Ok(()) => None,
-        Err(Error::GateFailed { after, defects }) => Some(Refusal { after, defects }),
-        Err(e) => return Err(e),
-    };
-    Ok((mesh, outcome(summary, refused)))
-}
-
-/// Writes the report `doc` (pretty JSON, one trailing newline) to `target`.
-fn write_report(doc: &serde_json::Value, target: Target) -> Result<(), Error> {
-    let text = serde_json::to_string_pretty(doc).expect("a JSON value always formats") + "\n";
-    match target {
-        Target::File(path) => io::write_text_file(&path, &text).map_err(Error::Report),
-        Target::Stream(mut out) => {
-            out.write_all(text.as_bytes()).and_then(|()| out.flush()).map_err(Error::ReportStream)
+    match written {
+        Ok(pending) => Ok((mesh, outcome(summary, None), pending)),
+        Err(Error::GateFailed { after, defects }) => {
+            Ok((mesh, outcome(summary, Some(Refusal { after, defects })), None))
         }
+        Err(e) => Err(e),
     }
 }

@@ -127,11 +127,24 @@ pub struct Decimation {
 }
 
 /// Which labels of a label map to mesh and what to call their files.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct LabelSelection {
-    /// Only these labels, in this order (every label but 0 when `None`).
+    /// Only these labels, in this order (every label but 0 when `None`); a label given
+    /// twice is meshed once.
     pub only: Option<Vec<i64>>,
     /// A file of `<label> <name>` lines naming the meshes (`io::read_label_names`); a label
     /// without a name is `label_<n>`.
     pub names_file: Option<PathBuf>,
+    /// The most meshes one run writes: more labels than this is refused before any is
+    /// meshed (an intensity image read as a label map has thousands).
+    pub max_labels: usize,
+}
+
+/// The default `LabelSelection::max_labels`.
+pub const DEFAULT_MAX_LABELS: usize = 1000;
+
+impl Default for LabelSelection {
+    fn default() -> Self {
+        LabelSelection { only: None, names_file: None, max_labels: DEFAULT_MAX_LABELS }
+    }
 }

@@ -12,26 +12,33 @@ use std::time::Instant;
 /// Extracts and measures the surface of `volume`. The check is done by
 /// `check_and_write`: drop the volume first (the checker's scratch then reuses its memory).
 ///
+/// With `allow_empty`, an iso outside the values (below every sample, where all would be
+/// inside, or at or above every sample) and a constant volume give an empty mesh, not
+/// extracted.
+///
 /// # Errors
-/// `ConstantVolume`, `NoValues`; `IsoOutOfRange` for an iso below every sample (all would
-/// be inside) or, unless `allow_empty`, at or above every sample; `EmptySurface` when the
-/// mesh is empty anyway and `allow_empty` is off.
+/// `NoValues`; unless `allow_empty`: `ConstantVolume`, `IsoOutOfRange` for an iso outside
+/// the values, and `EmptySurface` when the mesh is empty anyway.
 pub fn extract(
     settings: &Settings,
     input: &Path,
     volume: &Volume,
     observer: &dyn Observer,
 ) -> Result<(Mesh, Summary), Error> {
+    observer.stage("extract");
     let (min, max) = volume.value_range().ok_or_else(|| Error::NoValues { path: input.to_path_buf() })?;
-    if min == max {
-        return Err(Error::ConstantVolume { value: min });
-    }
-    let empty = settings.iso >= max;
-    if settings.iso < min || (empty && !settings.allow_empty) {
-        return Err(Error::IsoOutOfRange { iso: settings.iso, min, max });
+    let outside = settings.iso < min || settings.iso >= max;
+    match (settings.allow_empty, min == max, outside) {
+        (true, true, _) | (true, _, true) => {
+            let mesh = Mesh::default();
+            let summary = Summary::of_extracted(volume, &mesh, (min, max), settings.iso);
+            return Ok((mesh, summary));
+        }
+        (false, true, _) => return Err(Error::ConstantVolume { value: min }),
+        (false, false, true) => return Err(Error::IsoOutOfRange { iso: settings.iso, min, max }),
+        _ => {}
     }
     let mut timings = Timings::default();
-    observer.stage("extract");
     let started = Instant::now();
     let options = ExtractOptions::new().iso(settings.iso).cap(settings.cap).space(settings.space());
     let mesh = mc33::extract_with_progress(volume, &options, &|done, total| observer.advance(done, total))?;

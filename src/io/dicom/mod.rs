@@ -278,6 +278,15 @@ fn pick(scan: &Scan, series: Option<&str>) -> Result<usize, ReadError> {
         None if !matches.is_empty() => {
             Err(ReadError::DicomNotAVolume { path: scan.root.clone(), found: listing() })
         }
+        None if series::uids_with_prefix(&scan.candidates, asked).len() > 1 => {
+            let uids = series::uids_with_prefix(&scan.candidates, asked);
+            Err(ReadError::DicomSeriesAmbiguous {
+                path: scan.root.clone(),
+                asked: asked.to_string(),
+                count: uids.len(),
+                matches: uids.join(", "),
+            })
+        }
         None => Err(ReadError::DicomSeriesNotFound {
             path: scan.root.clone(),
             asked: asked.to_string(),

@@ -375,13 +375,21 @@ pub fn matching(candidates: &[Candidate], asked: &str) -> Vec<usize> {
     let by_uid: Vec<usize> = (0..candidates.len())
         .filter(|&i| candidates[i].series_uid.starts_with(asked) && asked.len() >= 2)
         .collect();
-    let uids: std::collections::BTreeSet<&str> =
-        by_uid.iter().map(|&i| candidates[i].series_uid.as_str()).collect();
-    if uids.len() == 1 {
+    if uids_with_prefix(candidates, asked).len() == 1 {
         by_uid
     } else {
         Vec::new()
     }
+}
+
+/// The distinct SeriesInstanceUIDs that start with `asked` (at least 2 characters), sorted.
+pub fn uids_with_prefix<'a>(candidates: &'a [Candidate], asked: &str) -> Vec<&'a str> {
+    let uids: std::collections::BTreeSet<&str> = candidates
+        .iter()
+        .filter(|c| asked.len() >= 2 && c.series_uid.starts_with(asked))
+        .map(|c| c.series_uid.as_str())
+        .collect();
+    uids.into_iter().collect()
 }
 
 #[cfg(test)]
