@@ -299,3 +299,74 @@ fn messages_are_one_line_with_plurals_right() {
     }
     assert!(cli.run(&["ball.raw", "--isoo", "3"]).stderr.contains("'--iso'"));
 }
+
+#[test]
+fn an_ambiguous_series_prefix_lists_the_series() {
+    use crate::dicom_fixtures::{write_slice, Slice};
+    let cli = Cli::new();
+    for (series, uid) in [(3, "1.2.826.0.1.3680043.10.1041.31"), (4, "1.2.826.0.1.3680043.10.1041.32")] {
+        for k in 0..3 {
+            let s = Slice {
+                series_uid: uid.into(),
+                series_number: series,
+                instance: k + 1,
+                ..Slice::axial(f64::from(k) * 2.0)
+            };
+            write_slice(&cli.path(&format!("s{series}_{k}.dcm")), &s);
+        }
+    }
+    let run = cli.run(&[".", "--series", "1.2.826.0.1.3680043.10.1041.3", "--iso", "0", "-o", "a.stl"]);
+    assert_eq!(run.code, 1, "{run}");
+    one_line(&run);
+    assert!(run.stderr.contains("ambiguous: it matches 2 series"), "{run}");
+    assert!(run.stderr.contains("1041.31") && run.stderr.contains("1041.32"), "{run}");
+    let info = cli.run(&["info", ".", "-v"]);
+    assert_eq!(info.code, 0, "{info}");
+    let table = String::from_utf8(info.stdout).unwrap();
+    assert!(table.contains("series instance UID") && table.contains("1041.31"), "{table}");
+    assert!(table.contains("6 files, 2 candidate volumes"), "{table}");
+}
+
+#[test]
+fn a_wildcard_says_what_it_matched() {
+    let cli = Cli::new();
+    std::fs::create_dir(cli.path("w")).unwrap();
+    std::fs::write(cli.path("w/a.txt"), "a").unwrap();
+    std::fs::write(cli.path("w/b.txt"), "b").unwrap();
+    let run = cli.run(&["w/*.txt", "--iso", "1", "-o", "a.stl"]);
+    assert_eq!(run.code, 1, "{run}");
+    one_line(&run);
+    assert!(run.stderr.contains("the pattern matches 2 other files: a.txt, b.txt"), "{run}");
+    let run = cli.run(&["w/*.png", "--iso", "1", "-o", "a.stl"]);
+    assert!(run.stderr.contains("the pattern matches no file"), "{run}");
+}
+
+/// A hollow ball (a shell with its cavity) and a small ball: --keep-largest 1 keeps one part,
+/// its outer surface and its cavity wall, and says so; -v times every stage.
+#[test]
+fn kept_components_say_what_they_are_and_verbose_times_every_stage() {
+    let cli = Cli::new();
+    let n = 40;
+    let values = sample([n, n, n], |[x, y, z]| {
+        let d = |c: [f64; 3]| {
+            ((x as f64 - c[0]).powi(2) + (y as f64 - c[1]).powi(2) + (z as f64 - c[2]).powi(2)).sqrt()
+        };
+        let shell = d([15.0, 20.0, 20.0]);
+        let small = d([33.0, 20.0, 20.0]);
+        if (shell > 5.0 && shell < 11.0) || small < 3.0 {
+            100.0
+        } else {
+            0.0
+        }
+    });
+    let samples: Vec<i16> = values.iter().map(|&v| v as i16).collect();
+    write_raw_i16(&cli.path("parts.raw"), &samples);
+    let args = ["parts.raw", "--dims", "40,40,40", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "50"];
+    let run = cli.run(&with(&args, &["--keep-largest", "1", "--smooth", "3", "-v", "-o", "k.stl"]));
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("kept 2 of 3 (1 part: 1 outer surface and 1 cavity wall;"), "{run}");
+    let times = run.stderr.lines().find(|l| l.contains("load ") && l.contains(" s, extract ")).unwrap();
+    for stage in ["components", "smooth", "check", "write"] {
+        assert!(times.contains(&format!("{stage} ")), "{times}");
+    }
+}

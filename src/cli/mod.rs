@@ -71,8 +71,14 @@ impl Observer for Bar {
                 "scan" => "{msg:8} [{bar:40}] {pos}/{len} files",
                 "decode" | "extract" => "{msg:8} [{bar:40}] {pos}/{len} slices",
                 "mesh" => "{msg:8} [{bar:40}] {pos}/{len} labels",
+                "smooth" => "{msg:8} [{bar:40}] {pos}/{len} iterations",
+                "decimate" => "{msg:8} [{bar:40}] {pos}/{len} triangles removed",
                 _ => "{msg:8} {spinner}",
             };
+            // A new stage counts from 0 (the last one's count would show until its first
+            // step).
+            bar.set_position(0);
+            bar.set_length(0);
             bar.set_style(
                 ProgressStyle::with_template(template)
                     .unwrap_or_else(|_| ProgressStyle::default_bar())
@@ -84,8 +90,11 @@ impl Observer for Bar {
     }
     fn advance(&self, done: usize, total: usize) {
         if let Some(bar) = &self.bar {
+            // Workers report out of order: the bar only moves forward within a stage.
             bar.set_length(total as u64);
-            bar.set_position(done as u64);
+            if done as u64 > bar.position() {
+                bar.set_position(done as u64);
+            }
         }
     }
     fn stage_done(&self, record: &pipeline::StageRecord) {
@@ -326,13 +335,14 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
     if request.verbose {
         say!("{}", input_line(summary));
         let t = &summary.timings;
-        say!(
-            "load {:.3} s, extract {:.3} s, check {:.3} s, write {:.3} s",
-            t.load.as_secs_f64(),
-            t.extract.as_secs_f64(),
-            t.check.as_secs_f64(),
-            t.write.as_secs_f64()
-        );
+        let mut times = vec![
+            format!("load {:.3} s", t.load.as_secs_f64()),
+            format!("extract {:.3} s", t.extract.as_secs_f64()),
+        ];
+        times.extend(summary.prep.iter().map(|r| format!("{} {:.3} s", r.kind.name(), r.seconds)));
+        times.push(format!("check {:.3} s", t.check.as_secs_f64()));
+        times.push(format!("write {:.3} s", t.write.as_secs_f64()));
+        say!("{}", times.join(", "));
         if let Some([x, y, z]) = summary.center_offset {
             say!("centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex");
         }

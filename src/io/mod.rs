@@ -341,14 +341,15 @@ pub enum ReadError {
         detail: String,
     },
     /// No file in the folder (or matching the pattern) can be a slice.
-    #[error("{path}: no {what} to read as a slice ({skipped} other files)")]
+    #[error("{path}: no {what} to read as a slice; {found}")]
     StackEmpty {
         /// The folder or pattern.
         path: PathBuf,
         /// What was looked for.
         what: &'static str,
-        /// Files that were not candidates.
-        skipped: usize,
+        /// What the folder or pattern held instead ("the pattern matches 2 other files:
+        /// a.txt, b.txt").
+        found: String,
     },
     /// Two slice names carry the same number, so their order is unknown.
     #[error("{first} and {second} carry the same slice number; rename or remove one of them")]

@@ -166,7 +166,7 @@ pub(super) fn select_slices(input: &Path, candidates: Candidates) -> Result<Slic
             && (candidates == Candidates::Any || has_image_extension(&name));
         if wanted {
             names.push(name);
-        } else if pattern.is_none() {
+        } else if pattern.as_deref().is_none_or(|p| wildcard_match(p, &name)) {
             skipped.push(name);
         }
     }
@@ -199,7 +199,20 @@ pub(super) fn select_slices(input: &Path, candidates: Candidates) -> Result<Slic
             Candidates::Images => "PNG or TIFF (.png, .tif, .tiff) file",
             Candidates::Any => "file",
         };
-        return Err(ReadError::StackEmpty { path: input.to_path_buf(), what, skipped: skipped.len() });
+        skipped.sort_by(|a, b| natural_cmp(a, b));
+        let holder = if pattern.is_some() { "the pattern matches" } else { "the folder holds" };
+        let found = match skipped.len() {
+            0 if pattern.is_some() => "the pattern matches no file".to_string(),
+            0 => "the folder holds no file".to_string(),
+            n => {
+                const SHOWN: usize = 5;
+                let more = if n > SHOWN { format!(" and {} more", n - SHOWN) } else { String::new() };
+                let files = if n == 1 { "file" } else { "files" };
+                let names = skipped.iter().take(SHOWN).map(String::as_str).collect::<Vec<_>>().join(", ");
+                format!("{holder} {n} other {files}: {names}{more}")
+            }
+        };
+        return Err(ReadError::StackEmpty { path: input.to_path_buf(), what, found });
     }
     chosen.sort_by(|a, b| natural_cmp(a, b));
     check_numbering(&folder, &chosen)?;

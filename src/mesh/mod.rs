@@ -19,12 +19,14 @@ mod union_find;
 
 pub use adjacency::Adjacency;
 pub use components::{components, label_components, Component, Labels};
-pub use decimate::{decimate, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
+pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area};
 pub use normals::area_weighted_normals;
 pub use select::{select_components, SelectOptions, Selected, Verdict};
-pub use smooth::{smooth, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND};
+pub use smooth::{
+    smooth, smooth_with_progress, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND,
+};
 
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default, PartialEq)]

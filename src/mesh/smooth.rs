@@ -231,6 +231,15 @@ fn pull_back(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], he
 /// working copies of the positions) plus the adjacency (about 24 bytes per vertex) and a
 /// copy of the triangles.
 pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
+    smooth_with_progress(mesh, options, &|_, _| {})
+}
+
+/// `smooth`, calling `progress(iterations_done, iterations)` after each iteration.
+pub fn smooth_with_progress(
+    mesh: &mut Mesh,
+    options: &SmoothOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> SmoothStats {
     if options.iterations == 0 || mesh.positions.is_empty() {
         return SmoothStats::default();
     }
@@ -244,11 +253,13 @@ pub fn smooth(mesh: &mut Mesh, options: &SmoothOptions) -> SmoothStats {
         mesh.triangles.iter().copied().filter(|t| t.iter().all(|&i| (i as usize) < n)).collect();
     let mut held = vec![false; n];
     let factors: &[f64] = if options.mu != 0.0 { &[options.lambda, options.mu] } else { &[options.lambda] };
-    for _ in 0..options.iterations {
+    let iterations = options.iterations as usize;
+    for i in 0..iterations {
         for &f in factors {
             step(&adjacency, &p, &mut next, f, clamp);
             std::mem::swap(&mut p, &mut next);
         }
+        progress(i + 1, iterations);
     }
     drop(next);
     // Returns only once its last passes found no triangle flipped or of zero area and no

@@ -109,7 +109,7 @@ pub fn prepare(
         observer.stage("smooth");
         let started = Instant::now();
         let before = mesh.triangle_count();
-        let stats = mesh::smooth(mesh, options);
+        let stats = mesh::smooth_with_progress(mesh, options, &|done, total| observer.advance(done, total));
         let measured = mesh::area_and_volume(mesh);
         let accuracy = accuracy(mesh, measured, reference, &reference_index);
         record(
@@ -135,7 +135,9 @@ pub fn prepare(
         let input_index = smoothed.then(|| mesh::SurfaceIndex::new(mesh));
         let surface = input_index.as_ref().unwrap_or(&reference_index);
         let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
-        let (out, stats) = mesh::decimate(mesh, &options, Some(surface));
+        let (out, stats) = mesh::decimate_with_progress(mesh, &options, Some(surface), &|done, total| {
+            observer.advance(done, total)
+        });
         *mesh = out;
         let measured = mesh::area_and_volume(mesh);
         let accuracy = accuracy(mesh, measured, reference, &reference_index);

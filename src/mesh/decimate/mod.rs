@@ -115,6 +115,18 @@ pub fn decimate(
     options: &DecimateOptions,
     surface: Option<&SurfaceIndex>,
 ) -> (Mesh, DecimateStats) {
+    decimate_with_progress(mesh, options, surface, &|_, _| {})
+}
+
+/// `decimate`, calling `progress(removed, to_remove)` after each pass: the triangles
+/// removed so far, and how many reaching the target would remove (all of them but the
+/// target; without a target, all, so the count is only a bound).
+pub fn decimate_with_progress(
+    mesh: &Mesh,
+    options: &DecimateOptions,
+    surface: Option<&SurfaceIndex>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> (Mesh, DecimateStats) {
     let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
     let (mut state, locked_vertices) = State::new(mesh, budget);
     let n = mesh.positions.len();
@@ -134,6 +146,8 @@ pub fn decimate(
         base: 0,
     };
     let mut pass = 0u32;
+    let start = alive;
+    let to_remove = start.saturating_sub(options.target_triangles);
     while alive > options.target_triangles {
         pass += 1;
         marks.next_pass();
@@ -146,6 +160,7 @@ pub fn decimate(
         let mut split = Split::new(pending, n, state.bandwidth());
         let done = rounds(&mut state, &mut stats, &mut marks, &mut split, pass, needed);
         alive -= 2 * done;
+        progress(start - alive, to_remove);
         // Nothing passed although every candidate was tried: nothing will.
         if done == 0 && split.is_empty() && held_back == 0 {
             break;
