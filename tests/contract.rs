@@ -370,3 +370,46 @@ fn kept_components_say_what_they_are_and_verbose_times_every_stage() {
         assert!(times.contains(&format!("{stage} ")), "{times}");
     }
 }
+
+/// Binary output to a terminal is refused unless forced; `script` (util-linux) gives the run
+/// a terminal as its standard output.
+#[test]
+fn binary_output_to_a_terminal_is_refused() {
+    if Command::new("script").arg("--version").output().is_err() {
+        skip("`script` (util-linux) is not installed, so no terminal can be given to the run");
+        return;
+    }
+    let cli = Cli::new();
+    let b = ball(&cli);
+    let mcube = env!("CARGO_BIN_EXE_mcube");
+    let line =
+        |extra: &str| format!("{mcube} {} --iso 0 -o - {extra} > /dev/null 2>&1; echo rc=$?", b.join(" "));
+    let in_terminal = |extra: &str| {
+        let out = Command::new("script")
+            .args(["-qec", &format!("{mcube} {} --iso 0 -o - {extra}; echo rc=$?", b.join(" ")), "/dev/null"])
+            .current_dir(cli.dir.path())
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let refused = in_terminal("");
+    assert!(
+        refused.contains("would write binary STL to the terminal") && refused.contains("rc=2"),
+        "{refused}"
+    );
+    assert!(in_terminal("--ascii").contains("rc=0"), "text goes to a terminal");
+    assert!(in_terminal("--force").contains("rc=0"));
+    // Redirected, it is not a terminal.
+    let out = Command::new("sh").args(["-c", &line("")]).current_dir(cli.dir.path()).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("rc=0"));
+}
+
+#[test]
+fn info_uses_the_same_exit_codes() {
+    let cli = Cli::new();
+    let missing = cli.run(&["info", "no-such-folder"]);
+    assert_eq!(missing.code, 1, "{missing}");
+    one_line(&missing);
+    assert_eq!(missing.stderr.matches("no-such-folder").count(), 1, "the path once: {missing}");
+    assert_eq!(cli.run(&["info"]).code, 2);
+}
