@@ -137,7 +137,7 @@ fn missing_and_unknown_inputs_fail_cleanly() {
     assert_fails_cleanly(&cli, &run, 1, "NRRD (.nrrd, .nhdr), MetaImage (.mha, .mhd), multi-page TIFF");
     // A folder is read as a DICOM series; this one holds none.
     let run = cli.run(&[".", "--iso", "1", "-o", "out.stl"]);
-    assert_fails_cleanly(&cli, &run, 1, "none of its 1 files is a DICOM image slice (skipped: 1 not DICOM)");
+    assert_fails_cleanly(&cli, &run, 1, "its one file is not a DICOM image slice (skipped: 1 not DICOM)");
 }
 
 #[test]

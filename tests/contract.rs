@@ -263,6 +263,7 @@ fn label_runs_refuse_too_many_labels_and_mesh_each_once() {
     assert_eq!(many.code, 1, "{many}");
     one_line(&many);
     assert!(many.stderr.contains("64 labels, more than the limit of 10"), "{many}");
+    assert_eq!(many.stderr.matches("labels.raw").count(), 1, "the path once: {many}");
     assert!(!many.stderr.contains("intensity"), "{many}");
     assert!(!cli.path("out").exists(), "nothing written");
     let signed = cli.run(&with(&["signed.raw"], &with(&raw, &["--max-labels", "10", "-o", "out2"])));

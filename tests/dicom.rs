@@ -668,10 +668,7 @@ fn bad_dicom_input_fails_clearly_without_output() {
     std::fs::create_dir_all(&empty).unwrap();
     std::fs::write(empty.join("notes.txt"), "not an image").unwrap();
     let err = run_on(&empty);
-    assert!(
-        err.contains("none of its 1 files is a DICOM image slice") && err.contains("1 not DICOM"),
-        "{err}"
-    );
+    assert!(err.contains("its one file is not a DICOM image slice") && err.contains("1 not DICOM"), "{err}");
     // A file that claims to be DICOM but is not.
     let fake = cli.path("fake.dcm");
     let mut junk = vec![0u8; 128];

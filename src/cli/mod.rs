@@ -246,7 +246,12 @@ fn step_of(e: &pipeline::Error, input: &std::path::Path) -> String {
             "cannot read the input volume".to_string()
         }
         E::Write(_) => "cannot write the mesh".to_string(),
-        E::LabelMap { .. } | E::NoLabels { .. } | E::LabelNotFound { .. } | E::CreateFolder { .. } => {
+        // These name the input themselves.
+        E::LabelMap { .. } | E::NoLabels { .. } | E::TooManyLabels { .. } => {
+            "cannot mesh the labels".to_string()
+        }
+        E::NoValues { .. } => "cannot mesh the volume".to_string(),
+        E::LabelNotFound { .. } | E::CreateFolder { .. } => {
             format!("cannot mesh the labels of {}", input.display())
         }
         _ => format!("cannot mesh {}", input.display()),

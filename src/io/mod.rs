@@ -239,7 +239,10 @@ pub enum ReadError {
         fits: Option<RawFit>,
     },
     /// No file under the folder is a DICOM image slice.
-    #[error("{path}: none of its {files} files is a DICOM image slice (skipped: {skipped}); point mcube at the folder of a CT or MR series")]
+    #[error(
+        "{path}: {} a DICOM image slice (skipped: {skipped}); point mcube at the folder of a CT or MR series",
+        if *files == 1 { "its one file is not".to_string() } else { format!("none of its {files} files is") }
+    )]
     DicomNoImages {
         /// The folder (or file).
         path: PathBuf,
