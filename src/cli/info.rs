@@ -27,18 +27,8 @@ fn stats_of(c: &Candidate) -> Stats {
             Some((lo, hi)) => Stats::Range(lo, hi),
             None => Stats::Error("no finite values".to_string()),
         },
-        Err(e) => Stats::Error(error_chain(&e)),
+        Err(e) => Stats::Error(pipeline::message(&e)),
     }
-}
-
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut source = e.source();
-    while let Some(inner) = source {
-        s += &format!(": {inner}");
-        source = inner.source();
-    }
-    s
 }
 
 /// Runs `mcube info`: exit 1 when the folder cannot be read or holds no DICOM image, 4 when

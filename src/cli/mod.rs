@@ -1,4 +1,4 @@
-//! The command line: the only code that knows about clap, anyhow, the terminal, standard
+//! The command line: the only code that knows about clap, the terminal, signals, standard
 //! streams and progress bars. It resolves the arguments into settings and a job, runs the
 //! job through `pipeline::run` (on a thread pool of the requested size) and prints what the
 //! outcome says; it strings no stages together itself.
