@@ -34,7 +34,7 @@ fn timed<T>(runs: usize, mut f: impl FnMut() -> T) -> (f64, T) {
 
 fn write(mesh: &Mesh, path: String) {
     let file = OutputFile::prepare(path.as_ref()).expect("a writable folder");
-    write_mesh_to(mesh, mcube::io::ply::BINARY, &Placement::new(Frame::Lps), file)
+    write_mesh_to(mesh, mcube::io::ply::BINARY, &Placement::new(Frame::Lps), file, &|_, _| {})
         .and_then(|pending| pending.commit())
         .expect("writable output");
 }

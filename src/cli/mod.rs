@@ -73,12 +73,13 @@ impl Observer for Bar {
                 "mesh" => "{msg:8} [{bar:40}] {pos}/{len} labels",
                 "smooth" => "{msg:8} [{bar:40}] {pos}/{len} iterations",
                 "decimate" => "{msg:8} [{bar:40}] {pos}/{len} triangles removed",
+                "write" => "{msg:8} [{bar:40}] {pos}/{len} MiB",
                 _ => "{msg:8} {spinner}",
             };
             // A new stage counts from 0 (the last one's count would show until its first
             // step).
             bar.set_position(0);
-            bar.set_length(0);
+            bar.unset_length();
             bar.set_style(
                 ProgressStyle::with_template(template)
                     .unwrap_or_else(|_| ProgressStyle::default_bar())

@@ -41,7 +41,7 @@ pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
 pub(crate) use self::write::resolve_links;
 pub use self::write::{
     estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
-    write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, FORMATS,
+    write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, WriteProgress, FORMATS,
 };
 pub use crate::volume::SampleType;
 

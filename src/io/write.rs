@@ -72,8 +72,12 @@ pub fn estimate_sizes(
         .collect()
 }
 
+/// What a mesh write calls as it goes: `(bytes written, bytes expected)`, the expected size
+/// being the format's estimate (exact for binary formats).
+pub type WriteProgress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+
 /// Writes `mesh` in `format` into `file` (made by `OutputFile::prepare`), completely, to
-/// disk; the result goes into place when committed.
+/// disk, calling `progress` about every MiB; the result goes into place when committed.
 ///
 /// # Errors
 /// `WriteFile`; `TooManyTriangles` before anything is written.
@@ -82,6 +86,7 @@ pub fn write_mesh_to<'a>(
     format: MeshFormat,
     placement: &Placement,
     file: OutputFile,
+    progress: WriteProgress<'_>,
 ) -> Result<Pending, WriteError> {
     let mesh = mesh.into();
     if mesh.mesh.triangle_count() as u64 > format.max_triangles() {
@@ -91,7 +96,8 @@ pub fn write_mesh_to<'a>(
             format: format.name(),
         });
     }
-    file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable(w)))
+    let total = format.writer().estimate(mesh, placement).0;
+    file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))
 }
 
 /// Writes `text` to `path` through a temporary file renamed into place.
@@ -102,7 +108,8 @@ pub fn write_text_file(path: &Path, text: &str) -> Result<(), WriteError> {
     OutputFile::prepare(path)?.write(|w| w.write_all(text.as_bytes()))?.commit().map(|_| ())
 }
 
-/// `write_mesh` to a stream, returning the bytes written.
+/// `write_mesh` to a stream, returning the bytes written, calling `progress` about every
+/// MiB.
 ///
 /// # Errors
 /// What `out` returns, with the bytes it had taken before.
@@ -111,9 +118,11 @@ pub fn write_mesh_counted<'a>(
     format: MeshFormat,
     placement: &Placement,
     out: &mut dyn Write,
+    progress: WriteProgress<'_>,
 ) -> Result<u64, (std::io::Error, u64)> {
     let mesh = mesh.into();
-    counted(out, |w| write_mesh(mesh, format, placement, &mut Stoppable(w)))
+    let total = format.writer().estimate(mesh, placement).0;
+    counted(out, |w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))
 }
 
 /// Follows symbolic links (up to 40) to the path that will really be written, so that the
@@ -161,24 +170,50 @@ fn stopped() -> std::io::Error {
 }
 
 /// A mesh writer's output, which fails once a stop was requested (a report is still
-/// written after that, so the check is here and not in `Counting`).
-struct Stoppable<'a>(&'a mut dyn Write);
+/// written after that, so the check is here and not in `Counting`) and tells `progress`
+/// about every MiB.
+struct Stoppable<'a, 'p> {
+    inner: &'a mut dyn Write,
+    written: u64,
+    total: u64,
+    reported: u64,
+    progress: WriteProgress<'p>,
+}
 
-impl Write for Stoppable<'_> {
+impl<'a, 'p> Stoppable<'a, 'p> {
+    fn new(inner: &'a mut dyn Write, total: u64, progress: WriteProgress<'p>) -> Self {
+        progress(0, total);
+        Stoppable { inner, written: 0, total, reported: 0, progress }
+    }
+
+    fn wrote(&mut self, n: usize) {
+        self.written += n as u64;
+        if self.written - self.reported >= 1 << 20 {
+            self.reported = self.written;
+            (self.progress)(self.written, self.total.max(self.written));
+        }
+    }
+}
+
+impl Write for Stoppable<'_, '_> {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         if stop_requested() {
             return Err(stopped());
         }
-        self.0.write(buf)
+        let n = self.inner.write(buf)?;
+        self.wrote(n);
+        Ok(n)
     }
     fn write_all(&mut self, buf: &[u8]) -> std::io::Result<()> {
         if stop_requested() {
             return Err(stopped());
         }
-        self.0.write_all(buf)
+        self.inner.write_all(buf)?;
+        self.wrote(buf.len());
+        Ok(())
     }
     fn flush(&mut self) -> std::io::Result<()> {
-        self.0.flush()
+        self.inner.flush()
     }
 }
 

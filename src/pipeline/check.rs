@@ -81,13 +81,18 @@ pub(crate) fn stage(
         });
         let started = Instant::now();
         let out = io::MeshOut { mesh, normals };
+        // In MiB: the bar counts them.
+        let progress =
+            |done: u64, total: u64| observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize);
         let written = match sink {
-            Sink::File(file) => {
-                io::write_mesh_to(out, settings.format, &placement, file).map(Some).map_err(Error::Write)
+            Sink::File(file) => io::write_mesh_to(out, settings.format, &placement, file, &progress)
+                .map(Some)
+                .map_err(Error::Write),
+            Sink::Stream(stream) => {
+                io::write_mesh_counted(out, settings.format, &placement, stream, &progress)
+                    .map(|_| None)
+                    .map_err(|(source, written)| Error::Stream { written, source })
             }
-            Sink::Stream(stream) => io::write_mesh_counted(out, settings.format, &placement, stream)
-                .map(|_| None)
-                .map_err(|(source, written)| Error::Stream { written, source }),
         };
         // The time to write the data, not the wait for the checker.
         let write_time = started.elapsed();

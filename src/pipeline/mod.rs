@@ -45,7 +45,8 @@ pub trait Observer: Sync {
     /// "decimate", "write"; for label maps "labels", then "mesh").
     fn stage(&self, _name: &str) {}
     /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
-    /// extracted, labels meshed).
+    /// extracted, smoothing iterations, triangles removed by decimation, MiB written,
+    /// labels meshed).
     fn advance(&self, _done: usize, _total: usize) {}
     /// A print-preparation stage ended (single-mesh runs), with what it did.
     fn stage_done(&self, _record: &StageRecord) {}
