@@ -21,8 +21,9 @@
 //! where they started, and the check repeats; once the triangles are sound, so are the
 //! vertices at the exact position of another (heavy smoothing collapses thin parts onto
 //! themselves; a format without shared vertices, such as STL, would merge them into a
-//! non-manifold mesh). After 30 rounds such vertices go all the way back, and it ends because
-//! at the start nothing was flipped, degenerate or coincident. `held_vertices` counts the
+//! non-manifold mesh). After 30 rounds such vertices go all the way back, and it ends: only
+//! a defect with a moved vertex counts (one the input already had is left to the gate), so
+//! each round returns a vertex to its start for good. `held_vertices` counts the
 //! vertices pulled back. The filter itself stays linear and stable; the pull-back only
 //! touches the folds. `flips_repaired` and `degenerate_repaired` count what the filter had
 //! made before the pull-back (none is left). Boundary vertices of an open mesh are smoothed
