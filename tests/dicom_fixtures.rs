@@ -31,6 +31,9 @@ pub struct Slice {
     pub photometric: &'static str,
     pub padding: Option<i32>,
     pub acquisition: Option<i32>,
+    pub description: String,
+    /// PatientID, StudyInstanceUID, StudyDate, AccessionNumber (none written when `None`).
+    pub study: Option<[String; 4]>,
 }
 
 impl Slice {
@@ -54,6 +57,8 @@ impl Slice {
             photometric: "MONOCHROME2",
             padding: None,
             acquisition: None,
+            description: "fixture".into(),
+            study: None,
         }
     }
 }
@@ -98,7 +103,13 @@ pub fn write_slice_encoded(path: &Path, s: &Slice, encoded: Option<(&str, Vec<u8
     put_str(&mut obj, tags::SERIES_INSTANCE_UID, VR::UI, &s.series_uid);
     put_str(&mut obj, tags::SERIES_NUMBER, VR::IS, &s.series_number.to_string());
     put_str(&mut obj, tags::INSTANCE_NUMBER, VR::IS, &s.instance.to_string());
-    put_str(&mut obj, tags::SERIES_DESCRIPTION, VR::LO, "fixture");
+    put_str(&mut obj, tags::SERIES_DESCRIPTION, VR::LO, &s.description);
+    if let Some([patient, study, date, accession]) = &s.study {
+        put_str(&mut obj, tags::PATIENT_ID, VR::LO, patient);
+        put_str(&mut obj, tags::STUDY_INSTANCE_UID, VR::UI, study);
+        put_str(&mut obj, tags::STUDY_DATE, VR::DA, date);
+        put_str(&mut obj, tags::ACCESSION_NUMBER, VR::SH, accession);
+    }
     if let Some(a) = s.acquisition {
         put_str(&mut obj, tags::ACQUISITION_NUMBER, VR::IS, &a.to_string());
     }

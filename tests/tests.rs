@@ -6,6 +6,7 @@
 mod util;
 
 mod analytic;
+mod batch;
 mod cells;
 mod cli;
 mod contract;
@@ -22,6 +23,7 @@ mod malformed;
 mod metamorphic;
 mod nifti;
 mod normals;
+mod patients;
 mod prep;
 mod properties;
 mod regression;

@@ -36,12 +36,6 @@ pub struct Args {
     #[arg(required = true, value_name = "INPUT")]
     pub input: Option<PathBuf>,
 
-    /// Iso value in physical units after rescale (Hounsfield units for CT: about 300 for
-    /// bone, -500 for skin). Samples above it are inside; a sample equal to it is outside.
-    #[arg(long, required_unless_present_any = ["labels", "label", "label_names"], allow_negative_numbers = true,
-          value_name = "VALUE")]
-    pub iso: Option<f64>,
-
     /// Output mesh; the format follows the extension (.stl, .ply, .obj) unless --format.
     /// With --labels, the folder the meshes go to (STL unless --format).
     /// "-" writes to standard output, and a device or named pipe is written directly
@@ -50,6 +44,93 @@ pub struct Args {
     /// (symbolic links are followed; devices and named pipes are written directly).
     #[arg(short = 'o', long, required_unless_present = "estimate", value_name = "OUT")]
     pub output: Option<PathBuf>,
+
+    /// The options every mesh run takes (shared with mcube batch).
+    #[command(flatten)]
+    pub mesh: MeshArgs,
+
+    /// Write binary output (-o - with a binary format) even when standard output is a
+    /// terminal.
+    #[arg(short = 'f', long)]
+    pub force: bool,
+
+    /// Print the triangle and vertex counts and the size each output format would have,
+    /// and write nothing (-o is then optional).
+    #[arg(long)]
+    pub estimate: bool,
+
+    /// Write a JSON report of the run to FILE ("-" for standard output): input, geometry,
+    /// time and counts per stage, area, volume, bounding box, components, the mesh check's
+    /// findings and the output (schema: docs/report.md).
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+
+    /// Mesh every label of a label map (an integer volume such as a segmentation) on its
+    /// own, as the 0.5 isosurface of the label's indicator, into the folder -o names
+    /// (label_<n>.stl, or the names of --label-names); touching labels share their faces
+    /// exactly. Labels are meshed in parallel; --smooth and the other print-preparation
+    /// options apply to each label. --iso does not apply.
+    #[arg(long, help_heading = "Label maps")]
+    pub labels: bool,
+
+    /// Only these labels, comma-separated (for example 3,7,12); implies --labels. A label
+    /// that is not in the volume is an error, found before anything is written.
+    #[arg(
+        long,
+        value_name = "N,...",
+        value_delimiter = ',',
+        allow_negative_numbers = true,
+        help_heading = "Label maps"
+    )]
+    pub label: Option<Vec<i64>>,
+
+    /// Names for the labels: a file with one "<n> <name>" per line (# starts a comment); each
+    /// mesh is named after its label, made safe for a file name (letters, digits, - _ .;
+    /// anything else, path separators included, becomes _); implies --labels.
+    #[arg(long, value_name = "FILE", help_heading = "Label maps")]
+    pub label_names: Option<PathBuf>,
+
+    /// The most labels a label run meshes: a map with more is refused before anything is
+    /// written (an intensity image such as a CT read with --labels has thousands).
+    #[arg(long, value_name = "N", default_value_t = mcube::pipeline::DEFAULT_MAX_LABELS,
+          help_heading = "Label maps")]
+    pub max_labels: usize,
+
+    /// Input format, when the name and content do not tell it.
+    #[arg(long, value_enum, value_name = "FORMAT")]
+    pub input_format: Option<FormatArg>,
+
+    /// DICOM input: the series to mesh, by SeriesNumber, by the label `mcube info` shows
+    /// (e.g. 3.2 when a series splits into acquisitions) or by a SeriesInstanceUID prefix.
+    #[arg(long, value_name = "SERIES", help_heading = "DICOM input")]
+    pub series: Option<String>,
+
+    /// Raw input: samples per axis, x fastest (for example 512,512,400); for a folder of
+    /// headerless slices, samples per slice (X,Y: the slice count is the file count).
+    #[arg(long, value_name = "X,Y[,Z]", value_parser = parse_dims, help_heading = "Raw input")]
+    pub dims: Option<DimsArg>,
+
+    /// Raw input: sample type.
+    #[arg(long, value_name = "TYPE", value_parser = sample_types(), help_heading = "Raw input")]
+    pub dtype: Option<mcube::volume::SampleType>,
+
+    /// Raw input: byte order of multi-byte samples.
+    #[arg(long, value_enum, default_value_t = EndianArg::Little, help_heading = "Raw input")]
+    pub endian: EndianArg,
+
+    /// Raw input: bytes to skip before the first sample (of every file, for slices).
+    #[arg(long, value_name = "N", default_value_t = 0, help_heading = "Raw input")]
+    pub header_bytes: u64,
+}
+
+/// The options of a mesh run that a batch shares: the iso value, the output format and
+/// frame, the check, print preparation, and how to read inputs whose format asks.
+#[derive(clap::Args, Debug, Clone)]
+pub struct MeshArgs {
+    /// Iso value in physical units after rescale (Hounsfield units for CT: about 300 for
+    /// bone, -500 for skin). Samples above it are inside; a sample equal to it is outside.
+    #[arg(long, allow_negative_numbers = true, value_name = "VALUE")]
+    pub iso: Option<f64>,
 
     /// Coordinate frame of the output: lps (DICOM patient, mm), ras (NIfTI world, mm),
     /// voxel (sample indices, no scaling).
@@ -60,19 +141,9 @@ pub struct Args {
     #[arg(long, value_name = "FORMAT", value_parser = output_formats())]
     pub format: Option<String>,
 
-    /// Write binary output (-o - with a binary format) even when standard output is a
-    /// terminal.
-    #[arg(short = 'f', long)]
-    pub force: bool,
-
     /// Write text instead of binary: ASCII STL or ASCII PLY (OBJ is always text).
     #[arg(long)]
     pub ascii: bool,
-
-    /// Print the triangle and vertex counts and the size each output format would have,
-    /// and write nothing (-o is then optional).
-    #[arg(long)]
-    pub estimate: bool,
 
     /// Write per-vertex normals (PLY and OBJ), pointing outward: from the gradient of the
     /// scalar field at each vertex, or from the mesh after the print-preparation stages; STL
@@ -84,12 +155,6 @@ pub struct Args {
     /// the offset is written into the file's frame statement (CENTERED_BY=x,y,z).
     #[arg(long)]
     pub center: bool,
-
-    /// Write a JSON report of the run to FILE ("-" for standard output): input, geometry,
-    /// time and counts per stage, area, volume, bounding box, components, the mesh check's
-    /// findings and the output (schema: docs/report.md).
-    #[arg(long, value_name = "FILE")]
-    pub report: Option<PathBuf>,
 
     /// Leave objects that touch the volume border open instead of capping them.
     #[arg(long)]
@@ -155,37 +220,6 @@ pub struct Args {
     #[arg(long, value_enum, value_name = "PRESET", help_heading = "Print preparation")]
     pub preset: Option<PresetArg>,
 
-    /// Mesh every label of a label map (an integer volume such as a segmentation) on its
-    /// own, as the 0.5 isosurface of the label's indicator, into the folder -o names
-    /// (label_<n>.stl, or the names of --label-names); touching labels share their faces
-    /// exactly. Labels are meshed in parallel; --smooth and the other print-preparation
-    /// options apply to each label. --iso does not apply.
-    #[arg(long, help_heading = "Label maps")]
-    pub labels: bool,
-
-    /// Only these labels, comma-separated (for example 3,7,12); implies --labels. A label
-    /// that is not in the volume is an error, found before anything is written.
-    #[arg(
-        long,
-        value_name = "N,...",
-        value_delimiter = ',',
-        allow_negative_numbers = true,
-        help_heading = "Label maps"
-    )]
-    pub label: Option<Vec<i64>>,
-
-    /// Names for the labels: a file with one "<n> <name>" per line (# starts a comment); each
-    /// mesh is named after its label, made safe for a file name (letters, digits, - _ .;
-    /// anything else, path separators included, becomes _); implies --labels.
-    #[arg(long, value_name = "FILE", help_heading = "Label maps")]
-    pub label_names: Option<PathBuf>,
-
-    /// The most labels a label run meshes: a map with more is refused before anything is
-    /// written (an intensity image such as a CT read with --labels has thousands).
-    #[arg(long, value_name = "N", default_value_t = mcube::pipeline::DEFAULT_MAX_LABELS,
-          help_heading = "Label maps")]
-    pub max_labels: usize,
-
     /// Worker threads (default: one per core). The output is the same for any count.
     #[arg(short = 'j', long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
@@ -202,10 +236,6 @@ pub struct Args {
     #[arg(long, value_name = "N")]
     pub frame_index: Option<usize>,
 
-    /// Input format, when the name and content do not tell it.
-    #[arg(long, value_enum, value_name = "FORMAT")]
-    pub input_format: Option<FormatArg>,
-
     /// Let a detached NRRD or MetaImage header name data files outside its own folder
     /// (by default a data file must lie in the header's folder or below it, after
     /// symbolic links, so a header cannot make mcube read files elsewhere).
@@ -218,38 +248,16 @@ pub struct Args {
     #[arg(long, value_name = "SIZE", value_parser = mcube::io::parse_size)]
     pub max_memory: Option<u64>,
 
-    /// DICOM input: the series to mesh, by SeriesNumber, by the label `mcube info` shows
-    /// (e.g. 3.2 when a series splits into acquisitions) or by a SeriesInstanceUID prefix.
-    #[arg(long, value_name = "SERIES", help_heading = "DICOM input")]
-    pub series: Option<String>,
-
     /// DICOM input: mesh across missing slices on the true slice positions instead of
     /// failing.
     #[arg(long, help_heading = "DICOM input")]
     pub allow_gaps: bool,
-
-    /// Raw input: samples per axis, x fastest (for example 512,512,400); for a folder of
-    /// headerless slices, samples per slice (X,Y: the slice count is the file count).
-    #[arg(long, value_name = "X,Y[,Z]", value_parser = parse_dims, help_heading = "Raw input")]
-    pub dims: Option<DimsArg>,
-
-    /// Raw input: sample type.
-    #[arg(long, value_name = "TYPE", value_parser = sample_types(), help_heading = "Raw input")]
-    pub dtype: Option<mcube::volume::SampleType>,
-
-    /// Raw input: byte order of multi-byte samples.
-    #[arg(long, value_enum, default_value_t = EndianArg::Little, help_heading = "Raw input")]
-    pub endian: EndianArg,
 
     /// Raw input and slice stacks: sample spacing in mm along x, y, z (for example
     /// 0.8,0.8,1). Required for raw input and PNG stacks; a TIFF stack without it takes the
     /// spacing from its resolution tags (ImageJ's slice spacing included), if they give it.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_spacing, help_heading = "Raw input")]
     pub spacing: Option<[f64; 3]>,
-
-    /// Raw input: bytes to skip before the first sample (of every file, for slices).
-    #[arg(long, value_name = "N", default_value_t = 0, help_heading = "Raw input")]
-    pub header_bytes: u64,
 }
 
 /// Parses the command line. Help and the version print and exit 0; a usage error prints
@@ -302,6 +310,15 @@ pub enum Command {
         #[arg(short = 'v', long)]
         verbose: bool,
     },
+    /// Mesh many inputs: every DICOM series, NIfTI, NRRD or MetaImage file and slice-stack
+    /// folder under the roots (or the jobs of a manifest), each into its own file under
+    /// OUTDIR, with a results line per job in OUTDIR/mcube-results.jsonl. A rerun skips
+    /// the jobs already done with the same settings and input, so a stopped batch resumes.
+    /// Exit code 0 when every job worked, 1 when any failed (docs/batch.md).
+    #[command(
+        after_help = "Examples:\n  mcube batch pacs/ --iso 300 -o meshes/\n  mcube batch pacs/ --iso 300 -o meshes/ --plan\n  mcube batch pacs/ --modality CT --min-slices 50 --iso 300 --preset print -o meshes/ --jobs 2\n  mcube batch --manifest jobs.csv --iso 300 -o meshes/\n  mcube batch pacs/ --iso 300 -o meshes/ --shard 2/8\n  mcube batch --summary meshes/"
+    )]
+    Batch(Box<BatchArgs>),
     /// Write the man page or a shell completion script to standard output.
     Generate {
         /// What to generate.
@@ -311,6 +328,103 @@ pub enum Command {
         #[arg(long, value_enum, default_value_t = clap_complete::Shell::Bash)]
         shell: clap_complete::Shell,
     },
+}
+
+/// The options of `mcube batch`.
+#[derive(clap::Args, Debug)]
+pub struct BatchArgs {
+    /// Folders (searched recursively) or files to find jobs in.
+    #[arg(value_name = "ROOT", required_unless_present_any = ["manifest", "summary"])]
+    pub roots: Vec<std::path::PathBuf>,
+
+    /// The output folder: meshes (named by --name), the results file
+    /// mcube-results.jsonl (mcube-results.K.jsonl for shard K). Made when missing.
+    #[arg(short = 'o', long, value_name = "OUTDIR", required_unless_present = "summary")]
+    pub output: Option<std::path::PathBuf>,
+
+    /// The jobs from a file instead of the roots: CSV with a header row, or JSON Lines
+    /// (.jsonl), one job per row with an input (relative to the file) and optionally its
+    /// own name, iso, series, smooth, decimate, target_triangles, keep_largest, min_volume,
+    /// max_error_mm.
+    #[arg(long, value_name = "FILE", conflicts_with = "roots", help_heading = "Jobs")]
+    pub manifest: Option<std::path::PathBuf>,
+
+    /// List the jobs (input, output, run or skip and why) and the candidates not taken (and
+    /// why), and write nothing.
+    #[arg(long, help_heading = "Jobs")]
+    pub plan: bool,
+
+    /// Print the plan, the summary or each job's end as JSON (for scripts).
+    #[arg(long)]
+    pub json: bool,
+
+    /// Print the summary of the results in OUTDIR (every shard's file merged) and exit:
+    /// 0 when every job worked, 1 when any failed.
+    #[arg(long, value_name = "OUTDIR", conflicts_with_all = ["roots", "manifest", "plan"])]
+    pub summary: Option<std::path::PathBuf>,
+
+    /// Every DICOM volume series, not only the one per study that mcube FOLDER would mesh
+    /// (the largest CT/MR stack).
+    #[arg(long, conflicts_with = "manifest", help_heading = "Jobs")]
+    pub all_series: bool,
+
+    /// Only DICOM series of this modality (CT, MR, ...); implies every series that passes.
+    #[arg(long, value_name = "MODALITY", conflicts_with = "manifest", help_heading = "Jobs")]
+    pub modality: Option<String>,
+
+    /// Only DICOM series with at least N slices; implies every series that passes.
+    #[arg(long, value_name = "N", conflicts_with = "manifest", help_heading = "Jobs")]
+    pub min_slices: Option<usize>,
+
+    /// Only DICOM series whose SeriesDescription matches this regular expression (Rust
+    /// regex syntax; (?i) for any case); implies every series that passes.
+    #[arg(long, value_name = "REGEX", conflicts_with = "manifest", help_heading = "Jobs")]
+    pub series_description: Option<String>,
+
+    /// Output names: a path below OUTDIR with {fields}: {PatientID} {StudyDate}
+    /// {StudyInstanceUID} {AccessionNumber} {SeriesNumber} {SeriesDescription} {Modality}
+    /// from DICOM, {relpath} {stem} {parent} from the input's path, {iso}. Default
+    /// {relpath}: the input tree mirrored, no patient data in names. Values are made safe
+    /// for file names; names that collide get -SERIES or -HASH (docs/batch.md).
+    #[arg(long, value_name = "TEMPLATE", help_heading = "Jobs")]
+    pub name: Option<String>,
+
+    /// Write each job's JSON report into this folder, named as its mesh (.json).
+    #[arg(long, value_name = "DIR")]
+    pub report_dir: Option<std::path::PathBuf>,
+
+    /// Run every job again, done or not.
+    #[arg(short = 'f', long, help_heading = "Resuming")]
+    pub force: bool,
+
+    /// Run again the jobs whose last run failed (by default a job that failed with the
+    /// same settings and input is not retried).
+    #[arg(long, conflicts_with = "force", help_heading = "Resuming")]
+    pub retry_failed: bool,
+
+    /// Tell changed inputs by their content (SHA-256 of every file), not only by file
+    /// sizes and modification times.
+    #[arg(long, help_heading = "Resuming")]
+    pub verify_content: bool,
+
+    /// Volumes meshed at once, each with its share of the threads; jobs start only while
+    /// their estimated peak memory fits --max-memory (default: the memory available).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: u16,
+
+    /// Stop starting jobs after the first failure.
+    #[arg(long)]
+    pub fail_fast: bool,
+
+    /// Run only shard K of N (1 <= K <= N): the jobs are split by estimated cost, the same
+    /// way by every shard. Inside a Slurm array job the shard comes from
+    /// SLURM_ARRAY_TASK_ID, _MIN, _COUNT and _STEP when --shard is not given.
+    #[arg(long, value_name = "K/N", value_parser = mcube::pipeline::batch::Shard::parse)]
+    pub shard: Option<mcube::pipeline::batch::Shard>,
+
+    /// The mesh options, as for a single input.
+    #[command(flatten)]
+    pub mesh: MeshArgs,
 }
 
 /// What `mcube generate` writes.
@@ -485,6 +599,6 @@ mod tests {
     #[test]
     fn negative_iso_parses() {
         let a = Args::try_parse_from(["mcube", "in.nii", "--iso", "-500", "-o", "x.stl"]).unwrap();
-        assert_eq!(a.iso, Some(-500.0));
+        assert_eq!(a.mesh.iso, Some(-500.0));
     }
 }

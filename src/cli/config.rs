@@ -1,6 +1,6 @@
 //! From what the user typed to what the pipeline runs: defaults, cross-flag checks, hints.
 
-use super::args::{Args, DimsArg, EndianArg, FormatArg, FrameArg, PresetArg};
+use super::args::{Args, DimsArg, EndianArg, FormatArg, FrameArg, MeshArgs, PresetArg};
 use mcube::io::{
     DataFiles, DicomOptions, Endian, Frame, InputFormat, MeshFormat, NiftiOptions, RawOptions,
     RawSliceLayout, StackOptions,
@@ -95,13 +95,13 @@ fn or_list(items: &[String]) -> String {
 }
 
 /// The print-preparation stages from the flags and the preset (explicit flags win).
-fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
-    let print = args.preset == Some(PresetArg::Print);
+fn prep(mesh: &MeshArgs, frame: Frame) -> Result<Prep, String> {
+    let print = mesh.preset == Some(PresetArg::Print);
     if frame == Frame::Voxel {
         let in_mm = [
-            ("--min-volume", args.min_volume.is_some()),
-            ("--smooth-max-mm", args.smooth_max_mm.is_some()),
-            ("--max-error-mm", args.max_error_mm.is_some()),
+            ("--min-volume", mesh.min_volume.is_some()),
+            ("--smooth-max-mm", mesh.smooth_max_mm.is_some()),
+            ("--max-error-mm", mesh.max_error_mm.is_some()),
             ("--preset print", print),
         ];
         if let Some((flag, _)) = in_mm.iter().find(|(_, given)| *given) {
@@ -111,23 +111,23 @@ fn prep(args: &Args, frame: Frame) -> Result<Prep, String> {
         }
     }
     let select = SelectOptions {
-        keep_largest: args.keep_largest.or(print.then_some(1)).map(|n| n as usize),
-        min_volume: args.min_volume,
-        drop_inner: args.drop_inner || print,
+        keep_largest: mesh.keep_largest.or(print.then_some(1)).map(|n| n as usize),
+        min_volume: mesh.min_volume,
+        drop_inner: mesh.drop_inner || print,
     };
-    let iterations = args.smooth.unwrap_or(if print { 20 } else { 0 });
-    if iterations == 0 && args.smooth_max_mm.is_some() {
+    let iterations = mesh.smooth.unwrap_or(if print { 20 } else { 0 });
+    if iterations == 0 && mesh.smooth_max_mm.is_some() {
         return Err("--smooth-max-mm limits smoothing; give --smooth N (N > 0) too".into());
     }
     let smooth = (iterations > 0).then(|| SmoothOptions {
-        max_displacement: args.smooth_max_mm,
+        max_displacement: mesh.smooth_max_mm,
         ..SmoothOptions::taubin(iterations, DEFAULT_PASS_BAND)
     });
-    let max_error_mm = args.max_error_mm.or(print.then_some(0.1));
-    let decimate = (args.decimate.is_some() || args.target_triangles.is_some() || max_error_mm.is_some())
+    let max_error_mm = mesh.max_error_mm.or(print.then_some(0.1));
+    let decimate = (mesh.decimate.is_some() || mesh.target_triangles.is_some() || max_error_mm.is_some())
         .then_some(Decimation {
-            ratio: args.decimate,
-            target_triangles: args.target_triangles.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
+            ratio: mesh.decimate,
+            target_triangles: mesh.target_triangles.map(|n| usize::try_from(n).unwrap_or(usize::MAX)),
             max_error_mm,
         });
     Ok(Prep { select, smooth, decimate })
@@ -143,9 +143,9 @@ fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
     }
     let refused = [
         ("--estimate", args.estimate),
-        ("--center", args.center),
-        ("--no-cap", args.no_cap),
-        ("--allow-empty", args.allow_empty),
+        ("--center", args.mesh.center),
+        ("--no-cap", args.mesh.no_cap),
+        ("--allow-empty", args.mesh.allow_empty),
     ];
     if let Some((flag, _)) = refused.iter().find(|(_, given)| *given) {
         return Err(format!(
@@ -198,21 +198,22 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
                     .into(),
             );
         }
-        if let Some(name) = args.input_format.and_then(headed_format).filter(|_| args.spacing.is_some()) {
+        if let Some(name) = args.input_format.and_then(headed_format).filter(|_| args.mesh.spacing.is_some())
+        {
             return Err(format!("--spacing is for raw input and slice stacks; {name} input carries its own"));
         }
-        return Ok((None, StackOptions { spacing_mm: args.spacing, raw: None }));
+        return Ok((None, StackOptions { spacing_mm: args.mesh.spacing, raw: None }));
     }
     if let Some(name) = args.input_format.and_then(headed_format) {
         return Err(format!(
             "--dims and --dtype describe a raw input; they do not go with --input-format {name}"
         ));
     }
-    let (Some(dims), Some(dtype), Some(spacing_mm)) = (args.dims, args.dtype, args.spacing) else {
+    let (Some(dims), Some(dtype), Some(spacing_mm)) = (args.dims, args.dtype, args.mesh.spacing) else {
         let missing: Vec<&str> = [
             ("--dims", args.dims.is_none()),
             ("--dtype", args.dtype.is_none()),
-            ("--spacing", args.spacing.is_none()),
+            ("--spacing", args.mesh.spacing.is_none()),
         ]
         .into_iter()
         .filter(|(_, m)| *m)
@@ -254,7 +255,7 @@ fn raw_and_stack(args: &Args, input: &std::path::Path) -> Result<(Option<RawOpti
 pub fn request(mut args: Args) -> Result<Request, String> {
     let input = args.input.take().ok_or("an INPUT volume is required")?;
     let labels = label_request(&mut args)?;
-    let iso = match (args.iso, &labels) {
+    let iso = match (args.mesh.iso, &labels) {
         (Some(_), Some(_)) => {
             return Err("--iso does not go with --labels: each label is meshed at 0.5 of its indicator".into())
         }
@@ -265,15 +266,15 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     if !iso.is_finite() {
         return Err(format!("--iso must be a finite number, found {iso}"));
     }
-    let frame = match args.frame {
+    let frame = match args.mesh.frame {
         FrameArg::Lps => Frame::Lps,
         FrameArg::Ras => Frame::Ras,
         FrameArg::Voxel => Frame::Voxel,
     };
-    let prep = prep(&args, frame)?;
+    let prep = prep(&args.mesh, frame)?;
     let (raw, stack) = raw_and_stack(&args, &input)?;
     // The print preset makes the gate strict unless the check is switched off.
-    let strict = args.strict || (args.preset == Some(PresetArg::Print) && !args.no_check);
+    let strict = args.mesh.strict || (args.mesh.preset == Some(PresetArg::Print) && !args.mesh.no_check);
     let output = match (args.output, args.estimate) {
         // A label run writes into its folder (`labels.folder`); this is not used.
         _ if labels.is_some() => Output::File(PathBuf::new()),
@@ -284,11 +285,11 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         (None, false) => return Err("-o/--output is required".into()),
     };
     let format = if labels.is_some() {
-        output_format(&Output::Stdout, args.format.as_deref(), args.ascii)?
+        output_format(&Output::Stdout, args.mesh.format.as_deref(), args.mesh.ascii)?
     } else {
-        output_format(&output, args.format.as_deref(), args.ascii)?
+        output_format(&output, args.mesh.format.as_deref(), args.mesh.ascii)?
     };
-    if args.normals && !format.stores_vertex_normals() {
+    if args.mesh.normals && !format.stores_vertex_normals() {
         let mut with: Vec<String> = mcube::io::FORMATS
             .iter()
             .filter(|f| f.stores_vertex_normals())
@@ -334,30 +335,72 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             }),
             raw,
             stack,
-            nifti: NiftiOptions { frame_index: args.frame_index },
-            dicom: DicomOptions { series: args.series, allow_gaps: args.allow_gaps },
-            max_memory: args.max_memory,
-            data_files: if args.allow_outside_data {
+            nifti: NiftiOptions { frame_index: args.mesh.frame_index },
+            dicom: DicomOptions { series: args.series, allow_gaps: args.mesh.allow_gaps },
+            max_memory: args.mesh.max_memory,
+            data_files: if args.mesh.allow_outside_data {
                 DataFiles::Anywhere
             } else {
                 DataFiles::BesideTheHeader
             },
             iso,
-            cap: !args.no_cap,
+            cap: !args.mesh.no_cap,
             frame,
             format,
-            center: args.center,
-            normals: args.normals,
-            allow_empty: args.allow_empty,
-            check: !args.no_check,
+            center: args.mesh.center,
+            normals: args.mesh.normals,
+            allow_empty: args.mesh.allow_empty,
+            check: !args.mesh.no_check,
             strict,
             prep,
         },
         input,
         destination,
         report,
-        threads: args.threads.map(usize::from),
-        quiet: args.quiet,
-        verbose: args.verbose,
+        threads: args.mesh.threads.map(usize::from),
+        quiet: args.mesh.quiet,
+        verbose: args.mesh.verbose,
+    })
+}
+
+/// The settings every job of a batch shares, from the mesh options. `iso` may be missing
+/// only when a manifest gives each row its own (`manifest`); it is then NaN until a row
+/// sets it.
+pub fn batch_settings(mesh: &MeshArgs, manifest: bool) -> Result<Settings, String> {
+    let iso = match mesh.iso {
+        Some(iso) if iso.is_finite() => iso,
+        Some(iso) => return Err(format!("--iso must be a finite number, found {iso}")),
+        None if manifest => f64::NAN,
+        None => return Err("--iso is required (or a manifest with an iso column)".into()),
+    };
+    let frame = match mesh.frame {
+        FrameArg::Lps => Frame::Lps,
+        FrameArg::Ras => Frame::Ras,
+        FrameArg::Voxel => Frame::Voxel,
+    };
+    let format = output_format(&Output::Stdout, mesh.format.as_deref(), mesh.ascii)?;
+    if mesh.normals && !format.stores_vertex_normals() {
+        return Err(format!(
+            "--normals needs PLY or OBJ output: {} carries facet normals only; give --format ply or obj",
+            format.extension().to_ascii_uppercase()
+        ));
+    }
+    Ok(Settings {
+        stack: StackOptions { spacing_mm: mesh.spacing, raw: None },
+        nifti: NiftiOptions { frame_index: mesh.frame_index },
+        dicom: DicomOptions { series: None, allow_gaps: mesh.allow_gaps },
+        max_memory: mesh.max_memory,
+        data_files: if mesh.allow_outside_data { DataFiles::Anywhere } else { DataFiles::BesideTheHeader },
+        iso,
+        cap: !mesh.no_cap,
+        frame,
+        format,
+        center: mesh.center,
+        normals: mesh.normals,
+        allow_empty: mesh.allow_empty,
+        check: !mesh.no_check,
+        strict: mesh.strict || (mesh.preset == Some(PresetArg::Print) && !mesh.no_check),
+        prep: prep(mesh, frame)?,
+        ..Settings::default()
     })
 }

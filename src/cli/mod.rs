@@ -11,6 +11,7 @@ macro_rules! say {
 }
 
 pub mod args;
+mod batch;
 mod config;
 mod generate;
 mod hint;
@@ -119,16 +120,7 @@ fn bar(quiet: bool, frame: Frame) -> Bar {
 /// docs/reliability.md). An interrupted run exits with 128 + the signal's number, as a
 /// shell reports a process killed by it.
 pub fn exit_code(status: Status) -> ExitCode {
-    ExitCode::from(match status {
-        Status::Ok => 0,
-        Status::Input => 1,
-        Status::Usage => 2,
-        Status::CheckFailed => 3,
-        Status::Output => 4,
-        Status::NoSurface => 5,
-        Status::Interrupted => signals::exit_status(),
-        _ => 1,
-    })
+    ExitCode::from(status.exit_code().unwrap_or_else(signals::exit_status))
 }
 
 /// Runs the command and says how it ended.
@@ -143,6 +135,7 @@ pub fn run(args: args::Args) -> ExitCode {
             }
             return ExitCode::SUCCESS;
         }
+        Some(args::Command::Batch(batch)) => return batch::batch(*batch),
         Some(args::Command::Info { input, stats, json, verbose }) => {
             return info::info(&input, stats, json, verbose)
         }

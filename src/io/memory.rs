@@ -31,6 +31,21 @@ pub fn available_memory() -> Option<u64> {
     kib.checked_mul(1024)
 }
 
+/// The peak resident memory of this process (`VmHWM` of /proc/self/status), in bytes;
+/// `None` where the system does not say.
+pub fn peak_resident_memory() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// Starts the peak that `peak_resident_memory` reports again from the memory resident now
+/// (Linux: 5 written to /proc/self/clear_refs); whether it could.
+pub fn reset_peak_resident_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 /// "7.2 GB", "512 MB", "980 KB", "12 bytes": a size for a message.
 pub fn describe_bytes(bytes: u64) -> String {
     const UNITS: [(u64, &str); 4] = [(1 << 40, "TB"), (1 << 30, "GB"), (1 << 20, "MB"), (1 << 10, "KB")];

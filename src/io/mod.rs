@@ -29,7 +29,10 @@ mod write;
 pub use self::dicom::DicomOptions;
 pub use self::format::{MeshFormat, MeshOut, MeshWriter, SizeEstimate};
 pub use self::label_names::{label_file_stem, read_label_names};
-pub use self::memory::{available_memory, describe_bytes, memory_limit, parse_size, set_memory_limit};
+pub use self::memory::{
+    available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
+    reset_peak_resident_memory, set_memory_limit,
+};
 pub use self::metaimage::read_metaimage;
 pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::read_nrrd;
@@ -586,7 +589,7 @@ fn folder_holds_images(folder: &Path) -> Result<bool, ReadError> {
     Ok(images >= 2 && images > dicoms)
 }
 
-fn open(path: &Path) -> Result<std::fs::File, ReadError> {
+pub(crate) fn open(path: &Path) -> Result<std::fs::File, ReadError> {
     let metadata =
         std::fs::metadata(path).map_err(|source| ReadError::OpenFile { path: path.to_path_buf(), source })?;
     if !metadata.is_file() {

@@ -10,6 +10,7 @@
 //! Values are typed here and errors carry data: flag names, the terminal, exit codes and the
 //! advice that names a flag belong to the caller (`cli`).
 
+pub mod batch;
 mod check;
 mod error;
 mod job;

@@ -43,6 +43,23 @@ impl Status {
     }
 }
 
+impl Status {
+    /// The command's exit code for this class (docs/reliability.md, "The run contract"):
+    /// 0 ok, 1 input, 2 usage, 3 check failed, 4 output, 5 no surface; `None` for
+    /// `Interrupted`, whose code is 128 plus the number of the signal that stopped the run.
+    pub fn exit_code(self) -> Option<u8> {
+        match self {
+            Status::Ok => Some(0),
+            Status::Input => Some(1),
+            Status::Usage => Some(2),
+            Status::CheckFailed => Some(3),
+            Status::Output => Some(4),
+            Status::NoSurface => Some(5),
+            Status::Interrupted => None,
+        }
+    }
+}
+
 impl Error {
     /// The class of outcome this error is.
     pub fn status(&self) -> Status {

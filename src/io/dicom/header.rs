@@ -83,6 +83,8 @@ pub struct SliceHeader {
     pub series_number: Option<i64>,
     /// SeriesDescription.
     pub series_description: String,
+    /// The study and patient the slice belongs to (for naming and grouping outputs).
+    pub study: Study,
     /// ImageType values (ORIGINAL, PRIMARY, AXIAL, LOCALIZER, ...).
     pub image_type: Vec<String>,
     /// InstanceNumber (for messages only; never used to order slices).
@@ -117,6 +119,20 @@ pub struct SliceHeader {
     pub padding: Option<(i64, Option<i64>)>,
     /// What tells repeated acquisitions of one position apart, in the order tried.
     pub acquisition: AcquisitionKeys,
+}
+
+/// The study and patient attributes of a slice, as written (trimmed; empty when absent).
+/// mcube reads them only to group series by study and to name outputs when asked.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Study {
+    /// PatientID.
+    pub patient_id: String,
+    /// StudyInstanceUID.
+    pub study_uid: String,
+    /// StudyDate (YYYYMMDD).
+    pub study_date: String,
+    /// AccessionNumber.
+    pub accession_number: String,
 }
 
 /// Attributes that distinguish repeated scans of the same positions within a series.
@@ -351,6 +367,12 @@ impl SliceBase<'_> {
             series_uid: text(obj, tags::SERIES_INSTANCE_UID).unwrap_or_default(),
             series_number: int(obj, tags::SERIES_NUMBER),
             series_description: text(obj, tags::SERIES_DESCRIPTION).unwrap_or_default(),
+            study: Study {
+                patient_id: text(obj, tags::PATIENT_ID).unwrap_or_default(),
+                study_uid: text(obj, tags::STUDY_INSTANCE_UID).unwrap_or_default(),
+                study_date: text(obj, tags::STUDY_DATE).unwrap_or_default(),
+                accession_number: text(obj, tags::ACCESSION_NUMBER).unwrap_or_default(),
+            },
             image_type: element(obj, tags::IMAGE_TYPE)
                 .and_then(|e| e.to_multi_str().ok())
                 .map(|v| v.iter().map(|s| s.trim().to_ascii_uppercase()).collect())

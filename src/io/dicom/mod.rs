@@ -22,10 +22,10 @@ mod prove;
 mod rle;
 mod series;
 
-pub use header::{looks_like_dicom, Skip, SliceHeader};
+pub use header::{looks_like_dicom, Skip, SliceHeader, Study};
 pub use pixels::{decode_problem, transfer_syntax_name};
 pub use prove::can_decode;
-pub use series::{Candidate, SlicePositions, GAP_FACTOR};
+pub use series::{default_choice, group, is_volume, Candidate, SlicePositions, GAP_FACTOR};
 
 use crate::geom::{add, dot, normalize, scale, sub};
 use crate::io::ReadError;
@@ -88,8 +88,42 @@ pub struct DicomOptions {
     pub allow_gaps: bool,
 }
 
-/// Every regular file under `root` (following links), in path order.
-fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
+/// Every regular file under `root` (following links, each file and folder once however
+/// many links lead to it), in path order.
+///
+/// # Errors
+/// `ReadFile` when a folder cannot be listed or a path is too long to open.
+pub fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
+    Ok(walk_stat(root)?.into_iter().map(|(p, _)| p).collect())
+}
+
+/// A file's size and modification time (nanoseconds since 1970; 0 when unknown).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FileStat {
+    /// Bytes.
+    pub size: u64,
+    /// Modification time, ns since 1970.
+    pub modified_ns: u128,
+}
+
+impl FileStat {
+    /// The size and time of `m`.
+    pub fn of(m: &std::fs::Metadata) -> FileStat {
+        let modified_ns = m
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0, |d| d.as_nanos());
+        FileStat { size: m.len(), modified_ns }
+    }
+}
+
+/// As `walk`, with each file's size and modification time (from the one `stat` the walk
+/// makes anyway).
+///
+/// # Errors
+/// As `walk`.
+pub fn walk_stat(root: &Path) -> Result<Vec<(PathBuf, FileStat)>, ReadError> {
     // Each folder and each file once, however many links lead to it (a link to `.` or to a
     // parent would otherwise repeat the series or never end).
     let mut seen = std::collections::HashSet::new();
@@ -113,7 +147,9 @@ fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
         for path in paths {
             match std::fs::metadata(&path) {
                 Ok(m) if m.is_dir() => folders.push(path),
-                Ok(m) if m.is_file() && seen.insert(identity(&path, &m)) => files.push(path),
+                Ok(m) if m.is_file() && seen.insert(identity(&path, &m)) => {
+                    files.push((path, FileStat::of(&m)))
+                }
                 // A path too long to open holds files that would be missed: say so. Broken
                 // links and link loops are skipped.
                 Err(source) if too_long(&source) => return Err(ReadError::ReadFile { path, source }),
@@ -123,7 +159,7 @@ fn walk(root: &Path) -> Result<Vec<PathBuf>, ReadError> {
         // Depth first, in name order: files reached directly come before their links.
         pending.extend(folders.into_iter().rev());
     }
-    files.sort();
+    files.sort_by(|a, b| a.0.cmp(&b.0));
     Ok(files)
 }
 
@@ -165,6 +201,26 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
         vec![root.to_path_buf()]
     };
     let total = files.len();
+    let (slices, skipped) = read_headers(&files, progress);
+    let scan = Scan { root: root.to_path_buf(), files: total, candidates: series::group(slices), skipped };
+    if scan.candidates.is_empty() {
+        return Err(ReadError::DicomNoImages {
+            path: root.to_path_buf(),
+            files: total,
+            skipped: scan.skipped_summary(),
+        });
+    }
+    Ok(scan)
+}
+
+/// Reads the header of every file in `files` (in parallel): the image slices they hold, and
+/// the files skipped, by reason (sorted by reason). `progress(done, total)` counts files.
+/// `group` makes candidate volumes of the slices.
+pub fn read_headers(
+    files: &[PathBuf],
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> (Vec<SliceHeader>, Vec<Skipped>) {
+    let total = files.len();
     let counter = std::sync::atomic::AtomicUsize::new(0);
     let headers: Vec<header::FileHeader> = files
         .par_iter()
@@ -184,15 +240,7 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
         }
     }
     skipped.sort_by_key(|s| s.reason);
-    let scan = Scan { root: root.to_path_buf(), files: total, candidates: series::group(slices), skipped };
-    if scan.candidates.is_empty() {
-        return Err(ReadError::DicomNoImages {
-            path: root.to_path_buf(),
-            files: total,
-            skipped: scan.skipped_summary(),
-        });
-    }
-    Ok(scan)
+    (slices, skipped)
 }
 
 /// Counts one skipped file; the first of each reason is the example.
