@@ -397,3 +397,24 @@ fn jobs_wait_for_memory_and_fail_fast_stops_the_batch() {
     assert_eq!(lines.len(), jobs - 1, "the NIfTI file after the failure did not run: {run}");
     assert!(run.stderr.contains("1 not run (--fail-fast)"), "{run}");
 }
+
+#[test]
+fn a_closed_standard_output_does_not_stop_the_batch() {
+    let cli = Cli::new();
+    let jobs = write_tree(&cli.path("pacs"), &TreeSpec { broken: false, ..TreeSpec::default() });
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mcube"))
+        .args(["batch", "pacs", "--iso", "0", "-o", "out", "--json"])
+        .current_dir(cli.dir.path())
+        .env_clear()
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{stderr}");
+    assert!(stderr.contains("standard output closed"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(results(&cli.path("out")).len(), jobs, "every job ran and was recorded");
+}

@@ -69,8 +69,7 @@ pub fn batch(args: BatchArgs) -> ExitCode {
         );
     }
     if args.plan {
-        print_plan(&plan, args.json);
-        return ExitCode::SUCCESS;
+        return print(&plan_text(&plan, args.json), "the plan");
     }
     run(&plan, &args, &settings)
 }
@@ -134,8 +133,10 @@ fn style(template: &str) -> ProgressStyle {
         .progress_chars("=> ")
 }
 
-/// `--plan`: the jobs and what was not taken; text on stderr-free stdout, or JSON.
-fn print_plan(plan: &batch::Plan, json: bool) {
+/// `--plan`: the jobs and what was not taken, as text (escaped) or JSON.
+fn plan_text(plan: &batch::Plan, json: bool) -> String {
+    use std::fmt::Write;
+    let mut text = String::new();
     if json {
         let jobs: Vec<_> = plan.jobs.iter().map(job_json).collect();
         let not_taken: Vec<_> = plan
@@ -150,28 +151,33 @@ fn print_plan(plan: &batch::Plan, json: bool) {
             "jobs": jobs,
             "not_taken": not_taken,
         });
-        println!("{}", serde_json::to_string_pretty(&doc).expect("a JSON value always formats"));
-        return;
+        return serde_json::to_string_pretty(&doc).expect("a JSON value always formats") + "\n";
     }
     let shard = plan.shard.map(|s| format!(" (shard {s} of a batch of {})", plan.total)).unwrap_or_default();
     let runs = plan.jobs.iter().filter(|j| matches!(j.action, Action::Run(_))).count();
-    println!("{} jobs{shard}: {runs} to run, {} to skip", plan.jobs.len(), plan.jobs.len() - runs);
+    let _ =
+        writeln!(text, "{} jobs{shard}: {runs} to run, {} to skip", plan.jobs.len(), plan.jobs.len() - runs);
     for j in &plan.jobs {
         let (what, why) = match &j.action {
             Action::Run(why) => ("run ", why.as_str()),
             Action::Skip(why) => ("skip", why.as_str()),
         };
         let series = j.source.series.as_ref().map(|s| format!(" series {}", s.label)).unwrap_or_default();
-        println!(
+        let _ = writeln!(
+            text,
             "{what} {}{series} -> {} ({why})",
             super::terminal::escape_controls(&j.source.input.display().to_string()),
             super::terminal::escape_controls(&j.output.display().to_string())
         );
     }
     if !plan.not_taken.is_empty() {
-        println!("not taken (--all-series or a series filter takes more than each study's default):");
+        let _ = writeln!(
+            text,
+            "not taken (--all-series or a series filter takes more than each study's default):"
+        );
         for n in &plan.not_taken {
-            println!(
+            let _ = writeln!(
+                text,
                 "  {} {}: {}",
                 super::terminal::escape_controls(&n.what),
                 super::terminal::escape_controls(&n.path.display().to_string()),
@@ -179,6 +185,7 @@ fn print_plan(plan: &batch::Plan, json: bool) {
             );
         }
     }
+    text
 }
 
 fn job_json(j: &PlannedJob) -> serde_json::Value {
@@ -209,6 +216,8 @@ struct Lines {
     done: AtomicUsize,
     failed: AtomicUsize,
     total: usize,
+    /// Standard output refused a line (`--json`): no more are tried, the batch goes on.
+    stdout_failed: std::sync::atomic::AtomicBool,
 }
 
 impl BatchObserver for Lines {
@@ -226,7 +235,13 @@ impl BatchObserver for Lines {
         };
         let print = || {
             if self.json {
-                println!("{line}");
+                use std::io::Write;
+                if !self.stdout_failed.load(Ordering::Relaxed) {
+                    let mut out = std::io::stdout().lock();
+                    if writeln!(out, "{line}").and_then(|()| out.flush()).is_err() {
+                        self.stdout_failed.store(true, Ordering::Relaxed);
+                    }
+                }
             } else if !self.quiet || !ok {
                 super::terminal::say(&line);
             }
@@ -304,6 +319,7 @@ fn run(plan: &batch::Plan, args: &BatchArgs, settings: &mcube::pipeline::Setting
         done: AtomicUsize::new(0),
         failed: AtomicUsize::new(0),
         total: to_run,
+        stdout_failed: Default::default(),
     };
     let exec = batch::Execution {
         jobs: usize::from(args.jobs),
@@ -355,10 +371,27 @@ fn run(plan: &batch::Plan, args: &BatchArgs, settings: &mcube::pipeline::Setting
             say!("  {key}: {why}");
         }
     }
+    if lines.stdout_failed.load(Ordering::Relaxed) {
+        say!("standard output closed: the job lines are incomplete; the results file has every job");
+        return super::exit_code(Status::Output);
+    }
     if end.failed.is_empty() && end.failed_before.is_empty() && end.not_run == 0 {
         ExitCode::SUCCESS
     } else {
         ExitCode::FAILURE
+    }
+}
+
+/// Writes `text` to standard output; exit 4 with a message when it cannot.
+fn print(text: &str, what: &str) -> ExitCode {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            say!("cannot write {what} to standard output: {e}");
+            super::exit_code(Status::Output)
+        }
     }
 }
 
@@ -377,6 +410,8 @@ fn summary(dir: &Path, json: bool) -> ExitCode {
     }
     let counts = batch::counts(&records);
     let failed: Vec<&Record> = records.iter().filter(|r| r.status() != "ok").collect();
+    use std::fmt::Write;
+    let mut text = String::new();
     if json {
         let doc = json!({
             "jobs": records.len(),
@@ -384,12 +419,13 @@ fn summary(dir: &Path, json: bool) -> ExitCode {
             "failed": failed.iter().map(|r| json!({"key": r.key(), "input": r.input(), "status": r.status(), "message": r.message()})).collect::<Vec<_>>(),
             "damaged_lines": damaged,
         });
-        println!("{}", serde_json::to_string_pretty(&doc).expect("a JSON value always formats"));
+        text = serde_json::to_string_pretty(&doc).expect("a JSON value always formats") + "\n";
     } else {
         let parts: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        println!("{} jobs: {}", records.len(), parts.join(", "));
+        let _ = writeln!(text, "{} jobs: {}", records.len(), parts.join(", "));
         for r in &failed {
-            println!(
+            let _ = writeln!(
+                text,
                 "FAILED ({}) {}: {}",
                 r.status(),
                 super::terminal::escape_controls(r.key()),
@@ -397,8 +433,11 @@ fn summary(dir: &Path, json: bool) -> ExitCode {
             );
         }
         if damaged > 0 {
-            println!("{damaged} results line(s) did not parse (cut short by a crash)");
+            let _ = writeln!(text, "{damaged} results line(s) did not parse (cut short by a crash)");
         }
+    }
+    if print(&text, "the summary") != ExitCode::SUCCESS {
+        return super::exit_code(Status::Output);
     }
     if failed.is_empty() {
         ExitCode::SUCCESS

@@ -237,7 +237,7 @@ pub fn plan(
     for d in &drafts {
         checked(&d.template)?;
     }
-    let mut named = name_all(&drafts, &options.out_dir)?;
+    let mut named = name_all(&drafts)?;
     drafts.sort_by(|a, b| a.key.cmp(&b.key));
     named.sort_by(|a, b| a.0.cmp(&b.0));
     let total = drafts.len();
@@ -527,14 +527,13 @@ fn field(d: &Draft, name: &str) -> Option<String> {
 /// systems do) get a suffix: `-LABEL` for DICOM series (the series label in its folder),
 /// then, if still the same, `-` and 8 hex digits of the key's hash; every member of a
 /// colliding group gets one, so no name depends on which job came first.
-fn name_all(drafts: &[Draft], out_dir: &Path) -> Result<Vec<(String, PathBuf, bool)>, BatchError> {
+fn name_all(drafts: &[Draft]) -> Result<Vec<(String, PathBuf, bool)>, BatchError> {
     let mut names: Vec<(String, PathBuf, bool)> = Vec::new();
     for d in drafts {
         let name = render(&d.template, &|f| field(d, f))
             .map_err(|source| BatchError::Template { template: d.template.clone(), source })?;
         names.push((d.key.clone(), name, false));
     }
-    let _ = out_dir;
     for round in 0..2 {
         let mut groups: std::collections::HashMap<String, Vec<usize>> = Default::default();
         for (i, (_, n, _)) in names.iter().enumerate() {
