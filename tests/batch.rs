@@ -321,6 +321,15 @@ fn outputs_do_not_depend_on_jobs_or_threads() {
         checked += 1;
     }
     assert_eq!(checked, 7);
+    // Each job's mesh is the single command's, byte for byte (the batch hands the run the
+    // headers its discovery read; the command reads them itself).
+    for l in results(&cli.path("one")).iter().filter(|l| l["kind"] == "DICOM") {
+        let input = l["input"].as_str().unwrap();
+        let single = cli.run(&[input, "--iso", "0", "-o", "single.stl", "-q"]);
+        assert_eq!(single.code, 0, "{single}");
+        let batch = std::fs::read(cli.path(l["outputs"][0].as_str().unwrap())).unwrap();
+        assert_eq!(std::fs::read(cli.path("single.stl")).unwrap(), batch, "{input}");
+    }
 }
 
 #[test]

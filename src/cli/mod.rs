@@ -181,7 +181,13 @@ fn job(request: &Request) -> Job {
         Output::File(path) => Target::File(path.clone()),
         Output::Stdout => Target::Stream(Box::new(std::io::stdout())),
     });
-    Job { input: request.input.clone(), output, report, command_line: std::env::args().collect() }
+    Job {
+        input: request.input.clone(),
+        output,
+        report,
+        command_line: std::env::args().collect(),
+        scanned: None,
+    }
 }
 
 /// Runs the job through the pipeline and prints its outcome.

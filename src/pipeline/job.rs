@@ -14,12 +14,16 @@ pub struct Job {
     pub report: Option<Target>,
     /// The command line that asked for the run, recorded in the report.
     pub command_line: Vec<String>,
+    /// The input folder's DICOM scan, when the caller has made it (a batch's discovery has
+    /// read every header): the run uses it instead of reading the headers again. It must
+    /// be what `io::dicom::scan(input)` gives.
+    pub scanned: Option<std::sync::Arc<crate::io::dicom::Scan>>,
 }
 
 impl Job {
     /// A job that reads `input` and writes its mesh to `output`, with no report.
     pub fn new(input: impl Into<PathBuf>, output: Output) -> Job {
-        Job { input: input.into(), output, report: None, command_line: Vec::new() }
+        Job { input: input.into(), output, report: None, command_line: Vec::new(), scanned: None }
     }
 
     /// The same job, with its report going to `report`.

@@ -17,7 +17,18 @@ pub fn load(
     input: &Path,
     observer: &dyn Observer,
 ) -> Result<(Volume, InputInfo), Error> {
+    load_scanned(settings, input, None, observer)
+}
+
+/// As `load`, with the DICOM folder's scan made by the caller (`Job::scanned`).
+pub(crate) fn load_scanned(
+    settings: &Settings,
+    input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
+    observer: &dyn Observer,
+) -> Result<(Volume, InputInfo), Error> {
     let format = match settings.input_format {
+        _ if scanned.is_some() => InputFormat::Dicom,
         Some(f) => f,
         None if settings.raw.is_some() => InputFormat::Raw,
         None if settings.stack.raw.is_some() => InputFormat::Stack,
@@ -32,7 +43,7 @@ pub fn load(
     let mut info = InputInfo { path: input.to_path_buf(), ..InputInfo::default() };
     let volume = match format {
         InputFormat::Dicom => {
-            let (volume, dicom) = load_dicom(settings, input, observer)?;
+            let (volume, dicom) = load_dicom(settings, input, scanned, observer)?;
             info.format = "DICOM";
             info.dicom = Some(dicom);
             volume
@@ -96,10 +107,14 @@ fn describe_stack(stack: &StackInfo) -> String {
 fn load_dicom(
     settings: &Settings,
     input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
     observer: &dyn Observer,
 ) -> Result<(Volume, DicomInfo), Error> {
     observer.stage("scan");
-    let scan = io::dicom::scan(input, &|done, total| observer.advance(done, total))?;
+    let scan = match scanned {
+        Some(scan) => scan,
+        None => std::sync::Arc::new(io::dicom::scan(input, &|done, total| observer.advance(done, total))?),
+    };
     let chosen = io::dicom::choose(&scan, settings.dicom.series.as_deref())?;
     let c = &scan.candidates[chosen];
     log::info!("{}", describe_choice(&scan, chosen));

@@ -11,7 +11,7 @@
 
 use super::report::{self, OutputInfo};
 use super::{
-    check, extract, labels, load, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
+    check, extract, labels, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
     Outcome, Output, Refusal, Settings, StageRecord, Summary, Target,
 };
 use crate::io::{self, Placement};
@@ -45,7 +45,7 @@ use std::time::Instant;
 /// The stages' own; the volume is freed before the mesh stages. With a report, one
 /// components pass over the final mesh (union-find, O(triangles)).
 pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Outcome, Error> {
-    let Job { input, output, report, command_line } = job;
+    let Job { input, output, report, command_line, scanned } = job;
     if let (Some(Target::File(r)), Some(o)) = (&report, output.file_path()) {
         if same_file(r, o) {
             return Err(Error::SameOutput { path: r.clone() });
@@ -68,8 +68,8 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
     let tracker = Tracker { inner: observer, stage: Mutex::new("start".to_string()) };
     let mut known = Known::default();
     let with_report = report.is_some();
-    let result =
-        body(settings, &input, output, &tracker, &mut known, &command_line, with_report).and_then(|done| {
+    let result = body(settings, &input, scanned, output, &tracker, &mut known, &command_line, with_report)
+        .and_then(|done| {
             let Done { outcome, doc, mesh } = done;
             finish(&mut report, &doc, mesh)?;
             Ok(outcome)
@@ -97,9 +97,11 @@ struct Done {
 
 /// Every stage, after the outputs are checked. The report (when `with_report`) is built here
 /// (from the outcome and the final mesh) but written by `run`.
+#[allow(clippy::too_many_arguments)]
 fn body(
     settings: &Settings,
     input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
     output: Output,
     observer: &Tracker<'_>,
     known: &mut Known,
@@ -132,7 +134,7 @@ fn body(
     stop()?;
     observer.stage("load");
     let started = Instant::now();
-    let (volume, info) = load(settings, input, observer)?;
+    let (volume, info) = super::load::load_scanned(settings, input, scanned, observer)?;
     let load_time = started.elapsed();
     known.input = Some(info.clone());
     known.volume = Some((volume.dims(), volume.samples().sample_type().name(), volume.spacing_mm()));

@@ -202,7 +202,12 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
     };
     let total = files.len();
     let (slices, skipped) = read_headers(&files, progress);
-    let scan = Scan { root: root.to_path_buf(), files: total, candidates: series::group(slices), skipped };
+    let scan = Scan {
+        root: root.to_path_buf(),
+        files: total,
+        candidates: series::group(slices),
+        skipped: count_skips(&skipped),
+    };
     if scan.candidates.is_empty() {
         return Err(ReadError::DicomNoImages {
             path: root.to_path_buf(),
@@ -214,12 +219,13 @@ pub fn scan(root: &Path, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<Sca
 }
 
 /// Reads the header of every file in `files` (in parallel): the image slices they hold, and
-/// the files skipped, by reason (sorted by reason). `progress(done, total)` counts files.
-/// `group` makes candidate volumes of the slices.
+/// each file skipped with its reason (and what is wrong with it, for a damaged header), in
+/// the order of `files`. `progress(done, total)` counts files. `group` makes candidate
+/// volumes of the slices; `count_skips` the summary a `Scan` holds.
 pub fn read_headers(
     files: &[PathBuf],
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> (Vec<SliceHeader>, Vec<Skipped>) {
+) -> (Vec<SliceHeader>, Vec<SkippedFile>) {
     let total = files.len();
     let counter = std::sync::atomic::AtomicUsize::new(0);
     let headers: Vec<header::FileHeader> = files
@@ -231,16 +237,40 @@ pub fn read_headers(
         })
         .collect();
     let mut slices = Vec::new();
-    let mut skipped: Vec<Skipped> = Vec::new();
+    let mut skipped = Vec::new();
     for (path, h) in files.iter().zip(headers) {
         match h {
             header::FileHeader::Slices(s) => slices.extend(s),
-            header::FileHeader::Skipped(reason) => note_skip(&mut skipped, reason, path, None),
-            header::FileHeader::Unreadable(why) => note_skip(&mut skipped, Skip::Unreadable, path, Some(why)),
+            header::FileHeader::Skipped(reason) => {
+                skipped.push(SkippedFile { path: path.clone(), reason, detail: None })
+            }
+            header::FileHeader::Unreadable(why) => {
+                skipped.push(SkippedFile { path: path.clone(), reason: Skip::Unreadable, detail: Some(why) })
+            }
         }
     }
-    skipped.sort_by_key(|s| s.reason);
     (slices, skipped)
+}
+
+/// One file that is not an image slice.
+#[derive(Clone, Debug)]
+pub struct SkippedFile {
+    /// The file.
+    pub path: PathBuf,
+    /// Why it is skipped.
+    pub reason: Skip,
+    /// What is wrong with it, for a damaged header.
+    pub detail: Option<String>,
+}
+
+/// The skipped files by reason (sorted by reason; the first file of each is its example).
+pub fn count_skips(files: &[SkippedFile]) -> Vec<Skipped> {
+    let mut skipped = Vec::new();
+    for f in files {
+        note_skip(&mut skipped, f.reason, &f.path, f.detail.clone());
+    }
+    skipped.sort_by_key(|s| s.reason);
+    skipped
 }
 
 /// Counts one skipped file; the first of each reason is the example.

@@ -86,6 +86,9 @@ pub struct Source {
     /// Estimated bytes of samples (from the headers; compressed files by their stated
     /// size).
     pub cost: u64,
+    /// For a DICOM series found by reading the headers: its folder's scan, which the run
+    /// uses instead of reading them again (`Job::scanned`).
+    pub scan: Option<std::sync::Arc<dicom::Scan>>,
 }
 
 /// A DICOM series taken as a job.
@@ -329,6 +332,7 @@ impl CacheEntry {
                 series,
                 files,
                 cost: s["cost"].as_u64()?,
+                scan: None,
             });
         }
         for n in self.doc["not_taken"].as_array()? {
@@ -383,13 +387,14 @@ fn find_in(
             series: None,
             files: slices,
             cost,
+            scan: None,
         });
     }
     if others.is_empty() {
         return;
     }
-    let (slices, skipped) = dicom::read_headers(&others, progress);
-    for s in skipped {
+    let (slices, skipped_files) = dicom::read_headers(&others, progress);
+    for s in dicom::count_skips(&skipped_files) {
         let what = if s.count == 1 { "1 file".to_string() } else { format!("{} files", s.count) };
         found.not_taken.push(NotTaken { path: s.example, what, reason: s.reason.describe().to_string() });
     }
@@ -439,7 +444,7 @@ fn find_in(
     }
     taken.sort_unstable();
     for i in taken {
-        found.sources.push(series_source(root, &candidates[i], &files, &all_slices));
+        found.sources.push(series_source(root, &candidates[i], &files, &all_slices, &skipped_files));
     }
 }
 
@@ -471,6 +476,7 @@ fn series_source(
     c: &Candidate,
     files: &[(PathBuf, FileStat)],
     all_slices: &[dicom::SliceHeader],
+    skipped: &[dicom::SkippedFile],
 ) -> Source {
     // The deepest folder holding every file of the series.
     let mut folder = c.slices[0].path.parent().unwrap_or(Path::new("")).to_path_buf();
@@ -494,6 +500,14 @@ fn series_source(
     let [x, y] = c.slice_dims();
     let bytes = u64::from(c.slices[0].bits_allocated.div_ceil(8).max(1));
     let frames = c.slices.len() as u64;
+    let files = below(files, &folder, |(f, _)| f.as_path()).to_vec();
+    // What `dicom::scan(folder)` would find: the job need not read the headers again.
+    let scan = dicom::Scan {
+        root: folder.clone(),
+        files: files.len(),
+        candidates: local,
+        skipped: dicom::count_skips(below(skipped, &folder, |s| s.path.as_path())),
+    };
     Source {
         root: root.to_path_buf(),
         input: folder.clone(),
@@ -508,7 +522,8 @@ fn series_source(
             slices: c.slices.len(),
             study: c.slices[0].study.clone(),
         }),
-        files: below(files, &folder, |(f, _)| f.as_path()).to_vec(),
+        files,
+        scan: Some(std::sync::Arc::new(scan)),
         cost: (x as u64).saturating_mul(y as u64).saturating_mul(frames).saturating_mul(bytes),
     }
 }
@@ -535,7 +550,15 @@ fn file_source(root: &Path, file: &Path, kind: &'static str, files: &[(PathBuf, 
     } else {
         data_bytes(file)
     };
-    Source { root: root.to_path_buf(), input: file.to_path_buf(), kind, series: None, files: mine, cost }
+    Source {
+        root: root.to_path_buf(),
+        input: file.to_path_buf(),
+        kind,
+        series: None,
+        files: mine,
+        cost,
+        scan: None,
+    }
 }
 
 /// The bytes a data file holds once decompressed: its size, or for gzip the size its

@@ -201,6 +201,7 @@ fn run_one(plan: &Plan, job: &PlannedJob, workers: usize) -> (Result<Outcome, Er
     }
     let result = prepare_folders(job).and_then(|()| {
         let mut j = Job::new(&job.source.input, Output::File(job.output.clone()));
+        j.scanned = job.source.scan.clone();
         if let Some(r) = &job.report {
             j = j.report(Target::File(r.clone()));
         }

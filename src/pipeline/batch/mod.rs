@@ -449,7 +449,7 @@ fn manifest_source(base: &Path, input: &Path) -> Source {
     } else {
         input.parent().unwrap_or(base).to_path_buf()
     };
-    Source { root, input: input.to_path_buf(), kind: "manifest", series: None, files, cost }
+    Source { root, input: input.to_path_buf(), kind: "manifest", series: None, files, cost, scan: None }
 }
 
 /// Makes keys unique: discovered series that split into parts get their label; manifest
