@@ -121,6 +121,9 @@ fn the_plan_lists_what_was_not_taken_and_writes_nothing() {
     assert_eq!(keys(&ct).len(), 2, "the small ball, and the NIfTI file: {ct}");
     let many = plan(&cli, &["pacs", "--iso", "0", "-o", "out", "--min-slices", "13", "--modality", "ct"]);
     assert!(keys(&many).iter().all(|k| !k.contains("ct_thin")));
+    // A root inside another finds its jobs once.
+    let twice = plan(&cli, &["pacs", "pacs/P0001", "--iso", "0", "-o", "out"]);
+    assert_eq!(keys(&twice), keys(&p));
     let bad = cli.run(&["batch", "pacs", "--iso", "0", "-o", "out", "--series-description", "(unclosed"]);
     assert_eq!(bad.code, 2, "{bad}");
     assert_eq!(bad.stderr.lines().count(), 1, "{bad}");

@@ -45,12 +45,21 @@ pub fn batch(args: BatchArgs) -> ExitCode {
         bar.set_message("scan");
         bar.enable_steady_tick(std::time::Duration::from_millis(120));
     }
-    let plan = batch::plan(&settings, &options, &|done, total| {
+    let progress = |done: usize, total: usize| {
         if let Some(bar) = &bar {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         }
-    });
+    };
+    // The header pass keeps to --threads as the jobs do.
+    let pool = args
+        .mesh
+        .threads
+        .and_then(|n| rayon::ThreadPoolBuilder::new().num_threads(usize::from(n)).build().ok());
+    let plan = match &pool {
+        Some(pool) => pool.install(|| batch::plan(&settings, &options, &progress)),
+        None => batch::plan(&settings, &options, &progress),
+    };
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }
@@ -63,7 +72,7 @@ pub fn batch(args: BatchArgs) -> ExitCode {
     };
     if plan.damaged_lines > 0 && !quiet {
         say!(
-            "warning: {} results line(s) in {} did not parse (cut short by a crash?); those jobs run again",
+            "warning: {} results line(s) in {} did not parse (cut short by a crash?); they are ignored",
             plan.damaged_lines,
             plan.out_dir.display()
         );

@@ -453,8 +453,15 @@ fn manifest_source(base: &Path, input: &Path) -> Source {
 }
 
 /// Makes keys unique: discovered series that split into parts get their label; manifest
-/// rows that repeat an input get their name, and rows still the same are an error.
-fn unique_keys(drafts: &mut [Draft], manifest: bool) -> Result<(), BatchError> {
+/// rows that repeat an input get their name, and rows still the same are an error. A job
+/// found twice (under two roots, one inside the other) is kept once.
+fn unique_keys(drafts: &mut Vec<Draft>, manifest: bool) -> Result<(), BatchError> {
+    if !manifest {
+        let mut found = std::collections::HashSet::new();
+        drafts.retain(|d| {
+            found.insert(format!("{}#{}", d.key, d.source.series.as_ref().map_or("", |s| s.label.as_str())))
+        });
+    }
     let mut seen: std::collections::HashMap<String, usize> = Default::default();
     let dupes: std::collections::HashSet<String> = drafts
         .iter()
