@@ -57,6 +57,37 @@ fn dicom_element_longer_than_the_file() {
 }
 
 #[test]
+fn dicom_meta_group_length_covering_another_group() {
+    // The dicom_file fuzzer: a deflated file whose (0002,0016) had lost its group. dicom-rs
+    // ends the meta group where (0002,0000) says, so that element is meta to it and the
+    // data set starts after it; the length scan ended the group at it and scanned a
+    // different stream, so a lying element in the real one cost 3.1 GB from a 1.9 KB file.
+    let explicit = |group: u16, element: u16, vr: &[u8; 2], value: &[u8]| {
+        let mut b = [group.to_le_bytes(), element.to_le_bytes()].concat();
+        b.extend_from_slice(vr);
+        b.extend_from_slice(&(value.len() as u16).to_le_bytes());
+        b.extend_from_slice(value);
+        b
+    };
+    let mut meta = explicit(0x0002, 0x0010, b"UI", b"1.2.840.10008.1.2.1.99");
+    meta.extend(explicit(0x0C02, 0x0000, b"AE", b"CLUNIE1 "));
+    let mut file = vec![0u8; 128];
+    file.extend_from_slice(b"DICM");
+    file.extend(explicit(0x0002, 0x0000, b"UL", &(meta.len() as u32).to_le_bytes()));
+    file.extend(&meta);
+    let mut deflate = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+    std::io::Write::write_all(&mut deflate, &lying_element()).unwrap();
+    file.extend(deflate.finish().unwrap());
+    let files = (0..3).map(|k| (format!("scan/s{k}.dcm"), file.clone())).collect();
+    run_cases(vec![case(
+        "dicom meta group length covering another group",
+        files,
+        &["scan", "--iso", "100"],
+        "declares 3573547008 bytes",
+    )]);
+}
+
+#[test]
 fn dicom_unknown_vr_with_a_long_length() {
     // dicom-rs reads an unknown VR code as UN, with a 4-byte length: a 73 KB file made it
     // allocate 4.2 GB while the length scan read a 2-byte length.

@@ -159,8 +159,22 @@ pub fn check(bytes: &[u8], file_len: u64, until_pixels: bool) -> Result<Scan, St
     let mut c = Cursor { bytes, at: start, file_len };
     let meta = Encoding { explicit: true, little: true };
     let mut syntax = None;
-    // The file meta group: (0002,xxxx), explicit VR little endian.
-    while bytes.get(c.at..c.at + 2) == Some(&[0x02, 0x00]) {
+    // The file meta group, explicit VR little endian. It ends where dicom-rs ends it: when
+    // it opens with its group length (0002,0000), after the elements that length covers,
+    // whatever their group (an element from another group inside it is read as meta);
+    // without one, at the first element of another group. Ending it anywhere else would
+    // scan, from a different byte, a data set other than the one dicom-rs reads (the
+    // dicom_file fuzzer's deflated file whose (0002,0016) lost its group).
+    let mut covered: Option<usize> = None;
+    loop {
+        let in_meta = match covered {
+            Some(end) => c.at < end,
+            None => bytes.get(c.at..c.at + 2) == Some(&[0x02, 0x00]),
+        };
+        if !in_meta {
+            break;
+        }
+        let first = c.at == start;
         let cut = |c: &Cursor<'_>| match more(c) {
             Scan::NeedMore => Ok(Scan::NeedMore),
             Scan::Fits(_) => Err("the file ends inside its meta header".to_string()),
@@ -169,7 +183,12 @@ pub fn check(bytes: &[u8], file_len: u64, until_pixels: bool) -> Result<Scan, St
         if len == UNDEFINED || len as usize > c.left() {
             return Err(too_long(tag, len, c.left()));
         }
+        let end = c.at + len as usize;
         let Some(value) = c.take(len as usize) else { return cut(&c) };
+        if first && tag == (0x0002, 0x0000) && len == 4 {
+            let group_length = u32::from_le_bytes([value[0], value[1], value[2], value[3]]);
+            covered = Some(end.saturating_add(group_length as usize));
+        }
         if tag == (0x0002, 0x0010) {
             syntax = Some(String::from_utf8_lossy(value).trim_end_matches(['\0', ' ']).to_string());
         }
@@ -486,6 +505,26 @@ mod tests {
         assert!(whole(&file(deflated, &deflate(&body))).unwrap_err().contains("declares 3573547008 bytes"));
         let fine = explicit(0x0010, 0x0010, b"PN", b"DOE^JOHN");
         assert_eq!(whole(&file(deflated, &deflate(&fine))), Ok(fits()));
+        // A meta group whose group length covers an element of another group: the data
+        // set starts where the length says, as dicom-rs reads it, not at that element.
+        let uid = b"1.2.840.10008.1.2.1.99";
+        let mut meta = explicit(0x0002, 0x0010, b"UI", uid);
+        meta.extend(explicit(0x0C02, 0x0000, b"AE", b"CLUNIE1 "));
+        let mut lying = vec![0u8; 128];
+        lying.extend_from_slice(b"DICM");
+        lying.extend(explicit(0x0002, 0x0000, b"UL", &(meta.len() as u32).to_le_bytes()));
+        lying.extend(&meta);
+        lying.extend(deflate(&body));
+        assert!(whole(&lying).unwrap_err().contains("declares 3573547008 bytes"), "{:?}", whole(&lying));
+        let mut honest = lying[..lying.len() - deflate(&body).len()].to_vec();
+        honest.extend(deflate(&fine));
+        let Ok(Scan::Fits(layout)) = check(&honest, honest.len() as u64, false) else {
+            panic!("{:?}", whole(&honest))
+        };
+        assert_eq!(
+            (layout.syntax.as_str(), layout.data_start),
+            ("1.2.840.10008.1.2.1.99", 132 + 12 + meta.len())
+        );
         // Implicit VR: a tag the dictionary calls SQ (Referenced Series Sequence) is walked
         // into even when its value does not start with an item, as dicom-rs reads it (the
         // dicom_folder fuzzer's 407-byte file).
