@@ -13,7 +13,11 @@ Measures, median of --runs runs each:
       benches/vtk_pipeline.py (numpy.fromfile -> vtkFlyingEdges3D -> vtkSTLWriter), both as
       fresh processes, with their peak resident memory.
 
-Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct]
+With --callgrind, instead: instructions executed (valgrind's callgrind, one thread, no
+timing noise) by the whole `mcube` process and, toggled on vtkFlyingEdges3D's RequestData,
+by Flying Edges' kernel alone inside the VTK script; plus mcube's share by function group.
+
+Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct] [--callgrind]
 Prints a Markdown table; docs/benchmarks.md records one run. The budget column is the
 memory target: the volume's size + 1.2 x the mesh (12 bytes per vertex and per triangle)
 + 64 MiB.
@@ -113,6 +117,81 @@ def run_measured(cmd):
     return wall, peak_kib / 1024.0, text
 
 
+def callgrind(cmd, *extra):
+    """Instructions executed by cmd under callgrind, and the profile file (for callgrind_annotate)."""
+    import tempfile
+
+    profile = tempfile.NamedTemporaryFile(prefix="callgrind.", suffix=".out", delete=False).name
+    done = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={profile}", *extra,
+                           *[str(c) for c in cmd]], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"callgrind of {cmd} failed:\n{done.stderr[-2000:]}")
+    for line in done.stderr.splitlines():
+        if "Collected :" in line:
+            return int(line.split()[-1]), profile
+    raise RuntimeError(f"no callgrind total in:\n{done.stderr[-2000:]}")
+
+
+def callgrind_groups(profile):
+    """mcube's instructions by module (each function's own cost, with what was inlined into
+    it; closures run by rayon or std are counted under their source file), largest first."""
+    text = subprocess.run(["callgrind_annotate", "--inclusive=no", "--auto=no", "--threshold=100", profile],
+                          capture_output=True, text=True, check=True).stdout
+    groups, table = {}, False
+    for line in text.splitlines():
+        if line.strip().endswith("file:function"):
+            table = True
+            continue
+        parts = line.strip().split(None, 2)
+        if not table or len(parts) < 3 or not parts[0].replace(",", "").isdigit():
+            continue
+        count = int(parts[0].replace(",", ""))
+        where = parts[2].split(" [", 1)[0]
+        source, _, function = where.partition(":")
+        if "mcube::" in function and "{closure" not in function.split("mcube::", 1)[1][:0]:
+            key = "::".join(function.split("mcube::", 1)[1].split("::")[:2])
+        elif source.startswith("src/") or "/work/" in source and "/src/" in source:
+            key = "src/" + source.split("/src/", 1)[-1] if not source.startswith("src/") else source
+        elif "memcpy" in function or "memset" in function or "memmove" in function:
+            key = "memcpy/memset"
+        else:
+            key = "other (libc, rayon, std)"
+        groups[key] = groups.get(key, 0) + count
+    return sorted(groups.items(), key=lambda kv: -kv[1])
+
+
+def instruction_counts(args, out, mcube):
+    print("| volume | mcube whole process G instr | VTK FE kernel G instr | mcube / (2/3 FE) |")
+    print("|---|---|---|---|")
+    for name in args.only or ["ct"]:
+        raw, spec = volume(out, name)
+        dims = ",".join(map(str, spec["dims"]))
+        spacing = ",".join(map(str, spec["spacing"]))
+        iso = str(spec["iso"])
+        ours, profile = callgrind([mcube, raw, "--dims", dims, "--dtype", spec["dtype"], "--spacing", spacing,
+                                   "--iso", iso, "--threads", "1", "-q", "-o", f"/dev/shm/{name}.cg.stl"])
+        theirs, vtk_profile = callgrind([sys.executable, ROOT / "benches/vtk_pipeline.py", raw, dims, spec["dtype"],
+                                         spacing, iso, f"/dev/shm/{name}.cgvtk.stl"],
+                                        "--toggle-collect=*vtkFlyingEdges3D*RequestData*")
+        print(f"| {name} | {ours / 1e9:.3f} | {theirs / 1e9:.3f} | {ours / (theirs * 2 / 3):.2f} |")
+        for k, v in callgrind_groups(profile)[:16]:
+            print(f"| - {k} | {v / 1e9:.3f} | | |")
+        for f in pathlib.Path("/dev/shm").glob(f"{name}.cg*.stl"):
+            f.unlink()
+        os.unlink(vtk_profile)
+        os.unlink(profile)
+        sys.stdout.flush()
+
+
+def volume(out, name):
+    raw = out / f"{name}.raw"
+    spec_file = out / f"{name}.spec"
+    if not raw.exists() or not spec_file.exists():
+        spec = VOLUMES[name](raw)
+        spec_file.write_text(repr(spec))
+    return raw, eval(spec_file.read_text())
+
+
 def vtk_extract_times(raw, spec, runs):
     import vtk
     from vtk.util import numpy_support
@@ -143,6 +222,8 @@ def main():
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--out", default=str(ROOT / "bench-out"))
     parser.add_argument("--only", choices=sorted(VOLUMES), action="append")
+    parser.add_argument("--callgrind", action="store_true",
+                        help="count instructions (one thread) instead of timing; the ct volume unless --only")
     parser.add_argument("--stl-dir", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
                         help="where the STL files go (default /dev/shm: in memory, so disk writeback does not add noise)")
     args = parser.parse_args()
@@ -155,6 +236,9 @@ def main():
     mcube = ROOT / "target/release/mcube"
     timing = ROOT / "target/release/examples/extract_timing"
 
+    if args.callgrind:
+        instruction_counts(args, out, mcube)
+        return
     import vtk
 
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; vtk {vtk.vtkVersion.GetVTKVersion()}; runs {args.runs} (medians)")
@@ -162,12 +246,7 @@ def main():
     print("| volume | triangles mcube / VTK | extract mcube s | extract VTK s | ratio | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK | budget MiB |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in args.only or sorted(VOLUMES):
-        raw = out / f"{name}.raw"
-        spec_file = out / f"{name}.spec"
-        if not raw.exists() or not spec_file.exists():
-            spec = VOLUMES[name](raw)
-            spec_file.write_text(repr(spec))
-        spec = eval(spec_file.read_text())
+        raw, spec = volume(out, name)
         dims = ",".join(map(str, spec["dims"]))
         spacing = ",".join(map(str, spec["spacing"]))
         iso = str(spec["iso"])

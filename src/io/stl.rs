@@ -142,14 +142,20 @@ fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> 
     out.flush()
 }
 
-/// The 50-byte records of every triangle, positions mapped by `place`, in 1 MB blocks.
+/// Triangles per block of records: just over 1 MiB, more than the buffer the file writer
+/// puts around the file (`io::write`), which then hands each block straight to the file
+/// instead of copying it into the buffer first.
+const BLOCK_TRIANGLES: usize = (1 << 20) / 50 + 1;
+
+/// The 50-byte records of every triangle, positions mapped by `place`, in blocks of
+/// `BLOCK_TRIANGLES`.
 fn binary_records(
     mesh: &Mesh,
     place: impl Fn([f32; 3]) -> [f32; 3],
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
-    let mut block = Vec::with_capacity(50 * 20_000);
-    for chunk in mesh.triangles.chunks(20_000) {
+    let mut block = Vec::with_capacity(50 * BLOCK_TRIANGLES);
+    for chunk in mesh.triangles.chunks(BLOCK_TRIANGLES) {
         block.clear();
         for t in chunk {
             let [a, b, c] = t.map(|i| place(mesh.positions[i as usize]));

@@ -6,9 +6,11 @@
 //! their Euler characteristic (2 - 2 * genus for a closed component). The validation gate
 //! in the pipeline and the tests read these findings.
 
+use super::shared_sets::SharedSets;
 use super::union_find::UnionFind;
 use super::Mesh;
 use crate::geom::triangle_cross;
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering::Relaxed};
 
 /// What `validate` found.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -104,46 +106,58 @@ pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
 
 /// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
 /// `link` holds, for every triangle around v, its two other corners in winding order
-/// (the edge opposite v).
+/// (the edge opposite v), packed as `next | prev << 32`. Built in parallel: the order of a
+/// vertex's entries depends on the threads, and nothing read from them does.
 struct Links {
     first: Vec<u32>,
-    link: Vec<[u32; 2]>,
+    link: Vec<AtomicU64>,
 }
 
 impl Links {
     fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: &[bool]) -> Self {
-        let mut first = vec![0u32; vertex_count + 1];
-        for (t, ok) in triangles.iter().zip(valid) {
+        use rayon::prelude::*;
+        let slots: Vec<AtomicU32> = (0..vertex_count).map(|_| AtomicU32::new(0)).collect();
+        triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
             if *ok {
                 for &v in t {
-                    first[v as usize + 1] += 1;
+                    slots[v as usize].fetch_add(1, Relaxed);
                 }
             }
+        });
+        // `slots` turns from degrees into each row's next free slot.
+        let mut first = Vec::with_capacity(vertex_count + 1);
+        let mut sum = 0u32;
+        for slot in &slots {
+            first.push(sum);
+            sum += slot.swap(sum, Relaxed);
         }
-        for v in 0..vertex_count {
-            first[v + 1] += first[v];
-        }
-        let mut fill = first.clone();
-        let mut link = vec![[0u32; 2]; first[vertex_count] as usize];
-        for (t, ok) in triangles.iter().zip(valid) {
+        first.push(sum);
+        let link: Vec<AtomicU64> = (0..sum).map(|_| AtomicU64::new(0)).collect();
+        triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
             if *ok {
                 for k in 0..3 {
-                    let v = t[k] as usize;
-                    link[fill[v] as usize] = [t[(k + 1) % 3], t[(k + 2) % 3]];
-                    fill[v] += 1;
+                    let at = slots[t[k] as usize].fetch_add(1, Relaxed);
+                    link[at as usize]
+                        .store(u64::from(t[(k + 1) % 3]) | u64::from(t[(k + 2) % 3]) << 32, Relaxed);
                 }
             }
-        }
+        });
         Links { first, link }
     }
 
-    fn around(&self, v: usize) -> &[[u32; 2]] {
-        &self.link[self.first[v] as usize..self.first[v + 1] as usize]
+    /// Vertex v's link, copied into `out`.
+    fn around(&self, v: usize, out: &mut Vec<[u32; 2]>) {
+        out.clear();
+        let row = &self.link[self.first[v] as usize..self.first[v + 1] as usize];
+        out.extend(row.iter().map(|e| {
+            let e = e.load(Relaxed);
+            [e as u32, (e >> 32) as u32]
+        }));
     }
 }
 
 /// Counts gathered vertex by vertex; each edge is judged at its smaller endpoint.
-#[derive(Default)]
+#[derive(Debug, Default, PartialEq)]
 struct LocalCounts {
     edges: usize,
     boundary: usize,
@@ -170,6 +184,8 @@ impl LocalCounts {
 /// Scratch for `check_vertex`, reused across vertices.
 #[derive(Default)]
 struct VertexScratch {
+    /// The vertex's link.
+    link: Vec<[u32; 2]>,
     /// (other endpoint, outgoing from v) for edges to larger vertices.
     edges: Vec<(u32, bool)>,
     neighbours: Vec<u32>,
@@ -182,6 +198,21 @@ fn check_vertex(v: u32, link: &[[u32; 2]], s: &mut VertexScratch, c: &mut LocalC
         c.unused += 1;
         return;
     }
+    if link.len() >= 3 && is_one_cycle(link) {
+        // The link is one cycle in which each `prev` is the `next` of exactly one other
+        // triangle: every neighbour w is `next` once (edge v -> w) and `prev` once (w -> v),
+        // so each edge at v has two triangles wound oppositely, and the fan is one disc.
+        // With three or more triangles no two can repeat each other (the cycle would close
+        // early). Only the edge count is left: edges to larger neighbours are judged here.
+        c.edges += link.iter().filter(|l| l[0] > v).count();
+        return;
+    }
+    judge_by_sorting(v, link, s, c);
+}
+
+/// `check_vertex` for any link: the edges to larger neighbours sorted and counted, the
+/// triangles judged at v compared, the fan tested with a union-find.
+fn judge_by_sorting(v: u32, link: &[[u32; 2]], s: &mut VertexScratch, c: &mut LocalCounts) {
     s.edges.clear();
     s.keys.clear();
     for &[next, prev] in link {
@@ -213,39 +244,39 @@ fn check_vertex(v: u32, link: &[[u32; 2]], s: &mut VertexScratch, c: &mut LocalC
     }
     s.keys.sort_unstable();
     c.duplicates += s.keys.windows(2).filter(|w| w[0] == w[1]).count();
-    c.bad_fans += !fan_is_connected(link, &mut s.neighbours, &mut s.sets) as usize;
+    c.bad_fans += !is_connected(link, &mut s.neighbours, &mut s.sets) as usize;
 }
 
 /// Whether the link of a vertex (the edges `[next, prev]` opposite it in its triangles) is
-/// connected. The common case, a consistently wound fan, is a single cycle and is walked
-/// directly; anything else goes through a small union-find.
-fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut UnionFind) -> bool {
-    // Walk: from each triangle go to the one whose `next` is this one's `prev`.
+/// a single cycle in which each triangle's `prev` is the `next` of exactly one triangle:
+/// the consistently wound closed fan, the common case, walked directly.
+fn is_one_cycle(link: &[[u32; 2]]) -> bool {
     let mut at = 0;
-    let mut steps = 0;
-    loop {
+    for step in 1..=link.len() {
         let prev = link[at][1];
         let mut found = None;
         for (k, l) in link.iter().enumerate() {
             if l[0] == prev {
                 if found.is_some() {
-                    found = None;
-                    steps = usize::MAX;
-                    break;
+                    return false;
                 }
                 found = Some(k);
             }
         }
-        let Some(k) = found else { break };
-        steps += 1;
+        let Some(k) = found else { return false };
         at = k;
-        if at == 0 || steps > link.len() {
-            break;
+        if at == 0 {
+            // Back at the start: a cycle through every triangle only if it took them all
+            // (a shorter one would have returned sooner, and repeated none on the way).
+            return step == link.len();
         }
     }
-    if steps == link.len() && at == 0 {
-        return true;
-    }
+    false
+}
+
+/// Whether the link of a vertex is connected (the triangles around it form one fan), by a
+/// small union-find over its neighbours.
+fn is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut UnionFind) -> bool {
     neighbours.clear();
     neighbours.extend(link.iter().flatten());
     neighbours.sort_unstable();
@@ -262,8 +293,8 @@ fn fan_is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut Uni
 /// Measures the invariants of `mesh`.
 ///
 /// # Cost
-/// O(T) for T triangles plus a sort of the positions; parallel over vertices. Scratch:
-/// about 27 bytes per triangle and 16 per vertex.
+/// O(T) for T triangles plus a sort of position hashes; parallel throughout. Scratch:
+/// about 27 bytes per triangle and 20 per vertex.
 pub fn validate(mesh: &Mesh) -> Findings {
     use rayon::prelude::*;
     let n = mesh.positions.len();
@@ -285,7 +316,7 @@ pub fn validate(mesh: &Mesh) -> Findings {
     };
     drop(flags);
 
-    // Three independent jobs; the first two are sequential, so they overlap the third.
+    // Three independent jobs, each parallel inside.
     let ((links, roots), coincident) = rayon::join(
         || rayon::join(|| Links::new(n, triangles, &valid), || component_roots(n, triangles, &valid)),
         || coincident_vertices(mesh),
@@ -296,7 +327,10 @@ pub fn validate(mesh: &Mesh) -> Findings {
         .fold(
             || (VertexScratch::default(), LocalCounts::default()),
             |(mut scratch, mut counts), v| {
-                check_vertex(v as u32, links.around(v), &mut scratch, &mut counts);
+                let mut link = std::mem::take(&mut scratch.link);
+                links.around(v, &mut link);
+                check_vertex(v as u32, &link, &mut scratch, &mut counts);
+                scratch.link = link;
                 (scratch, counts)
             },
         )
@@ -320,13 +354,13 @@ pub fn validate(mesh: &Mesh) -> Findings {
 
 /// Connected sets of vertices (an unused vertex counts as its own set).
 fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
-    let mut components = UnionFind::new(n);
-    for (t, ok) in triangles.iter().zip(valid) {
+    use rayon::prelude::*;
+    let components = SharedSets::new(n);
+    triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
         if *ok {
-            components.union(t[0], t[1]);
-            components.union(t[1], t[2]);
+            components.union3(*t);
         }
-    }
+    });
     components.set_count()
 }
 
@@ -363,13 +397,10 @@ fn suspects(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
         h = (h ^ (h >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
         h ^ (h >> 31)
     };
-    let mut hashes: Vec<u64> = positions.par_iter().map(hash).collect();
-    hashes.par_sort_unstable();
-    let mut repeated: Vec<u64> = hashes.par_windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).collect();
+    let repeated = repeated_hashes(positions, hash);
     if repeated.is_empty() {
         return Vec::new();
     }
-    repeated.dedup();
     let mut suspects: Vec<([u32; 3], u32)> = positions
         .par_iter()
         .enumerate()
@@ -380,9 +411,98 @@ fn suspects(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
     suspects
 }
 
+/// The hashes (uniformly spread 64-bit values) that occur more than once among those of
+/// `items`, each once, in increasing order.
+///
+/// A two-level bucket sort instead of one global sort: each block of hashes is split by
+/// its top `BUCKET_BITS` bits (a counting sort, in parallel over blocks), then each bucket
+/// gathers its parts from every block and sorts them: a few hundred values that fit in
+/// cache. About a third of the instructions of a comparison sort of the whole.
+fn repeated_hashes<T: Sync>(items: &[T], hash: impl Fn(&T) -> u64 + Sync) -> Vec<u64> {
+    use rayon::prelude::*;
+    const BUCKET_BITS: u32 = 14;
+    const BLOCK: usize = 1 << 18;
+    let buckets = 1usize << BUCKET_BITS;
+    let bucket = |h: u64| (h >> (64 - BUCKET_BITS)) as usize;
+    // Each block in bucket order, with where each bucket starts in it.
+    let blocks: Vec<(Vec<u64>, Vec<u32>)> = items
+        .par_chunks(BLOCK)
+        .map(|items| {
+            let block: Vec<u64> = items.iter().map(&hash).collect();
+            let mut start = vec![0u32; buckets + 1];
+            for &h in &block {
+                start[bucket(h) + 1] += 1;
+            }
+            for b in 0..buckets {
+                start[b + 1] += start[b];
+            }
+            let mut fill = start.clone();
+            let mut sorted = vec![0u64; block.len()];
+            for &h in &block {
+                let at = &mut fill[bucket(h)];
+                sorted[*at as usize] = h;
+                *at += 1;
+            }
+            (sorted, start)
+        })
+        .collect();
+    (0..buckets)
+        .into_par_iter()
+        .with_min_len(64)
+        .fold(
+            || (Vec::new(), Vec::new()),
+            |(mut scratch, mut found): (Vec<u64>, Vec<u64>), b| {
+                scratch.clear();
+                for (sorted, start) in &blocks {
+                    scratch.extend_from_slice(&sorted[start[b] as usize..start[b + 1] as usize]);
+                }
+                scratch.sort_unstable();
+                for w in scratch.windows(2) {
+                    if w[0] == w[1] && found.last() != Some(&w[0]) {
+                        found.push(w[0]);
+                    }
+                }
+                (scratch, found)
+            },
+        )
+        .map(|(_, found)| found)
+        .reduce(Vec::new, |mut a, b| {
+            a.extend(b);
+            a
+        })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn repeated_hashes_are_the_sorted_repeats() {
+        let mut x = 0x0123_4567_89AB_CDEFu64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for n in [0usize, 1, 2, 1000, (1 << 18) + 3, 700_000] {
+            let mut hashes: Vec<u64> = (0..n).map(|_| next()).collect();
+            // Repeats: twice, three times, and in different blocks.
+            for k in (0..n).step_by(997) {
+                let h = hashes[k];
+                hashes.push(h);
+                if k % 3 == 0 {
+                    hashes.push(h);
+                }
+            }
+            hashes.extend([0, 0, u64::MAX, u64::MAX]);
+            let mut sorted = hashes.clone();
+            sorted.sort_unstable();
+            let mut want: Vec<u64> = sorted.windows(2).filter(|w| w[0] == w[1]).map(|w| w[0]).collect();
+            want.dedup();
+            assert_eq!(repeated_hashes(&hashes, |h| *h), want, "{n}");
+        }
+    }
 
     fn tetrahedron() -> Mesh {
         Mesh {
@@ -396,6 +516,53 @@ mod tests {
         let r = validate(&tetrahedron());
         assert!(r.is_watertight(), "{r:?}");
         assert_eq!((r.components, r.euler_characteristic, r.genus(), r.edge_count), (1, 2, 0, 6));
+    }
+
+    #[test]
+    fn the_closed_fan_shortcut_counts_what_sorting_counts() {
+        // Links of vertex 3 (neighbours on both sides of it): closed fans of 3 to 8
+        // triangles, then damaged by flips, removals, repeats and a second fan.
+        let mut x = 0x1234_5678u32;
+        let mut next = move |n: u32| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x % n
+        };
+        for case in 0..20_000 {
+            let k = 3 + next(6);
+            let ring: Vec<u32> = (0..k).map(|i| if i < 3 { i } else { i + 1 }).collect();
+            let mut link: Vec<[u32; 2]> =
+                (0..k as usize).map(|i| [ring[i], ring[(i + 1) % k as usize]]).collect();
+            match case % 6 {
+                0 => {}
+                1 => {
+                    let i = next(k) as usize;
+                    link[i].swap(0, 1);
+                }
+                2 => {
+                    link.remove(next(k) as usize);
+                }
+                3 => {
+                    let i = next(k) as usize;
+                    link.push(link[i]);
+                }
+                4 => link.extend([[20, 21], [21, 22], [22, 20]]),
+                _ => {
+                    let i = next(k) as usize;
+                    link.push([link[i][1], link[i][0]]);
+                }
+            }
+            let turn = next(link.len() as u32) as usize;
+            link.rotate_left(turn);
+            let (mut fast, mut slow) = (LocalCounts::default(), LocalCounts::default());
+            let mut scratch = VertexScratch::default();
+            check_vertex(3, &link, &mut scratch, &mut fast);
+            judge_by_sorting(3, &link, &mut scratch, &mut slow);
+            assert_eq!(fast, slow, "{link:?}");
+            // Only the undamaged closed fan takes the shortcut.
+            assert_eq!(is_one_cycle(&link), case % 6 == 0, "{link:?}");
+        }
     }
 
     #[test]

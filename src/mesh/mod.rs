@@ -14,6 +14,7 @@ mod inside;
 mod measure;
 mod normals;
 mod select;
+mod shared_sets;
 mod smooth;
 mod union_find;
 

@@ -59,6 +59,11 @@ pub trait Sample: Copy + PartialOrd + Send + Sync + 'static {
     /// (so classification can compare in the native type); `None` for floats, or when no
     /// sample value can serve (`iso` below the type's range).
     fn threshold(iso: f64) -> Option<Self>;
+
+    /// The value no sample is below (the type's minimum, or -inf): the start of a max.
+    const LOWEST: Self;
+    /// The value no sample is above (the type's maximum, or +inf): the start of a min.
+    const HIGHEST: Self;
 }
 
 macro_rules! impl_integer_sample {
@@ -79,6 +84,8 @@ macro_rules! impl_integer_sample {
                     Some(t as $t)
                 }
             }
+            const LOWEST: Self = <$t>::MIN;
+            const HIGHEST: Self = <$t>::MAX;
         }
     )*};
 }
@@ -94,6 +101,8 @@ macro_rules! impl_float_sample {
             fn threshold(_iso: f64) -> Option<Self> {
                 None
             }
+            const LOWEST: Self = <$t>::NEG_INFINITY;
+            const HIGHEST: Self = <$t>::INFINITY;
         }
     )*};
 }
@@ -416,31 +425,12 @@ impl Samples {
         fn range<T: Sample>(v: &[T]) -> Option<(f64, f64)> {
             use rayon::prelude::*;
             let (lo, hi) = v
-                .par_chunks(1 << 16)
-                .map(|chunk| {
-                    let (mut lo, mut hi) = (chunk[0], chunk[0]);
-                    for &s in chunk {
-                        // NaN fails both comparisons and never replaces a bound, unless
-                        // the chunk starts with it; `to_f64().min/max` then drops it.
-                        if s < lo {
-                            lo = s;
-                        }
-                        if s > hi {
-                            hi = s;
-                        }
-                    }
-                    let (lo, hi) = (lo.to_f64(), hi.to_f64());
-                    let scan = |pick: fn(f64, f64) -> f64, start: f64| {
-                        chunk.iter().fold(start, |acc, &s| pick(acc, s.to_f64()))
-                    };
-                    if lo.is_nan() || hi.is_nan() {
-                        (scan(f64::min, f64::INFINITY), scan(f64::max, f64::NEG_INFINITY))
-                    } else {
-                        (lo, hi)
-                    }
-                })
-                .reduce(|| (f64::INFINITY, f64::NEG_INFINITY), |a, b| (a.0.min(b.0), a.1.max(b.1)));
-            (lo <= hi).then_some((lo, hi))
+                .par_chunks(1 << 18)
+                .map(chunk_range)
+                .reduce(|| (T::HIGHEST, T::LOWEST), |a, b| (lesser(a.0, b.0), greater(a.1, b.1)));
+            // Both bounds start at the other end of the range and NaN never replaces one,
+            // so lo > hi exactly when there was no number.
+            (lo <= hi).then(|| (lo.to_f64(), hi.to_f64()))
         }
         match self {
             Samples::U8(v) => range(v),
@@ -453,6 +443,56 @@ impl Samples {
             Samples::F64(v) => range(v),
         }
     }
+}
+
+/// Lanes of the min/max fold: 64 bytes of i16, so the compiler keeps them in vector
+/// registers (two SSE2 registers per bound, one with AVX2).
+const LANES: usize = 32;
+
+/// `b` when it is below `a`, else `a`: a NaN `b` never wins, so a fold started from
+/// `T::HIGHEST` skips NaN. The select form is what the compiler turns into `pmin`/`minps`.
+#[inline(always)]
+fn lesser<T: Sample>(a: T, b: T) -> T {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// `b` when it is above `a`, else `a` (NaN never wins).
+#[inline(always)]
+fn greater<T: Sample>(a: T, b: T) -> T {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Smallest and largest number in `chunk` (`(HIGHEST, LOWEST)` when it has none), folded
+/// in `LANES` independent lanes so the loop vectorises: about a tenth of the instructions
+/// of a scalar fold on i16.
+fn chunk_range<T: Sample>(chunk: &[T]) -> (T, T) {
+    let mut lo = [T::HIGHEST; LANES];
+    let mut hi = [T::LOWEST; LANES];
+    let mut blocks = chunk.chunks_exact(LANES);
+    for block in &mut blocks {
+        for i in 0..LANES {
+            lo[i] = lesser(lo[i], block[i]);
+            hi[i] = greater(hi[i], block[i]);
+        }
+    }
+    let (mut l, mut h) = (T::HIGHEST, T::LOWEST);
+    for &s in blocks.remainder() {
+        l = lesser(l, s);
+        h = greater(h, s);
+    }
+    for i in 0..LANES {
+        l = lesser(l, lo[i]);
+        h = greater(h, hi[i]);
+    }
+    (l, h)
 }
 
 #[cfg(test)]
@@ -499,6 +539,47 @@ mod tests {
         )
         .unwrap();
         assert_eq!(neg.value_range(), Some((-20.0, 0.0)));
+    }
+
+    #[test]
+    fn stored_range_is_the_fold_over_the_numbers() {
+        // Lengths around the lane width and the parallel chunk, extremes in every
+        // position, NaN and infinities in float data.
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for n in [0, 1, 2, 31, 32, 33, 95, 1000, (1 << 18) + 7] {
+            let v: Vec<i16> = (0..n).map(|_| next() as i16).collect();
+            let want = v.iter().map(|&s| s as f64).fold(None, |r: Option<(f64, f64)>, s| {
+                Some(r.map_or((s, s), |(lo, hi)| (lo.min(s), hi.max(s))))
+            });
+            assert_eq!(Samples::I16(v.clone()).stored_range(), want, "{n}");
+            let u: Vec<u16> = v.iter().map(|&s| s as u16).collect();
+            let want = u.iter().map(|&s| s as f64).fold(None, |r: Option<(f64, f64)>, s| {
+                Some(r.map_or((s, s), |(lo, hi)| (lo.min(s), hi.max(s))))
+            });
+            assert_eq!(Samples::U16(u).stored_range(), want, "{n}");
+        }
+        let mut f = vec![f32::NAN; 70];
+        assert_eq!(Samples::F32(f.clone()).stored_range(), None);
+        f[33] = 2.5;
+        assert_eq!(Samples::F32(f.clone()).stored_range(), Some((2.5, 2.5)));
+        f[0] = -1.0;
+        f[69] = f32::INFINITY;
+        assert_eq!(Samples::F32(f.clone()).stored_range(), Some((-1.0, f64::INFINITY)));
+        assert_eq!(
+            Samples::F64(vec![f64::NEG_INFINITY; 3]).stored_range(),
+            Some((f64::NEG_INFINITY, f64::NEG_INFINITY))
+        );
+        assert_eq!(Samples::U8(vec![255, 0, 7]).stored_range(), Some((0.0, 255.0)));
+        assert_eq!(
+            Samples::I32(vec![i32::MIN, i32::MAX]).stored_range(),
+            Some((i32::MIN as f64, i32::MAX as f64))
+        );
     }
 
     #[test]
