@@ -237,6 +237,10 @@ def main():
     timing = ROOT / "target/release/examples/extract_timing"
 
     if args.callgrind:
+        import shutil
+
+        if not shutil.which("valgrind") or not shutil.which("callgrind_annotate"):
+            sys.exit("benches/compare.py --callgrind needs valgrind (Debian package 'valgrind')")
         instruction_counts(args, out, mcube)
         return
     import vtk
