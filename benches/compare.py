@@ -148,10 +148,10 @@ def callgrind_groups(profile):
         count = int(parts[0].replace(",", ""))
         where = parts[2].split(" [", 1)[0]
         source, _, function = where.partition(":")
-        if "mcube::" in function and "{closure" not in function.split("mcube::", 1)[1][:0]:
+        if "mcube::" in function:
             key = "::".join(function.split("mcube::", 1)[1].split("::")[:2])
-        elif source.startswith("src/") or "/work/" in source and "/src/" in source:
-            key = "src/" + source.split("/src/", 1)[-1] if not source.startswith("src/") else source
+        elif "/src/" in source and "/.cargo/" not in source and "/rustc/" not in source or source.startswith("src/"):
+            key = "src/" + source.rsplit("src/", 1)[1]
         elif "memcpy" in function or "memset" in function or "memmove" in function:
             key = "memcpy/memset"
         else:

@@ -41,11 +41,11 @@ pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
-pub(crate) use self::write::resolve_links;
 pub use self::write::{
     estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
     write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, WriteProgress, FORMATS,
 };
+pub(crate) use self::write::{resolve_links, WRITE_BUFFER_BYTES};
 pub use crate::volume::SampleType;
 
 use std::path::{Path, PathBuf};

@@ -142,10 +142,9 @@ fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> 
     out.flush()
 }
 
-/// Triangles per block of records: just over 1 MiB, more than the buffer the file writer
-/// puts around the file (`io::write`), which then hands each block straight to the file
-/// instead of copying it into the buffer first.
-const BLOCK_TRIANGLES: usize = (1 << 20) / 50 + 1;
+/// Triangles per block of records: just over `WRITE_BUFFER_BYTES`, so the buffer hands
+/// each block straight to the file or stream instead of copying it first.
+const BLOCK_TRIANGLES: usize = super::WRITE_BUFFER_BYTES / 50 + 1;
 
 /// The 50-byte records of every triangle, positions mapped by `place`, in blocks of
 /// `BLOCK_TRIANGLES`.

@@ -169,6 +169,10 @@ fn stopped() -> std::io::Error {
     std::io::Error::other("stopped on request")
 }
 
+/// The buffer between a mesh writer and its file or stream. Writers that format blocks
+/// larger than this (binary STL) have them handed straight through, without a copy.
+pub(crate) const WRITE_BUFFER_BYTES: usize = 1 << 20;
+
 /// A mesh writer's output, which fails once a stop was requested (a report is still
 /// written after that, so the check is here and not in `Counting`) and tells `progress`
 /// about every MiB.
@@ -402,7 +406,7 @@ impl OutputFile {
             })?;
             (file, Some(temp))
         };
-        let mut buffered = std::io::BufWriter::with_capacity(1 << 20, file);
+        let mut buffered = std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file);
         let bytes = counted(&mut buffered, write).map_err(|(e, _)| write_error(e))?;
         let file = buffered.into_inner().map_err(|e| write_error(e.into_error()))?;
         // Data reaches the disk before the name does, so a crash leaves the old file or the new.

@@ -366,7 +366,8 @@ fn mesh_one(
             check::stage(settings, &mesh, normals.as_deref(), &mut summary, check::Sink::File(file), observer)
         }
         Sink::Stream(stream) => {
-            let mut out = std::io::BufWriter::with_capacity(1 << 20, Tally { inner: stream, bytes: 0 });
+            let mut out =
+                std::io::BufWriter::with_capacity(io::WRITE_BUFFER_BYTES, Tally { inner: stream, bytes: 0 });
             let staged = check::stage(
                 settings,
                 &mesh,
