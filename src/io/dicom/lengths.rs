@@ -229,21 +229,37 @@ fn more(c: &Cursor<'_>) -> Scan {
 
 /// A deflated data set: inflated here (deflate expands at most 1032-fold, which bounds
 /// the buffer by the file), then scanned as explicit VR little endian, the lengths
-/// against the inflated bytes.
+/// against the inflated bytes. With `until_pixels` it is inflated in growing steps and
+/// scanned after each until the pixel data is reached, so the header pass does not
+/// inflate the pixels: every element before the top-level pixel data then lies inside
+/// the inflated prefix, so its length fits whatever follows.
 fn check_deflated(c: &Cursor<'_>, until_pixels: bool, layout: Layout) -> Result<Scan, String> {
     use std::io::Read;
     if c.bytes.len() < c.file_len {
         return Ok(Scan::NeedMore);
     }
     let raw = &c.bytes[c.at..];
-    let mut inflated = Vec::new();
+    let explicit_little = Encoding { explicit: true, little: true };
     let limit = (raw.len() as u64).saturating_mul(1032) + 1024;
-    if flate2::read::DeflateDecoder::new(raw).take(limit).read_to_end(&mut inflated).is_err() {
-        return Err("the deflated data set does not inflate".to_string());
+    let mut decoder = flate2::read::DeflateDecoder::new(raw).take(limit);
+    let mut inflated = Vec::new();
+    let mut step: u64 = if until_pixels { 1 << 16 } else { u64::MAX };
+    loop {
+        let got = (&mut decoder).take(step).read_to_end(&mut inflated);
+        let Ok(got) = got else { return Err("the deflated data set does not inflate".to_string()) };
+        if (got as u64) < step {
+            break; // the whole data set (or the 1032-fold bound) is inflated
+        }
+        // A prefix: lengths are checked against a file without an end, so the scan fits
+        // only once it reaches the pixel data and otherwise asks for more.
+        let prefix = Cursor { bytes: &inflated, at: 0, file_len: usize::MAX };
+        if let Scan::Fits(_) = scan_dataset(prefix, explicit_little, true, Layout::default())? {
+            return Ok(Scan::Fits(layout));
+        }
+        step = step.saturating_mul(2);
     }
     let inner = Cursor { bytes: &inflated, at: 0, file_len: inflated.len() };
-    let scan =
-        scan_dataset(inner, Encoding { explicit: true, little: true }, until_pixels, Layout::default())?;
+    let scan = scan_dataset(inner, explicit_little, until_pixels, Layout::default())?;
     // Offsets into the inflated bytes mean nothing in the file.
     Ok(match scan {
         Scan::Fits(_) => Scan::Fits(layout),
@@ -539,6 +555,50 @@ mod tests {
             .unwrap_err()
             .contains("of VR UL holds 39 bytes, not a multiple of 4"));
         assert!(whole(&file("1.2.840.10008.1.2.1", &explicit(0x0028, 0x0010, b"US", &[1, 2, 3]))).is_err());
+    }
+
+    #[test]
+    fn deflated_header_pass_stops_at_the_pixels() {
+        use std::io::Write;
+        let deflate = |b: &[u8]| {
+            let mut e = flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::fast());
+            e.write_all(b).unwrap();
+            e.finish().unwrap()
+        };
+        let ob = |group: u16, len: u32, value: &[u8]| {
+            let mut b = group.to_le_bytes().to_vec();
+            b.extend_from_slice(&[0x10, 0x00, b'O', b'B', 0, 0]);
+            b.extend_from_slice(&len.to_le_bytes());
+            b.extend_from_slice(value);
+            b
+        };
+        let deflated = "1.2.840.10008.1.2.1.99";
+        // 300 KB before the pixel data (past several inflate steps), then 2 MB of pixels
+        // whose deflated end is damaged.
+        let mut body = ob(0x0009, 300_000, &vec![7; 300_000]);
+        let pixels = vec![0; 2 << 20];
+        let mut pixel_element = vec![0xE0, 0x7F, 0x10, 0x00, b'O', b'W', 0, 0];
+        pixel_element.extend_from_slice(&(pixels.len() as u32).to_le_bytes());
+        pixel_element.extend_from_slice(&pixels);
+        body.extend(&pixel_element);
+        let mut stream = deflate(&body);
+        let n = stream.len();
+        stream[n - 16..].fill(0xFF);
+        let f = file(deflated, &stream);
+        // The header pass stops before the damage; the whole-file pass inflates into it.
+        let Ok(Scan::Fits(layout)) = check(&f, f.len() as u64, true) else { panic!("fits") };
+        assert_eq!(layout.syntax, deflated);
+        assert!(whole(&f).unwrap_err().contains("does not inflate"), "{:?}", whole(&f));
+        // A lie before the pixels, found whether it lies inside the first inflate step,
+        // past it, or claims more than the whole data set.
+        for (at, len) in [(100, 0xD500_0000), (200_000, 0xD500_0000), (100, 2_500_000)] {
+            let mut body = ob(0x0009, at, &vec![7; at as usize]);
+            body.extend(ob(0x0011, len, &[0; 8]));
+            body.extend(&pixel_element);
+            let f = file(deflated, &deflate(&body));
+            let found = check(&f, f.len() as u64, true).unwrap_err();
+            assert!(found.contains(&format!("(0011,0010) declares {len} bytes")), "{found}");
+        }
     }
 
     #[test]
