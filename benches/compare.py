@@ -11,7 +11,10 @@ Measures, median of --runs runs each:
       vtkFlyingEdges3D.Update() on a vtkImageData of the same samples;
   (b) the whole process, raw file to binary STL: the `mcube` command against
       benches/vtk_pipeline.py (numpy.fromfile -> vtkFlyingEdges3D -> vtkSTLWriter), both as
-      fresh processes, with their peak resident memory.
+      fresh processes, with their peak resident memory;
+  (c) with the ct volume: the whole process from the same phantom as a gzipped NIfTI file
+      (bench-out/ct.nii.gz, level 6, one member) against benches/vtk_nifti_pipeline.py
+      (vtkNIFTIImageReader -> vtkFlyingEdges3D -> vtkSTLWriter).
 
 With --callgrind, instead: instructions executed (valgrind's callgrind, one thread, no
 timing noise) by the whole `mcube` process and, toggled on vtkFlyingEdges3D's RequestData,
@@ -93,6 +96,39 @@ def gyroid(path):
 
 
 VOLUMES = {"ball": ball, "ct": ct_phantom, "gyroid": gyroid}
+
+
+def nifti_gz(out, name):
+    """The volume `name` as a gzipped NIfTI-1 file (int16 or float32, spacing in pixdim and
+    an sform scaling the axes, one gzip member at level 6, as nibabel and most tools write),
+    generated from its raw file on first use; returns the path and the spec."""
+    import gzip
+    import struct
+
+    raw, spec = volume(out, name)
+    path = out / f"{name}.nii.gz"
+    if path.exists():
+        return path, spec
+    datatype, bitpix = {"i16": (4, 16), "f32": (16, 32), "u8": (2, 8), "u16": (512, 16)}[spec["dtype"]]
+    header = bytearray(352)
+    struct.pack_into("<i", header, 0, 348)
+    struct.pack_into("<8h", header, 40, 3, *spec["dims"], 1, 1, 1, 1)
+    struct.pack_into("<hh", header, 70, datatype, bitpix)
+    struct.pack_into("<8f", header, 76, 1.0, *spec["spacing"], 1.0, 1.0, 1.0, 1.0)
+    struct.pack_into("<f", header, 108, 352.0)
+    header[123] = 2  # millimetres
+    struct.pack_into("<hh", header, 252, 0, 1)  # qform_code 0, sform_code 1 (scanner)
+    sx, sy, sz = spec["spacing"]
+    struct.pack_into("<12f", header, 280, sx, 0, 0, 0, 0, sy, 0, 0, 0, 0, sz, 0)
+    header[344:348] = b"n+1\0"
+    partial = path.with_suffix(".part")
+    with gzip.open(partial, "wb", compresslevel=6) as f:
+        f.write(bytes(header))
+        with open(raw, "rb") as r:
+            while block := r.read(1 << 24):
+                f.write(block)
+    partial.rename(path)
+    return path, spec
 NUMPY_TYPE = {"i16": "<i2", "f32": "<f4", "u8": "u1", "u16": "<u2"}
 
 
@@ -279,6 +315,29 @@ def main():
             f.unlink()
         print(f"| {name} | {our_triangles} / {vtk_triangles} | {ours:.3f} | {theirs:.3f} | {theirs / ours:.2f}x "
               f"| {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} | {budget:.0f} |")
+        sys.stdout.flush()
+
+    if "ct" in (args.only or sorted(VOLUMES)):
+        # (c) the same CT phantom as a gzipped NIfTI file, whole process against VTK's reader.
+        path, spec = nifti_gz(out, "ct")
+        iso = str(spec["iso"])
+        whole_ours, whole_theirs, peak_ours, peak_theirs = [], [], [], []
+        for _ in range(args.runs):
+            w, m, _ = run_measured([mcube, path, "--iso", iso, "-q", "-o", stl_dir / "ctgz.mcube.stl"])
+            whole_ours.append(w)
+            peak_ours.append(m)
+            w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_nifti_pipeline.py", path, iso,
+                                    stl_dir / "ctgz.vtk.stl"])
+            whole_theirs.append(w)
+            peak_theirs.append(m)
+        for f in stl_dir.glob("ctgz.*.stl"):
+            f.unlink()
+        wo, wt = statistics.median(whole_ours), statistics.median(whole_theirs)
+        print()
+        print("| input | whole mcube s | whole VTK s (vtkNIFTIImageReader) | ratio | peak MiB mcube | peak MiB VTK |")
+        print("|---|---|---|---|---|---|")
+        print(f"| ct.nii.gz ({path.stat().st_size / 2**20:.0f} MiB) | {wo:.3f} | {wt:.3f} | {wt / wo:.2f}x "
+              f"| {max(peak_ours):.0f} | {max(peak_theirs):.0f} |")
         sys.stdout.flush()
 
 

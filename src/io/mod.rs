@@ -8,6 +8,7 @@
 
 pub mod dicom;
 mod format;
+mod gzip;
 mod label_names;
 mod memory;
 mod metaimage;

@@ -388,10 +388,23 @@ pub fn read_nifti_versioned(
         });
     }
 
+    let count = dims.iter().product();
+    let endian = h.endian;
+    // A one-volume .nii.gz in the plain case is inflated in one call into the samples;
+    // anything else is streamed (`gzip` says which).
+    if gzipped && frames == 1 {
+        drop(reader);
+        if let Some(samples) =
+            super::gzip::read_samples(path, file_len, vox_offset, count, sample_type, endian)?
+        {
+            return Volume::new(dims, samples, geometry, rescale)
+                .map(|v| (v, h.version))
+                .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source });
+        }
+        reader = open_header(path)?.reader;
+    }
     let skip = vox_offset - h.size + frame as u64 * frame_bytes;
     let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
-    let endian = h.endian;
-    let count = dims.iter().product();
     let samples = read_samples(&mut reader, count, sample_type, endian).map_err(read_error)?;
     if skipped < skip || samples.len() < count {
         let found =
