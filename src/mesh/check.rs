@@ -10,7 +10,6 @@ use super::shared_sets::SharedSets;
 use super::union_find::UnionFind;
 use super::Mesh;
 use crate::geom::triangle_cross;
-use std::sync::atomic::{AtomicU32, AtomicU64, Ordering::Relaxed};
 
 /// What `validate` found.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -106,39 +105,58 @@ pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
 
 /// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
 /// `link` holds, for every triangle around v, its two other corners in winding order
-/// (the edge opposite v), packed as `next | prev << 32`. Built in parallel: the order of a
-/// vertex's entries depends on the threads, and nothing read from them does.
+/// (the edge opposite v), packed as `next | prev << 32`, in triangle order.
+///
+/// Built in parallel without atomics: each worker owns a contiguous range of vertices (so
+/// a contiguous part of `first` and of `link`) and reads every triangle, keeping the
+/// corners in its range. A full read of the triangles per worker is cheap next to the
+/// scattered writes (sequential, 12 bytes per triangle), and plain writes let the memory
+/// system overlap them, which atomic read-modify-writes on every corner did not.
 struct Links {
     first: Vec<u32>,
-    link: Vec<AtomicU64>,
+    link: Vec<u64>,
 }
 
 impl Links {
     fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: &[bool]) -> Self {
         use rayon::prelude::*;
-        let slots: Vec<AtomicU32> = (0..vertex_count).map(|_| AtomicU32::new(0)).collect();
-        triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
-            if *ok {
+        let parts = rayon::current_num_threads().clamp(1, 64);
+        let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
+        // Degrees, each part counting its own vertices.
+        let mut degree = vec![0u32; vertex_count];
+        split_by(&mut degree, &bounds).into_par_iter().enumerate().for_each(|(k, own)| {
+            let lo = bounds[k];
+            for (t, _) in triangles.iter().zip(valid).filter(|(_, ok)| **ok) {
                 for &v in t {
-                    slots[v as usize].fetch_add(1, Relaxed);
+                    if let Some(d) = (v as usize).checked_sub(lo).and_then(|i| own.get_mut(i)) {
+                        *d += 1;
+                    }
                 }
             }
         });
-        // `slots` turns from degrees into each row's next free slot.
         let mut first = Vec::with_capacity(vertex_count + 1);
         let mut sum = 0u32;
-        for slot in &slots {
+        for d in &degree {
             first.push(sum);
-            sum += slot.swap(sum, Relaxed);
+            sum += d;
         }
         first.push(sum);
-        let link: Vec<AtomicU64> = (0..sum).map(|_| AtomicU64::new(0)).collect();
-        triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
-            if *ok {
+        drop(degree);
+        let mut link = vec![0u64; sum as usize];
+        let link_bounds: Vec<usize> = bounds.iter().map(|&v| first[v] as usize).collect();
+        split_by(&mut link, &link_bounds).into_par_iter().enumerate().for_each(|(k, own)| {
+            let (lo, hi) = (bounds[k], bounds[k + 1]);
+            let base = first[lo];
+            // The next free entry of each of the part's vertices, relative to the part.
+            let mut next: Vec<u32> = first[lo..hi].iter().map(|f| f - base).collect();
+            for (t, _) in triangles.iter().zip(valid).filter(|(_, ok)| **ok) {
                 for k in 0..3 {
-                    let at = slots[t[k] as usize].fetch_add(1, Relaxed);
-                    link[at as usize]
-                        .store(u64::from(t[(k + 1) % 3]) | u64::from(t[(k + 2) % 3]) << 32, Relaxed);
+                    let v = t[k] as usize;
+                    if (lo..hi).contains(&v) {
+                        let at = &mut next[v - lo];
+                        own[*at as usize] = u64::from(t[(k + 1) % 3]) | u64::from(t[(k + 2) % 3]) << 32;
+                        *at += 1;
+                    }
                 }
             }
         });
@@ -149,11 +167,19 @@ impl Links {
     fn around(&self, v: usize, out: &mut Vec<[u32; 2]>) {
         out.clear();
         let row = &self.link[self.first[v] as usize..self.first[v + 1] as usize];
-        out.extend(row.iter().map(|e| {
-            let e = e.load(Relaxed);
-            [e as u32, (e >> 32) as u32]
-        }));
+        out.extend(row.iter().map(|&e| [e as u32, (e >> 32) as u32]));
     }
+}
+
+/// `items` cut at the increasing `bounds` (from 0 to `items.len()`): one slice per part.
+fn split_by<'a, T>(mut items: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]> {
+    let mut parts = Vec::with_capacity(bounds.len().saturating_sub(1));
+    for w in bounds.windows(2) {
+        let (part, rest) = items.split_at_mut(w[1] - w[0]);
+        parts.push(part);
+        items = rest;
+    }
+    parts
 }
 
 /// Counts gathered vertex by vertex; each edge is judged at its smaller endpoint.
@@ -294,27 +320,26 @@ fn is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut UnionFi
 ///
 /// # Cost
 /// O(T) for T triangles plus a sort of position hashes; parallel throughout. Scratch:
-/// about 27 bytes per triangle and 20 per vertex.
+/// about 25 bytes per triangle and 20 per vertex.
 pub fn validate(mesh: &Mesh) -> Findings {
     use rayon::prelude::*;
     let n = mesh.positions.len();
     let triangles = &mesh.triangles;
-    // One pass over the triangles: valid indices, and zero area among the valid ones.
-    let flags: Vec<(bool, bool)> = triangles
+    // Valid indices, then zero area among the valid triangles; every count in parallel.
+    let valid: Vec<bool> = triangles
         .par_iter()
-        .map(|t| {
-            let ok = t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
-            (ok, ok && zero_area(&mesh.positions, t))
-        })
+        .map(|t| t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
         .collect();
-    let valid: Vec<bool> = flags.iter().map(|f| f.0).collect();
     let mut findings = Findings {
-        invalid_triangles: valid.iter().filter(|ok| !**ok).count(),
-        zero_area_triangles: flags.iter().filter(|f| f.1).count(),
+        invalid_triangles: valid.par_iter().filter(|ok| !**ok).count(),
+        zero_area_triangles: triangles
+            .par_iter()
+            .zip(&valid)
+            .filter(|(t, ok)| **ok && zero_area(&mesh.positions, t))
+            .count(),
         non_finite_positions: mesh.positions.par_iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
         ..Findings::default()
     };
-    drop(flags);
 
     // Three independent jobs, each parallel inside.
     let ((links, roots), coincident) = rayon::join(
@@ -345,7 +370,7 @@ pub fn validate(mesh: &Mesh) -> Findings {
     findings.duplicate_triangles = counts.duplicates;
     findings.unused_vertices = counts.unused;
     findings.components = roots - findings.unused_vertices;
-    let face_count = valid.iter().filter(|ok| **ok).count();
+    let face_count = triangles.len() - findings.invalid_triangles;
     let used_count = n - findings.unused_vertices;
     findings.euler_characteristic = used_count as i64 - findings.edge_count as i64 + face_count as i64;
     findings.coincident_vertices = coincident;
