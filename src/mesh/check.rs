@@ -346,20 +346,20 @@ pub fn validate(mesh: &Mesh) -> Findings {
         || rayon::join(|| Links::new(n, triangles, &valid), || component_roots(n, triangles, &valid)),
         || coincident_vertices(mesh),
     );
-    let counts = (0..n)
+    // Blocks of vertices, each with one scratch per worker, so no state moves per vertex.
+    const BLOCK: usize = 4096;
+    let counts = (0..n.div_ceil(BLOCK))
         .into_par_iter()
-        .with_min_len(4096)
-        .fold(
-            || (VertexScratch::default(), LocalCounts::default()),
-            |(mut scratch, mut counts), v| {
-                let mut link = std::mem::take(&mut scratch.link);
+        .map_init(VertexScratch::default, |scratch, block| {
+            let mut counts = LocalCounts::default();
+            let mut link = std::mem::take(&mut scratch.link);
+            for v in block * BLOCK..n.min((block + 1) * BLOCK) {
                 links.around(v, &mut link);
-                check_vertex(v as u32, &link, &mut scratch, &mut counts);
-                scratch.link = link;
-                (scratch, counts)
-            },
-        )
-        .map(|(_, counts)| counts)
+                check_vertex(v as u32, &link, scratch, &mut counts);
+            }
+            scratch.link = link;
+            counts
+        })
         .reduce(LocalCounts::default, LocalCounts::add);
     drop(links);
     findings.edge_count = counts.edges;
