@@ -77,9 +77,15 @@ fn inflate_as<T: bytemuck::Pod>(
     let Some(wanted) = (count as u64).checked_mul(width).and_then(|b| b.checked_add(start)) else {
         return Ok(None);
     };
+    // Deflate expands at most 1032-fold: a header that asks for more than the file can
+    // hold gets no buffer of that size (the stream reports the file as truncated).
     let room = wanted + MAX_TRAILING_BYTES;
     let limit = super::memory::memory_limit();
-    if file_len.saturating_add(room) > limit || file_len < 18 || room > isize::MAX as u64 {
+    if file_len.saturating_add(room) > limit
+        || wanted > file_len.saturating_mul(1032)
+        || file_len < MIN_GZIP_BYTES
+        || room > isize::MAX as u64
+    {
         return Ok(None);
     }
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
@@ -99,6 +105,9 @@ fn inflate_as<T: bytemuck::Pod>(
         return Ok(None);
     };
     let n = compressed.len();
+    if (n as u64) < MIN_GZIP_BYTES {
+        return Ok(None); // the file shrank since it was opened
+    }
     let trailer = (
         u32::from_le_bytes([compressed[n - 8], compressed[n - 7], compressed[n - 6], compressed[n - 5]]),
         u32::from_le_bytes([compressed[n - 4], compressed[n - 3], compressed[n - 2], compressed[n - 1]]),
@@ -114,6 +123,9 @@ fn inflate_as<T: bytemuck::Pod>(
     }
     Ok(Some(buffer))
 }
+
+/// The smallest gzip file: a 10-byte header, an empty deflate block and the 8-byte trailer.
+const MIN_GZIP_BYTES: u64 = 18;
 
 /// The machine's byte order.
 fn native() -> Endian {
