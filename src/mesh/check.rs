@@ -110,9 +110,8 @@ pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
 /// Built in parallel without atomics: each worker owns a contiguous range of vertices (so
 /// a contiguous part of `first` and of `link`) and reads every triangle, keeping the
 /// corners in its range. A full read of the triangles per worker is cheap next to the
-/// scattered writes (sequential, 12 bytes per triangle); with plain writes instead of an
-/// atomic read-modify-write per corner the check stage took a fifth less time
-/// (docs/benchmarks.md).
+/// scattered writes (sequential, 12 bytes per triangle), and the writes are plain instead
+/// of an atomic read-modify-write per corner (docs/benchmarks.md, "second steps").
 struct Links {
     first: Vec<u32>,
     link: Vec<u64>,
