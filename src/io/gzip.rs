@@ -1,5 +1,6 @@
-//! Inflating a whole gzip file in one call, straight into the sample buffer, when the
-//! size of what it holds is known from its header (a `.nii.gz`). libdeflate (through the
+//! Inflating a whole gzip stream in one call, straight into the sample buffer, when the
+//! size of what it holds is known from its header (a `.nii.gz`, or the data of a gzip
+//! NRRD after its text header). libdeflate (through the
 //! `libdeflater` crate) inflates a buffer about twice as fast as a streaming inflater
 //! (measured in docs/benchmarks.md), and it checks the member's CRC-32 and ISIZE
 //! (RFC 1952) as the streaming reader does.
@@ -18,17 +19,18 @@
 use super::samples::MAX_TRAILING_BYTES;
 use super::{open, Endian, ReadError};
 use crate::volume::{SampleType, Samples};
-use std::io::Read;
+use std::io::{Read, Seek};
 use std::path::Path;
 
 /// The `count` samples of `sample_type` that start `start` bytes into the data of the
-/// gzip file at `path` (`file_len` bytes on disk), or `None` when the streaming decoder
-/// must read the file (see the module comment).
+/// gzip stream that fills the file at `path` (`file_len` bytes on disk) from byte `at` to
+/// its end, or `None` when the streaming decoder must read it (see the module comment).
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile` when the file cannot be read.
 pub(super) fn read_samples(
     path: &Path,
+    at: u64,
     file_len: u64,
     start: u64,
     count: usize,
@@ -37,7 +39,7 @@ pub(super) fn read_samples(
 ) -> Result<Option<Samples>, ReadError> {
     macro_rules! inflate {
         ($t:ty, $variant:ident) => {
-            inflate_as::<$t>(path, file_len, start, count, endian, |v| {
+            inflate_as::<$t>(path, at, file_len, start, count, endian, |v| {
                 for x in v.iter_mut() {
                     let mut b = x.to_ne_bytes();
                     b.reverse();
@@ -63,6 +65,7 @@ pub(super) fn read_samples(
 /// stored in the other byte order than the machine's.
 fn inflate_as<T: bytemuck::Pod>(
     path: &Path,
+    at: u64,
     file_len: u64,
     start: u64,
     count: usize,
@@ -70,6 +73,7 @@ fn inflate_as<T: bytemuck::Pod>(
     swap: impl Fn(&mut [T]),
 ) -> Result<Option<Vec<T>>, ReadError> {
     let width = std::mem::size_of::<T>() as u64;
+    let Some(stored) = file_len.checked_sub(at) else { return Ok(None) };
     // The samples must start on a whole sample of the buffer, so they can stay in it.
     if start % width != 0 {
         return Ok(None);
@@ -81,19 +85,21 @@ fn inflate_as<T: bytemuck::Pod>(
     // hold gets no buffer of that size (the stream reports the file as truncated).
     let room = wanted + MAX_TRAILING_BYTES;
     let limit = super::memory::memory_limit();
-    if file_len.saturating_add(room) > limit
-        || wanted > file_len.saturating_mul(1032)
-        || file_len < MIN_GZIP_BYTES
+    if stored.saturating_add(room) > limit
+        || wanted > stored.saturating_mul(1032)
+        || stored < MIN_GZIP_BYTES
         || room > isize::MAX as u64
     {
         return Ok(None);
     }
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let mut compressed = Vec::new();
-    if compressed.try_reserve_exact(file_len as usize).is_err() {
+    if compressed.try_reserve_exact(stored as usize).is_err() {
         return Ok(None);
     }
-    open(path)?.take(file_len).read_to_end(&mut compressed).map_err(read_error)?;
+    let mut file = open(path)?;
+    file.seek(std::io::SeekFrom::Start(at)).map_err(read_error)?;
+    file.take(stored).read_to_end(&mut compressed).map_err(read_error)?;
     let Ok(mut buffer) = bytemuck::allocation::try_zeroed_vec::<T>(room.div_ceil(width) as usize) else {
         return Ok(None);
     };
@@ -156,7 +162,7 @@ mod tests {
 
     fn read(bytes: &[u8], start: u64, count: usize, t: SampleType, e: Endian) -> Option<Samples> {
         let (_dir, path) = file(bytes);
-        read_samples(&path, bytes.len() as u64, start, count, t, e).unwrap()
+        read_samples(&path, 0, bytes.len() as u64, start, count, t, e).unwrap()
     }
 
     #[test]
@@ -185,6 +191,21 @@ mod tests {
             read(&gzip(&more), 352, 5000, SampleType::I16, Endian::Little),
             Some(Samples::I16(values))
         );
+    }
+
+    #[test]
+    fn a_stream_after_a_text_header() {
+        let data: Vec<u8> = (0..3000u32).map(|i| (i * 13 % 256) as u8).collect();
+        let mut file_bytes = b"NRRD0004\nencoding: gzip\n\n".to_vec();
+        let at = file_bytes.len() as u64;
+        file_bytes.extend(gzip(&data));
+        let (_dir, path) = file(&file_bytes);
+        let len = file_bytes.len() as u64;
+        let got = read_samples(&path, at, len, 1000, 2000, SampleType::U8, Endian::Little).unwrap();
+        assert_eq!(got, Some(Samples::U8(data[1000..].to_vec())));
+        // From the wrong byte it is not a gzip stream: the stream reader reports it.
+        assert_eq!(read_samples(&path, at - 1, len, 0, 3000, SampleType::U8, Endian::Little).unwrap(), None);
+        assert_eq!(read_samples(&path, len + 1, len, 0, 1, SampleType::U8, Endian::Little).unwrap(), None);
     }
 
     #[test]

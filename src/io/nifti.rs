@@ -395,7 +395,7 @@ pub fn read_nifti_versioned(
     if gzipped && frames == 1 {
         drop(reader);
         if let Some(samples) =
-            super::gzip::read_samples(path, file_len, vox_offset, count, sample_type, endian)?
+            super::gzip::read_samples(path, 0, file_len, vox_offset, count, sample_type, endian)?
         {
             return Volume::new(dims, samples, geometry, rescale)
                 .map(|v| (v, h.version))

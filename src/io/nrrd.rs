@@ -22,7 +22,7 @@ use super::samples::{
 };
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
 
 /// Parsed header fields, keys lower-cased with their values trimmed, in file order.
@@ -442,15 +442,30 @@ pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
     sample_bytes(path, &dims, sample_type.width())?;
     let count: usize = dims.iter().product();
     let samples = match data_files(&h)? {
-        None => read_part(
-            path,
-            Box::new(reader),
-            None,
-            line_skip as u64,
-            byte_skip,
-            encoding,
-            SampleLayout { count, sample_type, endian },
-        )?,
+        None => {
+            // Attached gzip data without skipped lines: inflated in one call when it is
+            // the plain case (`gzip` says which), else streamed.
+            let mut inflated = None;
+            if encoding == Encoding::Gzip && line_skip == 0 {
+                let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+                let at = reader.stream_position().map_err(read_error)?;
+                let file_len = reader.get_ref().metadata().map_err(read_error)?.len();
+                let start = byte_skip as u64;
+                inflated = super::gzip::read_samples(path, at, file_len, start, count, sample_type, endian)?;
+            }
+            match inflated {
+                Some(samples) => samples,
+                None => read_part(
+                    path,
+                    Box::new(reader),
+                    None,
+                    line_skip as u64,
+                    byte_skip,
+                    encoding,
+                    SampleLayout { count, sample_type, endian },
+                )?,
+            }
+        }
         Some(files) => read_split(
             path,
             "data file",
