@@ -16,7 +16,7 @@
 //! hold data with the same CRC and length, modulo 2^32, as the first, and even then the
 //! samples are the first member's, checked by its own CRC).
 
-use super::samples::MAX_TRAILING_BYTES;
+use super::samples::{native_endian, MAX_TRAILING_BYTES};
 use super::{open, Endian, ReadError};
 use crate::volume::{SampleType, Samples};
 use std::io::{Read, Seek};
@@ -124,7 +124,7 @@ fn inflate_as<T: bytemuck::Pod>(
     drop(compressed);
     buffer.drain(..(start / width) as usize);
     buffer.truncate(count);
-    if endian != native() {
+    if endian != native_endian() {
         swap(&mut buffer);
     }
     Ok(Some(buffer))
@@ -132,15 +132,6 @@ fn inflate_as<T: bytemuck::Pod>(
 
 /// The smallest gzip file: a 10-byte header, an empty deflate block and the 8-byte trailer.
 const MIN_GZIP_BYTES: u64 = 18;
-
-/// The machine's byte order.
-fn native() -> Endian {
-    if cfg!(target_endian = "little") {
-        Endian::Little
-    } else {
-        Endian::Big
-    }
-}
 
 #[cfg(test)]
 mod tests {

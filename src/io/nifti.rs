@@ -14,7 +14,7 @@
 //! (`.hdr` + `.img`, NIfTI-1 `ni1` or NIfTI-2 `ni2`) are recognised and refused with a clear
 //! message.
 
-use super::samples::{declared_bytes, finish_compressed, read_samples, sample_bytes};
+use super::samples::{declared_bytes, finish_compressed, read_at, read_samples, sample_bytes};
 use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -399,6 +399,19 @@ pub fn read_nifti_versioned(
         {
             return Volume::new(dims, samples, geometry, rescale)
                 .map(|v| (v, h.version))
+                .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source });
+        }
+        reader = open_header(path)?.reader;
+    }
+    if !gzipped {
+        // The length was checked above: every sample is in the file, so read them in
+        // parallel at their offset.
+        drop(reader);
+        let file = super::open(path)?;
+        let at = vox_offset + frame as u64 * frame_bytes;
+        if let Some((samples, range)) = read_at(path, &file, at, count, sample_type, endian)? {
+            return Volume::new(dims, samples, geometry, rescale)
+                .map(|v| (v.with_stored_range(range), h.version))
                 .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source });
         }
         reader = open_header(path)?.reader;

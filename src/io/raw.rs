@@ -5,7 +5,7 @@
 //! size was expected, never a silent misread. The geometry is axis-aligned LPS with the
 //! origin at the first sample.
 
-use super::samples::{read_samples, sample_bytes, Endian};
+use super::samples::{read_at, read_samples, sample_bytes, Endian};
 use super::{open, RawFit, ReadError};
 use crate::volume::{Geometry, Rescale, SampleType, Volume};
 use std::io::{Seek, SeekFrom};
@@ -65,13 +65,21 @@ pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> 
     // Check dimensions and geometry before reading a possibly large file.
     Volume::check_layout(options.dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
-    file.seek(SeekFrom::Start(options.header_bytes)).map_err(read_error)?;
     let count = options.dims.iter().product();
+    let invalid = |source| ReadError::InvalidVolume { path: path.to_path_buf(), source };
+    // The size matched, so every sample is in the file: read them in parallel.
+    if let Some((samples, range)) =
+        read_at(path, &file, options.header_bytes, count, options.sample_type, options.endian)?
+    {
+        return Ok(Volume::new(options.dims, samples, geometry, Rescale::IDENTITY)
+            .map_err(invalid)?
+            .with_stored_range(range));
+    }
+    file.seek(SeekFrom::Start(options.header_bytes)).map_err(read_error)?;
     let samples = read_samples(&mut file, count, options.sample_type, options.endian).map_err(read_error)?;
     if samples.len() < count {
         let found = (samples.len() * options.sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: expected_samples, found });
     }
-    Volume::new(options.dims, samples, geometry, Rescale::IDENTITY)
-        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+    Volume::new(options.dims, samples, geometry, Rescale::IDENTITY).map_err(invalid)
 }

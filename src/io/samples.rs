@@ -6,7 +6,7 @@
 //! It does not parse any header and sets no geometry.
 
 use super::{invalid, open, ReadError, MAX_SAMPLE_BYTES};
-use crate::volume::{SampleType, Samples};
+use crate::volume::{joined_range, part_range, Sample, SampleType, Samples, RANGE_PART};
 use std::io::Read;
 use std::path::Path;
 
@@ -157,6 +157,99 @@ pub(super) fn read_samples(
     })
 }
 
+/// The smallest and largest stored sample, `None` when there is no number among them.
+type StoredRange = Option<(f64, f64)>;
+
+/// Reads the `count` samples stored from byte `offset` of `file`, which holds them all
+/// (the caller has checked its length), straight into the final buffer, with their
+/// stored range: parts of `RANGE_PART` samples are read at their own offsets (`pread`)
+/// across the rayon pool, and each part's byte order is fixed and its range folded while
+/// it is still in cache. Against the block-by-block `read_samples` this saves a copy and
+/// the separate range pass, and the page faults of the new buffer are taken on every core
+/// (docs/benchmarks.md, "third steps"). `None` where positioned reads do not exist (not
+/// Unix): the caller then streams.
+///
+/// # Errors
+/// `OutOfMemory` when the buffer cannot be had; `ReadFile` when a read fails, or finds
+/// the file shorter than it was (it shrank since its length was checked).
+pub(super) fn read_at(
+    path: &Path,
+    file: &std::fs::File,
+    offset: u64,
+    count: usize,
+    sample_type: SampleType,
+    endian: Endian,
+) -> Result<Option<(Samples, StoredRange)>, ReadError> {
+    macro_rules! read {
+        ($t:ty, $variant:ident) => {
+            read_parts::<$t>(path, file, offset, count, endian)?.map(|(v, r)| (Samples::$variant(v), r))
+        };
+    }
+    Ok(match sample_type {
+        SampleType::U8 => read!(u8, U8),
+        SampleType::I8 => read!(i8, I8),
+        SampleType::U16 => read!(u16, U16),
+        SampleType::I16 => read!(i16, I16),
+        SampleType::U32 => read!(u32, U32),
+        SampleType::I32 => read!(i32, I32),
+        SampleType::F32 => read!(f32, F32),
+        SampleType::F64 => read!(f64, F64),
+    })
+}
+
+/// `read_at` for one sample type.
+#[cfg(unix)]
+fn read_parts<T: bytemuck::Pod + Sample>(
+    path: &Path,
+    file: &std::fs::File,
+    offset: u64,
+    count: usize,
+    endian: Endian,
+) -> Result<Option<(Vec<T>, StoredRange)>, ReadError> {
+    use rayon::prelude::*;
+    use std::os::unix::fs::FileExt;
+    let width = std::mem::size_of::<T>();
+    let mut out = bytemuck::allocation::try_zeroed_vec::<T>(count)
+        .map_err(|()| ReadError::OutOfMemory { path: path.to_path_buf(), bytes: (count * width) as u64 })?;
+    let swap = endian != native_endian();
+    let parts = out
+        .par_chunks_mut(RANGE_PART)
+        .enumerate()
+        .map(|(i, part)| {
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(part);
+            file.read_exact_at(bytes, offset + (i * RANGE_PART * width) as u64)?;
+            if swap {
+                bytes.chunks_exact_mut(width).for_each(<[u8]>::reverse);
+            }
+            Ok(part_range(part))
+        })
+        .collect::<std::io::Result<Vec<(T, T)>>>()
+        .map_err(|source| ReadError::ReadFile { path: path.to_path_buf(), source })?;
+    let range = joined_range(&parts);
+    Ok(Some((out, range)))
+}
+
+/// `read_at` for one sample type, where there are no positioned reads.
+#[cfg(not(unix))]
+fn read_parts<T: bytemuck::Pod + Sample>(
+    _: &Path,
+    _: &std::fs::File,
+    _: u64,
+    _: usize,
+    _: Endian,
+) -> Result<Option<(Vec<T>, StoredRange)>, ReadError> {
+    Ok(None)
+}
+
+/// The machine's byte order.
+pub(super) fn native_endian() -> Endian {
+    if cfg!(target_endian = "little") {
+        Endian::Little
+    } else {
+        Endian::Big
+    }
+}
+
 /// Reads until `buf` is full or the stream ends; returns the bytes read.
 fn read_full(reader: &mut dyn Read, buf: &mut [u8]) -> std::io::Result<usize> {
     let mut filled = 0;
@@ -258,6 +351,66 @@ pub(super) fn format_number(format: &str, n: i64) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `read_at` on `bytes` written after a `skip`-byte header, against the stream reader
+    /// and `stored_range`.
+    fn read_both(
+        bytes: &[u8],
+        skip: usize,
+        count: usize,
+        t: SampleType,
+        e: Endian,
+    ) -> (Samples, Option<(f64, f64)>) {
+        let mut file = tempfile::tempfile().unwrap();
+        std::io::Write::write_all(&mut file, &vec![7u8; skip]).unwrap();
+        std::io::Write::write_all(&mut file, bytes).unwrap();
+        let (samples, range) = read_at(Path::new("t"), &file, skip as u64, count, t, e).unwrap().unwrap();
+        let streamed = read_samples(&mut &bytes[..], count, t, e).unwrap();
+        let same_bits = match (&samples, &streamed) {
+            (Samples::F32(a), Samples::F32(b)) => {
+                a.iter().map(|x| x.to_bits()).eq(b.iter().map(|x| x.to_bits()))
+            }
+            (a, b) => a == b,
+        };
+        assert!(same_bits, "the parallel read differs from the stream");
+        let bits = |r: Option<(f64, f64)>| r.map(|(a, b)| (a.to_bits(), b.to_bits()));
+        assert_eq!(bits(range), bits(streamed.stored_range()));
+        (samples, range)
+    }
+
+    #[test]
+    fn parallel_reads_match_the_stream() {
+        // Three parts and a bit, behind an odd header, in both byte orders.
+        let n = RANGE_PART * 3 + 17;
+        let values: Vec<u16> = (0..n).map(|i| ((i * 7919) % 60000) as u16 + 3).collect();
+        for e in [Endian::Little, Endian::Big] {
+            let bytes: Vec<u8> = values
+                .iter()
+                .flat_map(|v| if e == Endian::Little { v.to_le_bytes() } else { v.to_be_bytes() })
+                .collect();
+            let (samples, range) = read_both(&bytes, 5, n, SampleType::U16, e);
+            assert!(samples == Samples::U16(values.clone()), "{e:?} samples differ");
+            assert_eq!(range, Some((3.0, 60002.0)));
+        }
+        // Floats: NaN skipped, and of the two zeros at the bottom the one the fold keeps.
+        let mut floats: Vec<f32> = (0..n).map(|i| 1.0 + (i % 97) as f32).collect();
+        floats[RANGE_PART + 3] = 0.0;
+        floats[5] = -0.0;
+        floats[9] = f32::NAN;
+        let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let (_, range) = read_both(&bytes, 0, n, SampleType::F32, Endian::Little);
+        assert_eq!(range.map(|r| r.1), Some(97.0));
+        let nan: Vec<u8> = std::iter::repeat_n(f32::NAN.to_le_bytes(), 40).flatten().collect();
+        assert_eq!(read_both(&nan, 3, 40, SampleType::F32, Endian::Little).1, None);
+    }
+
+    #[test]
+    fn a_parallel_read_past_the_end_is_an_error() {
+        let mut file = tempfile::tempfile().unwrap();
+        std::io::Write::write_all(&mut file, &[1u8; 1000]).unwrap();
+        let read = read_at(Path::new("t"), &file, 10, 600, SampleType::I16, Endian::Little);
+        assert!(matches!(read, Err(ReadError::ReadFile { .. })), "{read:?}");
+    }
 
     #[test]
     fn formats_fill_in_numbers() {

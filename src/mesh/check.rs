@@ -103,71 +103,126 @@ pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
     triangle_cross(positions, t) == [0.0; 3]
 }
 
-/// The link of each vertex in compressed rows: for vertex v, `first[v]..first[v + 1]` in
-/// `link` holds, for every triangle around v, its two other corners in winding order
-/// (the edge opposite v), packed as `next | prev << 32`, in triangle order.
-///
-/// Built in parallel without atomics: each worker owns a contiguous range of vertices (so
-/// a contiguous part of `first` and of `link`) and reads every triangle, keeping the
-/// corners in its range. A full read of the triangles per worker is cheap next to the
-/// scattered writes (sequential, 12 bytes per triangle), and the writes are plain instead
-/// of an atomic read-modify-write per corner (docs/benchmarks.md, "second steps").
-struct Links {
-    first: Vec<u32>,
-    link: Vec<u64>,
+/// An index into the links: u32 while three per triangle fit, else u64.
+trait LinkIndex: Copy + Send + Sync + Default {
+    fn of(i: usize) -> Self;
+    fn get(self) -> usize;
 }
 
-impl Links {
-    fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: &[bool]) -> Self {
+impl LinkIndex for u32 {
+    #[inline(always)]
+    fn of(i: usize) -> u32 {
+        i as u32
+    }
+    #[inline(always)]
+    fn get(self) -> usize {
+        self as usize
+    }
+}
+
+impl LinkIndex for u64 {
+    #[inline(always)]
+    fn of(i: usize) -> u64 {
+        i as u64
+    }
+    #[inline(always)]
+    fn get(self) -> usize {
+        self as usize
+    }
+}
+
+/// The triangles around each vertex in compressed rows: for vertex v,
+/// `first[v]..first[v + 1]` in `triangles` holds the index of every valid triangle that
+/// has v as a corner (in decreasing order). `around` turns a row into the vertex's link.
+///
+/// Built in parallel without atomics: each worker owns a contiguous range of vertices (so
+/// a contiguous part of `first` and of `triangles`) and reads every triangle, keeping the
+/// corners in its range. A full read of the triangles per worker is cheap next to the
+/// scattered writes (sequential, 12 bytes per triangle), and the writes are plain instead
+/// of an atomic read-modify-write per corner. Rows hold triangle indices, not the two
+/// other corners, and are filled from the end of each row so `first` needs no copy: 4
+/// bytes per corner and per vertex instead of 8 and 12, the fresh memory whose page faults
+/// cost as much as the work (docs/benchmarks.md, "third steps").
+struct Links<I> {
+    first: Vec<I>,
+    triangles: Vec<I>,
+}
+
+impl<I: LinkIndex> Links<I> {
+    fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: Valid<'_>) -> Self {
         use rayon::prelude::*;
         let parts = rayon::current_num_threads().clamp(1, 64);
         let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
         // Degrees, each part counting its own vertices.
-        let mut degree = vec![0u32; vertex_count];
-        split_by(&mut degree, &bounds).into_par_iter().enumerate().for_each(|(k, own)| {
+        let mut first = vec![I::default(); vertex_count + 1];
+        split_by(&mut first[..vertex_count], &bounds).into_par_iter().enumerate().for_each(|(k, own)| {
             let lo = bounds[k];
-            for (t, _) in triangles.iter().zip(valid).filter(|(_, ok)| **ok) {
+            for (_, t) in valid.triangles(triangles) {
                 for &v in t {
                     if let Some(d) = (v as usize).checked_sub(lo).and_then(|i| own.get_mut(i)) {
-                        *d += 1;
+                        *d = I::of(d.get() + 1);
                     }
                 }
             }
         });
-        let mut first = Vec::with_capacity(vertex_count + 1);
-        let mut sum = 0u32;
-        for d in &degree {
-            first.push(sum);
-            sum += d;
+        // Where each row ends; filling a row from its end leaves `first[v]` at its start.
+        let mut sum = 0;
+        for f in &mut first[..vertex_count] {
+            sum += f.get();
+            *f = I::of(sum);
         }
-        first.push(sum);
-        drop(degree);
-        let mut link = vec![0u64; sum as usize];
-        let link_bounds: Vec<usize> = bounds.iter().map(|&v| first[v] as usize).collect();
-        split_by(&mut link, &link_bounds).into_par_iter().enumerate().for_each(|(k, own)| {
-            let (lo, hi) = (bounds[k], bounds[k + 1]);
-            let base = first[lo];
-            // The next free entry of each of the part's vertices, relative to the part.
-            let mut next: Vec<u32> = first[lo..hi].iter().map(|f| f - base).collect();
-            for (t, _) in triangles.iter().zip(valid).filter(|(_, ok)| **ok) {
-                for k in 0..3 {
-                    let v = t[k] as usize;
-                    if (lo..hi).contains(&v) {
-                        let at = &mut next[v - lo];
-                        own[*at as usize] = u64::from(t[(k + 1) % 3]) | u64::from(t[(k + 2) % 3]) << 32;
-                        *at += 1;
+        first[vertex_count] = I::of(sum);
+        let row_bounds: Vec<usize> =
+            bounds.iter().map(|&v| if v == 0 { 0 } else { first[v - 1].get() }).collect();
+        let mut rows = vec![I::default(); sum];
+        let firsts = split_by(&mut first[..vertex_count], &bounds);
+        let row_parts = split_by(&mut rows, &row_bounds);
+        firsts.into_par_iter().zip(row_parts).enumerate().for_each(|(k, (ends, own))| {
+            let (lo, base) = (bounds[k], row_bounds[k]);
+            for (i, t) in valid.triangles(triangles) {
+                for &v in t {
+                    if let Some(end) = (v as usize).checked_sub(lo).and_then(|j| ends.get_mut(j)) {
+                        let at = end.get() - 1;
+                        *end = I::of(at);
+                        own[at - base] = I::of(i);
                     }
                 }
             }
         });
-        Links { first, link }
+        Links { first, triangles: rows }
     }
 
-    /// Vertex v's link, copied into `out`.
-    fn around(&self, v: usize, out: &mut Vec<[u32; 2]>) {
+    /// Vertex v's link (for each triangle around it, its other two corners in winding
+    /// order: the edge opposite v), copied into `out`.
+    fn around(&self, v: usize, triangles: &[[u32; 3]], out: &mut Vec<[u32; 2]>) {
         out.clear();
-        let row = &self.link[self.first[v] as usize..self.first[v + 1] as usize];
-        out.extend(row.iter().map(|&e| [e as u32, (e >> 32) as u32]));
+        let row = &self.triangles[self.first[v].get()..self.first[v + 1].get()];
+        let v = v as u32;
+        out.extend(row.iter().map(|&i| {
+            let [a, b, c] = triangles[i.get()];
+            if a == v {
+                [b, c]
+            } else if b == v {
+                [c, a]
+            } else {
+                [a, b]
+            }
+        }));
+    }
+}
+
+/// Which triangles have valid indices: all of them (the common case, with nothing
+/// stored), or those marked.
+#[derive(Clone, Copy)]
+struct Valid<'a>(Option<&'a [bool]>);
+
+impl<'a> Valid<'a> {
+    /// The valid triangles with their indices.
+    fn triangles<'t>(
+        self,
+        triangles: &'t [[u32; 3]],
+    ) -> impl Iterator<Item = (usize, &'t [u32; 3])> + use<'t, 'a> {
+        triangles.iter().enumerate().filter(move |(i, _)| self.0.is_none_or(|ok| ok[*i]))
     }
 }
 
@@ -325,43 +380,42 @@ pub fn validate(mesh: &Mesh) -> Findings {
     use rayon::prelude::*;
     let n = mesh.positions.len();
     let triangles = &mesh.triangles;
-    // Valid indices, then zero area among the valid triangles; every count in parallel.
-    let valid: Vec<bool> = triangles
-        .par_iter()
-        .map(|t| t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
-        .collect();
+    let is_valid =
+        |t: &[u32; 3]| t.iter().all(|&i| (i as usize) < n) && t[0] != t[1] && t[1] != t[2] && t[0] != t[2];
+    // Invalid and zero-area triangles in one pass; which ones are invalid is kept only
+    // when there are any.
+    let (invalid, zero_area_count) = triangles
+        .par_chunks(1 << 14)
+        .map(|chunk| {
+            chunk.iter().fold((0, 0), |(bad, zero), t| {
+                if is_valid(t) {
+                    (bad, zero + zero_area(&mesh.positions, t) as usize)
+                } else {
+                    (bad + 1, zero)
+                }
+            })
+        })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let marks: Option<Vec<bool>> = (invalid > 0).then(|| triangles.par_iter().map(is_valid).collect());
+    let valid = Valid(marks.as_deref());
     let mut findings = Findings {
-        invalid_triangles: valid.par_iter().filter(|ok| !**ok).count(),
-        zero_area_triangles: triangles
-            .par_iter()
-            .zip(&valid)
-            .filter(|(t, ok)| **ok && zero_area(&mesh.positions, t))
-            .count(),
+        invalid_triangles: invalid,
+        zero_area_triangles: zero_area_count,
         non_finite_positions: mesh.positions.par_iter().filter(|p| !p.iter().all(|c| c.is_finite())).count(),
         ..Findings::default()
     };
 
     // Three independent jobs, each parallel inside.
-    let ((links, roots), coincident) = rayon::join(
-        || rayon::join(|| Links::new(n, triangles, &valid), || component_roots(n, triangles, &valid)),
-        || coincident_vertices(mesh),
-    );
-    // Blocks of vertices, each with one scratch per worker, so no state moves per vertex.
-    const BLOCK: usize = 4096;
-    let counts = (0..n.div_ceil(BLOCK))
-        .into_par_iter()
-        .map_init(VertexScratch::default, |scratch, block| {
-            let mut counts = LocalCounts::default();
-            let mut link = std::mem::take(&mut scratch.link);
-            for v in block * BLOCK..n.min((block + 1) * BLOCK) {
-                links.around(v, &mut link);
-                check_vertex(v as u32, &link, scratch, &mut counts);
+    let (counts, (roots, coincident)) = rayon::join(
+        || {
+            if 3 * triangles.len() <= u32::MAX as usize {
+                vertex_counts(&Links::<u32>::new(n, triangles, valid), triangles)
+            } else {
+                vertex_counts(&Links::<u64>::new(n, triangles, valid), triangles)
             }
-            scratch.link = link;
-            counts
-        })
-        .reduce(LocalCounts::default, LocalCounts::add);
-    drop(links);
+        },
+        || rayon::join(|| component_roots(n, triangles, valid), || coincident_vertices(mesh)),
+    );
     findings.edge_count = counts.edges;
     findings.boundary_edges = counts.boundary;
     findings.non_manifold_edges = counts.non_manifold;
@@ -377,12 +431,33 @@ pub fn validate(mesh: &Mesh) -> Findings {
     findings
 }
 
+/// The counts of `check_vertex` over every vertex, in blocks of vertices with one scratch
+/// per worker, so no state moves per vertex.
+fn vertex_counts<I: LinkIndex>(links: &Links<I>, triangles: &[[u32; 3]]) -> LocalCounts {
+    use rayon::prelude::*;
+    const BLOCK: usize = 4096;
+    let n = links.first.len() - 1;
+    (0..n.div_ceil(BLOCK))
+        .into_par_iter()
+        .map_init(VertexScratch::default, |scratch, block| {
+            let mut counts = LocalCounts::default();
+            let mut link = std::mem::take(&mut scratch.link);
+            for v in block * BLOCK..n.min((block + 1) * BLOCK) {
+                links.around(v, triangles, &mut link);
+                check_vertex(v as u32, &link, scratch, &mut counts);
+            }
+            scratch.link = link;
+            counts
+        })
+        .reduce(LocalCounts::default, LocalCounts::add)
+}
+
 /// Connected sets of vertices (an unused vertex counts as its own set).
-fn component_roots(n: usize, triangles: &[[u32; 3]], valid: &[bool]) -> usize {
+fn component_roots(n: usize, triangles: &[[u32; 3]], valid: Valid<'_>) -> usize {
     use rayon::prelude::*;
     let components = SharedSets::new(n);
-    triangles.par_iter().zip(valid).with_min_len(1 << 14).for_each(|(t, ok)| {
-        if *ok {
+    triangles.par_iter().enumerate().with_min_len(1 << 14).for_each(|(i, t)| {
+        if valid.0.is_none_or(|ok| ok[i]) {
             components.union3(*t);
         }
     });

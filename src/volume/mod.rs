@@ -314,6 +314,8 @@ pub struct Volume {
     samples: Samples,
     geometry: Geometry,
     rescale: Rescale,
+    /// `samples.stored_range()`, when the reader found it as it read the samples.
+    known_range: Option<Option<(f64, f64)>>,
 }
 
 impl Volume {
@@ -345,7 +347,17 @@ impl Volume {
         if !(rescale.slope.is_finite() && rescale.intercept.is_finite()) || rescale.slope == 0.0 {
             return Err(Error::InvalidRescale { slope: rescale.slope, intercept: rescale.intercept });
         }
-        Ok(Volume { dims, samples, geometry, rescale })
+        Ok(Volume { dims, samples, geometry, rescale, known_range: None })
+    }
+
+    /// The volume with the stored range of its samples already known: a reader that
+    /// folded the samples' parts as it read them (`part_range`, `joined_range`) hands on
+    /// what `Samples::stored_range` would find, so `value_range` does not read the samples
+    /// again.
+    pub(crate) fn with_stored_range(mut self, range: Option<(f64, f64)>) -> Volume {
+        debug_assert_eq!(range, self.samples.stored_range());
+        self.known_range = Some(range);
+        self
     }
 
     /// Checks dimensions and geometry alone, so a reader can reject a file before it
@@ -394,9 +406,10 @@ impl Volume {
     /// Smallest and largest physical value (NaN samples ignored); `None` when all are NaN.
     ///
     /// # Cost
-    /// One pass over the samples, in parallel.
+    /// One pass over the samples, in parallel, unless the reader found the range as it
+    /// read them.
     pub fn value_range(&self) -> Option<(f64, f64)> {
-        let (lo, hi) = self.samples.stored_range()?;
+        let (lo, hi) = self.known_range.unwrap_or_else(|| self.samples.stored_range())?;
         let (a, b) = (self.rescale.apply(lo), self.rescale.apply(hi));
         Some((a.min(b), a.max(b)))
     }
@@ -424,13 +437,8 @@ impl Samples {
     pub fn stored_range(&self) -> Option<(f64, f64)> {
         fn range<T: Sample>(v: &[T]) -> Option<(f64, f64)> {
             use rayon::prelude::*;
-            let (lo, hi) = v
-                .par_chunks(1 << 18)
-                .map(chunk_range)
-                .reduce(|| (T::HIGHEST, T::LOWEST), |a, b| (lesser(a.0, b.0), greater(a.1, b.1)));
-            // Both bounds start at the other end of the range and NaN never replaces one,
-            // so lo > hi exactly when there was no number.
-            (lo <= hi).then(|| (lo.to_f64(), hi.to_f64()))
+            let parts: Vec<(T, T)> = v.par_chunks(RANGE_PART).map(part_range).collect();
+            joined_range(&parts)
         }
         match self {
             Samples::U8(v) => range(v),
@@ -443,6 +451,27 @@ impl Samples {
             Samples::F64(v) => range(v),
         }
     }
+}
+
+/// Samples in each part of the value-range fold. The fold keeps the first of equal
+/// extremes (-0.0 before 0.0) lane by lane, so its answer depends on where the parts
+/// start: a reader that folds parts of this size from the first sample, joined in order,
+/// finds exactly what `Samples::stored_range` finds.
+pub(crate) const RANGE_PART: usize = 1 << 18;
+
+/// The smallest and largest number in one part of the value-range fold (`RANGE_PART`
+/// samples, fewer for the last), `(HIGHEST, LOWEST)` when it has none.
+pub(crate) fn part_range<T: Sample>(part: &[T]) -> (T, T) {
+    chunk_range(part)
+}
+
+/// The stored range of all samples from the ranges of their parts, in order; `None` when
+/// there was no number.
+pub(crate) fn joined_range<T: Sample>(parts: &[(T, T)]) -> Option<(f64, f64)> {
+    let (lo, hi) = parts.iter().fold((T::HIGHEST, T::LOWEST), |a, b| (lesser(a.0, b.0), greater(a.1, b.1)));
+    // Both bounds start at the other end of the range and NaN never replaces one, so
+    // lo > hi exactly when there was no number.
+    (lo <= hi).then(|| (lo.to_f64(), hi.to_f64()))
 }
 
 /// Lanes of the min/max fold: 64 bytes of i16, so the compiler keeps them in vector
