@@ -87,9 +87,14 @@ impl Layout {
 }
 
 /// A sample type the decoder writes.
-trait Target: Copy + Send + Sync + Default {
+trait Target: Copy + Send + Sync + Default + bytemuck::Zeroable {
     /// The value for `stored` under `layout`, or `None` when it does not fit this type.
     fn from_stored(stored: i64, layout: &Layout, integral: Option<(i64, i64)>) -> Option<Self>;
+    /// `convert` without a branch per sample, where this type has such a path for
+    /// `layout`; `None` where it has not.
+    fn convert_plain(_: &[u8], _: &Layout, _: Option<(i64, i64)>, _: &mut [Self]) -> Option<SliceResult> {
+        None
+    }
     fn to_f64(self) -> f64;
     fn from_f64(v: f64) -> Self;
 }
@@ -99,6 +104,14 @@ impl Target for i16 {
     fn from_stored(stored: i64, _: &Layout, integral: Option<(i64, i64)>) -> Option<i16> {
         let (slope, intercept) = integral?;
         i16::try_from(stored.checked_mul(slope)?.checked_add(intercept)?).ok()
+    }
+    fn convert_plain(
+        bytes: &[u8],
+        layout: &Layout,
+        integral: Option<(i64, i64)>,
+        out: &mut [i16],
+    ) -> Option<SliceResult> {
+        convert_16_to_i16(bytes, layout, integral?, out)
     }
     fn to_f64(self) -> f64 {
         f64::from(self)
@@ -136,6 +149,20 @@ struct SliceResult {
 fn convert<T: Target>(bytes: &[u8], layout: &Layout, out: &mut [T]) -> SliceResult {
     let (lo, hi) = layout.stored_range();
     let integral = layout.integral();
+    if let Some(result) = T::convert_plain(bytes, layout, integral, out) {
+        return result;
+    }
+    convert_each(bytes, layout, (lo, hi), integral, out)
+}
+
+/// `convert` sample by sample, for every layout.
+fn convert_each<T: Target>(
+    bytes: &[u8],
+    layout: &Layout,
+    (lo, hi): (i64, i64),
+    integral: Option<(i64, i64)>,
+    out: &mut [T],
+) -> SliceResult {
     let width = (layout.bits_allocated as usize).div_ceil(8);
     let mut result = SliceResult { fits: true, ..SliceResult::default() };
     let mut min = f64::INFINITY;
@@ -170,6 +197,47 @@ fn convert<T: Target>(bytes: &[u8], layout: &Layout, out: &mut [T]) -> SliceResu
     }
     result.min = min.is_finite().then_some(min);
     result
+}
+
+/// `convert` for the common CT case, 16-bit samples into i16 with a whole slope and
+/// intercept and no padding value, with no branch per sample (so the loop vectorises):
+/// the same stored values (BitsStored masked or sign-extended, MONOCHROME1 inverted), the
+/// same rescale, in i32, which holds every result for the slopes and intercepts taken
+/// here; whether all fit i16 is gathered over the frame. `None` for anything else.
+fn convert_16_to_i16(
+    bytes: &[u8],
+    layout: &Layout,
+    (slope, intercept): (i64, i64),
+    out: &mut [i16],
+) -> Option<SliceResult> {
+    // |stored| < 2^16, so |stored * slope + intercept| < 2^29 + 2^29 fits i32.
+    let plain = layout.bits_allocated == 16
+        && layout.bits_stored <= 16
+        && layout.padding.is_none()
+        && slope.abs() <= 1 << 13
+        && intercept.abs() <= 1 << 29
+        && bytes.len() >= 2 * out.len();
+    if !plain {
+        return None;
+    }
+    let (lo, hi) = layout.stored_range();
+    let (slope, intercept, flip) = (slope as i32, intercept as i32, (lo + hi) as i32);
+    let bits = u32::from(layout.bits_stored);
+    let mask = ((1u32 << bits) - 1) as u16;
+    let shift = 16 - bits;
+    let (signed, inverted) = (layout.signed, layout.monochrome1);
+    let (mut min, mut max) = (i32::MAX, i32::MIN);
+    for (o, b) in out.iter_mut().zip(bytes.chunks_exact(2)) {
+        let raw = u16::from_ne_bytes([b[0], b[1]]) & mask;
+        let stored = if signed { i32::from(((raw << shift) as i16) >> shift) } else { i32::from(raw) };
+        let stored = if inverted { flip - stored } else { stored };
+        let v = stored * slope + intercept;
+        min = min.min(v);
+        max = max.max(v);
+        *o = v as i16;
+    }
+    let fits = out.is_empty() || (min >= i32::from(i16::MIN) && max <= i32::from(i16::MAX));
+    Some(SliceResult { fits, min: (!out.is_empty()).then_some(f64::from(min)), padding: None })
 }
 
 fn out_len_words(samples: usize) -> usize {
@@ -234,12 +302,12 @@ fn decode_as<T: Target>(
     prove::pixels_fit(slices)?;
     let total = per_slice * slices.len();
     crate::io::samples::sample_bytes(&slices[0].path, &[total], std::mem::size_of::<T>())?;
-    let mut out: Vec<T> = Vec::new();
-    out.try_reserve_exact(total).map_err(|_| ReadError::OutOfMemory {
-        path: slices[0].path.clone(),
-        bytes: (total * std::mem::size_of::<T>()) as u64,
-    })?;
-    out.resize(total, T::default());
+    // Zeroed pages from the system: the workers fault them in as they fill their slices.
+    let mut out: Vec<T> =
+        bytemuck::allocation::try_zeroed_vec(total).map_err(|()| ReadError::OutOfMemory {
+            path: slices[0].path.clone(),
+            bytes: (total * std::mem::size_of::<T>()) as u64,
+        })?;
     let mut jobs: Vec<FileJob<T>> = Vec::new();
     let mut by_path: std::collections::HashMap<&Path, usize> = Default::default();
     for (s, chunk) in slices.iter().zip(out.chunks_mut(per_slice)) {
@@ -438,4 +506,64 @@ pub fn same_pixels(a: &SliceHeader, b: &SliceHeader) -> Result<bool, ReadError> 
     let sa = decode_with(&[a], &|_| {}, &Tails::default())?;
     let sb = decode_with(&[b], &|_| {}, &Tails::default())?;
     Ok(sa == sb)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_plain_path_converts_as_each_sample_does() {
+        let mut x = 0x9E37_79B9u32;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x
+        };
+        let bytes: Vec<u8> = (0..3000).flat_map(|_| (next() as u16).to_ne_bytes()).collect();
+        let (mut plain_fits, mut misfits) = (0, 0);
+        for case in 0..640usize {
+            let layout = Layout {
+                bits_allocated: 16,
+                bits_stored: 1 + (case % 16) as u16,
+                signed: case / 16 % 2 == 1,
+                monochrome1: case / 32 % 2 == 1,
+                slope: [1.0, 2.0, -3.0, 8192.0, -1.0][case / 64 % 5],
+                intercept: [-1024.0, 0.0, 37.0, -(1 << 29) as f64][case / 320 % 2 + case % 2 * 2],
+                padding: None,
+            };
+            let integral = layout.integral();
+            let mut fast = vec![0i16; 3000];
+            let mut each = vec![0i16; 3000];
+            let a = i16::convert_plain(&bytes, &layout, integral, &mut fast).expect("a plain layout");
+            let b = convert_each(&bytes, &layout, layout.stored_range(), integral, &mut each);
+            assert_eq!(a.fits, b.fits, "{layout:?}");
+            if a.fits {
+                plain_fits += 1;
+                assert!(fast == each, "{layout:?}");
+                assert_eq!(a.min, b.min, "{layout:?}");
+            } else {
+                misfits += 1;
+            }
+        }
+        // Both outcomes were seen.
+        assert!(plain_fits > 100 && misfits > 100, "{plain_fits} {misfits}");
+        // Padding, 8-bit samples and large rescales take the sample-by-sample path.
+        let padded = Layout {
+            bits_allocated: 16,
+            bits_stored: 12,
+            signed: false,
+            monochrome1: false,
+            slope: 1.0,
+            intercept: 0.0,
+            padding: Some((0, None)),
+        };
+        let mut out = vec![0i16; 10];
+        assert!(i16::convert_plain(&bytes, &padded, padded.integral(), &mut out).is_none());
+        let eight = Layout { bits_allocated: 8, bits_stored: 8, padding: None, ..padded };
+        assert!(i16::convert_plain(&bytes, &eight, eight.integral(), &mut out).is_none());
+        let steep = Layout { slope: 16384.0, padding: None, ..padded };
+        assert!(i16::convert_plain(&bytes, &steep, steep.integral(), &mut out).is_none());
+    }
 }
