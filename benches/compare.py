@@ -14,13 +14,18 @@ Measures, median of --runs runs each:
       fresh processes, with their peak resident memory;
   (c) with the ct volume: the whole process from the same phantom as a gzipped NIfTI file
       (bench-out/ct.nii.gz, level 6, one member) against benches/vtk_nifti_pipeline.py
-      (vtkNIFTIImageReader -> vtkFlyingEdges3D -> vtkSTLWriter).
+      (vtkNIFTIImageReader -> vtkFlyingEdges3D -> vtkSTLWriter);
+  (d) with --prep, the ct volume only: print preparation as the user runs it, the whole
+      process `mcube RAW ... --smooth 20 --decimate 0.1` (with the deviation figures its
+      report carries) against benches/vtk_prep_pipeline.py (vtkFlyingEdges3D ->
+      vtkWindowedSincPolyDataFilter(20) -> vtkQuadricDecimation(0.9) -> vtkSTLWriter).
+      About 20 s per run of each; (a) to (c) are skipped.
 
 With --callgrind, instead: instructions executed (valgrind's callgrind, one thread, no
 timing noise) by the whole `mcube` process and, toggled on vtkFlyingEdges3D's RequestData,
 by Flying Edges' kernel alone inside the VTK script; plus mcube's share by function group.
 
-Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct] [--callgrind]
+Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct] [--callgrind | --prep]
 Prints a Markdown table; docs/benchmarks.md records one run. The budget column is the
 memory target: the volume's size + 1.2 x the mesh (12 bytes per vertex and per triangle)
 + 64 MiB.
@@ -253,6 +258,37 @@ def vtk_extract_times(raw, spec, runs):
     return times, triangles
 
 
+def print_prep(args, out, mcube, stl_dir):
+    """(d): `--smooth 20 --decimate 0.1` on the ct phantom, whole process, against VTK."""
+    import vtk
+
+    raw, spec = volume(out, "ct")
+    dims = ",".join(map(str, spec["dims"]))
+    spacing = ",".join(map(str, spec["spacing"]))
+    iso = str(spec["iso"])
+    ours, theirs, peak_ours, peak_theirs = [], [], [], []
+    for _ in range(args.runs):
+        w, m, _ = run_measured([mcube, raw, "--dims", dims, "--dtype", spec["dtype"], "--spacing", spacing,
+                                "--iso", iso, "--smooth", "20", "--decimate", "0.1", "-q",
+                                "-o", stl_dir / "prep.mcube.stl"])
+        ours.append(w)
+        peak_ours.append(m)
+        w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_prep_pipeline.py", raw, dims, spec["dtype"],
+                                spacing, iso, stl_dir / "prep.vtk.stl"])
+        theirs.append(w)
+        peak_theirs.append(m)
+    triangles = [((stl_dir / f"prep.{who}.stl").stat().st_size - 84) // 50 for who in ("mcube", "vtk")]
+    for f in stl_dir.glob("prep.*.stl"):
+        f.unlink()
+    wo, wt = statistics.median(ours), statistics.median(theirs)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; vtk {vtk.vtkVersion.GetVTKVersion()}; runs {args.runs} (medians)")
+    print()
+    print("| work | triangles out mcube / VTK | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK |")
+    print("|---|---|---|---|---|---|---|")
+    print(f"| ct, --smooth 20 --decimate 0.1 | {triangles[0]} / {triangles[1]} | {wo:.2f} | {wt:.2f} | {wt / wo:.2f}x "
+          f"| {max(peak_ours):.0f} | {max(peak_theirs):.0f} |")
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=5)
@@ -260,6 +296,8 @@ def main():
     parser.add_argument("--only", choices=sorted(VOLUMES), action="append")
     parser.add_argument("--callgrind", action="store_true",
                         help="count instructions (one thread) instead of timing; the ct volume unless --only")
+    parser.add_argument("--prep", action="store_true",
+                        help="print preparation (--smooth 20 --decimate 0.1), whole process, against VTK; the ct volume")
     parser.add_argument("--stl-dir", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
                         help="where the STL files go (default /dev/shm: in memory, so disk writeback does not add noise)")
     args = parser.parse_args()
@@ -278,6 +316,9 @@ def main():
         if not shutil.which("valgrind") or not shutil.which("callgrind_annotate"):
             sys.exit("benches/compare.py --callgrind needs valgrind (Debian package 'valgrind')")
         instruction_counts(args, out, mcube)
+        return
+    if args.prep:
+        print_prep(args, out, mcube, stl_dir)
         return
     import vtk
 
