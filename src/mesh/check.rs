@@ -375,7 +375,8 @@ fn is_connected(link: &[[u32; 2]], neighbours: &mut Vec<u32>, sets: &mut UnionFi
 ///
 /// # Cost
 /// O(T) for T triangles plus a sort of position hashes; parallel throughout. Scratch:
-/// about 25 bytes per triangle and 20 per vertex.
+/// about 12 bytes per triangle (one more when some triangle is invalid) and 24 per
+/// vertex.
 pub fn validate(mesh: &Mesh) -> Findings {
     use rayon::prelude::*;
     let n = mesh.positions.len();
