@@ -200,8 +200,8 @@ fn convert_each<T: Target>(
 }
 
 /// `convert` for the common CT case, 16-bit samples into i16 with a whole slope and
-/// intercept and no padding value, with no branch per sample (so the loop vectorises):
-/// the same stored values (BitsStored masked or sign-extended, MONOCHROME1 inverted), the
+/// intercept and no padding value, with no branch per sample (with it, loading the
+/// phantom series took 0.2 s instead of 0.5 to 0.7, docs/benchmarks.md): the same stored values (BitsStored masked or sign-extended, MONOCHROME1 inverted), the
 /// same rescale, in i32, which holds every result for the slopes and intercepts taken
 /// here; whether all fit i16 is gathered over the frame. `None` for anything else.
 fn convert_16_to_i16(
