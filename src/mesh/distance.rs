@@ -5,7 +5,9 @@
 //! exceed 2^24 cells); each triangle is listed in every cell its bounding box overlaps. The
 //! nearest triangle is searched in rings of cells around the point's cell, stopping when the
 //! best distance found is no more than the distance to the next ring, so the answer is exact
-//! (up to rounding), not approximate. The point-triangle distance is the closest point by
+//! (up to rounding), not approximate. Within a cell, a triangle whose bounding box is
+//! already further than the best distance (plus a margin far above rounding) is skipped
+//! without measuring it. The point-triangle distance is the closest point by
 //! Voronoi regions of the triangle (vertex, edge or face), as in Ericson, "Real-Time
 //! Collision Detection" (2005), section 5.1.5.
 //!
@@ -76,8 +78,13 @@ pub(crate) fn closest_on_triangle(p: V3, a: V3, b: V3, c: V3) -> V3 {
 }
 
 /// A mesh's triangles in a uniform grid, for distance queries.
+///
+/// It keeps its own copy of the positions (f32, as the mesh holds them) and of the valid
+/// triangles, so the mesh can change after it is built; a triangle's corners are widened
+/// to f64 (exactly) when it is measured.
 pub struct SurfaceIndex {
-    corners: Vec<[V3; 3]>,
+    positions: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
     /// Each triangle's bounding box (min xyz, max xyz), for a cheap rejection.
     boxes: Vec<[f32; 6]>,
     origin: V3,
@@ -91,29 +98,42 @@ impl SurfaceIndex {
     /// Indexes `mesh`'s triangles (those with valid indices).
     ///
     /// # Cost
-    /// O(triangles + cells); 96 bytes per triangle, 4 per cell and 4 per listing.
+    /// O(triangles + cells), the copies and boxes in parallel; 36 bytes per triangle, 12
+    /// per vertex, 4 per cell and 4 per listing.
     pub fn new(mesh: &Mesh) -> SurfaceIndex {
         let n = mesh.positions.len();
-        let corners: Vec<[V3; 3]> = mesh
-            .triangles
-            .iter()
-            .filter(|t| t.iter().all(|&i| (i as usize) < n))
-            .map(|t| t.map(|i| mesh.positions[i as usize].map(f64::from)))
-            .collect();
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        let positions = mesh.positions.clone();
+        let triangles: Vec<[u32; 3]> =
+            mesh.triangles.par_iter().filter(|t| t.iter().all(|&i| (i as usize) < n)).copied().collect();
+        let corners = |t: &[u32; 3]| t.map(|i| positions[i as usize].map(f64::from));
+        let (lo, hi) = triangles
+            .par_iter()
+            .fold(
+                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+                |(mut lo, mut hi), t| {
+                    for p in corners(t) {
+                        for k in 0..3 {
+                            lo[k] = lo[k].min(p[k]);
+                            hi[k] = hi[k].max(p[k]);
+                        }
+                    }
+                    (lo, hi)
+                },
+            )
+            .reduce(
+                || ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]),
+                |a, b| ([0, 1, 2].map(|k| a.0[k].min(b.0[k])), [0, 1, 2].map(|k| a.1[k].max(b.1[k]))),
+            );
+        // In triangle order, so the cell size does not depend on the thread count.
         let mut edge_sum = 0.0;
-        for c in &corners {
-            for p in c {
-                for k in 0..3 {
-                    lo[k] = lo[k].min(p[k]);
-                    hi[k] = hi[k].max(p[k]);
-                }
-            }
+        for t in &triangles {
+            let c = corners(t);
             edge_sum += dot(sub(c[1], c[0]), sub(c[1], c[0])).sqrt();
         }
-        if corners.is_empty() || !(lo.iter().chain(&hi).all(|v| v.is_finite())) {
+        if triangles.is_empty() || !(lo.iter().chain(&hi).all(|v| v.is_finite())) {
             return SurfaceIndex {
-                corners: Vec::new(),
+                positions: Vec::new(),
+                triangles: Vec::new(),
                 boxes: Vec::new(),
                 origin: [0.0; 3],
                 cell: 1.0,
@@ -123,24 +143,33 @@ impl SurfaceIndex {
             };
         }
         let extent = sub(hi, lo).map(|e| e.max(1e-9));
-        let mean_edge = (edge_sum / corners.len() as f64).max(1e-9);
+        let mean_edge = (edge_sum / triangles.len() as f64).max(1e-9);
         let by_volume = (extent[0] * extent[1] * extent[2] / MAX_CELLS).cbrt();
         let cell = (1.5 * mean_edge).max(by_volume) * (1.0 + 1e-9);
         let dims = extent.map(|e| ((e / cell).floor() as usize + 1).max(1));
         // Rounded outward, so a box never excludes a point of its triangle.
-        let boxes = corners
-            .iter()
-            .map(|c| {
+        let boxes = triangles
+            .par_iter()
+            .map(|t| {
+                let c = corners(t);
                 let lo = [0, 1, 2].map(|k| c[0][k].min(c[1][k]).min(c[2][k]));
                 let hi = [0, 1, 2].map(|k| c[0][k].max(c[1][k]).max(c[2][k]));
                 [down(lo[0]), down(lo[1]), down(lo[2]), -down(-hi[0]), -down(-hi[1]), -down(-hi[2])]
             })
             .collect();
-        let mut index =
-            SurfaceIndex { corners, boxes, origin: lo, cell, dims, start: Vec::new(), listed: Vec::new() };
+        let mut index = SurfaceIndex {
+            positions,
+            triangles,
+            boxes,
+            origin: lo,
+            cell,
+            dims,
+            start: Vec::new(),
+            listed: Vec::new(),
+        };
         let cells = dims[0] * dims[1] * dims[2];
         let mut count = vec![0u32; cells + 1];
-        for t in 0..index.corners.len() {
+        for t in 0..index.triangles.len() {
             index.for_cells_of(t, |c| count[c + 1] += 1);
         }
         for i in 0..cells {
@@ -148,7 +177,7 @@ impl SurfaceIndex {
         }
         let mut fill = count.clone();
         let mut listed = vec![0u32; count[cells] as usize];
-        for t in 0..index.corners.len() {
+        for t in 0..index.triangles.len() {
             index.for_cells_of(t, |c| {
                 listed[fill[c] as usize] = t as u32;
                 fill[c] += 1;
@@ -164,8 +193,14 @@ impl SurfaceIndex {
             .map(|k| (((p[k] - self.origin[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1))
     }
 
+    /// Triangle `t`'s corners, widened to f64.
+    #[inline]
+    fn corners(&self, t: usize) -> [V3; 3] {
+        self.triangles[t].map(|i| self.positions[i as usize].map(f64::from))
+    }
+
     fn for_cells_of(&self, t: usize, mut f: impl FnMut(usize)) {
-        let c = &self.corners[t];
+        let c = &self.corners(t);
         let lo = self.cell_coord([0, 1, 2].map(|k| c[0][k].min(c[1][k]).min(c[2][k])));
         let hi = self.cell_coord([0, 1, 2].map(|k| c[0][k].max(c[1][k]).max(c[2][k])));
         for z in lo[2]..=hi[2] {
@@ -183,7 +218,7 @@ impl SurfaceIndex {
     }
 
     fn squared_distance_to(&self, t: u32, p: V3) -> f64 {
-        let [a, b, c] = self.corners[t as usize];
+        let [a, b, c] = self.corners(t as usize);
         let q = closest_on_triangle(p, a, b, c);
         let d = sub(p, q);
         dot(d, d)
@@ -191,27 +226,46 @@ impl SurfaceIndex {
 
     /// Distance from `p` to the nearest triangle; infinite for an empty mesh.
     pub fn distance(&self, p: V3) -> f64 {
-        if self.corners.is_empty() || !p.iter().all(|v| v.is_finite()) {
+        if self.triangles.is_empty() || !p.iter().all(|v| v.is_finite()) {
             return f64::INFINITY;
         }
         let home = self.cell_coord(p);
         // Distance from p to the outside of its own cell's box, per side: the ring k cells
         // away is at least (k - 1) cells plus that away.
         let mut best = f64::INFINITY;
+        // A triangle whose box lies further than the best distance so far plus `slack` (far
+        // above the rounding of either distance) cannot be nearer: it is not measured.
+        let slack = 1e-9 * p.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let mut skip_beyond = f64::INFINITY;
         let rings = self.dims.iter().copied().max().unwrap_or(1);
         for k in 0..=rings {
             let reach = self.ring_reach(p, home, k);
             if best.sqrt() <= reach {
                 break;
             }
-            self.visit_ring(home, k, |x, y, z| {
+            let radius = best.sqrt() + slack;
+            let visit = |x: usize, y: usize, z: usize| {
                 // Skip a cell whose box is already further than the best triangle.
                 if self.box_squared_distance(p, [x, y, z]) < best {
                     for &t in self.cell_triangles(x, y, z) {
-                        best = best.min(self.squared_distance_to(t, p));
+                        if self.triangle_box_squared_distance(t, p) > skip_beyond {
+                            continue;
+                        }
+                        let d = self.squared_distance_to(t, p);
+                        if d < best {
+                            best = d;
+                            skip_beyond = (d.sqrt() + slack) * (d.sqrt() + slack);
+                        }
                     }
                 }
-            });
+            };
+            if k == 1 {
+                // Most searches end here: only the neighbours across the faces, edges and
+                // corners of the home cell that p is within the best distance of.
+                self.visit_neighbours(p, home, radius, visit);
+            } else {
+                self.visit_ring(home, k, visit);
+            }
         }
         best.sqrt()
     }
@@ -223,19 +277,19 @@ impl SurfaceIndex {
 
     /// Number of triangles indexed (triangle numbers run below it).
     pub fn triangle_count(&self) -> usize {
-        self.corners.len()
+        self.triangles.len()
     }
 
     /// Whether triangle number `t` lies within `radius` of `p` (false for a number out of
     /// range).
     pub fn triangle_within(&self, t: u32, p: V3, radius: f64) -> bool {
-        (t as usize) < self.corners.len() && self.squared_distance_to(t, p) <= radius * radius
+        (t as usize) < self.triangles.len() && self.squared_distance_to(t, p) <= radius * radius
     }
 
     /// A triangle within `radius` of `p`, if there is one (the first found, not the
     /// nearest).
     pub fn find_within(&self, p: V3, radius: f64) -> Option<u32> {
-        if self.corners.is_empty() || !p.iter().all(|v| v.is_finite()) {
+        if self.triangles.is_empty() || !p.iter().all(|v| v.is_finite()) {
             return None;
         }
         let lo = self.cell_coord(p.map(|v| v - radius));
@@ -276,6 +330,19 @@ impl SurfaceIndex {
         gap + (k - 1) as f64 * self.cell
     }
 
+    /// Squared distance from `p` to triangle `t`'s bounding box (no more than to the
+    /// triangle, up to rounding).
+    #[inline]
+    fn triangle_box_squared_distance(&self, t: u32, p: V3) -> f64 {
+        let b = &self.boxes[t as usize];
+        let mut d2 = 0.0;
+        for k in 0..3 {
+            let d = (f64::from(b[k]) - p[k]).max(p[k] - f64::from(b[k + 3])).max(0.0);
+            d2 += d * d;
+        }
+        d2
+    }
+
     fn box_squared_distance(&self, p: V3, cell: [usize; 3]) -> f64 {
         let mut d2 = 0.0;
         for a in 0..3 {
@@ -284,6 +351,28 @@ impl SurfaceIndex {
             d2 += d * d;
         }
         d2
+    }
+
+    /// The cells of ring 1 around `home` that may hold a point within `radius` of `p` (a
+    /// point in the home cell): on each axis the neighbour below only when p is within
+    /// `radius` of the home cell's lower face, and likewise above.
+    fn visit_neighbours(&self, p: V3, home: [usize; 3], radius: f64, mut f: impl FnMut(usize, usize, usize)) {
+        let steps = |a: usize| {
+            let lo = self.origin[a] + home[a] as f64 * self.cell;
+            let down = home[a] > 0 && p[a] - lo < radius;
+            let up = home[a] + 1 < self.dims[a] && lo + self.cell - p[a] < radius;
+            [(down, home[a].wrapping_sub(1)), (true, home[a]), (up, home[a] + 1)]
+        };
+        let (xs, ys, zs) = (steps(0), steps(1), steps(2));
+        for &(z_ok, z) in &zs {
+            for &(y_ok, y) in &ys {
+                for &(x_ok, x) in &xs {
+                    if z_ok && y_ok && x_ok && [x, y, z] != home {
+                        f(x, y, z);
+                    }
+                }
+            }
+        }
     }
 
     fn visit_ring(&self, home: [usize; 3], k: usize, mut f: impl FnMut(usize, usize, usize)) {

@@ -45,8 +45,9 @@ fn accuracy(
 ///
 /// # Cost
 /// Each stage's own (see `mesh`), plus a validation per stage. With smoothing or
-/// decimation, a grid of the unsmoothed surface (about 96 bytes per triangle, `SurfaceIndex`) for the
-/// deviation, and with both a second one of the smoothed surface for the error budget.
+/// decimation, a grid of the unsmoothed surface (`SurfaceIndex`: about 36 bytes per
+/// triangle and 12 per vertex) for the deviation, and with both a second one of the
+/// smoothed surface for the error budget.
 pub fn prepare(
     settings: &Settings,
     mesh: &mut Mesh,
