@@ -19,7 +19,7 @@ Measures, median of --runs runs each:
       process `mcube RAW ... --smooth 20 --decimate 0.1` (with the deviation figures its
       report carries) against benches/vtk_prep_pipeline.py (vtkFlyingEdges3D ->
       vtkWindowedSincPolyDataFilter(20) -> vtkQuadricDecimation(0.9) -> vtkSTLWriter).
-      About 20 s per run of each; (a) to (c) are skipped.
+      About 17 s per mcube run and two minutes per VTK run; (a) to (c) are skipped.
 
 With --callgrind, instead: instructions executed (valgrind's callgrind, one thread, no
 timing noise) by the whole `mcube` process and, toggled on vtkFlyingEdges3D's RequestData,
