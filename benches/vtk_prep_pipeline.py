@@ -14,25 +14,14 @@ Usage: python benches/vtk_prep_pipeline.py RAW X,Y,Z DTYPE SX,SY,SZ ISO OUT
 
 import sys
 
-import numpy as np
 import vtk
-from vtk.util import numpy_support
+
+from vtk_pipeline import flying_edges, image_from_raw, write_stl
 
 if __name__ == "__main__":
     raw, dims, dtype, spacing, iso, out = sys.argv[1:7]
-    dims = [int(v) for v in dims.split(",")]
-    spacing = [float(v) for v in spacing.split(",")]
-    data = np.fromfile(raw, dtype={"i16": "<i2", "f32": "<f4", "u8": "u1", "u16": "<u2"}[dtype])
-    image = vtk.vtkImageData()
-    image.SetDimensions(*dims)
-    image.SetSpacing(*spacing)
-    image.GetPointData().SetScalars(numpy_support.numpy_to_vtk(data, deep=False))
-    fe = vtk.vtkFlyingEdges3D()
-    fe.SetInputData(image)
-    fe.SetValue(0, float(iso))
-    fe.ComputeNormalsOff()
-    fe.ComputeGradientsOff()
-    fe.ComputeScalarsOff()
+    image = image_from_raw(raw, dims, dtype, spacing)
+    fe = flying_edges(lambda f: f.SetInputData(image), iso)
     smooth = vtk.vtkWindowedSincPolyDataFilter()
     smooth.SetInputConnection(fe.GetOutputPort())
     smooth.SetNumberOfIterations(20)
@@ -44,8 +33,4 @@ if __name__ == "__main__":
     decimate = vtk.vtkQuadricDecimation()
     decimate.SetInputConnection(smooth.GetOutputPort())
     decimate.SetTargetReduction(0.9)
-    writer = vtk.vtkSTLWriter()
-    writer.SetInputConnection(decimate.GetOutputPort())
-    writer.SetFileTypeToBinary()
-    writer.SetFileName(out)
-    writer.Write()
+    write_stl(decimate, out)
