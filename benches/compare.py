@@ -20,12 +20,15 @@ Measures, median of --runs runs each:
       report carries) against benches/vtk_prep_pipeline.py (vtkFlyingEdges3D ->
       vtkWindowedSincPolyDataFilter(20) -> vtkQuadricDecimation(0.9) -> vtkSTLWriter).
       About 17 s per mcube run and two minutes per VTK run; (a) to (c) are skipped.
+      With --prep-volume ct-large: the same options on a 1024 x 1024 x 800 version of the
+      phantom (0.5 x 0.5 x 0.7 mm, about 19 M triangles), mcube alone, time and peak memory.
 
 With --callgrind, instead: instructions executed (valgrind's callgrind, one thread, no
 timing noise) by the whole `mcube` process and, toggled on vtkFlyingEdges3D's RequestData,
 by Flying Edges' kernel alone inside the VTK script; plus mcube's share by function group.
 
-Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct] [--callgrind | --prep]
+Usage: .venv/bin/python benches/compare.py [--runs 5] [--out bench-out] [--only ct]
+       [--callgrind | --prep [--prep-volume ct-large]]
 Prints a Markdown table; docs/benchmarks.md records one run. The budget column is the
 memory target: the volume's size + 1.2 x the mesh (12 bytes per vertex and per triangle)
 + 64 MiB.
@@ -55,12 +58,10 @@ def ball(path):
     return dict(dims=(n, n, n), dtype="i16", spacing=tuple(sp), iso=0.0)
 
 
-def ct_phantom(path, nz=400):
-    nx, ny = 512, 512
-    sp = (0.7, 0.7, 1.0)
+def ct_phantom(path, nx=512, ny=512, nz=400, sp=(0.7, 0.7, 1.0)):
     rng = np.random.default_rng(20261212)
     y, x = np.mgrid[0:ny, 0:nx].astype(np.float32)
-    px, py = (x - 255.5) * sp[0], (y - 255.5) * sp[1]
+    px, py = (x - (nx - 1) / 2) * sp[0], (y - (ny - 1) / 2) * sp[1]
     with open(path, "wb") as out:
         for k in range(nz):
             pz = (k - (nz - 1) / 2) * sp[2]
@@ -100,7 +101,15 @@ def gyroid(path):
     return dict(dims=(n, n, n), dtype="f32", spacing=(0.5, 0.5, 0.5), iso=0.0)
 
 
+def ct_large(path):
+    """The ct phantom's body sampled finer and longer: 1024 x 1024 x 800 at 0.5 x 0.5 x 0.7 mm
+    (1.6 GiB of int16), for print preparation at scale (about 19 M triangles at 300 HU)."""
+    return ct_phantom(path, nx=1024, ny=1024, nz=800, sp=(0.5, 0.5, 0.7))
+
+
 VOLUMES = {"ball": ball, "ct": ct_phantom, "gyroid": gyroid}
+# Only for --prep --prep-volume ct-large (not in the default runs: 1.6 GiB).
+LARGE = {"ct-large": ct_large}
 
 
 def nifti_gz(out, name):
@@ -228,7 +237,7 @@ def volume(out, name):
     raw = out / f"{name}.raw"
     spec_file = out / f"{name}.spec"
     if not raw.exists() or not spec_file.exists():
-        spec = VOLUMES[name](raw)
+        spec = {**VOLUMES, **LARGE}[name](raw)
         spec_file.write_text(repr(spec))
     return raw, eval(spec_file.read_text())
 
@@ -259,13 +268,16 @@ def vtk_extract_times(raw, spec, runs):
 
 
 def print_prep(args, out, mcube, stl_dir):
-    """(d): `--smooth 20 --decimate 0.1` on the ct phantom, whole process, against VTK."""
+    """(d): `--smooth 20 --decimate 0.1` on the ct phantom, whole process, against VTK; on
+    ct-large, mcube alone (its targets are absolute: time and peak memory)."""
     import vtk
 
-    raw, spec = volume(out, "ct")
+    name = args.prep_volume
+    raw, spec = volume(out, name)
     dims = ",".join(map(str, spec["dims"]))
     spacing = ",".join(map(str, spec["spacing"]))
     iso = str(spec["iso"])
+    with_vtk = name == "ct"
     ours, theirs, peak_ours, peak_theirs = [], [], [], []
     for _ in range(args.runs):
         w, m, _ = run_measured([mcube, raw, "--dims", dims, "--dtype", spec["dtype"], "--spacing", spacing,
@@ -273,20 +285,29 @@ def print_prep(args, out, mcube, stl_dir):
                                 "-o", stl_dir / "prep.mcube.stl"])
         ours.append(w)
         peak_ours.append(m)
-        w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_prep_pipeline.py", raw, dims, spec["dtype"],
-                                spacing, iso, stl_dir / "prep.vtk.stl"])
-        theirs.append(w)
-        peak_theirs.append(m)
-    triangles = [((stl_dir / f"prep.{who}.stl").stat().st_size - 84) // 50 for who in ("mcube", "vtk")]
+        if with_vtk:
+            w, m, _ = run_measured([sys.executable, ROOT / "benches/vtk_prep_pipeline.py", raw, dims,
+                                    spec["dtype"], spacing, iso, stl_dir / "prep.vtk.stl"])
+            theirs.append(w)
+            peak_theirs.append(m)
+    who = ("mcube", "vtk") if with_vtk else ("mcube",)
+    triangles = [((stl_dir / f"prep.{w}.stl").stat().st_size - 84) // 50 for w in who]
     for f in stl_dir.glob("prep.*.stl"):
         f.unlink()
-    wo, wt = statistics.median(ours), statistics.median(theirs)
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; vtk {vtk.vtkVersion.GetVTKVersion()}; runs {args.runs} (medians)")
     print()
-    print("| work | triangles out mcube / VTK | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK |")
-    print("|---|---|---|---|---|---|---|")
-    print(f"| ct, --smooth 20 --decimate 0.1 | {triangles[0]} / {triangles[1]} | {wo:.2f} | {wt:.2f} | {wt / wo:.2f}x "
-          f"| {max(peak_ours):.0f} | {max(peak_theirs):.0f} |")
+    wo = statistics.median(ours)
+    if with_vtk:
+        wt = statistics.median(theirs)
+        print("| work | triangles out mcube / VTK | whole mcube s | whole VTK s | ratio | peak MiB mcube | peak MiB VTK |")
+        print("|---|---|---|---|---|---|---|")
+        print(f"| {name}, --smooth 20 --decimate 0.1 | {triangles[0]} / {triangles[1]} | {wo:.2f} | {wt:.2f} "
+              f"| {wt / wo:.2f}x | {max(peak_ours):.0f} | {max(peak_theirs):.0f} |")
+    else:
+        print("| work | triangles out | whole mcube s (runs) | peak MiB mcube (runs) |")
+        print("|---|---|---|---|")
+        print(f"| {name}, --smooth 20 --decimate 0.1 | {triangles[0]} | {wo:.2f} ({', '.join(f'{w:.2f}' for w in ours)}) "
+              f"| {max(peak_ours):.0f} ({', '.join(f'{m:.0f}' for m in peak_ours)}) |")
 
 
 def main():
@@ -298,6 +319,8 @@ def main():
                         help="count instructions (one thread) instead of timing; the ct volume unless --only")
     parser.add_argument("--prep", action="store_true",
                         help="print preparation (--smooth 20 --decimate 0.1), whole process, against VTK; the ct volume")
+    parser.add_argument("--prep-volume", choices=["ct", "ct-large"], default="ct",
+                        help="with --prep: ct (against VTK) or ct-large (1024 x 1024 x 800, mcube alone)")
     parser.add_argument("--stl-dir", default="/dev/shm" if os.path.isdir("/dev/shm") else None,
                         help="where the STL files go (default /dev/shm: in memory, so disk writeback does not add noise)")
     args = parser.parse_args()

@@ -29,18 +29,25 @@ fn along(a: V3, d: V3, t: f64) -> V3 {
     [a[0] + d[0] * t, a[1] + d[1] * t, a[2] + d[2] * t]
 }
 
-/// The largest f32 at or below `v` (finite `v`).
-fn down(v: f64) -> f32 {
-    let f = v as f32;
-    if f64::from(f) <= v {
-        f
-    } else if f > 0.0 {
-        f32::from_bits(f.to_bits() - 1)
-    } else if f < 0.0 {
-        f32::from_bits(f.to_bits() + 1)
-    } else {
-        -f32::from_bits(1)
+/// Squared distance from `p` to the triangle with corners `c`.
+#[inline]
+fn squared_distance(c: [V3; 3], p: V3) -> f64 {
+    let d = sub(p, closest_on_triangle(p, c[0], c[1], c[2]));
+    dot(d, d)
+}
+
+/// Squared distance from `p` to the bounding box of corners `c` (no more than to their
+/// triangle, up to rounding: the box's faces are corner coordinates, exact).
+#[inline]
+fn box_squared_distance(c: &[V3; 3], p: V3) -> f64 {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let lo = c[0][k].min(c[1][k]).min(c[2][k]);
+        let hi = c[0][k].max(c[1][k]).max(c[2][k]);
+        let d = (lo - p[k]).max(p[k] - hi).max(0.0);
+        d2 += d * d;
     }
+    d2
 }
 
 /// The point of triangle `abc` closest to `p`.
@@ -85,8 +92,6 @@ pub(crate) fn closest_on_triangle(p: V3, a: V3, b: V3, c: V3) -> V3 {
 pub struct SurfaceIndex {
     positions: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
-    /// Each triangle's bounding box (min xyz, max xyz), for a cheap rejection.
-    boxes: Vec<[f32; 6]>,
     origin: V3,
     cell: f64,
     dims: [usize; 3],
@@ -98,8 +103,8 @@ impl SurfaceIndex {
     /// Indexes `mesh`'s triangles (those with valid indices).
     ///
     /// # Cost
-    /// O(triangles + cells), the copies and boxes in parallel; 36 bytes per triangle, 12
-    /// per vertex, 4 per cell and 4 per listing.
+    /// O(triangles + cells), the copies in parallel; 12 bytes per triangle, 12 per vertex,
+    /// 4 per cell and 4 per listing.
     pub fn new(mesh: &Mesh) -> SurfaceIndex {
         let n = mesh.positions.len();
         let positions = mesh.positions.clone();
@@ -134,7 +139,6 @@ impl SurfaceIndex {
             return SurfaceIndex {
                 positions: Vec::new(),
                 triangles: Vec::new(),
-                boxes: Vec::new(),
                 origin: [0.0; 3],
                 cell: 1.0,
                 dims: [1; 3],
@@ -147,20 +151,9 @@ impl SurfaceIndex {
         let by_volume = (extent[0] * extent[1] * extent[2] / MAX_CELLS).cbrt();
         let cell = (1.5 * mean_edge).max(by_volume) * (1.0 + 1e-9);
         let dims = extent.map(|e| ((e / cell).floor() as usize + 1).max(1));
-        // Rounded outward, so a box never excludes a point of its triangle.
-        let boxes = triangles
-            .par_iter()
-            .map(|t| {
-                let c = corners(t);
-                let lo = [0, 1, 2].map(|k| c[0][k].min(c[1][k]).min(c[2][k]));
-                let hi = [0, 1, 2].map(|k| c[0][k].max(c[1][k]).max(c[2][k]));
-                [down(lo[0]), down(lo[1]), down(lo[2]), -down(-hi[0]), -down(-hi[1]), -down(-hi[2])]
-            })
-            .collect();
         let mut index = SurfaceIndex {
             positions,
             triangles,
-            boxes,
             origin: lo,
             cell,
             dims,
@@ -218,10 +211,7 @@ impl SurfaceIndex {
     }
 
     fn squared_distance_to(&self, t: u32, p: V3) -> f64 {
-        let [a, b, c] = self.corners(t as usize);
-        let q = closest_on_triangle(p, a, b, c);
-        let d = sub(p, q);
-        dot(d, d)
+        squared_distance(self.corners(t as usize), p)
     }
 
     /// Distance from `p` to the nearest triangle; infinite for an empty mesh.
@@ -246,12 +236,13 @@ impl SurfaceIndex {
             let radius = best.sqrt() + slack;
             let visit = |x: usize, y: usize, z: usize| {
                 // Skip a cell whose box is already further than the best triangle.
-                if self.box_squared_distance(p, [x, y, z]) < best {
+                if self.cell_squared_distance(p, [x, y, z]) < best {
                     for &t in self.cell_triangles(x, y, z) {
-                        if self.triangle_box_squared_distance(t, p) > skip_beyond {
+                        let corners = self.corners(t as usize);
+                        if box_squared_distance(&corners, p) > skip_beyond {
                             continue;
                         }
-                        let d = self.squared_distance_to(t, p);
+                        let d = squared_distance(corners, p);
                         if d < best {
                             best = d;
                             skip_beyond = (d.sqrt() + slack) * (d.sqrt() + slack);
@@ -296,9 +287,11 @@ impl SurfaceIndex {
         let hi = self.cell_coord(p.map(|v| v + radius));
         let r2 = radius * radius;
         let near = |t: u32| {
-            let b = &self.boxes[t as usize];
-            (0..3).all(|k| p[k] >= f64::from(b[k]) - radius && p[k] <= f64::from(b[k + 3]) + radius)
-                && self.squared_distance_to(t, p) <= r2
+            let c = self.corners(t as usize);
+            (0..3).all(|k| {
+                p[k] >= c[0][k].min(c[1][k]).min(c[2][k]) - radius
+                    && p[k] <= c[0][k].max(c[1][k]).max(c[2][k]) + radius
+            }) && squared_distance(c, p) <= r2
         };
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
@@ -330,20 +323,7 @@ impl SurfaceIndex {
         gap + (k - 1) as f64 * self.cell
     }
 
-    /// Squared distance from `p` to triangle `t`'s bounding box (no more than to the
-    /// triangle, up to rounding).
-    #[inline]
-    fn triangle_box_squared_distance(&self, t: u32, p: V3) -> f64 {
-        let b = &self.boxes[t as usize];
-        let mut d2 = 0.0;
-        for k in 0..3 {
-            let d = (f64::from(b[k]) - p[k]).max(p[k] - f64::from(b[k + 3])).max(0.0);
-            d2 += d * d;
-        }
-        d2
-    }
-
-    fn box_squared_distance(&self, p: V3, cell: [usize; 3]) -> f64 {
+    fn cell_squared_distance(&self, p: V3, cell: [usize; 3]) -> f64 {
         let mut d2 = 0.0;
         for a in 0..3 {
             let lo = self.origin[a] + cell[a] as f64 * self.cell;

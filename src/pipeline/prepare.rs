@@ -45,9 +45,10 @@ fn accuracy(
 ///
 /// # Cost
 /// Each stage's own (see `mesh`), plus a validation per stage. With smoothing or
-/// decimation, a grid of the unsmoothed surface (`SurfaceIndex`: about 36 bytes per
+/// decimation, a grid of the unsmoothed surface (`SurfaceIndex`: about 20 bytes per
 /// triangle and 12 per vertex) for the deviation, and with both a second one of the
-/// smoothed surface for the error budget.
+/// smoothed surface: during the decimation for an error budget, else after it (for the
+/// deviation from the decimation's input, once the decimation's state is freed).
 pub fn prepare(
     settings: &Settings,
     mesh: &mut Mesh,
@@ -133,19 +134,24 @@ pub fn prepare(
             (Some(a), None) | (None, Some(a)) => a,
             (None, None) => 0,
         };
-        let input_index = smoothed.then(|| mesh::SurfaceIndex::new(mesh));
-        let surface = input_index.as_ref().unwrap_or(&reference_index);
+        // The error budget is measured against the decimation's input: its index is needed
+        // during the decimation only with a budget (and after smoothing: without it the
+        // input is the reference). Without a budget it is built after the decimation, when
+        // the decimation's own state is gone, for the deviation from the input.
+        let budget_index = (smoothed && d.max_error_mm.is_some()).then(|| mesh::SurfaceIndex::new(mesh));
+        let surface = budget_index.as_ref().unwrap_or(&reference_index);
         let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
         let (out, stats) = mesh::decimate_with_progress(mesh, &options, Some(surface), &|done, total| {
             observer.advance(done, total)
         });
-        *mesh = out;
-        let measured = mesh::area_and_volume(mesh);
-        let accuracy = accuracy(mesh, measured, reference, &reference_index);
-        let from_input = match &input_index {
-            Some(index) => mesh::deviation(mesh, index),
-            None => accuracy.deviation,
+        let measured = mesh::area_and_volume(&out);
+        let accuracy = accuracy(&out, measured, reference, &reference_index);
+        let from_input = match (budget_index, smoothed) {
+            (Some(index), _) => mesh::deviation(&out, &index),
+            (None, true) => mesh::deviation(&out, &mesh::SurfaceIndex::new(mesh)),
+            (None, false) => accuracy.deviation,
         };
+        *mesh = out;
         let kind = StageKind::Decimate {
             target_triangles,
             max_error_mm: d.max_error_mm,

@@ -17,11 +17,11 @@ pub(super) enum Refusal {
     Error,
 }
 
-/// A checked collapse: `b` merges into `a` at `x`.
+/// A checked collapse: `b` merges into `a` at `x` (in the input's frame, as written).
 pub(super) struct Plan {
     pub(super) a: u32,
     pub(super) b: u32,
-    pub(super) x: V3,
+    pub(super) x: [f32; 3],
     pub(super) quadric: Quadric,
     pub(super) shared: [u32; 2],
     pub(super) opposite: [u32; 2],
@@ -75,9 +75,10 @@ impl State<'_> {
             return Err(Refusal::Topology);
         }
         let q = self.quadrics[a as usize].add(&self.quadrics[b as usize]);
-        let (x, _) = q.best(self.positions[a as usize], self.positions[b as usize]);
+        let (x, _) = q.best(self.at(a), self.at(b));
         // Checked where it will be written: rounded to f32 in the input's frame.
-        let x = [0, 1, 2].map(|k| f64::from((x[k] + self.centre[k]) as f32) - self.centre[k]);
+        let written = [0, 1, 2].map(|k| (x[k] + self.centre[k]) as f32);
+        let x = [0, 1, 2].map(|k| f64::from(written[k]) - self.centre[k]);
         // Every remaining triangle around a or b (only the shared ones have both), with the
         // merged corner marked.
         scratch.changed.clear();
@@ -90,7 +91,7 @@ impl State<'_> {
             }
         }
         let hint = self.check_changed(a, b, &scratch.changed, x)?;
-        Ok(Plan { a, b, x, quadric: q, shared, opposite: opp, hint })
+        Ok(Plan { a, b, x: written, quadric: q, shared, opposite: opp, hint })
     }
 
     /// Orientation and error checks for merging `a` and `b` at `x`, over the triangles that
@@ -103,9 +104,9 @@ impl State<'_> {
         changed: &[(u32, [u32; 3])],
         x: V3,
     ) -> Result<Option<u32>, Refusal> {
-        let at = |i: u32| if i == u32::MAX { x } else { self.positions[i as usize] };
+        let at = |i: u32| if i == u32::MAX { x } else { self.at(i) };
         for &(t, tri) in changed {
-            let before = triangle_normal(&self.positions, self.triangles[t as usize]);
+            let before = triangle_normal(|i| self.at(i), self.triangles[t as usize]);
             let [p, q, r] = tri.map(at);
             let after = cross(sub(q, p), sub(r, p));
             // Squared: |after| <= 1e-9 scale, or cos(turn) = d / (|before| |after|) < MIN_NORMAL_COS.

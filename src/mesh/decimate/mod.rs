@@ -108,7 +108,9 @@ pub struct DecimateStats {
 ///
 /// # Cost
 /// One costing and counting sort of the live edges per pass (eight passes to reach 10 % of
-/// the CT phantom's surface), checks in parallel; about 300 bytes per vertex at peak.
+/// the CT phantom's surface), checks in parallel; about 250 bytes per vertex at peak
+/// (quadrics 80, the pass's candidates about 60, incidence lists 48, triangles 24, refusal
+/// marks 24, positions 12).
 /// With a budget, one bounded grid search per changed triangle of each collapse tried.
 pub fn decimate(
     mesh: &Mesh,

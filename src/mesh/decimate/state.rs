@@ -1,7 +1,8 @@
-//! The mesh being decimated: positions (relative to their centre, in f64), triangles and
-//! which are alive, each vertex's triangles (`Incidence`), quadrics, and which vertices are
-//! locked (on a border or non-manifold: their triangles do not form one closed fan). Built
-//! once from the input; read by the checks, changed only by `apply.rs`.
+//! The mesh being decimated: positions (f32 as they will be written, read relative to their
+//! centre in f64), triangles and which are alive, each vertex's triangles (`Incidence`),
+//! quadrics, and which vertices are locked (on a border or non-manifold: their triangles do
+//! not form one closed fan). Built once from the input; read by the checks, changed only by
+//! `apply.rs`.
 
 use super::cost::Quadric;
 use crate::geom::{cross, dot, sub, V3};
@@ -9,23 +10,26 @@ use crate::mesh::distance::SurfaceIndex;
 use crate::mesh::Mesh;
 use rayon::prelude::*;
 
-/// Collapse state: positions (relative to `centre`), triangles, incidence, quadrics.
+/// Collapse state: positions, triangles, incidence, quadrics.
 pub(super) struct State<'a> {
-    pub(super) positions: Vec<V3>,
+    /// In the input's frame, as they will be written (a merged vertex is placed at an f32
+    /// position); `at` reads them relative to `centre`.
+    pub(super) positions: Vec<[f32; 3]>,
     pub(super) triangles: Vec<[u32; 3]>,
     pub(super) triangle_alive: Vec<bool>,
     pub(super) incident: Incidence,
     pub(super) quadrics: Vec<Quadric>,
     pub(super) vertex_alive: Vec<bool>,
     pub(super) locked: Vec<bool>,
-    /// Per vertex, a surface triangle (of the budget's index) found near it.
+    /// Per vertex, a surface triangle (of the budget's index) found near it; empty without
+    /// a budget.
     pub(super) hint: Vec<u32>,
     pub(super) centre: V3,
     pub(super) surface: Option<(&'a SurfaceIndex, f64)>,
 }
 
-pub(super) fn triangle_normal(p: &[V3], t: [u32; 3]) -> V3 {
-    let [a, b, c] = t.map(|i| p[i as usize]);
+pub(super) fn triangle_normal(at: impl Fn(u32) -> V3, t: [u32; 3]) -> V3 {
+    let [a, b, c] = t.map(at);
     cross(sub(b, a), sub(c, a))
 }
 
@@ -184,14 +188,16 @@ impl<'a> State<'a> {
             }
             s.map(|v| if n > 0 { v / n as f64 } else { 0.0 })
         };
-        let positions: Vec<V3> =
-            mesh.positions.iter().map(|p| [0, 1, 2].map(|k| f64::from(p[k]) - centre[k])).collect();
+        let positions = mesh.positions.clone();
         let incident = Incidence::new(n, &triangles);
-        let quadrics = vertex_quadrics(&positions, &triangles, &incident);
+        let quadrics = vertex_quadrics(&|v| relative(&positions, centre, v), &triangles, &incident, n);
         let (locked, locked_vertices) = locked_vertices(&triangles, &incident);
         // A vertex of the mesh the budget's index was built from lies on its own triangles.
-        let hint: Vec<u32> =
-            (0..n).map(|v| incident.of(v as u32).first().copied().unwrap_or(u32::MAX)).collect();
+        let hint: Vec<u32> = if surface.is_some() {
+            (0..n).map(|v| incident.of(v as u32).first().copied().unwrap_or(u32::MAX)).collect()
+        } else {
+            Vec::new()
+        };
         let state = State {
             positions,
             triangle_alive: vec![true; triangles.len()],
@@ -208,14 +214,27 @@ impl<'a> State<'a> {
     }
 }
 
-/// Each vertex's quadric: its triangles' area-weighted planes, summed in list order.
-fn vertex_quadrics(positions: &[V3], triangles: &[[u32; 3]], incident: &Incidence) -> Vec<Quadric> {
+/// Position `v` of `positions`, relative to `centre`, in f64.
+#[inline]
+fn relative(positions: &[[f32; 3]], centre: V3, v: u32) -> V3 {
+    let p = positions[v as usize];
+    [0, 1, 2].map(|k| f64::from(p[k]) - centre[k])
+}
+
+/// Each vertex's quadric (of `n`, positions read through `at`): its triangles'
+/// area-weighted planes, summed in list order.
+fn vertex_quadrics(
+    at: &(impl Fn(u32) -> V3 + Sync),
+    triangles: &[[u32; 3]],
+    incident: &Incidence,
+    n: usize,
+) -> Vec<Quadric> {
     let plane = |t: &[u32; 3]| {
-        let nrm = triangle_normal(positions, *t);
+        let nrm = triangle_normal(at, *t);
         let len = dot(nrm, nrm).sqrt();
-        (len > 0.0).then(|| Quadric::plane(nrm.map(|c| c / len), positions[t[0] as usize], 0.5 * len))
+        (len > 0.0).then(|| Quadric::plane(nrm.map(|c| c / len), at(t[0]), 0.5 * len))
     };
-    (0..positions.len())
+    (0..n)
         .into_par_iter()
         .map(|v| {
             incident
@@ -253,10 +272,16 @@ fn locked_vertices(triangles: &[[u32; 3]], incident: &Incidence) -> (Vec<bool>, 
 }
 
 impl State<'_> {
+    /// Vertex `v`'s position relative to the centre.
+    #[inline]
+    pub(super) fn at(&self, v: u32) -> V3 {
+        relative(&self.positions, self.centre, v)
+    }
+
     /// The quadric error of collapsing (a, b).
     pub(super) fn cost(&self, a: u32, b: u32) -> f64 {
         let q = self.quadrics[a as usize].add(&self.quadrics[b as usize]);
-        q.best(self.positions[a as usize], self.positions[b as usize]).1
+        q.best(self.at(a), self.at(b)).1
     }
 
     /// Every live edge between unlocked vertices once (as its lower-to-higher directed
@@ -342,9 +367,7 @@ impl State<'_> {
             .filter(|(_, &alive)| alive)
             .map(|(t, _)| *t)
             .collect();
-        let positions: Vec<[f32; 3]> =
-            self.positions.iter().map(|p| [0, 1, 2].map(|k| (p[k] + self.centre[k]) as f32)).collect();
-        Mesh::with_used_vertices(&positions, triangles)
+        Mesh::with_used_vertices(&self.positions, triangles)
     }
 }
 
