@@ -4,7 +4,7 @@
 //! not tried again until an endpoint changes).
 
 use super::check::{Plan, Refusal};
-use super::choose::{Edge, Marks};
+use super::choose::{Edge, Marks, Pass};
 use super::state::State;
 use super::DecimateStats;
 
@@ -40,7 +40,7 @@ pub(super) fn record(
     state: &mut State,
     stats: &mut DecimateStats,
     marks: &mut Marks,
-    pass: u32,
+    pass: Pass,
     (a, b, slot): Edge,
     plan: Result<Plan, Refusal>,
 ) -> bool {

@@ -6,13 +6,17 @@
 use super::state::State;
 use rayon::prelude::*;
 
+/// A pass number: 16 bits, so the refusal marks (one per edge slot) take 6 bytes per
+/// triangle; passes stop at `Pass::MAX` (the CT phantom to 10 % takes eight).
+pub(super) type Pass = u16;
+
 /// What the passes remember.
 pub(super) struct Marks {
     /// Per vertex, the pass in which it last changed (moved, or had its ring changed).
-    pub(super) changed: Vec<u32>,
+    pub(super) changed: Vec<Pass>,
     /// Per edge slot, the pass in which it was refused: it is not tried again until an
     /// endpoint changes.
-    pub(super) refused: Vec<u32>,
+    pub(super) refused: Vec<Pass>,
     /// Per vertex, a stamp: round `r` of a pass marks the closed neighbourhoods it chose with
     /// `base + r`, and a collapse marks its endpoints with `base + ROUNDS`, which holds for
     /// the rest of the pass.

@@ -97,23 +97,50 @@ pub(super) fn cost_bucket(cost: f64) -> u16 {
     ((cost as f32).to_bits() >> 20) as u16
 }
 
-/// The indices of `buckets` by increasing bucket, in index order within a bucket (a stable
-/// counting sort): near-greedy order whose runs stay nearby in memory.
-pub(super) fn bucket_order(buckets: &[u16]) -> Vec<u32> {
-    let mut start = vec![0u32; (1 << 12) + 1];
-    for &k in buckets {
-        start[usize::from(k) + 1] += 1;
+/// How many buckets `cost_bucket` gives (12 bits).
+pub(super) const BUCKETS: usize = 1 << 12;
+
+/// An edge slot that is not a candidate.
+pub(super) const NO_BUCKET: u16 = u16::MAX;
+
+/// How many of the slots of `buckets` (per triangle, one per corner; `NO_BUCKET` left out)
+/// lie in the buckets below `k`, for each `k` in `0..=BUCKETS`.
+pub(super) fn bucket_starts(buckets: &[[u16; 3]]) -> Vec<usize> {
+    let mut start = vec![0usize; BUCKETS + 1];
+    for &k in buckets.iter().flatten() {
+        if k != NO_BUCKET {
+            start[usize::from(k) + 1] += 1;
+        }
     }
     for i in 1..start.len() {
         start[i] += start[i - 1];
     }
-    let mut order = vec![0u32; buckets.len()];
-    for (i, &k) in buckets.iter().enumerate() {
-        let at = &mut start[usize::from(k)];
-        order[*at as usize] = i as u32;
-        *at += 1;
+    start
+}
+
+/// `item(slot)` for the slots (triangle * 3 + corner) of `buckets` in buckets up to `limit`,
+/// by increasing bucket and in slot order within a bucket (a stable counting sort, with
+/// `start` from `bucket_starts`): near-greedy order whose runs stay nearby in memory. No
+/// list of the slots is made first: each is placed as the slots are read.
+pub(super) fn by_bucket<T: Copy + Default>(
+    buckets: &[[u16; 3]],
+    start: &[usize],
+    limit: u16,
+    item: impl Fn(u32) -> T,
+) -> Vec<T> {
+    let end = start[(usize::from(limit) + 1).min(BUCKETS)];
+    let mut out = vec![T::default(); end];
+    let mut at = start[..BUCKETS].to_vec();
+    for (t, corners) in buckets.iter().enumerate() {
+        for (c, &k) in corners.iter().enumerate() {
+            if k != NO_BUCKET && k <= limit {
+                let next = &mut at[usize::from(k)];
+                out[*next] = item((3 * t + c) as u32);
+                *next += 1;
+            }
+        }
     }
-    order
+    out
 }
 
 #[cfg(test)]
@@ -121,13 +148,31 @@ mod tests {
     use super::*;
 
     #[test]
-    fn bucket_order_is_a_stable_sort_by_bucket() {
-        // A fixed pseudo-random sequence with many ties.
-        let buckets: Vec<u16> =
-            (0u32..5000).map(|i| ((i.wrapping_mul(2_654_435_761) >> 7) % 97) as u16).collect();
-        let mut expected: Vec<u32> = (0..buckets.len() as u32).collect();
-        expected.sort_by_key(|&i| buckets[i as usize]);
-        assert_eq!(bucket_order(&buckets), expected);
+    fn by_bucket_is_a_stable_sort_by_bucket_up_to_the_limit() {
+        // A fixed pseudo-random sequence with many ties and some slots that are not
+        // candidates, cut at several limits (none, some, all).
+        let buckets: Vec<[u16; 3]> = (0u32..2000)
+            .map(|t| {
+                [0, 1, 2].map(|c| {
+                    let h = (3 * t + c).wrapping_mul(2_654_435_761) >> 7;
+                    if h % 11 == 0 {
+                        NO_BUCKET
+                    } else {
+                        (h % 97) as u16
+                    }
+                })
+            })
+            .collect();
+        let start = bucket_starts(&buckets);
+        let slots: Vec<u32> = (0..3 * buckets.len() as u32).collect();
+        let bucket = |s: u32| buckets[s as usize / 3][s as usize % 3];
+        for limit in [0, 40, 96, NO_BUCKET] {
+            let mut expected: Vec<u32> =
+                slots.iter().copied().filter(|&s| bucket(s) != NO_BUCKET && bucket(s) <= limit).collect();
+            expected.sort_by_key(|&s| bucket(s));
+            assert_eq!(by_bucket(&buckets, &start, limit, |s| s), expected, "limit {limit}");
+        }
+        assert_eq!(start[BUCKETS], slots.iter().filter(|&&s| bucket(s) != NO_BUCKET).count());
     }
 
     #[test]

@@ -53,8 +53,8 @@ mod cost;
 mod state;
 
 use self::check::{Plan, Refusal, Scratch};
-use self::choose::{Edge, Marks, Split};
-use self::cost::{bucket_order, cost_bucket, LIMIT_BUCKETS};
+use self::choose::{Edge, Marks, Pass, Split};
+use self::cost::{bucket_starts, by_bucket, BUCKETS, LIMIT_BUCKETS, NO_BUCKET};
 use self::state::State;
 use super::distance::SurfaceIndex;
 use super::Mesh;
@@ -79,7 +79,9 @@ pub struct DecimateOptions {
 pub enum Stop {
     /// The target triangle count was reached.
     Target,
-    /// No remaining collapse passes the checks (topology, orientation, error budget).
+    /// No remaining collapse passes the checks (topology, orientation, error budget), or
+    /// 65 535 passes ran (each takes every cheap candidate there is; the CT phantom to 10 %
+    /// takes eight).
     NoCollapse,
 }
 
@@ -108,9 +110,9 @@ pub struct DecimateStats {
 ///
 /// # Cost
 /// One costing and counting sort of the live edges per pass (eight passes to reach 10 % of
-/// the CT phantom's surface), checks in parallel; about 250 bytes per vertex at peak
-/// (quadrics 80, the pass's candidates about 60, incidence lists 48, triangles 24, refusal
-/// marks 24, positions 12).
+/// the CT phantom's surface), checks in parallel; about 220 bytes per vertex at peak
+/// (quadrics 80, incidence lists 48, the pass's candidates about 40, triangles 24,
+/// positions 12, refusal marks 12).
 /// With a budget, one bounded grid search per changed triangle of each collapse tried.
 pub fn decimate(
     mesh: &Mesh,
@@ -147,10 +149,10 @@ pub fn decimate_with_progress(
         stamp: vec![0; n],
         base: 0,
     };
-    let mut pass = 0u32;
+    let mut pass: Pass = 0;
     let start = alive;
     let to_remove = start.saturating_sub(options.target_triangles);
-    while alive > options.target_triangles {
+    while alive > options.target_triangles && pass < Pass::MAX {
         pass += 1;
         marks.next_pass();
         let needed = if options.target_triangles > 0 {
@@ -181,18 +183,24 @@ pub fn decimate_with_progress(
 /// cheapest (or the sixteenth of the candidates, if more), so that a pass does not reach
 /// for expensive collapses that a later, re-costed pass would not choose.
 fn candidates(state: &State, marks: &Marks, needed: usize) -> (Vec<Edge>, usize) {
-    let edges = state.live_edges(&marks.changed, &marks.refused);
-    let buckets: Vec<u16> = edges.par_iter().map(|&(a, b, _)| cost_bucket(state.cost(a, b))).collect();
-    let mut order = bucket_order(&buckets);
-    let mut held_back = 0;
-    let rank = needed.max(order.len() / 16);
-    if rank < order.len() {
-        let limit = buckets[order[rank] as usize].saturating_add(LIMIT_BUCKETS);
-        let keep = order.partition_point(|&i| buckets[i as usize] <= limit);
-        held_back = order.len() - keep;
-        order.truncate(keep);
-    }
-    (order.par_iter().map(|&i| edges[i as usize]).collect(), held_back)
+    let buckets = state.edge_buckets(&marks.changed, &marks.refused);
+    let start = bucket_starts(&buckets);
+    let total = start[BUCKETS];
+    let rank = needed.max(total / 16);
+    let limit = if rank < total {
+        // The bucket of the rank-th cheapest: the first whose end passes the rank.
+        let k = start[1..].partition_point(|&end| end <= rank) as u16;
+        k.saturating_add(LIMIT_BUCKETS)
+    } else {
+        NO_BUCKET
+    };
+    let pending = by_bucket(&buckets, &start, limit, |slot| {
+        let t = state.triangles[slot as usize / 3];
+        let c = slot as usize % 3;
+        (t[c], t[(c + 1) % 3], slot)
+    });
+    let held_back = total - pending.len();
+    (pending, held_back)
 }
 
 /// A pass's rounds: choose, cheapest first, collapses whose closed neighbourhoods do not
@@ -205,7 +213,7 @@ fn rounds(
     stats: &mut DecimateStats,
     marks: &mut Marks,
     split: &mut Split,
-    pass: u32,
+    pass: Pass,
     needed: usize,
 ) -> usize {
     let mut done = 0;

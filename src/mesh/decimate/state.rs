@@ -4,7 +4,8 @@
 //! not form one closed fan). Built once from the input; read by the checks, changed only by
 //! `apply.rs`.
 
-use super::cost::Quadric;
+use super::choose::Pass;
+use super::cost::{cost_bucket, Quadric, NO_BUCKET};
 use crate::geom::{cross, dot, sub, V3};
 use crate::mesh::distance::SurfaceIndex;
 use crate::mesh::Mesh;
@@ -284,27 +285,32 @@ impl State<'_> {
         q.best(self.at(a), self.at(b)).1
     }
 
-    /// Every live edge between unlocked vertices once (as its lower-to-higher directed
-    /// half, with its slot: triangle * 3 + corner), in triangle order, without those refused
-    /// (`refused[slot]`, the pass) since their endpoints last changed.
-    pub(super) fn live_edges(&self, changed: &[u32], refused: &[u32]) -> Vec<(u32, u32, u32)> {
-        let usable = |&(a, b, slot): &(u32, u32, u32)| {
-            let p = refused[slot as usize];
-            a < b
-                && !self.locked[a as usize]
-                && !self.locked[b as usize]
-                && (p == 0 || changed[a as usize] >= p || changed[b as usize] >= p)
-        };
+    /// Per triangle, the cost bucket of each corner's edge slot (the directed half from
+    /// that corner to the next): `NO_BUCKET` unless the triangle is alive, the half runs
+    /// from the lower vertex to the higher (so every live edge counts once), both ends are
+    /// unlocked, and the edge was not refused (`refused[slot]`, the pass) since its
+    /// endpoints last changed.
+    pub(super) fn edge_buckets(&self, changed: &[Pass], refused: &[Pass]) -> Vec<[u16; 3]> {
         self.triangles
             .par_iter()
             .zip(&self.triangle_alive)
             .enumerate()
-            .filter(|(_, (_, &alive))| alive)
-            .flat_map_iter(|(i, (t, _))| {
-                let s = 3 * i as u32;
-                [(t[0], t[1], s), (t[1], t[2], s + 1), (t[2], t[0], s + 2)]
+            .map(|(i, (t, &alive))| {
+                [0, 1, 2].map(|c| {
+                    let (a, b, slot) = (t[c], t[(c + 1) % 3], 3 * i + c);
+                    let p = refused[slot];
+                    let usable = alive
+                        && a < b
+                        && !self.locked[a as usize]
+                        && !self.locked[b as usize]
+                        && (p == 0 || changed[a as usize] >= p || changed[b as usize] >= p);
+                    if usable {
+                        cost_bucket(self.cost(a, b))
+                    } else {
+                        NO_BUCKET
+                    }
+                })
             })
-            .filter(usable)
             .collect()
     }
 
