@@ -4,8 +4,8 @@
 //! not tried again until an endpoint changes).
 
 use super::check::{Plan, Refusal};
-use super::choose::{Edge, Marks, Pass};
-use super::state::State;
+use super::choose::{Edge, Marks};
+use super::state::{Pass, State};
 use super::DecimateStats;
 
 impl State<'_> {

@@ -3,12 +3,8 @@
 //! over four fixed ranges of vertex indices chosen from in parallel, then the boundary in
 //! sequence, so the choice does not depend on the thread count.
 
-use super::state::State;
+use super::state::{Pass, State};
 use rayon::prelude::*;
-
-/// A pass number: 16 bits, so the refusal marks (one per edge slot) take 6 bytes per
-/// triangle; passes stop at `Pass::MAX` (the CT phantom to 10 % takes eight).
-pub(super) type Pass = u16;
 
 /// What the passes remember.
 pub(super) struct Marks {

@@ -53,9 +53,9 @@ mod cost;
 mod state;
 
 use self::check::{Plan, Refusal, Scratch};
-use self::choose::{Edge, Marks, Pass, Split};
+use self::choose::{Edge, Marks, Split};
 use self::cost::{bucket_starts, by_bucket, BUCKETS, LIMIT_BUCKETS, NO_BUCKET};
-use self::state::State;
+use self::state::{Pass, State};
 use super::distance::SurfaceIndex;
 use super::Mesh;
 use rayon::prelude::*;

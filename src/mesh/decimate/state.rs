@@ -4,12 +4,15 @@
 //! not form one closed fan). Built once from the input; read by the checks, changed only by
 //! `apply.rs`.
 
-use super::choose::Pass;
 use super::cost::{cost_bucket, Quadric, NO_BUCKET};
 use crate::geom::{cross, dot, sub, V3};
 use crate::mesh::distance::SurfaceIndex;
 use crate::mesh::Mesh;
 use rayon::prelude::*;
+
+/// A pass number: 16 bits, so the refusal marks (one per edge slot) take 6 bytes per
+/// triangle; passes stop at `Pass::MAX` (the CT phantom to 10 % takes eight).
+pub(super) type Pass = u16;
 
 /// Collapse state: positions, triangles, incidence, quadrics.
 pub(super) struct State<'a> {
