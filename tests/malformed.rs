@@ -417,10 +417,12 @@ fn cases() -> Vec<Case> {
             "sub is a folder",
         ),
         // 3. The memory limit, before anything is allocated or inflated.
+        // (A raw volume over the limit is streamed instead, unless it must be read whole:
+        // for normals from the field.)
         case(
-            "raw volume over --max-memory",
+            "raw volume over --max-memory that must be read whole",
             vec![("v.raw", ball_bytes(4))],
-            &with_raw(&["v.raw", "--max-memory", "100"]),
+            &with_raw(&["v.raw", "--max-memory", "100", "--normals", "--format", "ply"]),
             "needs 128 bytes for its samples, more than the memory limit of 100 bytes",
         ),
         case(

@@ -30,5 +30,6 @@ mod regression;
 mod report;
 mod stack;
 mod stages;
+mod stream;
 mod tables;
 mod write_failures;

@@ -338,6 +338,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             nifti: NiftiOptions { frame_index: args.mesh.frame_index },
             dicom: DicomOptions { series: args.series, allow_gaps: args.mesh.allow_gaps },
             max_memory: args.mesh.max_memory,
+            stream: args.mesh.stream,
             data_files: if args.mesh.allow_outside_data {
                 DataFiles::Anywhere
             } else {
@@ -390,6 +391,7 @@ pub fn batch_settings(mesh: &MeshArgs, manifest: bool) -> Result<Settings, Strin
         nifti: NiftiOptions { frame_index: mesh.frame_index },
         dicom: DicomOptions { series: None, allow_gaps: mesh.allow_gaps },
         max_memory: mesh.max_memory,
+        stream: mesh.stream,
         data_files: if mesh.allow_outside_data { DataFiles::Anywhere } else { DataFiles::BesideTheHeader },
         iso,
         cap: !mesh.no_cap,

@@ -2,7 +2,7 @@
 //! adds what to type to fix it. Only the command knows its flags, so only it gives this.
 
 use mcube::io::{RawFit, ReadError};
-use mcube::pipeline::Error;
+use mcube::pipeline::{Error, Unstreamed};
 use mcube::volume;
 
 /// The advice for `e`, with its leading punctuation, to follow the whole error chain;
@@ -19,6 +19,10 @@ pub fn for_error(e: &Error) -> Option<String> {
                 .to_string()
         }
         Error::NotDicom { .. } => "; --series and --allow-gaps apply to DICOM input only".to_string(),
+        Error::NotStreamable { reason: Unstreamed::FieldNormals, .. } => {
+            "; drop --stream, or add --smooth or --decimate (normals then come from the mesh)".to_string()
+        }
+        Error::NotStreamable { .. } => "; drop --stream".to_string(),
         Error::LabelMap { source: volume::Error::NotALabelMap { .. }, .. } => {
             "; mesh it with --iso instead of --labels".to_string()
         }

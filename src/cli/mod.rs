@@ -399,8 +399,12 @@ fn yes_no(b: bool) -> &'static str {
 fn input_line(s: &Summary) -> String {
     let [x, y, z] = s.dims;
     let [sx, sy, sz] = s.spacing_mm;
+    let streamed = match s.input.streamed {
+        Some(w) => format!(", streamed in {} windows of up to {} slices", w.windows, w.window_planes),
+        None => String::new(),
+    };
     format!(
-        "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {} to {}, iso {}",
+        "input {x}x{y}x{z} {} samples, spacing {sx:.4} x {sy:.4} x {sz:.4} mm, values {} to {}, iso {}{streamed}",
         s.sample_type, s.value_range.0, s.value_range.1, s.iso
     )
 }

@@ -23,6 +23,7 @@ mod slice_image;
 mod slices;
 mod stack;
 pub mod stl;
+mod stream;
 mod text;
 pub(crate) use text::short_number;
 mod write;
@@ -42,6 +43,7 @@ pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
+pub use self::stream::{open_raw_planes, PlaneSource};
 pub use self::write::{
     estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
     write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, WriteProgress, FORMATS,

@@ -43,28 +43,11 @@ fn size_fit(options: &RawOptions, found: u64) -> Option<RawFit> {
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile`, `RawSize` when the file size does not match the layout exactly,
-/// `TooLarge`, and `InvalidVolume` for unusable dimensions or spacing.
+/// `TooLarge`, `OverMemoryLimit`, and `InvalidVolume` for unusable dimensions or spacing.
 pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> {
     let expected_samples = sample_bytes(path, &options.dims, options.sample_type.width())?;
-    let mut file = open(path)?;
+    let (mut file, geometry) = open_checked(path, options)?;
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-    let found = file.metadata().map_err(read_error)?.len();
-    let expected = options.header_bytes.saturating_add(expected_samples);
-    if found != expected {
-        return Err(ReadError::RawSize {
-            path: path.to_path_buf(),
-            expected,
-            found,
-            dims: options.dims,
-            dtype: options.sample_type,
-            header_bytes: options.header_bytes,
-            fits: size_fit(options, found),
-        });
-    }
-    let geometry = Geometry::scaled(options.spacing_mm);
-    // Check dimensions and geometry before reading a possibly large file.
-    Volume::check_layout(options.dims, &geometry)
-        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
     let count = options.dims.iter().product();
     let invalid = |source| ReadError::InvalidVolume { path: path.to_path_buf(), source };
     // The size matched, so every sample is in the file: read them in parallel.
@@ -82,4 +65,40 @@ pub fn read_raw(path: &Path, options: &RawOptions) -> Result<Volume, ReadError> 
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: expected_samples, found });
     }
     Volume::new(options.dims, samples, geometry, Rescale::IDENTITY).map_err(invalid)
+}
+
+/// Opens a raw file whose size matches `options` exactly and whose layout makes a volume,
+/// without reading a sample; the file and the volume's geometry.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile`, `RawSize`, `InvalidVolume`.
+pub(super) fn open_checked(
+    path: &Path,
+    options: &RawOptions,
+) -> Result<(std::fs::File, Geometry), ReadError> {
+    let file = open(path)?;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let found = file.metadata().map_err(read_error)?.len();
+    let samples = options
+        .dims
+        .iter()
+        .try_fold(options.sample_type.width() as u64, |acc, &d| acc.checked_mul(d as u64))
+        .unwrap_or(u64::MAX);
+    let expected = options.header_bytes.saturating_add(samples);
+    if found != expected {
+        return Err(ReadError::RawSize {
+            path: path.to_path_buf(),
+            expected,
+            found,
+            dims: options.dims,
+            dtype: options.sample_type,
+            header_bytes: options.header_bytes,
+            fits: size_fit(options, found),
+        });
+    }
+    let geometry = Geometry::scaled(options.spacing_mm);
+    // Check dimensions and geometry before reading a possibly large file.
+    Volume::check_layout(options.dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
+    Ok((file, geometry))
 }

@@ -25,6 +25,7 @@ mod label;
 mod normals;
 mod parallel;
 mod slab;
+mod stream;
 #[rustfmt::skip]
 mod tables;
 
@@ -32,9 +33,11 @@ pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;
 pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
+pub use stream::StreamError;
 
 use crate::mesh::Mesh;
-use crate::volume::{Sample, Samples, Volume};
+use crate::volume::{Geometry, Rescale, Sample, Samples, Volume};
+use std::ops::Range;
 
 /// Errors from extraction.
 #[derive(Debug, thiserror::Error)]
@@ -138,6 +141,32 @@ pub fn extract_with_progress(
     }
 }
 
+/// Extracts the isosurface of a volume read in windows of z-planes: `read(planes)` gives
+/// the samples of those planes (x fastest, then y, then z, as in a `Volume`) of a volume
+/// of `dims` samples with `geometry` and `rescale`. The mesh is the one `extract` makes of
+/// the whole volume, byte for byte, whatever `window_planes` is.
+///
+/// # Errors
+/// `StreamError::Read` with the first error of `read`; `TooManyVertices` as `extract`.
+///
+/// # Cost
+/// As `extract`; the planes shared by consecutive windows are read twice. Memory: two
+/// windows of samples (one being read while the other is swept), and the mesh.
+///
+/// # Panics
+/// When `read` gives a different number of samples than the planes asked for hold.
+pub fn extract_planes<E: Send>(
+    dims: [usize; 3],
+    geometry: &Geometry,
+    rescale: Rescale,
+    options: &ExtractOptions,
+    window_planes: usize,
+    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Mesh, StreamError<E>> {
+    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, progress)
+}
+
 fn run<T: Sample>(
     volume: &Volume,
     data: &[T],
@@ -148,6 +177,7 @@ fn run<T: Sample>(
     let pad = options.cap as usize;
     let grid = slab::Grid {
         data,
+        first_plane: 0,
         dims,
         pad,
         size: dims.map(|d| d + 2 * pad),

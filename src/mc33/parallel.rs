@@ -11,6 +11,7 @@ use super::slab::{sweep, Grid, Scratch, SlabMesh, BOTTOM};
 use crate::mesh::Mesh;
 use crate::volume::Sample;
 use rayon::prelude::*;
+use std::ops::Range;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Cell layers per slab: enough work per task, small enough to balance two to many cores.
@@ -27,22 +28,61 @@ pub(super) fn extract_slabs<T: Sample>(
 ) -> Result<Mesh, u64> {
     let layer_count = grid.size[2] - 1;
     let threads = rayon::current_num_threads();
-    let per_slab = slab_layers(layer_count, threads);
-    let slabs: Vec<std::ops::Range<usize>> =
-        (0..layer_count).step_by(per_slab).map(|z| z..(z + per_slab).min(layer_count)).collect();
-    let done = AtomicUsize::new(0);
-    let mut mesh = Mesh::default();
-    // Global id of the first crossing on the top plane of the previous slab.
-    let mut previous_top = 0u32;
-    // Vertices and triangles per layer so far, to size the next slabs' buffers.
-    let mut per_layer = (0.0f64, 0.0f64);
-    let mut layers_done = 0usize;
+    let slabs = slabs_of(0..layer_count, threads);
+    let mut join = Join::new(layer_count, progress);
     for window in slabs.chunks(threads * 4) {
+        join.window(grid, window)?;
+    }
+    Ok(join.mesh)
+}
+
+/// `layers` cut into slabs for `threads` workers.
+pub(super) fn slabs_of(layers: Range<usize>, threads: usize) -> Vec<Range<usize>> {
+    let per_slab = slab_layers(layers.len(), threads);
+    layers.clone().step_by(per_slab).map(|z| z..(z + per_slab).min(layers.end)).collect()
+}
+
+/// The mesh joined so far, and what the next slabs need from it.
+pub(super) struct Join<'p> {
+    pub(super) mesh: Mesh,
+    /// Global id of the first crossing on the top plane of the previous slab.
+    previous_top: u32,
+    /// Vertices and triangles per layer so far, to size the next slabs' buffers.
+    per_layer: (f64, f64),
+    layers_done: usize,
+    layer_count: usize,
+    done: AtomicUsize,
+    progress: &'p (dyn Fn(usize, usize) + Sync),
+}
+
+impl<'p> Join<'p> {
+    pub(super) fn new(layer_count: usize, progress: &'p (dyn Fn(usize, usize) + Sync)) -> Self {
+        Join {
+            mesh: Mesh::default(),
+            previous_top: 0,
+            per_layer: (0.0, 0.0),
+            layers_done: 0,
+            layer_count,
+            done: AtomicUsize::new(0),
+            progress,
+        }
+    }
+
+    /// Sweeps `slabs` (consecutive, the first starting where the last window ended) on the
+    /// pool and appends them in order. `Err` carries the vertex count reached when the mesh
+    /// outgrows 32-bit indices.
+    pub(super) fn window<T: Sample>(
+        &mut self,
+        grid: &Grid<'_, T>,
+        slabs: &[Range<usize>],
+    ) -> Result<(), u64> {
+        let per_layer = self.per_layer;
         let guess = |layers: usize| {
             let scale = 1.25 * layers as f64;
             ((per_layer.0 * scale) as usize, (per_layer.1 * scale) as usize)
         };
-        let parts: Vec<SlabMesh> = window
+        let (done, progress, layer_count) = (&self.done, self.progress, self.layer_count);
+        let parts: Vec<SlabMesh> = slabs
             .par_iter()
             .map_init(
                 || Scratch::new(grid.size),
@@ -54,19 +94,20 @@ pub(super) fn extract_slabs<T: Sample>(
                 },
             )
             .collect();
-        for (part, layers) in parts.iter().zip(window) {
-            let n = layers_done as f64;
-            layers_done += layers.len();
-            let total = layers_done as f64;
-            per_layer.0 = (per_layer.0 * n + part.positions.len() as f64) / total;
-            per_layer.1 = (per_layer.1 * n + part.triangles.len() as f64) / total;
+        for (part, layers) in parts.iter().zip(slabs) {
+            let n = self.layers_done as f64;
+            self.layers_done += layers.len();
+            let total = self.layers_done as f64;
+            self.per_layer.0 = (self.per_layer.0 * n + part.positions.len() as f64) / total;
+            self.per_layer.1 = (self.per_layer.1 * n + part.triangles.len() as f64) / total;
         }
         // Offsets of each part; then the ids are rewritten in parallel and copied in order.
+        let mesh = &mut self.mesh;
         let mut offsets = Vec::with_capacity(parts.len());
         let mut offset = mesh.positions.len() as u64;
         for part in &parts {
-            offsets.push((offset as u32, previous_top));
-            previous_top = (offset + u64::from(part.top_first)) as u32;
+            offsets.push((offset as u32, self.previous_top));
+            self.previous_top = (offset + u64::from(part.top_first)) as u32;
             offset += part.positions.len() as u64;
             if offset > u64::from(u32::MAX) {
                 return Err(offset);
@@ -89,6 +130,6 @@ pub(super) fn extract_slabs<T: Sample>(
             );
             mesh.positions.par_extend(part.positions.par_iter().with_min_len(1 << 14).copied());
         }
+        Ok(())
     }
-    Ok(mesh)
 }

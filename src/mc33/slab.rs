@@ -47,7 +47,11 @@ pub enum Space {
 
 /// Everything a slab needs to read the volume.
 pub(super) struct Grid<'a, T> {
+    /// The samples of volume planes `first_plane..`, at least those of the layers swept.
     pub data: &'a [T],
+    /// The volume plane that `data` starts with: 0 for a whole volume, the window's first
+    /// plane for one streamed in parts.
+    pub first_plane: usize,
     pub dims: [usize; 3],
     /// 1 when capping (a pad plane on each side), else 0.
     pub pad: usize,
@@ -77,7 +81,7 @@ impl<T: Sample> Grid<'_, T> {
         {
             return Row { samples: None };
         }
-        let start = linear_index(self.dims, [0, gy - p, gz - p]);
+        let start = linear_index(self.dims, [0, gy - p, gz - p - self.first_plane]);
         Row { samples: Some(&self.data[start..start + self.dims[0]]) }
     }
 

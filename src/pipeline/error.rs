@@ -158,12 +158,36 @@ pub enum Error {
     /// The run was asked to stop (`crate::io::request_stop`).
     #[error("stopped on request (a signal) before it ended")]
     Interrupted,
+    /// Streaming was asked for where it does not work (yet).
+    #[error("{}", match reason {
+        Unstreamed::Format(format) => format!("{} is {format} input, which is not read in windows of slices yet (only raw volumes are)", path.display()),
+        Unstreamed::Labels => format!("{} would be meshed label by label, which needs the whole volume in memory: label maps are not streamed", path.display()),
+        Unstreamed::FieldNormals => format!("normals from the field's gradient need the whole volume in memory, and {} would be streamed", path.display()),
+    })]
+    NotStreamable {
+        /// The input.
+        path: PathBuf,
+        /// What stands in the way.
+        reason: Unstreamed,
+    },
     /// The surface came out empty.
     #[error("the surface at iso {} is empty", short(*iso))]
     EmptySurface {
         /// The iso value.
         iso: f64,
     },
+}
+
+/// Why a volume cannot be streamed (read in windows of planes).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum Unstreamed {
+    /// Its format (named) has no window reader yet.
+    Format(&'static str),
+    /// A label run needs the whole volume.
+    Labels,
+    /// Normals from the field need samples around every vertex after extraction.
+    FieldNormals,
 }
 
 /// `error` and its causes on one line, each after ": " (the report's `error.message`).

@@ -1,11 +1,19 @@
 //! Loading: detect the input's format, refuse options that do not apply to it, read it into
 //! a `Volume`, and say what was read (`InputInfo`). The readers are in `io`; this only
-//! chooses among them and logs what it chose (the DICOM series, the stack's slices).
+//! chooses among them and logs what it chose (the DICOM series, the stack's slices), and
+//! whether the volume is read whole or streamed (opened to be read in windows of planes:
+//! when asked, or when a raw volume does not fit the memory limit).
 
-use super::{DicomInfo, Error, InputInfo, Observer, Settings};
+use super::{DicomInfo, Error, InputInfo, Observer, Settings, Unstreamed};
 use crate::io::{self, InputFormat, StackInfo};
 use crate::volume::Volume;
 use std::path::Path;
+
+/// The input: read whole, or opened to be read in windows of planes.
+pub(crate) enum Source {
+    Whole(Volume),
+    Planes(io::PlaneSource),
+}
 
 /// Loads the input volume, and says what it was.
 ///
@@ -21,12 +29,31 @@ pub fn load(
 }
 
 /// As `load`, with the DICOM folder's scan made by the caller (`Job::scanned`).
-pub(crate) fn load_scanned(
+fn load_scanned(
     settings: &Settings,
     input: &Path,
     scanned: Option<std::sync::Arc<io::dicom::Scan>>,
     observer: &dyn Observer,
 ) -> Result<(Volume, InputInfo), Error> {
+    match open_scanned(settings, input, scanned, observer, false)? {
+        (Source::Whole(volume), info) => Ok((volume, info)),
+        (Source::Planes(_), _) => unreachable!("planes only when asked for"),
+    }
+}
+
+/// As `load_scanned`, but a raw volume is opened to be streamed (`Source::Planes`) when
+/// `settings.stream` asks for it, or when its samples do not fit the memory limit and
+/// nothing else needs the whole volume; with `allow_planes` false it is always read whole.
+///
+/// # Errors
+/// As `load`; `NotStreamable` when `settings.stream` asks for what cannot be streamed.
+pub(crate) fn open_scanned(
+    settings: &Settings,
+    input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
+    observer: &dyn Observer,
+    allow_planes: bool,
+) -> Result<(Source, InputInfo), Error> {
     let format = match settings.input_format {
         _ if scanned.is_some() => InputFormat::Dicom,
         Some(f) => f,
@@ -41,6 +68,31 @@ pub(crate) fn load_scanned(
         return Err(Error::NotAStack { path: input.to_path_buf() });
     }
     let mut info = InputInfo { path: input.to_path_buf(), ..InputInfo::default() };
+    let not_streamable = |reason| Error::NotStreamable { path: input.to_path_buf(), reason };
+    let blocker = if settings.labels.is_some() {
+        Some(Unstreamed::Labels)
+    } else if settings.normals && !settings.prep.is_active() {
+        Some(Unstreamed::FieldNormals)
+    } else if format != InputFormat::Raw {
+        Some(Unstreamed::Format(format_name(format)))
+    } else {
+        None
+    };
+    if let (true, true, Some(reason)) = (allow_planes, settings.stream, blocker) {
+        return Err(not_streamable(reason));
+    }
+    if let (true, None, Some(layout)) = (allow_planes, blocker, settings.raw.as_ref()) {
+        let bytes = layout
+            .dims
+            .iter()
+            .try_fold(layout.sample_type.width() as u64, |acc, &d| acc.checked_mul(d as u64))
+            .unwrap_or(u64::MAX);
+        if settings.stream || bytes > io::memory_limit() {
+            let planes = io::open_raw_planes(input, layout)?;
+            info.format = "raw";
+            return Ok((Source::Planes(planes), info));
+        }
+    }
     let volume = match format {
         InputFormat::Dicom => {
             let (volume, dicom) = load_dicom(settings, input, scanned, observer)?;
@@ -81,7 +133,19 @@ pub(crate) fn load_scanned(
     if nan > 0 {
         log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
     }
-    Ok((volume, info))
+    Ok((Source::Whole(volume), info))
+}
+
+/// The format's name in messages.
+fn format_name(format: InputFormat) -> &'static str {
+    match format {
+        InputFormat::Dicom => "DICOM",
+        InputFormat::Nifti => "NIfTI",
+        InputFormat::Nrrd => "NRRD",
+        InputFormat::MetaImage => "MetaImage",
+        InputFormat::Raw => "raw",
+        InputFormat::Stack => "slice-stack",
+    }
 }
 
 /// "raw stack of 113 slices CThead.<n>; skipped: desc.txt".

@@ -25,13 +25,14 @@ mod status;
 mod surface;
 
 pub use check::{check_and_write, Destination};
-pub use error::{message, Error};
+pub use error::{message, Error, Unstreamed};
 pub use job::{Job, Output, Target};
 pub use labels::{mesh_labels, LabelResult, LabelsSummary};
 pub use load::load;
 pub(crate) use outcome::Known;
 pub use outcome::{
-    Accuracy, DicomInfo, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord, Summary, Timings,
+    Accuracy, DicomInfo, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord, Streamed, Summary,
+    Timings,
 };
 pub use prepare::prepare;
 pub use run::run;

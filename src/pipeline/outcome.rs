@@ -4,7 +4,7 @@
 
 use crate::io::{SizeEstimate, StackInfo};
 use crate::mesh::{self, check, Mesh};
-use crate::volume::Volume;
+use crate::volume::{SampleType, Volume};
 use std::time::Duration;
 
 use super::labels::LabelsSummary;
@@ -126,11 +126,22 @@ impl Summary {
     /// The summary of `mesh` as extracted from `volume` (values spanning `value_range`) at
     /// `iso`: its counts, area and volume; nothing checked, written or timed yet.
     pub(crate) fn of_extracted(volume: &Volume, mesh: &Mesh, value_range: (f64, f64), iso: f64) -> Summary {
+        let shape = (volume.dims(), volume.samples().sample_type(), volume.spacing_mm());
+        Summary::of_mesh(shape, mesh, value_range, iso)
+    }
+
+    /// As `of_extracted`, for a volume of `(dims, sample type, spacing)` that is not held.
+    pub(crate) fn of_mesh(
+        (dims, sample_type, spacing_mm): ([usize; 3], SampleType, [f64; 3]),
+        mesh: &Mesh,
+        value_range: (f64, f64),
+        iso: f64,
+    ) -> Summary {
         let (area, enclosed) = mesh::area_and_volume(mesh);
         Summary {
-            dims: volume.dims(),
-            sample_type: volume.samples().sample_type().name(),
-            spacing_mm: volume.spacing_mm(),
+            dims,
+            sample_type: sample_type.name(),
+            spacing_mm,
             value_range,
             iso,
             triangle_count: mesh.triangle_count(),
@@ -251,6 +262,17 @@ pub struct InputInfo {
     pub per_slice_geometry: bool,
     /// For DICOM, the series chosen and what else was there.
     pub dicom: Option<DicomInfo>,
+    /// For a volume read in windows of planes instead of whole: how.
+    pub streamed: Option<Streamed>,
+}
+
+/// How a volume was streamed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Streamed {
+    /// Planes per window at most (consecutive windows share one).
+    pub window_planes: usize,
+    /// Windows read.
+    pub windows: usize,
 }
 
 /// The DICOM series read and the rest of the folder.

@@ -72,6 +72,7 @@ fn input_json(input: &InputInfo) -> Value {
             "skipped": s.skipped,
             "spacing_source": s.spacing_source,
         })),
+        "streamed": input.streamed.map(|s| json!({ "window_planes": s.window_planes, "windows": s.windows })),
     })
 }
 

@@ -9,6 +9,7 @@
 //! and what was known by then; and a stop requested by a signal handler
 //! (`io::request_stop`) ends the run at its next stage or write block.
 
+use super::load::Source;
 use super::report::{self, OutputInfo};
 use super::{
     check, extract, labels, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
@@ -134,19 +135,29 @@ fn body(
     stop()?;
     observer.stage("load");
     let started = Instant::now();
-    let (volume, info) = super::load::load_scanned(settings, input, scanned, observer)?;
+    let (source, info) = super::load::open_scanned(settings, input, scanned, observer, true)?;
     let load_time = started.elapsed();
     known.input = Some(info.clone());
-    known.volume = Some((volume.dims(), volume.samples().sample_type().name(), volume.spacing_mm()));
-    stop()?;
-    if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
-        let mut summary = labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?;
-        summary.load_seconds = load_time.as_secs_f64();
-        let doc = report::build_labels(settings, &summary, command_line);
-        return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
-    }
     let output_path = sink.display_path();
-    let (mesh, mut outcome, pending) = mesh_one(settings, volume, info, sink, observer, known)?;
+    let (mesh, mut outcome, pending) = match source {
+        Source::Whole(volume) => {
+            known.volume = Some((volume.dims(), volume.samples().sample_type().name(), volume.spacing_mm()));
+            stop()?;
+            if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
+                let mut summary =
+                    labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?;
+                summary.load_seconds = load_time.as_secs_f64();
+                let doc = report::build_labels(settings, &summary, command_line);
+                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
+            }
+            mesh_one(settings, volume, info, sink, observer, known)?
+        }
+        Source::Planes(planes) => {
+            known.volume = Some((planes.dims(), planes.sample_type().name(), planes.geometry().spacing_mm()));
+            stop()?;
+            mesh_streamed(settings, planes, info, sink, observer, known)?
+        }
+    };
     outcome.summary.timings.load = load_time;
     if !with_report {
         return Ok(Done { outcome: Outcome::Mesh(outcome), doc: serde_json::Value::Null, mesh: pending });
@@ -325,17 +336,55 @@ fn mesh_one(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
-    let (mut mesh, mut summary) = extract(settings, &info.path, &volume, observer).inspect_err(|e| {
-        if let Error::IsoOutOfRange { min, max, .. } = e {
-            known.value_range = Some((*min, *max));
-        }
-    })?;
+    let (mesh, mut summary) =
+        extract(settings, &info.path, &volume, observer).inspect_err(|e| note_range(known, e))?;
     known.value_range = Some(summary.value_range);
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     summary.input = info;
     let field_normals = normals_for(settings, &volume, &mesh)?;
     // The checker's scratch can reuse the volume's memory.
     drop(volume);
+    finish_one(settings, mesh, summary, field_normals, sink, observer, known)
+}
+
+/// `mesh_one` for a volume read in windows of planes: no normals from the field (`load`
+/// streams only when none are asked for).
+fn mesh_streamed(
+    settings: &Settings,
+    planes: io::PlaneSource,
+    mut info: InputInfo,
+    sink: Sink,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
+    let (mesh, mut summary, streamed) =
+        super::surface::extract_streamed(settings, &info.path, &planes, observer)
+            .inspect_err(|e| note_range(known, e))?;
+    drop(planes);
+    known.value_range = Some(summary.value_range);
+    known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
+    info.streamed = Some(streamed);
+    summary.input = info;
+    finish_one(settings, mesh, summary, None, sink, observer, known)
+}
+
+/// Keeps the value range an `IsoOutOfRange` error found, for the failed run's report.
+fn note_range(known: &mut Known, e: &Error) {
+    if let Error::IsoOutOfRange { min, max, .. } = e {
+        known.value_range = Some((*min, *max));
+    }
+}
+
+/// The stages after extraction: prepare, then check and write (or estimate).
+fn finish_one(
+    settings: &Settings,
+    mut mesh: Mesh,
+    mut summary: Summary,
+    field_normals: Option<Vec<[f32; 3]>>,
+    sink: Sink,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
     stop()?;
     let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None };
     let prepared = prepare(settings, &mut mesh, &mut summary, observer);

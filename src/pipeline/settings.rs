@@ -27,6 +27,10 @@ pub struct Settings {
     /// The most bytes the volume's samples may take (`io::set_memory_limit`); `None`: the
     /// memory available when the run starts.
     pub max_memory: Option<u64>,
+    /// Read the volume in windows of z-planes and drop each once it is swept, even when
+    /// the whole volume would fit the memory limit (a raw volume that does not fit is
+    /// streamed without asking). Label maps and normals from the field are not streamed.
+    pub stream: bool,
     /// Iso value in physical units (HU for CT); unused for label maps (each label is meshed
     /// at 0.5 of its indicator).
     pub iso: f64,
@@ -65,6 +69,7 @@ impl Default for Settings {
             dicom: DicomOptions::default(),
             data_files: DataFiles::default(),
             max_memory: None,
+            stream: false,
             iso: 0.0,
             cap: true,
             frame: Frame::Lps,

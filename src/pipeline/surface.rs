@@ -1,11 +1,12 @@
 //! Extraction: the value-range checks that tell an iso outside the data before any work, the
 //! isosurface itself (`mc33`), and the vertex normals from the field's gradient.
 
-use super::{Error, Observer, Settings, Summary, Timings};
-use crate::io::Frame;
+use super::{Error, Observer, Settings, Streamed, Summary, Timings};
+use crate::io::{self, Frame, PlaneSource};
 use crate::mc33::{self, ExtractOptions, Space};
 use crate::mesh::Mesh;
-use crate::volume::Volume;
+use crate::volume::{Samples, Volume};
+use std::ops::Range;
 use std::path::Path;
 use std::time::Instant;
 
@@ -49,6 +50,103 @@ pub fn extract(
     let mut summary = Summary::of_extracted(volume, &mesh, (min, max), settings.iso);
     summary.timings = timings;
     Ok((mesh, summary))
+}
+
+/// The most bytes one window of a streamed volume takes: a quarter of the memory limit
+/// (two windows exist at once, and the mesh needs the rest), at most 256 MiB (enough to
+/// keep both cores busy, and to read the disk in large pieces).
+const MAX_WINDOW_BYTES: u64 = 256 << 20;
+
+/// Planes per window for `planes` under `memory_limit`: at least two.
+pub(crate) fn window_planes(planes: &PlaneSource, memory_limit: u64) -> usize {
+    let budget = (memory_limit / 4).min(MAX_WINDOW_BYTES);
+    let fit = (budget / planes.plane_bytes().max(1)).min(planes.dims()[2] as u64) as usize;
+    fit.max(2)
+}
+
+/// `extract` for a volume read in windows of planes (`load` opened it so): the same mesh
+/// and summary, with the value-range checks made once every sample has been read (the
+/// range is only known then); and how it was streamed.
+///
+/// # Errors
+/// As `extract`, and `Read` for a window that cannot be read.
+pub(crate) fn extract_streamed(
+    settings: &Settings,
+    input: &Path,
+    planes: &PlaneSource,
+    observer: &dyn Observer,
+) -> Result<(Mesh, Summary, Streamed), Error> {
+    observer.stage("extract");
+    let started = Instant::now();
+    let window = window_planes(planes, io::memory_limit());
+    let dims = planes.dims();
+    let plane_samples = dims[0] * dims[1];
+    let options = ExtractOptions::new().iso(settings.iso).cap(settings.cap).space(settings.space());
+    // The stored range and the NaN count of every plane, each plane counted once (the
+    // plane two windows share is read twice).
+    let mut range: Option<(f64, f64)> = None;
+    let mut nan = 0usize;
+    let mut counted = 0usize;
+    let mut windows = 0usize;
+    let mut read = |z: Range<usize>| -> Result<Samples, io::ReadError> {
+        let (samples, part) = planes.read(z.clone())?;
+        windows += 1;
+        range = match (range, part) {
+            (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
+            (r, None) | (None, r) => r,
+        };
+        let new = counted.max(z.start)..z.end;
+        let skip = (new.start - z.start) * plane_samples;
+        nan += match &samples {
+            Samples::F32(v) => v[skip..].iter().filter(|x| x.is_nan()).count(),
+            Samples::F64(v) => v[skip..].iter().filter(|x| x.is_nan()).count(),
+            _ => 0,
+        };
+        counted = counted.max(z.end);
+        Ok(samples)
+    };
+    let extracted = mc33::extract_planes(
+        dims,
+        planes.geometry(),
+        planes.rescale(),
+        &options,
+        window,
+        &mut read,
+        &|done, total| observer.advance(done, total),
+    );
+    let mesh = extracted.map_err(|e| match e {
+        mc33::StreamError::Read(e) => Error::Read(e),
+        mc33::StreamError::TooManyVertices(vertices) => {
+            Error::Extract(mc33::Error::TooManyVertices { vertices })
+        }
+    })?;
+    let elapsed = started.elapsed();
+    if nan > 0 {
+        log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
+    }
+    let (lo, hi) = range.ok_or_else(|| Error::NoValues { path: input.to_path_buf() })?;
+    let rescale = planes.rescale();
+    let (a, b) = (rescale.apply(lo), rescale.apply(hi));
+    let (min, max) = (a.min(b), a.max(b));
+    let shape = (dims, planes.sample_type(), planes.geometry().spacing_mm());
+    let outside = settings.iso < min || settings.iso >= max;
+    let streamed = Streamed { window_planes: window, windows };
+    match (settings.allow_empty, min == max, outside) {
+        (true, true, _) | (true, _, true) => {
+            let mesh = Mesh::default();
+            let summary = Summary::of_mesh(shape, &mesh, (min, max), settings.iso);
+            return Ok((mesh, summary, streamed));
+        }
+        (false, true, _) => return Err(Error::ConstantVolume { value: min }),
+        (false, false, true) => return Err(Error::IsoOutOfRange { iso: settings.iso, min, max }),
+        _ => {}
+    }
+    if mesh.is_empty() && !settings.allow_empty {
+        return Err(Error::EmptySurface { iso: settings.iso });
+    }
+    let mut summary = Summary::of_mesh(shape, &mesh, (min, max), settings.iso);
+    summary.timings = Timings { extract: elapsed, ..Timings::default() };
+    Ok((mesh, summary, streamed))
 }
 
 /// Unit outward vertex normals of `mesh` (as `extract` made it from `volume`), from the

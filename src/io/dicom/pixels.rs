@@ -323,7 +323,7 @@ fn decode_as<T: Target>(
         jobs[job].frames.push((s.frame, Layout::of(s), chunk));
     }
     let counter = std::sync::atomic::AtomicUsize::new(0);
-    let results: Vec<Vec<SliceResult>> = jobs
+    let results: Vec<Result<Vec<SliceResult>, ReadError>> = jobs
         .into_par_iter()
         .map(|job| {
             let r = decode_file(job);
@@ -332,7 +332,10 @@ fn decode_as<T: Target>(
             }
             r
         })
-        .collect::<Result<_, _>>()?;
+        .collect();
+    // The first failing file in slice order, whichever worker failed first: the same
+    // message on every run.
+    let results: Vec<Vec<SliceResult>> = results.into_iter().collect::<Result<_, _>>()?;
     let results: Vec<SliceResult> = results.into_iter().flatten().collect();
     if !results.iter().all(|r| r.fits) {
         return Ok(None);
@@ -412,6 +415,8 @@ fn decode_file<T: Target>(job: FileJob<'_, T>) -> Result<Vec<SliceResult>, ReadE
                 }
             }
         })
+        .collect::<Vec<_>>()
+        .into_iter()
         .collect()
 }
 

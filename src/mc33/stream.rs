@@ -1,0 +1,133 @@
+//! Extraction of a volume that is read in windows of consecutive z-planes instead of held
+//! whole: the same sweep and join as in memory (`parallel.rs`), fed one window at a time,
+//! so the mesh is the same, byte for byte, whatever the window size.
+//!
+//! A window of cell layers needs the sample planes on both sides of each layer, so
+//! consecutive windows share one plane: it is read twice. The next window is read on a
+//! thread of its own while the pool sweeps the current one, so at most two windows of
+//! samples exist at once. What it does not do: keep the mesh out of memory (the mesh
+//! is joined whole, as in memory), or compute normals from the field (they need samples
+//! around every vertex after the windows are gone).
+
+use super::parallel::{slabs_of, Join};
+use super::slab::Grid;
+use super::{ExtractOptions, Space};
+use crate::mesh::Mesh;
+use crate::volume::{Geometry, Rescale, Samples};
+use std::ops::Range;
+
+/// Why a streamed extraction stopped.
+#[derive(Debug)]
+pub enum StreamError<E> {
+    /// Reading a window failed.
+    Read(E),
+    /// The mesh outgrew 32-bit vertex indices (the vertex count reached).
+    TooManyVertices(u64),
+}
+
+/// The volume planes that grid layers `layers` read, for `pad` pad planes below the first
+/// volume plane and a volume of `depth` planes.
+fn planes_of(layers: &Range<usize>, pad: usize, depth: usize) -> Range<usize> {
+    let first = layers.start.max(pad) - pad;
+    let end = (layers.end + 1).saturating_sub(pad).min(depth);
+    first..end.max(first)
+}
+
+/// Extracts the isosurface of a volume of `dims` samples read through `read`, which gives
+/// the samples of a range of z-planes (x fastest, as in a `Volume`), at most
+/// `window_planes` (two or more) at once. `progress(done, total)` counts cell layers.
+pub(super) fn extract_windows<E: Send>(
+    dims: [usize; 3],
+    geometry: &Geometry,
+    rescale: Rescale,
+    options: &ExtractOptions,
+    window_planes: usize,
+    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Mesh, StreamError<E>> {
+    let pad = options.cap as usize;
+    let size = dims.map(|d| d + 2 * pad);
+    let layer_count = size[2] - 1;
+    let step = window_planes.max(2) - 1;
+    let windows: Vec<Range<usize>> =
+        (0..layer_count).step_by(step).map(|z| z..(z + step).min(layer_count)).collect();
+    let threads = rayon::current_num_threads();
+    let mut join = Join::new(layer_count, progress);
+    let flip = options.space == Space::Patient && geometry.is_mirroring();
+    let planes = |layers: &Range<usize>| planes_of(layers, pad, dims[2]);
+    std::thread::scope(|scope| {
+        let mut reader = Some(read);
+        let mut next = windows.first().map(|w| {
+            let (r, range) = (reader.take().expect("the reader is free"), planes(w));
+            scope.spawn(move || (read_window(r, range), r))
+        });
+        for (k, layers) in windows.iter().enumerate() {
+            let (samples, r) =
+                next.take().expect("each window is asked for").join().expect("a read never panics");
+            let samples = samples.map_err(StreamError::Read)?;
+            let first_plane = planes(layers).start;
+            assert_eq!(
+                samples.len(),
+                dims[0] * dims[1] * planes(layers).len(),
+                "a window reader gave the wrong number of samples"
+            );
+            if let Some(w) = windows.get(k + 1) {
+                let range = planes(w);
+                next = Some(scope.spawn(move || (read_window(r, range), r)));
+            }
+            macro_rules! sweep {
+                ($v:expr) => {{
+                    let grid = Grid {
+                        data: $v,
+                        first_plane,
+                        dims,
+                        pad,
+                        size,
+                        rescale,
+                        iso: options.iso,
+                        geometry,
+                        space: options.space,
+                        flip,
+                    };
+                    join.window(&grid, &slabs_of(layers.clone(), threads))
+                }};
+            }
+            match &samples {
+                Samples::U8(v) => sweep!(v),
+                Samples::I8(v) => sweep!(v),
+                Samples::U16(v) => sweep!(v),
+                Samples::I16(v) => sweep!(v),
+                Samples::U32(v) => sweep!(v),
+                Samples::I32(v) => sweep!(v),
+                Samples::F32(v) => sweep!(v),
+                Samples::F64(v) => sweep!(v),
+            }
+            .map_err(StreamError::TooManyVertices)?;
+        }
+        Ok(join.mesh)
+    })
+}
+
+/// Reads one window (on the reading thread).
+fn read_window<E>(
+    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
+    planes: Range<usize>,
+) -> Result<Samples, E> {
+    read(planes)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::planes_of;
+
+    #[test]
+    fn windows_read_the_planes_their_layers_touch() {
+        // Capped: grid layer 0 lies between the pad plane and volume plane 0.
+        assert_eq!(planes_of(&(0..3), 1, 10), 0..3);
+        assert_eq!(planes_of(&(3..6), 1, 10), 2..6);
+        assert_eq!(planes_of(&(9..11), 1, 10), 8..10);
+        // Uncapped: layer z lies between planes z and z + 1.
+        assert_eq!(planes_of(&(0..3), 0, 10), 0..4);
+        assert_eq!(planes_of(&(6..9), 0, 10), 6..10);
+    }
+}

@@ -1,0 +1,284 @@
+//! Volumes read in windows of slices (`--stream`, or a raw volume larger than
+//! `--max-memory`): the same files and reports as in memory, for every sample type, byte
+//! order, frame and format, with windows of two slices up to the whole volume; refusals of
+//! what cannot be streamed; and a volume larger than the address space the run may use.
+
+use crate::util::*;
+use serde_json::Value;
+
+/// A field with many components, tunnels, thin parts and objects cut by every border side:
+/// a sum of waves in `dims` samples, scaled to about -1000..1000.
+fn waves(dims: [usize; 3]) -> Vec<f64> {
+    sample(dims, |[x, y, z]| {
+        let (x, y, z) = (x as f64, y as f64, z as f64);
+        let v = (0.55 * x).sin() * (0.43 * y + 0.3).cos()
+            + (0.37 * z + 0.21 * x).sin()
+            + 0.6 * (0.29 * (x + y - z)).cos();
+        (400.0 * v).round()
+    })
+}
+
+/// The bytes of `values` as samples of `dtype` ("u8", "i16", "u16", "f32", "f64") in the
+/// byte order `endian` ("little" or "big").
+fn encode(values: &[f64], dtype: &str, endian: &str) -> Vec<u8> {
+    let big = endian == "big";
+    let mut out = Vec::new();
+    for &v in values {
+        let bytes: Vec<u8> = match dtype {
+            "u8" => vec![((v + 1000.0) / 8.0).clamp(0.0, 255.0) as u8],
+            "i16" => {
+                if big {
+                    (v as i16).to_be_bytes().to_vec()
+                } else {
+                    (v as i16).to_le_bytes().to_vec()
+                }
+            }
+            "u16" => {
+                let u = (v + 1000.0) as u16;
+                if big {
+                    u.to_be_bytes().to_vec()
+                } else {
+                    u.to_le_bytes().to_vec()
+                }
+            }
+            "f32" => {
+                if big {
+                    (v as f32 / 7.0).to_be_bytes().to_vec()
+                } else {
+                    (v as f32 / 7.0).to_le_bytes().to_vec()
+                }
+            }
+            "f64" => {
+                if big {
+                    (v / 7.0).to_be_bytes().to_vec()
+                } else {
+                    (v / 7.0).to_le_bytes().to_vec()
+                }
+            }
+            _ => unreachable!("a dtype of the test"),
+        };
+        out.extend(bytes);
+    }
+    out
+}
+
+/// The report without what differs between two runs of the same mesh: times, paths, the
+/// command line and how the input was read.
+fn comparable(mut r: Value) -> Value {
+    r["mcube"]["command_line"] = Value::Null;
+    r["input"]["path"] = Value::Null;
+    r["input"]["streamed"] = Value::Null;
+    r["output"]["path"] = Value::Null;
+    for stage in r["stages"].as_array_mut().unwrap() {
+        stage["seconds"] = Value::Null;
+    }
+    r
+}
+
+fn report(cli: &Cli, name: &str) -> Value {
+    serde_json::from_slice(&std::fs::read(cli.path(name)).unwrap()).unwrap()
+}
+
+/// Runs the volume in `raw` whole and streamed with each `--max-memory` of `limits`, and
+/// asserts the same bytes and reports; returns the streamed reports.
+#[track_caller]
+fn assert_streams_alike(cli: &Cli, args: &[&str], out: &str, limits: &[&str]) -> Vec<Value> {
+    let whole = cli.run(&[args, &["-q", "-o", out, "--report", "whole.json"]].concat());
+    assert_eq!(whole.code, 0, "{whole}");
+    let expected = std::fs::read(cli.path(out)).unwrap();
+    let expected_report = report(cli, "whole.json");
+    assert!(expected_report["input"]["streamed"].is_null(), "{expected_report}");
+    let mut reports = Vec::new();
+    for limit in limits {
+        let streamed_out = format!("streamed-{out}");
+        let run = cli.run(
+            &[
+                args,
+                &["--stream", "--max-memory", limit, "-q", "-o", &streamed_out, "--report", "streamed.json"],
+            ]
+            .concat(),
+        );
+        assert_eq!(run.code, 0, "{run}");
+        let got = std::fs::read(cli.path(&streamed_out)).unwrap();
+        assert!(got == expected, "{:?} with --max-memory {limit}: the streamed file differs", args);
+        let r = report(cli, "streamed.json");
+        assert!(r["input"]["streamed"]["windows"].as_u64().unwrap() >= 1, "{r}");
+        assert_eq!(
+            comparable(r.clone()),
+            comparable(expected_report.clone()),
+            "{args:?} --max-memory {limit}"
+        );
+        reports.push(r);
+    }
+    reports
+}
+
+#[test]
+fn streamed_meshes_are_the_meshes_made_in_memory() {
+    let cli = Cli::new();
+    let dims = [37, 29, 23];
+    let values = waves(dims);
+    let cases: [(&str, &str, &str, &[&str]); 7] = [
+        ("i16", "little", "0", &["--iso", "100"]),
+        ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
+        ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
+        ("u16", "big", "64", &["--iso", "1100", "--format", "ply"]),
+        ("f32", "little", "0", &["--iso", "10.5", "--format", "obj", "--frame", "voxel"]),
+        ("f64", "big", "16", &["--iso", "-20", "--format", "stl", "--ascii"]),
+        ("i16", "little", "0", &["--iso", "100", "--smooth", "5", "--decimate", "0.5"]),
+    ];
+    for (dtype, endian, header, extra) in cases {
+        let name = format!("v-{dtype}-{endian}-{header}.raw");
+        let mut bytes = vec![7u8; header.parse().unwrap()];
+        bytes.extend(encode(&values, dtype, endian));
+        std::fs::write(cli.path(&name), bytes).unwrap();
+        let mut args =
+            vec![name.as_str(), "--dims", "37,29,23", "--dtype", dtype, "--spacing", "0.7,0.8,1.3"];
+        args.extend(["--endian", endian, "--header-bytes", header]);
+        args.extend(extra);
+        let plane = 37 * 29 * encode(&[0.0], dtype, endian).len();
+        // Windows of two slices (the least), of three, of seven, and the whole volume.
+        let limits: Vec<String> =
+            [1, 4 * 3 * plane, 4 * 7 * plane, 1 << 30].iter().map(|b| b.to_string()).collect();
+        let limits: Vec<&str> = limits.iter().map(String::as_str).collect();
+        let out = ["ply", "obj"].iter().find(|f| extra.contains(f)).map_or("mesh.stl", |f| {
+            if *f == "ply" {
+                "mesh.ply"
+            } else {
+                "mesh.obj"
+            }
+        });
+        let reports = assert_streams_alike(&cli, &args, out, &limits);
+        let windows: Vec<u64> =
+            reports.iter().map(|r| r["input"]["streamed"]["window_planes"].as_u64().unwrap()).collect();
+        assert_eq!(windows, [2, 3, 7, 23], "{args:?}");
+    }
+}
+
+#[test]
+fn a_raw_volume_larger_than_the_limit_streams_without_asking() {
+    let cli = Cli::new();
+    let dims = [40, 40, 40];
+    write_raw_i16(&cli.path("w.raw"), &waves(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let args = ["w.raw", "--dims", "40,40,40", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "0"];
+    let whole = cli.run(&[&args[..], &["-q", "-o", "a.stl", "--report", "a.json"]].concat());
+    assert_eq!(whole.code, 0, "{whole}");
+    // 128 000 bytes of samples against a limit of 100 000.
+    let small = cli
+        .run(&[&args[..], &["-v", "--max-memory", "100000", "-o", "b.stl", "--report", "b.json"]].concat());
+    assert_eq!(small.code, 0, "{small}");
+    assert!(small.stderr.contains("streamed in"), "{small}");
+    assert_eq!(std::fs::read(cli.path("a.stl")).unwrap(), std::fs::read(cli.path("b.stl")).unwrap());
+    let r = report(&cli, "b.json");
+    assert_eq!(r["input"]["streamed"]["window_planes"], 7, "{r}");
+    assert_eq!(comparable(r), comparable(report(&cli, "a.json")));
+    // Where the whole volume is needed, the limit refuses it as before (exit 1).
+    let normals = cli.run(
+        &[&args[..], &["--normals", "--format", "ply", "--max-memory", "100000", "-o", "c.ply"]].concat(),
+    );
+    assert_eq!(normals.code, 1, "{normals}");
+    assert!(normals.stderr.contains("--max-memory"), "{normals}");
+}
+
+#[test]
+fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("w.raw"), &waves([20, 20, 20]).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let raw = ["w.raw", "--dims", "20,20,20", "--dtype", "i16", "--spacing", "1,1,1", "--stream"];
+    let cases: [(&[&str], &str); 3] = [
+        (&["--iso", "0", "--normals", "--format", "ply", "-o", "n.ply"], "normals from the field"),
+        (&["--labels", "-o", "labels"], "label maps are not streamed"),
+        (&["--iso", "5000", "-o", "x.stl"], "no surface at iso 5000"),
+    ];
+    for (extra, needle) in cases {
+        let run = cli.run(&[&raw[..], extra].concat());
+        let want = if needle.starts_with("no surface") { 5 } else { 2 };
+        assert_eq!(run.code, want, "{run}");
+        assert_eq!(run.stderr.lines().count(), 1, "{run}");
+        assert!(run.stderr.contains(needle), "{run}");
+        assert!(cli.files().iter().all(|f| f == "w.raw"), "{:?}", cli.files());
+    }
+    // An iso above every sample: the same refusal whole and streamed, and with
+    // --allow-empty the same empty mesh.
+    let whole = cli.run(&[&raw[..8], &["--iso", "5000", "-o", "x.stl"]].concat());
+    let streamed = cli.run(&[&raw[..], &["--iso", "5000", "-o", "x.stl"]].concat());
+    assert_eq!((whole.code, whole.stderr.clone()), (streamed.code, streamed.stderr.clone()));
+    let a = cli.run(&[&raw[..8], &["--iso", "5000", "--allow-empty", "-q", "-o", "a.stl"]].concat());
+    let b = cli.run(&[&raw[..], &["--iso", "5000", "--allow-empty", "-q", "-o", "b.stl"]].concat());
+    assert_eq!((a.code, b.code), (0, 0), "{a}\n{b}");
+    assert_eq!(std::fs::read(cli.path("a.stl")).unwrap(), std::fs::read(cli.path("b.stl")).unwrap());
+    // Other formats are read whole.
+    std::fs::write(cli.path("v.nii"), b"not really").unwrap();
+    let run = cli.run(&["v.nii", "--input-format", "nifti", "--iso", "0", "--stream", "-o", "n.stl"]);
+    assert_eq!(run.code, 2, "{run}");
+    assert!(run.stderr.contains("is NIfTI input, which is not read in windows"), "{run}");
+}
+
+/// A 1 GiB volume meshed under an address-space limit of 640 MiB (the allocator's
+/// per-thread arenas reserve much of it): possible only when the samples are read in
+/// windows and dropped.
+#[test]
+fn a_volume_larger_than_the_address_space_allowed_is_meshed() {
+    let cli = Cli::new();
+    let (nx, ny, nz) = (1024usize, 1024usize, 1024usize);
+    let path = cli.path("big.raw");
+    {
+        // Zeros (sparse), and a ball of 200 around a point near the middle.
+        use std::io::{Seek, SeekFrom, Write};
+        let mut f = std::fs::File::create(&path).unwrap();
+        f.set_len((nx * ny * nz) as u64).unwrap();
+        let (c, r) = ([500.0, 520.0, 260.0], 9.5f64);
+        for z in 245..276 {
+            for y in 505..536 {
+                let row: Vec<u8> = (485..516)
+                    .map(|x| {
+                        let d = ((x as f64 - c[0]).powi(2)
+                            + (y as f64 - c[1]).powi(2)
+                            + (z as f64 - c[2]).powi(2))
+                        .sqrt();
+                        if d < r {
+                            200
+                        } else {
+                            0
+                        }
+                    })
+                    .collect();
+                f.seek(SeekFrom::Start(((z * ny + y) * nx + 485) as u64)).unwrap();
+                f.write_all(&row).unwrap();
+            }
+        }
+    }
+    let args = [
+        "--as=671088640",
+        env!("CARGO_BIN_EXE_mcube"),
+        "big.raw",
+        "--dims",
+        "1024,1024,1024",
+        "--dtype",
+        "u8",
+        "--spacing",
+        "0.1,0.1,0.1",
+        "--iso",
+        "100",
+        "--threads",
+        "2",
+    ];
+    let limited = |extra: &[&str]| {
+        std::process::Command::new("prlimit")
+            .args(args)
+            .args(extra)
+            .current_dir(cli.dir.path())
+            .env_clear()
+            .output()
+            .expect("prlimit (util-linux) runs")
+    };
+    let streamed = limited(&["--max-memory", "64M", "--report", "s.json", "-q", "-o", "s.stl"]);
+    assert!(streamed.status.success(), "{}", String::from_utf8_lossy(&streamed.stderr));
+    let r = report(&cli, "s.json");
+    assert_eq!(r["input"]["streamed"]["window_planes"], 16, "{r}");
+    assert_eq!(r["mesh"]["checks"]["passed"], true, "{r}");
+    assert_eq!(r["mesh"]["components"], 1, "{r}");
+    // Whole, it does not fit (the samples alone are 1 GiB).
+    let whole = limited(&["--max-memory", "2G", "-q", "-o", "w.stl"]);
+    assert_eq!(whole.status.code(), Some(1), "{}", String::from_utf8_lossy(&whole.stderr));
+}
