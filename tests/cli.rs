@@ -224,8 +224,9 @@ fn truncated_and_lying_nifti_files_fail_cleanly() {
         assert_fails_cleanly(&cli, &run, 1, needle);
     };
     fails("short.nii", &good[..good.len() - 100], "is truncated");
-    // 30000^3 int16 (54 TB) declared by a 68 kB file: over the allocation cap.
-    fails("huge.nii", &with_dims(&good, 30000), "more than the");
+    // 30000^3 int16 (54 TB) declared by a 68 kB file: an uncompressed file could be
+    // streamed at any size, so what refuses it is its length.
+    fails("huge.nii", &with_dims(&good, 30000), "the header declares 54000000000000");
     // 1000^3 int16 (2 GB) declared, 68 kB present: rejected before allocating.
     fails("big.nii", &with_dims(&good, 1000), "is truncated");
 

@@ -134,7 +134,7 @@ fn plane<T: Copy>(all: &[T], dims: [usize; 3], z: usize) -> &[T] {
     &all[z * n..(z + 1) * n]
 }
 
-fn write_png(path: &Path, width: usize, height: usize, sixteen: bool, data: &[u16]) {
+pub(crate) fn write_png(path: &Path, width: usize, height: usize, sixteen: bool, data: &[u16]) {
     let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
     let mut encoder = png::Encoder::new(file, width as u32, height as u32);
     encoder.set_color(png::ColorType::Grayscale);
@@ -149,7 +149,13 @@ fn write_png(path: &Path, width: usize, height: usize, sixteen: bool, data: &[u1
     writer.write_image_data(&bytes).unwrap();
 }
 
-fn write_tiff_i16(path: &Path, width: usize, height: usize, pages: &[&[i16]], description: Option<&str>) {
+pub(crate) fn write_tiff_i16(
+    path: &Path,
+    width: usize,
+    height: usize,
+    pages: &[&[i16]],
+    description: Option<&str>,
+) {
     use tiff::encoder::{colortype::GrayI16, TiffEncoder};
     let mut encoder = TiffEncoder::new(std::fs::File::create(path).unwrap()).unwrap();
     for page in pages {

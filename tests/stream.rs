@@ -207,11 +207,70 @@ fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
     let b = cli.run(&[&raw[..], &["--iso", "5000", "--allow-empty", "-q", "-o", "b.stl"]].concat());
     assert_eq!((a.code, b.code), (0, 0), "{a}\n{b}");
     assert_eq!(std::fs::read(cli.path("a.stl")).unwrap(), std::fs::read(cli.path("b.stl")).unwrap());
-    // Other formats are read whole.
-    std::fs::write(cli.path("v.nii"), b"not really").unwrap();
-    let run = cli.run(&["v.nii", "--input-format", "nifti", "--iso", "0", "--stream", "-o", "n.stl"]);
+    // Compressed and other formats are read whole.
+    let values: Vec<f64> = waves([20, 20, 20]);
+    std::fs::write(
+        cli.path("v.nii.gz"),
+        gzip(&nifti1([20, 20, 20], 1, 4, &encode(&values, "i16", "little"))),
+    )
+    .unwrap();
+    let run = cli.run(&["v.nii.gz", "--iso", "0", "--stream", "-o", "n.stl"]);
     assert_eq!(run.code, 2, "{run}");
-    assert!(run.stderr.contains("is NIfTI input, which is not read in windows"), "{run}");
+    assert!(run.stderr.contains("is gzipped NIfTI input, which is not read in windows"), "{run}");
+}
+
+/// A NIfTI-1 file of `frames` volumes of `dims` samples (`datatype` 4: int16, 16: float32),
+/// an oblique sform, scl_slope 2 and scl_inter -100, and the samples `data`.
+fn nifti1(dims: [i16; 3], frames: i16, datatype: i16, data: &[u8]) -> Vec<u8> {
+    let mut h = vec![0u8; 352];
+    let put = |h: &mut Vec<u8>, at: usize, b: &[u8]| h[at..at + b.len()].copy_from_slice(b);
+    put(&mut h, 0, &348i32.to_le_bytes());
+    let ndim = if frames > 1 { 4i16 } else { 3 };
+    for (i, d) in [ndim, dims[0], dims[1], dims[2], frames, 1, 1, 1].iter().enumerate() {
+        put(&mut h, 40 + 2 * i, &d.to_le_bytes());
+    }
+    put(&mut h, 70, &datatype.to_le_bytes());
+    put(&mut h, 72, &(if datatype == 4 { 16i16 } else { 32 }).to_le_bytes());
+    for (i, p) in [1.0f32, 0.9, 0.8, 1.7, 1.0, 1.0, 1.0, 1.0].iter().enumerate() {
+        put(&mut h, 76 + 4 * i, &p.to_le_bytes());
+    }
+    put(&mut h, 108, &352f32.to_le_bytes());
+    put(&mut h, 112, &2f32.to_le_bytes());
+    put(&mut h, 116, &(-100f32).to_le_bytes());
+    put(&mut h, 254, &1i16.to_le_bytes());
+    let rows = [[0.87f32, -0.2, 0.1, -30.0], [0.25, 0.78, -0.3, 12.5], [-0.05, 0.33, 1.6, 4.0]];
+    for (r, row) in rows.iter().enumerate() {
+        for (c, v) in row.iter().enumerate() {
+            put(&mut h, 280 + 16 * r + 4 * c, &v.to_le_bytes());
+        }
+    }
+    put(&mut h, 344, b"n+1\0");
+    h.extend_from_slice(data);
+    h
+}
+
+#[test]
+fn uncompressed_nifti_streams_alike_with_its_rescale_affine_and_frames() {
+    let cli = Cli::new();
+    let dims = [31, 26, 19];
+    let a = waves(dims);
+    let b: Vec<f64> = a.iter().map(|v| -0.8 * v + 50.0).collect();
+    let cases: [(&str, i16, &str); 2] = [("i16", 4, "i16"), ("f32", 16, "f32")];
+    for (name, datatype, dtype) in cases {
+        let mut data = encode(&a, dtype, "little");
+        data.extend(encode(&b, dtype, "little"));
+        let file = format!("{name}.nii");
+        std::fs::write(cli.path(&file), nifti1([31, 26, 19], 2, datatype, &data)).unwrap();
+        for frame in ["0", "1"] {
+            let args = [file.as_str(), "--iso", "60", "--frame-index", frame];
+            let plane = 31 * 26 * encode(&[0.0], dtype, "little").len();
+            let limits: Vec<String> = [1, 4 * 4 * plane, 1 << 30].iter().map(|b| b.to_string()).collect();
+            let limits: Vec<&str> = limits.iter().map(String::as_str).collect();
+            let reports = assert_streams_alike(&cli, &args, "n.stl", &limits);
+            assert_eq!(reports[0]["input"]["format"], "NIfTI-1");
+            assert_eq!(reports[1]["input"]["streamed"]["window_planes"], 4);
+        }
+    }
 }
 
 /// A 1 GiB volume meshed under an address-space limit of 640 MiB (the allocator's
@@ -281,4 +340,48 @@ fn a_volume_larger_than_the_address_space_allowed_is_meshed() {
     // Whole, it does not fit (the samples alone are 1 GiB).
     let whole = limited(&["--max-memory", "2G", "-q", "-o", "w.stl"]);
     assert_eq!(whole.status.code(), Some(1), "{}", String::from_utf8_lossy(&whole.stderr));
+}
+
+#[test]
+fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
+    use crate::stack::{write_png, write_tiff_i16};
+    let cli = Cli::new();
+    let dims = [23, 19, 17];
+    let values = waves(dims);
+    let plane = |z: usize| &values[z * 23 * 19..(z + 1) * 23 * 19];
+    for dir in ["png", "tif", "raw"] {
+        std::fs::create_dir(cli.path(dir)).unwrap();
+    }
+    for z in 0..17 {
+        let u: Vec<u16> = plane(z).iter().map(|v| (v + 1000.0) as u16).collect();
+        write_png(&cli.path(&format!("png/s{z}.png")), 23, 19, true, &u);
+        let i: Vec<i16> = plane(z).iter().map(|&v| v as i16).collect();
+        write_tiff_i16(&cli.path(&format!("tif/s{z}.tif")), 23, 19, &[&i], None);
+        std::fs::write(cli.path(&format!("raw/s{z}.raw")), encode(plane(z), "i16", "big")).unwrap();
+    }
+    let spacing = ["--spacing", "0.5,0.6,1.1"];
+    let cases: [&[&str]; 3] = [
+        &["png", "--iso", "1000"],
+        &["tif", "--iso", "-30", "--frame", "ras"],
+        &["raw", "--dims", "23,19", "--dtype", "i16", "--endian", "big", "--iso", "250"],
+    ];
+    for case in cases {
+        let args = [case, &spacing[..]].concat();
+        let plane_bytes = 23 * 19 * 2;
+        let limits: Vec<String> = [1, 4 * 5 * plane_bytes, 1 << 30].iter().map(|b| b.to_string()).collect();
+        let limits: Vec<&str> = limits.iter().map(String::as_str).collect();
+        let reports = assert_streams_alike(&cli, &args, "k.stl", &limits);
+        assert_eq!(reports[0]["input"]["format"], "stack");
+        assert_eq!(reports[0]["input"]["stack"]["slices"], 17);
+        assert_eq!(reports[1]["input"]["streamed"]["window_planes"], 5);
+    }
+    // A slice of another size deep in the stack: the same one-line refusal either way.
+    write_png(&cli.path("png/s11.png"), 22, 19, true, &vec![5u16; 22 * 19]);
+    let args = ["png", "--spacing", "0.5,0.6,1.1", "--iso", "1000", "-o", "bad.stl"];
+    let whole = cli.run(&args);
+    let streamed = cli.run(&[&args[..], &["--stream", "--max-memory", "1"]].concat());
+    assert_eq!(whole.code, 1, "{whole}");
+    assert!(whole.stderr.contains("s11.png") && whole.stderr.contains("22x19"), "{whole}");
+    assert_eq!((whole.code, &whole.stderr), (streamed.code, &streamed.stderr));
+    assert!(!cli.files().iter().any(|f| f.starts_with("bad") || f.ends_with(".part")), "{:?}", cli.files());
 }

@@ -244,15 +244,16 @@ pub struct MeshArgs {
 
     /// The most memory the volume's samples may take, in bytes or with a unit (8G, 512M,
     /// 1.5GiB: powers of 1024). A file whose header declares more is refused before
-    /// anything is allocated; a raw volume larger than it is streamed (--stream). Default:
+    /// anything is allocated; a volume that can be streamed is (--stream). Default:
     /// the memory available when the run starts.
     #[arg(long, value_name = "SIZE", value_parser = mcube::io::parse_size)]
     pub max_memory: Option<u64>,
 
     /// Read the volume in windows of slices, each dropped once meshed, so a volume larger
-    /// than memory can be meshed (the mesh is the same, byte for byte). A raw volume
-    /// larger than --max-memory is streamed without it. Raw input only so far; not with
-    /// label maps or --normals without print preparation.
+    /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
+    /// larger than --max-memory is streamed without it. Raw volumes, uncompressed NIfTI
+    /// and folders of raw, PNG or TIFF slices so far; not with label maps or --normals
+    /// without print preparation.
     #[arg(long)]
     pub stream: bool,
 

@@ -36,14 +36,14 @@ pub use self::memory::{
     reset_peak_resident_memory, set_memory_limit,
 };
 pub use self::metaimage::read_metaimage;
-pub use self::nifti::{read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
+pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::read_nrrd;
 pub use self::placement::{Affine, Frame, Placement};
 pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
-pub use self::stream::{open_raw_planes, PlaneSource};
+pub use self::stream::{open_raw_planes, open_stack_planes, PlaneSource};
 pub use self::write::{
     estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
     write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, WriteProgress, FORMATS,

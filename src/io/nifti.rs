@@ -15,6 +15,7 @@
 //! message.
 
 use super::samples::{declared_bytes, finish_compressed, read_at, read_samples, sample_bytes};
+use super::stream::PlaneSource;
 use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -322,16 +323,29 @@ pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadErr
     read_nifti_versioned(path, options).map(|(volume, _)| volume)
 }
 
-/// As `read_nifti`, and says which version the file is ("NIfTI-1" or "NIfTI-2").
-///
-/// # Errors
-/// As `read_nifti`.
-pub fn read_nifti_versioned(
-    path: &Path,
-    options: &NiftiOptions,
-) -> Result<(Volume, &'static str), ReadError> {
-    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-    let Opened { header: h, mut reader, gzipped, file_len } = open_header(path)?;
+/// A NIfTI file's header checked, and where its samples are.
+struct Layout {
+    h: Header,
+    reader: Box<dyn Read>,
+    gzipped: bool,
+    file_len: u64,
+    dims: [usize; 3],
+    /// The volume to read, of the `frames` the file holds.
+    frame: usize,
+    frames: usize,
+    sample_type: SampleType,
+    vox_offset: u64,
+    frame_bytes: u64,
+    /// Bytes of every volume the header declares.
+    declared: u64,
+    geometry: Geometry,
+    rescale: Rescale,
+}
+
+/// Opens and checks a NIfTI file's header: everything `read_nifti` checks before it reads
+/// a sample; the memory limit too when the volume is to be read `whole`.
+fn layout(path: &Path, options: &NiftiOptions, whole: bool) -> Result<Layout, ReadError> {
+    let Opened { header: h, reader, gzipped, file_len } = open_header(path)?;
     if !(1..=7).contains(&h.dim[0]) {
         return Err(invalid(path, "dim[0]", h.dim[0], "1 to 7"));
     }
@@ -373,14 +387,32 @@ pub fn read_nifti_versioned(
         return Err(invalid(path, "vox_offset", vox_offset, expected));
     }
     let vox_offset = vox_offset as u64;
-    let frame_bytes = sample_bytes(path, &dims, sample_type.width())?;
-    let declared = declared_bytes(path, &[dims[0], dims[1], dims[2], frames], sample_type.width())?;
+    let all = [dims[0], dims[1], dims[2], frames];
+    let (frame_bytes, declared) = if whole {
+        (sample_bytes(path, &dims, sample_type.width())?, declared_bytes(path, &all, sample_type.width())?)
+    } else {
+        // Nothing is allocated for the whole: only the file's length bounds it (checked
+        // below), and the sizes must be numbers.
+        let bytes =
+            |d: &[usize]| d.iter().try_fold(sample_type.width() as u64, |acc, &n| acc.checked_mul(n as u64));
+        match (bytes(&dims), bytes(&all)) {
+            (Some(f), Some(d)) => (f, d),
+            _ => {
+                return Err(invalid(
+                    path,
+                    "dim",
+                    format!("{:?}", &h.dim[1..=rank]),
+                    "a volume of at most 2^64 bytes",
+                ))
+            }
+        }
+    };
     let geometry = lps_geometry(path, &h);
     Volume::check_layout(dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
     let rescale = rescale(path, &h)?;
     // Every frame the header declares must be there, not only the one read.
-    if !gzipped && vox_offset + declared > file_len {
+    if !gzipped && vox_offset.saturating_add(declared) > file_len {
         return Err(ReadError::Truncated {
             path: path.to_path_buf(),
             expected: declared,
@@ -388,6 +420,69 @@ pub fn read_nifti_versioned(
         });
     }
 
+    Ok(Layout {
+        h,
+        reader,
+        gzipped,
+        file_len,
+        dims,
+        frame,
+        frames,
+        sample_type,
+        vox_offset,
+        frame_bytes,
+        declared,
+        geometry,
+        rescale,
+    })
+}
+
+/// Opens an uncompressed NIfTI file to be read in windows of planes of the volume
+/// `options` names (`PlaneSource`), with the checks of `read_nifti` but the memory limit;
+/// `None` for a gzipped file, which cannot be read at an offset. Also says which version
+/// the file is.
+///
+/// # Errors
+/// As `read_nifti`, but never `OverMemoryLimit`.
+pub fn open_nifti_planes(
+    path: &Path,
+    options: &NiftiOptions,
+) -> Result<Option<(PlaneSource, &'static str)>, ReadError> {
+    let l = layout(path, options, false)?;
+    if l.gzipped {
+        return Ok(None);
+    }
+    drop(l.reader);
+    let file = super::open(path)?;
+    let at = l.vox_offset + l.frame as u64 * l.frame_bytes;
+    let planes = PlaneSource::new(path, file, l.dims, l.sample_type, l.h.endian, at, l.geometry, l.rescale);
+    Ok(Some((planes, l.h.version)))
+}
+
+/// As `read_nifti`, and says which version the file is ("NIfTI-1" or "NIfTI-2").
+///
+/// # Errors
+/// As `read_nifti`.
+pub fn read_nifti_versioned(
+    path: &Path,
+    options: &NiftiOptions,
+) -> Result<(Volume, &'static str), ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let Layout {
+        h,
+        mut reader,
+        gzipped,
+        file_len,
+        dims,
+        frame,
+        frames,
+        sample_type,
+        vox_offset,
+        frame_bytes,
+        declared,
+        geometry,
+        rescale,
+    } = layout(path, options, true)?;
     let count = dims.iter().product();
     let endian = h.endian;
     // A one-volume .nii.gz in the plain case is inflated in one call into the samples;

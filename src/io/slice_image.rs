@@ -334,12 +334,27 @@ fn build(input: &Path, dims: [usize; 3], samples: Samples, spacing: [f64; 3]) ->
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })
 }
 
-/// Reads a folder (or pattern) of PNG or TIFF slices, chosen by `select_slices`.
-pub(super) fn read_image_stack(
+/// A folder of PNG or TIFF slices checked as far as its first slice, to be read in any
+/// range of slices (`ImageSlices::read`).
+pub(super) struct ImageSlices {
+    files: Vec<std::path::PathBuf>,
+    kind: ImageKind,
+    /// The first slice: every other must have its size and sample type.
+    first: Slice,
+}
+
+/// What `open_image_stack` found: the slices, the volume's dimensions and spacing, and
+/// what the stack is.
+pub(super) type OpenedStack = (ImageSlices, [usize; 3], [f64; 3], StackInfo);
+
+/// Opens a folder (or pattern) of PNG or TIFF slices: the first slice decoded, the
+/// spacing chosen, the layout checked, the memory limit too when it is to be read `whole`.
+pub(super) fn open_image_stack(
     input: &Path,
     slices: SliceFiles,
     spacing: Option<[f64; 3]>,
-) -> Result<(Volume, StackInfo), ReadError> {
+    whole: bool,
+) -> Result<OpenedStack, ReadError> {
     let files = &slices.files;
     let kind = kind_of_file(&files[0])?;
     let first = decode_slice(&files[0], kind)?;
@@ -351,28 +366,56 @@ pub(super) fn read_image_stack(
     let dims = [first.width, first.height, files.len()];
     Volume::check_layout(dims, &Geometry::scaled(spacing))
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
-    super::samples::sample_bytes(input, &dims, first.samples.width())?;
-    let check = |k: usize| -> Result<Samples, ReadError> {
-        // Every slice shares the first one's extension (its name pattern), so its kind too.
-        let slice = decode_slice(&files[k], kind)?;
-        if slice.width != first.width
-            || slice.height != first.height
-            || slice.samples.sample_type().name() != first.samples.sample_type().name()
-        {
-            return Err(size_mismatch(&files[k], &slice, &first, &files[0]));
-        }
-        Ok(slice.samples)
-    };
-    let samples = fill_slices(first.samples.clone(), files, &check)?;
-    let volume = build(input, dims, samples, spacing)?;
-    let kind = if kind == ImageKind::Png { "PNG" } else { "TIFF" };
+    if whole {
+        super::samples::sample_bytes(input, &dims, first.samples.width())?;
+    }
     let info = StackInfo {
-        kind,
+        kind: if kind == ImageKind::Png { "PNG" } else { "TIFF" },
         pattern: slices.pattern,
         slices: files.len(),
         skipped: slices.skipped,
         spacing_source,
     };
+    Ok((ImageSlices { files: slices.files, kind, first }, dims, spacing, info))
+}
+
+impl ImageSlices {
+    /// The sample type of every slice.
+    pub(super) fn sample_type(&self) -> crate::volume::SampleType {
+        self.first.samples.sample_type()
+    }
+
+    /// Slice `k`, refused unless it has the first slice's size and sample type.
+    fn decode(&self, k: usize) -> Result<Samples, ReadError> {
+        // Every slice shares the first one's extension (its name pattern), so its kind too.
+        let slice = decode_slice(&self.files[k], self.kind)?;
+        let first = &self.first;
+        if slice.width != first.width
+            || slice.height != first.height
+            || slice.samples.sample_type().name() != first.samples.sample_type().name()
+        {
+            return Err(size_mismatch(&self.files[k], &slice, first, &self.files[0]));
+        }
+        Ok(slice.samples)
+    }
+
+    /// The samples of slices `planes`, decoded in parallel.
+    pub(super) fn read(&self, planes: std::ops::Range<usize>) -> Result<Samples, ReadError> {
+        let start = planes.start;
+        let first = if start == 0 { self.first.samples.clone() } else { self.decode(start)? };
+        fill_slices(first, &self.files[planes], &|k| self.decode(start + k))
+    }
+}
+
+/// Reads a folder (or pattern) of PNG or TIFF slices, chosen by `select_slices`.
+pub(super) fn read_image_stack(
+    input: &Path,
+    slices: SliceFiles,
+    spacing: Option<[f64; 3]>,
+) -> Result<(Volume, StackInfo), ReadError> {
+    let (slices, dims, spacing, info) = open_image_stack(input, slices, spacing, true)?;
+    let samples = slices.read(0..dims[2])?;
+    let volume = build(input, dims, samples, spacing)?;
     Ok((volume, info))
 }
 

@@ -12,7 +12,7 @@ use super::samples::read_samples;
 use super::slices::{fill_slices, select_slices, Candidates, StackInfo};
 use super::{open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Layout of each file of a raw slice stack.
 #[derive(Clone, Debug, PartialEq)]
@@ -67,30 +67,56 @@ fn read_raw_slice(path: &Path, layout: &RawSliceLayout) -> Result<Samples, ReadE
     Ok(samples)
 }
 
+/// The slices of a raw slice stack, to be read in any range (`RawSlices::read`).
+pub(super) struct RawSlices {
+    files: Vec<PathBuf>,
+    layout: RawSliceLayout,
+}
+
+impl RawSlices {
+    /// The samples of slices `planes`, read in parallel.
+    pub(super) fn read(&self, planes: std::ops::Range<usize>) -> Result<Samples, ReadError> {
+        let (start, files) = (planes.start, &self.files[planes]);
+        let first = read_raw_slice(&files[0], &self.layout)?;
+        fill_slices(first, files, &|k| read_raw_slice(&self.files[start + k], &self.layout))
+    }
+}
+
+/// Opens a raw slice stack: the slices chosen and the layout checked, the memory limit too
+/// when it is to be read `whole`; the slices, the volume's dimensions and what it is.
+pub(super) fn open_raw_stack(
+    input: &Path,
+    layout: &RawSliceLayout,
+    spacing_mm: [f64; 3],
+    whole: bool,
+) -> Result<(RawSlices, [usize; 3], StackInfo), ReadError> {
+    let slices = select_slices(input, Candidates::Any)?;
+    let dims = [layout.dims[0], layout.dims[1], slices.files.len()];
+    Volume::check_layout(dims, &Geometry::scaled(spacing_mm))
+        .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
+    if whole {
+        super::samples::sample_bytes(input, &dims, layout.sample_type.width())?;
+    }
+    let info = StackInfo {
+        kind: "raw",
+        pattern: slices.pattern,
+        slices: slices.files.len(),
+        skipped: slices.skipped,
+        spacing_source: "given".into(),
+    };
+    Ok((RawSlices { files: slices.files, layout: layout.clone() }, dims, info))
+}
+
 /// Reads a raw slice stack.
 fn read_raw_stack(
     input: &Path,
     layout: &RawSliceLayout,
     spacing_mm: [f64; 3],
 ) -> Result<(Volume, StackInfo), ReadError> {
-    let slices = select_slices(input, Candidates::Any)?;
-    let files = &slices.files;
-    let dims = [layout.dims[0], layout.dims[1], files.len()];
-    let geometry = Geometry::scaled(spacing_mm);
-    Volume::check_layout(dims, &geometry)
+    let (slices, dims, info) = open_raw_stack(input, layout, spacing_mm, true)?;
+    let samples = slices.read(0..dims[2])?;
+    let volume = Volume::new(dims, samples, Geometry::scaled(spacing_mm), Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
-    super::samples::sample_bytes(input, &dims, layout.sample_type.width())?;
-    let first = read_raw_slice(&files[0], layout)?;
-    let samples = fill_slices(first, files, &|k| read_raw_slice(&files[k], layout))?;
-    let volume = Volume::new(dims, samples, geometry, Rescale::IDENTITY)
-        .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
-    let info = StackInfo {
-        kind: "raw",
-        pattern: slices.pattern,
-        slices: files.len(),
-        skipped: slices.skipped,
-        spacing_source: "given".into(),
-    };
     Ok((volume, info))
 }
 

@@ -73,27 +73,70 @@ pub(crate) fn open_scanned(
         Some(Unstreamed::Labels)
     } else if settings.normals && !settings.prep.is_active() {
         Some(Unstreamed::FieldNormals)
-    } else if format != InputFormat::Raw {
-        Some(Unstreamed::Format(format_name(format)))
     } else {
         None
     };
     if let (true, true, Some(reason)) = (allow_planes, settings.stream, blocker) {
         return Err(not_streamable(reason));
     }
-    if let (true, None, Some(layout)) = (allow_planes, blocker, settings.raw.as_ref()) {
-        let bytes = layout
-            .dims
-            .iter()
-            .try_fold(layout.sample_type.width() as u64, |acc, &d| acc.checked_mul(d as u64))
-            .unwrap_or(u64::MAX);
-        if settings.stream || bytes > io::memory_limit() {
-            let planes = io::open_raw_planes(input, layout)?;
-            info.format = "raw";
-            return Ok((Source::Planes(planes), info));
+    // A source that can be read in windows is opened as one: streamed when asked, or when
+    // its samples do not fit the limit; read whole from it otherwise.
+    let mut opened = None;
+    if allow_planes && blocker.is_none() {
+        let planes = match (format, settings.raw.as_ref()) {
+            (InputFormat::Raw, Some(layout)) => Some((io::open_raw_planes(input, layout)?, "raw", None)),
+            (InputFormat::Nifti, _) => match io::open_nifti_planes(input, &settings.nifti)? {
+                Some((planes, version)) => Some((planes, version, None)),
+                None if settings.stream => return Err(not_streamable(Unstreamed::Format("gzipped NIfTI"))),
+                None => None,
+            },
+            (InputFormat::Stack, _) => match io::open_stack_planes(input, &settings.stack)? {
+                Some((planes, stack)) => Some((planes, "stack", Some(stack))),
+                None if settings.stream => return Err(not_streamable(Unstreamed::Format("multi-page TIFF"))),
+                None => None,
+            },
+            (InputFormat::Raw, None) => None,
+            (format, _) if settings.stream => {
+                return Err(not_streamable(Unstreamed::Format(format_name(format))))
+            }
+            _ => None,
+        };
+        if let Some((planes, name, stack)) = planes {
+            if let Some(stack) = &stack {
+                log::info!("{}", describe_stack(stack));
+            }
+            info.format = name;
+            info.stack = stack;
+            let limit = io::memory_limit().min(io::MAX_SAMPLE_BYTES);
+            if settings.stream || planes.volume_bytes() > limit {
+                return Ok((Source::Planes(planes), info));
+            }
+            opened = Some(planes.into_volume()?);
         }
     }
-    let volume = match format {
+    let volume = match (opened, format) {
+        (Some(volume), _) => volume,
+        (None, format) => read_whole(settings, input, scanned, observer, format, &mut info)?,
+    };
+    info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
+    // NaN samples count as outside (NaN > iso is false): say how many there are.
+    let nan = volume.samples().nan_count();
+    if nan > 0 {
+        log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
+    }
+    Ok((Source::Whole(volume), info))
+}
+
+/// Reads the input whole with its format's reader.
+fn read_whole(
+    settings: &Settings,
+    input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
+    observer: &dyn Observer,
+    format: InputFormat,
+    info: &mut InputInfo,
+) -> Result<Volume, Error> {
+    Ok(match format {
         InputFormat::Dicom => {
             let (volume, dicom) = load_dicom(settings, input, scanned, observer)?;
             info.format = "DICOM";
@@ -126,14 +169,7 @@ pub(crate) fn open_scanned(
             info.stack = Some(stack);
             volume
         }
-    };
-    info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
-    // NaN samples count as outside (NaN > iso is false): say how many there are.
-    let nan = volume.samples().nan_count();
-    if nan > 0 {
-        log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
-    }
-    Ok((Source::Whole(volume), info))
+    })
 }
 
 /// The format's name in messages.
