@@ -180,10 +180,32 @@ pub(super) fn read_at(
     sample_type: SampleType,
     endian: Endian,
 ) -> Result<Option<(Samples, StoredRange)>, ReadError> {
+    read_into(path, file, (offset, count), sample_type, endian, None)
+}
+
+/// `read_at` into `spare` when it is a buffer of the same sample type that holds `count`
+/// samples (a window read into the memory of one already swept: no fresh pages to fault
+/// in), else into a new buffer.
+///
+/// # Errors
+/// As `read_at`.
+pub(super) fn read_into(
+    path: &Path,
+    file: &std::fs::File,
+    (offset, count): (u64, usize),
+    sample_type: SampleType,
+    endian: Endian,
+    spare: Option<Samples>,
+) -> Result<Option<(Samples, StoredRange)>, ReadError> {
     macro_rules! read {
-        ($t:ty, $variant:ident) => {
-            read_parts::<$t>(path, file, offset, count, endian)?.map(|(v, r)| (Samples::$variant(v), r))
-        };
+        ($t:ty, $variant:ident) => {{
+            let spare = match spare {
+                Some(Samples::$variant(v)) => Some(v),
+                _ => None,
+            };
+            read_parts::<$t>(path, file, offset, count, endian, spare)?
+                .map(|(v, r)| (Samples::$variant(v), r))
+        }};
     }
     Ok(match sample_type {
         SampleType::U8 => read!(u8, U8),
@@ -205,12 +227,23 @@ fn read_parts<T: bytemuck::Pod + Sample>(
     offset: u64,
     count: usize,
     endian: Endian,
+    spare: Option<Vec<T>>,
 ) -> Result<Option<(Vec<T>, StoredRange)>, ReadError> {
     use rayon::prelude::*;
     use std::os::unix::fs::FileExt;
     let width = std::mem::size_of::<T>();
-    let mut out = bytemuck::allocation::try_zeroed_vec::<T>(count)
-        .map_err(|()| ReadError::OutOfMemory { path: path.to_path_buf(), bytes: (count * width) as u64 })?;
+    let mut out = match spare {
+        Some(mut v) if v.capacity() >= count => {
+            // Every sample is overwritten by the read; only a longer window needs zeros.
+            v.truncate(count);
+            v.resize(count, T::zeroed());
+            v
+        }
+        _ => bytemuck::allocation::try_zeroed_vec::<T>(count).map_err(|()| ReadError::OutOfMemory {
+            path: path.to_path_buf(),
+            bytes: (count * width) as u64,
+        })?,
+    };
     let swap = endian != native_endian();
     let parts = out
         .par_chunks_mut(RANGE_PART)
@@ -237,6 +270,7 @@ fn read_parts<T: bytemuck::Pod + Sample>(
     _: u64,
     _: usize,
     _: Endian,
+    _: Option<Vec<T>>,
 ) -> Result<Option<(Vec<T>, StoredRange)>, ReadError> {
     Ok(None)
 }

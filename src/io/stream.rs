@@ -10,7 +10,7 @@
 //! streamed yet: NRRD, MetaImage, compressed data, multi-page TIFF and DICOM series.
 
 use super::raw::{open_checked, RawOptions};
-use super::samples::{read_at, read_samples};
+use super::samples::{read_into, read_samples};
 use super::slice_image::ImageSlices;
 use super::slices::{select_slices, Candidates, StackInfo};
 use super::stack::{open_raw_stack, RawSlices, StackOptions};
@@ -190,6 +190,18 @@ impl PlaneSource {
     /// # Panics
     /// When `planes` is not within the volume's planes.
     pub fn read(&self, planes: Range<usize>) -> Result<(Samples, Option<(f64, f64)>), ReadError> {
+        self.read_reusing(planes, None)
+    }
+
+    /// `read`, into the memory of `spare` (samples already used) where it fits.
+    ///
+    /// # Errors
+    /// As `read`.
+    pub fn read_reusing(
+        &self,
+        planes: Range<usize>,
+        spare: Option<Samples>,
+    ) -> Result<(Samples, Option<(f64, f64)>), ReadError> {
         assert!(planes.start <= planes.end && planes.end <= self.dims[2], "planes out of range");
         let [x, y, _] = self.dims;
         let count = x * y * planes.len();
@@ -200,7 +212,7 @@ impl PlaneSource {
         };
         let offset = offset + planes.start as u64 * self.plane_bytes();
         let sample_type = self.sample_type;
-        if let Some(read) = read_at(&self.path, file, offset, count, sample_type, endian)? {
+        if let Some(read) = read_into(&self.path, file, (offset, count), sample_type, endian, spare)? {
             return Ok(read);
         }
         let read_error = |source| ReadError::ReadFile { path: self.path.clone(), source };

@@ -33,11 +33,10 @@ pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;
 pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
-pub use stream::StreamError;
+pub use stream::{Reader, StreamError};
 
 use crate::mesh::Mesh;
 use crate::volume::{Geometry, Rescale, Sample, Samples, Volume};
-use std::ops::Range;
 
 /// Errors from extraction.
 #[derive(Debug, thiserror::Error)]
@@ -141,9 +140,10 @@ pub fn extract_with_progress(
     }
 }
 
-/// Extracts the isosurface of a volume read in windows of z-planes: `read(planes)` gives
-/// the samples of those planes (x fastest, then y, then z, as in a `Volume`) of a volume
-/// of `dims` samples with `geometry` and `rescale`. The mesh is the one `extract` makes of
+/// Extracts the isosurface of a volume read in windows of z-planes: `read(planes, spare)`
+/// gives the samples of those planes (x fastest, then y, then z, as in a `Volume`) of a
+/// volume of `dims` samples with `geometry` and `rescale`, into the memory of `spare` (the
+/// samples of a window already swept) if it likes. The mesh is the one `extract` makes of
 /// the whole volume, byte for byte, whatever `window_planes` is.
 ///
 /// # Errors
@@ -161,7 +161,7 @@ pub fn extract_planes<E: Send>(
     rescale: Rescale,
     options: &ExtractOptions,
     window_planes: usize,
-    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
+    read: &mut Reader<'_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
     stream::extract_windows(dims, geometry, rescale, options, window_planes, read, progress)

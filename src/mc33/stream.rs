@@ -4,8 +4,9 @@
 //!
 //! A window of cell layers needs the sample planes on both sides of each layer, so
 //! consecutive windows share one plane: it is read twice. The next window is read on a
-//! thread of its own while the pool sweeps the current one, so at most two windows of
-//! samples exist at once. What it does not do: keep the mesh out of memory (the mesh
+//! thread of its own while the pool sweeps the current one, into the memory of the window
+//! swept before (fresh pages cost as much to fault in as to fill), so at most two windows
+//! of samples exist at once. What it does not do: keep the mesh out of memory (the mesh
 //! is joined whole, as in memory), or compute normals from the field (they need samples
 //! around every vertex after the windows are gone).
 
@@ -33,16 +34,20 @@ fn planes_of(layers: &Range<usize>, pad: usize, depth: usize) -> Range<usize> {
     first..end.max(first)
 }
 
-/// Extracts the isosurface of a volume of `dims` samples read through `read`, which gives
-/// the samples of a range of z-planes (x fastest, as in a `Volume`), at most
-/// `window_planes` (two or more) at once. `progress(done, total)` counts cell layers.
+/// What reads a window: the samples of a range of z-planes (x fastest, as in a `Volume`),
+/// given the samples of a window already swept to reuse their memory, when there is one.
+pub type Reader<'a, E> = dyn FnMut(Range<usize>, Option<Samples>) -> Result<Samples, E> + Send + 'a;
+
+/// Extracts the isosurface of a volume of `dims` samples read through `read`, at most
+/// `window_planes` (two or more) planes at once. `progress(done, total)` counts cell
+/// layers.
 pub(super) fn extract_windows<E: Send>(
     dims: [usize; 3],
     geometry: &Geometry,
     rescale: Rescale,
     options: &ExtractOptions,
     window_planes: usize,
-    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
+    read: &mut Reader<'_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
     let pad = options.cap as usize;
@@ -59,8 +64,10 @@ pub(super) fn extract_windows<E: Send>(
         let mut reader = Some(read);
         let mut next = windows.first().map(|w| {
             let (r, range) = (reader.take().expect("the reader is free"), planes(w));
-            scope.spawn(move || (read_window(r, range), r))
+            scope.spawn(move || (r(range, None), r))
         });
+        // The samples of the window swept last: the next read but one goes into them.
+        let mut spare: Option<Samples> = None;
         for (k, layers) in windows.iter().enumerate() {
             let (samples, r) =
                 next.take().expect("each window is asked for").join().expect("a read never panics");
@@ -72,8 +79,8 @@ pub(super) fn extract_windows<E: Send>(
                 "a window reader gave the wrong number of samples"
             );
             if let Some(w) = windows.get(k + 1) {
-                let range = planes(w);
-                next = Some(scope.spawn(move || (read_window(r, range), r)));
+                let (range, spare) = (planes(w), spare.take());
+                next = Some(scope.spawn(move || (r(range, spare), r)));
             }
             macro_rules! sweep {
                 ($v:expr) => {{
@@ -103,17 +110,10 @@ pub(super) fn extract_windows<E: Send>(
                 Samples::F64(v) => sweep!(v),
             }
             .map_err(StreamError::TooManyVertices)?;
+            spare = Some(samples);
         }
         Ok(join.mesh)
     })
-}
-
-/// Reads one window (on the reading thread).
-fn read_window<E>(
-    read: &mut (dyn FnMut(Range<usize>) -> Result<Samples, E> + Send),
-    planes: Range<usize>,
-) -> Result<Samples, E> {
-    read(planes)
 }
 
 #[cfg(test)]

@@ -88,8 +88,8 @@ pub(crate) fn extract_streamed(
     let mut nan = 0usize;
     let mut counted = 0usize;
     let mut windows = 0usize;
-    let mut read = |z: Range<usize>| -> Result<Samples, io::ReadError> {
-        let (samples, part) = planes.read(z.clone())?;
+    let mut read = |z: Range<usize>, spare: Option<Samples>| -> Result<Samples, io::ReadError> {
+        let (samples, part) = planes.read_reusing(z.clone(), spare)?;
         windows += 1;
         range = match (range, part) {
             (Some((a, b)), Some((c, d))) => Some((a.min(c), b.max(d))),
