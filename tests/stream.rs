@@ -385,3 +385,33 @@ fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
     assert_eq!((whole.code, &whole.stderr), (streamed.code, &streamed.stderr));
     assert!(!cli.files().iter().any(|f| f.starts_with("bad") || f.ends_with(".part")), "{:?}", cli.files());
 }
+
+/// A signal during a long streamed extraction stops it at the next window: exit 130, no
+/// mesh and no temporary file, and a report that says it stopped in the extraction.
+#[test]
+fn a_streamed_extraction_stops_on_a_signal() {
+    let cli = Cli::new();
+    // 2 GiB of zeros (sparse), read in windows of 16 MiB: seconds of work.
+    std::fs::File::create(cli.path("zeros.raw")).unwrap().set_len(2048 * 2048 * 512).unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mcube"))
+        .args(["zeros.raw", "--dims", "2048,2048,512", "--dtype", "u8", "--spacing", "1,1,1", "--iso", "0.5"])
+        .args(["--allow-empty", "--stream", "--max-memory", "64M", "-o", "z.stl", "--report", "z.json"])
+        .current_dir(cli.dir.path())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    assert!(child.try_wait().unwrap().is_none(), "the run ended before the signal");
+    assert!(std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    let r = report(&cli, "z.json");
+    assert_eq!(r["error"]["kind"], "interrupted", "{r}");
+    assert_eq!(r["error"]["stage"], "extract", "{r}");
+    assert_eq!(cli.files(), ["z.json", "zeros.raw"]);
+}

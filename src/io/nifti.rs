@@ -368,7 +368,8 @@ fn layout(path: &Path, options: &NiftiOptions, whole: bool) -> Result<Layout, Re
     if frame >= frames {
         return Err(ReadError::FrameOutOfRange { path: path.to_path_buf(), frame, frames });
     }
-    if frames > 1 && options.frame_index.is_none() {
+    // Said once: a gzipped file opened for windows is read again whole, and says it then.
+    if frames > 1 && options.frame_index.is_none() && (whole || !gzipped) {
         log::warn!(
             target: super::LOG_TARGET_FRAMES,
             "{}: {} volumes in the file; meshing the first",

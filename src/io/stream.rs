@@ -226,9 +226,7 @@ impl PlaneSource {
         }
         Ok(ranged(samples))
     }
-}
 
-impl PlaneSource {
     /// Every plane read into one `Volume`: what the format's whole-volume reader gives.
     ///
     /// # Errors

@@ -2,7 +2,7 @@
 //! a `Volume`, and say what was read (`InputInfo`). The readers are in `io`; this only
 //! chooses among them and logs what it chose (the DICOM series, the stack's slices), and
 //! whether the volume is read whole or streamed (opened to be read in windows of planes:
-//! when asked, or when a raw volume does not fit the memory limit).
+//! when asked, or when a volume that can be streamed does not fit the memory limit).
 
 use super::{DicomInfo, Error, InputInfo, Observer, Settings, Unstreamed};
 use crate::io::{self, InputFormat, StackInfo};
@@ -41,8 +41,9 @@ fn load_scanned(
     }
 }
 
-/// As `load_scanned`, but a raw volume is opened to be streamed (`Source::Planes`) when
-/// `settings.stream` asks for it, or when its samples do not fit the memory limit and
+/// As `load_scanned`, but a volume that can be read in windows (raw, uncompressed NIfTI,
+/// a folder of slices) is opened to be streamed (`Source::Planes`) when `settings.stream`
+/// asks for it, or when its samples do not fit the memory limit (or one buffer's cap) and
 /// nothing else needs the whole volume; with `allow_planes` false it is always read whole.
 ///
 /// # Errors

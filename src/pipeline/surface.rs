@@ -69,7 +69,8 @@ pub(crate) fn window_planes(planes: &PlaneSource, memory_limit: u64) -> usize {
 /// range is only known then); and how it was streamed.
 ///
 /// # Errors
-/// As `extract`, and `Read` for a window that cannot be read.
+/// As `extract`; `Read` for a window that cannot be read; `Interrupted` once a stop was
+/// requested (checked before each window).
 pub(crate) fn extract_streamed(
     settings: &Settings,
     input: &Path,
@@ -88,7 +89,11 @@ pub(crate) fn extract_streamed(
     let mut nan = 0usize;
     let mut counted = 0usize;
     let mut windows = 0usize;
-    let mut read = |z: Range<usize>, spare: Option<Samples>| -> Result<Samples, io::ReadError> {
+    // A stop requested (a signal) ends the run at the next window.
+    let mut read = |z: Range<usize>, spare: Option<Samples>| -> Result<Samples, Error> {
+        if io::stop_requested() {
+            return Err(Error::Interrupted);
+        }
         let (samples, part) = planes.read_reusing(z.clone(), spare)?;
         windows += 1;
         range = match (range, part) {
@@ -115,7 +120,7 @@ pub(crate) fn extract_streamed(
         &|done, total| observer.advance(done, total),
     );
     let mesh = extracted.map_err(|e| match e {
-        mc33::StreamError::Read(e) => Error::Read(e),
+        mc33::StreamError::Read(e) => e,
         mc33::StreamError::TooManyVertices(vertices) => {
             Error::Extract(mc33::Error::TooManyVertices { vertices })
         }
