@@ -400,7 +400,11 @@ fn input_line(s: &Summary) -> String {
     let [x, y, z] = s.dims;
     let [sx, sy, sz] = s.spacing_mm;
     let streamed = match s.input.streamed {
-        Some(w) => format!(", streamed in {} windows of up to {} slices", w.windows, w.window_planes),
+        Some(w) => {
+            let windows =
+                if w.windows == 1 { "1 window".to_string() } else { format!("{} windows", w.windows) };
+            format!(", streamed in {windows} of up to {} slices", w.window_planes)
+        }
         None => String::new(),
     };
     format!(
