@@ -118,7 +118,7 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
     let cli = Cli::new();
     let dims = [37, 29, 23];
     let values = waves(dims);
-    let cases: [(&str, &str, &str, &[&str]); 7] = [
+    let cases: [(&str, &str, &str, &[&str]); 9] = [
         ("i16", "little", "0", &["--iso", "100"]),
         ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
         ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
@@ -126,6 +126,10 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
         ("f32", "little", "0", &["--iso", "10.5", "--format", "obj", "--frame", "voxel"]),
         ("f64", "big", "16", &["--iso", "-20", "--format", "stl", "--ascii"]),
         ("i16", "little", "0", &["--iso", "100", "--smooth", "5", "--decimate", "0.5"]),
+        // Above every sample: an empty mesh, though the capped sweep made none either.
+        ("i16", "little", "0", &["--iso", "5000", "--allow-empty"]),
+        // Below every sample: the capped sweep makes the box, and the empty mesh replaces it.
+        ("u8", "little", "0", &["--iso", "-5", "--allow-empty", "--frame", "ras"]),
     ];
     for (dtype, endian, header, extra) in cases {
         let name = format!("v-{dtype}-{endian}-{header}.raw");
@@ -152,6 +156,12 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
         let windows: Vec<u64> =
             reports.iter().map(|r| r["input"]["streamed"]["window_planes"].as_u64().unwrap()).collect();
         assert_eq!(windows, [2, 3, 7, 23], "{args:?}");
+        // STL without print preparation or centring goes to its file as it is made.
+        let as_made =
+            out == "mesh.stl" && !extra.iter().any(|a| ["--center", "--smooth", "--allow-empty"].contains(a));
+        for r in &reports {
+            assert_eq!(r["input"]["streamed"]["mesh_streamed"], as_made, "{args:?}");
+        }
     }
 }
 
@@ -414,4 +424,108 @@ fn a_streamed_extraction_stops_on_a_signal() {
     assert_eq!(r["error"]["kind"], "interrupted", "{r}");
     assert_eq!(r["error"]["stage"], "extract", "{r}");
     assert_eq!(cli.files(), ["z.json", "zeros.raw"]);
+}
+
+/// The mesh of `waves` streamed through `extract_planes_to` in windows of `window` planes,
+/// with defects put in chunk by chunk when `defects` (flipped, duplicated, missing and
+/// invalid triangles, vertices moved onto their neighbours): the checker, components and
+/// measures gathered from the chunks, and the whole mesh they make.
+fn gathered(
+    window: usize,
+    cap: bool,
+    defects: bool,
+) -> (mcube::mesh::check::Findings, Vec<mcube::mesh::Component>, (f64, f64), mcube::mesh::Mesh) {
+    use mcube::mesh::{Chunk, Mesh, StreamedCheck, StreamedComponents, StreamedMeasures};
+    use mcube::volume::{Geometry, Rescale, Samples};
+    let dims = [37, 29, 23];
+    let values = waves(dims);
+    let geometry = Geometry::scaled([0.7, 0.8, 1.3]);
+    let options = mcube::mc33::ExtractOptions::new().iso(650.0).cap(cap);
+    let plane = dims[0] * dims[1];
+    let mut read = |z: std::ops::Range<usize>, _: Option<Samples>| -> Result<Samples, ()> {
+        Ok(Samples::F64(values[z.start * plane..z.end * plane].to_vec()))
+    };
+    let (mut check, mut sets, mut measures) =
+        (StreamedCheck::new(), StreamedComponents::new(), StreamedMeasures::new());
+    let mut whole = Mesh::default();
+    let mut made = 0usize;
+    let mut consume = |chunk: Chunk<'_>| -> Result<(), ()> {
+        for (k, p) in chunk.new_positions().iter().enumerate() {
+            let v = chunk.new_from as usize + k;
+            // A vertex on its predecessor's position (a coincident pair in one chunk).
+            let moved = defects && v % 97 == 5 && v > chunk.base as usize;
+            whole.positions.push(if moved { whole.positions[v - 1] } else { *p });
+        }
+        let mut triangles = Vec::new();
+        for t in chunk.triangles {
+            made += 1;
+            match made % 211 {
+                _ if !defects => triangles.push(*t),
+                50 => triangles.push([t[0], t[2], t[1]]),
+                71 => triangles.extend([*t, *t]),
+                89 => {}
+                113 => triangles.push([t[0], t[0], t[1]]),
+                _ => triangles.push(*t),
+            }
+        }
+        whole.triangles.extend(&triangles);
+        let chunk = Chunk {
+            base: chunk.base,
+            positions: &whole.positions[chunk.base as usize..],
+            new_from: chunk.new_from,
+            triangles: &triangles,
+        };
+        check.add(chunk);
+        sets.add(chunk);
+        measures.add(chunk);
+        Ok(())
+    };
+    mcube::mc33::extract_planes_to(
+        dims,
+        &geometry,
+        Rescale::IDENTITY,
+        &options,
+        window,
+        &mut read,
+        &mut consume,
+        &|_, _| {},
+    )
+    .unwrap();
+    let findings = check.finish(sets.count());
+    let closed_manifold = findings.is_closed() && findings.is_manifold();
+    (findings, sets.finish(closed_manifold), measures.value(), whole)
+}
+
+#[test]
+fn checks_components_and_measures_gathered_chunk_by_chunk_are_those_of_the_whole_mesh() {
+    for defects in [false, true] {
+        for cap in [true, false] {
+            for window in [2, 3, 7, 30] {
+                let (findings, components, measures, whole) = gathered(window, cap, defects);
+                let expected = mcube::mesh::check::validate(&whole);
+                assert_eq!(findings, expected, "window {window}, cap {cap}, defects {defects}");
+                let closed_manifold = expected.is_closed() && expected.is_manifold();
+                assert!(components == mcube::mesh::components(&whole, closed_manifold), "window {window}");
+                let (area, volume) = mcube::mesh::area_and_volume(&whole);
+                assert_eq!(measures.0.to_bits(), area.to_bits());
+                assert_eq!(measures.1.to_bits(), volume.to_bits());
+                assert!(expected.components > 5, "{expected:?}");
+                if defects {
+                    // Every kind of defect put in was seen.
+                    let f = &expected;
+                    for (what, n) in [
+                        ("boundary", f.boundary_edges),
+                        ("misoriented", f.misoriented_edges),
+                        ("duplicate", f.duplicate_triangles),
+                        ("invalid", f.invalid_triangles),
+                        ("coincident", f.coincident_vertices),
+                    ] {
+                        assert!(n > 0, "no {what}: {f:?}");
+                    }
+                } else {
+                    assert_eq!(expected.is_watertight(), cap, "{expected:?}");
+                }
+            }
+        }
+    }
 }

@@ -403,7 +403,8 @@ fn input_line(s: &Summary) -> String {
         Some(w) => {
             let windows =
                 if w.windows == 1 { "1 window".to_string() } else { format!("{} windows", w.windows) };
-            format!(", streamed in {windows} of up to {} slices", w.window_planes)
+            let mesh = if w.mesh_streamed { ", the mesh written as it was made" } else { "" };
+            format!(", streamed in {windows} of up to {} slices{mesh}", w.window_planes)
         }
         None => String::new(),
     };

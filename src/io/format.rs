@@ -8,7 +8,7 @@
 //! extension rule, the vertex-normal check and the size estimates all read the list.
 
 use super::placement::Placement;
-use crate::mesh::Mesh;
+use crate::mesh::{Chunk, Mesh};
 use std::io::Write;
 
 /// One output format: what it is called, what it can hold, how it is written, and how
@@ -45,7 +45,46 @@ pub trait MeshWriter: Sync {
     /// The number of bytes `write` would write, and whether that is exact (binary formats)
     /// or measured on a sample of the values (text).
     fn estimate(&self, mesh: MeshOut<'_>, placement: &Placement) -> (u64, bool);
+
+    /// A writer for a mesh that arrives in chunks, without vertex normals, when the format
+    /// can be written so: the file is then the one `write` writes of the whole mesh, byte
+    /// for byte. `None` for formats whose vertex section must be complete before the
+    /// triangles (PLY, OBJ).
+    fn chunked(&self, _placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        None
+    }
 }
+
+/// A format's writer for a mesh that arrives in chunks (`Chunk`, in order) and is never
+/// whole in memory (see `MeshWriter::chunked`).
+pub trait ChunkWriter: Send {
+    /// Whether `finish` goes back into the file (to fill in a count), so the output must
+    /// be seekable.
+    fn seeks(&self) -> bool;
+
+    /// Writes what comes before the first triangle.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()>;
+
+    /// Writes the chunk's triangles.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    fn chunk(&mut self, chunk: Chunk<'_>, out: &mut dyn Write) -> std::io::Result<()>;
+
+    /// Writes what comes after the last triangle, and what could only be known then.
+    ///
+    /// # Errors
+    /// What `out` returns; `InvalidInput` when the format cannot hold the triangles.
+    fn finish(&mut self, out: &mut dyn WriteSeek) -> std::io::Result<()>;
+}
+
+/// An output that can seek (a file).
+pub trait WriteSeek: Write + std::io::Seek {}
+
+impl<T: Write + std::io::Seek> WriteSeek for T {}
 
 /// A handle on one output format (copyable, compared by name).
 #[derive(Clone, Copy)]

@@ -29,7 +29,7 @@ pub(crate) use text::short_number;
 mod write;
 
 pub use self::dicom::DicomOptions;
-pub use self::format::{MeshFormat, MeshOut, MeshWriter, SizeEstimate};
+pub use self::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, SizeEstimate, WriteSeek};
 pub use self::label_names::{label_file_stem, read_label_names};
 pub use self::memory::{
     available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
@@ -46,7 +46,8 @@ pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
 pub use self::stream::{open_raw_planes, open_stack_planes, PlaneSource};
 pub use self::write::{
     estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
-    write_mesh_counted, write_mesh_to, write_text_file, OutputFile, Pending, WriteProgress, FORMATS,
+    write_mesh_counted, write_mesh_to, write_text_file, ChunkedOutput, OutputFile, Pending, WriteProgress,
+    FORMATS,
 };
 pub(crate) use self::write::{resolve_links, WRITE_BUFFER_BYTES};
 pub use crate::volume::SampleType;

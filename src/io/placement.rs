@@ -191,8 +191,24 @@ impl Placement {
     /// The smallest and largest written coordinate per axis of `mesh`; `None` when it has
     /// no vertices.
     pub fn bounds(&self, mesh: &Mesh) -> Option<([f32; 3], [f32; 3])> {
-        let first = self.apply(*mesh.positions.first()?);
-        Some(mesh.positions.iter().fold((first, first), |(mut lo, mut hi), p| {
+        self.extend_bounds(None, &mesh.positions)
+    }
+
+    /// `bounds` grown by `positions` (placed), for a mesh that arrives in pieces: the
+    /// pieces in order give what `bounds` gives of the whole.
+    pub fn extend_bounds(
+        &self,
+        bounds: Option<([f32; 3], [f32; 3])>,
+        positions: &[[f32; 3]],
+    ) -> Option<([f32; 3], [f32; 3])> {
+        let start = match bounds {
+            Some(b) => b,
+            None => {
+                let first = self.apply(*positions.first()?);
+                (first, first)
+            }
+        };
+        Some(positions.iter().fold(start, |(mut lo, mut hi), p| {
             let q = self.apply(*p);
             for k in 0..3 {
                 lo[k] = lo[k].min(q[k]);

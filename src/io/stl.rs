@@ -8,11 +8,11 @@
 //! to the same f32 (Ryu, Adams 2018). Normals are recomputed from the written positions. STL has no shared
 //! vertices; PLY and OBJ keep them.
 
-use super::format::{MeshFormat, MeshOut, MeshWriter};
+use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, WriteSeek};
 use super::placement::Placement;
 use super::text::{push_floats, scaled, write_blocks};
 use crate::geom::unit_normal_f32;
-use crate::mesh::Mesh;
+use crate::mesh::{Chunk, Mesh};
 use std::io::Write;
 
 /// Binary STL.
@@ -47,6 +47,43 @@ impl MeshWriter for BinaryStl {
     }
     fn estimate(&self, m: MeshOut<'_>, _: &Placement) -> (u64, bool) {
         (84 + 50 * m.mesh.triangle_count() as u64, true)
+    }
+    fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        Some(Box::new(BinaryChunks { placement: *placement, triangles: 0 }))
+    }
+}
+
+/// Binary STL written chunk by chunk: the count is filled in at the end.
+struct BinaryChunks {
+    placement: Placement,
+    triangles: u64,
+}
+
+impl ChunkWriter for BinaryChunks {
+    fn seeks(&self) -> bool {
+        true
+    }
+    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+        out.write_all(&header(&self.placement))?;
+        out.write_all(&0u32.to_le_bytes())
+    }
+    fn chunk(&mut self, chunk: Chunk<'_>, out: &mut dyn Write) -> std::io::Result<()> {
+        self.triangles += chunk.triangles.len() as u64;
+        if self.placement.is_identity() {
+            binary_records(chunk.triangles, |i| chunk.position(i), out)
+        } else {
+            binary_records(chunk.triangles, |i| self.placement.apply(chunk.position(i)), out)
+        }
+    }
+    fn finish(&mut self, out: &mut dyn WriteSeek) -> std::io::Result<()> {
+        use std::io::SeekFrom;
+        let count = u32::try_from(self.triangles).map_err(|_| {
+            std::io::Error::new(std::io::ErrorKind::InvalidInput, "more than 4294967295 triangles")
+        })?;
+        out.seek(SeekFrom::Start(80))?;
+        out.write_all(&count.to_le_bytes())?;
+        out.seek(SeekFrom::End(0))?;
+        out.flush()
     }
 }
 
@@ -87,6 +124,30 @@ impl MeshWriter for AsciiStl {
         });
         let name = solid_name(placement).len() as u64;
         (facets + "solid \n".len() as u64 + "endsolid \n".len() as u64 + 2 * name, false)
+    }
+    fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        Some(Box::new(AsciiChunks { placement: *placement }))
+    }
+}
+
+/// ASCII STL written chunk by chunk.
+struct AsciiChunks {
+    placement: Placement,
+}
+
+impl ChunkWriter for AsciiChunks {
+    fn seeks(&self) -> bool {
+        false
+    }
+    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+        writeln!(out, "solid {}", solid_name(&self.placement))
+    }
+    fn chunk(&mut self, chunk: Chunk<'_>, out: &mut dyn Write) -> std::io::Result<()> {
+        ascii_facets(chunk.triangles, chunk.base, chunk.positions, &self.placement, out)
+    }
+    fn finish(&mut self, out: &mut dyn WriteSeek) -> std::io::Result<()> {
+        writeln!(out, "endsolid {}", solid_name(&self.placement))?;
+        out.flush()
     }
 }
 
@@ -134,10 +195,11 @@ fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> 
     out.write_all(&header(placement))?;
     out.write_all(&count.to_le_bytes())?;
     // The default placement changes nothing: skip it (bit-exact, see `is_identity`).
+    let at = |i: u32| mesh.positions[i as usize];
     if placement.is_identity() {
-        binary_records(mesh, |p| p, out)?;
+        binary_records(&mesh.triangles, at, out)?;
     } else {
-        binary_records(mesh, |p| placement.apply(p), out)?;
+        binary_records(&mesh.triangles, |i| placement.apply(at(i)), out)?;
     }
     out.flush()
 }
@@ -146,18 +208,18 @@ fn write_binary_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> 
 /// each block straight to the file or stream instead of copying it first.
 const BLOCK_TRIANGLES: usize = super::WRITE_BUFFER_BYTES / 50 + 1;
 
-/// The 50-byte records of every triangle, positions mapped by `place`, in blocks of
-/// `BLOCK_TRIANGLES`.
+/// The 50-byte records of `triangles`, each corner written where `corner` puts it, in
+/// blocks of `BLOCK_TRIANGLES`.
 fn binary_records(
-    mesh: &Mesh,
-    place: impl Fn([f32; 3]) -> [f32; 3],
+    triangles: &[[u32; 3]],
+    corner: impl Fn(u32) -> [f32; 3],
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
-    let mut block = Vec::with_capacity(50 * BLOCK_TRIANGLES);
-    for chunk in mesh.triangles.chunks(BLOCK_TRIANGLES) {
+    let mut block = Vec::with_capacity(50 * BLOCK_TRIANGLES.min(triangles.len()));
+    for chunk in triangles.chunks(BLOCK_TRIANGLES) {
         block.clear();
         for t in chunk {
-            let [a, b, c] = t.map(|i| place(mesh.positions[i as usize]));
+            let [a, b, c] = t.map(&corner);
             let n = unit_normal_f32(a, b, c);
             let values = [n[0], n[1], n[2], a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2]];
             let mut record = [0u8; 50];
@@ -171,7 +233,7 @@ fn binary_records(
     Ok(())
 }
 
-/// Every vertex's coordinates as text ("x y z"), formatted once, in parallel blocks.
+/// The coordinates of vertices as text ("x y z"), formatted once, in parallel blocks.
 struct VertexText {
     /// Per block of `BLOCK` vertices: the text and the end offset of each vertex in it.
     blocks: Vec<(Vec<u8>, Vec<u32>)>,
@@ -180,10 +242,9 @@ struct VertexText {
 impl VertexText {
     const BLOCK: usize = 1 << 14;
 
-    fn new(mesh: &Mesh, placement: &Placement) -> VertexText {
+    fn new(positions: &[[f32; 3]], placement: &Placement) -> VertexText {
         use rayon::prelude::*;
-        let blocks = mesh
-            .positions
+        let blocks = positions
             .par_chunks(Self::BLOCK)
             .map(|chunk| {
                 let mut text = Vec::with_capacity(chunk.len() * 32);
@@ -218,14 +279,25 @@ impl VertexText {
 fn write_ascii_stl(mesh: &Mesh, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let name = solid_name(placement);
     writeln!(out, "solid {name}")?;
-    // Each vertex appears in about six triangles: format its coordinates once.
-    let vertices = VertexText::new(mesh, placement);
-    write_blocks(&mesh.triangles, 8192, out, |_, chunk, text| {
-        for t in chunk {
-            let [a, b, c] = t.map(|i| placement.apply(mesh.positions[i as usize]));
-            push_facet(text, unit_normal_f32(a, b, c), t.iter().map(|&i| vertices.get(i as usize)));
-        }
-    })?;
+    ascii_facets(&mesh.triangles, 0, &mesh.positions, placement, out)?;
     writeln!(out, "endsolid {name}")?;
     out.flush()
+}
+
+/// The facets of `triangles`, whose corners are vertices `first..` with `positions`.
+fn ascii_facets(
+    triangles: &[[u32; 3]],
+    first: u32,
+    positions: &[[f32; 3]],
+    placement: &Placement,
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    // Each vertex appears in about six triangles: format its coordinates once.
+    let vertices = VertexText::new(positions, placement);
+    write_blocks(triangles, 8192, out, |_, chunk, text| {
+        for t in chunk {
+            let [a, b, c] = t.map(|i| placement.apply(positions[(i - first) as usize]));
+            push_facet(text, unit_normal_f32(a, b, c), t.iter().map(|&i| vertices.get((i - first) as usize)));
+        }
+    })
 }

@@ -417,6 +417,143 @@ impl OutputFile {
     }
 }
 
+/// A mesh file written as the mesh is made (`MeshWriter::chunked`): started before the
+/// first chunk, given each chunk in order, finished into a `Pending` like any other.
+pub struct ChunkedOutput {
+    writer: Box<dyn super::format::ChunkWriter>,
+    out: Positioned<std::io::BufWriter<std::fs::File>>,
+    target: PathBuf,
+    temp: Option<TempFile>,
+    format: MeshFormat,
+    triangles: u64,
+}
+
+impl ChunkedOutput {
+    /// Whether `format` can be written chunk by chunk into `file`: it has a chunk writer,
+    /// and the file can seek when the writer needs to (a regular file or a character
+    /// device such as /dev/null; not a pipe).
+    pub fn fits(format: MeshFormat, file: &OutputFile) -> bool {
+        let Some(writer) = format.writer().chunked(&Placement::new(super::Frame::Lps)) else {
+            return false;
+        };
+        if !writer.seeks() || !file.special {
+            return true;
+        }
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::FileTypeExt;
+            std::fs::metadata(&file.target).is_ok_and(|m| m.file_type().is_char_device())
+        }
+        #[cfg(not(unix))]
+        false
+    }
+
+    /// Opens `file`'s temporary file (or the special file) and writes what comes before the
+    /// first triangle.
+    ///
+    /// # Errors
+    /// `CreateFile`, `WriteFile`; `WriteFile` with `InvalidInput` when `format` has no
+    /// chunk writer (`fits` says).
+    pub fn start(file: OutputFile, format: MeshFormat, placement: &Placement) -> Result<Self, WriteError> {
+        let OutputFile { target, special } = file;
+        let write_error = |source| WriteError::WriteFile { path: target.clone(), source };
+        let writer = format.writer().chunked(placement).ok_or_else(|| {
+            let what = format!("{} cannot be written as the mesh is made", format.name());
+            write_error(std::io::Error::new(std::io::ErrorKind::InvalidInput, what))
+        })?;
+        let (file, temp) = if special {
+            (std::fs::OpenOptions::new().write(true).open(&target).map_err(write_error)?, None)
+        } else {
+            let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let (temp, file) = TempFile::create(&target).map_err(|source| WriteError::CreateFile {
+                path: target.clone(),
+                dir: dir.to_path_buf(),
+                source,
+            })?;
+            (file, Some(temp))
+        };
+        let out =
+            Positioned { inner: std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file), at: 0, len: 0 };
+        let mut output = ChunkedOutput { writer, out, target, temp, format, triangles: 0 };
+        output.writer.begin(&mut output.out).map_err(|e| output.error(e))?;
+        Ok(output)
+    }
+
+    fn error(&self, source: std::io::Error) -> WriteError {
+        WriteError::WriteFile { path: self.target.clone(), source }
+    }
+
+    /// Writes `chunk`'s triangles.
+    ///
+    /// # Errors
+    /// `WriteFile` (also once a stop was requested); `TooManyTriangles` when the format
+    /// cannot hold the triangles so far.
+    pub fn chunk(&mut self, chunk: crate::mesh::Chunk<'_>) -> Result<(), WriteError> {
+        if stop_requested() {
+            return Err(self.error(stopped()));
+        }
+        self.triangles += chunk.triangles.len() as u64;
+        if self.triangles > self.format.max_triangles() {
+            return Err(WriteError::TooManyTriangles {
+                path: self.target.clone(),
+                triangles: self.triangles as usize,
+                format: self.format.name(),
+            });
+        }
+        let ChunkedOutput { writer, out, .. } = self;
+        writer.chunk(chunk, out).map_err(|e| self.error(e))
+    }
+
+    /// Ends the file and makes its data reach the disk; it goes into place when committed.
+    ///
+    /// # Errors
+    /// `WriteFile`.
+    pub fn finish(mut self) -> Result<Pending, WriteError> {
+        let ChunkedOutput { writer, out, .. } = &mut self;
+        writer.finish(out).map_err(|e| self.error(e))?;
+        let ChunkedOutput { out, target, temp, .. } = self;
+        let write_error = |source| WriteError::WriteFile { path: target.clone(), source };
+        let bytes = out.len;
+        let file = out.inner.into_inner().map_err(|e| write_error(e.into_error()))?;
+        if temp.is_some() {
+            file.sync_data().map_err(write_error)?;
+        }
+        Ok(Pending { target, temp, bytes })
+    }
+}
+
+/// A seekable output that knows its own position and length, whatever the file below
+/// says (a character device reports 0).
+struct Positioned<W> {
+    inner: W,
+    at: u64,
+    len: u64,
+}
+
+impl<W: Write> Write for Positioned<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.at += n as u64;
+        self.len = self.len.max(self.at);
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl<W: std::io::Seek> std::io::Seek for Positioned<W> {
+    fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+        self.inner.seek(to)?;
+        self.at = match to {
+            std::io::SeekFrom::Start(x) => x,
+            std::io::SeekFrom::End(d) => self.len.saturating_add_signed(d),
+            std::io::SeekFrom::Current(d) => self.at.saturating_add_signed(d),
+        };
+        Ok(self.at)
+    }
+}
+
 /// A file written completely, not yet in place: `commit` renames it to its target; dropping
 /// it removes it (a device or pipe output was written directly and stays written).
 pub struct Pending {

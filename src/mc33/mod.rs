@@ -33,7 +33,7 @@ pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;
 pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
-pub use stream::{Reader, StreamError};
+pub use stream::{Consumer, Reader, StreamError};
 
 use crate::mesh::Mesh;
 use crate::volume::{Geometry, Rescale, Sample, Samples, Volume};
@@ -164,7 +164,34 @@ pub fn extract_planes<E: Send>(
     read: &mut Reader<'_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
-    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, progress)
+    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, None, progress)
+}
+
+/// `extract_planes` without keeping the mesh: after each window, `consume` gets the
+/// triangles it added and the vertices they refer to (a `Chunk`); the chunks, in order,
+/// make the mesh `extract` makes, byte for byte. Returns the vertex and triangle counts.
+///
+/// # Errors
+/// As `extract_planes`; `StreamError::Consume` with the first error of `consume`.
+///
+/// # Cost
+/// As `extract_planes`, with two windows of the mesh in memory instead of all of it.
+///
+/// # Panics
+/// As `extract_planes`.
+#[allow(clippy::too_many_arguments)]
+pub fn extract_planes_to<E: Send>(
+    dims: [usize; 3],
+    geometry: &Geometry,
+    rescale: Rescale,
+    options: &ExtractOptions,
+    window_planes: usize,
+    read: &mut Reader<'_, E>,
+    consume: &mut Consumer<'_, E>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(), StreamError<E>> {
+    let extract = stream::extract_windows;
+    extract(dims, geometry, rescale, options, window_planes, read, Some(consume), progress).map(drop)
 }
 
 fn run<T: Sample>(

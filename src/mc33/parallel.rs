@@ -8,7 +8,7 @@
 //! one window's worth of mesh exists twice in memory.
 
 use super::slab::{sweep, Grid, Scratch, SlabMesh, BOTTOM};
-use crate::mesh::Mesh;
+use crate::mesh::{Chunk, Mesh};
 use crate::volume::Sample;
 use rayon::prelude::*;
 use std::ops::Range;
@@ -44,7 +44,13 @@ pub(super) fn slabs_of(layers: Range<usize>, threads: usize) -> Vec<Range<usize>
 
 /// The mesh joined so far, and what the next slabs need from it.
 pub(super) struct Join<'p> {
+    /// The vertices from global id `base` on, and the triangles since the last `drain`
+    /// (all of them when it is never called).
     pub(super) mesh: Mesh,
+    /// Global id of `mesh.positions[0]`.
+    base: u32,
+    /// Global id of the first vertex added since the last `drain`.
+    new_from: u32,
     /// Global id of the first crossing on the top plane of the previous slab.
     previous_top: u32,
     /// Vertices and triangles per layer so far, to size the next slabs' buffers.
@@ -59,6 +65,8 @@ impl<'p> Join<'p> {
     pub(super) fn new(layer_count: usize, progress: &'p (dyn Fn(usize, usize) + Sync)) -> Self {
         Join {
             mesh: Mesh::default(),
+            base: 0,
+            new_from: 0,
             previous_top: 0,
             per_layer: (0.0, 0.0),
             layers_done: 0,
@@ -104,7 +112,7 @@ impl<'p> Join<'p> {
         // Offsets of each part; then the ids are rewritten in parallel and copied in order.
         let mesh = &mut self.mesh;
         let mut offsets = Vec::with_capacity(parts.len());
-        let mut offset = mesh.positions.len() as u64;
+        let mut offset = u64::from(self.base) + mesh.positions.len() as u64;
         for part in &parts {
             offsets.push((offset as u32, self.previous_top));
             self.previous_top = (offset + u64::from(part.top_first)) as u32;
@@ -114,7 +122,7 @@ impl<'p> Join<'p> {
             }
         }
         for (mut part, &(offset, bottom)) in parts.into_iter().zip(&offsets) {
-            if mesh.positions.is_empty() && mesh.triangles.is_empty() {
+            if offset == 0 && mesh.positions.is_empty() && mesh.triangles.is_empty() {
                 // The first part has offset 0 and no bottom references: keep its buffers.
                 debug_assert_eq!(offset, 0);
                 mesh.positions = std::mem::take(&mut part.positions);
@@ -130,6 +138,25 @@ impl<'p> Join<'p> {
             );
             mesh.positions.par_extend(part.positions.par_iter().with_min_len(1 << 14).copied());
         }
+        Ok(())
+    }
+
+    /// Hands what the windows since the last call added to `consume` (with the vertices
+    /// added by the call before, which only now have all their triangles), then forgets
+    /// the triangles and every vertex but those just added: the next window's triangles
+    /// refer to none older.
+    pub(super) fn drain<E>(&mut self, consume: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>) -> Result<(), E> {
+        let end = self.base + self.mesh.positions.len() as u32;
+        consume(Chunk {
+            base: self.base,
+            positions: &self.mesh.positions,
+            new_from: self.new_from,
+            triangles: &self.mesh.triangles,
+        })?;
+        self.mesh.positions.drain(..(self.new_from - self.base) as usize);
+        self.mesh.triangles.clear();
+        self.base = self.new_from;
+        self.new_from = end;
         Ok(())
     }
 }

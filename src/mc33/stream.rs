@@ -6,14 +6,15 @@
 //! consecutive windows share one plane: it is read twice. The next window is read on a
 //! thread of its own while the pool sweeps the current one, into the memory of the window
 //! swept before (fresh pages cost as much to fault in as to fill), so at most two windows
-//! of samples exist at once. What it does not do: keep the mesh out of memory (the mesh
-//! is joined whole, as in memory), or compute normals from the field (they need samples
-//! around every vertex after the windows are gone).
+//! of samples exist at once. The mesh is either joined whole, as in memory, or handed out
+//! window by window (`Chunk`) and forgotten, so that only two windows of it exist at once.
+//! What it does not do: compute normals from the field (they need samples around every
+//! vertex after the windows are gone).
 
 use super::parallel::{slabs_of, Join};
 use super::slab::Grid;
 use super::{ExtractOptions, Space};
-use crate::mesh::Mesh;
+use crate::mesh::{Chunk, Mesh};
 use crate::volume::{Geometry, Rescale, Samples};
 use std::ops::Range;
 
@@ -22,6 +23,8 @@ use std::ops::Range;
 pub enum StreamError<E> {
     /// Reading a window failed.
     Read(E),
+    /// The consumer of the mesh's chunks failed.
+    Consume(E),
     /// The mesh outgrew 32-bit vertex indices (the vertex count reached).
     TooManyVertices(u64),
 }
@@ -38,9 +41,14 @@ fn planes_of(layers: &Range<usize>, pad: usize, depth: usize) -> Range<usize> {
 /// given the samples of a window already swept to reuse their memory, when there is one.
 pub type Reader<'a, E> = dyn FnMut(Range<usize>, Option<Samples>) -> Result<Samples, E> + Send + 'a;
 
+/// What takes the mesh chunk by chunk, when it is not kept whole.
+pub type Consumer<'a, E> = dyn FnMut(Chunk<'_>) -> Result<(), E> + 'a;
+
 /// Extracts the isosurface of a volume of `dims` samples read through `read`, at most
 /// `window_planes` (two or more) planes at once. `progress(done, total)` counts cell
-/// layers.
+/// layers. With `consume`, each window's part of the mesh goes to it once joined, and the
+/// mesh returned holds only the last window's vertices; without, the whole mesh.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn extract_windows<E: Send>(
     dims: [usize; 3],
     geometry: &Geometry,
@@ -48,6 +56,7 @@ pub(super) fn extract_windows<E: Send>(
     options: &ExtractOptions,
     window_planes: usize,
     read: &mut Reader<'_, E>,
+    mut consume: Option<&mut Consumer<'_, E>>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
     let pad = options.cap as usize;
@@ -111,6 +120,9 @@ pub(super) fn extract_windows<E: Send>(
             }
             .map_err(StreamError::TooManyVertices)?;
             spare = Some(samples);
+            if let Some(consume) = consume.as_mut() {
+                join.drain(*consume).map_err(StreamError::Consume)?;
+            }
         }
         Ok(join.mesh)
     })

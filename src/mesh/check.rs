@@ -104,7 +104,7 @@ pub(crate) fn zero_area(positions: &[[f32; 3]], t: &[u32; 3]) -> bool {
 }
 
 /// An index into the links: u32 while three per triangle fit, else u64.
-trait LinkIndex: Copy + Send + Sync + Default {
+pub(super) trait LinkIndex: Copy + Send + Sync + Default {
     fn of(i: usize) -> Self;
     fn get(self) -> usize;
 }
@@ -131,9 +131,10 @@ impl LinkIndex for u64 {
     }
 }
 
-/// The triangles around each vertex in compressed rows: for vertex v,
-/// `first[v]..first[v + 1]` in `triangles` holds the index of every valid triangle that
-/// has v as a corner (in decreasing order). `around` turns a row into the vertex's link.
+/// The triangles around each vertex of a range `lo..lo + n` in compressed rows: for vertex
+/// `lo + v`, `first[v]..first[v + 1]` in `triangles` holds the index of every valid
+/// triangle that has it as a corner (in decreasing order). `around` turns a row into the
+/// vertex's link.
 ///
 /// Built in parallel without atomics: each worker owns a contiguous range of vertices (so
 /// a contiguous part of `first` and of `triangles`) and reads every triangle, keeping the
@@ -143,20 +144,22 @@ impl LinkIndex for u64 {
 /// other corners, and are filled from the end of each row so `first` needs no copy: 4
 /// bytes per corner and per vertex instead of 8 and 12, the fresh memory whose page faults
 /// cost as much as the work (docs/benchmarks.md, "third steps").
-struct Links<I> {
+pub(super) struct Links<I> {
+    lo: u32,
     first: Vec<I>,
     triangles: Vec<I>,
 }
 
 impl<I: LinkIndex> Links<I> {
-    fn new(vertex_count: usize, triangles: &[[u32; 3]], valid: Valid<'_>) -> Self {
+    /// The links of vertices `lo..lo + vertex_count`; corners outside are ignored.
+    pub(super) fn new(lo: u32, vertex_count: usize, triangles: &[[u32; 3]], valid: Valid<'_>) -> Self {
         use rayon::prelude::*;
         let parts = rayon::current_num_threads().clamp(1, 64);
         let bounds: Vec<usize> = (0..=parts).map(|k| vertex_count * k / parts).collect();
         // Degrees, each part counting its own vertices.
         let mut first = vec![I::default(); vertex_count + 1];
         split_by(&mut first[..vertex_count], &bounds).into_par_iter().enumerate().for_each(|(k, own)| {
-            let lo = bounds[k];
+            let lo = lo as usize + bounds[k];
             for (_, t) in valid.triangles(triangles) {
                 for &v in t {
                     if let Some(d) = (v as usize).checked_sub(lo).and_then(|i| own.get_mut(i)) {
@@ -178,7 +181,7 @@ impl<I: LinkIndex> Links<I> {
         let firsts = split_by(&mut first[..vertex_count], &bounds);
         let row_parts = split_by(&mut rows, &row_bounds);
         firsts.into_par_iter().zip(row_parts).enumerate().for_each(|(k, (ends, own))| {
-            let (lo, base) = (bounds[k], row_bounds[k]);
+            let (lo, base) = (lo as usize + bounds[k], row_bounds[k]);
             for (i, t) in valid.triangles(triangles) {
                 for &v in t {
                     if let Some(end) = (v as usize).checked_sub(lo).and_then(|j| ends.get_mut(j)) {
@@ -189,15 +192,15 @@ impl<I: LinkIndex> Links<I> {
                 }
             }
         });
-        Links { first, triangles: rows }
+        Links { lo, first, triangles: rows }
     }
 
-    /// Vertex v's link (for each triangle around it, its other two corners in winding
-    /// order: the edge opposite v), copied into `out`.
-    fn around(&self, v: usize, triangles: &[[u32; 3]], out: &mut Vec<[u32; 2]>) {
+    /// The link of vertex `lo + k` (for each triangle around it, its other two corners in
+    /// winding order: the edge opposite it), copied into `out`.
+    fn around(&self, k: usize, triangles: &[[u32; 3]], out: &mut Vec<[u32; 2]>) {
         out.clear();
-        let row = &self.triangles[self.first[v].get()..self.first[v + 1].get()];
-        let v = v as u32;
+        let row = &self.triangles[self.first[k].get()..self.first[k + 1].get()];
+        let v = self.lo + k as u32;
         out.extend(row.iter().map(|&i| {
             let [a, b, c] = triangles[i.get()];
             if a == v {
@@ -214,7 +217,7 @@ impl<I: LinkIndex> Links<I> {
 /// Which triangles have valid indices: all of them (the common case, with nothing
 /// stored), or those marked.
 #[derive(Clone, Copy)]
-struct Valid<'a>(Option<&'a [bool]>);
+pub(super) struct Valid<'a>(pub(super) Option<&'a [bool]>);
 
 impl<'a> Valid<'a> {
     /// The valid triangles with their indices.
@@ -239,7 +242,7 @@ fn split_by<'a, T>(mut items: &'a mut [T], bounds: &[usize]) -> Vec<&'a mut [T]>
 
 /// Counts gathered vertex by vertex; each edge is judged at its smaller endpoint.
 #[derive(Debug, Default, PartialEq)]
-struct LocalCounts {
+pub(super) struct LocalCounts {
     edges: usize,
     boundary: usize,
     non_manifold: usize,
@@ -250,7 +253,7 @@ struct LocalCounts {
 }
 
 impl LocalCounts {
-    fn add(mut self, o: LocalCounts) -> LocalCounts {
+    pub(super) fn add(mut self, o: LocalCounts) -> LocalCounts {
         self.edges += o.edges;
         self.boundary += o.boundary;
         self.non_manifold += o.non_manifold;
@@ -410,31 +413,45 @@ pub fn validate(mesh: &Mesh) -> Findings {
     let (counts, (roots, coincident)) = rayon::join(
         || {
             if 3 * triangles.len() <= u32::MAX as usize {
-                vertex_counts(&Links::<u32>::new(n, triangles, valid), triangles)
+                vertex_counts(&Links::<u32>::new(0, n, triangles, valid), triangles)
             } else {
-                vertex_counts(&Links::<u64>::new(n, triangles, valid), triangles)
+                vertex_counts(&Links::<u64>::new(0, n, triangles, valid), triangles)
             }
         },
         || rayon::join(|| component_roots(n, triangles, valid), || coincident_vertices(mesh)),
     );
-    findings.edge_count = counts.edges;
-    findings.boundary_edges = counts.boundary;
-    findings.non_manifold_edges = counts.non_manifold;
-    findings.misoriented_edges = counts.misoriented;
-    findings.non_manifold_vertices = counts.bad_fans;
-    findings.duplicate_triangles = counts.duplicates;
-    findings.unused_vertices = counts.unused;
-    findings.components = roots - findings.unused_vertices;
-    let face_count = triangles.len() - findings.invalid_triangles;
-    let used_count = n - findings.unused_vertices;
-    findings.euler_characteristic = used_count as i64 - findings.edge_count as i64 + face_count as i64;
     findings.coincident_vertices = coincident;
+    findings.add_counts(&counts, roots - counts.unused, n, triangles.len());
     findings
+}
+
+impl Findings {
+    /// Fills in what the vertex-by-vertex counts and the component count give, for a mesh
+    /// of `vertices` and `triangles` whose invalid triangles are already counted.
+    pub(super) fn add_counts(
+        &mut self,
+        counts: &LocalCounts,
+        components: usize,
+        vertices: usize,
+        triangles: usize,
+    ) {
+        self.edge_count = counts.edges;
+        self.boundary_edges = counts.boundary;
+        self.non_manifold_edges = counts.non_manifold;
+        self.misoriented_edges = counts.misoriented;
+        self.non_manifold_vertices = counts.bad_fans;
+        self.duplicate_triangles = counts.duplicates;
+        self.unused_vertices = counts.unused;
+        self.components = components;
+        let face_count = triangles - self.invalid_triangles;
+        let used_count = vertices - self.unused_vertices;
+        self.euler_characteristic = used_count as i64 - self.edge_count as i64 + face_count as i64;
+    }
 }
 
 /// The counts of `check_vertex` over every vertex, in blocks of vertices with one scratch
 /// per worker, so no state moves per vertex.
-fn vertex_counts<I: LinkIndex>(links: &Links<I>, triangles: &[[u32; 3]]) -> LocalCounts {
+pub(super) fn vertex_counts<I: LinkIndex>(links: &Links<I>, triangles: &[[u32; 3]]) -> LocalCounts {
     use rayon::prelude::*;
     const BLOCK: usize = 4096;
     let n = links.first.len() - 1;
@@ -445,7 +462,7 @@ fn vertex_counts<I: LinkIndex>(links: &Links<I>, triangles: &[[u32; 3]]) -> Loca
             let mut link = std::mem::take(&mut scratch.link);
             for v in block * BLOCK..n.min((block + 1) * BLOCK) {
                 links.around(v, triangles, &mut link);
-                check_vertex(v as u32, &link, scratch, &mut counts);
+                check_vertex(links.lo + v as u32, &link, scratch, &mut counts);
             }
             scratch.link = link;
             counts
@@ -488,7 +505,7 @@ pub(crate) fn coincident(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
 ///
 /// Sorts 64-bit hashes of the positions; only vertices whose hash repeats are compared
 /// exactly.
-fn suspects(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
+pub(super) fn suspects(positions: &[[f32; 3]]) -> Vec<([u32; 3], u32)> {
     use rayon::prelude::*;
     let key = |p: &[f32; 3]| p.map(f32::to_bits);
     let hash = |p: &[f32; 3]| {

@@ -5,7 +5,7 @@
 //! of the positions (mm^2 and mm^3 for a patient-space mesh). Both sums run in parallel over
 //! fixed-size chunks added in order, so the result does not depend on the thread count.
 
-use super::Mesh;
+use super::{Chunk, Mesh};
 use crate::geom::{cross, dot, sub};
 use rayon::prelude::*;
 
@@ -18,7 +18,18 @@ fn corners(mesh: &Mesh, t: &[u32; 3]) -> [[f64; 3]; 3] {
 /// Area and signed volume contributions of one triangle (volume against origin `o`).
 #[inline]
 pub(super) fn triangle_measures(mesh: &Mesh, t: &[u32; 3], o: [f64; 3]) -> (f64, f64) {
-    let [a, b, c] = corners(mesh, t).map(|p| sub(p, o));
+    measures_of(corners(mesh, t), o)
+}
+
+/// `triangle_measures` of the triangle with corners `p`.
+#[inline]
+pub(super) fn corner_measures(p: [[f32; 3]; 3], o: [f64; 3]) -> (f64, f64) {
+    measures_of(p.map(|c| c.map(f64::from)), o)
+}
+
+#[inline]
+fn measures_of(p: [[f64; 3]; 3], o: [f64; 3]) -> (f64, f64) {
+    let [a, b, c] = p.map(|p| sub(p, o));
     let n = cross(sub(b, a), sub(c, a));
     (0.5 * dot(n, n).sqrt(), dot(a, cross(b, c)) / 6.0)
 }
@@ -46,6 +57,49 @@ pub fn area_and_volume(mesh: &Mesh) -> (f64, f64) {
         })
         .collect();
     partial.iter().fold((0.0, 0.0), |(a, v), p| (a + p.0, v + p.1))
+}
+
+/// `area_and_volume` of a mesh that arrives in chunks (`Chunk`, in order), to the bit: the
+/// same blocks of triangles summed in the same order.
+#[derive(Clone, Debug, Default)]
+pub struct StreamedMeasures {
+    origin: Option<[f64; 3]>,
+    /// The sums of the block being filled, and how many triangles it has.
+    block: (f64, f64),
+    in_block: usize,
+    total: (f64, f64),
+}
+
+impl StreamedMeasures {
+    /// Nothing yet.
+    pub fn new() -> StreamedMeasures {
+        StreamedMeasures::default()
+    }
+
+    /// Adds `chunk`'s triangles.
+    pub fn add(&mut self, chunk: Chunk<'_>) {
+        if self.origin.is_none() && chunk.base == 0 {
+            self.origin = chunk.positions.first().map(|p| p.map(f64::from));
+        }
+        let o = self.origin.unwrap_or([0.0; 3]);
+        for t in chunk.triangles {
+            if self.in_block == CHUNK {
+                self.total = (self.total.0 + self.block.0, self.total.1 + self.block.1);
+                (self.block, self.in_block) = ((0.0, 0.0), 0);
+            }
+            let (a, v) = corner_measures(t.map(|i| chunk.position(i)), o);
+            self.block = (self.block.0 + a, self.block.1 + v);
+            self.in_block += 1;
+        }
+    }
+
+    /// Surface area and signed enclosed volume of the triangles so far.
+    pub fn value(&self) -> (f64, f64) {
+        if self.in_block == 0 {
+            return self.total;
+        }
+        (self.total.0 + self.block.0, self.total.1 + self.block.1)
+    }
 }
 
 /// Total triangle area.

@@ -7,6 +7,7 @@
 
 mod adjacency;
 pub mod check;
+mod check_stream;
 mod components;
 mod decimate;
 mod distance;
@@ -16,13 +17,15 @@ mod normals;
 mod select;
 mod shared_sets;
 mod smooth;
+mod sum;
 mod union_find;
 
 pub use adjacency::Adjacency;
-pub use components::{components, label_components, Component, Labels};
+pub use check_stream::StreamedCheck;
+pub use components::{components, label_components, Component, Labels, Streamed as StreamedComponents};
 pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
-pub use measure::{area_and_volume, enclosed_volume, surface_area};
+pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::area_weighted_normals;
 pub use select::{select_components, SelectOptions, Selected, Verdict};
 pub use smooth::{
@@ -38,6 +41,41 @@ pub struct Mesh {
     /// Triangles as indices into `positions`, wound counter-clockwise seen from outside
     /// (the normal `(p1 - p0) x (p2 - p0)` points out of the object).
     pub triangles: Vec<[u32; 3]>,
+}
+
+/// A piece of a mesh made in order (a streamed extraction hands them out window by
+/// window): the triangles added since the last chunk, and the vertices they can refer to.
+/// Vertex ids are global. The vertices from `new_from` on are new; those from `base` to
+/// `new_from` came with the chunk before and are repeated because their last triangles
+/// are in this one. No triangle of a later chunk refers to a vertex below `new_from`.
+#[derive(Clone, Copy, Debug)]
+pub struct Chunk<'a> {
+    /// Global id of `positions[0]`.
+    pub base: u32,
+    /// The positions of vertices `base..base + positions.len()`.
+    pub positions: &'a [[f32; 3]],
+    /// Global id of the first new vertex.
+    pub new_from: u32,
+    /// The new triangles, in order, as global vertex ids (all at least `base`).
+    pub triangles: &'a [[u32; 3]],
+}
+
+impl Chunk<'_> {
+    /// The position of global vertex `v` (which the chunk must hold).
+    #[inline]
+    pub fn position(&self, v: u32) -> [f32; 3] {
+        self.positions[(v - self.base) as usize]
+    }
+
+    /// The new vertices' positions.
+    pub fn new_positions(&self) -> &[[f32; 3]] {
+        &self.positions[(self.new_from - self.base) as usize..]
+    }
+
+    /// Global id one past the last vertex.
+    pub fn end(&self) -> u32 {
+        self.base + self.positions.len() as u32
+    }
 }
 
 impl Mesh {

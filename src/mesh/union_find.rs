@@ -39,6 +39,34 @@ impl UnionFind {
         }
     }
 
+    /// Adds singletons up to `n` ids (none when there are that many already).
+    pub(crate) fn grow(&mut self, n: usize) {
+        let len = self.parent.len();
+        self.parent.extend(len as u32..n.max(len) as u32);
+    }
+
+    /// Joins the sets of `a` and `b`: the root kept and the root that joined it, or `None`
+    /// when they were one set.
+    pub(crate) fn union_roots(&mut self, a: u32, b: u32) -> Option<(u32, u32)> {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra == rb {
+            return None;
+        }
+        let (kept, gone) = (ra.min(rb), ra.max(rb));
+        self.parent[gone as usize] = kept;
+        Some((kept, gone))
+    }
+
+    /// Points `v` straight at `root`, which must be the root of its set.
+    pub(crate) fn set_parent(&mut self, v: u32, root: u32) {
+        self.parent[v as usize] = root;
+    }
+
+    /// Each id's parent (its root once `find` or `set_parent` made it so).
+    pub(crate) fn parents(&self) -> &[u32] {
+        &self.parent
+    }
+
     /// How many sets there are.
     pub(crate) fn set_count(&mut self) -> usize {
         (0..self.parent.len() as u32).filter(|&v| self.find(v) == v).count()

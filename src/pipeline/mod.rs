@@ -22,6 +22,7 @@ pub mod report;
 mod run;
 mod settings;
 mod status;
+mod streamed;
 mod surface;
 
 pub use check::{check_and_write, Destination};

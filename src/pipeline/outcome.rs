@@ -273,6 +273,9 @@ pub struct Streamed {
     pub window_planes: usize,
     /// Windows read.
     pub windows: usize,
+    /// Whether the mesh went to the output (checked and measured) window by window as it
+    /// was made, instead of being held whole.
+    pub mesh_streamed: bool,
 }
 
 /// The DICOM series read and the rest of the folder.

@@ -72,7 +72,11 @@ fn input_json(input: &InputInfo) -> Value {
             "skipped": s.skipped,
             "spacing_source": s.spacing_source,
         })),
-        "streamed": input.streamed.map(|s| json!({ "window_planes": s.window_planes, "windows": s.windows })),
+        "streamed": input.streamed.map(|s| json!({
+            "window_planes": s.window_planes,
+            "windows": s.windows,
+            "mesh_streamed": s.mesh_streamed,
+        })),
     })
 }
 

@@ -13,7 +13,7 @@ use super::load::Source;
 use super::report::{self, OutputInfo};
 use super::{
     check, extract, labels, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
-    Outcome, Output, Refusal, Settings, StageRecord, Summary, Target,
+    Outcome, Output, Refusal, Settings, StageRecord, Streamed, Summary, Target,
 };
 use crate::io::{self, Placement};
 use crate::mesh::{self, Mesh};
@@ -155,20 +155,22 @@ fn body(
         Source::Planes(planes) => {
             known.volume = Some((planes.dims(), planes.sample_type().name(), planes.geometry().spacing_mm()));
             stop()?;
-            mesh_streamed(settings, planes, info, sink, observer, known)?
+            mesh_streamed(settings, planes, info, sink, observer, known, with_report)?
         }
     };
     outcome.summary.timings.load = load_time;
     if !with_report {
         return Ok(Done { outcome: Outcome::Mesh(outcome), doc: serde_json::Value::Null, mesh: pending });
     }
-    // Measured here, only for the report: the command's summary line needs neither.
-    let summary = &mut outcome.summary;
-    let placement = Placement::offset(settings.frame, summary.center_offset.unwrap_or([0.0; 3]));
-    summary.bounding_box = placement.bounds(&mesh);
-    let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
-    summary.components = mesh::components(&mesh, closed_manifold);
-    drop(mesh);
+    // Measured here, only for the report: the command's summary line needs neither (a
+    // mesh streamed to its file was measured as it went).
+    if let Some(mesh) = mesh {
+        let summary = &mut outcome.summary;
+        let placement = Placement::offset(settings.frame, summary.center_offset.unwrap_or([0.0; 3]));
+        summary.bounding_box = placement.bounds(&mesh);
+        let closed_manifold = summary.findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
+        summary.components = mesh::components(&mesh, closed_manifold);
+    }
     let written =
         output_path.map(|path| OutputInfo { path, format: settings.format, kept: outcome.refused.is_none() });
     let doc = report::build(settings, &outcome, written.as_ref(), command_line);
@@ -325,9 +327,13 @@ impl<W: std::io::Write> std::io::Write for Tally<W> {
     }
 }
 
+/// What the single-mesh stages leave: the final mesh (for the report's measures; `None`
+/// when it was streamed to its file and measured on the way), the outcome and the mesh
+/// file not yet in place.
+type Meshed = (Option<Mesh>, MeshOutcome, Option<io::Pending>);
+
 /// The single-mesh stages: extract, normals from the field, prepare, then check and write
-/// (or estimate). Returns the final mesh (for the report's measures), the outcome and the
-/// mesh file not yet in place.
+/// (or estimate).
 fn mesh_one(
     settings: &Settings,
     volume: Volume,
@@ -335,7 +341,7 @@ fn mesh_one(
     sink: Sink,
     observer: &dyn Observer,
     known: &mut Known,
-) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
+) -> Result<Meshed, Error> {
     let (mesh, mut summary) =
         extract(settings, &info.path, &volume, observer).inspect_err(|e| note_range(known, e))?;
     known.value_range = Some(summary.value_range);
@@ -348,7 +354,8 @@ fn mesh_one(
 }
 
 /// `mesh_one` for a volume read in windows of planes: no normals from the field (`load`
-/// streams only when none are asked for).
+/// streams only when none are asked for). The mesh goes to its file as it is made when
+/// the output and the settings allow (`streamed::fits`), and is held whole otherwise.
 fn mesh_streamed(
     settings: &Settings,
     planes: io::PlaneSource,
@@ -356,14 +363,48 @@ fn mesh_streamed(
     sink: Sink,
     observer: &dyn Observer,
     known: &mut Known,
-) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
-    let (mesh, mut summary, streamed) =
-        super::surface::extract_streamed(settings, &info.path, &planes, observer)
-            .inspect_err(|e| note_range(known, e))?;
+    with_report: bool,
+) -> Result<Meshed, Error> {
+    let sink = match sink {
+        Sink::File(file, path) if super::streamed::fits(settings, &file) => {
+            let written =
+                super::streamed::write(settings, &planes, &info, file, with_report, observer, known)
+                    .inspect_err(|e| note_range(known, e))?;
+            match written {
+                super::streamed::Written::Done(mut outcome, pending) => {
+                    let streamed = outcome.summary.input.streamed.take();
+                    info.streamed = streamed.or(info.streamed);
+                    outcome.summary.input = info;
+                    return Ok((None, outcome, pending));
+                }
+                super::streamed::Written::Emptied(summary) => {
+                    // The empty mesh is written the ordinary way, to a fresh temporary file.
+                    info.streamed = summary.input.streamed.map(|s| Streamed { mesh_streamed: false, ..s });
+                    let mut summary = summary;
+                    summary.input = info;
+                    known.value_range = Some(summary.value_range);
+                    let file = io::OutputFile::prepare(&path)?;
+                    return finish_one(
+                        settings,
+                        Mesh::default(),
+                        summary,
+                        None,
+                        Sink::File(file, path),
+                        observer,
+                        known,
+                    );
+                }
+            }
+        }
+        sink => sink,
+    };
+    let extracted = super::surface::extract_streamed(settings, &info.path, &planes, observer, None)
+        .inspect_err(|e| note_range(known, e))?;
     drop(planes);
+    let (mesh, mut summary) = (extracted.mesh, extracted.summary);
     known.value_range = Some(summary.value_range);
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
-    info.streamed = Some(streamed);
+    info.streamed = Some(extracted.streamed);
     summary.input = info;
     finish_one(settings, mesh, summary, None, sink, observer, known)
 }
@@ -384,7 +425,7 @@ fn finish_one(
     sink: Sink,
     observer: &dyn Observer,
     known: &mut Known,
-) -> Result<(Mesh, MeshOutcome, Option<io::Pending>), Error> {
+) -> Result<Meshed, Error> {
     stop()?;
     let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None };
     let prepared = prepare(settings, &mut mesh, &mut summary, observer);
@@ -393,7 +434,7 @@ fn finish_one(
         Ok(()) => {}
         Err(Error::GateFailed { after, defects }) => {
             summary.defects = defects.clone();
-            return Ok((mesh, outcome(summary, Some(Refusal { after, defects })), None));
+            return Ok((Some(mesh), outcome(summary, Some(Refusal { after, defects })), None));
         }
         Err(e) => return Err(e),
     }
@@ -409,7 +450,7 @@ fn finish_one(
                 Placement::new(settings.frame)
             };
             let estimate = io::estimate_sizes(&mesh, &placement, normals.as_deref());
-            return Ok((mesh, MeshOutcome { summary, refused: None, estimate: Some(estimate) }, None));
+            return Ok((Some(mesh), MeshOutcome { summary, refused: None, estimate: Some(estimate) }, None));
         }
         Sink::File(file, _) => {
             check::stage(settings, &mesh, normals.as_deref(), &mut summary, check::Sink::File(file), observer)
@@ -435,9 +476,9 @@ fn finish_one(
         Sink::Folder(_) => return Err(Error::OutputKind { labels: false }),
     };
     match written {
-        Ok(pending) => Ok((mesh, outcome(summary, None), pending)),
+        Ok(pending) => Ok((Some(mesh), outcome(summary, None), pending)),
         Err(Error::GateFailed { after, defects }) => {
-            Ok((mesh, outcome(summary, Some(Refusal { after, defects })), None))
+            Ok((Some(mesh), outcome(summary, Some(Refusal { after, defects })), None))
         }
         Err(e) => Err(e),
     }

@@ -4,7 +4,7 @@
 use super::{Error, Observer, Settings, Streamed, Summary, Timings};
 use crate::io::{self, Frame, PlaneSource};
 use crate::mc33::{self, ExtractOptions, Space};
-use crate::mesh::Mesh;
+use crate::mesh::{Chunk, Mesh};
 use crate::volume::{Samples, Volume};
 use std::ops::Range;
 use std::path::Path;
@@ -68,15 +68,22 @@ pub(crate) fn window_planes(planes: &PlaneSource, memory_limit: u64) -> usize {
 /// and summary, with the value-range checks made once every sample has been read (the
 /// range is only known then); and how it was streamed.
 ///
+/// With `consume`, the mesh is not kept: each window's chunk goes to `consume`, and the
+/// mesh returned is empty; the summary then has the counts but not the area and volume
+/// (the consumer measures them). `emptied` says that the checks turned the surface into
+/// an empty mesh (`allow_empty` with an iso outside the values): what `consume` was given
+/// is then not the result.
+///
 /// # Errors
 /// As `extract`; `Read` for a window that cannot be read; `Interrupted` once a stop was
-/// requested (checked before each window).
+/// requested (checked before each window); the errors of `consume`.
 pub(crate) fn extract_streamed(
     settings: &Settings,
     input: &Path,
     planes: &PlaneSource,
     observer: &dyn Observer,
-) -> Result<(Mesh, Summary, Streamed), Error> {
+    consume: Option<&mut mc33::Consumer<'_, Error>>,
+) -> Result<Extracted, Error> {
     observer.stage("extract");
     let started = Instant::now();
     let window = window_planes(planes, io::memory_limit());
@@ -110,48 +117,71 @@ pub(crate) fn extract_streamed(
         counted = counted.max(z.end);
         Ok(samples)
     };
-    let extracted = mc33::extract_planes(
-        dims,
-        planes.geometry(),
-        planes.rescale(),
-        &options,
-        window,
-        &mut read,
-        &|done, total| observer.advance(done, total),
-    );
+    let progress = |done, total| observer.advance(done, total);
+    let (geometry, rescale) = (planes.geometry(), planes.rescale());
+    let mut counts = (0usize, 0usize);
+    let held = consume.is_none();
+    let extracted = match consume {
+        None => mc33::extract_planes(dims, geometry, rescale, &options, window, &mut read, &progress),
+        Some(consume) => {
+            let mut counting = |chunk: Chunk<'_>| {
+                counts.0 = chunk.end() as usize;
+                counts.1 += chunk.triangles.len();
+                consume(chunk)
+            };
+            let extract = mc33::extract_planes_to;
+            extract(dims, geometry, rescale, &options, window, &mut read, &mut counting, &progress)
+                .map(|()| Mesh::default())
+        }
+    };
     let mesh = extracted.map_err(|e| match e {
-        mc33::StreamError::Read(e) => e,
+        mc33::StreamError::Read(e) | mc33::StreamError::Consume(e) => e,
         mc33::StreamError::TooManyVertices(vertices) => {
             Error::Extract(mc33::Error::TooManyVertices { vertices })
         }
     })?;
+    if held {
+        counts = (mesh.vertex_count(), mesh.triangle_count());
+    }
     let elapsed = started.elapsed();
     if nan > 0 {
         log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
     }
     let (lo, hi) = range.ok_or_else(|| Error::NoValues { path: input.to_path_buf() })?;
-    let rescale = planes.rescale();
     let (a, b) = (rescale.apply(lo), rescale.apply(hi));
     let (min, max) = (a.min(b), a.max(b));
-    let shape = (dims, planes.sample_type(), planes.geometry().spacing_mm());
+    let shape = (dims, planes.sample_type(), geometry.spacing_mm());
     let outside = settings.iso < min || settings.iso >= max;
-    let streamed = Streamed { window_planes: window, windows };
+    let streamed = Streamed { window_planes: window, windows, mesh_streamed: !held };
     match (settings.allow_empty, min == max, outside) {
         (true, true, _) | (true, _, true) => {
             let mesh = Mesh::default();
             let summary = Summary::of_mesh(shape, &mesh, (min, max), settings.iso);
-            return Ok((mesh, summary, streamed));
+            return Ok(Extracted { mesh, summary, streamed, emptied: true });
         }
         (false, true, _) => return Err(Error::ConstantVolume { value: min }),
         (false, false, true) => return Err(Error::IsoOutOfRange { iso: settings.iso, min, max }),
         _ => {}
     }
-    if mesh.is_empty() && !settings.allow_empty {
+    if counts.1 == 0 && !settings.allow_empty {
         return Err(Error::EmptySurface { iso: settings.iso });
     }
     let mut summary = Summary::of_mesh(shape, &mesh, (min, max), settings.iso);
+    summary.triangle_count = counts.1;
+    summary.vertex_count = counts.0;
+    summary.extracted = (counts.1, counts.0);
     summary.timings = Timings { extract: elapsed, ..Timings::default() };
-    Ok((mesh, summary, streamed))
+    Ok(Extracted { mesh, summary, streamed, emptied: false })
+}
+
+/// What `extract_streamed` gives.
+pub(crate) struct Extracted {
+    /// The mesh (empty when it went to a consumer).
+    pub mesh: Mesh,
+    pub summary: Summary,
+    pub streamed: Streamed,
+    /// Whether the checks replaced the surface by an empty mesh.
+    pub emptied: bool,
 }
 
 /// Unit outward vertex normals of `mesh` (as `extract` made it from `volume`), from the
