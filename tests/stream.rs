@@ -118,11 +118,12 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
     let cli = Cli::new();
     let dims = [37, 29, 23];
     let values = waves(dims);
-    let cases: [(&str, &str, &str, &[&str]); 9] = [
+    let cases: [(&str, &str, &str, &[&str]); 10] = [
         ("i16", "little", "0", &["--iso", "100"]),
         ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
         ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
         ("u16", "big", "64", &["--iso", "1100", "--format", "ply"]),
+        ("u16", "little", "0", &["--iso", "900", "--format", "ply", "--ascii", "--no-cap"]),
         ("f32", "little", "0", &["--iso", "10.5", "--format", "obj", "--frame", "voxel"]),
         ("f64", "big", "16", &["--iso", "-20", "--format", "stl", "--ascii"]),
         ("i16", "little", "0", &["--iso", "100", "--smooth", "5", "--decimate", "0.5"]),
@@ -156,9 +157,8 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
         let windows: Vec<u64> =
             reports.iter().map(|r| r["input"]["streamed"]["window_planes"].as_u64().unwrap()).collect();
         assert_eq!(windows, [2, 3, 7, 23], "{args:?}");
-        // STL without print preparation or centring goes to its file as it is made.
-        let as_made =
-            out == "mesh.stl" && !extra.iter().any(|a| ["--center", "--smooth", "--allow-empty"].contains(a));
+        // Without print preparation or centring, the mesh goes to its file as it is made.
+        let as_made = !extra.iter().any(|a| ["--center", "--smooth", "--allow-empty"].contains(a));
         for r in &reports {
             assert_eq!(r["input"]["streamed"]["mesh_streamed"], as_made, "{args:?}");
         }
@@ -401,11 +401,12 @@ fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
 #[test]
 fn a_streamed_extraction_stops_on_a_signal() {
     let cli = Cli::new();
-    // 2 GiB of zeros (sparse), read in windows of 16 MiB: seconds of work.
+    // 2 GiB of zeros (sparse), read in windows of 16 MiB: seconds of work; PLY, whose
+    // section files beside the output must go too.
     std::fs::File::create(cli.path("zeros.raw")).unwrap().set_len(2048 * 2048 * 512).unwrap();
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mcube"))
         .args(["zeros.raw", "--dims", "2048,2048,512", "--dtype", "u8", "--spacing", "1,1,1", "--iso", "0.5"])
-        .args(["--allow-empty", "--stream", "--max-memory", "64M", "-o", "z.stl", "--report", "z.json"])
+        .args(["--allow-empty", "--stream", "--max-memory", "64M", "-o", "z.ply", "--report", "z.json"])
         .current_dir(cli.dir.path())
         .stderr(std::process::Stdio::piped())
         .spawn()

@@ -253,7 +253,7 @@ pub struct MeshArgs {
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
     /// larger than --max-memory is streamed without it. Raw volumes, uncompressed NIfTI
     /// and folders of raw, PNG or TIFF slices so far; not with label maps or --normals
-    /// without print preparation. An STL file without print preparation, --center or
+    /// without print preparation. A mesh file without print preparation, --center or
     /// --normals is written, checked and measured window by window too, so the mesh is
     /// never whole in memory either.
     #[arg(long)]

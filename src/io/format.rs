@@ -48,8 +48,7 @@ pub trait MeshWriter: Sync {
 
     /// A writer for a mesh that arrives in chunks, without vertex normals, when the format
     /// can be written so: the file is then the one `write` writes of the whole mesh, byte
-    /// for byte. `None` for formats whose vertex section must be complete before the
-    /// triangles (PLY, OBJ).
+    /// for byte. `None` for formats that cannot.
     fn chunked(&self, _placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         None
     }
@@ -62,11 +61,18 @@ pub trait ChunkWriter: Send {
     /// be seekable.
     fn seeks(&self) -> bool;
 
-    /// Writes what comes before the first triangle.
+    /// Whether it keeps temporary files beside the output (which a device or pipe
+    /// output has no folder for).
+    fn spills(&self) -> bool {
+        false
+    }
+
+    /// Writes what comes before the first triangle of the file that will be `target`
+    /// (beside which a writer may keep temporary files of its own).
     ///
     /// # Errors
-    /// What `out` returns.
-    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()>;
+    /// What `out` returns, or making those files.
+    fn begin(&mut self, out: &mut dyn Write, target: &std::path::Path) -> std::io::Result<()>;
 
     /// Writes the chunk's triangles.
     ///

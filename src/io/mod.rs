@@ -21,6 +21,7 @@ mod raw;
 mod samples;
 mod slice_image;
 mod slices;
+mod spilled;
 mod stack;
 pub mod stl;
 mod stream;

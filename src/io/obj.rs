@@ -6,7 +6,7 @@
 //! from outside). Values are the shortest form that reads back to the same f32. Lines are
 //! formatted in parallel blocks and written in order.
 
-use super::format::{MeshFormat, MeshOut, MeshWriter};
+use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
 use std::io::Write;
@@ -58,6 +58,9 @@ impl MeshWriter for Obj {
         let faces = if m.normals.is_some() { 11 * t + 2 * digits } else { 5 * t + digits };
         (head + vertices + normals + faces, false)
     }
+    fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        Some(Box::new(super::spilled::Spilled::new(Sections { placement: *placement })))
+    }
 }
 
 /// The two comment lines: version and frame, then the counts.
@@ -76,13 +79,7 @@ fn header(vertices: usize, triangles: usize, placement: &Placement) -> String {
 fn write_obj(m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let mesh = m.mesh;
     out.write_all(header(mesh.vertex_count(), mesh.triangle_count(), placement).as_bytes())?;
-    write_blocks(&mesh.positions, 16384, out, |_, chunk, text| {
-        for p in chunk {
-            text.extend_from_slice(b"v ");
-            push_floats(text, &placement.apply(*p));
-            text.push(b'\n');
-        }
-    })?;
+    vertex_lines(&mesh.positions, placement, out)?;
     if let Some(normals) = m.normals {
         write_blocks(normals, 16384, out, |_, chunk, text| {
             for n in chunk {
@@ -92,8 +89,24 @@ fn write_obj(m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std:
             }
         })?;
     }
-    let with_normals = m.normals.is_some();
-    write_blocks(&mesh.triangles, 16384, out, |_, chunk, text| {
+    face_lines(&mesh.triangles, m.normals.is_some(), out)?;
+    out.flush()
+}
+
+/// The `v` lines of `positions`.
+fn vertex_lines(positions: &[[f32; 3]], placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+    write_blocks(positions, 16384, out, |_, chunk, text| {
+        for p in chunk {
+            text.extend_from_slice(b"v ");
+            push_floats(text, &placement.apply(*p));
+            text.push(b'\n');
+        }
+    })
+}
+
+/// The `f` lines of `triangles`, with normal indices when `with_normals`.
+fn face_lines(triangles: &[[u32; 3]], with_normals: bool, out: &mut dyn Write) -> std::io::Result<()> {
+    write_blocks(triangles, 16384, out, |_, chunk, text| {
         for t in chunk {
             let [a, b, c] = t.map(|i| u64::from(i) + 1);
             let _ = if with_normals {
@@ -102,6 +115,22 @@ fn write_obj(m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std:
                 writeln!(text, "f {a} {b} {c}")
             };
         }
-    })?;
-    out.flush()
+    })
+}
+
+/// OBJ's sections, for the chunk writer (no vertex normals).
+struct Sections {
+    placement: Placement,
+}
+
+impl super::spilled::Sections for Sections {
+    fn header(&self, vertices: u64, triangles: u64) -> String {
+        header(vertices as usize, triangles as usize, &self.placement)
+    }
+    fn vertices(&self, positions: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+        vertex_lines(positions, &self.placement, out)
+    }
+    fn faces(&self, triangles: &[[u32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+        face_lines(triangles, false, out)
+    }
 }

@@ -7,10 +7,9 @@
 //! reads back to the same f32 (Ryu). Follows the format as Turk (1994) describes it; the blocks
 //! are streamed from the mesh, never copied whole.
 
-use super::format::{MeshFormat, MeshOut, MeshWriter};
+use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
-use crate::mesh::Mesh;
 use std::io::Write;
 
 /// Binary little-endian PLY.
@@ -54,7 +53,7 @@ impl MeshWriter for Ply {
     fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
         let mesh = m.mesh;
         let (v, t) = (mesh.vertex_count() as u64, mesh.triangle_count() as u64);
-        let head = header(mesh, m.normals.is_some(), placement, self.binary).len() as u64;
+        let head = header(v, t, m.normals.is_some(), placement, self.binary).len() as u64;
         if self.binary {
             let normals = if m.normals.is_some() { 12 * v } else { 0 };
             return (head + 12 * v + normals + 13 * t, true);
@@ -69,29 +68,24 @@ impl MeshWriter for Ply {
         });
         (head + vertices + 5 * t + index_digits(&mesh.triangles, 0), false)
     }
+    fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        let sections = Sections { placement: *placement, binary: self.binary };
+        Some(Box::new(super::spilled::Spilled::new(sections)))
+    }
 }
 
-fn header(mesh: &Mesh, normals: bool, placement: &Placement, binary: bool) -> String {
+fn header(vertices: u64, triangles: u64, normals: bool, placement: &Placement, binary: bool) -> String {
     let format = if binary { "binary_little_endian" } else { "ascii" };
     // int indices are what most readers expect; uint only when int cannot count them.
-    let index = if mesh.vertex_count() <= i32::MAX as usize { "int" } else { "uint" };
+    let index = if vertices <= i32::MAX as u64 { "int" } else { "uint" };
     format!(
-        "ply\nformat {format} 1.0\ncomment mcube {}\ncomment {}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\n{}element face {}\nproperty list uchar {index} vertex_indices\nend_header\n",
+        "ply\nformat {format} 1.0\ncomment mcube {}\ncomment {}\nelement vertex {vertices}\nproperty float x\nproperty float y\nproperty float z\n{}element face {triangles}\nproperty list uchar {index} vertex_indices\nend_header\n",
         env!("CARGO_PKG_VERSION"),
         placement.contract(),
-        mesh.vertex_count(),
         if normals { "property float nx\nproperty float ny\nproperty float nz\n" } else { "" },
-        mesh.triangle_count(),
     )
 }
 
-/// Writes `mesh` as PLY (`binary`: little endian; else ASCII) to `out`.
-///
-/// # Errors
-/// What `out` returns.
-///
-/// # Cost
-/// O(vertices + triangles); binary in 1 MiB blocks, ASCII formatted in parallel blocks.
 fn write_ply(
     m: MeshOut<'_>,
     placement: &Placement,
@@ -99,11 +93,25 @@ fn write_ply(
     out: &mut dyn Write,
 ) -> std::io::Result<()> {
     let mesh = m.mesh;
-    out.write_all(header(mesh, m.normals.is_some(), placement, binary).as_bytes())?;
-    let normal = |i: usize| m.normals.map(|n| placement.apply_direction(n[i]));
+    let (v, t) = (mesh.vertex_count() as u64, mesh.triangle_count() as u64);
+    out.write_all(header(v, t, m.normals.is_some(), placement, binary).as_bytes())?;
+    vertex_section(&mesh.positions, m.normals, placement, binary, out)?;
+    face_section(&mesh.triangles, binary, out)?;
+    out.flush()
+}
+
+/// The vertex records of `positions`, with `normals` (one per position) when given.
+fn vertex_section(
+    positions: &[[f32; 3]],
+    normals: Option<&[[f32; 3]]>,
+    placement: &Placement,
+    binary: bool,
+    out: &mut dyn Write,
+) -> std::io::Result<()> {
+    let normal = |i: usize| normals.map(|n| placement.apply_direction(n[i]));
     if binary {
         let mut block = Vec::with_capacity(1 << 21);
-        for (c, chunk) in mesh.positions.chunks(1 << 16).enumerate() {
+        for (c, chunk) in positions.chunks(1 << 16).enumerate() {
             block.clear();
             for (k, p) in chunk.iter().enumerate() {
                 for x in placement.apply(*p) {
@@ -117,7 +125,25 @@ fn write_ply(
             }
             out.write_all(&block)?;
         }
-        for chunk in mesh.triangles.chunks(1 << 16) {
+        return Ok(());
+    }
+    write_blocks(positions, 16384, out, |first, chunk, text| {
+        for (k, p) in chunk.iter().enumerate() {
+            push_floats(text, &placement.apply(*p));
+            if let Some(n) = normal(first + k) {
+                text.push(b' ');
+                push_floats(text, &n);
+            }
+            text.push(b'\n');
+        }
+    })
+}
+
+/// The face records of `triangles`.
+fn face_section(triangles: &[[u32; 3]], binary: bool, out: &mut dyn Write) -> std::io::Result<()> {
+    if binary {
+        let mut block = Vec::with_capacity(13 << 16);
+        for chunk in triangles.chunks(1 << 16) {
             block.clear();
             for t in chunk {
                 block.push(3);
@@ -127,22 +153,29 @@ fn write_ply(
             }
             out.write_all(&block)?;
         }
-    } else {
-        write_blocks(&mesh.positions, 16384, out, |first, chunk, text| {
-            for (k, p) in chunk.iter().enumerate() {
-                push_floats(text, &placement.apply(*p));
-                if let Some(n) = normal(first + k) {
-                    text.push(b' ');
-                    push_floats(text, &n);
-                }
-                text.push(b'\n');
-            }
-        })?;
-        write_blocks(&mesh.triangles, 16384, out, |_, chunk, text| {
-            for [a, b, c] in chunk {
-                let _ = writeln!(text, "3 {a} {b} {c}");
-            }
-        })?;
+        return Ok(());
     }
-    out.flush()
+    write_blocks(triangles, 16384, out, |_, chunk, text| {
+        for [a, b, c] in chunk {
+            let _ = writeln!(text, "3 {a} {b} {c}");
+        }
+    })
+}
+
+/// PLY's sections, for the chunk writer (no vertex normals).
+struct Sections {
+    placement: Placement,
+    binary: bool,
+}
+
+impl super::spilled::Sections for Sections {
+    fn header(&self, vertices: u64, triangles: u64) -> String {
+        header(vertices, triangles, false, &self.placement, self.binary)
+    }
+    fn vertices(&self, positions: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+        vertex_section(positions, None, &self.placement, self.binary, out)
+    }
+    fn faces(&self, triangles: &[[u32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+        face_section(triangles, self.binary, out)
+    }
 }

@@ -63,7 +63,7 @@ impl ChunkWriter for BinaryChunks {
     fn seeks(&self) -> bool {
         true
     }
-    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+    fn begin(&mut self, out: &mut dyn Write, _: &std::path::Path) -> std::io::Result<()> {
         out.write_all(&header(&self.placement))?;
         out.write_all(&0u32.to_le_bytes())
     }
@@ -139,7 +139,7 @@ impl ChunkWriter for AsciiChunks {
     fn seeks(&self) -> bool {
         false
     }
-    fn begin(&mut self, out: &mut dyn Write) -> std::io::Result<()> {
+    fn begin(&mut self, out: &mut dyn Write, _: &std::path::Path) -> std::io::Result<()> {
         writeln!(out, "solid {}", solid_name(&self.placement))
     }
     fn chunk(&mut self, chunk: Chunk<'_>, out: &mut dyn Write) -> std::io::Result<()> {

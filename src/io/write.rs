@@ -290,7 +290,7 @@ impl TempFile {
         let path = temp_name(target);
         let open = || {
             let mut options = std::fs::OpenOptions::new();
-            options.write(true).create_new(true);
+            options.read(true).write(true).create_new(true);
             #[cfg(unix)]
             std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
             options.open(&path)
@@ -430,13 +430,20 @@ pub struct ChunkedOutput {
 
 impl ChunkedOutput {
     /// Whether `format` can be written chunk by chunk into `file`: it has a chunk writer,
-    /// and the file can seek when the writer needs to (a regular file or a character
-    /// device such as /dev/null; not a pipe).
+    /// and a special file (not a regular one) suits it: the writer keeps no temporary
+    /// files beside it, and it can seek when the writer needs to (a character device such
+    /// as /dev/null; not a pipe).
     pub fn fits(format: MeshFormat, file: &OutputFile) -> bool {
         let Some(writer) = format.writer().chunked(&Placement::new(super::Frame::Lps)) else {
             return false;
         };
-        if !writer.seeks() || !file.special {
+        if !file.special {
+            return true;
+        }
+        if writer.spills() {
+            return false;
+        }
+        if !writer.seeks() {
             return true;
         }
         #[cfg(unix)]
@@ -475,7 +482,7 @@ impl ChunkedOutput {
         let out =
             Positioned { inner: std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file), at: 0, len: 0 };
         let mut output = ChunkedOutput { writer, out, target, temp, format, triangles: 0 };
-        output.writer.begin(&mut output.out).map_err(|e| output.error(e))?;
+        output.writer.begin(&mut output.out, &output.target).map_err(|e| output.error(e))?;
         Ok(output)
     }
 
@@ -519,6 +526,48 @@ impl ChunkedOutput {
             file.sync_data().map_err(write_error)?;
         }
         Ok(Pending { target, temp, bytes })
+    }
+}
+
+/// A temporary file a writer keeps beside its target while it works
+/// (`.NAME.TAG.mcube-PID.part`), removed when dropped and by `remove_temp_files`.
+pub(super) struct Spill {
+    _temp: TempFile,
+    file: std::io::BufWriter<std::fs::File>,
+}
+
+impl Spill {
+    /// Creates the spill file `tag` for `target`.
+    ///
+    /// # Errors
+    /// Creating it.
+    pub(super) fn beside(target: &Path, tag: &str) -> std::io::Result<Spill> {
+        let name = target.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+        let (temp, file) = TempFile::create(&target.with_file_name(format!("{name}.{tag}")))?;
+        Ok(Spill { _temp: temp, file: std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file) })
+    }
+
+    /// Where to write.
+    pub(super) fn writer(&mut self) -> &mut dyn Write {
+        &mut self.file
+    }
+
+    /// Copies everything written into `out`, then removes the file.
+    ///
+    /// # Errors
+    /// Reading it back, or what `out` returns.
+    pub(super) fn copy_into(self, out: &mut dyn Write) -> std::io::Result<()> {
+        use std::io::{Read, Seek};
+        let mut file = self.file.into_inner().map_err(std::io::IntoInnerError::into_error)?;
+        file.seek(std::io::SeekFrom::Start(0))?;
+        let mut block = vec![0u8; WRITE_BUFFER_BYTES];
+        loop {
+            let n = file.read(&mut block)?;
+            if n == 0 {
+                return Ok(());
+            }
+            out.write_all(&block[..n])?;
+        }
     }
 }
 

@@ -12,9 +12,9 @@
 //!
 //! Not done here, so `run` holds the mesh for them: print preparation (smoothing,
 //! decimation, component selection need the whole mesh), `center` (the offset needs the
-//! bounding box before the first vertex is written), vertex normals, formats without a
-//! chunk writer (PLY and OBJ put every vertex before the first triangle), and outputs that
-//! are not files (a stream cannot have its triangle count filled in afterwards).
+//! bounding box before the first vertex is written), vertex normals, and outputs that are
+//! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
+//! PLY's and OBJ's vertices put before triangles already written).
 
 use super::prepare::gate;
 use super::surface::extract_streamed;
