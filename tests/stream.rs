@@ -530,3 +530,32 @@ fn checks_components_and_measures_gathered_chunk_by_chunk_are_those_of_the_whole
         }
     }
 }
+
+#[test]
+fn slices_closer_than_f32_can_tell_apart_are_held_whole_and_refused_alike() {
+    let cli = Cli::new();
+    let dims = [23, 19, 17];
+    std::fs::write(cli.path("w.raw"), encode(&waves(dims), "i16", "little")).unwrap();
+    // At 1e-43 mm the positions are subnormal f32 values a few units apart: zero-area
+    // triangles and coincident vertices, found alike whole and streamed (the streamed
+    // mesh is then held whole: its coincident vertices may lie windows apart).
+    let args =
+        ["w.raw", "--dims", "23,19,17", "--dtype", "i16", "--spacing", "1e-43,1e-43,1e-43", "--iso", "100"];
+    let mut reports = Vec::new();
+    for (out, extra) in [("a.stl", &[][..]), ("b.stl", &["--stream", "--max-memory", "1"][..])] {
+        let json = format!("{out}.json");
+        let run = cli.run(&[&args[..], extra, &["--strict", "-q", "-o", out, "--report", &json]].concat());
+        assert_eq!(run.code, 3, "{run}");
+        assert!(!cli.path(out).exists(), "{out} was kept");
+        reports.push(report(&cli, &json));
+    }
+    let defects = &reports[0]["mesh"]["checks"]["defects"];
+    assert!(defects.as_array().unwrap().len() >= 2, "{defects}");
+    assert_eq!(reports[1]["input"]["streamed"]["mesh_streamed"], false, "{}", reports[1]);
+    let [a, b] = [&reports[0], &reports[1]].map(|r| {
+        let mut r = comparable(r.clone());
+        r["output"]["path"] = Value::Null;
+        r
+    });
+    assert_eq!(a, b);
+}

@@ -13,9 +13,10 @@
 //! Coincident vertices are looked for among the vertices of two consecutive chunks: a
 //! vertex counts when an older one of those shares its position. This equals the count
 //! over the whole mesh when vertices at one position never lie more than a chunk apart,
-//! which holds for a streamed extraction: a window's vertices lie on the cell edges of its
-//! planes, and vertices two windows apart are at least a plane spacing apart. It is not a
-//! check for meshes in general.
+//! which holds for a streamed extraction whose slices stay apart in f32: a window's
+//! vertices lie on the cell edges of its planes, and vertices two windows apart are at
+//! least a slice gap apart (the pipeline streams a mesh only when that gap is several
+//! units in the last place of its coordinates). It is not a check for meshes in general.
 
 use super::check::{suspects, vertex_counts, zero_area, Findings, Links, LocalCounts, Valid};
 use super::Chunk;

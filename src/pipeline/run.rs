@@ -366,7 +366,7 @@ fn mesh_streamed(
     with_report: bool,
 ) -> Result<Meshed, Error> {
     let sink = match sink {
-        Sink::File(file, path) if super::streamed::fits(settings, &file) => {
+        Sink::File(file, path) if super::streamed::fits(settings, &file, &planes) => {
             let written =
                 super::streamed::write(settings, &planes, &info, file, with_report, observer, known)
                     .inspect_err(|e| note_range(known, e))?;

@@ -20,11 +20,34 @@ use super::prepare::gate;
 use super::surface::extract_streamed;
 use super::{Error, InputInfo, Known, MeshOutcome, Observer, Refusal, Settings, Summary};
 use crate::io::{self, ChunkedOutput, OutputFile, Placement, PlaneSource};
+use crate::mc33::Space;
 use crate::mesh::{Chunk, StreamedCheck, StreamedComponents, StreamedMeasures};
+use crate::volume::Geometry;
 use std::time::{Duration, Instant};
 
-/// Whether the mesh of a streamed volume can go to `file` as it is made, with `settings`.
-pub(super) fn fits(settings: &Settings, file: &OutputFile) -> bool {
+/// Whether the mesh of `planes` can go to `file` as it is made, with `settings`: no stage
+/// that needs the whole mesh, a format and output that suit, and slices that stay apart in
+/// the mesh's f32 positions (`planes_stay_apart`).
+pub(super) fn fits(settings: &Settings, file: &OutputFile, planes: &PlaneSource) -> bool {
+    let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
+    apart && fits_output(settings, file)
+}
+
+/// Whether vertices a slice or more apart always have different f32 positions: the slice
+/// gap is more than a few units in the last place of the largest coordinate (and of the
+/// smallest normal f32). The streamed checker looks for coincident vertices only among
+/// neighbouring windows (`mesh/check_stream.rs`), which finds every one exactly when this
+/// holds; it fails only for grids far from the origin for their spacing or with slices
+/// closer than f32 can tell apart (1 mm slices 1e6 mm from the origin, or slices closer
+/// than 1e-37 mm), whose meshes are then held whole and checked as such.
+fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
+    let ulp =
+        (geometry.max_abs_coordinate_mm(dims) * f64::from(f32::EPSILON)).max(f64::from(f32::MIN_POSITIVE));
+    geometry.min_slice_gap_mm() > 8.0 * ulp
+}
+
+/// `fits` without the geometry.
+fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     !settings.prep.is_active()
         && !settings.center
         && !settings.normals

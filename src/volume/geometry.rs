@@ -89,6 +89,42 @@ impl Geometry {
         [norm(ax), norm(ay), z]
     }
 
+    /// The smallest distance between consecutive slice planes, measured along their
+    /// normal, mm (for an affine map, the z spacing).
+    pub fn min_slice_gap_mm(&self) -> f64 {
+        let [ax, ay] = self.in_plane_axes();
+        let normal = cross(ax, ay);
+        let normal = scale(normal, 1.0 / norm(normal));
+        match self {
+            Geometry::Affine { axes, .. } => dot(axes[2], normal).abs(),
+            Geometry::Slices { origins, .. } => {
+                origins.windows(2).map(|w| dot(sub(w[1], w[0]), normal).abs()).fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
+    /// The largest absolute coordinate, mm, of a grid of `dims` samples and of the sample
+    /// beyond each border (where caps lie).
+    pub fn max_abs_coordinate_mm(&self, dims: [usize; 3]) -> f64 {
+        let [dx, dy, dz] = dims.map(|d| d as f64);
+        let corner = |x: f64, y: f64, z: f64| {
+            let p = self.index_to_patient([x, y, z]);
+            p.iter().fold(0.0f64, |m, c| m.max(c.abs()))
+        };
+        let in_plane = |z: f64| {
+            [(-1.0, -1.0), (dx, -1.0), (-1.0, dy), (dx, dy)]
+                .iter()
+                .fold(0.0f64, |m, &(x, y)| m.max(corner(x, y, z)))
+        };
+        let mut largest = in_plane(-1.0).max(in_plane(dz));
+        if let Geometry::Slices { origins, .. } = self {
+            for z in 0..origins.len() {
+                largest = largest.max(in_plane(z as f64));
+            }
+        }
+        largest
+    }
+
     /// Whether the map mirrors space (negative determinant); then triangle winding must be
     /// reversed so that normals still point outward.
     pub fn is_mirroring(&self) -> bool {
