@@ -4,7 +4,8 @@
 //! `v x y z` per vertex, `vn` per vertex normal when given, and `f a b c` (or `f a//a ...`)
 //! per triangle (1-based indices, counter-clockwise seen
 //! from outside). Values are the shortest form that reads back to the same f32. Lines are
-//! formatted in parallel blocks and written in order.
+//! formatted in parallel blocks and written in order. A streamed mesh is written through
+//! `spilled.rs` with the same line functions, so its bytes are the same.
 
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;

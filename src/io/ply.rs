@@ -5,7 +5,8 @@
 //! float x, y, z, `element face M` with `property list uchar int vertex_indices`. Triangles
 //! wind counter-clockwise seen from outside. Values in ASCII are the shortest form that
 //! reads back to the same f32 (Ryu). Follows the format as Turk (1994) describes it; the blocks
-//! are streamed from the mesh, never copied whole.
+//! are streamed from the mesh, never copied whole. A streamed mesh is written through
+//! `spilled.rs` with the same section functions, so its bytes are the same.
 
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;

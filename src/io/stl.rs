@@ -6,7 +6,9 @@
 //! starts with "solid", so no reader mistakes it for ASCII. ASCII STL names the solid
 //! `mcube SPACE=LPS UNITS=mm` and writes each value in the shortest form that reads back
 //! to the same f32 (Ryu, Adams 2018). Normals are recomputed from the written positions. STL has no shared
-//! vertices; PLY and OBJ keep them.
+//! vertices; PLY and OBJ keep them. Both forms can also be written chunk by chunk as a
+//! streamed mesh is made (`ChunkWriter`, the same bytes): binary STL fills in its triangle
+//! count at the end, so it needs an output that seeks.
 
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, WriteSeek};
 use super::placement::Placement;
