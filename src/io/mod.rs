@@ -25,6 +25,7 @@ mod spilled;
 mod stack;
 pub mod stl;
 mod stream;
+mod temp;
 mod text;
 pub(crate) use text::short_number;
 mod write;
@@ -45,12 +46,13 @@ pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
 pub use self::stack::{read_stack, RawSliceLayout, StackOptions};
 pub use self::stream::{open_raw_planes, open_stack_planes, PlaneSource};
+pub(crate) use self::temp::WRITE_BUFFER_BYTES;
+pub use self::temp::{remove_temp_files, temp_name};
+pub(crate) use self::write::resolve_links;
 pub use self::write::{
-    estimate_sizes, format_for, remove_temp_files, request_stop, stop_requested, temp_name, write_mesh,
-    write_mesh_counted, write_mesh_to, write_text_file, ChunkedOutput, OutputFile, Pending, WriteProgress,
-    FORMATS,
+    estimate_sizes, format_for, request_stop, stop_requested, write_mesh, write_mesh_counted, write_mesh_to,
+    write_text_file, ChunkedOutput, OutputFile, Pending, WriteProgress, FORMATS,
 };
-pub(crate) use self::write::{resolve_links, WRITE_BUFFER_BYTES};
 pub use crate::volume::SampleType;
 
 use std::path::{Path, PathBuf};

@@ -8,7 +8,7 @@
 //! signal handler.
 
 use super::format::{ChunkWriter, WriteSeek};
-use super::write::Spill;
+use super::temp::Spill;
 use crate::mesh::Chunk;
 use std::io::Write;
 
