@@ -306,17 +306,7 @@ impl OutputFile {
     ) -> Result<Pending, WriteError> {
         let OutputFile { target, special } = self;
         let write_error = |source| WriteError::WriteFile { path: target.clone(), source };
-        let (file, temp) = if special {
-            (std::fs::OpenOptions::new().write(true).open(&target).map_err(write_error)?, None)
-        } else {
-            let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-            let (temp, file) = TempFile::create(&target).map_err(|source| WriteError::CreateFile {
-                path: target.clone(),
-                dir: dir.to_path_buf(),
-                source,
-            })?;
-            (file, Some(temp))
-        };
+        let (file, temp) = open(&target, special)?;
         let mut buffered = std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file);
         let bytes = counted(&mut buffered, write).map_err(|(e, _)| write_error(e))?;
         let file = buffered.into_inner().map_err(|e| write_error(e.into_error()))?;
@@ -379,17 +369,7 @@ impl ChunkedOutput {
             let what = format!("{} cannot be written as the mesh is made", format.name());
             write_error(std::io::Error::new(std::io::ErrorKind::InvalidInput, what))
         })?;
-        let (file, temp) = if special {
-            (std::fs::OpenOptions::new().write(true).open(&target).map_err(write_error)?, None)
-        } else {
-            let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-            let (temp, file) = TempFile::create(&target).map_err(|source| WriteError::CreateFile {
-                path: target.clone(),
-                dir: dir.to_path_buf(),
-                source,
-            })?;
-            (file, Some(temp))
-        };
+        let (file, temp) = open(&target, special)?;
         let out =
             Positioned { inner: std::io::BufWriter::with_capacity(WRITE_BUFFER_BYTES, file), at: 0, len: 0 };
         let mut output = ChunkedOutput { writer, out, target, temp, format, triangles: 0 };
@@ -470,6 +450,28 @@ impl<W: std::io::Seek> std::io::Seek for Positioned<W> {
         };
         Ok(self.at)
     }
+}
+
+/// Opens what `target` is written through: its temporary file (made here), or the special
+/// file itself.
+///
+/// # Errors
+/// `CreateFile` for the temporary file, `WriteFile` for a special file.
+fn open(target: &Path, special: bool) -> Result<(std::fs::File, Option<TempFile>), WriteError> {
+    if special {
+        let file = std::fs::OpenOptions::new().write(true).open(target);
+        return Ok((
+            file.map_err(|source| WriteError::WriteFile { path: target.to_path_buf(), source })?,
+            None,
+        ));
+    }
+    let dir = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let (temp, file) = TempFile::create(target).map_err(|source| WriteError::CreateFile {
+        path: target.to_path_buf(),
+        dir: dir.to_path_buf(),
+        source,
+    })?;
+    Ok((file, Some(temp)))
 }
 
 /// A file written completely, not yet in place: `commit` renames it to its target; dropping
