@@ -217,16 +217,21 @@ fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
     let b = cli.run(&[&raw[..], &["--iso", "5000", "--allow-empty", "-q", "-o", "b.stl"]].concat());
     assert_eq!((a.code, b.code), (0, 0), "{a}\n{b}");
     assert_eq!(std::fs::read(cli.path("a.stl")).unwrap(), std::fs::read(cli.path("b.stl")).unwrap());
-    // Compressed and other formats are read whole.
-    let values: Vec<f64> = waves([20, 20, 20]);
-    std::fs::write(
-        cli.path("v.nii.gz"),
-        gzip(&nifti1([20, 20, 20], 1, 4, &encode(&values, "i16", "little"))),
-    )
-    .unwrap();
-    let run = cli.run(&["v.nii.gz", "--iso", "0", "--stream", "-o", "n.stl"]);
+    // A DICOM series is read whole.
+    let origins: Vec<[f64; 3]> = (0..6).map(|k| [-8.0, -8.0, k as f64]).collect();
+    let axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    crate::dicom_fixtures::write_ball_series(
+        &cli.path("scan"),
+        &origins,
+        axes,
+        16,
+        1.0,
+        [0.0, 0.0, 2.5],
+        4.0,
+    );
+    let run = cli.run(&["scan", "--iso", "0", "--stream", "-o", "n.stl"]);
     assert_eq!(run.code, 2, "{run}");
-    assert!(run.stderr.contains("is gzipped NIfTI input, which is not read in windows"), "{run}");
+    assert!(run.stderr.contains("is DICOM input, which is not read in windows"), "{run}");
 }
 
 /// A NIfTI-1 file of `frames` volumes of `dims` samples (`datatype` 4: int16, 16: float32),
@@ -353,7 +358,7 @@ fn a_volume_larger_than_the_address_space_allowed_is_meshed() {
 }
 
 #[test]
-fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
+fn slice_stacks_stream_alike_and_name_the_same_bad_slice() {
     use crate::stack::{write_png, write_tiff_i16};
     let cli = Cli::new();
     let dims = [23, 19, 17];
@@ -369,11 +374,15 @@ fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
         write_tiff_i16(&cli.path(&format!("tif/s{z}.tif")), 23, 19, &[&i], None);
         std::fs::write(cli.path(&format!("raw/s{z}.raw")), encode(plane(z), "i16", "big")).unwrap();
     }
+    let pages: Vec<Vec<i16>> = (0..17).map(|z| plane(z).iter().map(|&v| v as i16).collect()).collect();
+    let pages: Vec<&[i16]> = pages.iter().map(Vec::as_slice).collect();
+    write_tiff_i16(&cli.path("pages.tif"), 23, 19, &pages, None);
     let spacing = ["--spacing", "0.5,0.6,1.1"];
-    let cases: [&[&str]; 3] = [
+    let cases: [&[&str]; 4] = [
         &["png", "--iso", "1000"],
         &["tif", "--iso", "-30", "--frame", "ras"],
         &["raw", "--dims", "23,19", "--dtype", "i16", "--endian", "big", "--iso", "250"],
+        &["pages.tif", "--iso", "-30"],
     ];
     for case in cases {
         let args = [case, &spacing[..]].concat();
@@ -394,6 +403,24 @@ fn folders_of_slices_stream_alike_and_name_the_same_bad_slice() {
     assert!(whole.stderr.contains("s11.png") && whole.stderr.contains("22x19"), "{whole}");
     assert_eq!((whole.code, &whole.stderr), (streamed.code, &streamed.stderr));
     assert!(!cli.files().iter().any(|f| f.starts_with("bad") || f.ends_with(".part")), "{:?}", cli.files());
+    // A page of another size deep in a multi-page TIFF: the same.
+    {
+        use tiff::encoder::{colortype::GrayI16, TiffEncoder};
+        let mut encoder = TiffEncoder::new(std::fs::File::create(cli.path("bad.tif")).unwrap()).unwrap();
+        for (z, page) in pages.iter().enumerate() {
+            match z {
+                11 => encoder.write_image::<GrayI16>(22, 19, &page[..22 * 19]).unwrap(),
+                _ => encoder.write_image::<GrayI16>(23, 19, page).unwrap(),
+            }
+        }
+    }
+    let args = ["bad.tif", "--spacing", "0.5,0.6,1.1", "--iso", "-30", "-o", "bad.stl"];
+    let whole = cli.run(&args);
+    let streamed = cli.run(&[&args[..], &["--stream", "--max-memory", "1"]].concat());
+    assert_eq!(whole.code, 1, "{whole}");
+    assert!(whole.stderr.contains("page 12: 22x19"), "{whole}");
+    assert_eq!((whole.code, &whole.stderr), (streamed.code, &streamed.stderr));
+    assert!(!cli.files().iter().any(|f| f == "bad.stl" || f.ends_with(".part")), "{:?}", cli.files());
 }
 
 /// A signal during a long streamed extraction stops it at the next window: exit 130, no
@@ -558,4 +585,130 @@ fn slices_closer_than_f32_can_tell_apart_are_held_whole_and_refused_alike() {
         r
     });
     assert_eq!(a, b);
+}
+
+/// An NRRD header for a 33 x 27 x 21 volume of `ty` in `endian` order, oblique, with
+/// `more` fields (encoding, skips, data file) before the end.
+fn nrrd_header(ty: &str, endian: &str, more: &str) -> String {
+    format!(
+        "NRRD0004\ntype: {ty}\ndimension: 3\nsizes: 33 27 21\nendian: {endian}\n\
+         space: right-anterior-superior\nspace directions: (0.7,0.1,0) (0,0.8,0) (0.05,0,1.3)\n\
+         space origin: (10,-20,30)\n{more}"
+    )
+}
+
+/// A MetaImage header for the same volume, with `more` fields, ending with the data file.
+fn metaimage_header(ty: &str, msb: bool, more: &str) -> String {
+    format!(
+        "ObjectType = Image\nNDims = 3\nDimSize = 33 27 21\nElementType = {ty}\n\
+         ElementSpacing = 0.7 0.8 1.3\nOffset = 1 -2 3\nTransformMatrix = 1 0 0 0 0.8 0.6 0 -0.6 0.8\n\
+         ElementByteOrderMSB = {}\n{more}",
+        if msb { "True" } else { "False" }
+    )
+}
+
+#[test]
+fn nrrd_metaimage_and_gzipped_nifti_stream_alike_in_every_layout() {
+    let cli = Cli::new();
+    let values = waves([33, 27, 21]);
+    let (i16le, u16be, f32le) =
+        (encode(&values, "i16", "little"), encode(&values, "u16", "big"), encode(&values, "f32", "little"));
+    let write = |name: &str, bytes: &[u8]| std::fs::write(cli.path(name), bytes).unwrap();
+    let cat = |a: &[u8], b: &[u8]| [a, b].concat();
+    // Nine data files of 2079 samples each: the files' ends fall inside planes.
+    let ninths = |bytes: &[u8]| bytes.chunks(bytes.len() / 9).map(<[u8]>::to_vec).collect::<Vec<_>>();
+    // NRRD: raw attached after a byte skip; gzip attached; raw detached, ending the file;
+    // gzip detached over nine files, each after a line that is skipped.
+    let skip = nrrd_header("short", "little", "encoding: raw\nbyte skip: 5\n\n");
+    write("a.nrrd", &cat(skip.as_bytes(), &cat(b"12345", &i16le)));
+    let gz = nrrd_header("ushort", "big", "encoding: gzip\n\n");
+    write("b.nrrd", &cat(gz.as_bytes(), &gzip(&u16be)));
+    write(
+        "c.nhdr",
+        nrrd_header("float", "little", "encoding: raw\nbyte skip: -1\ndata file: c.raw\n").as_bytes(),
+    );
+    write("c.raw", &cat(&[9u8; 100], &f32le));
+    let list = "encoding: gzip\nline skip: 1\ndata file: d.%02d.gz 1 9 1\n";
+    write("d.nhdr", nrrd_header("short", "little", list).as_bytes());
+    for (k, part) in ninths(&i16le).iter().enumerate() {
+        write(&format!("d.{:02}.gz", k + 1), &cat(b"a line to skip\n", &gzip(part)));
+    }
+    // MetaImage: raw after HeaderSize bytes; zlib attached; raw over a LIST of nine files.
+    let local = metaimage_header("MET_FLOAT", false, "HeaderSize = 3\nElementDataFile = LOCAL\n");
+    write("e.mha", &cat(local.as_bytes(), &cat(b"xyz", &f32le)));
+    let zipped = metaimage_header("MET_USHORT", true, "CompressedData = True\nElementDataFile = LOCAL\n");
+    write("f.mha", &cat(zipped.as_bytes(), &zlib(&u16be)));
+    let names: Vec<String> = (0..9).map(|k| format!("g{k}.raw")).collect();
+    let listed = format!("ElementDataFile = LIST\n{}\n", names.join("\n"));
+    write("g.mhd", metaimage_header("MET_SHORT", false, &listed).as_bytes());
+    for (name, part) in names.iter().zip(ninths(&i16le)) {
+        write(name, &part);
+    }
+    // Gzipped NIfTI-1 of two frames, the second meshed.
+    let b: Vec<f64> = values.iter().map(|v| -0.8 * v + 50.0).collect();
+    let frames = cat(&i16le, &encode(&b, "i16", "little"));
+    write("h.nii.gz", &gzip(&nifti1([33, 27, 21], 2, 4, &frames)));
+    let cases = [
+        ("a.nrrd", "100", 2, "NRRD"),
+        ("b.nrrd", "1100", 2, "NRRD"),
+        ("c.nhdr", "10.5", 4, "NRRD"),
+        ("d.nhdr", "-250", 2, "NRRD"),
+        ("e.mha", "-20", 4, "MetaImage"),
+        ("f.mha", "900", 2, "MetaImage"),
+        ("g.mhd", "100", 2, "MetaImage"),
+        ("h.nii.gz", "60", 2, "NIfTI-1"),
+    ];
+    for (file, iso, width, format) in cases {
+        let mut args = vec![file, "--iso", iso];
+        if file == "h.nii.gz" {
+            args.extend(["--frame-index", "1"]);
+        }
+        let plane = 33 * 27 * width;
+        let limits: Vec<String> = [1, 4 * 5 * plane, 1 << 30].iter().map(|b| b.to_string()).collect();
+        let limits: Vec<&str> = limits.iter().map(String::as_str).collect();
+        let reports = assert_streams_alike(&cli, &args, "m.stl", &limits);
+        assert_eq!(reports[0]["input"]["format"], format, "{file}");
+        assert_eq!(reports[0]["input"]["streamed"]["window_planes"], 2, "{file}");
+        assert_eq!(reports[1]["input"]["streamed"]["window_planes"], 5, "{file}");
+    }
+    // The frames warning is given once, streamed as whole.
+    for stream in [false, true] {
+        let mut args = vec!["h.nii.gz", "--iso", "60", "-o", "w.stl"];
+        if stream {
+            args.extend(["--stream", "--max-memory", "1"]);
+        }
+        let run = cli.run(&args);
+        assert_eq!(run.code, 0, "{run}");
+        assert_eq!(run.stderr.matches("2 volumes in the file; meshing the first").count(), 1, "{run}");
+    }
+}
+
+#[test]
+fn damaged_compressed_data_fails_streamed_as_in_memory_and_leaves_no_file() {
+    let cli = Cli::new();
+    let values = waves([33, 27, 21]);
+    let packed = gzip(&encode(&values, "u16", "big"));
+    // No space: the header's notes are said once, whole as streamed.
+    let header = "NRRD0004\ntype: ushort\ndimension: 3\nsizes: 33 27 21\nendian: big\nencoding: gzip\n\n";
+    let n = packed.len();
+    // Cut in the middle; the CRC-32 changed (every sample is there, the check fails at the
+    // end); data past the samples.
+    let mut crc = packed.clone();
+    crc[n - 6] ^= 0x40;
+    let extra = gzip(&[encode(&values, "u16", "big"), vec![0u8; 2 << 20]].concat());
+    let cases: [(&str, Vec<u8>); 3] =
+        [("cut.nrrd", packed[..n / 2].to_vec()), ("crc.nrrd", crc), ("extra.nrrd", extra)];
+    for (name, data) in &cases {
+        std::fs::write(cli.path(name), [header.as_bytes(), data].concat()).unwrap();
+    }
+    for (name, _) in &cases {
+        let whole = cli.run(&[name, "--iso", "1100", "-o", "m.stl"]);
+        let streamed = cli.run(&[name, "--iso", "1100", "--stream", "--max-memory", "1", "-o", "m.stl"]);
+        assert_ne!(whole.code, 0, "{whole}");
+        assert_eq!((whole.code, &whole.stderr), (streamed.code, &streamed.stderr), "{name}");
+        assert_eq!(streamed.stderr.lines().count(), 3, "{streamed}");
+        assert!(streamed.stderr.lines().last().unwrap().contains(name), "{streamed}");
+        let files = cli.files();
+        assert!(!files.iter().any(|f| f.ends_with(".stl") || f.contains(".mcube-")), "{files:?}");
+    }
 }

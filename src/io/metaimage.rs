@@ -19,10 +19,12 @@ use super::samples::{
     finish_compressed, format_number, pattern_numbers, read_samples, read_split, sample_bytes, DataFiles,
     SampleLayout,
 };
+use super::stream::{OpenPart, Part, PlaneSource};
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Parsed header: fields in file order (keys as written), and for `ElementDataFile = LIST`
 /// the lines after it.
@@ -192,10 +194,46 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
     Ok(Some(vec![resolve(spec)]))
 }
 
-/// Reads `count` samples from one stream after `header_size` bytes (-1: from the end).
+/// Where the samples of one stream start: `header_size` bytes in (-1: `bytes` before
+/// the end, where `file_len` is known), or `None` when the stream is shorter.
+fn data_start(
+    path: &Path,
+    file_len: Option<u64>,
+    header_size: i64,
+    bytes: u64,
+) -> Result<Option<u64>, ReadError> {
+    match (header_size, file_len) {
+        (-1, Some(len)) => Ok(len.checked_sub(bytes)),
+        (-1, None) => Err(invalid(path, "HeaderSize", -1, "-1 only for data in its own file")),
+        (n, _) => Ok(Some(n as u64)),
+    }
+}
+
+/// Opens one stream at its first sample, after `header_size` bytes (`data_start`), through
+/// zlib when `compressed`; `bytes` are the samples' bytes it must hold.
+fn open_data(
+    path: &Path,
+    mut reader: Box<dyn BufRead + Send>,
+    file_len: Option<u64>,
+    header_size: i64,
+    compressed: bool,
+    bytes: u64,
+) -> Result<Box<dyn Read + Send>, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let truncated = |found| ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found };
+    let skip =
+        data_start(path, file_len, header_size, bytes)?.ok_or_else(|| truncated(file_len.unwrap_or(0)))?;
+    let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+    if skipped < skip {
+        return Err(truncated(0));
+    }
+    Ok(if compressed { Box::new(flate2::bufread::ZlibDecoder::new(reader)) } else { reader })
+}
+
+/// Reads `count` samples from one stream (`open_data`).
 fn read_part(
     path: &Path,
-    reader: Box<dyn BufRead>,
+    reader: Box<dyn BufRead + Send>,
     file_len: Option<u64>,
     header_size: i64,
     compressed: bool,
@@ -204,21 +242,9 @@ fn read_part(
     let SampleLayout { count, sample_type, endian } = layout;
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let bytes = layout.bytes();
-    let mut reader = reader;
-    let skip = match (header_size, file_len) {
-        (-1, Some(len)) => len.checked_sub(bytes).ok_or(ReadError::Truncated {
-            path: path.to_path_buf(),
-            expected: bytes,
-            found: len,
-        })?,
-        (-1, None) => return Err(invalid(path, "HeaderSize", -1, "-1 only for data in its own file")),
-        (n, _) => n as u64,
-    };
-    let skipped = std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
-    let mut data: Box<dyn Read> =
-        if compressed { Box::new(flate2::bufread::ZlibDecoder::new(reader)) } else { reader };
+    let mut data = open_data(path, reader, file_len, header_size, compressed, bytes)?;
     let samples = read_samples(&mut data, count, sample_type, endian).map_err(read_error)?;
-    if skipped < skip || samples.len() < count {
+    if samples.len() < count {
         let found = (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
     }
@@ -228,14 +254,22 @@ fn read_part(
     Ok(samples)
 }
 
-/// Reads a 3-D scalar MetaImage.
-///
-/// # Errors
-/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
-/// and the value; `UnsupportedSampleType`; `TooLarge`; `Truncated` naming the data file
-/// that ends early; `InvalidVolume`; `DataOutsideFolder` for a data file that
-/// `policy` does not allow.
-pub fn read_metaimage(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
+/// A header read and checked, before any sample is.
+struct Opened {
+    /// The file, just after the header.
+    reader: BufReader<std::fs::File>,
+    dims: [usize; 3],
+    compressed: bool,
+    header_size: i64,
+    layout: SampleLayout,
+    geometry: Geometry,
+    /// The data files; `None` for LOCAL.
+    files: Option<Vec<PathBuf>>,
+}
+
+/// Reads and checks the header: everything `read_metaimage` checks before it reads a
+/// sample, except the memory limit and the cap of one buffer.
+fn open_header(path: &Path) -> Result<Opened, ReadError> {
     let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
     let h = read_header(path, &mut reader)?;
     if let Some(t) = h.get(&["ObjectType"]).filter(|t| !t.eq_ignore_ascii_case("Image")) {
@@ -279,26 +313,100 @@ pub fn read_metaimage(path: &Path, policy: DataFiles) -> Result<Volume, ReadErro
     let geometry = geometry(&h)?;
     Volume::check_layout(dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
-    sample_bytes(path, &dims, sample_type.width())?;
+    // No cap yet: a volume read in windows may be larger than one buffer may be.
+    if dims.iter().try_fold(sample_type.width() as u64, |b, &d| b.checked_mul(d as u64)).is_none() {
+        return Err(invalid(path, "DimSize", size_text, "a volume of at most 2^64 bytes"));
+    }
     let count: usize = dims.iter().product();
-    let samples = match data_files(&h)? {
-        None => read_part(
-            path,
-            Box::new(reader),
-            None,
-            header_size,
-            compressed,
-            SampleLayout { count, sample_type, endian },
-        )?,
-        Some(files) => read_split(
-            path,
-            "ElementDataFile",
-            &files,
-            policy,
-            SampleLayout { count, sample_type, endian },
-            &|file, reader, len, share| read_part(file, reader, Some(len), header_size, compressed, share),
-        )?,
+    let layout = SampleLayout { count, sample_type, endian };
+    let files = data_files(&h)?;
+    Ok(Opened { reader, dims, compressed, header_size, layout, geometry, files })
+}
+
+/// Reads a 3-D scalar MetaImage.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
+/// and the value; `UnsupportedSampleType`; `TooLarge`; `Truncated` naming the data file
+/// that ends early; `InvalidVolume`; `DataOutsideFolder` for a data file that
+/// `policy` does not allow.
+pub fn read_metaimage(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
+    read_opened(path, open_header(path)?, policy)
+}
+
+/// `read_metaimage` once the header is read.
+fn read_opened(path: &Path, opened: Opened, policy: DataFiles) -> Result<Volume, ReadError> {
+    let Opened { reader, dims, compressed, header_size, layout, geometry, files } = opened;
+    sample_bytes(path, &dims, layout.sample_type.width())?;
+    let samples = match files {
+        None => read_part(path, Box::new(reader), None, header_size, compressed, layout)?,
+        Some(files) => {
+            read_split(path, "ElementDataFile", &files, policy, layout, &|file, reader, len, share| {
+                read_part(file, reader, Some(len), header_size, compressed, share)
+            })?
+        }
     };
     Volume::new(dims, samples, geometry, Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+/// Opens a MetaImage to be read in windows of planes (`PlaneSource`), with the checks of
+/// `read_metaimage` but the memory limit: uncompressed data in one stream (LOCAL, or one
+/// data file) is read at its offset; compressed data and data split over several files
+/// are read in order, each file opened when the reading reaches it.
+///
+/// # Errors
+/// As `read_metaimage` for the header and the data files' names; the data's own errors
+/// come when its windows are read.
+pub fn open_metaimage_planes(path: &Path, policy: DataFiles) -> Result<PlaneSource, ReadError> {
+    let mut opened = open_header(path)?;
+    let Opened { dims, compressed, header_size, layout, .. } = opened;
+    let SampleLayout { sample_type, endian, .. } = layout;
+    let geometry = opened.geometry.clone();
+    let bytes = layout.bytes();
+    let at_offset = |data: &Path, mut reader: BufReader<std::fs::File>, attached: bool| {
+        let read_error = |source| ReadError::ReadFile { path: data.to_path_buf(), source };
+        let file_len = reader.get_ref().metadata().map_err(read_error)?.len();
+        let here = reader.stream_position().map_err(read_error)?;
+        let start = data_start(data, (!attached).then_some(file_len), header_size, bytes)?;
+        let offset = start.and_then(|s| s.checked_add(here)).filter(|o| o.saturating_add(bytes) <= file_len);
+        let offset = offset.ok_or_else(|| {
+            let found = file_len.saturating_sub(here.saturating_add(header_size.max(0) as u64));
+            ReadError::Truncated { path: data.to_path_buf(), expected: bytes, found }
+        })?;
+        let (file, rescale) = (reader.into_inner(), Rescale::IDENTITY);
+        Ok(PlaneSource::new(data, file, dims, sample_type, endian, offset, geometry.clone(), rescale))
+    };
+    let parts = match opened.files.as_deref() {
+        None if !compressed => return at_offset(path, opened.reader, true),
+        Some([file]) if !compressed => {
+            super::samples::check_data_file(path, file, policy)?;
+            let reader = BufReader::with_capacity(1 << 20, open(file)?);
+            return at_offset(file, reader, false);
+        }
+        None => {
+            // The data after the header, opened again there when the first window is read.
+            let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+            let at = opened.reader.stream_position().map_err(read_error)?;
+            let file = path.to_path_buf();
+            let open = move || {
+                let mut f = open(&file)?;
+                f.seek(std::io::SeekFrom::Start(at))
+                    .map_err(|source| ReadError::ReadFile { path: file.clone(), source })?;
+                let reader = Box::new(BufReader::with_capacity(1 << 20, f));
+                open_data(&file, reader, None, header_size, compressed, bytes)
+            };
+            vec![Part::new(path, layout.count, sample_type.width(), true, open)]
+        }
+        Some(files) => {
+            let share = bytes / files.len().max(1) as u64;
+            let open: Arc<OpenPart> = Arc::new(move |file, reader, len| {
+                open_data(file, reader, Some(len), header_size, compressed, share)
+            });
+            Part::split(path, "ElementDataFile", files, policy, layout, compressed, open)?
+        }
+    };
+    let file = path.to_path_buf();
+    let whole = Box::new(move || read_opened(&file, opened, policy));
+    Ok(PlaneSource::in_order(path, parts, whole, dims, sample_type, endian, geometry, Rescale::IDENTITY))
 }

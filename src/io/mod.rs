@@ -37,9 +37,9 @@ pub use self::memory::{
     available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
     reset_peak_resident_memory, set_memory_limit,
 };
-pub use self::metaimage::read_metaimage;
+pub use self::metaimage::{open_metaimage_planes, read_metaimage};
 pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
-pub use self::nrrd::read_nrrd;
+pub use self::nrrd::{open_nrrd_planes, read_nrrd};
 pub use self::placement::{Affine, Frame, Placement};
 pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
@@ -632,7 +632,7 @@ fn file_kind(metadata: &std::fs::Metadata) -> &'static str {
 
 /// Opens `path` as a stream, through gzip when the file starts with its magic bytes.
 /// Returns the stream, whether it is gzipped, and the file's length on disk.
-fn open_decompressed(path: &Path) -> Result<(Box<dyn std::io::Read>, bool, u64), ReadError> {
+fn open_decompressed(path: &Path) -> Result<(Box<dyn std::io::Read + Send>, bool, u64), ReadError> {
     use std::io::Read;
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let file = open(path)?;
@@ -642,7 +642,7 @@ fn open_decompressed(path: &Path) -> Result<(Box<dyn std::io::Read>, bool, u64),
     buffered.by_ref().take(2).read_to_end(&mut magic).map_err(read_error)?;
     let gzipped = magic == [0x1f, 0x8b];
     let chained = std::io::Cursor::new(magic).chain(buffered);
-    let reader: Box<dyn Read> =
+    let reader: Box<dyn Read + Send> =
         if gzipped { Box::new(flate2::read::MultiGzDecoder::new(chained)) } else { Box::new(chained) };
     Ok((reader, gzipped, file_len))
 }

@@ -15,7 +15,7 @@
 //! message.
 
 use super::samples::{declared_bytes, finish_compressed, read_at, read_samples, sample_bytes};
-use super::stream::PlaneSource;
+use super::stream::{Part, PlaneSource};
 use super::{invalid, open_decompressed, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Volume};
 use ::nifti::{Endianness, NiftiHeader};
@@ -260,7 +260,7 @@ fn rescale(path: &Path, h: &Header) -> Result<Rescale, ReadError> {
 /// An opened NIfTI file: its header, and the stream positioned just after it.
 struct Opened {
     header: Header,
-    reader: Box<dyn Read>,
+    reader: Box<dyn Read + Send>,
     gzipped: bool,
     file_len: u64,
 }
@@ -326,7 +326,7 @@ pub fn read_nifti(path: &Path, options: &NiftiOptions) -> Result<Volume, ReadErr
 /// A NIfTI file's header checked, and where its samples are.
 struct Layout {
     h: Header,
-    reader: Box<dyn Read>,
+    reader: Box<dyn Read + Send>,
     gzipped: bool,
     file_len: u64,
     dims: [usize; 3],
@@ -368,14 +368,10 @@ fn layout(path: &Path, options: &NiftiOptions, whole: bool) -> Result<Layout, Re
     if frame >= frames {
         return Err(ReadError::FrameOutOfRange { path: path.to_path_buf(), frame, frames });
     }
-    // Said once: a gzipped file opened for windows is read again whole, and says it then.
+    // Said once: a gzipped file opened for windows says it when its first window is read
+    // (if it is read whole instead, the whole reader says it).
     if frames > 1 && options.frame_index.is_none() && (whole || !gzipped) {
-        log::warn!(
-            target: super::LOG_TARGET_FRAMES,
-            "{}: {} volumes in the file; meshing the first",
-            path.display(),
-            frames
-        );
+        warn_frames(path, frames);
     }
     let sample_type = sample_type(path, h.datatype)?;
     let vox_offset = h.vox_offset;
@@ -438,26 +434,67 @@ fn layout(path: &Path, options: &NiftiOptions, whole: bool) -> Result<Layout, Re
     })
 }
 
-/// Opens an uncompressed NIfTI file to be read in windows of planes of the volume
-/// `options` names (`PlaneSource`), with the checks of `read_nifti` but the memory limit;
-/// `None` for a gzipped file, which cannot be read at an offset. Also says which version
-/// the file is.
+/// Opens a NIfTI file to be read in windows of planes of the volume `options` names
+/// (`PlaneSource`), with the checks of `read_nifti` but the memory limit: an uncompressed
+/// file is read at offsets, a gzipped one in order. Also says which version the file is.
 ///
 /// # Errors
-/// As `read_nifti`, but never `OverMemoryLimit`.
+/// As `read_nifti` for the header, but never `OverMemoryLimit`; a gzipped file's data
+/// errors come when its windows are read.
 pub fn open_nifti_planes(
     path: &Path,
     options: &NiftiOptions,
-) -> Result<Option<(PlaneSource, &'static str)>, ReadError> {
+) -> Result<(PlaneSource, &'static str), ReadError> {
     let l = layout(path, options, false)?;
     if l.gzipped {
-        return Ok(None);
+        // Inflated in order from the start of the file when the first window is read: the
+        // frames before the one meshed are skipped, and the stream is checked to its end
+        // after the last window.
+        let skip = l.vox_offset + l.frame as u64 * l.frame_bytes;
+        let frames_left = l.declared - (l.frame as u64 + 1) * l.frame_bytes;
+        let (declared, vox_offset) = (l.declared, l.vox_offset);
+        let warn = l.frames > 1 && options.frame_index.is_none();
+        let (file, frames) = (path.to_path_buf(), l.frames);
+        let open = move || {
+            if warn {
+                warn_frames(&file, frames);
+            }
+            let (mut reader, _, _) = open_decompressed(&file)?;
+            let read_error = |source| ReadError::ReadFile { path: file.clone(), source };
+            let skipped =
+                std::io::copy(&mut reader.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+            if skipped < skip {
+                let found = skipped.saturating_sub(vox_offset);
+                return Err(ReadError::Truncated { path: file, expected: declared, found });
+            }
+            Ok(reader)
+        };
+        let file = path.to_path_buf();
+        let finish = move |rest: &mut dyn Read| verify_gzip_rest(&file, rest, frames_left, declared);
+        let samples = l.dims.iter().product();
+        let part = Part { path: path.to_path_buf(), samples, open: Box::new(open), finish: Box::new(finish) };
+        let (dims, sample_type, endian, version) = (l.dims, l.sample_type, l.h.endian, l.h.version);
+        let (geometry, rescale) = (l.geometry.clone(), l.rescale);
+        // Read whole instead: the checks `layout` makes for a whole read, then its read.
+        let file = path.to_path_buf();
+        let whole = Box::new(move || {
+            let width = l.sample_type.width();
+            sample_bytes(&file, &l.dims, width)?;
+            declared_bytes(&file, &[l.dims[0], l.dims[1], l.dims[2], l.frames], width)?;
+            if warn {
+                warn_frames(&file, l.frames);
+            }
+            read_laid_out(&file, l).map(|(volume, _)| volume)
+        });
+        let planes =
+            PlaneSource::in_order(path, vec![part], whole, dims, sample_type, endian, geometry, rescale);
+        return Ok((planes, version));
     }
     drop(l.reader);
     let file = super::open(path)?;
     let at = l.vox_offset + l.frame as u64 * l.frame_bytes;
     let planes = PlaneSource::new(path, file, l.dims, l.sample_type, l.h.endian, at, l.geometry, l.rescale);
-    Ok(Some((planes, l.h.version)))
+    Ok((planes, l.h.version))
 }
 
 /// As `read_nifti`, and says which version the file is ("NIfTI-1" or "NIfTI-2").
@@ -468,6 +505,11 @@ pub fn read_nifti_versioned(
     path: &Path,
     options: &NiftiOptions,
 ) -> Result<(Volume, &'static str), ReadError> {
+    read_laid_out(path, layout(path, options, true)?)
+}
+
+/// `read_nifti_versioned` once the header is read and checked.
+fn read_laid_out(path: &Path, layout: Layout) -> Result<(Volume, &'static str), ReadError> {
     let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
     let Layout {
         h,
@@ -483,7 +525,7 @@ pub fn read_nifti_versioned(
         declared,
         geometry,
         rescale,
-    } = layout(path, options, true)?;
+    } = layout;
     let count = dims.iter().product();
     let endian = h.endian;
     // A one-volume .nii.gz in the plain case is inflated in one call into the samples;
@@ -526,6 +568,16 @@ pub fn read_nifti_versioned(
     Volume::new(dims, samples, geometry, rescale)
         .map(|v| (v, h.version))
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+/// Says that the file holds several volumes and the first is meshed.
+fn warn_frames(path: &Path, frames: usize) {
+    log::warn!(
+        target: super::LOG_TARGET_FRAMES,
+        "{}: {} volumes in the file; meshing the first",
+        path.display(),
+        frames
+    );
 }
 
 /// Reads the rest of a gzipped file: the `frames_left` bytes of the frames after the one

@@ -20,10 +20,12 @@ use super::samples::{
     finish_compressed, format_number, pattern_numbers, read_samples, read_split, sample_bytes, DataFiles,
     SampleLayout,
 };
+use super::stream::{OpenPart, Part, PlaneSource};
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use std::io::{BufRead, BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Parsed header fields, keys lower-cased with their values trimmed, in file order.
 struct Header {
@@ -332,32 +334,38 @@ fn data_files(h: &Header) -> Result<Option<Vec<PathBuf>>, ReadError> {
     Ok(Some(vec![resolve(spec)]))
 }
 
-/// Reads `count` samples from one data stream: line skip on the stored bytes, then byte skip
-/// after decompression (from the end for -1, raw only).
-fn read_part(
-    path: &Path,
-    mut reader: Box<dyn BufRead>,
-    file_len: Option<u64>,
-    line_skip: u64,
-    byte_skip: i64,
-    encoding: Encoding,
-    layout: SampleLayout,
-) -> Result<Samples, ReadError> {
-    let SampleLayout { count, sample_type, endian } = layout;
-    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-    let bytes = layout.bytes();
+/// Skips `count` lines of `reader`: the bytes they took, or `None` when the stream ends
+/// first.
+fn skip_lines(reader: &mut dyn BufRead, count: u64) -> std::io::Result<Option<u64>> {
     let mut line = Vec::new();
     let mut consumed = 0u64;
-    for _ in 0..line_skip {
+    for _ in 0..count {
         line.clear();
-        let n = reader.read_until(b'\n', &mut line).map_err(read_error)? as u64;
+        let n = reader.read_until(b'\n', &mut line)? as u64;
         if n == 0 {
-            // The data ends before the lines to skip do.
-            return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found: 0 });
+            return Ok(None);
         }
         consumed += n;
     }
-    let mut data: Box<dyn Read> = match encoding {
+    Ok(Some(consumed))
+}
+
+/// Opens one data stream at its first sample: line skip on the stored bytes, then byte
+/// skip after decompression (from the end for -1, raw only, where `file_len` is known);
+/// `bytes` are the samples' bytes the stream must hold.
+fn open_data(
+    path: &Path,
+    mut reader: Box<dyn BufRead + Send>,
+    file_len: Option<u64>,
+    (line_skip, byte_skip): (u64, i64),
+    encoding: Encoding,
+    bytes: u64,
+) -> Result<Box<dyn Read + Send>, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let truncated = |found| ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found };
+    // The data ends before the lines to skip do.
+    let consumed = skip_lines(&mut reader, line_skip).map_err(read_error)?.ok_or_else(|| truncated(0))?;
+    let mut data: Box<dyn Read + Send> = match encoding {
         Encoding::Raw => reader,
         Encoding::Gzip => Box::new(flate2::bufread::MultiGzDecoder::new(reader)),
     };
@@ -365,17 +373,56 @@ fn read_part(
         let Some(len) = file_len else {
             return Err(invalid(path, "byte skip", -1, "-1 only for data in its own file"));
         };
-        len.checked_sub(consumed + bytes).ok_or(ReadError::Truncated {
-            path: path.to_path_buf(),
-            expected: bytes,
-            found: len.saturating_sub(consumed),
-        })?
+        len.checked_sub(consumed + bytes).ok_or_else(|| truncated(len.saturating_sub(consumed)))?
     } else {
         byte_skip as u64
     };
     let skipped = std::io::copy(&mut data.by_ref().take(skip), &mut std::io::sink()).map_err(read_error)?;
+    if skipped < skip {
+        return Err(truncated(0));
+    }
+    Ok(data)
+}
+
+/// Where the samples of one raw data stream start in its file (`open_data`'s skips on
+/// the file's bytes), once the file is known to hold them all.
+fn raw_offset(
+    path: &Path,
+    reader: &mut BufReader<std::fs::File>,
+    attached: bool,
+    (line_skip, byte_skip): (u64, i64),
+    bytes: u64,
+) -> Result<u64, ReadError> {
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let truncated = |found| ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found };
+    let file_len = reader.get_ref().metadata().map_err(read_error)?.len();
+    skip_lines(reader, line_skip).map_err(read_error)?.ok_or_else(|| truncated(0))?;
+    let after_lines = reader.stream_position().map_err(read_error)?;
+    let start = match byte_skip {
+        -1 if attached => return Err(invalid(path, "byte skip", -1, "-1 only for data in its own file")),
+        -1 => file_len.checked_sub(bytes).filter(|o| *o >= after_lines),
+        skip => after_lines.checked_add(skip as u64),
+    };
+    start.filter(|o| o.saturating_add(bytes) <= file_len).ok_or_else(|| {
+        truncated(file_len.saturating_sub(after_lines.saturating_add(byte_skip.max(0) as u64)))
+    })
+}
+
+/// Reads `count` samples from one data stream (`open_data`).
+fn read_part(
+    path: &Path,
+    reader: Box<dyn BufRead + Send>,
+    file_len: Option<u64>,
+    skips: (u64, i64),
+    encoding: Encoding,
+    layout: SampleLayout,
+) -> Result<Samples, ReadError> {
+    let SampleLayout { count, sample_type, endian } = layout;
+    let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+    let bytes = layout.bytes();
+    let mut data = open_data(path, reader, file_len, skips, encoding, bytes)?;
     let samples = read_samples(&mut data, count, sample_type, endian).map_err(read_error)?;
-    if skipped < skip || samples.len() < count {
+    if samples.len() < count {
         let found = (samples.len() * sample_type.width()) as u64;
         return Err(ReadError::Truncated { path: path.to_path_buf(), expected: bytes, found });
     }
@@ -385,14 +432,23 @@ fn read_part(
     Ok(samples)
 }
 
-/// Reads a 3-D scalar NRRD volume, data attached or detached.
-///
-/// # Errors
-/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
-/// and the value for anything outside the module comment's list; `UnsupportedSampleType`;
-/// `TooLarge`; `Truncated` naming the data file that ends early; `InvalidVolume`;
-/// `DataOutsideFolder` for a data file that `policy` does not allow.
-pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
+/// A header read and checked, before any sample is.
+struct Opened {
+    /// The file, just after the header.
+    reader: BufReader<std::fs::File>,
+    dims: [usize; 3],
+    encoding: Encoding,
+    /// Line skip and byte skip.
+    skips: (u64, i64),
+    layout: SampleLayout,
+    geometry: Geometry,
+    /// The data files; `None` for data attached.
+    files: Option<Vec<PathBuf>>,
+}
+
+/// Reads and checks the header: everything `read_nrrd` checks before it reads a sample,
+/// except the memory limit and the cap of one buffer.
+fn open_header(path: &Path) -> Result<Opened, ReadError> {
     let mut reader = BufReader::with_capacity(1 << 20, open(path)?);
     let h = read_header(path, &mut reader)?;
     let dimension = h.required("dimension")?;
@@ -439,46 +495,108 @@ pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
     let geometry = geometry(&h)?;
     Volume::check_layout(dims, &geometry)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })?;
-    sample_bytes(path, &dims, sample_type.width())?;
+    // No cap yet: a volume read in windows may be larger than one buffer may be.
+    if dims.iter().try_fold(sample_type.width() as u64, |b, &d| b.checked_mul(d as u64)).is_none() {
+        return Err(invalid(path, "sizes", sizes_text, "a volume of at most 2^64 bytes"));
+    }
     let count: usize = dims.iter().product();
-    let samples = match data_files(&h)? {
+    let layout = SampleLayout { count, sample_type, endian };
+    let files = data_files(&h)?;
+    let skips = (line_skip as u64, byte_skip);
+    Ok(Opened { reader, dims, encoding, skips, layout, geometry, files })
+}
+
+/// Reads a 3-D scalar NRRD volume, data attached or detached.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile` for the header or a data file; `InvalidHeader` naming the field
+/// and the value for anything outside the module comment's list; `UnsupportedSampleType`;
+/// `TooLarge`; `Truncated` naming the data file that ends early; `InvalidVolume`;
+/// `DataOutsideFolder` for a data file that `policy` does not allow.
+pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
+    read_opened(path, open_header(path)?, policy)
+}
+
+/// `read_nrrd` once the header is read.
+fn read_opened(path: &Path, opened: Opened, policy: DataFiles) -> Result<Volume, ReadError> {
+    let Opened { mut reader, dims, encoding, skips, layout, geometry, files, .. } = opened;
+    sample_bytes(path, &dims, layout.sample_type.width())?;
+    let SampleLayout { count, sample_type, endian } = layout;
+    let samples = match files {
         None => {
             // Attached gzip data without skipped lines: inflated in one call when it is
             // the plain case (`gzip` says which), else streamed.
             let mut inflated = None;
-            if encoding == Encoding::Gzip && line_skip == 0 {
+            if encoding == Encoding::Gzip && skips.0 == 0 {
                 let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
                 let at = reader.stream_position().map_err(read_error)?;
                 let file_len = reader.get_ref().metadata().map_err(read_error)?.len();
-                let start = byte_skip as u64;
+                let start = skips.1 as u64;
                 inflated = super::gzip::read_samples(path, at, file_len, start, count, sample_type, endian)?;
             }
             match inflated {
                 Some(samples) => samples,
-                None => read_part(
-                    path,
-                    Box::new(reader),
-                    None,
-                    line_skip as u64,
-                    byte_skip,
-                    encoding,
-                    SampleLayout { count, sample_type, endian },
-                )?,
+                None => read_part(path, Box::new(reader), None, skips, encoding, layout)?,
             }
         }
-        Some(files) => read_split(
-            path,
-            "data file",
-            &files,
-            policy,
-            SampleLayout { count, sample_type, endian },
-            &|file, reader, len, share| {
-                read_part(file, reader, Some(len), line_skip as u64, byte_skip, encoding, share)
-            },
-        )?,
+        Some(files) => read_split(path, "data file", &files, policy, layout, &|file, reader, len, share| {
+            read_part(file, reader, Some(len), skips, encoding, share)
+        })?,
     };
     Volume::new(dims, samples, geometry, Rescale::IDENTITY)
         .map_err(|source| ReadError::InvalidVolume { path: path.to_path_buf(), source })
+}
+
+/// Opens an NRRD volume to be read in windows of planes (`PlaneSource`), with the checks
+/// of `read_nrrd` but the memory limit: raw data in one stream (attached, or one data
+/// file) is read at its offset; gzip data and data split over several files are read in
+/// order, each file opened when the reading reaches it.
+///
+/// # Errors
+/// As `read_nrrd` for the header and the data files' names; the data's own errors come
+/// when its windows are read.
+pub fn open_nrrd_planes(path: &Path, policy: DataFiles) -> Result<PlaneSource, ReadError> {
+    let mut opened = open_header(path)?;
+    let Opened { dims, encoding, skips, layout, .. } = opened;
+    let SampleLayout { sample_type, endian, .. } = layout;
+    let geometry = opened.geometry.clone();
+    let bytes = layout.bytes();
+    let at_offset = |data: &Path, mut reader: BufReader<std::fs::File>, attached: bool| {
+        let offset = raw_offset(data, &mut reader, attached, skips, bytes)?;
+        let (file, rescale) = (reader.into_inner(), Rescale::IDENTITY);
+        Ok(PlaneSource::new(data, file, dims, sample_type, endian, offset, geometry.clone(), rescale))
+    };
+    let parts = match opened.files.as_deref() {
+        None if encoding == Encoding::Raw => return at_offset(path, opened.reader, true),
+        Some([file]) if encoding == Encoding::Raw => {
+            super::samples::check_data_file(path, file, policy)?;
+            let reader = BufReader::with_capacity(1 << 20, open(file)?);
+            return at_offset(file, reader, false);
+        }
+        None => {
+            // The data after the header, opened again there when the first window is read.
+            let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+            let at = opened.reader.stream_position().map_err(read_error)?;
+            let file = path.to_path_buf();
+            let open = move || {
+                let mut f = open(&file)?;
+                f.seek(std::io::SeekFrom::Start(at))
+                    .map_err(|source| ReadError::ReadFile { path: file.clone(), source })?;
+                let reader = Box::new(BufReader::with_capacity(1 << 20, f));
+                open_data(&file, reader, None, skips, encoding, bytes)
+            };
+            vec![Part::new(path, layout.count, sample_type.width(), true, open)]
+        }
+        Some(files) => {
+            let share = bytes / files.len().max(1) as u64;
+            let open: Arc<OpenPart> =
+                Arc::new(move |file, reader, len| open_data(file, reader, Some(len), skips, encoding, share));
+            Part::split(path, "data file", files, policy, layout, encoding == Encoding::Gzip, open)?
+        }
+    };
+    let file = path.to_path_buf();
+    let whole = Box::new(move || read_opened(&file, opened, policy));
+    Ok(PlaneSource::in_order(path, parts, whole, dims, sample_type, endian, geometry, Rescale::IDENTITY))
 }
 
 #[cfg(test)]

@@ -74,7 +74,7 @@ pub(super) fn check_data_file(header: &Path, file: &Path, policy: DataFiles) -> 
 /// Reads one data file's share of the samples: (the file, its opened stream, its length in
 /// bytes, the share).
 pub(super) type ReadPart<'a> =
-    dyn Fn(&Path, Box<dyn std::io::BufRead>, u64, SampleLayout) -> Result<Samples, ReadError> + 'a;
+    dyn Fn(&Path, Box<dyn std::io::BufRead + Send>, u64, SampleLayout) -> Result<Samples, ReadError> + 'a;
 
 /// Reads the samples of a volume split evenly over `files` (the data-file lists and
 /// patterns of NRRD and MetaImage), in order: `read_part` reads one file's share from the
@@ -88,14 +88,7 @@ pub(super) fn read_split(
     layout: SampleLayout,
     read_part: &ReadPart<'_>,
 ) -> Result<Samples, ReadError> {
-    for file in files {
-        check_data_file(header, file, policy)?;
-    }
-    if files.is_empty() || layout.count % files.len() != 0 {
-        let found = format!("{} files", files.len());
-        return Err(invalid(header, field, found, "a number of files that divides the sample count"));
-    }
-    let share = SampleLayout { count: layout.count / files.len(), ..layout };
+    let share = split_share(header, field, files, policy, layout)?;
     let mut all: Option<Samples> = None;
     for file in files {
         let f = open(file)?;
@@ -110,6 +103,29 @@ pub(super) fn read_split(
         }
     }
     Ok(all.unwrap_or(Samples::U8(Vec::new())))
+}
+
+/// The share of the samples that each of `files` holds, once every file is checked
+/// against `policy` and their number divides the samples (`read_split`).
+///
+/// # Errors
+/// As `check_data_file`; `InvalidHeader` naming `field` for a file count that does not
+/// divide the samples.
+pub(super) fn split_share(
+    header: &Path,
+    field: &'static str,
+    files: &[std::path::PathBuf],
+    policy: DataFiles,
+    layout: SampleLayout,
+) -> Result<SampleLayout, ReadError> {
+    for file in files {
+        check_data_file(header, file, policy)?;
+    }
+    if files.is_empty() || layout.count % files.len() != 0 {
+        let found = format!("{} files", files.len());
+        return Err(invalid(header, field, found, "a number of files that divides the sample count"));
+    }
+    Ok(SampleLayout { count: layout.count / files.len(), ..layout })
 }
 
 /// Reads `count` samples of the given type and byte order from `reader`, decoding block
@@ -155,6 +171,57 @@ pub(super) fn read_samples(
         SampleType::F32 => decode!(f32, F32),
         SampleType::F64 => decode!(f64, F64),
     })
+}
+
+/// Reads up to `count` more samples of `out`'s type in `endian` order from `reader` onto
+/// the end of `out`, straight into its buffer (a window's memory is reused: no block
+/// buffer, no second copy). The buffer grows only as data arrives, so a stream shorter
+/// than declared never causes a large allocation. Returns how many were read: fewer than
+/// `count` when the stream ended.
+pub(super) fn read_more(
+    reader: &mut dyn Read,
+    out: &mut Samples,
+    count: usize,
+    endian: Endian,
+) -> std::io::Result<usize> {
+    fn more<T: bytemuck::Pod>(
+        reader: &mut dyn Read,
+        out: &mut Vec<T>,
+        count: usize,
+        swap: bool,
+    ) -> std::io::Result<usize> {
+        const BLOCK: usize = 1 << 20;
+        let width = std::mem::size_of::<T>();
+        let start = out.len();
+        let mut got = 0;
+        while got < count {
+            let step = (count - got).min(BLOCK);
+            out.resize(start + got + step, T::zeroed());
+            let bytes: &mut [u8] = bytemuck::cast_slice_mut(&mut out[start + got..]);
+            let n = read_full(reader, bytes)?;
+            let whole = n / width;
+            if swap {
+                bytes[..whole * width].chunks_exact_mut(width).for_each(<[u8]>::reverse);
+            }
+            got += whole;
+            if n < bytes.len() {
+                out.truncate(start + got);
+                break;
+            }
+        }
+        Ok(got)
+    }
+    let swap = endian != native_endian();
+    match out {
+        Samples::U8(v) => more(reader, v, count, swap),
+        Samples::I8(v) => more(reader, v, count, swap),
+        Samples::U16(v) => more(reader, v, count, swap),
+        Samples::I16(v) => more(reader, v, count, swap),
+        Samples::U32(v) => more(reader, v, count, swap),
+        Samples::I32(v) => more(reader, v, count, swap),
+        Samples::F32(v) => more(reader, v, count, swap),
+        Samples::F64(v) => more(reader, v, count, swap),
+    }
 }
 
 /// The smallest and largest stored sample, `None` when there is no number among them.

@@ -419,11 +419,26 @@ pub(super) fn read_image_stack(
     Ok((volume, info))
 }
 
-/// Reads one multi-page TIFF file as a volume, one page per slice.
-pub(super) fn read_multipage_tiff(
-    input: &Path,
-    spacing: Option<[f64; 3]>,
-) -> Result<(Volume, StackInfo), ReadError> {
+/// The pages of a multi-page TIFF file, decoded in order, each checked against the first.
+pub(super) struct TiffPages {
+    path: std::path::PathBuf,
+    decoder: Decoder<BufReader<std::fs::File>>,
+    /// The first page, until it is taken.
+    first: Option<Samples>,
+    /// Its size and sample type: every page must have them.
+    layout: Slice,
+    /// Pages taken so far.
+    taken: usize,
+}
+
+/// What `open_multipage_tiff` found: the pages, the volume's dimensions and spacing, and
+/// what the stack is.
+pub(super) type OpenedPages = (TiffPages, [usize; 3], [f64; 3], StackInfo);
+
+/// Opens one multi-page TIFF file as a volume, one page per slice: the first page decoded,
+/// the spacing chosen, and the pages counted (by walking the chain of image directories,
+/// without decoding them).
+pub(super) fn open_multipage_tiff(input: &Path, spacing: Option<[f64; 3]>) -> Result<OpenedPages, ReadError> {
     if kind_of_file(input)? == ImageKind::Png {
         return Err(ReadError::SingleImage { path: input.to_path_buf(), what: "PNG image" });
     }
@@ -435,26 +450,15 @@ pub(super) fn read_multipage_tiff(
         return Err(ReadError::SingleImage { path: input.to_path_buf(), what: "single-page TIFF" });
     }
     let (spacing, spacing_source) = choose_spacing(input, spacing, tagged)?;
-    let mut all = first.samples.clone();
+    let mut counter = open_tiff(input)?;
     let mut pages = 1;
-    while decoder.more_images() {
-        decoder.next_image().map_err(|e| tiff_error(input, e))?;
-        let page = decode_tiff_page(&mut decoder, input, pages)?;
-        if page.width != first.width
-            || page.height != first.height
-            || page.samples.sample_type().name() != first.samples.sample_type().name()
-        {
-            let mut e = size_mismatch(input, &page, &first, input);
-            if let ReadError::SliceSize { found, .. } = &mut e {
-                *found = format!("page {}: {found}", pages + 1);
-            }
-            return Err(e);
-        }
-        all.append(page.samples);
+    while counter.more_images() {
+        counter.next_image().map_err(|e| tiff_error(input, e))?;
         pages += 1;
     }
     let dims = [first.width, first.height, pages];
-    let volume = build(input, dims, all, spacing)?;
+    Volume::check_layout(dims, &Geometry::scaled(spacing))
+        .map_err(|source| ReadError::InvalidVolume { path: input.to_path_buf(), source })?;
     let info = StackInfo {
         kind: "multi-page TIFF",
         pattern: String::new(),
@@ -462,5 +466,62 @@ pub(super) fn read_multipage_tiff(
         skipped: Vec::new(),
         spacing_source,
     };
+    let layout = Slice {
+        width: first.width,
+        height: first.height,
+        samples: Samples::empty(first.samples.sample_type()),
+    };
+    let pages =
+        TiffPages { path: input.to_path_buf(), decoder, first: Some(first.samples), layout, taken: 0 };
+    Ok((pages, dims, spacing, info))
+}
+
+impl TiffPages {
+    /// The sample type of every page.
+    pub(super) fn sample_type(&self) -> crate::volume::SampleType {
+        self.layout.samples.sample_type()
+    }
+
+    /// The next page's samples, refused unless it has the first page's size and sample
+    /// type.
+    ///
+    /// # Panics
+    /// When every page counted has been taken.
+    pub(super) fn next_page(&mut self) -> Result<Samples, ReadError> {
+        let path = &self.path;
+        let taken = self.taken;
+        self.taken += 1;
+        if let Some(first) = self.first.take() {
+            return Ok(first);
+        }
+        assert!(self.decoder.more_images(), "no page is taken that was not counted");
+        self.decoder.next_image().map_err(|e| tiff_error(path, e))?;
+        let page = decode_tiff_page(&mut self.decoder, path, taken)?;
+        let first = &self.layout;
+        if page.width != first.width
+            || page.height != first.height
+            || page.samples.sample_type().name() != first.samples.sample_type().name()
+        {
+            let mut e = size_mismatch(path, &page, first, path);
+            if let ReadError::SliceSize { found, .. } = &mut e {
+                *found = format!("page {}: {found}", taken + 1);
+            }
+            return Err(e);
+        }
+        Ok(page.samples)
+    }
+}
+
+/// Reads one multi-page TIFF file as a volume, one page per slice.
+pub(super) fn read_multipage_tiff(
+    input: &Path,
+    spacing: Option<[f64; 3]>,
+) -> Result<(Volume, StackInfo), ReadError> {
+    let (mut pages, dims, spacing, info) = open_multipage_tiff(input, spacing)?;
+    let mut all = pages.next_page()?;
+    for _ in 1..dims[2] {
+        all.append(pages.next_page()?);
+    }
+    let volume = build(input, dims, all, spacing)?;
     Ok((volume, info))
 }

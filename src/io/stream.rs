@@ -2,27 +2,34 @@
 //! `PlaneSource` says what the volume is (dimensions, sample type, geometry, rescale) and
 //! reads any range of its planes on request.
 //!
-//! Sources so far: raw files (a fixed header, then the samples, any byte order) and
-//! uncompressed NIfTI-1/2 files (`nifti.rs` opens them), read with positioned reads in
-//! parallel parts; folders of raw, PNG or TIFF slices (`stack.rs`), each window's slices
-//! decoded in parallel. A window's samples are exactly those the whole-volume reader would
-//! hold for its planes, so a mesh made window by window is the mesh made in memory. Not
-//! streamed yet: NRRD, MetaImage, compressed data, multi-page TIFF and DICOM series.
+//! Sources: uncompressed samples in one file (raw files, `.nii`, NRRD and MetaImage data;
+//! their readers open them), read with positioned reads in parallel parts; folders of raw,
+//! PNG or TIFF slices (`stack.rs`), each window's slices decoded in parallel; and sources
+//! read in order only (`Stream`): compressed data (`.nii.gz`, gzip NRRD, zlib MetaImage)
+//! and data split over several files (`Part`s, each opened when the reading reaches it and
+//! checked at its end), and the pages of a multi-page TIFF file. A source read in order
+//! keeps the last plane it read, since consecutive windows share one. A window's samples
+//! are exactly those the whole-volume reader would hold for its planes, so a mesh made
+//! window by window is the mesh made in memory. Not streamed yet: DICOM series.
 
 use super::raw::{open_checked, RawOptions};
-use super::samples::{read_into, read_samples};
-use super::slice_image::ImageSlices;
+use super::samples::{
+    finish_compressed, read_into, read_more, read_samples, split_share, DataFiles, SampleLayout,
+};
+use super::slice_image::{ImageSlices, TiffPages};
 use super::slices::{select_slices, Candidates, StackInfo};
 use super::stack::{open_raw_stack, RawSlices, StackOptions};
 use super::{Endian, ReadError};
 use crate::volume::{Geometry, Rescale, SampleType, Samples, Volume};
-use std::io::{Seek, SeekFrom};
+use std::collections::VecDeque;
+use std::io::{BufRead, Read, Seek, SeekFrom};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 /// Opens a slice stack to be read in windows of slices (`PlaneSource`), with the checks of
-/// `read_stack` but the memory limit; `None` for a multi-page TIFF file, whose pages are
-/// read in order only.
+/// `read_stack` but the memory limit; a multi-page TIFF file's pages are counted first,
+/// and read in order.
 ///
 /// # Errors
 /// As `read_stack` for what it reads first (the slice list, the first image, the
@@ -30,7 +37,7 @@ use std::path::{Path, PathBuf};
 pub fn open_stack_planes(
     input: &Path,
     options: &StackOptions,
-) -> Result<Option<(PlaneSource, StackInfo)>, ReadError> {
+) -> Result<(PlaneSource, StackInfo), ReadError> {
     if let Some(layout) = &options.raw {
         let spacing = options.spacing_mm.ok_or_else(|| ReadError::MissingSpacing {
             path: input.to_path_buf(),
@@ -39,15 +46,27 @@ pub fn open_stack_planes(
         let (slices, dims, info) = open_raw_stack(input, layout, spacing, false)?;
         let geometry = Geometry::scaled(spacing);
         let planes = PlaneSource::of_raw_slices(input, slices, dims, layout.sample_type, geometry);
-        return Ok(Some((planes, info)));
+        return Ok((planes, info));
     }
     if input.is_file() {
-        return Ok(None);
+        let (pages, dims, spacing, info) =
+            super::slice_image::open_multipage_tiff(input, options.spacing_mm)?;
+        let (sample_type, geometry) = (pages.sample_type(), Geometry::scaled(spacing));
+        let planes = PlaneSource::of_stream(
+            input,
+            Box::new(pages),
+            None,
+            dims,
+            sample_type,
+            geometry,
+            Rescale::IDENTITY,
+        );
+        return Ok((planes, info));
     }
     let slices = select_slices(input, Candidates::Images)?;
     let (slices, dims, spacing, info) =
         super::slice_image::open_image_stack(input, slices, options.spacing_mm, false)?;
-    Ok(Some((PlaneSource::of_images(input, slices, dims, Geometry::scaled(spacing)), info)))
+    Ok((PlaneSource::of_images(input, slices, dims, Geometry::scaled(spacing)), info))
 }
 
 /// A volume whose planes are read on request.
@@ -69,6 +88,162 @@ enum Kind {
     RawSlices(RawSlices),
     /// One PNG or TIFF image per plane.
     Images(ImageSlices),
+    /// Streams that are read in order only (compressed data, several data files).
+    InOrder(Mutex<InOrder>),
+}
+
+/// One stream of a volume's samples that is read in order: opened when the reading
+/// reaches it, and checked at its end (a compressed stream's checksum and length).
+pub(super) struct Part {
+    /// The file the stream is in, for messages.
+    pub path: PathBuf,
+    /// Samples the stream holds.
+    pub samples: usize,
+    /// Opens the stream, positioned at its first sample.
+    pub open: Box<dyn FnOnce() -> Result<Box<dyn Read + Send>, ReadError> + Send>,
+    /// Checks what follows the stream's last sample.
+    pub finish: Finish,
+}
+
+/// Checks what follows a part's last sample, given its stream there.
+pub(super) type Finish = Box<dyn FnOnce(&mut dyn Read) -> Result<(), ReadError> + Send>;
+
+/// Opens one data file's stream at its first sample: (the file, the file opened and
+/// buffered, its length in bytes).
+pub(super) type OpenPart =
+    dyn Fn(&Path, Box<dyn BufRead + Send>, u64) -> Result<Box<dyn Read + Send>, ReadError> + Send + Sync;
+
+impl Part {
+    /// A part of `samples` samples of `width` bytes that `open` opens; a `compressed`
+    /// stream must end after them (`finish_compressed`: its checksum, nothing more).
+    pub(super) fn new(
+        path: &Path,
+        samples: usize,
+        width: usize,
+        compressed: bool,
+        open: impl FnOnce() -> Result<Box<dyn Read + Send>, ReadError> + Send + 'static,
+    ) -> Part {
+        let file = path.to_path_buf();
+        let bytes = (samples * width) as u64;
+        let finish = move |rest: &mut dyn Read| match compressed {
+            true => finish_compressed(&file, rest, bytes),
+            false => Ok(()),
+        };
+        Part { path: path.to_path_buf(), samples, open: Box::new(open), finish: Box::new(finish) }
+    }
+
+    /// The parts of a volume split evenly over `files` (NRRD's and MetaImage's data-file
+    /// lists and patterns), every file checked first as `read_split` checks them; each
+    /// file is opened when the reading reaches it, by `open`.
+    ///
+    /// # Errors
+    /// As `split_share`.
+    pub(super) fn split(
+        header: &Path,
+        field: &'static str,
+        files: &[PathBuf],
+        policy: DataFiles,
+        layout: SampleLayout,
+        compressed: bool,
+        open: Arc<OpenPart>,
+    ) -> Result<Vec<Part>, ReadError> {
+        let share = split_share(header, field, files, policy, layout)?;
+        let width = layout.sample_type.width();
+        let parts = files.iter().map(|file| {
+            let (path, open) = (file.clone(), open.clone());
+            Part::new(file, share.count, width, compressed, move || {
+                let f = super::open(&path)?;
+                let len =
+                    f.metadata().map_err(|source| ReadError::ReadFile { path: path.clone(), source })?.len();
+                open(&path, Box::new(std::io::BufReader::with_capacity(1 << 20, f)), len)
+            })
+        });
+        Ok(parts.collect())
+    }
+}
+
+/// Reads a whole volume with its format's reader (from the header already read).
+pub(super) type ReadWhole = Box<dyn FnOnce() -> Result<Volume, ReadError> + Send>;
+
+/// What a source read in order reads from.
+pub(super) trait Stream: Send {
+    /// Reads the next `count` samples onto the end of `out`, a whole number of planes.
+    fn read(&mut self, out: &mut Samples, count: usize) -> Result<(), ReadError>;
+}
+
+/// The state of a source read in order.
+struct InOrder {
+    /// What `into_volume` does instead of reading every plane in order, if anything.
+    whole: Option<ReadWhole>,
+    stream: Box<dyn Stream>,
+    /// Planes read so far.
+    planes_read: usize,
+    /// The last plane read: consecutive windows share one plane.
+    last: Option<Samples>,
+}
+
+/// Streams of samples, one after the other.
+struct Parts {
+    endian: Endian,
+    /// The parts not opened yet, in order.
+    parts: VecDeque<Part>,
+    /// The part being read.
+    current: Option<Current>,
+}
+
+/// An opened part.
+struct Current {
+    path: PathBuf,
+    samples: usize,
+    finish: Finish,
+    stream: Box<dyn Read + Send>,
+    /// Samples still to read.
+    left: usize,
+}
+
+impl Stream for Parts {
+    fn read(&mut self, out: &mut Samples, mut count: usize) -> Result<(), ReadError> {
+        while count > 0 {
+            let mut part = match self.current.take() {
+                Some(current) => current,
+                None => {
+                    let Some(Part { path, samples, open, finish }) = self.parts.pop_front() else {
+                        unreachable!("the parts hold every sample of the volume")
+                    };
+                    Current { stream: open()?, path, samples, finish, left: samples }
+                }
+            };
+            let want = count.min(part.left);
+            let got = read_more(&mut part.stream, out, want, self.endian)
+                .map_err(|source| ReadError::ReadFile { path: part.path.clone(), source })?;
+            if got < want {
+                let width = out.width() as u64;
+                let expected = part.samples as u64 * width;
+                let found = (part.samples - part.left + got) as u64 * width;
+                return Err(ReadError::Truncated { path: part.path, expected, found });
+            }
+            count -= want;
+            part.left -= want;
+            if part.left == 0 {
+                (part.finish)(&mut part.stream)?;
+            } else {
+                self.current = Some(part);
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Stream for TiffPages {
+    fn read(&mut self, out: &mut Samples, count: usize) -> Result<(), ReadError> {
+        let mut read = 0;
+        while read < count {
+            let page = self.next_page()?;
+            read += page.len();
+            out.append(page);
+        }
+        Ok(())
+    }
 }
 
 impl std::fmt::Debug for Kind {
@@ -77,6 +252,7 @@ impl std::fmt::Debug for Kind {
             Kind::File { .. } => "file",
             Kind::RawSlices(_) => "raw slices",
             Kind::Images(_) => "images",
+            Kind::InOrder(_) => "in order",
         })
     }
 }
@@ -108,6 +284,41 @@ impl PlaneSource {
         rescale: Rescale,
     ) -> PlaneSource {
         let kind = Kind::File { file, endian, offset };
+        PlaneSource { path: path.to_path_buf(), dims, sample_type, geometry, rescale, kind }
+    }
+
+    /// A source of `dims` samples of `sample_type` in `endian` order held by `parts` one
+    /// after the other, read in order only; `whole` reads the volume
+    /// whole instead (`into_volume`), as the format's reader does.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn in_order(
+        path: &Path,
+        parts: Vec<Part>,
+        whole: ReadWhole,
+        dims: [usize; 3],
+        sample_type: SampleType,
+        endian: Endian,
+        geometry: Geometry,
+        rescale: Rescale,
+    ) -> PlaneSource {
+        let stream = Box::new(Parts { endian, parts: parts.into(), current: None });
+        PlaneSource::of_stream(path, stream, Some(whole), dims, sample_type, geometry, rescale)
+    }
+
+    /// A source of `dims` samples of `sample_type` that `stream` reads in order; `whole`
+    /// reads the volume whole instead (`into_volume`), when that is faster than reading
+    /// every plane in order.
+    pub(super) fn of_stream(
+        path: &Path,
+        stream: Box<dyn Stream>,
+        whole: Option<ReadWhole>,
+        dims: [usize; 3],
+        sample_type: SampleType,
+        geometry: Geometry,
+        rescale: Rescale,
+    ) -> PlaneSource {
+        let state = InOrder { whole, stream, planes_read: 0, last: None };
+        let kind = Kind::InOrder(Mutex::new(state));
         PlaneSource { path: path.to_path_buf(), dims, sample_type, geometry, rescale, kind }
     }
 
@@ -188,7 +399,9 @@ impl PlaneSource {
     /// or finds the file shorter than it was when opened.
     ///
     /// # Panics
-    /// When `planes` is not within the volume's planes.
+    /// When `planes` is not within the volume's planes, or, for a source read in order
+    /// (compressed data, several data files), when they do not follow the planes read
+    /// before: each window starts at the last plane of the one before, or after it.
     pub fn read(&self, planes: Range<usize>) -> Result<(Samples, Option<(f64, f64)>), ReadError> {
         self.read_reusing(planes, None)
     }
@@ -209,6 +422,10 @@ impl PlaneSource {
             Kind::File { file, endian, offset } => (file, *endian, *offset),
             Kind::RawSlices(slices) => return slices.read(planes).map(ranged),
             Kind::Images(slices) => return slices.read(planes).map(ranged),
+            Kind::InOrder(state) => {
+                let mut state = state.lock().unwrap_or_else(|e| e.into_inner());
+                return self.read_next(&mut state, planes, spare).map(ranged);
+            }
         };
         let offset = offset + planes.start as u64 * self.plane_bytes();
         let sample_type = self.sample_type;
@@ -227,11 +444,51 @@ impl PlaneSource {
         Ok(ranged(samples))
     }
 
-    /// Every plane read into one `Volume`: what the format's whole-volume reader gives.
+    /// The planes `planes` of a source read in order: the last plane read again (kept),
+    /// then the planes after it from the streams.
+    fn read_next(
+        &self,
+        state: &mut InOrder,
+        planes: Range<usize>,
+        spare: Option<Samples>,
+    ) -> Result<Samples, ReadError> {
+        let plane = self.dims[0] * self.dims[1];
+        let kept = planes.start + 1 == state.planes_read && state.last.is_some();
+        assert!(
+            planes.start == state.planes_read || kept,
+            "the planes of a source read in order are asked for in order"
+        );
+        let mut out = match spare {
+            Some(s) if s.sample_type() == self.sample_type => s,
+            _ => Samples::empty(self.sample_type),
+        };
+        out.clear();
+        if let (true, Some(last)) = (kept, &state.last) {
+            out.extend_from(last, 0..plane);
+        }
+        state.stream.read(&mut out, (planes.end - state.planes_read) * plane)?;
+        state.planes_read = planes.end;
+        let mut last = state.last.take().unwrap_or_else(|| Samples::empty(self.sample_type));
+        last.clear();
+        last.extend_from(&out, out.len() - plane..out.len());
+        state.last = Some(last);
+        Ok(out)
+    }
+
+    /// Every plane read into one `Volume`: what the format's whole-volume reader gives (a
+    /// source read in order is read by it, from the header already read: a compressed
+    /// stream inflates faster in one piece).
     ///
     /// # Errors
-    /// As `read`; `InvalidVolume` when the samples do not make a volume.
-    pub fn into_volume(self) -> Result<Volume, ReadError> {
+    /// As `read`; `InvalidVolume` when the samples do not make a volume; the format
+    /// reader's errors for a source read in order, `OverMemoryLimit` among them.
+    pub fn into_volume(mut self) -> Result<Volume, ReadError> {
+        if let Kind::InOrder(state) = &mut self.kind {
+            let state = state.get_mut().unwrap_or_else(|e| e.into_inner());
+            if let Some(whole) = state.whole.take() {
+                return whole();
+            }
+        }
         let (samples, range) = self.read(0..self.dims[2])?;
         Volume::new(self.dims, samples, self.geometry, self.rescale)
             .map(|v| v.with_stored_range(range))

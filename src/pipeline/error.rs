@@ -160,7 +160,7 @@ pub enum Error {
     Interrupted,
     /// Streaming was asked for where it does not work (yet).
     #[error("{}", match reason {
-        Unstreamed::Format(format) => format!("{} is {format} input, which is not read in windows of slices yet (raw volumes, uncompressed NIfTI files and folders of slices are)", path.display()),
+        Unstreamed::Format(format) => format!("{} is {format} input, which is not read in windows of slices yet (raw, NIfTI, NRRD and MetaImage volumes and slice stacks are)", path.display()),
         Unstreamed::Labels => format!("{} would be meshed label by label, which needs the whole volume in memory: label maps are not streamed", path.display()),
         Unstreamed::FieldNormals => format!("normals from the field's gradient need the whole volume in memory, and {} would be streamed", path.display()),
     })]

@@ -41,8 +41,8 @@ fn load_scanned(
     }
 }
 
-/// As `load_scanned`, but a volume that can be read in windows (raw, uncompressed NIfTI,
-/// a folder of slices) is opened to be streamed (`Source::Planes`) when `settings.stream`
+/// As `load_scanned`, but a volume that can be read in windows (raw, NIfTI, NRRD,
+/// MetaImage, a slice stack) is opened to be streamed (`Source::Planes`) when `settings.stream`
 /// asks for it, or when its samples do not fit the memory limit (or one buffer's cap) and
 /// nothing else needs the whole volume; with `allow_planes` false it is always read whole.
 ///
@@ -86,16 +86,18 @@ pub(crate) fn open_scanned(
     if allow_planes && blocker.is_none() {
         let planes = match (format, settings.raw.as_ref()) {
             (InputFormat::Raw, Some(layout)) => Some((io::open_raw_planes(input, layout)?, "raw", None)),
-            (InputFormat::Nifti, _) => match io::open_nifti_planes(input, &settings.nifti)? {
-                Some((planes, version)) => Some((planes, version, None)),
-                None if settings.stream => return Err(not_streamable(Unstreamed::Format("gzipped NIfTI"))),
-                None => None,
-            },
-            (InputFormat::Stack, _) => match io::open_stack_planes(input, &settings.stack)? {
-                Some((planes, stack)) => Some((planes, "stack", Some(stack))),
-                None if settings.stream => return Err(not_streamable(Unstreamed::Format("multi-page TIFF"))),
-                None => None,
-            },
+            (InputFormat::Nifti, _) => {
+                let (planes, version) = io::open_nifti_planes(input, &settings.nifti)?;
+                Some((planes, version, None))
+            }
+            (InputFormat::Nrrd, _) => Some((io::open_nrrd_planes(input, settings.data_files)?, "NRRD", None)),
+            (InputFormat::MetaImage, _) => {
+                Some((io::open_metaimage_planes(input, settings.data_files)?, "MetaImage", None))
+            }
+            (InputFormat::Stack, _) => {
+                let (planes, stack) = io::open_stack_planes(input, &settings.stack)?;
+                Some((planes, "stack", Some(stack)))
+            }
             (InputFormat::Raw, None) => None,
             (format, _) if settings.stream => {
                 return Err(not_streamable(Unstreamed::Format(format_name(format))))

@@ -268,6 +268,54 @@ impl Samples {
         self.sample_type().width()
     }
 
+    /// No samples, of `sample_type`.
+    pub fn empty(sample_type: SampleType) -> Samples {
+        match sample_type {
+            SampleType::U8 => Samples::U8(Vec::new()),
+            SampleType::I8 => Samples::I8(Vec::new()),
+            SampleType::U16 => Samples::U16(Vec::new()),
+            SampleType::I16 => Samples::I16(Vec::new()),
+            SampleType::U32 => Samples::U32(Vec::new()),
+            SampleType::I32 => Samples::I32(Vec::new()),
+            SampleType::F32 => Samples::F32(Vec::new()),
+            SampleType::F64 => Samples::F64(Vec::new()),
+        }
+    }
+
+    /// Removes every sample, keeping the memory.
+    pub fn clear(&mut self) {
+        match self {
+            Samples::U8(v) => v.clear(),
+            Samples::I8(v) => v.clear(),
+            Samples::U16(v) => v.clear(),
+            Samples::I16(v) => v.clear(),
+            Samples::U32(v) => v.clear(),
+            Samples::I32(v) => v.clear(),
+            Samples::F32(v) => v.clear(),
+            Samples::F64(v) => v.clear(),
+        }
+    }
+
+    /// Appends a copy of samples `range` of `other` when it holds the same sample type;
+    /// returns whether it did.
+    ///
+    /// # Panics
+    /// When `range` is not within `other`.
+    pub fn extend_from(&mut self, other: &Samples, range: std::ops::Range<usize>) -> bool {
+        match (self, other) {
+            (Samples::U8(a), Samples::U8(b)) => a.extend_from_slice(&b[range]),
+            (Samples::I8(a), Samples::I8(b)) => a.extend_from_slice(&b[range]),
+            (Samples::U16(a), Samples::U16(b)) => a.extend_from_slice(&b[range]),
+            (Samples::I16(a), Samples::I16(b)) => a.extend_from_slice(&b[range]),
+            (Samples::U32(a), Samples::U32(b)) => a.extend_from_slice(&b[range]),
+            (Samples::I32(a), Samples::I32(b)) => a.extend_from_slice(&b[range]),
+            (Samples::F32(a), Samples::F32(b)) => a.extend_from_slice(&b[range]),
+            (Samples::F64(a), Samples::F64(b)) => a.extend_from_slice(&b[range]),
+            _ => return false,
+        }
+        true
+    }
+
     /// Appends `more` when it holds the same sample type; returns whether it did.
     pub fn append(&mut self, more: Samples) -> bool {
         match (self, more) {
