@@ -16,8 +16,15 @@ For each size (default 512 and 1024; 2048 writes a 16 GiB file):
   memory   the same without --stream or the limit, when the volume fits (--no-memory to
            skip), and whether both files are byte-identical (cmp).
 
+With --input, the same field in another container, written once beside the raw file:
+  raw      the raw file (default);
+  nii.gz   a gzipped NIfTI-1 file (gzip -1), read in order, inflated as the windows ask;
+  tiff     a folder of n uncompressed 16-bit TIFF slices, decoded window by window.
+"read" is then the container's bytes (the .nii.gz's compressed bytes; the slice files).
+
 Usage: .venv/bin/python benches/out_of_core.py [--sizes 512,1024] [--limit 2G]
-       [--out bench-out] [--mcube target/release/mcube] [--no-memory]
+       [--input raw|nii.gz|tiff] [--out bench-out] [--mcube target/release/mcube]
+       [--no-memory]
 Prints a Markdown table; docs/benchmarks.md records a run.
 """
 
@@ -67,6 +74,71 @@ def generate(path, n):
             out.write(np.round(plane).astype("<u2").tobytes())
 
 
+def nifti_header(n):
+    """A NIfTI-1 header (348 bytes and 4 of extension flags) for n^3 uint16 at 0.1 mm."""
+    import struct
+    h = bytearray(352)
+    struct.pack_into("<i", h, 0, 348)
+    struct.pack_into("<8h", h, 40, 3, n, n, n, 1, 1, 1, 1)
+    struct.pack_into("<hh", h, 70, 512, 16)  # uint16
+    struct.pack_into("<8f", h, 76, 1.0, 0.1, 0.1, 0.1, 1.0, 1.0, 1.0, 1.0)
+    struct.pack_into("<f", h, 108, 352.0)
+    struct.pack_into("<f", h, 112, 1.0)
+    struct.pack_into("<h", h, 254, 1)  # sform: scanner
+    for r, row in enumerate([[0.1, 0, 0, 0], [0, 0.1, 0, 0], [0, 0, 0.1, 0]]):
+        struct.pack_into("<4f", h, 280 + 16 * r, *row)
+    h[344:348] = b"n+1\0"
+    return bytes(h)
+
+
+def tiff_slice(n, data):
+    """An uncompressed little-endian 16-bit grayscale TIFF of n x n samples, one strip."""
+    import struct
+    entries = [(256, 4, n), (257, 4, n), (258, 3, 16), (259, 3, 1), (262, 3, 1), (273, 4, 0),
+               (277, 3, 1), (278, 4, n), (279, 4, 2 * n * n), (339, 3, 1)]
+    ifd_at = 8
+    data_at = ifd_at + 2 + 12 * len(entries) + 4
+    ifd = struct.pack("<H", len(entries))
+    for tag, kind, value in entries:
+        value = data_at if tag == 273 else value
+        packed = struct.pack("<H", value) + b"\0\0" if kind == 3 else struct.pack("<I", value)
+        ifd += struct.pack("<HHI", tag, kind, 1) + packed
+    return b"II*\0" + struct.pack("<I", ifd_at) + ifd + struct.pack("<I", 0) + data
+
+
+def container(raw, n, kind):
+    """The field at n^3 in container `kind`, written from the raw file once."""
+    if kind == "raw":
+        return raw
+    if kind == "nii.gz":
+        path = raw.with_name(f"trabecular-{n}.nii.gz")
+        if not path.exists():
+            with open(path, "wb") as out:
+                gz = subprocess.Popen(["gzip", "-1", "-c"], stdin=subprocess.PIPE, stdout=out)
+                gz.stdin.write(nifti_header(n))
+                with open(raw, "rb") as f:
+                    while block := f.read(64 << 20):
+                        gz.stdin.write(block)
+                gz.stdin.close()
+                if gz.wait() != 0:
+                    sys.exit("gzip failed")
+        return path
+    folder = raw.with_name(f"trabecular-{n}-tiff")
+    if not (folder / f"s{n - 1:05d}.tif").exists():
+        folder.mkdir(exist_ok=True)
+        with open(raw, "rb") as f:
+            for z in range(n):
+                (folder / f"s{z:05d}.tif").write_bytes(tiff_slice(n, f.read(2 * n * n)))
+    return folder
+
+
+def stored_bytes(path):
+    """Bytes of a file, or of every file in a folder."""
+    if path.is_dir():
+        return sum(p.stat().st_size for p in path.iterdir())
+    return path.stat().st_size
+
+
 def drop_caches():
     """Whether the page cache could be dropped (root on Linux)."""
     try:
@@ -93,6 +165,7 @@ def main():
     ap.add_argument("--out", default=str(ROOT / "bench-out"))
     ap.add_argument("--mcube", default=str(ROOT / "target/release/mcube"))
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--input", default="raw", choices=["raw", "nii.gz", "tiff"])
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(exist_ok=True)
@@ -103,13 +176,17 @@ def main():
             started = time.time()
             generate(path, n)
             print(f"generated {path} in {time.time() - started:.0f} s", file=sys.stderr)
-        size_mib = path.stat().st_size / 2 ** 20
+        path = container(path, n, args.input)
+        size_mib = stored_bytes(path) / 2 ** 20
         cold = drop_caches()
         started = time.time()
-        subprocess.run(["cat", str(path)], stdout=subprocess.DEVNULL, check=True)
+        files = sorted(path.iterdir()) if path.is_dir() else [path]
+        for part in range(0, len(files), 512):
+            subprocess.run(["cat"] + [str(f) for f in files[part:part + 512]], stdout=subprocess.DEVNULL, check=True)
         read_s = time.time() - started
-        base = [args.mcube, str(path), "--dims", f"{n},{n},{n}", "--dtype", "u16", "--spacing", "0.1,0.1,0.1",
-                "--iso", "1500", "-q"]
+        layout = {"raw": ["--dims", f"{n},{n},{n}", "--dtype", "u16", "--spacing", "0.1,0.1,0.1"],
+                  "nii.gz": [], "tiff": ["--spacing", "0.1,0.1,0.1"]}[args.input]
+        base = [args.mcube, str(path)] + layout + ["--iso", "1500", "-q"]
         streamed_out = "/dev/shm/ooc-stream.stl"
         drop_caches()
         s_cold, m_cold, code, err = timed(base + ["--stream", "--max-memory", args.limit, "-o", streamed_out])
@@ -131,6 +208,7 @@ def main():
                 row["mem"] = ("failed", err.strip().splitlines()[0] if err.strip() else "", False)
         os.remove(streamed_out)
         rows.append(row)
+    print(f"input: {args.input}, --max-memory {args.limit}")
     print(f"| n^3 | file MiB | triangles | read s (MB/s){'' if all(r['cold'] for r in rows) else ' (cache not dropped)'} "
           f"| --stream cold s | peak MiB | --stream warm s | peak MiB | in memory s | peak MiB | same bytes |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")

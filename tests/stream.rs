@@ -217,21 +217,6 @@ fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
     let b = cli.run(&[&raw[..], &["--iso", "5000", "--allow-empty", "-q", "-o", "b.stl"]].concat());
     assert_eq!((a.code, b.code), (0, 0), "{a}\n{b}");
     assert_eq!(std::fs::read(cli.path("a.stl")).unwrap(), std::fs::read(cli.path("b.stl")).unwrap());
-    // A DICOM series is read whole.
-    let origins: Vec<[f64; 3]> = (0..6).map(|k| [-8.0, -8.0, k as f64]).collect();
-    let axes = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]];
-    crate::dicom_fixtures::write_ball_series(
-        &cli.path("scan"),
-        &origins,
-        axes,
-        16,
-        1.0,
-        [0.0, 0.0, 2.5],
-        4.0,
-    );
-    let run = cli.run(&["scan", "--iso", "0", "--stream", "-o", "n.stl"]);
-    assert_eq!(run.code, 2, "{run}");
-    assert!(run.stderr.contains("is DICOM input, which is not read in windows"), "{run}");
 }
 
 /// A NIfTI-1 file of `frames` volumes of `dims` samples (`datatype` 4: int16, 16: float32),
@@ -710,5 +695,87 @@ fn damaged_compressed_data_fails_streamed_as_in_memory_and_leaves_no_file() {
         assert!(streamed.stderr.lines().last().unwrap().contains(name), "{streamed}");
         let files = cli.files();
         assert!(!files.iter().any(|f| f.ends_with(".stl") || f.contains(".mcube-")), "{files:?}");
+    }
+}
+
+/// Writes a series of `waves` slices 24 x 20 into `dir`: slice k at an uneven height
+/// (steps 0.9, 1.1 and 1.0 mm) and shifted along x (a tilted gantry), its stored values
+/// `stored(value, k)`, and its layout set by `layout(slice, k)`.
+fn write_wave_series(
+    dir: &std::path::Path,
+    stored: impl Fn(f64, usize) -> i32,
+    layout: impl Fn(&mut crate::dicom_fixtures::Slice, usize),
+) {
+    use crate::dicom_fixtures::{write_slice, Slice};
+    let dims = [24, 20, 15];
+    let values = waves(dims);
+    std::fs::create_dir_all(dir).unwrap();
+    let mut z = 0.0;
+    for k in 0..dims[2] {
+        let plane = &values[k * 24 * 20..(k + 1) * 24 * 20];
+        let mut slice = Slice {
+            instance: k as i32 + 1,
+            position: [-5.0 + 0.2 * k as f64, -8.0, z],
+            pixel_spacing: [0.8, 0.7],
+            rows: 20,
+            columns: 24,
+            stored: plane.iter().map(|&v| stored(v, k)).collect(),
+            ..Slice::axial(0.0)
+        };
+        layout(&mut slice, k);
+        write_slice(&dir.join(format!("s{:02}.dcm", (k * 7) % 15)), &slice);
+        z += [0.9, 1.1, 1.0][k % 3];
+    }
+}
+
+#[test]
+fn dicom_series_stream_alike_whatever_decides_their_sample_type() {
+    let cli = Cli::new();
+    // 12-bit signed: the layouts prove int16, no padding (no pass before the windows).
+    write_wave_series(&cli.path("a"), |v, _| v as i32 / 2, |s, _| s.bits_stored = 12);
+    // 16-bit unsigned with intercepts -1124 and -1100 by slice, and padding in the corner
+    // pixels: int16 and the floor known only from the pixels.
+    write_wave_series(
+        &cli.path("b"),
+        |v, k| (v + if k % 2 == 0 { 1124.0 } else { 1100.0 }) as i32,
+        |s, k| {
+            s.signed = false;
+            s.intercept = if k % 2 == 0 { -1124.0 } else { -1100.0 };
+            s.padding = Some(0);
+            s.stored[0] = 0;
+            s.stored[23] = 0;
+        },
+    );
+    // Slope 0.5 on every third slice and padding: float32, and its floor.
+    write_wave_series(
+        &cli.path("c"),
+        |v, k| (v * if k % 3 == 0 { 2.0 } else { 1.0 }) as i32,
+        |s, k| {
+            s.slope = if k % 3 == 0 { 0.5 } else { 1.0 };
+            s.padding = Some(-3000);
+            s.stored[5] = -3000;
+        },
+    );
+    // Values beyond int16 (slope 40): float32 from the layouts alone.
+    write_wave_series(&cli.path("d"), |v, _| v as i32, |s, _| s.slope = 40.0);
+    for (dir, iso, sample_type, width) in
+        [("a", "60", "i16", 2), ("b", "120", "i16", 2), ("c", "-35", "f32", 4), ("d", "9000", "f32", 4)]
+    {
+        let plane = 24 * 20 * width;
+        let limits: Vec<String> = [1, 4 * 5 * plane, 1 << 30].iter().map(|b| b.to_string()).collect();
+        let limits: Vec<&str> = limits.iter().map(String::as_str).collect();
+        let reports = assert_streams_alike(&cli, &[dir, "--iso", iso], "s.stl", &limits);
+        let r = &reports[0];
+        assert_eq!(r["input"]["format"], "DICOM", "{dir}");
+        assert_eq!(r["volume"]["sample_type"], sample_type, "{dir}: {r}");
+        assert_eq!(r["volume"]["geometry"], "per-slice", "{dir}: {r}");
+        assert_eq!(reports[1]["input"]["streamed"]["window_planes"], 5, "{dir}");
+        // Just above the smallest value: the padded pixels are outside only if they take
+        // the series' smallest value, not a window's.
+        if dir == "b" || dir == "c" {
+            let low = r["volume"]["value_range"][0].as_f64().unwrap() + 0.5;
+            let reports = assert_streams_alike(&cli, &[dir, "--iso", &low.to_string()], "s.stl", &limits);
+            assert!(reports[0]["mesh"]["triangles"].as_u64().unwrap() > 0, "{dir}");
+        }
     }
 }

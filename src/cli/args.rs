@@ -251,9 +251,8 @@ pub struct MeshArgs {
 
     /// Read the volume in windows of slices, each dropped once meshed, so a volume larger
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
-    /// larger than --max-memory is streamed without it. Raw, NIfTI (gzipped too), NRRD
-    /// and MetaImage volumes and slice stacks (multi-page TIFF too); not DICOM series yet,
-    /// not with label maps or --normals without print preparation. A mesh file without print preparation, --center or
+    /// larger than --max-memory is streamed without it. Every input but label maps (with
+    /// --labels); not with --normals without print preparation. A mesh file without print preparation, --center or
     /// --normals is written, checked and measured window by window too, so the mesh is
     /// never whole in memory either.
     #[arg(long)]

@@ -10,7 +10,8 @@
 //! checked at its end), and the pages of a multi-page TIFF file. A source read in order
 //! keeps the last plane it read, since consecutive windows share one. A window's samples
 //! are exactly those the whole-volume reader would hold for its planes, so a mesh made
-//! window by window is the mesh made in memory. Not streamed yet: DICOM series.
+//! window by window is the mesh made in memory. A DICOM series reads its own windows
+//! (`Planes`, in `dicom`).
 
 use super::raw::{open_checked, RawOptions};
 use super::samples::{
@@ -88,8 +89,17 @@ enum Kind {
     RawSlices(RawSlices),
     /// One PNG or TIFF image per plane.
     Images(ImageSlices),
-    /// Streams that are read in order only (compressed data, several data files).
+    /// Streams that are read in order only (compressed data, several data files, the
+    /// pages of a multi-page TIFF).
     InOrder(Mutex<InOrder>),
+    /// A source that reads any range of planes itself (a DICOM series).
+    Planes(Box<dyn Planes>),
+}
+
+/// A source that reads any range of its planes itself.
+pub(crate) trait Planes: Send + Sync {
+    /// The samples of planes `planes`, x fastest.
+    fn read(&self, planes: Range<usize>) -> Result<Samples, ReadError>;
 }
 
 /// One stream of a volume's samples that is read in order: opened when the reading
@@ -253,6 +263,7 @@ impl std::fmt::Debug for Kind {
             Kind::RawSlices(_) => "raw slices",
             Kind::Images(_) => "images",
             Kind::InOrder(_) => "in order",
+            Kind::Planes(_) => "planes",
         })
     }
 }
@@ -319,6 +330,19 @@ impl PlaneSource {
     ) -> PlaneSource {
         let state = InOrder { whole, stream, planes_read: 0, last: None };
         let kind = Kind::InOrder(Mutex::new(state));
+        PlaneSource { path: path.to_path_buf(), dims, sample_type, geometry, rescale, kind }
+    }
+
+    /// A source of `dims` samples of `sample_type` that `planes` reads.
+    pub(crate) fn of_planes(
+        path: &Path,
+        planes: Box<dyn Planes>,
+        dims: [usize; 3],
+        sample_type: SampleType,
+        geometry: Geometry,
+    ) -> PlaneSource {
+        let kind = Kind::Planes(planes);
+        let rescale = Rescale::IDENTITY;
         PlaneSource { path: path.to_path_buf(), dims, sample_type, geometry, rescale, kind }
     }
 
@@ -422,6 +446,7 @@ impl PlaneSource {
             Kind::File { file, endian, offset } => (file, *endian, *offset),
             Kind::RawSlices(slices) => return slices.read(planes).map(ranged),
             Kind::Images(slices) => return slices.read(planes).map(ranged),
+            Kind::Planes(source) => return source.read(planes).map(ranged),
             Kind::InOrder(state) => {
                 let mut state = state.lock().unwrap_or_else(|e| e.into_inner());
                 return self.read_next(&mut state, planes, spare).map(ranged);

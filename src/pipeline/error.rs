@@ -160,7 +160,6 @@ pub enum Error {
     Interrupted,
     /// Streaming was asked for where it does not work (yet).
     #[error("{}", match reason {
-        Unstreamed::Format(format) => format!("{} is {format} input, which is not read in windows of slices yet (raw, NIfTI, NRRD and MetaImage volumes and slice stacks are)", path.display()),
         Unstreamed::Labels => format!("{} would be meshed label by label, which needs the whole volume in memory: label maps are not streamed", path.display()),
         Unstreamed::FieldNormals => format!("normals from the field's gradient need the whole volume in memory, and {} would be streamed", path.display()),
     })]
@@ -182,8 +181,6 @@ pub enum Error {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Unstreamed {
-    /// Its format (named) has no window reader yet.
-    Format(&'static str),
     /// A label run needs the whole volume.
     Labels,
     /// Normals from the field need samples around every vertex after extraction.

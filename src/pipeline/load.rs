@@ -94,15 +94,29 @@ pub(crate) fn open_scanned(
             (InputFormat::MetaImage, _) => {
                 Some((io::open_metaimage_planes(input, settings.data_files)?, "MetaImage", None))
             }
+            (InputFormat::Dicom, _) => {
+                // Chosen first: whether it is streamed depends on the series' size. Read
+                // whole here when it is not.
+                let (scan, chosen) = choose_dicom(settings, input, scanned.clone(), observer)?;
+                let c = &scan.candidates[chosen];
+                info.format = "DICOM";
+                info.dicom = Some(dicom_info(&scan, chosen));
+                let limit = io::memory_limit().min(io::MAX_SAMPLE_BYTES);
+                if settings.stream || io::dicom::candidate_bytes(c) > limit {
+                    observer.stage("decode");
+                    let progress = |done, total| observer.advance(done, total);
+                    let planes = io::dicom::open_candidate_planes(c, settings.dicom.allow_gaps, &progress)?;
+                    info.per_slice_geometry = per_slice(planes.geometry());
+                    return Ok((Source::Planes(planes), info));
+                }
+                opened = Some(read_chosen(settings, c, observer)?);
+                None
+            }
             (InputFormat::Stack, _) => {
                 let (planes, stack) = io::open_stack_planes(input, &settings.stack)?;
                 Some((planes, "stack", Some(stack)))
             }
             (InputFormat::Raw, None) => None,
-            (format, _) if settings.stream => {
-                return Err(not_streamable(Unstreamed::Format(format_name(format))))
-            }
-            _ => None,
         };
         if let Some((planes, name, stack)) = planes {
             if let Some(stack) = &stack {
@@ -112,6 +126,7 @@ pub(crate) fn open_scanned(
             info.stack = stack;
             let limit = io::memory_limit().min(io::MAX_SAMPLE_BYTES);
             if settings.stream || planes.volume_bytes() > limit {
+                info.per_slice_geometry = per_slice(planes.geometry());
                 return Ok((Source::Planes(planes), info));
             }
             opened = Some(planes.into_volume()?);
@@ -121,13 +136,18 @@ pub(crate) fn open_scanned(
         (Some(volume), _) => volume,
         (None, format) => read_whole(settings, input, scanned, observer, format, &mut info)?,
     };
-    info.per_slice_geometry = matches!(volume.geometry(), crate::volume::Geometry::Slices { .. });
+    info.per_slice_geometry = per_slice(volume.geometry());
     // NaN samples count as outside (NaN > iso is false): say how many there are.
     let nan = volume.samples().nan_count();
     if nan > 0 {
         log::warn!("{}: {nan} samples are NaN; they count as outside the surface", input.display());
     }
     Ok((Source::Whole(volume), info))
+}
+
+/// Whether `geometry` places each slice on its own (tilt, uneven spacing).
+fn per_slice(geometry: &crate::volume::Geometry) -> bool {
+    matches!(geometry, crate::volume::Geometry::Slices { .. })
 }
 
 /// Reads the input whole with its format's reader.
@@ -175,18 +195,6 @@ fn read_whole(
     })
 }
 
-/// The format's name in messages.
-fn format_name(format: InputFormat) -> &'static str {
-    match format {
-        InputFormat::Dicom => "DICOM",
-        InputFormat::Nifti => "NIfTI",
-        InputFormat::Nrrd => "NRRD",
-        InputFormat::MetaImage => "MetaImage",
-        InputFormat::Raw => "raw",
-        InputFormat::Stack => "slice-stack",
-    }
-}
-
 /// "raw stack of 113 slices CThead.<n>; skipped: desc.txt".
 fn describe_stack(stack: &StackInfo) -> String {
     let pattern = if stack.pattern.is_empty() { String::new() } else { format!(" {}", stack.pattern) };
@@ -213,20 +221,45 @@ fn load_dicom(
     scanned: Option<std::sync::Arc<io::dicom::Scan>>,
     observer: &dyn Observer,
 ) -> Result<(Volume, DicomInfo), Error> {
+    let (scan, chosen) = choose_dicom(settings, input, scanned, observer)?;
+    let volume = read_chosen(settings, &scan.candidates[chosen], observer)?;
+    Ok((volume, dicom_info(&scan, chosen)))
+}
+
+/// Reads the chosen series `c` whole.
+fn read_chosen(
+    settings: &Settings,
+    c: &io::dicom::Candidate,
+    observer: &dyn Observer,
+) -> Result<Volume, Error> {
+    observer.stage("decode");
+    let progress = |done, total| observer.advance(done, total);
+    Ok(io::dicom::read_candidate(c, settings.dicom.allow_gaps, &progress)?)
+}
+
+/// Scans the DICOM folder (unless the caller did) and chooses a series, saying which and
+/// what else was there.
+fn choose_dicom(
+    settings: &Settings,
+    input: &Path,
+    scanned: Option<std::sync::Arc<io::dicom::Scan>>,
+    observer: &dyn Observer,
+) -> Result<(std::sync::Arc<io::dicom::Scan>, usize), Error> {
     observer.stage("scan");
     let scan = match scanned {
         Some(scan) => scan,
         None => std::sync::Arc::new(io::dicom::scan(input, &|done, total| observer.advance(done, total))?),
     };
     let chosen = io::dicom::choose(&scan, settings.dicom.series.as_deref())?;
-    let c = &scan.candidates[chosen];
     log::info!("{}", describe_choice(&scan, chosen));
-    observer.stage("decode");
-    let volume = io::dicom::read_candidate(c, settings.dicom.allow_gaps, &|done, total| {
-        observer.advance(done, total)
-    })?;
+    Ok((scan, chosen))
+}
+
+/// What the report says of the chosen series.
+fn dicom_info(scan: &io::dicom::Scan, chosen: usize) -> DicomInfo {
+    let c = &scan.candidates[chosen];
     let positions = c.positions();
-    let info = DicomInfo {
+    DicomInfo {
         label: c.label.clone(),
         series_uid: c.series_uid.clone(),
         series_number: c.series_number,
@@ -239,8 +272,7 @@ fn load_dicom(
         transfer_syntaxes: c.transfer_syntaxes().iter().map(|t| io::dicom::transfer_syntax_name(t)).collect(),
         others: scan.candidates.iter().filter(|o| o.label != c.label).map(|o| o.label.clone()).collect(),
         skipped: scan.skipped.iter().map(|s| (s.reason.describe().to_string(), s.count)).collect(),
-    };
-    Ok((volume, info))
+    }
 }
 
 /// "DICOM series 2 (CT, "Head", 28 slices); also there: ...; skipped: ...".

@@ -7,6 +7,9 @@
 //! choice says otherwise). `read_candidate` checks the stack (duplicates, gaps), decodes the pixels
 //! (`pixels.rs`) and builds the geometry: one origin per slice from ImagePositionPatient,
 //! so a gantry-tilted or unevenly spaced stack is described exactly, never resampled.
+//! `open_candidate_planes` makes the same checks and opens the series to be read in
+//! windows of slices instead (`PlaneSource`), each window decoded as the whole series
+//! holds it (`pixels::plan` decides the sample type and the padding value first).
 //!
 //! Rows and columns map to the volume's axes here, once: x is the column index (along the
 //! row direction, the first three values of ImageOrientationPatient, spaced by the second
@@ -28,6 +31,7 @@ pub use prove::can_decode;
 pub use series::{default_choice, group, is_volume, Candidate, SlicePositions, GAP_FACTOR};
 
 use crate::geom::{add, dot, normalize, scale, sub};
+use crate::io::stream::{PlaneSource, Planes};
 use crate::io::ReadError;
 use crate::volume::{Geometry, Rescale, Samples, Volume};
 use rayon::prelude::*;
@@ -393,6 +397,18 @@ pub fn read_candidate(
     allow_gaps: bool,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Volume, ReadError> {
+    let slices = prepare(c, allow_gaps)?;
+    let total = slices.len();
+    let samples = pixels::decode(&slices, &|done| progress(done, total))?;
+    let [columns, rows] = c.slice_dims();
+    let geometry = geometry_of(&slices);
+    Volume::new([columns, rows, slices.len()], samples, geometry, Rescale::IDENTITY)
+        .map_err(|source| ReadError::InvalidVolume { path: slices[0].path.clone(), source })
+}
+
+/// The slices of `c` to read, in position order, with what `read_candidate` checks and
+/// says before it decodes them.
+fn prepare(c: &Candidate, allow_gaps: bool) -> Result<Vec<&SliceHeader>, ReadError> {
     let positions = c.positions();
     let keep = distinct_slices(c, &positions)?;
     if keep.len() < 2 {
@@ -426,12 +442,70 @@ pub fn read_candidate(
             first.path.display()
         );
     }
-    let total = slices.len();
-    let samples = pixels::decode(&slices, &|done| progress(done, total))?;
+    Ok(slices)
+}
+
+/// The bytes the samples of `c` take at the least (as int16), for choosing whether to
+/// read it whole or in windows.
+pub fn candidate_bytes(c: &Candidate) -> u64 {
     let [columns, rows] = c.slice_dims();
+    (columns as u64) * (rows as u64) * (c.slices.len() as u64) * 2
+}
+
+/// Most bytes of samples (as f32) decoded at once by the pass that plans a streamed series.
+const MAX_PLAN_BYTES: u64 = 256 << 20;
+
+/// A series opened to be read in windows of slices (`PlaneSource`): its slices in position
+/// order, and the plan that makes each window what the whole series holds for it.
+struct SeriesPlanes {
+    slices: Vec<SliceHeader>,
+    plan: pixels::Plan,
+    /// Files whose bytes after the pixel data were left out, said once the last window
+    /// is read.
+    tails: pixels::Tails,
+}
+
+impl Planes for SeriesPlanes {
+    fn read(&self, planes: std::ops::Range<usize>) -> Result<Samples, ReadError> {
+        let all: Vec<&SliceHeader> = self.slices.iter().collect();
+        let samples = pixels::decode_window(&all[planes.clone()], &self.plan, &self.tails)?;
+        if planes.end == all.len() {
+            let tails = std::mem::take(&mut *self.tails.lock().unwrap_or_else(|e| e.into_inner()));
+            pixels::warn_tails(std::sync::Mutex::new(tails), &all);
+        }
+        Ok(samples)
+    }
+}
+
+/// Opens candidate `c` to be read in windows of slices (`PlaneSource`), with the checks
+/// of `read_candidate` before any pixel is decoded. When the slices' layouts do not
+/// decide the sample type and padding value alone, every slice is decoded once first, in
+/// parts of at most `MAX_PLAN_BYTES` and a quarter of the memory limit (`pixels::plan`;
+/// `progress(done, total)` counts them), and the windows decode them again.
+///
+/// # Errors
+/// As `read_candidate`; a window's decoding errors come when it is read.
+pub fn open_candidate_planes(
+    c: &Candidate,
+    allow_gaps: bool,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<PlaneSource, ReadError> {
+    let slices = prepare(c, allow_gaps)?;
+    let total = slices.len();
+    let [columns, rows] = c.slice_dims();
+    let slice_bytes = (columns as u64 * rows as u64 * 4).max(1);
+    let budget = (crate::io::memory_limit() / 4).min(MAX_PLAN_BYTES);
+    let chunk = (budget / slice_bytes).max(1) as usize;
+    let plan = pixels::plan(&slices, chunk, &|done| progress(done, total))?;
+    let dims = [columns, rows, slices.len()];
     let geometry = geometry_of(&slices);
-    Volume::new([columns, rows, slices.len()], samples, geometry, Rescale::IDENTITY)
-        .map_err(|source| ReadError::InvalidVolume { path: slices[0].path.clone(), source })
+    Volume::check_layout(dims, &geometry)
+        .map_err(|source| ReadError::InvalidVolume { path: slices[0].path.clone(), source })?;
+    let path = slices[0].path.clone();
+    let sample_type = plan.sample_type;
+    let series =
+        SeriesPlanes { slices: slices.into_iter().cloned().collect(), plan, tails: Default::default() };
+    Ok(PlaneSource::of_planes(&path, Box::new(series), dims, sample_type, geometry))
 }
 
 /// Decodes every slice of `c` as they are (duplicates included), for statistics.

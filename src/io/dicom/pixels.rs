@@ -14,12 +14,17 @@
 //! Files are decoded in parallel, each opened once (all frames of an enhanced file), and
 //! only once `prove.rs` has checked the layouts, the file lengths and each compressed
 //! frame; bytes after a file's pixel data are left out with one warning (`open.rs`).
+//!
+//! For a series read in windows of slices, `plan` decides before any window what the
+//! whole series decides (the type, and the padding value, which depends on every slice),
+//! from the layouts when they prove it, else from one decoding pass that keeps nothing
+//! else; `decode_window` then decodes any run of slices by that plan.
 
 use super::header::SliceHeader;
 use super::open::OpenError;
 use super::prove::{self, can_decode, HTJ2K};
 use crate::io::ReadError;
-use crate::volume::Samples;
+use crate::volume::{SampleType, Samples};
 use dicom_pixeldata::PixelDecoder;
 use rayon::prelude::*;
 use std::path::Path;
@@ -253,7 +258,8 @@ struct FileJob<'a, T> {
     tails: &'a Tails,
 }
 
-type Tails = std::sync::Mutex<Vec<std::path::PathBuf>>;
+/// Files whose bytes after the pixel data were left out (`open.rs`).
+pub(super) type Tails = std::sync::Mutex<Vec<std::path::PathBuf>>;
 
 /// Decodes `slices` (in this order) into one buffer of `rows * columns` samples per slice.
 /// `done` is called with the number of slices decoded so far. Files with bytes after
@@ -262,6 +268,12 @@ pub fn decode(slices: &[&SliceHeader], done: &(dyn Fn(usize) + Sync)) -> Result<
     slices.iter().try_for_each(|s| prove::layout(s))?;
     let tails = Tails::default();
     let samples = decode_with(slices, done, &tails)?;
+    warn_tails(tails, slices);
+    Ok(samples)
+}
+
+/// Says once which files had bytes after their pixel data left out, of `slices`' files.
+pub(super) fn warn_tails(tails: Tails, slices: &[&SliceHeader]) {
     let mut tails = tails.into_inner().unwrap_or_else(|e| e.into_inner());
     tails.sort();
     tails.dedup();
@@ -273,7 +285,6 @@ pub fn decode(slices: &[&SliceHeader], done: &(dyn Fn(usize) + Sync)) -> Result<
             first.display()
         );
     }
-    Ok(samples)
 }
 
 fn decode_with(
@@ -298,10 +309,28 @@ fn decode_as<T: Target>(
     done: &(dyn Fn(usize) + Sync),
     tails: &Tails,
 ) -> Result<Option<Vec<T>>, ReadError> {
+    let total = slices[0].rows as usize * slices[0].columns as usize * slices.len();
+    crate::io::samples::sample_bytes(&slices[0].path, &[total], std::mem::size_of::<T>())?;
+    let (mut out, results) = decode_unfilled::<T>(slices, done, tails)?;
+    if !results.iter().all(|r| r.fits) {
+        return Ok(None);
+    }
+    let per_slice = slices[0].rows as usize * slices[0].columns as usize;
+    fill_padding(&mut out, per_slice, &results, floor(&results));
+    Ok(Some(out))
+}
+
+/// Decodes `slices` into `T`, with what each slice's conversion found; padding samples
+/// are left to be filled, and a slice whose values do not all fit is left part decoded.
+/// The memory limit is the caller's to check (a window's share of it is, by its size).
+fn decode_unfilled<T: Target>(
+    slices: &[&SliceHeader],
+    done: &(dyn Fn(usize) + Sync),
+    tails: &Tails,
+) -> Result<(Vec<T>, Vec<SliceResult>), ReadError> {
     let per_slice = slices[0].rows as usize * slices[0].columns as usize;
     prove::pixels_fit(slices)?;
     let total = per_slice * slices.len();
-    crate::io::samples::sample_bytes(&slices[0].path, &[total], std::mem::size_of::<T>())?;
     // Zeroed pages from the system: the workers fault them in as they fill their slices.
     let mut out: Vec<T> =
         bytemuck::allocation::try_zeroed_vec(total).map_err(|()| ReadError::OutOfMemory {
@@ -337,20 +366,122 @@ fn decode_as<T: Target>(
     // message on every run.
     let results: Vec<Vec<SliceResult>> = results.into_iter().collect::<Result<_, _>>()?;
     let results: Vec<SliceResult> = results.into_iter().flatten().collect();
-    if !results.iter().all(|r| r.fits) {
-        return Ok(None);
-    }
-    fill_padding(&mut out, per_slice, &results);
-    Ok(Some(out))
+    Ok((out, results))
 }
 
-/// Sets padding samples to the smallest non-padding value of the whole volume.
-fn fill_padding<T: Target>(out: &mut [T], per_slice: usize, results: &[SliceResult]) {
+/// The smallest non-padding value of the slices `results` are of (0 when there is none):
+/// what padding samples become.
+fn floor(results: &[SliceResult]) -> f64 {
+    floor_or(results, 0.0)
+}
+
+/// The smallest non-padding value of the slices `results` are of, `none` when there is none.
+fn floor_or(results: &[SliceResult], none: f64) -> f64 {
+    let floor = results.iter().filter_map(|r| r.min).fold(f64::INFINITY, f64::min);
+    if floor.is_finite() {
+        floor
+    } else {
+        none
+    }
+}
+
+/// What decoding a series whole decides for all of its slices, known before a window of
+/// them is decoded: the sample type (i16 when every rescaled value is an integer that
+/// fits, else f32) and the value padding samples become (the smallest non-padding value
+/// of the series), when a slice declares padding.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Plan {
+    pub sample_type: SampleType,
+    floor: Option<f64>,
+}
+
+/// The plan for `slices`: from their layouts alone when those prove every value fits i16
+/// (or cannot be integers) and no slice declares padding; else from a pass that decodes
+/// every slice, `chunk` at a time, and keeps nothing but the type and the floor (the
+/// samples of a window cannot be decided without the whole series). `done` counts the
+/// slices of the pass. The layouts and file lengths are checked first, as `decode` does.
+pub(super) fn plan(
+    slices: &[&SliceHeader],
+    chunk: usize,
+    done: &(dyn Fn(usize) + Sync),
+) -> Result<Plan, ReadError> {
+    slices.iter().try_for_each(|s| prove::layout(s))?;
+    prove::pixels_fit(slices)?;
+    let layouts: Vec<Layout> = slices.iter().map(|s| Layout::of(s)).collect();
+    let integral = layouts.iter().all(|l| l.integral().is_some());
+    let padded = layouts.iter().any(|l| l.padding.is_some());
+    let proven = layouts.iter().all(|l| {
+        let (Some((slope, intercept)), (lo, hi)) = (l.integral(), l.stored_range()) else { return false };
+        let ends = [lo, hi].map(|v| v.checked_mul(slope).and_then(|v| v.checked_add(intercept)));
+        ends.iter().all(|v| v.is_some_and(|v| i16::try_from(v).is_ok()))
+    });
+    let (i16_plan, f32_plan) = (SampleType::I16, SampleType::F32);
+    if !padded && (proven || !integral) {
+        let sample_type = if proven { i16_plan } else { f32_plan };
+        return Ok(Plan { sample_type, floor: None });
+    }
+    // A pass as i16 while every value fits; then, for the floor, one as f32.
+    let pass = |as_i16: bool| -> Result<Option<f64>, ReadError> {
+        let mut floor = f64::INFINITY;
+        for (k, part) in slices.chunks(chunk.max(1)).enumerate() {
+            let decoded = k * chunk.max(1);
+            let counted = |n| done(decoded + n);
+            let tails = Tails::default();
+            let results = match as_i16 {
+                true => decode_unfilled::<i16>(part, &counted, &tails)?.1,
+                false => decode_unfilled::<f32>(part, &counted, &tails)?.1,
+            };
+            if !results.iter().all(|r| r.fits) {
+                return Ok(None);
+            }
+            floor = floor.min(floor_or(&results, f64::INFINITY));
+        }
+        Ok(Some(if floor.is_finite() { floor } else { 0.0 }))
+    };
+    if integral {
+        if let Some(floor) = pass(true)? {
+            return Ok(Plan { sample_type: i16_plan, floor: padded.then_some(floor) });
+        }
+    }
+    if !padded {
+        return Ok(Plan { sample_type: f32_plan, floor: None });
+    }
+    let floor = pass(false)?.expect("every value fits f32");
+    Ok(Plan { sample_type: f32_plan, floor: Some(floor) })
+}
+
+/// Decodes a window of `slices` as the series decoded whole holds them, by `plan`.
+///
+/// # Errors
+/// As `decode`; `DicomMismatch` when a value no longer fits the planned type (a file
+/// changed since the plan was made).
+pub(super) fn decode_window(
+    slices: &[&SliceHeader],
+    plan: &Plan,
+    tails: &Tails,
+) -> Result<Samples, ReadError> {
+    fn window<T: Target>(slices: &[&SliceHeader], plan: &Plan, tails: &Tails) -> Result<Vec<T>, ReadError> {
+        let (mut out, results) = decode_unfilled::<T>(slices, &|_| {}, tails)?;
+        if let Some(k) = results.iter().position(|r| !r.fits) {
+            let detail = "its pixels changed while the series was read: a value no longer fits".to_string();
+            return Err(ReadError::DicomMismatch { path: slices[k].path.clone(), detail });
+        }
+        let per_slice = slices[0].rows as usize * slices[0].columns as usize;
+        fill_padding(&mut out, per_slice, &results, plan.floor.unwrap_or(0.0));
+        Ok(out)
+    }
+    Ok(match plan.sample_type {
+        SampleType::I16 => Samples::I16(window(slices, plan, tails)?),
+        _ => Samples::F32(window(slices, plan, tails)?),
+    })
+}
+
+/// Sets padding samples to `floor`, the smallest non-padding value of the whole volume.
+fn fill_padding<T: Target>(out: &mut [T], per_slice: usize, results: &[SliceResult], floor: f64) {
     if results.iter().all(|r| r.padding.is_none()) {
         return;
     }
-    let floor = results.iter().filter_map(|r| r.min).fold(f64::INFINITY, f64::min);
-    let floor = T::from_f64(if floor.is_finite() { floor } else { 0.0 });
+    let floor = T::from_f64(floor);
     out.par_chunks_mut(per_slice).zip(results).for_each(|(slice, r)| {
         if let Some(bits) = &r.padding {
             for (i, v) in slice.iter_mut().enumerate() {
