@@ -779,3 +779,84 @@ fn dicom_series_stream_alike_whatever_decides_their_sample_type() {
         }
     }
 }
+
+/// What an observer of a streamed run is told after each window.
+#[derive(Default)]
+struct Windows(std::sync::Mutex<Vec<(u64, u64, Option<u64>)>>);
+
+impl mcube::pipeline::Observer for Windows {
+    fn streamed(&self, read: u64, total: u64, triangles: Option<u64>) {
+        self.0.lock().unwrap().push((read, total, triangles));
+    }
+}
+
+/// A streamed run tells its observer, window by window, the bytes read of the volume and
+/// the triangles made so far (not known while the mesh is held whole), which the command
+/// shows with its progress bar. The windows are the default ones (a quarter of the memory
+/// limit, at most 256 MiB: the limit is the whole process's, shared by the tests running
+/// beside this one), so the volume is 520 MiB, sparse: zeros and a ball.
+#[test]
+fn a_streamed_run_tells_its_observer_what_it_has_read_and_made() {
+    use mcube::pipeline::{run, Job, Outcome, Output, Settings};
+    use std::io::{Seek, SeekFrom, Write};
+    let cli = Cli::new();
+    let (n, depth) = (2048usize, 130usize);
+    let path = cli.path("sparse.raw");
+    let mut f = std::fs::File::create(&path).unwrap();
+    f.set_len((n * n * depth) as u64).unwrap();
+    for z in 55..76usize {
+        for y in 990..1060usize {
+            let row: Vec<u8> = (990..1060usize)
+                .map(|x| {
+                    let d = [x as f64 - 1024.5, y as f64 - 1024.5, (z as f64 - 65.5) * 4.0];
+                    if d.iter().map(|v| v * v).sum::<f64>() < 30.0f64.powi(2) {
+                        200
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            f.seek(SeekFrom::Start(((z * n + y) * n + 990) as u64)).unwrap();
+            f.write_all(&row).unwrap();
+        }
+    }
+    drop(f);
+    let raw = mcube::io::RawOptions {
+        dims: [n, n, depth],
+        sample_type: mcube::io::SampleType::U8,
+        endian: mcube::io::Endian::Little,
+        spacing_mm: [1.0, 1.0, 4.0],
+        header_bytes: 0,
+    };
+    let total = (n * n * depth) as u64;
+    for held in [false, true] {
+        // Centring keeps the mesh whole (its offset needs every vertex).
+        let settings = Settings {
+            raw: Some(raw.clone()),
+            iso: 100.0,
+            stream: true,
+            center: held,
+            ..Settings::default()
+        };
+        let windows = Windows::default();
+        let outcome =
+            run(&settings, Job::new(path.clone(), Output::file(cli.path("ball.stl"))), &windows).unwrap();
+        let Outcome::Mesh(outcome) = outcome else { panic!("one mesh") };
+        let triangles = outcome.summary.triangle_count as u64;
+        assert!(triangles > 1000, "{triangles}");
+        let calls = windows.0.into_inner().unwrap();
+        assert!(calls.len() >= 3, "{calls:?}");
+        assert!(calls.iter().all(|c| c.1 == total), "{calls:?}");
+        assert!(calls.windows(2).all(|w| w[0].0 < w[1].0), "{calls:?}");
+        assert_eq!(calls.last().unwrap().0, total, "{calls:?}");
+        let made: Vec<Option<u64>> = calls.iter().map(|c| c.2).collect();
+        if held {
+            assert!(made.iter().all(Option::is_none), "{made:?}");
+        } else {
+            // Told when the next window is read: what the windows before it made.
+            let made: Vec<u64> = made.into_iter().map(Option::unwrap).collect();
+            assert!(made.windows(2).all(|w| w[0] <= w[1]) && made[0] == 0, "{made:?}");
+            assert!(made.iter().any(|&t| t > 0) && *made.last().unwrap() <= triangles, "{made:?}");
+        }
+    }
+}

@@ -87,6 +87,7 @@ impl Observer for Bar {
                     .progress_chars("=> "),
             );
             bar.set_message(name.to_string());
+            bar.set_prefix("");
             bar.enable_steady_tick(std::time::Duration::from_millis(120));
         }
     }
@@ -97,6 +98,21 @@ impl Observer for Bar {
             if done as u64 > bar.position() {
                 bar.set_position(done as u64);
             }
+        }
+    }
+    fn streamed(&self, read: u64, total: u64, triangles: Option<u64>) {
+        if let Some(bar) = &self.bar {
+            // A streamed extraction also says how much of the volume has been read, the
+            // triangles so far, and the time left at the rate so far.
+            if bar.prefix().is_empty() {
+                let template = "{msg:8} [{bar:40}] {pos}/{len} slices, {prefix}, {eta} left";
+                if let Ok(style) = ProgressStyle::with_template(template) {
+                    bar.set_style(style.progress_chars("=> "));
+                }
+            }
+            let made = triangles.map(|t| format!(", {t} triangles")).unwrap_or_default();
+            let (read, total) = (mcube::io::describe_bytes(read), mcube::io::describe_bytes(total));
+            bar.set_prefix(format!("{read} of {total} read{made}"));
         }
     }
     fn stage_done(&self, record: &pipeline::StageRecord) {

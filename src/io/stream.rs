@@ -250,7 +250,7 @@ impl Stream for TiffPages {
         while read < count {
             let page = self.next_page()?;
             read += page.len();
-            out.append(page);
+            assert!(out.append(page), "every page has the first page's sample type");
         }
         Ok(())
     }

@@ -53,6 +53,10 @@ pub trait Observer: Sync {
     fn advance(&self, _done: usize, _total: usize) {}
     /// A print-preparation stage ended (single-mesh runs), with what it did.
     fn stage_done(&self, _record: &StageRecord) {}
+    /// A window of a streamed volume was read: `read` of the `total` bytes of samples
+    /// (each slice counted once), and the triangles made so far when the mesh is handed
+    /// out window by window (`None` when it is held whole).
+    fn streamed(&self, _read: u64, _total: u64, _triangles: Option<u64>) {}
 }
 
 /// An observer that ignores everything.

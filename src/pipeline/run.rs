@@ -308,6 +308,9 @@ impl Observer for Tracker<'_> {
     fn stage_done(&self, record: &StageRecord) {
         self.inner.stage_done(record);
     }
+    fn streamed(&self, read: u64, total: u64, triangles: Option<u64>) {
+        self.inner.streamed(read, total, triangles);
+    }
 }
 
 /// Counts what the stream has taken, below its buffer (what reached the reader).

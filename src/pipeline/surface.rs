@@ -96,6 +96,9 @@ pub(crate) fn extract_streamed(
     let mut nan = 0usize;
     let mut counted = 0usize;
     let mut windows = 0usize;
+    // Triangles handed out so far (by the consumer, read by the window reader).
+    let made = std::sync::atomic::AtomicU64::new(0);
+    let held = consume.is_none();
     // A stop requested (a signal) ends the run at the next window.
     let mut read = |z: Range<usize>, spare: Option<Samples>| -> Result<Samples, Error> {
         if io::stop_requested() {
@@ -115,18 +118,20 @@ pub(crate) fn extract_streamed(
             _ => 0,
         };
         counted = counted.max(z.end);
+        let triangles = (!held).then(|| made.load(std::sync::atomic::Ordering::Relaxed));
+        observer.streamed(counted as u64 * planes.plane_bytes(), planes.volume_bytes(), triangles);
         Ok(samples)
     };
     let progress = |done, total| observer.advance(done, total);
     let (geometry, rescale) = (planes.geometry(), planes.rescale());
     let mut counts = (0usize, 0usize);
-    let held = consume.is_none();
     let extracted = match consume {
         None => mc33::extract_planes(dims, geometry, rescale, &options, window, &mut read, &progress),
         Some(consume) => {
             let mut counting = |chunk: Chunk<'_>| {
                 counts.0 = chunk.end() as usize;
                 counts.1 += chunk.triangles.len();
+                made.store(counts.1 as u64, std::sync::atomic::Ordering::Relaxed);
                 consume(chunk)
             };
             let extract = mc33::extract_planes_to;
