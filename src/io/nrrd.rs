@@ -519,7 +519,7 @@ pub fn read_nrrd(path: &Path, policy: DataFiles) -> Result<Volume, ReadError> {
 
 /// `read_nrrd` once the header is read.
 fn read_opened(path: &Path, opened: Opened, policy: DataFiles) -> Result<Volume, ReadError> {
-    let Opened { mut reader, dims, encoding, skips, layout, geometry, files, .. } = opened;
+    let Opened { mut reader, dims, encoding, skips, layout, geometry, files } = opened;
     sample_bytes(path, &dims, layout.sample_type.width())?;
     let SampleLayout { count, sample_type, endian } = layout;
     let samples = match files {

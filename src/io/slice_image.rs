@@ -518,6 +518,7 @@ pub(super) fn read_multipage_tiff(
     spacing: Option<[f64; 3]>,
 ) -> Result<(Volume, StackInfo), ReadError> {
     let (mut pages, dims, spacing, info) = open_multipage_tiff(input, spacing)?;
+    super::samples::sample_bytes(input, &dims, pages.sample_type().width())?;
     let mut all = pages.next_page()?;
     for _ in 1..dims[2] {
         all.append(pages.next_page()?);

@@ -28,9 +28,9 @@ pub struct Settings {
     /// memory available when the run starts.
     pub max_memory: Option<u64>,
     /// Read the volume in windows of z-planes and drop each once it is swept, even when
-    /// the whole volume would fit the memory limit (a volume that can be streamed and does
-    /// not fit is streamed without asking: raw, uncompressed NIfTI, folders of slices).
-    /// Label maps and normals from the field are not streamed.
+    /// the whole volume would fit the memory limit (a volume that does not fit is streamed
+    /// without asking, whatever its format). Label maps and normals from the field are
+    /// not streamed.
     pub stream: bool,
     /// Iso value in physical units (HU for CT); unused for label maps (each label is meshed
     /// at 0.5 of its indicator).

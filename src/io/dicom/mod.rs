@@ -445,8 +445,8 @@ fn prepare(c: &Candidate, allow_gaps: bool) -> Result<Vec<&SliceHeader>, ReadErr
     Ok(slices)
 }
 
-/// The bytes the samples of `c` take at the least (as int16), for choosing whether to
-/// read it whole or in windows.
+/// The bytes the samples of `c` take as int16 (the least a whole read takes; slices that
+/// repeat a position counted too), for choosing whether to read it whole or in windows.
 pub fn candidate_bytes(c: &Candidate) -> u64 {
     let [columns, rows] = c.slice_dims();
     (columns as u64) * (rows as u64) * (c.slices.len() as u64) * 2
