@@ -574,18 +574,9 @@ pub fn open_nrrd_planes(path: &Path, policy: DataFiles) -> Result<PlaneSource, R
             return at_offset(file, reader, false);
         }
         None => {
-            // The data after the header, opened again there when the first window is read.
-            let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
-            let at = opened.reader.stream_position().map_err(read_error)?;
-            let file = path.to_path_buf();
-            let open = move || {
-                let mut f = open(&file)?;
-                f.seek(std::io::SeekFrom::Start(at))
-                    .map_err(|source| ReadError::ReadFile { path: file.clone(), source })?;
-                let reader = Box::new(BufReader::with_capacity(1 << 20, f));
-                open_data(&file, reader, None, skips, encoding, bytes)
-            };
-            vec![Part::new(path, layout.count, sample_type.width(), true, open)]
+            let open = move |file: &Path, reader| open_data(file, reader, None, skips, encoding, bytes);
+            let (samples, width) = (layout.count, sample_type.width());
+            vec![Part::after_header(path, &mut opened.reader, samples, width, true, open)?]
         }
         Some(files) => {
             let share = bytes / files.len().max(1) as u64;

@@ -484,9 +484,6 @@ impl TiffPages {
 
     /// The next page's samples, refused unless it has the first page's size and sample
     /// type.
-    ///
-    /// # Panics
-    /// When every page counted has been taken.
     pub(super) fn next_page(&mut self) -> Result<Samples, ReadError> {
         let path = &self.path;
         let taken = self.taken;
@@ -494,7 +491,7 @@ impl TiffPages {
         if let Some(first) = self.first.take() {
             return Ok(first);
         }
-        assert!(self.decoder.more_images(), "no page is taken that was not counted");
+        // A page counted but gone (the file changed) is the decoder's error.
         self.decoder.next_image().map_err(|e| tiff_error(path, e))?;
         let page = decode_tiff_page(&mut self.decoder, path, taken)?;
         let first = &self.layout;

@@ -142,6 +142,34 @@ impl Part {
         Part { path: path.to_path_buf(), samples, open: Box::new(open), finish: Box::new(finish) }
     }
 
+    /// The part of `samples` samples of `width` bytes (`compressed` or not, as `new`)
+    /// that follows a header in its own file, where `header` has read to: the file is
+    /// opened again there when the reading reaches it, and `open` opens the stream of
+    /// samples on it (skips, decompression).
+    ///
+    /// # Errors
+    /// `ReadFile` when the header's position cannot be had.
+    pub(super) fn after_header(
+        path: &Path,
+        header: &mut std::io::BufReader<std::fs::File>,
+        samples: usize,
+        width: usize,
+        compressed: bool,
+        open: impl FnOnce(&Path, Box<dyn BufRead + Send>) -> Result<Box<dyn Read + Send>, ReadError>
+            + Send
+            + 'static,
+    ) -> Result<Part, ReadError> {
+        let read_error = |source| ReadError::ReadFile { path: path.to_path_buf(), source };
+        let at = header.stream_position().map_err(read_error)?;
+        let file = path.to_path_buf();
+        Ok(Part::new(path, samples, width, compressed, move || {
+            let mut f = super::open(&file)?;
+            f.seek(SeekFrom::Start(at))
+                .map_err(|source| ReadError::ReadFile { path: file.clone(), source })?;
+            open(&file, Box::new(std::io::BufReader::with_capacity(1 << 20, f)))
+        }))
+    }
+
     /// The parts of a volume split evenly over `files` (NRRD's and MetaImage's data-file
     /// lists and patterns), every file checked first as `read_split` checks them; each
     /// file is opened when the reading reaches it, by `open`.
