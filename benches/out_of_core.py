@@ -14,7 +14,10 @@ For each size (default 512 and 1024; 2048 writes a 16 GiB file):
   stream   `mcube FILE --dims ... --stream --max-memory LIMIT -q -o OUT` as a fresh
            process under GNU time: seconds, peak resident memory, with a cold cache too;
   memory   the same without --stream or the limit, when the volume fits (--no-memory to
-           skip), and whether both files are byte-identical (cmp).
+           skip), and whether both files are byte-identical (cmp);
+  estimate `mcube FILE ... --estimate --max-memory LIMIT --report R` (warm): its seconds and
+           peak, and the peaks it predicts for the streamed and the in-memory run beside
+           the ones measured above (a second table).
 
 With --input, the same field in another container, written once beside the raw file:
   raw      the raw file (default);
@@ -29,6 +32,7 @@ Prints a Markdown table; docs/benchmarks.md records a run.
 """
 
 import argparse
+import json
 import os
 import pathlib
 import subprocess
@@ -207,6 +211,14 @@ def main():
             else:
                 row["mem"] = ("failed", err.strip().splitlines()[0] if err.strip() else "", False)
         os.remove(streamed_out)
+        report = "/dev/shm/ooc-estimate.json"
+        s_est, m_est, code, err = timed(base + ["--estimate", "--max-memory", args.limit, "--report", report])
+        if code != 0:
+            sys.exit(f"mcube --estimate failed: {err}")
+        with open(report) as f:
+            peak = json.load(f)["estimated_peak_memory"]
+        os.remove(report)
+        row["estimate"] = (s_est, m_est, peak["streamed_bytes"] / 2 ** 20, peak["in_memory_bytes"] / 2 ** 20)
         rows.append(row)
     print(f"input: {args.input}, --max-memory {args.limit}")
     print(f"| n^3 | file MiB | triangles | read s (MB/s){'' if all(r['cold'] for r in rows) else ' (cache not dropped)'} "
@@ -223,6 +235,15 @@ def main():
         mb_s = r["mib"] * 1.048576 / r["read"] if r["read"] > 0 else float("inf")
         print(f"| {r['n']} | {r['mib']:.0f} | {r['triangles']} | {r['read']:.2f} ({mb_s:.0f}) | {r['s_cold']:.2f} "
               f"| {r['m_cold']:.0f} | {r['s_warm']:.2f} | {r['m_warm']:.0f} {m}|")
+    print()
+    print("| n^3 | --estimate s | its peak MiB | predicted streamed MiB | measured (warm) | "
+          "predicted in memory MiB | measured |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        s_est, m_est, p_stream, p_mem = r["estimate"]
+        mem = r["mem"]
+        measured = f"{mem[1]:.0f}" if mem and mem[0] != "failed" else ""
+        print(f"| {r['n']} | {s_est:.2f} | {m_est:.0f} | {p_stream:.0f} | {r['m_warm']:.0f} | {p_mem:.0f} | {measured} |")
 
 
 if __name__ == "__main__":

@@ -860,3 +860,88 @@ fn a_streamed_run_tells_its_observer_what_it_has_read_and_made() {
         }
     }
 }
+
+#[test]
+fn an_estimate_streams_the_volume_and_tells_both_peaks() {
+    let cli = Cli::new();
+    let dims = [48, 44, 40];
+    write_raw_i16(&cli.path("w.raw"), &waves(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let args = ["w.raw", "--dims", "48,44,40", "--dtype", "i16", "--spacing", "0.7,0.8,1.3", "--iso", "50"];
+    // Every format written, to set the estimate against.
+    let mut written = Vec::new();
+    for (out, extra) in [
+        ("a.stl", &[][..]),
+        ("a-ascii.stl", &["--ascii"]),
+        ("a.ply", &[]),
+        ("a-ascii.ply", &["--ascii"]),
+        ("a.obj", &[]),
+    ] {
+        let run = cli.run(&[&args[..], extra, &["-q", "-o", out]].concat());
+        assert_eq!(run.code, 0, "{run}");
+        written.push(std::fs::metadata(cli.path(out)).unwrap().len());
+    }
+    // The sample volume fits: the estimate streams it anyway (windows of 7 planes under this
+    // limit), and says the run would not.
+    let limit = (4 * 7 * 48 * 44 * 2).to_string();
+    let est = cli.run(&[&args[..], &["--estimate", "--max-memory", "1G", "--report", "e.json"]].concat());
+    assert_eq!(est.code, 0, "{est}");
+    let small = cli.run(&[&args[..], &["--estimate", "--max-memory", &limit, "--report", "s.json"]].concat());
+    assert_eq!(small.code, 0, "{small}");
+    assert!(String::from_utf8_lossy(&small.stdout).contains("the run streams"), "{small}");
+    assert!(
+        String::from_utf8_lossy(&est.stdout).contains("the run reads it whole (--stream streams it)"),
+        "{est}"
+    );
+    for (name, windows) in [("e.json", 1), ("s.json", 7)] {
+        let r = report(&cli, name);
+        let streamed = &r["input"]["streamed"];
+        assert_eq!(streamed["mesh_streamed"], true, "{r}");
+        assert_eq!(streamed["window_planes"], if windows == 1 { 40 } else { windows }, "{r}");
+        // Binary sizes exact, text within 2 % of the files written.
+        let sizes = r["estimate"].as_array().unwrap();
+        for (e, &bytes) in sizes.iter().zip(&written) {
+            let got = e["bytes"].as_u64().unwrap();
+            if e["exact"] == true {
+                assert_eq!(got, bytes, "{e}");
+            } else {
+                assert!((got as f64 - bytes as f64).abs() < 0.02 * bytes as f64, "{e} against {bytes}");
+            }
+        }
+        let peak = &r["estimated_peak_memory"];
+        let (whole, streamed) =
+            (peak["in_memory_bytes"].as_u64().unwrap(), peak["streamed_bytes"].as_u64().unwrap());
+        // Read whole: more than the samples and the mesh; streamed: more than the windows
+        // (two, or the whole volume in one).
+        let mesh = 12 * (r["mesh"]["vertices"].as_u64().unwrap() + r["mesh"]["triangles"].as_u64().unwrap());
+        let plane = 48 * 44 * 2;
+        assert!(whole > 40 * plane + mesh, "{peak}");
+        assert!(streamed > if windows == 1 { 40 * plane } else { 2 * 7 * plane }, "{peak}");
+        assert_eq!(peak["run_streams"], name == "s.json", "{peak}");
+    }
+    // The counts of the estimate are the mesh's, and the same in any windows (the binary
+    // sizes too; text is measured on a sample of each window's values).
+    let (e, s) = (report(&cli, "e.json"), report(&cli, "s.json"));
+    assert_eq!(e["mesh"], s["mesh"]);
+    let exact = |r: &Value| -> Vec<Value> {
+        r["estimate"].as_array().unwrap().iter().filter(|e| e["exact"] == true).cloned().collect()
+    };
+    assert_eq!(exact(&e), exact(&s));
+    // With print preparation the mesh is held whole, and is still estimated both ways; with
+    // normals from the field the volume is read whole, and only that is estimated.
+    let prep = cli.run(&[&args[..], &["--estimate", "--smooth", "5", "--report", "p.json"]].concat());
+    assert_eq!(prep.code, 0, "{prep}");
+    let p = report(&cli, "p.json");
+    assert_eq!(p["input"]["streamed"]["mesh_streamed"], false, "{p}");
+    assert!(p["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{p}");
+    let normals =
+        cli.run(&[&args[..], &["--estimate", "--normals", "--format", "ply", "--report", "n.json"]].concat());
+    assert_eq!(normals.code, 0, "{normals}");
+    assert!(
+        String::from_utf8_lossy(&normals.stdout)
+            .contains("(read whole: these options need the whole volume)"),
+        "{normals}"
+    );
+    let n = report(&cli, "n.json");
+    assert!(n["input"]["streamed"].is_null(), "{n}");
+    assert!(n["estimated_peak_memory"]["streamed_bytes"].is_null(), "{n}");
+}

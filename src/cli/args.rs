@@ -54,8 +54,8 @@ pub struct Args {
     #[arg(short = 'f', long)]
     pub force: bool,
 
-    /// Print the triangle and vertex counts and the size each output format would have,
-    /// and write nothing (-o is then optional).
+    /// Print the triangle and vertex counts, the size each output format would have and
+    /// the peak memory read whole and streamed, and write nothing (-o is then optional).
     #[arg(long)]
     pub estimate: bool,
 

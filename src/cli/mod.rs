@@ -388,13 +388,28 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
     ExitCode::SUCCESS
 }
 
-/// `--estimate`: counts, then the size of each format (exact for binary formats).
-fn print_estimate(summary: &Summary, estimate: &[mcube::io::SizeEstimate]) {
+/// `--estimate`: counts, the size of each format (exact for binary formats), then the
+/// peak memory read whole and streamed, and which the run does.
+fn print_estimate(summary: &Summary, estimate: &mcube::pipeline::Estimate) {
     println!("{} triangles, {} vertices", summary.triangle_count, summary.vertex_count);
-    for e in estimate {
+    for e in &estimate.sizes {
         let mib = e.bytes as f64 / (1 << 20) as f64;
         let how = if e.exact { "exact" } else { "estimated" };
         println!("{:<11} {:>13} bytes ({mib:.1} MiB, {how})", e.format.name(), e.bytes);
+    }
+    let peak = &estimate.peak;
+    let whole = mcube::io::describe_bytes(peak.in_memory);
+    match peak.streamed {
+        Some(streamed) => {
+            let streamed = mcube::io::describe_bytes(streamed);
+            let chosen = if peak.run_streams {
+                "the run streams"
+            } else {
+                "the run reads it whole (--stream streams it)"
+            };
+            println!("peak memory about {whole} read whole, about {streamed} streamed; {chosen}");
+        }
+        None => println!("peak memory about {whole} (read whole: these options need the whole volume)"),
     }
 }
 

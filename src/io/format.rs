@@ -42,9 +42,15 @@ pub trait MeshWriter: Sync {
     /// What `out` returns.
     fn write(&self, mesh: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()>;
 
-    /// The number of bytes `write` would write, and whether that is exact (binary formats)
-    /// or measured on a sample of the values (text).
-    fn estimate(&self, mesh: MeshOut<'_>, placement: &Placement) -> (u64, bool);
+    /// The bytes `write` writes besides the vertex and triangle records (header and end)
+    /// for a mesh of these counts, with vertex normals or without.
+    fn frame_bytes(&self, vertices: u64, triangles: u64, normals: bool, placement: &Placement) -> u64;
+
+    /// The bytes of the records of `chunk`'s new vertices (with `normals`, one per new
+    /// vertex, when given) and of its triangles: exact for a binary format, measured on a
+    /// sample of the chunk's values for text. A whole mesh is one chunk
+    /// (`Mesh::as_chunk`); the chunks of a mesh, summed, with `frame_bytes`, are the file.
+    fn body_bytes(&self, chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>, placement: &Placement) -> u64;
 
     /// A writer for a mesh that arrives in chunks, without vertex normals, when the format
     /// can be written so: the file is then the one `write` writes of the whole mesh, byte

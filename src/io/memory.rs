@@ -34,8 +34,19 @@ pub fn available_memory() -> Option<u64> {
 /// The peak resident memory of this process (`VmHWM` of /proc/self/status), in bytes;
 /// `None` where the system does not say.
 pub fn peak_resident_memory() -> Option<u64> {
+    status_bytes("VmHWM:")
+}
+
+/// The resident memory of this process now (`VmRSS` of /proc/self/status), in bytes;
+/// `None` where the system does not say.
+pub fn resident_memory() -> Option<u64> {
+    status_bytes("VmRSS:")
+}
+
+/// The value of the /proc/self/status line that starts with `key`, given in kB.
+fn status_bytes(key: &str) -> Option<u64> {
     let text = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = text.lines().find(|l| l.starts_with(key))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     kib.checked_mul(1024)
 }

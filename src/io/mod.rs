@@ -35,7 +35,7 @@ pub use self::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, SizeEstimat
 pub use self::label_names::{label_file_stem, read_label_names};
 pub use self::memory::{
     available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
-    reset_peak_resident_memory, set_memory_limit,
+    reset_peak_resident_memory, resident_memory, set_memory_limit,
 };
 pub use self::metaimage::{open_metaimage_planes, read_metaimage};
 pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
@@ -51,7 +51,7 @@ pub use self::temp::{remove_temp_files, temp_name};
 pub(crate) use self::write::resolve_links;
 pub use self::write::{
     estimate_sizes, format_for, request_stop, stop_requested, write_mesh, write_mesh_counted, write_mesh_to,
-    write_text_file, ChunkedOutput, OutputFile, Pending, WriteProgress, FORMATS,
+    write_text_file, ChunkedOutput, OutputFile, Pending, SizeTally, WriteProgress, FORMATS,
 };
 pub use crate::volume::SampleType;
 

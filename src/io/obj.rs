@@ -10,6 +10,7 @@
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
+use crate::mesh::Chunk;
 use std::io::Write;
 
 /// Wavefront OBJ.
@@ -36,18 +37,20 @@ impl MeshWriter for Obj {
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         write_obj(m, placement, out)
     }
-    /// The `v` and `vn` lines measured on a sample; the header and the `f` lines counted
-    /// digit by digit.
-    fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
-        let mesh = m.mesh;
-        let t = mesh.triangle_count() as u64;
-        let head = header(mesh.vertex_count(), mesh.triangle_count(), placement).len() as u64;
-        let vertices = scaled(mesh.positions.len(), |i, text| {
+    /// The two comment lines.
+    fn frame_bytes(&self, vertices: u64, triangles: u64, _: bool, placement: &Placement) -> u64 {
+        header(vertices as usize, triangles as usize, placement).len() as u64
+    }
+    /// The `v` and `vn` lines measured on a sample; the `f` lines counted digit by digit.
+    fn body_bytes(&self, chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>, placement: &Placement) -> u64 {
+        let positions = chunk.new_positions();
+        let t = chunk.triangles.len() as u64;
+        let vertices = scaled(positions.len(), |i, text| {
             text.extend_from_slice(b"v ");
-            push_floats(text, &placement.apply(mesh.positions[i]));
+            push_floats(text, &placement.apply(positions[i]));
             text.push(b'\n');
         });
-        let normals = m.normals.map_or(0, |n| {
+        let normal_lines = normals.map_or(0, |n| {
             scaled(n.len(), |i, text| {
                 text.extend_from_slice(b"vn ");
                 push_floats(text, &placement.apply_direction(n[i]));
@@ -55,9 +58,9 @@ impl MeshWriter for Obj {
             })
         });
         // "f a b c\n", or "f a//a b//b c//c\n" with normals.
-        let digits = index_digits(&mesh.triangles, 1);
-        let faces = if m.normals.is_some() { 11 * t + 2 * digits } else { 5 * t + digits };
-        (head + vertices + normals + faces, false)
+        let digits = index_digits(chunk.triangles, 1);
+        let faces = if normals.is_some() { 11 * t + 2 * digits } else { 5 * t + digits };
+        vertices + normal_lines + faces
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         Some(Box::new(super::spilled::Spilled::new(Sections { placement: *placement })))

@@ -11,6 +11,7 @@
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
+use crate::mesh::Chunk;
 use std::io::Write;
 
 /// Binary little-endian PLY.
@@ -49,25 +50,26 @@ impl MeshWriter for Ply {
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         write_ply(m, placement, self.binary, out)
     }
+    fn frame_bytes(&self, vertices: u64, triangles: u64, normals: bool, placement: &Placement) -> u64 {
+        header(vertices, triangles, normals, placement, self.binary).len() as u64
+    }
     /// Binary: exact (12 bytes a vertex, 12 more with normals, 13 a face). ASCII: the
     /// vertex lines measured on a sample, "3 a b c\n" counted digit by digit.
-    fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
-        let mesh = m.mesh;
-        let (v, t) = (mesh.vertex_count() as u64, mesh.triangle_count() as u64);
-        let head = header(v, t, m.normals.is_some(), placement, self.binary).len() as u64;
+    fn body_bytes(&self, chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>, placement: &Placement) -> u64 {
+        let positions = chunk.new_positions();
+        let (v, t) = (positions.len() as u64, chunk.triangles.len() as u64);
         if self.binary {
-            let normals = if m.normals.is_some() { 12 * v } else { 0 };
-            return (head + 12 * v + normals + 13 * t, true);
+            return 12 * v + if normals.is_some() { 12 * v } else { 0 } + 13 * t;
         }
-        let vertices = scaled(mesh.positions.len(), |i, text| {
-            push_floats(text, &placement.apply(mesh.positions[i]));
-            if let Some(n) = m.normals {
+        let vertices = scaled(positions.len(), |i, text| {
+            push_floats(text, &placement.apply(positions[i]));
+            if let Some(n) = normals {
                 text.push(b' ');
                 push_floats(text, &placement.apply_direction(n[i]));
             }
             text.push(b'\n');
         });
-        (head + vertices + 5 * t + index_digits(&mesh.triangles, 0), false)
+        vertices + 5 * t + index_digits(chunk.triangles, 0)
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         let sections = Sections { placement: *placement, binary: self.binary };

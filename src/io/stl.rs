@@ -47,8 +47,11 @@ impl MeshWriter for BinaryStl {
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         write_binary_stl(m.mesh, placement, out)
     }
-    fn estimate(&self, m: MeshOut<'_>, _: &Placement) -> (u64, bool) {
-        (84 + 50 * m.mesh.triangle_count() as u64, true)
+    fn frame_bytes(&self, _: u64, _: u64, _: bool, _: &Placement) -> u64 {
+        84
+    }
+    fn body_bytes(&self, chunk: Chunk<'_>, _: Option<&[[f32; 3]]>, _: &Placement) -> u64 {
+        50 * chunk.triangles.len() as u64
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         Some(Box::new(BinaryChunks { placement: *placement, triangles: 0 }))
@@ -108,12 +111,16 @@ impl MeshWriter for AsciiStl {
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         write_ascii_stl(m.mesh, placement, out)
     }
+    /// The solid's first and last lines.
+    fn frame_bytes(&self, _: u64, _: u64, _: bool, placement: &Placement) -> u64 {
+        let name = solid_name(placement).len() as u64;
+        "solid \n".len() as u64 + "endsolid \n".len() as u64 + 2 * name
+    }
     /// The facet text measured on a sample of triangles (their normals recomputed as the
-    /// writer does), plus the solid's first and last lines.
-    fn estimate(&self, m: MeshOut<'_>, placement: &Placement) -> (u64, bool) {
-        let mesh = m.mesh;
-        let facets = scaled(mesh.triangles.len(), |i, text| {
-            let [a, b, c] = mesh.triangles[i].map(|k| placement.apply(mesh.positions[k as usize]));
+    /// writer does).
+    fn body_bytes(&self, chunk: Chunk<'_>, _: Option<&[[f32; 3]]>, placement: &Placement) -> u64 {
+        scaled(chunk.triangles.len(), |i, text| {
+            let [a, b, c] = chunk.triangles[i].map(|k| placement.apply(chunk.position(k)));
             push_facet(
                 text,
                 unit_normal_f32(a, b, c),
@@ -123,9 +130,7 @@ impl MeshWriter for AsciiStl {
                     v
                 }),
             );
-        });
-        let name = solid_name(placement).len() as u64;
-        (facets + "solid \n".len() as u64 + "endsolid \n".len() as u64 + 2 * name, false)
+        })
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         Some(Box::new(AsciiChunks { placement: *placement }))

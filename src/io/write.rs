@@ -68,10 +68,64 @@ pub fn estimate_sizes(
         .iter()
         .map(|&format| {
             let m = MeshOut { mesh, normals: normals.filter(|_| format.stores_vertex_normals()) };
-            let (bytes, exact) = format.writer().estimate(m, placement);
-            SizeEstimate { format, bytes, exact }
+            SizeEstimate { format, bytes: estimate(m, format, placement), exact: !format.text() }
         })
         .collect()
+}
+
+/// The bytes `format` writes for `m`: exact for a binary format, measured on a sample of
+/// the values for text.
+fn estimate(m: MeshOut<'_>, format: MeshFormat, placement: &Placement) -> u64 {
+    let (v, t) = (m.mesh.vertex_count() as u64, m.mesh.triangle_count() as u64);
+    let writer = format.writer();
+    writer.frame_bytes(v, t, m.normals.is_some(), placement)
+        + writer.body_bytes(m.mesh.as_chunk(), m.normals, placement)
+}
+
+/// `estimate_sizes` for a mesh that arrives in chunks and is never whole (a streamed
+/// extraction), without vertex normals: each chunk is measured as it comes (each text
+/// format on a sample of the chunk's values), the headers once the counts are known. The
+/// binary sizes are exact, as for the whole mesh.
+pub struct SizeTally {
+    placement: Placement,
+    /// Body bytes so far, one per format of `FORMATS`.
+    bytes: Vec<u64>,
+    vertices: u64,
+    triangles: u64,
+}
+
+impl SizeTally {
+    /// Nothing counted yet; positions will be placed by `placement`.
+    pub fn new(placement: &Placement) -> SizeTally {
+        SizeTally { placement: *placement, bytes: vec![0; FORMATS.len()], vertices: 0, triangles: 0 }
+    }
+
+    /// Counts `chunk`'s new vertices and its triangles.
+    ///
+    /// # Cost
+    /// O(triangles) integer work for index digits, plus a few thousand formatted values
+    /// per text format.
+    pub fn add(&mut self, chunk: crate::mesh::Chunk<'_>) {
+        for (bytes, format) in self.bytes.iter_mut().zip(FORMATS) {
+            *bytes += format.writer().body_bytes(chunk, None, &self.placement);
+        }
+        self.vertices += chunk.new_positions().len() as u64;
+        self.triangles += chunk.triangles.len() as u64;
+    }
+
+    /// The size of each format's file, in the order of `FORMATS`.
+    pub fn finish(self) -> Vec<SizeEstimate> {
+        let (v, t, placement) = (self.vertices, self.triangles, self.placement);
+        FORMATS
+            .iter()
+            .zip(self.bytes)
+            .map(|(&format, body)| SizeEstimate {
+                format,
+                bytes: format.writer().frame_bytes(v, t, false, &placement) + body,
+                exact: !format.text(),
+            })
+            .collect()
+    }
 }
 
 /// What a mesh write calls as it goes: `(bytes written, bytes expected)`, the expected size
@@ -98,7 +152,7 @@ pub fn write_mesh_to<'a>(
             format: format.name(),
         });
     }
-    let total = format.writer().estimate(mesh, placement).0;
+    let total = estimate(mesh, format, placement);
     file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))
 }
 
@@ -123,7 +177,7 @@ pub fn write_mesh_counted<'a>(
     progress: WriteProgress<'_>,
 ) -> Result<u64, (std::io::Error, u64)> {
     let mesh = mesh.into();
-    let total = format.writer().estimate(mesh, placement).0;
+    let total = estimate(mesh, format, placement);
     counted(out, |w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))
 }
 

@@ -79,6 +79,11 @@ impl Chunk<'_> {
 }
 
 impl Mesh {
+    /// The whole mesh as one chunk (every vertex new).
+    pub fn as_chunk(&self) -> Chunk<'_> {
+        Chunk { base: 0, positions: &self.positions, new_from: 0, triangles: &self.triangles }
+    }
+
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()

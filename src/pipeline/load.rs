@@ -41,6 +41,17 @@ fn load_scanned(
     }
 }
 
+/// What keeps `settings` from reading a volume in windows of planes, if anything.
+pub(super) fn unstreamable(settings: &Settings) -> Option<Unstreamed> {
+    if settings.labels.is_some() {
+        Some(Unstreamed::Labels)
+    } else if settings.normals && !settings.prep.is_active() {
+        Some(Unstreamed::FieldNormals)
+    } else {
+        None
+    }
+}
+
 /// As `load_scanned`, but a volume that can be read in windows (raw, NIfTI, NRRD,
 /// MetaImage, a slice stack) is opened to be streamed (`Source::Planes`) when `settings.stream`
 /// asks for it, or when its samples do not fit the memory limit (or one buffer's cap) and
@@ -70,13 +81,7 @@ pub(crate) fn open_scanned(
     }
     let mut info = InputInfo { path: input.to_path_buf(), ..InputInfo::default() };
     let not_streamable = |reason| Error::NotStreamable { path: input.to_path_buf(), reason };
-    let blocker = if settings.labels.is_some() {
-        Some(Unstreamed::Labels)
-    } else if settings.normals && !settings.prep.is_active() {
-        Some(Unstreamed::FieldNormals)
-    } else {
-        None
-    };
+    let blocker = unstreamable(settings);
     if let (true, true, Some(reason)) = (allow_planes, settings.stream, blocker) {
         return Err(not_streamable(reason));
     }

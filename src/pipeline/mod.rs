@@ -17,6 +17,7 @@ mod job;
 mod labels;
 mod load;
 mod outcome;
+mod peak;
 mod prepare;
 pub mod report;
 mod run;
@@ -32,9 +33,10 @@ pub use labels::{mesh_labels, LabelResult, LabelsSummary};
 pub use load::load;
 pub(crate) use outcome::Known;
 pub use outcome::{
-    Accuracy, DicomInfo, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord, Streamed, Summary,
-    Timings,
+    Accuracy, DicomInfo, Estimate, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord,
+    Streamed, Summary, Timings,
 };
+pub use peak::PeakEstimate;
 pub use prepare::prepare;
 pub use run::run;
 pub use settings::{Decimation, LabelSelection, Prep, Settings, DEFAULT_MAX_LABELS};

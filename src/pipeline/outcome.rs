@@ -8,6 +8,7 @@ use crate::volume::{SampleType, Volume};
 use std::time::Duration;
 
 use super::labels::LabelsSummary;
+use super::peak::PeakEstimate;
 
 /// What was known when a run failed, for its report.
 #[derive(Default)]
@@ -60,8 +61,18 @@ pub struct MeshOutcome {
     /// Set when `strict` refused the mesh (no file was kept; a stream may hold what was sent
     /// before the check ended).
     pub refused: Option<Refusal>,
-    /// For an `Output::Estimate` job: the size of the file each format would write.
-    pub estimate: Option<Vec<SizeEstimate>>,
+    /// For an `Output::Estimate` job: the size of the file each format would write and the
+    /// peak memory the run would take.
+    pub estimate: Option<Estimate>,
+}
+
+/// What an `Output::Estimate` job found.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    /// The size of the file each format would write, in the order of `io::FORMATS`.
+    pub sizes: Vec<SizeEstimate>,
+    /// The peak memory of the run, read whole and streamed.
+    pub peak: PeakEstimate,
 }
 
 /// Why the validation gate refused a mesh under `strict`.

@@ -275,10 +275,18 @@ pub fn build(
             "genus": closed_manifold.then(|| r.genus()),
         })
     });
-    let estimate = outcome.estimate.as_ref().map(|list| {
-        list.iter()
+    let estimate = outcome.estimate.as_ref().map(|e| {
+        e.sizes
+            .iter()
             .map(|e| json!({ "format": e.format.name(), "bytes": e.bytes, "exact": e.exact }))
             .collect::<Vec<_>>()
+    });
+    let peak = outcome.estimate.as_ref().map(|e| {
+        json!({
+            "in_memory_bytes": e.peak.in_memory,
+            "streamed_bytes": e.peak.streamed,
+            "run_streams": e.peak.run_streams,
+        })
     });
     json!({
         "schema_version": SCHEMA_VERSION,
@@ -316,6 +324,7 @@ pub fn build(
             "kept": output.kept,
         })),
         "estimate": estimate,
+        "estimated_peak_memory": peak,
     })
 }
 

@@ -10,10 +10,11 @@
 //! (`io::request_stop`) ends the run at its next stage or write block.
 
 use super::load::Source;
+use super::peak::{Measured, Windows};
 use super::report::{self, OutputInfo};
 use super::{
-    check, extract, labels, normals_for, prepare, Error, InputInfo, Job, Known, MeshOutcome, Observer,
-    Outcome, Output, Refusal, Settings, StageRecord, Streamed, Summary, Target,
+    check, extract, labels, normals_for, prepare, Error, Estimate, InputInfo, Job, Known, MeshOutcome,
+    Observer, Outcome, Output, PeakEstimate, Refusal, Settings, StageRecord, Streamed, Summary, Target,
 };
 use crate::io::{self, Placement};
 use crate::mesh::{self, Mesh};
@@ -125,7 +126,7 @@ fn body(
             Sink::Folder(folder)
         }
         Output::Stream(out) => Sink::Stream(out),
-        Output::Estimate => Sink::Estimate,
+        Output::Estimate => Sink::Estimate { base: io::resident_memory() },
     };
     let names = match settings.labels.as_ref().and_then(|l| l.names_file.as_deref()) {
         Some(path) => io::read_label_names(path).map_err(Error::LabelNames)?,
@@ -135,7 +136,17 @@ fn body(
     stop()?;
     observer.stage("load");
     let started = Instant::now();
-    let (source, info) = super::load::open_scanned(settings, input, scanned, observer, true)?;
+    // An estimate reads in windows whatever can be: its counts are the same either way,
+    // and it can then tell the peak of both ways (`peak.rs`).
+    let estimate = matches!(sink, Sink::Estimate { .. });
+    let streaming;
+    let load_settings = if estimate && !settings.stream && super::load::unstreamable(settings).is_none() {
+        streaming = Settings { stream: true, ..settings.clone() };
+        &streaming
+    } else {
+        settings
+    };
+    let (source, info) = super::load::open_scanned(load_settings, input, scanned, observer, true)?;
     let load_time = started.elapsed();
     known.input = Some(info.clone());
     let output_path = sink.display_path();
@@ -242,17 +253,30 @@ enum Sink {
     File(io::OutputFile, PathBuf),
     Folder(PathBuf),
     Stream(Box<dyn std::io::Write + Send>),
-    Estimate,
+    /// Nowhere: the sizes and the peak memory are estimated. `base` is the memory the
+    /// process held before any work (`None` where the system does not say).
+    Estimate {
+        base: Option<u64>,
+    },
 }
 
 impl Sink {
+    /// For an estimate, the memory held before any work (`Some(None)` where the system
+    /// does not say); `None` for any other sink.
+    fn estimate_base(&self) -> Option<Option<u64>> {
+        match self {
+            Sink::Estimate { base } => Some(*base),
+            _ => None,
+        }
+    }
+
     /// The path the report records: the file or folder, "-" for a stream, `None` for an
     /// estimate.
     fn display_path(&self) -> Option<String> {
         match self {
             Sink::File(_, p) | Sink::Folder(p) => Some(p.display().to_string()),
             Sink::Stream(_) => Some("-".to_string()),
-            Sink::Estimate => None,
+            Sink::Estimate { .. } => None,
         }
     }
 }
@@ -351,9 +375,17 @@ fn mesh_one(
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     summary.input = info;
     let field_normals = normals_for(settings, &volume, &mesh)?;
+    let measured = sink.estimate_base().map(|base| Measured {
+        base,
+        samples: (volume.samples().len() * volume.samples().sample_type().width()) as u64,
+        extraction: io::peak_resident_memory(),
+        run_streams: false,
+        windows: None,
+        ..Measured::default()
+    });
     // The checker's scratch can reuse the volume's memory.
     drop(volume);
-    finish_one(settings, mesh, summary, field_normals, sink, observer, known)
+    finish_one(settings, mesh, summary, field_normals, sink, observer, known, measured)
 }
 
 /// `mesh_one` for a volume read in windows of planes: no normals from the field (`load`
@@ -395,21 +427,44 @@ fn mesh_streamed(
                         Sink::File(file, path),
                         observer,
                         known,
+                        None,
                     );
                 }
             }
+        }
+        Sink::Estimate { base } if super::streamed::fits_settings(settings) => {
+            let estimate = super::streamed::estimate;
+            let mut outcome = estimate(settings, &planes, &info, base, with_report, observer, known)
+                .inspect_err(|e| note_range(known, e))?;
+            let streamed = outcome.summary.input.streamed.take();
+            info.streamed = streamed.or(info.streamed);
+            outcome.summary.input = info;
+            return Ok((None, outcome, None));
         }
         sink => sink,
     };
     let extracted = super::surface::extract_streamed(settings, &info.path, &planes, observer, None)
         .inspect_err(|e| note_range(known, e))?;
+    let measured = sink.estimate_base().map(|base| Measured {
+        base,
+        samples: planes.volume_bytes(),
+        extraction: io::peak_resident_memory(),
+        windows: Some(Windows {
+            window_bytes: extracted.streamed.window_planes as u64 * planes.plane_bytes(),
+            mesh_streamed: false,
+            largest_window_triangles: 0,
+            union_find_measured: false,
+        }),
+        run_streams: super::streamed::run_streams(settings, &planes),
+        ..Measured::default()
+    });
     drop(planes);
     let (mesh, mut summary) = (extracted.mesh, extracted.summary);
     known.value_range = Some(summary.value_range);
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     info.streamed = Some(extracted.streamed);
     summary.input = info;
-    finish_one(settings, mesh, summary, None, sink, observer, known)
+    finish_one(settings, mesh, summary, None, sink, observer, known, measured)
 }
 
 /// Keeps the value range an `IsoOutOfRange` error found, for the failed run's report.
@@ -419,7 +474,9 @@ fn note_range(known: &mut Known, e: &Error) {
     }
 }
 
-/// The stages after extraction: prepare, then check and write (or estimate).
+/// The stages after extraction: prepare, then check and write (or estimate, from what
+/// `measured` holds of the extraction).
+#[allow(clippy::too_many_arguments)]
 fn finish_one(
     settings: &Settings,
     mut mesh: Mesh,
@@ -428,10 +485,14 @@ fn finish_one(
     sink: Sink,
     observer: &dyn Observer,
     known: &mut Known,
+    measured: Option<Measured>,
 ) -> Result<Meshed, Error> {
     stop()?;
     let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None };
+    // The preparation's peak, apart from the extraction's, for an estimate.
+    let apart = measured.is_some() && settings.prep.is_active() && io::reset_peak_resident_memory();
     let prepared = prepare(settings, &mut mesh, &mut summary, observer);
+    let preparation = if apart { io::peak_resident_memory() } else { None };
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     match prepared {
         Ok(()) => {}
@@ -446,13 +507,20 @@ fn finish_one(
         (settings.normals && settings.prep.is_active()).then(|| mesh::area_weighted_normals(&mesh))
     });
     let written = match sink {
-        Sink::Estimate => {
+        Sink::Estimate { .. } => {
             let placement = if settings.center {
                 Placement::centred(settings.frame, &mesh)
             } else {
                 Placement::new(settings.frame)
             };
-            let estimate = io::estimate_sizes(&mesh, &placement, normals.as_deref());
+            let sizes = io::estimate_sizes(&mesh, &placement, normals.as_deref());
+            let measured = Measured {
+                extracted: (summary.extracted.1, summary.extracted.0),
+                prepared: (mesh.vertex_count(), mesh.triangle_count()),
+                preparation,
+                ..measured.unwrap_or_default()
+            };
+            let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
             return Ok((Some(mesh), MeshOutcome { summary, refused: None, estimate: Some(estimate) }, None));
         }
         Sink::File(file, _) => {

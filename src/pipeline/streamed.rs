@@ -16,10 +16,14 @@
 //! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
 //! PLY's and OBJ's vertices put before triangles already written).
 
+use super::peak::{Measured, Windows};
 use super::prepare::gate;
 use super::surface::extract_streamed;
-use super::{Error, InputInfo, Known, MeshOutcome, Observer, Refusal, Settings, Summary};
-use crate::io::{self, ChunkedOutput, OutputFile, Placement, PlaneSource};
+use super::surface::Extracted;
+use super::{
+    Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
+};
+use crate::io::{self, ChunkedOutput, OutputFile, Placement, PlaneSource, SizeTally};
 use crate::mc33::Space;
 use crate::mesh::{Chunk, StreamedCheck, StreamedComponents, StreamedMeasures};
 use crate::volume::Geometry;
@@ -48,10 +52,92 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 
 /// `fits` without the geometry.
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
-    !settings.prep.is_active()
-        && !settings.center
-        && !settings.normals
-        && ChunkedOutput::fits(settings.format, file)
+    fits_settings(settings) && ChunkedOutput::fits(settings.format, file)
+}
+
+/// Whether `settings` ask for no stage that needs the whole mesh: no print preparation,
+/// no `center`, no vertex normals.
+pub(super) fn fits_settings(settings: &Settings) -> bool {
+    !settings.prep.is_active() && !settings.center && !settings.normals
+}
+
+/// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
+/// memory limit (or one buffer's cap), as `load` decides.
+pub(super) fn run_streams(settings: &Settings, planes: &PlaneSource) -> bool {
+    settings.stream || planes.volume_bytes() > io::memory_limit().min(io::MAX_SAMPLE_BYTES)
+}
+
+/// What one pass over the windows tallied beside the output.
+struct Pass {
+    extracted: Extracted,
+    check: Option<StreamedCheck>,
+    sets: Option<StreamedComponents>,
+    measures: StreamedMeasures,
+    bounds: Option<([f32; 3], [f32; 3])>,
+    /// Time in `out`, and in the tallies beside it.
+    out_time: Duration,
+    side_time: Duration,
+    /// The most triangles one window made.
+    largest_window: usize,
+}
+
+/// Extracts the surface of `planes` window by window, giving each window's chunk to `out`
+/// while the checker (with `check`), the component sets (with `components`), the measures
+/// and the bounding box take it on the pool.
+///
+/// # Errors
+/// As `extract_streamed`; what `out` returns.
+#[allow(clippy::too_many_arguments)]
+fn pass(
+    settings: &Settings,
+    planes: &PlaneSource,
+    info: &InputInfo,
+    placement: &Placement,
+    out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+    check: bool,
+    components: bool,
+    observer: &dyn Observer,
+) -> Result<Pass, Error> {
+    let mut check = check.then(StreamedCheck::new);
+    let mut sets = components.then(StreamedComponents::new);
+    let mut measures = StreamedMeasures::new();
+    let mut bounds = None;
+    let (mut out_time, mut side_time) = (Duration::ZERO, Duration::ZERO);
+    let mut largest_window = 0;
+    let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
+        largest_window = largest_window.max(chunk.triangles.len());
+        // The output on one thread, the rest on the pool.
+        let (written, took) = rayon::join(
+            || {
+                let started = Instant::now();
+                (out(chunk), started.elapsed())
+            },
+            || {
+                let started = Instant::now();
+                // Three independent tallies.
+                rayon::join(
+                    || {
+                        measures.add(chunk);
+                        bounds = placement.extend_bounds(bounds, chunk.new_positions());
+                        if let Some(sets) = sets.as_mut() {
+                            sets.add(chunk);
+                        }
+                    },
+                    || {
+                        if let Some(check) = check.as_mut() {
+                            check.add(chunk);
+                        }
+                    },
+                );
+                started.elapsed()
+            },
+        );
+        out_time += written.1;
+        side_time += took;
+        written.0
+    };
+    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+    Ok(Pass { extracted, check, sets, measures, bounds, out_time, side_time, largest_window })
 }
 
 /// What `write` leaves.
@@ -80,62 +166,32 @@ pub(super) fn write(
 ) -> Result<Written, Error> {
     let placement = Placement::new(settings.frame);
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
-    let mut check = settings.check.then(StreamedCheck::new);
-    let mut sets = StreamedComponents::new();
-    let mut measures = StreamedMeasures::new();
-    let mut bounds = None;
-    let (mut check_time, mut write_time) = (Duration::ZERO, Duration::ZERO);
-    let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
-        // The file on one thread, the rest on the pool.
-        let (written, took) = rayon::join(
-            || {
-                let started = Instant::now();
-                (output.chunk(chunk), started.elapsed())
-            },
-            || {
-                let started = Instant::now();
-                // Three independent tallies.
-                rayon::join(
-                    || {
-                        measures.add(chunk);
-                        bounds = placement.extend_bounds(bounds, chunk.new_positions());
-                        sets.add(chunk);
-                    },
-                    || {
-                        if let Some(check) = check.as_mut() {
-                            check.add(chunk);
-                        }
-                    },
-                );
-                started.elapsed()
-            },
-        );
-        write_time += written.1;
-        check_time += took;
-        written.0.map_err(Error::Write)
-    };
-    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
-    let mut summary = extracted.summary;
-    summary.input.streamed = Some(extracted.streamed);
-    if extracted.emptied {
+    let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
+    // The check's count of components needs the sets.
+    let with_sets = components || settings.check;
+    let pass = pass(settings, planes, info, &placement, &mut out, settings.check, with_sets, observer)?;
+    let mut summary = pass.extracted.summary;
+    summary.input.streamed = Some(pass.extracted.streamed);
+    if pass.extracted.emptied {
         // Dropping the output removes its temporary file.
         drop(output);
         return Ok(Written::Emptied(summary));
     }
     known.value_range = Some(summary.value_range);
     known.mesh = Some((summary.triangle_count, summary.vertex_count));
-    let findings = check.map(|c| c.finish(sets.count()));
-    (summary.area, summary.volume) = measures.value();
-    summary.bounding_box = bounds;
+    let count = pass.sets.as_ref().map_or(0, StreamedComponents::count);
+    let findings = pass.check.map(|c| c.finish(count));
+    (summary.area, summary.volume) = pass.measures.value();
+    summary.bounding_box = pass.bounds;
     let closed_manifold = findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
     if components {
-        summary.components = sets.finish(closed_manifold);
+        summary.components = pass.sets.map_or_else(Vec::new, |s| s.finish(closed_manifold));
     }
     let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, summary.volume));
     summary.defects = defects.clone();
     summary.findings = findings;
-    summary.timings.check = check_time;
-    summary.timings.write = write_time;
+    summary.timings.check = pass.side_time;
+    summary.timings.write = pass.out_time;
     let finishing = Instant::now();
     let pending = output.finish()?;
     summary.timings.write += finishing.elapsed();
@@ -147,4 +203,64 @@ pub(super) fn write(
         return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
     }
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
+}
+
+/// `--estimate` for a mesh that can go out as it is made (`fits_settings`): one pass over
+/// the windows that counts the triangles and the bytes of every format (`io::SizeTally`)
+/// and measures the extraction's peak, without writing or checking, as the in-memory
+/// estimate does neither. `base` is the memory held before any work; `components` asks for the component list (the report's).
+/// An iso outside the values with `allow_empty` estimates the empty mesh.
+///
+/// # Errors
+/// As `extract_streamed`.
+pub(super) fn estimate(
+    settings: &Settings,
+    planes: &PlaneSource,
+    info: &InputInfo,
+    base: Option<u64>,
+    components: bool,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<MeshOutcome, Error> {
+    let placement = Placement::new(settings.frame);
+    let mut tally = SizeTally::new(&placement);
+    let mut out = |chunk: Chunk<'_>| {
+        tally.add(chunk);
+        Ok(())
+    };
+    let pass = pass(settings, planes, info, &placement, &mut out, false, components, observer)?;
+    let extraction = io::peak_resident_memory();
+    let mut summary = pass.extracted.summary;
+    summary.input.streamed = Some(pass.extracted.streamed);
+    let sizes = if pass.extracted.emptied {
+        io::estimate_sizes(&crate::mesh::Mesh::default(), &placement, None)
+    } else {
+        (summary.area, summary.volume) = pass.measures.value();
+        summary.bounding_box = pass.bounds;
+        if components {
+            summary.components = pass.sets.map_or_else(Vec::new, |s| s.finish(false));
+        }
+        tally.finish()
+    };
+    known.value_range = Some(summary.value_range);
+    known.mesh = Some((summary.triangle_count, summary.vertex_count));
+    let counts = (summary.vertex_count, summary.triangle_count);
+    let measured = Measured {
+        base,
+        samples: planes.volume_bytes(),
+        extracted: counts,
+        prepared: counts,
+        extraction,
+        preparation: None,
+        windows: Some(Windows {
+            window_bytes: pass.extracted.streamed.window_planes as u64 * planes.plane_bytes(),
+            mesh_streamed: true,
+            largest_window_triangles: pass.largest_window,
+            union_find_measured: components,
+        }),
+        run_streams: run_streams(settings, planes),
+    };
+    let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
+    summary.timings.check = pass.side_time;
+    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
 }
