@@ -25,9 +25,12 @@ With --input, the same field in another container, written once beside the raw f
   tiff     a folder of n uncompressed 16-bit TIFF slices, decoded window by window.
 "read" is then the container's bytes (the .nii.gz's compressed bytes; the slice files).
 
+With --args "OPTIONS", every mcube run gets these options too (component selection,
+print preparation).
+
 Usage: .venv/bin/python benches/out_of_core.py [--sizes 512,1024] [--limit 2G]
        [--input raw|nii.gz|tiff] [--out bench-out] [--mcube target/release/mcube]
-       [--no-memory]
+       [--no-memory] [--no-estimate] [--args "OPTIONS"]
 Prints a Markdown table; docs/benchmarks.md records a run.
 """
 
@@ -170,6 +173,8 @@ def main():
     ap.add_argument("--mcube", default=str(ROOT / "target/release/mcube"))
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--input", default="raw", choices=["raw", "nii.gz", "tiff"])
+    ap.add_argument("--no-estimate", action="store_true")
+    ap.add_argument("--args", default="", help="more mcube options for every run (e.g. \"--keep-largest 1\")")
     args = ap.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(exist_ok=True)
@@ -190,7 +195,7 @@ def main():
         read_s = time.time() - started
         layout = {"raw": ["--dims", f"{n},{n},{n}", "--dtype", "u16", "--spacing", "0.1,0.1,0.1"],
                   "nii.gz": [], "tiff": ["--spacing", "0.1,0.1,0.1"]}[args.input]
-        base = [args.mcube, str(path)] + layout + ["--iso", "1500", "-q"]
+        base = [args.mcube, str(path)] + layout + ["--iso", "1500", "-q"] + args.args.split()
         streamed_out = "/dev/shm/ooc-stream.stl"
         drop_caches()
         s_cold, m_cold, code, err = timed(base + ["--stream", "--max-memory", args.limit, "-o", streamed_out])
@@ -211,16 +216,17 @@ def main():
             else:
                 row["mem"] = ("failed", err.strip().splitlines()[0] if err.strip() else "", False)
         os.remove(streamed_out)
-        report = "/dev/shm/ooc-estimate.json"
-        s_est, m_est, code, err = timed(base + ["--estimate", "--max-memory", args.limit, "--report", report])
-        if code != 0:
-            sys.exit(f"mcube --estimate failed: {err}")
-        with open(report) as f:
-            peak = json.load(f)["estimated_peak_memory"]
-        os.remove(report)
-        row["estimate"] = (s_est, m_est, peak["streamed_bytes"] / 2 ** 20, peak["in_memory_bytes"] / 2 ** 20)
+        if not args.no_estimate:
+            report = "/dev/shm/ooc-estimate.json"
+            s_est, m_est, code, err = timed(base + ["--estimate", "--max-memory", args.limit, "--report", report])
+            if code != 0:
+                sys.exit(f"mcube --estimate failed: {err}")
+            with open(report) as f:
+                peak = json.load(f)["estimated_peak_memory"]
+            os.remove(report)
+            row["estimate"] = (s_est, m_est, peak["streamed_bytes"] / 2 ** 20, peak["in_memory_bytes"] / 2 ** 20)
         rows.append(row)
-    print(f"input: {args.input}, --max-memory {args.limit}")
+    print(f"input: {args.input}, --max-memory {args.limit}{', ' + args.args if args.args else ''}")
     print(f"| n^3 | file MiB | triangles | read s (MB/s){'' if all(r['cold'] for r in rows) else ' (cache not dropped)'} "
           f"| --stream cold s | peak MiB | --stream warm s | peak MiB | in memory s | peak MiB | same bytes |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -235,6 +241,8 @@ def main():
         mb_s = r["mib"] * 1.048576 / r["read"] if r["read"] > 0 else float("inf")
         print(f"| {r['n']} | {r['mib']:.0f} | {r['triangles']} | {r['read']:.2f} ({mb_s:.0f}) | {r['s_cold']:.2f} "
               f"| {r['m_cold']:.0f} | {r['s_warm']:.2f} | {r['m_warm']:.0f} {m}|")
+    if args.no_estimate:
+        return
     print()
     print("| n^3 | --estimate s | its peak MiB | predicted streamed MiB | measured (warm) | "
           "predicted in memory MiB | measured |")

@@ -945,3 +945,76 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
     assert!(n["input"]["streamed"].is_null(), "{n}");
     assert!(n["estimated_peak_memory"]["streamed_bytes"].is_null(), "{n}");
 }
+
+/// Two hollow balls, each with a ball floating in its cavity, and small specks: components
+/// inside others (cavity walls and what floats in them), of several sizes.
+fn nested(dims: [usize; 3]) -> Vec<f64> {
+    let balls = [([12.0, 14.0, 13.0], 10.0), ([30.0, 20.0, 17.0], 7.0)];
+    sample(dims, |[x, y, z]| {
+        let p = [x as f64, y as f64, z as f64];
+        for (c, r) in balls {
+            let d = ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt();
+            if d < r {
+                // Shell, cavity, core.
+                let v = if d > 0.7 * r || d < 0.35 * r { 900.0 } else { -900.0 };
+                return v + 40.0 * (0.9 * p[0] + 0.4 * p[2]).sin();
+            }
+        }
+        // Specks where the waves peak.
+        let w = (0.8 * p[0]).sin() * (0.7 * p[1]).sin() * (0.9 * p[2] + 0.5).sin();
+        if w > 0.8 {
+            900.0 * w
+        } else {
+            -900.0
+        }
+    })
+}
+
+#[test]
+fn component_selection_streams_in_passes_with_the_bytes_and_report_made_in_memory() {
+    let cli = Cli::new();
+    let dims = [44, 36, 34];
+    write_raw_i16(&cli.path("n.raw"), &nested(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let args = ["n.raw", "--dims", "44,36,34", "--dtype", "i16", "--spacing", "0.5,0.6,0.7", "--iso", "0"];
+    let plane = 44 * 36 * 2;
+    let cases: [(&[&str], &str); 6] = [
+        (&["--keep-largest", "1"], "a.stl"),
+        (&["--drop-inner"], "b.stl"),
+        (&["--min-volume", "40", "--frame", "ras"], "c.ply"),
+        (&["--keep-largest", "2", "--drop-inner", "--format", "obj"], "d.obj"),
+        (&["--keep-largest", "3", "--strict", "--ascii"], "e.stl"),
+        // Nothing contains anything among the two largest: no container pass.
+        (&["--keep-largest", "2"], "f.ply"),
+    ];
+    for (extra, out) in cases {
+        let args = [&args[..], extra].concat();
+        let reports = assert_streams_alike(&cli, &args, out, &["1", &(4 * 5 * plane).to_string(), "1G"]);
+        for r in &reports {
+            assert_eq!(r["input"]["streamed"]["mesh_streamed"], true, "{extra:?}: {r}");
+            let stage = &r["stages"].as_array().unwrap().iter().find(|s| s["name"] == "components");
+            assert!(stage.is_some(), "{extra:?}: {r}");
+        }
+    }
+    // The selection dropped what the rules say: inner components with --drop-inner.
+    let r = report(&cli, "whole.json");
+    assert!(r["mesh"]["components"].as_u64().unwrap() >= 1, "{r}");
+    let run = cli.run(
+        &[&args[..], &["--drop-inner", "--stream", "--max-memory", "1", "-o", "g.stl", "--report", "g.json"]]
+            .concat(),
+    );
+    assert_eq!(run.code, 0, "{run}");
+    let g = report(&cli, "g.json");
+    let stage = g["stages"].as_array().unwrap().iter().find(|s| s["name"] == "components").unwrap().clone();
+    let list = stage["component_list"].as_array().unwrap();
+    let inner = list.iter().filter(|c| c["verdict"] == "inner").count();
+    // Two cavity walls and two floating cores are inside something.
+    assert!(inner >= 4, "{stage}");
+    // No spill is left beside the outputs.
+    let left: Vec<_> = std::fs::read_dir(cli.path("."))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("mcube-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

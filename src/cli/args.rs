@@ -252,9 +252,10 @@ pub struct MeshArgs {
     /// Read the volume in windows of slices, each dropped once meshed, so a volume larger
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
     /// larger than --max-memory is streamed without it. Every input but label maps (with
-    /// --labels); not with --normals without print preparation. A mesh file without print preparation, --center or
-    /// --normals is written, checked and measured window by window too, so the mesh is
-    /// never whole in memory either.
+    /// --labels); not with --normals without print preparation. A mesh file without
+    /// smoothing, decimation, --center or --normals is written, checked and measured window
+    /// by window too, so the mesh is never whole in memory either (component selection
+    /// reads it again from a temporary file beside the output).
     #[arg(long)]
     pub stream: bool,
 

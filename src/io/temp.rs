@@ -120,6 +120,19 @@ impl Spill {
         &mut self.file
     }
 
+    /// Everything written so far, to be read from the start (the file stays; nothing
+    /// more may be written to it).
+    ///
+    /// # Errors
+    /// Flushing or reopening it.
+    pub(super) fn reread(&mut self) -> std::io::Result<std::fs::File> {
+        use std::io::Seek;
+        self.file.flush()?;
+        let mut file = self.file.get_ref().try_clone()?;
+        file.seek(std::io::SeekFrom::Start(0))?;
+        Ok(file)
+    }
+
     /// Copies everything written into `out`, then removes the file.
     ///
     /// # Errors

@@ -347,6 +347,11 @@ impl OutputFile {
         &self.target
     }
 
+    /// Whether the target is a special file (a device or a pipe), written in place.
+    pub fn is_special(&self) -> bool {
+        self.special
+    }
+
     /// Runs `write` on a temporary file beside the target (or on a special file
     /// directly), buffered, and makes the data reach the disk; a temporary file is renamed
     /// into place only when the result is committed.

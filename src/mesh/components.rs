@@ -129,6 +129,11 @@ fn ordered(components: Vec<Component>) -> Vec<Component> {
 struct Running {
     /// Index of its first triangle (`u64::MAX` before it has one).
     first: u64,
+    /// The position of that triangle's first corner (component selection's probe).
+    probe: [f32; 3],
+    /// The bounding box of its triangles' corners.
+    lo: [f32; 3],
+    hi: [f32; 3],
     triangles: usize,
     vertices: usize,
     area: ExactSum,
@@ -139,6 +144,9 @@ impl Default for Running {
     fn default() -> Running {
         Running {
             first: u64::MAX,
+            probe: [0.0; 3],
+            lo: [f32::INFINITY; 3],
+            hi: [f32::NEG_INFINITY; 3],
             triangles: 0,
             vertices: 0,
             area: ExactSum::default(),
@@ -150,12 +158,32 @@ impl Default for Running {
 impl Running {
     /// Adds everything `other` holds (exact sums: the order does not matter).
     fn merge(&mut self, other: &Running) {
-        self.first = self.first.min(other.first);
+        if other.first < self.first {
+            self.first = other.first;
+            self.probe = other.probe;
+        }
+        for k in 0..3 {
+            self.lo[k] = self.lo[k].min(other.lo[k]);
+            self.hi[k] = self.hi[k].max(other.hi[k]);
+        }
         self.triangles += other.triangles;
         self.vertices += other.vertices;
         self.area.merge(&other.area);
         self.volume.merge(&other.volume);
     }
+}
+
+/// What component selection needs of a mesh gathered by `Streamed`, by label (the order
+/// of the components' first triangles, as `label_components` numbers them).
+pub(crate) struct Labelled {
+    /// The components (no genus).
+    pub components: Vec<Component>,
+    /// The bounding box of each.
+    pub boxes: Vec<([f32; 3], [f32; 3])>,
+    /// The first corner of each one's first triangle.
+    pub probes: Vec<[f64; 3]>,
+    /// The label of each vertex; `u32::MAX` for a vertex no valid triangle uses.
+    pub of_vertex: Vec<u32>,
 }
 
 /// Hashes a vertex id by one multiplication (Fibonacci hashing): ids are dense and
@@ -250,8 +278,19 @@ impl Streamed {
                 let mut sums = Grouped::default();
                 for (k, t) in block.iter().enumerate().filter(|(_, t)| valid(t)) {
                     let r = sums.of(root(t[0]));
-                    let (area, volume) = corner_measures(t.map(|v| chunk.position(v)), origin);
-                    r.first = r.first.min(first + (b * BLOCK + k) as u64);
+                    let corners = t.map(|v| chunk.position(v));
+                    let (area, volume) = corner_measures(corners, origin);
+                    let index = first + (b * BLOCK + k) as u64;
+                    if index < r.first {
+                        r.first = index;
+                        r.probe = corners[0];
+                    }
+                    for c in corners {
+                        for (k, &x) in c.iter().enumerate() {
+                            r.lo[k] = r.lo[k].min(x);
+                            r.hi[k] = r.hi[k].max(x);
+                        }
+                    }
                     r.triangles += 1;
                     r.area.add(area);
                     r.volume.add(volume);
@@ -299,24 +338,73 @@ impl Streamed {
     }
 
     /// The components, as `components` lists them; `closed_manifold` enables the genus.
-    pub fn finish(mut self, closed_manifold: bool) -> Vec<Component> {
+    pub fn finish(self, closed_manifold: bool) -> Vec<Component> {
+        let list = self
+            .finish_running()
+            .into_iter()
+            .map(|(_, r)| Component {
+                genus: closed_manifold.then(|| closed_genus(r.vertices, r.triangles)),
+                ..component(&r)
+            })
+            .collect();
+        ordered(list)
+    }
+
+    /// The components by label, with what selection needs (`Labelled`).
+    ///
+    /// # Cost
+    /// One pass over the vertex ids; the union-find's memory becomes the labels.
+    pub(crate) fn finish_labelled(mut self) -> Labelled {
+        self.count_pending();
+        let n = self.sets.parents().len();
+        for v in 0..n as u32 {
+            let root = self.sets.find(v);
+            self.sets.set_parent(v, root);
+        }
+        let running = self.sorted_running();
+        let label: ById<u32> = running.iter().enumerate().map(|(k, (root, _))| (*root, k as u32)).collect();
+        let mut of_vertex = std::mem::take(&mut self.sets).into_parents();
+        for l in &mut of_vertex {
+            *l = label.get(&*l).copied().unwrap_or(u32::MAX);
+        }
+        Labelled {
+            components: running.iter().map(|(_, r)| component(r)).collect(),
+            boxes: running.iter().map(|(_, r)| (r.lo, r.hi)).collect(),
+            probes: running.iter().map(|(_, r)| r.probe.map(f64::from)).collect(),
+            of_vertex,
+        }
+    }
+
+    /// Counts the last chunk's vertices, which have all their triangles by now.
+    fn count_pending(&mut self) {
         let counted: Vec<(u32, Running)> = (self.pending.start..self.pending.end)
             .map(|v| (self.sets.find(v), Running { vertices: 1, ..Running::default() }))
             .collect();
         self.absorb_vertices(counted);
-        let mut running: Vec<Running> = self.running.into_values().collect();
-        running.sort_by_key(|r| r.first);
-        let list = running
-            .into_iter()
-            .map(|r| Component {
-                triangles: r.triangles,
-                vertices: r.vertices,
-                area: r.area.value(),
-                volume: r.volume.value(),
-                genus: closed_manifold.then(|| closed_genus(r.vertices, r.triangles)),
-            })
-            .collect();
-        ordered(list)
+        self.pending = 0..0;
+    }
+
+    /// Every set's totals with its root, in the order of their first triangles.
+    fn sorted_running(&mut self) -> Vec<(u32, Running)> {
+        let mut running: Vec<(u32, Running)> = std::mem::take(&mut self.running).into_iter().collect();
+        running.sort_by_key(|(_, r)| r.first);
+        running
+    }
+
+    fn finish_running(mut self) -> Vec<(u32, Running)> {
+        self.count_pending();
+        self.sorted_running()
+    }
+}
+
+/// The component a set's totals describe (no genus).
+fn component(r: &Running) -> Component {
+    Component {
+        triangles: r.triangles,
+        vertices: r.vertices,
+        area: r.area.value(),
+        volume: r.volume.value(),
+        genus: None,
     }
 }
 

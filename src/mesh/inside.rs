@@ -13,7 +13,9 @@
 //!
 //! It does not answer for points on the surface itself (they may come out either way), and
 //! it means nothing for an open surface. Points are binned in a y-z grid, so the cost is one
-//! pass over the triangles plus the point-triangle pairs whose boxes overlap.
+//! pass over the triangles plus the point-triangle pairs whose boxes overlap; the grid
+//! (`RayParity`) takes the triangles in any order and any number of calls, so a surface
+//! that is never whole (a streamed mesh) is tested as it passes.
 
 /// The side of `p` against the projected edge `a -> b` (`a`, `b` as vertex indices and
 /// projected positions): true for the left side, with ties broken as if `p` moved by
@@ -38,9 +40,10 @@ fn orient(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0])
 }
 
-/// Whether the ray from `p` along +x crosses the triangle `t`.
-fn crosses(positions: &[[f32; 3]], t: &[u32; 3], p: [f64; 3]) -> bool {
-    let v = t.map(|i| positions[i as usize].map(f64::from));
+/// Whether the ray from `p` along +x crosses the triangle with vertex indices `t` at
+/// positions `v`.
+fn crosses(t: &[u32; 3], v: [[f32; 3]; 3], p: [f64; 3]) -> bool {
+    let v = v.map(|c| c.map(f64::from));
     let q = [p[1], p[2]];
     let yz = v.map(|c| [c[1], c[2]]);
     let sides = [
@@ -62,6 +65,110 @@ fn crosses(positions: &[[f32; 3]], t: &[u32; 3], p: [f64; 3]) -> bool {
     x > p[0]
 }
 
+/// The crossings of the rays from a set of points with the triangles given so far: the
+/// points binned in a y-z grid of about one point per cell, each triangle tested against
+/// the points whose cells its projected box covers. Triangles may come in any order and
+/// in any number of calls, so a surface that is never whole (a streamed mesh) can be
+/// tested as it passes.
+pub(crate) struct RayParity {
+    points: Vec<[f64; 3]>,
+    crossings: Vec<u32>,
+    lo: [f64; 2],
+    hi: [f64; 2],
+    side: usize,
+    size: [f64; 2],
+    /// The points of each cell: `binned[start[c]..start[c + 1]]`.
+    start: Vec<u32>,
+    binned: Vec<u32>,
+}
+
+impl RayParity {
+    /// No crossings yet for `points`.
+    pub(crate) fn new(points: Vec<[f64; 3]>) -> RayParity {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in &points {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k + 1]);
+                hi[k] = hi[k].max(p[k + 1]);
+            }
+        }
+        // About one point per cell.
+        let side = ((points.len() as f64).sqrt().ceil() as usize).clamp(1, 1024);
+        let size = [0, 1].map(|k| ((hi[k] - lo[k]) / side as f64).max(f64::MIN_POSITIVE));
+        let mut grid = RayParity {
+            crossings: vec![0; points.len()],
+            lo,
+            hi,
+            side,
+            size,
+            start: vec![0; side * side + 1],
+            binned: vec![0; points.len()],
+            points,
+        };
+        for i in 0..grid.points.len() {
+            let c = grid.cell(grid.points[i]);
+            grid.start[c + 1] += 1;
+        }
+        for i in 0..side * side {
+            grid.start[i + 1] += grid.start[i];
+        }
+        let mut fill = grid.start.clone();
+        for i in 0..grid.points.len() {
+            let c = grid.cell(grid.points[i]);
+            grid.binned[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        grid
+    }
+
+    fn cell_of(&self, c: f64, k: usize) -> usize {
+        (((c - self.lo[k]) / self.size[k]).floor().max(0.0) as usize).min(self.side - 1)
+    }
+
+    fn cell(&self, p: [f64; 3]) -> usize {
+        self.cell_of(p[2], 1) * self.side + self.cell_of(p[1], 0)
+    }
+
+    /// Counts the crossings of the triangle with vertex indices `t` (which break ties:
+    /// the same indices as every other triangle of the surface uses) at positions `v`.
+    pub(crate) fn add(&mut self, t: &[u32; 3], v: [[f32; 3]; 3]) {
+        if self.points.is_empty() {
+            return;
+        }
+        let yz = v.map(|c| [f64::from(c[1]), f64::from(c[2])]);
+        let tlo = [0, 1].map(|k| yz[0][k].min(yz[1][k]).min(yz[2][k]));
+        let thi = [0, 1].map(|k| yz[0][k].max(yz[1][k]).max(yz[2][k]));
+        let (lo, hi) = (self.lo, self.hi);
+        if thi[0] < lo[0] || tlo[0] > hi[0] || thi[1] < lo[1] || tlo[1] > hi[1] {
+            return;
+        }
+        let (y0, y1) = (self.cell_of(tlo[0], 0), self.cell_of(thi[0], 0));
+        let (z0, z1) = (self.cell_of(tlo[1], 1), self.cell_of(thi[1], 1));
+        for cz in z0..=z1 {
+            for cy in y0..=y1 {
+                let c = cz * self.side + cy;
+                for &i in &self.binned[self.start[c] as usize..self.start[c + 1] as usize] {
+                    let p = self.points[i as usize];
+                    if p[1] >= tlo[0]
+                        && p[1] <= thi[0]
+                        && p[2] >= tlo[1]
+                        && p[2] <= thi[1]
+                        && crosses(t, v, p)
+                    {
+                        self.crossings[i as usize] += 1;
+                    }
+                }
+            }
+        }
+    }
+
+    /// For each point, whether its ray crossed the triangles an odd number of times: inside
+    /// the surface they form, when it is closed.
+    pub(crate) fn inside(&self) -> Vec<bool> {
+        self.crossings.iter().map(|&c| c % 2 == 1).collect()
+    }
+}
+
 /// For each point, whether it is inside the closed surface formed by `triangles`
 /// (indices into `positions`).
 ///
@@ -72,66 +179,14 @@ pub(crate) fn points_inside(
     triangles: &[[u32; 3]],
     points: &[[f64; 3]],
 ) -> Vec<bool> {
-    let mut crossings = vec![0u32; points.len()];
     if points.is_empty() {
         return Vec::new();
     }
-    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-    for p in points {
-        for k in 0..2 {
-            lo[k] = lo[k].min(p[k + 1]);
-            hi[k] = hi[k].max(p[k + 1]);
-        }
-    }
-    // About one point per cell.
-    let side = ((points.len() as f64).sqrt().ceil() as usize).clamp(1, 1024);
-    let size = [0, 1].map(|k| ((hi[k] - lo[k]) / side as f64).max(f64::MIN_POSITIVE));
-    let cell_of = |c: f64, k: usize| (((c - lo[k]) / size[k]).floor().max(0.0) as usize).min(side - 1);
-    let mut start = vec![0u32; side * side + 1];
-    let cell = |p: &[f64; 3]| cell_of(p[2], 1) * side + cell_of(p[1], 0);
-    for p in points {
-        start[cell(p) + 1] += 1;
-    }
-    for i in 0..side * side {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut binned = vec![0u32; points.len()];
-    for (i, p) in points.iter().enumerate() {
-        let c = cell(p);
-        binned[fill[c] as usize] = i as u32;
-        fill[c] += 1;
-    }
+    let mut parity = RayParity::new(points.to_vec());
     for t in triangles {
-        let yz = t.map(|i| {
-            let c = positions[i as usize];
-            [f64::from(c[1]), f64::from(c[2])]
-        });
-        let tlo = [0, 1].map(|k| yz[0][k].min(yz[1][k]).min(yz[2][k]));
-        let thi = [0, 1].map(|k| yz[0][k].max(yz[1][k]).max(yz[2][k]));
-        if thi[0] < lo[0] || tlo[0] > hi[0] || thi[1] < lo[1] || tlo[1] > hi[1] {
-            continue;
-        }
-        let (y0, y1) = (cell_of(tlo[0], 0), cell_of(thi[0], 0));
-        let (z0, z1) = (cell_of(tlo[1], 1), cell_of(thi[1], 1));
-        for cz in z0..=z1 {
-            for cy in y0..=y1 {
-                let c = cz * side + cy;
-                for &i in &binned[start[c] as usize..start[c + 1] as usize] {
-                    let p = points[i as usize];
-                    if p[1] >= tlo[0]
-                        && p[1] <= thi[0]
-                        && p[2] >= tlo[1]
-                        && p[2] <= thi[1]
-                        && crosses(positions, t, p)
-                    {
-                        crossings[i as usize] += 1;
-                    }
-                }
-            }
-        }
+        parity.add(t, t.map(|i| positions[i as usize]));
     }
-    crossings.iter().map(|&c| c % 2 == 1).collect()
+    parity.inside()
 }
 
 #[cfg(test)]

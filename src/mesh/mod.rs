@@ -15,6 +15,7 @@ mod inside;
 mod measure;
 mod normals;
 mod select;
+mod select_stream;
 mod shared_sets;
 mod smooth;
 mod sum;
@@ -28,6 +29,7 @@ pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::area_weighted_normals;
 pub use select::{select_components, SelectOptions, Selected, Verdict};
+pub use select_stream::{Containers, Gathered, Hits, Keep, StreamedSelection};
 pub use smooth::{
     smooth, smooth_with_progress, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND,
 };

@@ -127,6 +127,51 @@ fn box_holds(outer: &([f32; 3], [f32; 3]), inner: &([f32; 3], [f32; 3])) -> bool
     (0..3).all(|k| outer.0[k] <= inner.0[k] && inner.1[k] <= outer.1[k])
 }
 
+/// The closed components that may contain others, smallest first (by the size of their
+/// enclosed volume, then label), each with the components it may contain: closed, smaller,
+/// and inside its bounding box. Whether they are inside is the ray test's
+/// (`resolve_inside`).
+pub(crate) fn container_queries(
+    components: &[Component],
+    closed: &[bool],
+    boxes: &[([f32; 3], [f32; 3])],
+) -> Vec<(usize, Vec<usize>)> {
+    let count = components.len();
+    let size = |c: usize| components[c].volume.abs();
+    let mut order: Vec<usize> = (0..count).filter(|&c| closed[c]).collect();
+    order.sort_by(|&a, &b| size(a).total_cmp(&size(b)).then(a.cmp(&b)));
+    order
+        .into_iter()
+        .map(|outer| {
+            let queries: Vec<usize> = (0..count)
+                .filter(|&c| {
+                    c != outer && closed[c] && size(c) < size(outer) && box_holds(&boxes[outer], &boxes[c])
+                })
+                .collect();
+            (outer, queries)
+        })
+        .filter(|(_, queries)| !queries.is_empty())
+        .collect()
+}
+
+/// For each component, the smallest closed component that contains it: the first
+/// container of `queries` (smallest first) whose ray test says so (`hits`, one per query).
+pub(crate) fn resolve_inside(
+    count: usize,
+    queries: &[(usize, Vec<usize>)],
+    hits: &[Vec<bool>],
+) -> Vec<Option<usize>> {
+    let mut inside: Vec<Option<usize>> = vec![None; count];
+    for ((outer, queries), hits) in queries.iter().zip(hits) {
+        for (&c, &hit) in queries.iter().zip(hits) {
+            if hit && inside[c].is_none() {
+                inside[c] = Some(*outer);
+            }
+        }
+    }
+    inside
+}
+
 /// For each component, the smallest closed component that contains it.
 fn containers(
     mesh: &Mesh,
@@ -158,33 +203,15 @@ fn containers(
         grouped[fill[l]] = *t;
         fill[l] += 1;
     }
-    let size = |c: usize| components[c].volume.abs();
-    let mut inside: Vec<Option<usize>> = vec![None; count];
-    // Containers from the smallest up, so the first one found is the smallest.
-    let mut order: Vec<usize> = (0..count).filter(|&c| closed[c]).collect();
-    order.sort_by(|&a, &b| size(a).total_cmp(&size(b)).then(a.cmp(&b)));
-    for &outer in &order {
-        let queries: Vec<usize> = (0..count)
-            .filter(|&c| {
-                c != outer
-                    && closed[c]
-                    && inside[c].is_none()
-                    && size(c) < size(outer)
-                    && box_holds(&bbox[outer], &bbox[c])
-            })
-            .collect();
-        if queries.is_empty() {
-            continue;
-        }
-        let points: Vec<[f64; 3]> = queries.iter().map(|&c| probe[c]).collect();
-        let hits = points_inside(&mesh.positions, &grouped[start[outer]..start[outer + 1]], &points);
-        for (&c, hit) in queries.iter().zip(hits) {
-            if hit {
-                inside[c] = Some(outer);
-            }
-        }
-    }
-    inside
+    let queries = container_queries(components, closed, &bbox);
+    let hits: Vec<Vec<bool>> = queries
+        .iter()
+        .map(|(outer, queries)| {
+            let points: Vec<[f64; 3]> = queries.iter().map(|&c| probe[c]).collect();
+            points_inside(&mesh.positions, &grouped[start[*outer]..start[*outer + 1]], &points)
+        })
+        .collect();
+    resolve_inside(count, &queries, &hits)
 }
 
 /// The part each component belongs to: a negative-volume component (a cavity wall) joins
@@ -206,16 +233,31 @@ fn parts(components: &[Component], inside: &[Option<usize>]) -> Vec<usize> {
 /// closed component that may contain others.
 pub fn select_components(mesh: &Mesh, options: &SelectOptions) -> (Mesh, Vec<Selected>) {
     let labels = label_components(mesh, false);
-    let mut comps = labels.components;
+    let comps = labels.components;
     let count = comps.len();
     let closed = closed_flags(mesh, &labels.of_triangle, count);
-    for (c, &is_closed) in comps.iter_mut().zip(&closed) {
+    let inside = containers(mesh, &labels.of_triangle, &comps, &closed);
+    let (verdict, list) = judge(comps, &closed, &inside, options);
+    let kept = keep_triangles(mesh, &labels.of_triangle, &verdict);
+    (kept, list)
+}
+
+/// The rules of `options` applied to the components (by label) with their closed flags
+/// and containers: each one's verdict (by label), and the list of every component with
+/// its verdict, largest enclosed volume first. Closed components get their genus.
+pub(crate) fn judge(
+    mut comps: Vec<Component>,
+    closed: &[bool],
+    inside: &[Option<usize>],
+    options: &SelectOptions,
+) -> (Vec<Verdict>, Vec<Selected>) {
+    let count = comps.len();
+    for (c, &is_closed) in comps.iter_mut().zip(closed) {
         if is_closed {
             c.genus = Some(closed_genus(c.vertices, c.triangles));
         }
     }
-    let inside = containers(mesh, &labels.of_triangle, &comps, &closed);
-    let part = parts(&comps, &inside);
+    let part = parts(&comps, inside);
     let mut verdict = vec![Verdict::Kept; count];
     if options.drop_inner {
         for c in 0..count {
@@ -257,7 +299,6 @@ pub fn select_components(mesh: &Mesh, options: &SelectOptions) -> (Mesh, Vec<Sel
             }
         }
     }
-    let kept = keep_triangles(mesh, &labels.of_triangle, &verdict);
     // Largest enclosed volume first, as `components` orders them; indices follow.
     let mut order: Vec<usize> = (0..count).collect();
     order.sort_by(|&a, &b| {
@@ -281,7 +322,7 @@ pub fn select_components(mesh: &Mesh, options: &SelectOptions) -> (Mesh, Vec<Sel
             verdict: verdict[c],
         })
         .collect();
-    (kept, list)
+    (verdict, list)
 }
 
 /// The triangles whose component is kept, with the vertices they use (order preserved).

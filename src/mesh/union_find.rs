@@ -67,6 +67,11 @@ impl UnionFind {
         &self.parent
     }
 
+    /// The parent of every element (each its root, once every element was set to it).
+    pub(crate) fn into_parents(self) -> Vec<u32> {
+        self.parent
+    }
+
     /// How many sets there are.
     pub(crate) fn set_count(&mut self) -> usize {
         (0..self.parent.len() as u32).filter(|&v| self.find(v) == v).count()

@@ -10,22 +10,26 @@
 //! components to the bit (exact sums, `mesh::StreamedComponents`), the same bounding box.
 //! Under `strict`, a mesh the gate refuses leaves no file, as always.
 //!
-//! Not done here, so `run` holds the mesh for them: print preparation (smoothing,
-//! decimation, component selection need the whole mesh), `center` (the offset needs the
-//! bounding box before the first vertex is written), vertex normals, and outputs that are
-//! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
-//! PLY's and OBJ's vertices put before triangles already written).
+//! Component selection alone (`--keep-largest`, `--min-volume`, `--drop-inner`) is done
+//! here too, in passes over the mesh kept on disk beside the output (`write_selected`):
+//! the same verdicts, file and report as in memory.
+//!
+//! Not done here, so `run` holds the mesh for them: smoothing and decimation (they need
+//! the whole mesh), `center` (the offset needs the bounding box before the first vertex is
+//! written), vertex normals, and outputs that are not files (a stream cannot have binary
+//! STL's triangle count filled in afterwards, nor PLY's and OBJ's vertices put before
+//! triangles already written; selection's spill needs a folder beside a regular file).
 
 use super::peak::{Measured, Windows};
 use super::prepare::gate;
 use super::surface::extract_streamed;
-use super::surface::Extracted;
 use super::{
     Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
 };
-use crate::io::{self, ChunkedOutput, OutputFile, Placement, PlaneSource, SizeTally};
+use super::{StageKind, StageRecord};
+use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally};
 use crate::mc33::Space;
-use crate::mesh::{Chunk, StreamedCheck, StreamedComponents, StreamedMeasures};
+use crate::mesh::{Chunk, StreamedCheck, StreamedComponents, StreamedMeasures, StreamedSelection};
 use crate::volume::Geometry;
 use std::time::{Duration, Instant};
 
@@ -50,9 +54,17 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
     geometry.min_slice_gap_mm() > 8.0 * ulp
 }
 
-/// `fits` without the geometry.
+/// `fits` without the geometry: of print preparation only component selection, which
+/// keeps the mesh on disk beside a regular file (`write_selected`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
-    fits_settings(settings) && ChunkedOutput::fits(settings.format, file)
+    let prep = &settings.prep;
+    let only_selection = prep.smooth.is_none() && prep.decimate.is_none();
+    let spill = !prep.select.is_active() || !file.is_special();
+    only_selection
+        && spill
+        && !settings.center
+        && !settings.normals
+        && ChunkedOutput::fits(settings.format, file)
 }
 
 /// Whether `settings` ask for no stage that needs the whole mesh: no print preparation,
@@ -67,46 +79,46 @@ pub(super) fn run_streams(settings: &Settings, planes: &PlaneSource) -> bool {
     settings.stream || planes.volume_bytes() > io::memory_limit().min(io::MAX_SAMPLE_BYTES)
 }
 
-/// What one pass over the windows tallied beside the output.
-struct Pass {
-    extracted: Extracted,
+/// What a streamed mesh's chunks are tallied into beside its output: the checker (with
+/// `check`), the component sets (with `components`), the measures and the bounding box.
+struct Tallies {
+    placement: Placement,
     check: Option<StreamedCheck>,
     sets: Option<StreamedComponents>,
     measures: StreamedMeasures,
     bounds: Option<([f32; 3], [f32; 3])>,
-    /// Time in `out`, and in the tallies beside it.
+    /// Time in the output, and in the tallies beside it.
     out_time: Duration,
     side_time: Duration,
-    /// The most triangles one window made.
+    /// The most triangles one chunk had.
     largest_window: usize,
 }
 
-/// Extracts the surface of `planes` window by window, giving each window's chunk to `out`
-/// while the checker (with `check`), the component sets (with `components`), the measures
-/// and the bounding box take it on the pool.
-///
-/// # Errors
-/// As `extract_streamed`; what `out` returns.
-#[allow(clippy::too_many_arguments)]
-fn pass(
-    settings: &Settings,
-    planes: &PlaneSource,
-    info: &InputInfo,
-    placement: &Placement,
-    out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
-    check: bool,
-    components: bool,
-    observer: &dyn Observer,
-) -> Result<Pass, Error> {
-    let mut check = check.then(StreamedCheck::new);
-    let mut sets = components.then(StreamedComponents::new);
-    let mut measures = StreamedMeasures::new();
-    let mut bounds = None;
-    let (mut out_time, mut side_time) = (Duration::ZERO, Duration::ZERO);
-    let mut largest_window = 0;
-    let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
-        largest_window = largest_window.max(chunk.triangles.len());
-        // The output on one thread, the rest on the pool.
+impl Tallies {
+    fn new(placement: Placement, check: bool, components: bool) -> Tallies {
+        Tallies {
+            placement,
+            check: check.then(StreamedCheck::new),
+            sets: components.then(StreamedComponents::new),
+            measures: StreamedMeasures::new(),
+            bounds: None,
+            out_time: Duration::ZERO,
+            side_time: Duration::ZERO,
+            largest_window: 0,
+        }
+    }
+
+    /// Gives `chunk` to `out` on this thread and to the tallies on the pool.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    fn take(
+        &mut self,
+        chunk: Chunk<'_>,
+        out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+    ) -> Result<(), Error> {
+        self.largest_window = self.largest_window.max(chunk.triangles.len());
+        let Tallies { placement, check, sets, measures, bounds, .. } = self;
         let (written, took) = rayon::join(
             || {
                 let started = Instant::now();
@@ -118,7 +130,7 @@ fn pass(
                 rayon::join(
                     || {
                         measures.add(chunk);
-                        bounds = placement.extend_bounds(bounds, chunk.new_positions());
+                        *bounds = placement.extend_bounds(*bounds, chunk.new_positions());
                         if let Some(sets) = sets.as_mut() {
                             sets.add(chunk);
                         }
@@ -132,12 +144,29 @@ fn pass(
                 started.elapsed()
             },
         );
-        out_time += written.1;
-        side_time += took;
+        self.out_time += written.1;
+        self.side_time += took;
         written.0
-    };
-    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
-    Ok(Pass { extracted, check, sets, measures, bounds, out_time, side_time, largest_window })
+    }
+
+    /// The findings, measures, bounding box, components (with `components`) and times of
+    /// the mesh into `summary`, and the gate's defects.
+    fn finish(self, settings: &Settings, summary: &mut Summary, components: bool) -> Vec<String> {
+        let count = self.sets.as_ref().map_or(0, StreamedComponents::count);
+        let findings = self.check.map(|c| c.finish(count));
+        (summary.area, summary.volume) = self.measures.value();
+        summary.bounding_box = self.bounds;
+        let closed_manifold = findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
+        if components {
+            summary.components = self.sets.map_or_else(Vec::new, |s| s.finish(closed_manifold));
+        }
+        let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, summary.volume));
+        summary.defects = defects.clone();
+        summary.findings = findings;
+        summary.timings.check = self.side_time;
+        summary.timings.write = self.out_time;
+        defects
+    }
 }
 
 /// What `write` leaves.
@@ -164,34 +193,26 @@ pub(super) fn write(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<Written, Error> {
+    if settings.prep.select.is_active() {
+        return write_selected(settings, planes, info, file, components, observer, known);
+    }
     let placement = Placement::new(settings.frame);
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
     let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
     // The check's count of components needs the sets.
-    let with_sets = components || settings.check;
-    let pass = pass(settings, planes, info, &placement, &mut out, settings.check, with_sets, observer)?;
-    let mut summary = pass.extracted.summary;
-    summary.input.streamed = Some(pass.extracted.streamed);
-    if pass.extracted.emptied {
+    let mut tallies = Tallies::new(placement, settings.check, components || settings.check);
+    let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
+    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+    let mut summary = extracted.summary;
+    summary.input.streamed = Some(extracted.streamed);
+    if extracted.emptied {
         // Dropping the output removes its temporary file.
         drop(output);
         return Ok(Written::Emptied(summary));
     }
     known.value_range = Some(summary.value_range);
     known.mesh = Some((summary.triangle_count, summary.vertex_count));
-    let count = pass.sets.as_ref().map_or(0, StreamedComponents::count);
-    let findings = pass.check.map(|c| c.finish(count));
-    (summary.area, summary.volume) = pass.measures.value();
-    summary.bounding_box = pass.bounds;
-    let closed_manifold = findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
-    if components {
-        summary.components = pass.sets.map_or_else(Vec::new, |s| s.finish(closed_manifold));
-    }
-    let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, summary.volume));
-    summary.defects = defects.clone();
-    summary.findings = findings;
-    summary.timings.check = pass.side_time;
-    summary.timings.write = pass.out_time;
+    let defects = tallies.finish(settings, &mut summary, components);
     let finishing = Instant::now();
     let pending = output.finish()?;
     summary.timings.write += finishing.elapsed();
@@ -202,6 +223,97 @@ pub(super) fn write(
         let refused = Refusal { after: "extraction", defects };
         return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
     }
+    Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
+}
+
+/// `write` with component selection (`--keep-largest`, `--min-volume`, `--drop-inner`)
+/// and no other print preparation, in passes over the mesh kept on disk beside the
+/// output (`io::MeshSpill`; `mesh/select_stream.rs` says what each pass does): the
+/// extraction gathers the components, a second pass tests the candidate containers when
+/// there are any, and the last one writes, checks and measures the kept mesh. The file,
+/// the report and a refusal are those of the in-memory run: the stage record of the
+/// selection with its list, and under `strict` a mesh the gate refuses after the selection
+/// is not kept.
+///
+/// # Errors
+/// As `write`; `Write` when the spill cannot be written or read back.
+fn write_selected(
+    settings: &Settings,
+    planes: &PlaneSource,
+    info: &InputInfo,
+    file: OutputFile,
+    components: bool,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<Written, Error> {
+    let placement = Placement::new(settings.frame);
+    let mut spill = MeshSpill::beside(file.target())?;
+    let mut selection = StreamedSelection::new();
+    let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
+        let (pushed, ()) = rayon::join(|| spill.push(chunk), || selection.add(chunk));
+        pushed.map_err(Error::Write)
+    };
+    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+    let mut summary = extracted.summary;
+    summary.input.streamed = Some(extracted.streamed);
+    if extracted.emptied {
+        return Ok(Written::Emptied(summary));
+    }
+    known.value_range = Some(summary.value_range);
+    known.mesh = Some((summary.triangle_count, summary.vertex_count));
+    observer.stage("components");
+    let started = Instant::now();
+    let gathered = selection.finish();
+    let hits = if gathered.needs_containers() {
+        let mut containers = gathered.containers();
+        spill.replay(|chunk| -> Result<(), Error> {
+            containers.add(chunk);
+            Ok(())
+        })?;
+        Some(containers.finish())
+    } else {
+        None
+    };
+    let (list, mut keep) = gathered.judge(hits, &settings.prep.select);
+    let selecting = started.elapsed();
+    observer.stage("write");
+    let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
+    let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
+    let mut tallies = Tallies::new(placement, settings.check, true);
+    let mut kept = (0usize, 0usize);
+    spill.replay(|chunk| {
+        let chunk = keep.chunk(chunk);
+        kept = (kept.0 + chunk.triangles.len(), chunk.end() as usize);
+        tallies.take(chunk, &mut out)
+    })?;
+    drop(spill);
+    let before = summary.triangle_count;
+    (summary.triangle_count, summary.vertex_count) = kept;
+    known.mesh = Some(kept);
+    let defects = tallies.finish(settings, &mut summary, components);
+    let record = StageRecord {
+        seconds: selecting.as_secs_f64(),
+        triangles: (before, kept.0),
+        defects: defects.clone(),
+        kind: StageKind::Components(list),
+    };
+    observer.stage_done(&record);
+    summary.prep.push(record);
+    if settings.strict && !defects.is_empty() {
+        // As in memory, the gate after the selection refuses the mesh before it is
+        // written: no file, no bytes (dropping the output removes its temporary file).
+        drop(output);
+        summary.timings.write = Duration::ZERO;
+        let refused = Refusal { after: StageKind::Components(Vec::new()).describe(), defects };
+        return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
+    }
+    if !defects.is_empty() {
+        log::warn!("after component selection the mesh has defects: {}", defects.join(", "));
+    }
+    let finishing = Instant::now();
+    let pending = output.finish()?;
+    summary.timings.write += finishing.elapsed();
+    summary.bytes_written = pending.bytes();
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
 }
 
@@ -228,18 +340,19 @@ pub(super) fn estimate(
         tally.add(chunk);
         Ok(())
     };
-    let pass = pass(settings, planes, info, &placement, &mut out, false, components, observer)?;
+    let mut tallies = Tallies::new(placement, false, components);
+    let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
+    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
     let extraction = io::peak_resident_memory();
-    let mut summary = pass.extracted.summary;
-    summary.input.streamed = Some(pass.extracted.streamed);
-    let sizes = if pass.extracted.emptied {
+    let largest_window = tallies.largest_window;
+    let mut summary = extracted.summary;
+    summary.input.streamed = Some(extracted.streamed);
+    let sizes = if extracted.emptied {
         io::estimate_sizes(&crate::mesh::Mesh::default(), &placement, None)
     } else {
-        (summary.area, summary.volume) = pass.measures.value();
-        summary.bounding_box = pass.bounds;
-        if components {
-            summary.components = pass.sets.map_or_else(Vec::new, |s| s.finish(false));
-        }
+        tallies.finish(settings, &mut summary, components);
+        // Nothing was written.
+        summary.timings.write = Duration::ZERO;
         tally.finish()
     };
     known.value_range = Some(summary.value_range);
@@ -253,14 +366,13 @@ pub(super) fn estimate(
         extraction,
         preparation: None,
         windows: Some(Windows {
-            window_bytes: pass.extracted.streamed.window_planes as u64 * planes.plane_bytes(),
+            window_bytes: extracted.streamed.window_planes as u64 * planes.plane_bytes(),
             mesh_streamed: true,
-            largest_window_triangles: pass.largest_window,
+            largest_window_triangles: largest_window,
             union_find_measured: components,
         }),
         run_streams: run_streams(settings, planes),
     };
     let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
-    summary.timings.check = pass.side_time;
     Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
 }
