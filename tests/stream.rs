@@ -1009,6 +1009,20 @@ fn component_selection_streams_in_passes_with_the_bytes_and_report_made_in_memor
     let inner = list.iter().filter(|c| c["verdict"] == "inner").count();
     // Two cavity walls and two floating cores are inside something.
     assert!(inner >= 4, "{stage}");
+    // An estimate with the selection runs its passes: the kept mesh's counts and exact
+    // sizes, the selection's stage in its report.
+    let est = cli.run(
+        &[&args[..], &["--drop-inner", "--estimate", "--max-memory", "1", "--report", "ge.json"]].concat(),
+    );
+    assert_eq!(est.code, 0, "{est}");
+    let e = report(&cli, "ge.json");
+    assert_eq!(e["mesh"]["triangles"], g["mesh"]["triangles"], "{e}");
+    assert_eq!(e["mesh"]["vertices"], g["mesh"]["vertices"], "{e}");
+    assert_eq!(e["input"]["streamed"]["mesh_streamed"], true, "{e}");
+    assert_eq!(e["estimate"][0]["bytes"].as_u64(), Some(std::fs::metadata(cli.path("g.stl")).unwrap().len()));
+    let stage = e["stages"].as_array().unwrap().iter().find(|s| s["name"] == "components").unwrap().clone();
+    assert_eq!(stage["component_list"].as_array().unwrap().len(), list.len(), "{stage}");
+    assert!(e["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{e}");
     // No spill is left beside the outputs.
     let left: Vec<_> = std::fs::read_dir(cli.path("."))
         .unwrap()

@@ -324,6 +324,8 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     Ok(Request {
         settings: Settings {
             labels: labels.map(|l| l.selection),
+            // An estimate has no output to keep its work files beside.
+            scratch_folder: args.estimate.then(std::env::temp_dir),
             input_format: args.input_format.map(|f| match f {
                 FormatArg::Dicom => InputFormat::Dicom,
                 FormatArg::Nifti => InputFormat::Nifti,

@@ -102,6 +102,8 @@ pub(crate) struct Windows {
     pub largest_window_triangles: usize,
     /// Whether the components' union-find was built, so the measured peak holds it.
     pub union_find_measured: bool,
+    /// Whether the mesh was checked as it went, so the measured peak holds the checker.
+    pub check_measured: bool,
 }
 
 impl PeakEstimate {
@@ -121,8 +123,8 @@ impl PeakEstimate {
                 let window = w.largest_window_triangles as u64;
                 let modelled = base + 2 * w.window_bytes + WINDOW_PER_TRIANGLE * window;
                 let union_find = if w.union_find_measured { 0 } else { 4 * ev as u64 };
-                let consumer =
-                    union_find + WINDOW_CHECK_PER_TRIANGLE * window + io::WRITE_BUFFER_BYTES as u64;
+                let check = if w.check_measured { 0 } else { WINDOW_CHECK_PER_TRIANGLE * window };
+                let consumer = union_find + check + io::WRITE_BUFFER_BYTES as u64;
                 (whole.max(after), Some(m.extraction.unwrap_or(modelled) + consumer))
             }
         };
@@ -148,6 +150,7 @@ mod tests {
                 mesh_streamed: true,
                 largest_window_triangles: 2_200_000,
                 union_find_measured: false,
+                check_measured: false,
             }),
             run_streams: true,
         };
@@ -172,6 +175,7 @@ mod tests {
                 mesh_streamed: false,
                 largest_window_triangles: 0,
                 union_find_measured: false,
+                check_measured: false,
             }),
             run_streams: false,
         };

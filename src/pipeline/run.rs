@@ -432,7 +432,7 @@ fn mesh_streamed(
                 }
             }
         }
-        Sink::Estimate { base } if super::streamed::fits_settings(settings) => {
+        Sink::Estimate { base } if super::streamed::fits_estimate(settings) => {
             let estimate = super::streamed::estimate;
             let mut outcome = estimate(settings, &planes, &info, base, with_report, observer, known)
                 .inspect_err(|e| note_range(known, e))?;
@@ -454,6 +454,7 @@ fn mesh_streamed(
             mesh_streamed: false,
             largest_window_triangles: 0,
             union_find_measured: false,
+            check_measured: false,
         }),
         run_streams: super::streamed::run_streams(settings, &planes),
         ..Measured::default()

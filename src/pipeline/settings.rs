@@ -32,6 +32,10 @@ pub struct Settings {
     /// without asking, whatever its format). Label maps and normals from the field are
     /// not streamed.
     pub stream: bool,
+    /// Where an estimate keeps the work files it has no output to put beside (the copy of
+    /// a streamed mesh that component selection reads again); `None`: such an estimate
+    /// holds the mesh whole.
+    pub scratch_folder: Option<std::path::PathBuf>,
     /// Iso value in physical units (HU for CT); unused for label maps (each label is meshed
     /// at 0.5 of its indicator).
     pub iso: f64,
@@ -71,6 +75,7 @@ impl Default for Settings {
             data_files: DataFiles::default(),
             max_memory: None,
             stream: false,
+            scratch_folder: None,
             iso: 0.0,
             cap: true,
             frame: Frame::Lps,

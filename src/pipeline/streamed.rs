@@ -57,20 +57,22 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 /// `fits` without the geometry: of print preparation only component selection, which
 /// keeps the mesh on disk beside a regular file (`write_selected`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
-    let prep = &settings.prep;
-    let only_selection = prep.smooth.is_none() && prep.decimate.is_none();
-    let spill = !prep.select.is_active() || !file.is_special();
-    only_selection
-        && spill
-        && !settings.center
-        && !settings.normals
-        && ChunkedOutput::fits(settings.format, file)
+    let spill = !settings.prep.select.is_active() || !file.is_special();
+    goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, file)
 }
 
-/// Whether `settings` ask for no stage that needs the whole mesh: no print preparation,
-/// no `center`, no vertex normals.
-pub(super) fn fits_settings(settings: &Settings) -> bool {
-    !settings.prep.is_active() && !settings.center && !settings.normals
+/// Whether the mesh of `settings` can go out as it is made, print preparation being
+/// component selection at most: no smoothing or decimation, no `center`, no vertex
+/// normals.
+fn goes_as_made(settings: &Settings) -> bool {
+    let prep = &settings.prep;
+    prep.smooth.is_none() && prep.decimate.is_none() && !settings.center && !settings.normals
+}
+
+/// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
+/// `goes_as_made`, and a scratch folder for component selection's copy of the mesh.
+pub(super) fn fits_estimate(settings: &Settings) -> bool {
+    goes_as_made(settings) && (!settings.prep.select.is_active() || settings.scratch_folder.is_some())
 }
 
 /// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
@@ -227,16 +229,12 @@ pub(super) fn write(
 }
 
 /// `write` with component selection (`--keep-largest`, `--min-volume`, `--drop-inner`)
-/// and no other print preparation, in passes over the mesh kept on disk beside the
-/// output (`io::MeshSpill`; `mesh/select_stream.rs` says what each pass does): the
-/// extraction gathers the components, a second pass tests the candidate containers when
-/// there are any, and the last one writes, checks and measures the kept mesh. The file,
-/// the report and a refusal are those of the in-memory run: the stage record of the
-/// selection with its list, and under `strict` a mesh the gate refuses after the selection
-/// is not kept.
+/// and no other print preparation (`passes`). The file, the report and a refusal are
+/// those of the in-memory run: the stage record of the selection with its list, and under
+/// `strict` a mesh the gate refuses after the selection is not kept.
 ///
 /// # Errors
-/// As `write`; `Write` when the spill cannot be written or read back.
+/// As `write`; `Write` when the mesh's temporary copy cannot be written or read back.
 fn write_selected(
     settings: &Settings,
     planes: &PlaneSource,
@@ -247,58 +245,14 @@ fn write_selected(
     known: &mut Known,
 ) -> Result<Written, Error> {
     let placement = Placement::new(settings.frame);
-    let mut spill = MeshSpill::beside(file.target())?;
-    let mut selection = StreamedSelection::new();
-    let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
-        let (pushed, ()) = rayon::join(|| spill.push(chunk), || selection.add(chunk));
-        pushed.map_err(Error::Write)
-    };
-    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
-    let mut summary = extracted.summary;
-    summary.input.streamed = Some(extracted.streamed);
-    if extracted.emptied {
-        return Ok(Written::Emptied(summary));
-    }
-    known.value_range = Some(summary.value_range);
-    known.mesh = Some((summary.triangle_count, summary.vertex_count));
-    observer.stage("components");
-    let started = Instant::now();
-    let gathered = selection.finish();
-    let hits = if gathered.needs_containers() {
-        let mut containers = gathered.containers();
-        spill.replay(|chunk| -> Result<(), Error> {
-            containers.add(chunk);
-            Ok(())
-        })?;
-        Some(containers.finish())
-    } else {
-        None
-    };
-    let (list, mut keep) = gathered.judge(hits, &settings.prep.select);
-    let selecting = started.elapsed();
-    observer.stage("write");
+    let beside = file.target().to_path_buf();
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
     let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
-    let mut tallies = Tallies::new(placement, settings.check, true);
-    let mut kept = (0usize, 0usize);
-    spill.replay(|chunk| {
-        let chunk = keep.chunk(chunk);
-        kept = (kept.0 + chunk.triangles.len(), chunk.end() as usize);
-        tallies.take(chunk, &mut out)
-    })?;
-    drop(spill);
-    let before = summary.triangle_count;
-    (summary.triangle_count, summary.vertex_count) = kept;
-    known.mesh = Some(kept);
-    let defects = tallies.finish(settings, &mut summary, components);
-    let record = StageRecord {
-        seconds: selecting.as_secs_f64(),
-        triangles: (before, kept.0),
-        defects: defects.clone(),
-        kind: StageKind::Components(list),
+    let passes = Passes { beside: &beside, check: settings.check, components };
+    let (mut summary, defects) = match passes.run(settings, planes, info, &mut out, observer, known)? {
+        Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
+        Passed::Done { summary, defects, .. } => (summary, defects),
     };
-    observer.stage_done(&record);
-    summary.prep.push(record);
     if settings.strict && !defects.is_empty() {
         // As in memory, the gate after the selection refuses the mesh before it is
         // written: no file, no bytes (dropping the output removes its temporary file).
@@ -317,11 +271,157 @@ fn write_selected(
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
 }
 
-/// `--estimate` for a mesh that can go out as it is made (`fits_settings`): one pass over
+/// Component selection of a streamed mesh in passes over its copy on disk beside `beside`
+/// (`io::MeshSpill`; `mesh/select_stream.rs` says what each pass does): the extraction
+/// gathers the components, a second pass tests the candidate containers when there are
+/// any, and the last one gives the kept mesh's chunks to the output, checked (with
+/// `check`) and measured beside it.
+struct Passes<'a> {
+    beside: &'a std::path::Path,
+    check: bool,
+    /// Whether the report's component list is wanted.
+    components: bool,
+}
+
+/// What `Passes::run` leaves.
+enum Passed {
+    /// The kept mesh's summary (with the selection's stage record), the gate's defects
+    /// after it, and the most triangles one kept chunk had.
+    Done { summary: Summary, defects: Vec<String>, largest_window: usize },
+    /// The checks replaced the surface by an empty mesh (as `Written::Emptied`).
+    Emptied(Summary),
+}
+
+impl Passes<'_> {
+    /// # Errors
+    /// As `extract_streamed`; `Write` for the copy on disk; what `out` returns.
+    fn run(
+        &self,
+        settings: &Settings,
+        planes: &PlaneSource,
+        info: &InputInfo,
+        out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+        observer: &dyn Observer,
+        known: &mut Known,
+    ) -> Result<Passed, Error> {
+        let mut spill = MeshSpill::beside(self.beside)?;
+        let mut selection = StreamedSelection::new();
+        let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
+            let (pushed, ()) = rayon::join(|| spill.push(chunk), || selection.add(chunk));
+            pushed.map_err(Error::Write)
+        };
+        let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+        let mut summary = extracted.summary;
+        summary.input.streamed = Some(extracted.streamed);
+        if extracted.emptied {
+            return Ok(Passed::Emptied(summary));
+        }
+        known.value_range = Some(summary.value_range);
+        known.mesh = Some((summary.triangle_count, summary.vertex_count));
+        observer.stage("components");
+        let started = Instant::now();
+        let gathered = selection.finish();
+        let hits = if gathered.needs_containers() {
+            let mut containers = gathered.containers();
+            spill.replay(|chunk| -> Result<(), Error> {
+                containers.add(chunk);
+                Ok(())
+            })?;
+            Some(containers.finish())
+        } else {
+            None
+        };
+        let (list, mut keep) = gathered.judge(hits, &settings.prep.select);
+        let selecting = started.elapsed();
+        observer.stage("write");
+        // The check's count of components needs the sets.
+        let mut tallies = Tallies::new(Placement::new(settings.frame), self.check, true);
+        let mut kept = (0usize, 0usize);
+        spill.replay(|chunk| {
+            let chunk = keep.chunk(chunk);
+            kept = (kept.0 + chunk.triangles.len(), chunk.end() as usize);
+            tallies.take(chunk, out)
+        })?;
+        drop(spill);
+        let largest_window = tallies.largest_window;
+        let before = summary.triangle_count;
+        (summary.triangle_count, summary.vertex_count) = kept;
+        known.mesh = Some(kept);
+        let defects = tallies.finish(settings, &mut summary, self.components);
+        let record = StageRecord {
+            seconds: selecting.as_secs_f64(),
+            triangles: (before, kept.0),
+            defects: defects.clone(),
+            kind: StageKind::Components(list),
+        };
+        observer.stage_done(&record);
+        summary.prep.push(record);
+        Ok(Passed::Done { summary, defects, largest_window })
+    }
+}
+
+/// `estimate` with component selection and no other print preparation: the passes of a
+/// streamed run (`Passes`), the mesh's copy in `settings.scratch_folder`, the kept
+/// mesh counted instead of written and checked as the in-memory estimate checks it (the
+/// selection's gate), so the peak measured is the run's but for the writer.
+///
+/// # Errors
+/// As `estimate`; `Write` for the copy on disk.
+fn estimate_selected(
+    settings: &Settings,
+    planes: &PlaneSource,
+    info: &InputInfo,
+    base: Option<u64>,
+    components: bool,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<MeshOutcome, Error> {
+    let placement = Placement::new(settings.frame);
+    let mut tally = SizeTally::new(&placement);
+    let mut out = |chunk: Chunk<'_>| {
+        tally.add(chunk);
+        Ok(())
+    };
+    let Some(folder) = settings.scratch_folder.as_deref() else {
+        unreachable!("`fits_estimate` asks for a scratch folder with selection")
+    };
+    let beside = folder.join("mcube-estimate");
+    let passes = Passes { beside: &beside, check: settings.check, components };
+    let passed = passes.run(settings, planes, info, &mut out, observer, known)?;
+    let measured_peak = io::peak_resident_memory();
+    let (mut summary, largest_window, sizes) = match passed {
+        Passed::Emptied(summary) => {
+            (summary, 0, io::estimate_sizes(&crate::mesh::Mesh::default(), &placement, None))
+        }
+        Passed::Done { summary, largest_window, .. } => (summary, largest_window, tally.finish()),
+    };
+    summary.timings.write = Duration::ZERO;
+    let measured = Measured {
+        base,
+        samples: planes.volume_bytes(),
+        extracted: (summary.extracted.1, summary.extracted.0),
+        prepared: (summary.vertex_count, summary.triangle_count),
+        extraction: measured_peak,
+        preparation: None,
+        windows: Some(Windows {
+            window_bytes: summary.input.streamed.map_or(0, |s| s.window_planes as u64) * planes.plane_bytes(),
+            mesh_streamed: true,
+            largest_window_triangles: largest_window,
+            union_find_measured: true,
+            check_measured: settings.check,
+        }),
+        run_streams: run_streams(settings, planes),
+    };
+    let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
+    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
+}
+
+/// `--estimate` for a mesh that can go out as it is made (`fits_estimate`): one pass over
 /// the windows that counts the triangles and the bytes of every format (`io::SizeTally`)
 /// and measures the extraction's peak, without writing or checking, as the in-memory
-/// estimate does neither. `base` is the memory held before any work; `components` asks for the component list (the report's).
-/// An iso outside the values with `allow_empty` estimates the empty mesh.
+/// estimate does neither (with component selection, its passes: `estimate_selected`).
+/// `base` is the memory held before any work; `components` asks for the component list
+/// (the report's). An iso outside the values with `allow_empty` estimates the empty mesh.
 ///
 /// # Errors
 /// As `extract_streamed`.
@@ -334,6 +434,9 @@ pub(super) fn estimate(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<MeshOutcome, Error> {
+    if settings.prep.select.is_active() {
+        return estimate_selected(settings, planes, info, base, components, observer, known);
+    }
     let placement = Placement::new(settings.frame);
     let mut tally = SizeTally::new(&placement);
     let mut out = |chunk: Chunk<'_>| {
@@ -370,6 +473,7 @@ pub(super) fn estimate(
             mesh_streamed: true,
             largest_window_triangles: largest_window,
             union_find_measured: components,
+            check_measured: false,
         }),
         run_streams: run_streams(settings, planes),
     };
