@@ -926,9 +926,9 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
         r["estimate"].as_array().unwrap().iter().filter(|e| e["exact"] == true).cloned().collect()
     };
     assert_eq!(exact(&e), exact(&s));
-    // With print preparation the mesh is held whole, and is still estimated both ways; with
+    // With decimation the mesh is held whole, and is still estimated both ways; with
     // normals from the field the volume is read whole, and only that is estimated.
-    let prep = cli.run(&[&args[..], &["--estimate", "--smooth", "5", "--report", "p.json"]].concat());
+    let prep = cli.run(&[&args[..], &["--estimate", "--decimate", "0.5", "--report", "p.json"]].concat());
     assert_eq!(prep.code, 0, "{prep}");
     let p = report(&cli, "p.json");
     assert_eq!(p["input"]["streamed"]["mesh_streamed"], false, "{p}");
@@ -1024,6 +1024,167 @@ fn component_selection_streams_in_passes_with_the_bytes_and_report_made_in_memor
     assert_eq!(stage["component_list"].as_array().unwrap().len(), list.len(), "{stage}");
     assert!(e["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{e}");
     // No spill is left beside the outputs.
+    let left: Vec<_> = std::fs::read_dir(cli.path("."))
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains("mcube-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
+
+/// A chunk as made: its first vertex id, its first new vertex id, its triangles.
+type MadeChunk = (u32, u32, Vec<[u32; 3]>);
+
+/// The mesh of `waves` in chunks of `window` planes: the chunks as made, and the whole mesh.
+fn chunks_of_waves(window: usize) -> (Vec<MadeChunk>, mcube::mesh::Mesh) {
+    use mcube::mesh::{Chunk, Mesh};
+    use mcube::volume::{Geometry, Rescale, Samples};
+    let dims = [37, 29, 23];
+    let values = waves(dims);
+    let geometry = Geometry::scaled([0.7, 0.8, 1.3]);
+    let options = mcube::mc33::ExtractOptions::new().iso(650.0);
+    let plane = dims[0] * dims[1];
+    let mut read = |z: std::ops::Range<usize>, _: Option<Samples>| -> Result<Samples, ()> {
+        Ok(Samples::F64(values[z.start * plane..z.end * plane].to_vec()))
+    };
+    let mut whole = Mesh::default();
+    let mut chunks = Vec::new();
+    let mut consume = |chunk: Chunk<'_>| -> Result<(), ()> {
+        whole.positions.extend_from_slice(chunk.new_positions());
+        whole.triangles.extend_from_slice(chunk.triangles);
+        chunks.push((chunk.base, chunk.new_from, chunk.triangles.to_vec()));
+        Ok(())
+    };
+    let extract = mcube::mc33::extract_planes_to;
+    extract(dims, &geometry, Rescale::IDENTITY, &options, window, &mut read, &mut consume, &|_, _| {})
+        .unwrap();
+    (chunks, whole)
+}
+
+#[test]
+fn a_mesh_smoothed_band_by_band_is_the_mesh_smoothed_whole() {
+    use mcube::mesh::{BandError, Chunk, Mesh, SmoothOptions, StreamedSmoothing, SurfaceIndex};
+    let mut pulled = 0;
+    let laplacian = SmoothOptions::laplacian;
+    for (window, options, band) in [
+        (2, SmoothOptions::taubin(20, 0.1), 400),
+        (3, SmoothOptions::taubin(5, 0.1), 1),
+        (7, SmoothOptions { max_displacement: Some(0.4), ..SmoothOptions::taubin(40, 0.1) }, 2000),
+        (30, SmoothOptions::taubin(20, 0.1), 100),
+        // Thin parts fold and meet under a plain Laplacian: the pull-back has work.
+        (9, laplacian(30), 1500),
+        (4, SmoothOptions { max_displacement: Some(1.6), ..laplacian(30) }, 700),
+    ] {
+        let iterations = options.iterations;
+        let (chunks, whole) = chunks_of_waves(window);
+        let mut expected = whole.clone();
+        let stats = mcube::mesh::smooth(&mut expected, &options);
+        let deviation = mcube::mesh::deviation(&expected, &SurfaceIndex::new(&whole));
+        pulled += stats.held_vertices;
+        let counts = (whole.positions.len(), whole.triangles.len());
+        // The slices are 1.3 mm apart, and a window's chunk is its planes but one thick.
+        let mut streamed = StreamedSmoothing::new(options, counts, (window - 1, 1.3), band);
+        let mut got = Mesh::default();
+        let mut handed = Vec::new();
+        let mut out = |c: Chunk<'_>| -> Result<(), BandError> {
+            assert_eq!(c.end() as usize, c.new_from as usize + c.new_positions().len());
+            // Vertices already handed on come back as they were.
+            for v in c.base..c.new_from {
+                assert_eq!(got.positions[v as usize], c.position(v), "vertex {v}");
+            }
+            got.positions.extend_from_slice(c.new_positions());
+            got.triangles.extend_from_slice(c.triangles);
+            handed.push(c.new_from);
+            Ok(())
+        };
+        for (i, (base, new_from, triangles)) in chunks.iter().enumerate() {
+            // A chunk's vertices end where the next one's new ones start.
+            let end = chunks.get(i + 1).map_or(whole.positions.len() as u32, |c| c.1);
+            let c = Chunk {
+                base: *base,
+                positions: &whole.positions[*base as usize..end as usize],
+                new_from: *new_from,
+                triangles,
+            };
+            streamed.add(c, &mut out).unwrap();
+        }
+        let (got_stats, got_deviation) = streamed.finish(&mut out).unwrap();
+        let what = format!("window {window}, {iterations} iterations, band {band}");
+        assert_eq!(got.triangles, expected.triangles, "{what}");
+        let bits = |m: &Mesh| m.positions.iter().map(|p| p.map(f32::to_bits)).collect::<Vec<_>>();
+        assert!(bits(&got) == bits(&expected), "{what}: the positions differ");
+        assert_eq!(got_stats, stats, "{what}");
+        assert_eq!(got_deviation.max.to_bits(), deviation.max.to_bits(), "{what}");
+        assert_eq!(got_deviation.mean.to_bits(), deviation.mean.to_bits(), "{what}");
+        assert_eq!(got_deviation.samples, deviation.samples, "{what}");
+        // Small bands hand on a few chunks at a time.
+        assert!(handed.len() > 1 || chunks.len() == 1, "{what}");
+    }
+    assert!(pulled > 0, "no fold was repaired");
+    // Bands that cannot look as far as a vertex moved stop rather than miss a vertex pair
+    // or the deviation's nearest triangle.
+    let (chunks, whole) = chunks_of_waves(2);
+    let counts = (whole.positions.len(), whole.triangles.len());
+    let mut streamed = StreamedSmoothing::new(SmoothOptions::taubin(20, 0.1), counts, (1, 0.05), 300);
+    let mut out = |_: Chunk<'_>| -> Result<(), BandError> { Ok(()) };
+    let mut stopped = None;
+    for (i, (base, new_from, triangles)) in chunks.iter().enumerate() {
+        let end = chunks.get(i + 1).map_or(whole.positions.len() as u32, |c| c.1);
+        let positions = &whole.positions[*base as usize..end as usize];
+        if let Err(e) =
+            streamed.add(Chunk { base: *base, positions, new_from: *new_from, triangles }, &mut out)
+        {
+            stopped = Some(e);
+            break;
+        }
+    }
+    let stopped = match stopped {
+        Some(e) => e,
+        None => streamed.finish(&mut out).unwrap_err(),
+    };
+    assert!(matches!(stopped, BandError::TooFar { .. }), "{stopped:?}");
+}
+
+#[test]
+fn smoothing_streams_in_bands_with_the_bytes_and_report_made_in_memory() {
+    let cli = Cli::new();
+    let dims = [44, 36, 34];
+    write_raw_i16(&cli.path("n.raw"), &nested(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let args = ["n.raw", "--dims", "44,36,34", "--dtype", "i16", "--spacing", "0.5,0.6,0.7", "--iso", "0"];
+    let plane = 44 * 36 * 2;
+    let cases: [(&[&str], &str); 5] = [
+        (&["--smooth", "20"], "a.stl"),
+        (&["--smooth", "10", "--smooth-max-mm", "0.2", "--frame", "ras", "--format", "ply"], "b.ply"),
+        // Print preparation but the decimation.
+        (&["--keep-largest", "1", "--drop-inner", "--smooth", "20"], "c.stl"),
+        (&["--keep-largest", "2", "--smooth", "5", "--strict", "--format", "obj"], "d.obj"),
+        (&["--drop-inner", "--smooth", "40", "--ascii"], "e.stl"),
+    ];
+    for (extra, out) in cases {
+        let args = [&args[..], extra].concat();
+        let reports = assert_streams_alike(&cli, &args, out, &["1", &(4 * 5 * plane).to_string(), "1G"]);
+        for r in &reports {
+            assert_eq!(r["input"]["streamed"]["mesh_streamed"], true, "{extra:?}: {r}");
+            let stage = r["stages"].as_array().unwrap().iter().find(|s| s["name"] == "smooth").cloned();
+            let stage = stage.unwrap_or_else(|| panic!("{extra:?}: no smoothing in {r}"));
+            assert!(stage["max_moved"].as_f64().unwrap() > 0.0, "{stage}");
+        }
+    }
+    // An estimate with smoothing runs its passes: the counts and exact binary size, the
+    // stages in its report.
+    let run =
+        cli.run(&[&args[..], &["--smooth", "20", "--stream", "--max-memory", "1", "-o", "g.stl"]].concat());
+    assert_eq!(run.code, 0, "{run}");
+    let est = cli.run(
+        &[&args[..], &["--smooth", "20", "--estimate", "--max-memory", "1", "--report", "ge.json"]].concat(),
+    );
+    assert_eq!(est.code, 0, "{est}");
+    let e = report(&cli, "ge.json");
+    assert_eq!(e["input"]["streamed"]["mesh_streamed"], true, "{e}");
+    assert_eq!(e["estimate"][0]["bytes"].as_u64(), Some(std::fs::metadata(cli.path("g.stl")).unwrap().len()));
+    assert!(e["stages"].as_array().unwrap().iter().any(|s| s["name"] == "smooth"), "{e}");
+    // No copy of the mesh is left beside the outputs.
     let left: Vec<_> = std::fs::read_dir(cli.path("."))
         .unwrap()
         .filter_map(|e| e.ok())

@@ -2,6 +2,7 @@
 //! adds what to type to fix it. Only the command knows its flags, so only it gives this.
 
 use mcube::io::{RawFit, ReadError};
+use mcube::mesh::BandError;
 use mcube::pipeline::{Error, Unstreamed};
 use mcube::volume;
 
@@ -23,6 +24,10 @@ pub fn for_error(e: &Error) -> Option<String> {
             "; drop --stream, or add --smooth or --decimate (normals then come from the mesh)".to_string()
         }
         Error::NotStreamable { .. } => "; drop --stream".to_string(),
+        Error::StreamedSmoothing { reason: BandError::TooFar { .. }, .. } => {
+            "; limit it with --smooth-max-mm, or raise --max-memory so the mesh is held whole".to_string()
+        }
+        Error::StreamedSmoothing { .. } => "; raise --max-memory so the mesh is held whole".to_string(),
         Error::LabelMap { source: volume::Error::NotALabelMap { .. }, .. } => {
             "; mesh it with --iso instead of --labels".to_string()
         }

@@ -18,6 +18,7 @@ mod select;
 mod select_stream;
 mod shared_sets;
 mod smooth;
+mod smooth_stream;
 mod sum;
 mod union_find;
 
@@ -33,6 +34,7 @@ pub use select_stream::{Containers, Gathered, Hits, Keep, StreamedSelection};
 pub use smooth::{
     smooth, smooth_with_progress, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND,
 };
+pub use smooth_stream::{BandError, StreamedSmoothing};
 
 /// An indexed triangle mesh.
 #[derive(Clone, Debug, Default, PartialEq)]

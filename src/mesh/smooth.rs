@@ -21,10 +21,12 @@
 //! where they started, and the check repeats; once the triangles are sound, so are the
 //! vertices at the exact position of another (heavy smoothing collapses thin parts onto
 //! themselves; a format without shared vertices, such as STL, would merge them into a
-//! non-manifold mesh). After 30 rounds such vertices go all the way back, and it ends: only
-//! a defect with a moved vertex counts (one the input already had is left to the gate), so
-//! each round returns a vertex to its start for good. `held_vertices` counts the
-//! vertices pulled back. The filter itself stays linear and stable; the pull-back only
+//! non-manifold mesh). A vertex pulled back 30 times goes all the way back the next time,
+//! and it ends: only a defect with a moved vertex counts (one the input already had is left
+//! to the gate), and each round pulls a moved vertex. Each vertex counts its own pulls, so
+//! what happens at one depends only on the defects around it (which lets a streamed mesh
+//! be smoothed in bands, `smooth_stream.rs`). `held_vertices` counts the vertices pulled
+//! back. The filter itself stays linear and stable; the pull-back only
 //! touches the folds. `flips_repaired` and `degenerate_repaired` count what the filter had
 //! made before the pull-back (none is left). Boundary vertices of an open mesh are smoothed
 //! like the others. Near-coincident vertices and triangles of one part crossing another
@@ -112,32 +114,68 @@ fn step(
     next.par_chunks_mut(CHUNK).enumerate().for_each(|(c, outs)| {
         for (i, out) in outs.iter_mut().enumerate() {
             let v = c * CHUNK + i;
-            let ring = adjacency.neighbours(v);
-            if ring.is_empty() {
-                *out = p[v];
-                continue;
-            }
-            let here = p[v].map(f64::from);
-            let mut sum = [0.0f32; 3];
-            for &w in ring {
-                let q = p[w as usize];
-                sum = [sum[0] + q[0], sum[1] + q[1], sum[2] + q[2]];
-            }
-            let inv = 1.0 / ring.len() as f64;
-            let mut moved = [0usize, 1, 2].map(|k| here[k] + f * (f64::from(sum[k]) * inv - here[k]));
-            if let Some((origin, limit)) = clamp {
-                let o = origin[v].map(f64::from);
-                let d = crate::geom::sub(moved, o);
-                let len = crate::geom::norm(d);
-                if len > limit {
-                    // Just inside the limit, so rounding to f32 cannot take it beyond.
-                    let s = limit * (1.0 - 1e-6) / len;
-                    moved = [o[0] + d[0] * s, o[1] + d[1] * s, o[2] + d[2] * s];
-                }
-            }
-            *out = moved.map(|c| c as f32);
+            let limit = clamp.map(|(origin, limit)| (origin[v], limit));
+            *out = umbrella(p[v], adjacency.neighbours(v), |w| p[w as usize], f, limit);
         }
     });
+}
+
+/// A vertex at `here` after one step `here + f * (mean of the ring - here)`, the ring's
+/// positions read by `at`, kept within `limit` of its start (`(origin, distance)`): the
+/// neighbours summed in f32 in the ring's order, the rest in f64, rounded once.
+#[inline]
+pub(super) fn umbrella(
+    here: [f32; 3],
+    ring: &[u32],
+    at: impl Fn(u32) -> [f32; 3],
+    f: f64,
+    limit: Option<([f32; 3], f64)>,
+) -> [f32; 3] {
+    if ring.is_empty() {
+        return here;
+    }
+    let here = here.map(f64::from);
+    let mut sum = [0.0f32; 3];
+    for &w in ring {
+        let q = at(w);
+        sum = [sum[0] + q[0], sum[1] + q[1], sum[2] + q[2]];
+    }
+    let inv = 1.0 / ring.len() as f64;
+    let mut moved = [0usize, 1, 2].map(|k| here[k] + f * (f64::from(sum[k]) * inv - here[k]));
+    if let Some((origin, limit)) = limit {
+        let o = origin.map(f64::from);
+        let d = crate::geom::sub(moved, o);
+        let len = crate::geom::norm(d);
+        if len > limit {
+            // Just inside the limit, so rounding to f32 cannot take it beyond.
+            let s = limit * (1.0 - 1e-6) / len;
+            moved = [o[0] + d[0] * s, o[1] + d[1] * s, o[2] + d[2] * s];
+        }
+    }
+    moved.map(|c| c as f32)
+}
+
+/// The filter: `options.iterations` times a lambda step and (for Taubin) a mu step from
+/// `origin`, ending in `p` (`next` is scratch of the same length), calling `progress`
+/// after each iteration.
+pub(super) fn filter(
+    adjacency: &Adjacency,
+    origin: &[[f32; 3]],
+    p: &mut Vec<[f32; 3]>,
+    next: &mut Vec<[f32; 3]>,
+    options: &SmoothOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) {
+    let clamp = options.max_displacement.map(|d| (origin, d));
+    let factors: &[f64] = if options.mu != 0.0 { &[options.lambda, options.mu] } else { &[options.lambda] };
+    let iterations = options.iterations as usize;
+    for i in 0..iterations {
+        for &f in factors {
+            step(adjacency, p, next, f, clamp);
+            std::mem::swap(p, next);
+        }
+        progress(i + 1, iterations);
+    }
 }
 
 /// Whether `t` faces away (more than 90 degrees) from its normal in `origin`.
@@ -151,56 +189,101 @@ fn damaged(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
     flipped(origin, p, t) || check::zero_area(p, t)
 }
 
-/// What the pull-back found.
-#[derive(Default)]
-struct Repairs {
-    /// Triangles flipped before the first pull-back.
-    flips: usize,
-    /// Zero-area triangles and coincident vertices the filter made, when each was first
-    /// looked for.
-    degenerate: usize,
+/// Which vertices the pull-back may look at and move. The whole mesh: all of them; a band
+/// of a streamed mesh (`smooth_stream.rs`): those whose filtered positions are exact, less
+/// those already written.
+#[derive(Clone, Copy, Default)]
+pub(super) struct Scope<'a> {
+    /// Vertices whose positions are known; `None`: all. Only triangles of known vertices
+    /// are looked at, and only known vertices in coincident groups.
+    pub(super) known: Option<&'a [bool]>,
+    /// Vertices that may not move; `None`: none.
+    pub(super) fixed: Option<&'a [bool]>,
 }
 
-/// Pulls back towards `origin` the vertices of every flipped or zero-area triangle, and then
-/// of every group of vertices at one exact position, halfway per round (after `HALVINGS`
-/// rounds all the way), until none is left that the filter made; marks them in `held`. A
-/// defect counts only if one of its vertices has moved: one already in `origin` (the gate
-/// reports it after the stage before) is left as it is. It ends: every counted defect has a
-/// vertex not yet back at its start, and once vertices go all the way back, each round
-/// returns at least one more for good.
-fn pull_back(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], held: &mut [bool]) -> Repairs {
-    const HALVINGS: usize = 30;
+impl Scope<'_> {
+    fn known(&self, v: u32) -> bool {
+        self.known.is_none_or(|k| k[v as usize])
+    }
+
+    fn fixed(&self, v: u32) -> bool {
+        self.fixed.is_some_and(|f| f[v as usize])
+    }
+}
+
+/// What the filter made: flipped triangles, and zero-area ones that are not flipped, among
+/// `triangles` with a moved vertex and `counted`.
+pub(super) fn filter_damage(
+    triangles: &[[u32; 3]],
+    origin: &[[f32; 3]],
+    p: &[[f32; 3]],
+    counted: &(dyn Fn(&[u32; 3]) -> bool + Sync),
+) -> (usize, usize) {
+    let moved = |v: u32| p[v as usize].map(f32::to_bits) != origin[v as usize].map(f32::to_bits);
+    triangles
+        .par_iter()
+        .filter(|t| counted(t) && t.iter().any(|&v| moved(v)))
+        .map(|t| if flipped(origin, p, t) { (1, 0) } else { (0, usize::from(check::zero_area(p, t))) })
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
+/// What the pull-back did besides moving vertices.
+#[derive(Default)]
+pub(super) struct Repairs {
+    /// Vertices at the exact position of an earlier one (among those `counted`) with a
+    /// moved vertex in their group, when first looked for.
+    pub(super) coincident: usize,
+    /// Defects left because every moved vertex of theirs is fixed (none for a whole mesh).
+    pub(super) stuck: usize,
+}
+
+/// Pulls back towards `origin` the vertices of every flipped or zero-area triangle of
+/// `triangles` (of those `scope` knows), and then of every group of vertices at one exact position, halfway per pull
+/// (after `HALVINGS` pulls of a vertex, all the way), until none is left that the filter
+/// made; counts each vertex's pulls in `pulls`. A defect counts only if one of its vertices
+/// has moved: one already in `origin` (the gate reports it after the stage before) is left
+/// as it is. Only vertices `scope` lets move are pulled. It ends: every round pulls a vertex
+/// that has moved and may move, and a vertex goes back to its start for good after at most
+/// `HALVINGS + 1` pulls. Since each vertex counts its own pulls, what happens at a vertex
+/// depends only on the defects around it, not on how long others elsewhere take: a band of
+/// a streamed mesh repairs what the whole mesh would.
+pub(super) fn pull_back(
+    triangles: &[[u32; 3]],
+    origin: &[[f32; 3]],
+    p: &mut [[f32; 3]],
+    pulls: &mut [u8],
+    scope: Scope<'_>,
+    counted: &(dyn Fn(u32) -> bool + Sync),
+) -> Repairs {
+    const HALVINGS: u8 = 30;
     let moved =
         |p: &[[f32; 3]], v: u32| p[v as usize].map(f32::to_bits) != origin[v as usize].map(f32::to_bits);
-    let mut repairs = Repairs::default();
-    let (mut triangles_counted, mut vertices_counted) = (false, false);
-    for round in 0.. {
-        let pull = |p: &mut [[f32; 3]], held: &mut [bool], v: u32| {
-            if !moved(p, v) {
-                return;
-            }
-            let v = v as usize;
-            p[v] = if round >= HALVINGS {
-                origin[v]
-            } else {
-                [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
-            };
-            held[v] = true;
+    let free = |p: &[[f32; 3]], v: u32| moved(p, v) && !scope.fixed(v);
+    let seen = |t: &[u32; 3]| t.iter().all(|&v| scope.known(v));
+    let pull = |p: &mut [[f32; 3]], pulls: &mut [u8], v: u32| {
+        if !free(p, v) {
+            return;
+        }
+        let v = v as usize;
+        p[v] = if pulls[v] >= HALVINGS {
+            origin[v]
+        } else {
+            [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
         };
+        pulls[v] = pulls[v].saturating_add(1);
+    };
+    let mut repairs = Repairs::default();
+    let mut vertices_counted = false;
+    loop {
         let bad: Vec<[u32; 3]> = triangles
             .par_iter()
-            .filter(|t| damaged(origin, p, t) && t.iter().any(|&v| moved(p, v)))
+            .filter(|t| seen(t) && damaged(origin, p, t) && t.iter().any(|&v| free(p, v)))
             .copied()
             .collect();
-        if !triangles_counted {
-            repairs.flips = bad.iter().filter(|t| flipped(origin, p, t)).count();
-            repairs.degenerate += bad.len() - repairs.flips;
-            triangles_counted = true;
-        }
         if !bad.is_empty() {
             for t in bad {
                 for v in t {
-                    pull(p, held, v);
+                    pull(p, pulls, v);
                 }
             }
             continue;
@@ -208,21 +291,39 @@ fn pull_back(triangles: &[[u32; 3]], origin: &[[f32; 3]], p: &mut [[f32; 3]], he
         // The triangles are sound; vertices sharing a position are the last defect (a file
         // without shared vertices, such as STL, would merge them into a non-manifold mesh).
         let same = check::coincident(p);
-        let groups: Vec<&[([u32; 3], u32)]> =
-            same.chunk_by(|a, b| a.0 == b.0).filter(|g| g.iter().any(|&(_, v)| moved(p, v))).collect();
+        let groups: Vec<Vec<u32>> = same
+            .chunk_by(|a, b| a.0 == b.0)
+            .map(|g| g.iter().map(|&(_, v)| v).filter(|&v| scope.known(v)).collect::<Vec<u32>>())
+            .filter(|g| g.len() > 1 && g.iter().any(|&v| moved(p, v)))
+            .collect();
         if !vertices_counted {
-            repairs.degenerate += groups.iter().map(|g| g.len() - 1).sum::<usize>();
+            repairs.coincident = groups
+                .iter()
+                .filter(|g| g.iter().max().is_some_and(|&v| counted(v)))
+                .map(|g| g.len() - 1)
+                .sum::<usize>();
             vertices_counted = true;
         }
-        if groups.is_empty() {
+        let (open, stuck): (Vec<Vec<u32>>, Vec<Vec<u32>>) =
+            groups.into_iter().partition(|g| g.iter().any(|&v| free(p, v)));
+        if open.is_empty() {
+            let stuck_triangles = triangles
+                .par_iter()
+                .filter(|t| seen(t) && damaged(origin, p, t) && t.iter().any(|&v| moved(p, v)))
+                .count();
+            repairs.stuck = stuck_triangles + stuck.len();
             break;
         }
-        let pulled: Vec<u32> = groups.iter().flat_map(|g| g.iter().map(|&(_, v)| v)).collect();
-        for v in pulled {
-            pull(p, held, v);
+        for v in open.into_iter().flatten() {
+            pull(p, pulls, v);
         }
     }
     repairs
+}
+
+/// How far `q` is from `o`.
+pub(super) fn moved_distance(q: [f32; 3], o: [f32; 3]) -> f64 {
+    (0..3).map(|k| (f64::from(q[k]) - f64::from(o[k])).powi(2)).sum::<f64>().sqrt()
 }
 
 /// Smooths `mesh` in place.
@@ -248,40 +349,33 @@ pub fn smooth_with_progress(
     let origin = std::mem::take(&mut mesh.positions);
     let mut p = origin.clone();
     let mut next = origin.clone();
-    let clamp = options.max_displacement.map(|d| (origin.as_slice(), d));
     let n = origin.len();
     let triangles: Vec<[u32; 3]> =
         mesh.triangles.iter().copied().filter(|t| t.iter().all(|&i| (i as usize) < n)).collect();
-    let mut held = vec![false; n];
-    let factors: &[f64] = if options.mu != 0.0 { &[options.lambda, options.mu] } else { &[options.lambda] };
-    let iterations = options.iterations as usize;
-    for i in 0..iterations {
-        for &f in factors {
-            step(&adjacency, &p, &mut next, f, clamp);
-            std::mem::swap(&mut p, &mut next);
-        }
-        progress(i + 1, iterations);
-    }
+    filter(&adjacency, &origin, &mut p, &mut next, options, progress);
     drop(next);
+    let (flips, zero) = filter_damage(&triangles, &origin, &p, &|_| true);
+    let mut pulls = vec![0u8; n];
     // Returns only once its last passes found no triangle flipped or of zero area and no
     // coincident vertices.
-    let repairs = pull_back(&triangles, &origin, &mut p, &mut held);
-    let held_vertices = held.iter().filter(|&&h| h).count();
+    let repairs = pull_back(&triangles, &origin, &mut p, &mut pulls, Scope::default(), &|_| true);
+    debug_assert_eq!(repairs.stuck, 0, "every vertex of a whole mesh may move");
+    let held_vertices = pulls.iter().filter(|&&h| h > 0).count();
     let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
     let (max_moved, clamped_vertices) = p
         .par_iter()
         .zip(&origin)
         .with_min_len(1 << 14)
-        .map(|(q, o)| {
-            let m = (0..3).map(|k| (f64::from(q[k]) - f64::from(o[k])).powi(2)).sum::<f64>().sqrt();
+        .map(|(&q, &o)| {
+            let m = moved_distance(q, o);
             (m, usize::from(m >= limit))
         })
         .reduce(|| (0.0, 0), |a, b| (a.0.max(b.0), a.1 + b.1));
     mesh.positions = p;
     SmoothStats {
         iterations: options.iterations,
-        flips_repaired: repairs.flips,
-        degenerate_repaired: repairs.degenerate,
+        flips_repaired: flips,
+        degenerate_repaired: zero + repairs.coincident,
         held_vertices,
         clamped_vertices,
         max_moved,

@@ -169,6 +169,14 @@ pub enum Error {
         /// What stands in the way.
         reason: Unstreamed,
     },
+    /// Smoothing a streamed mesh met what it cannot do as the whole mesh would.
+    #[error("cannot smooth the streamed mesh of {path} as the whole mesh would be smoothed: {reason}")]
+    StreamedSmoothing {
+        /// The input.
+        path: PathBuf,
+        /// What stood in the way.
+        reason: crate::mesh::BandError,
+    },
     /// The surface came out empty.
     #[error("the surface at iso {} is empty", short(*iso))]
     EmptySurface {
@@ -203,6 +211,25 @@ impl Error {
     /// values are worth suggesting).
     fn looks_like_ct(&self) -> bool {
         matches!(self, Error::IsoOutOfRange { min, max, .. } if *min < -500.0 && *max > 500.0)
+    }
+}
+
+/// A band's error, the input not named yet (`Error::named` names it).
+impl From<crate::mesh::BandError> for Error {
+    fn from(reason: crate::mesh::BandError) -> Error {
+        Error::StreamedSmoothing { path: PathBuf::new(), reason }
+    }
+}
+
+impl Error {
+    /// The error with `path` as the input it names, where it names none yet.
+    pub(crate) fn named(self, path: &std::path::Path) -> Error {
+        match self {
+            Error::StreamedSmoothing { reason, .. } => {
+                Error::StreamedSmoothing { path: path.to_path_buf(), reason }
+            }
+            e => e,
+        }
     }
 }
 

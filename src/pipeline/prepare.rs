@@ -25,12 +25,22 @@ fn accuracy(
     reference: (f64, f64),
     index: &mesh::SurfaceIndex,
 ) -> Accuracy {
+    accuracy_of(measured, reference, mesh::deviation(mesh, index))
+}
+
+/// The accuracy of a mesh measuring `measured` (area, volume) against the `reference`'s,
+/// at `deviation` from it.
+pub(super) fn accuracy_of(
+    measured: (f64, f64),
+    reference: (f64, f64),
+    deviation: mesh::Deviation,
+) -> Accuracy {
     let (area, volume) = measured;
     let pct = |now: f64, was: f64| if was != 0.0 { 100.0 * (now - was) / was } else { 0.0 };
     Accuracy {
         volume_change_pct: pct(volume, reference.1),
         area_change_pct: pct(area, reference.0),
-        deviation: mesh::deviation(mesh, index),
+        deviation,
     }
 }
 

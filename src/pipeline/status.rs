@@ -76,7 +76,10 @@ impl Error {
             E::MissingRawLayout { .. } | E::OutputKind { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
                 Status::Usage
             }
-            E::OutputIsInput { .. } | E::SameOutput { .. } | E::NotStreamable { .. } => Status::Usage,
+            E::OutputIsInput { .. }
+            | E::SameOutput { .. }
+            | E::NotStreamable { .. }
+            | E::StreamedSmoothing { .. } => Status::Usage,
             E::IsoOutOfRange { .. }
             | E::ConstantVolume { .. }
             | E::EmptySurface { .. }

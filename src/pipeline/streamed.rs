@@ -10,18 +10,19 @@
 //! components to the bit (exact sums, `mesh::StreamedComponents`), the same bounding box.
 //! Under `strict`, a mesh the gate refuses leaves no file, as always.
 //!
-//! Component selection alone (`--keep-largest`, `--min-volume`, `--drop-inner`) is done
-//! here too, in passes over the mesh kept on disk beside the output (`write_selected`):
-//! the same verdicts, file and report as in memory.
+//! Component selection (`--keep-largest`, `--min-volume`, `--drop-inner`) and smoothing
+//! are done here too, in passes over the mesh kept on disk beside the output
+//! (`write_prepared`), smoothing in bands of windows (`mesh::StreamedSmoothing`): the same
+//! verdicts, positions, file and report as in memory.
 //!
-//! Not done here, so `run` holds the mesh for them: smoothing and decimation (they need
-//! the whole mesh), `center` (the offset needs the bounding box before the first vertex is
-//! written), vertex normals, and outputs that are not files (a stream cannot have binary
-//! STL's triangle count filled in afterwards, nor PLY's and OBJ's vertices put before
-//! triangles already written; selection's spill needs a folder beside a regular file).
+//! Not done here, so `run` holds the mesh for them: decimation (it needs the whole mesh),
+//! `center` (the offset needs the bounding box before the first vertex is written), vertex
+//! normals, and outputs that are not files (a stream cannot have binary STL's triangle
+//! count filled in afterwards, nor PLY's and OBJ's vertices put before triangles already
+//! written; the copy on disk needs a folder beside a regular file).
 
 use super::peak::{Measured, Windows};
-use super::prepare::gate;
+use super::prepare::{accuracy_of, gate};
 use super::surface::extract_streamed;
 use super::{
     Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
@@ -29,7 +30,9 @@ use super::{
 use super::{StageKind, StageRecord};
 use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally};
 use crate::mc33::Space;
-use crate::mesh::{Chunk, StreamedCheck, StreamedComponents, StreamedMeasures, StreamedSelection};
+use crate::mesh::{
+    Chunk, StreamedCheck, StreamedComponents, StreamedMeasures, StreamedSelection, StreamedSmoothing,
+};
 use crate::volume::Geometry;
 use std::time::{Duration, Instant};
 
@@ -54,25 +57,31 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
     geometry.min_slice_gap_mm() > 8.0 * ulp
 }
 
-/// `fits` without the geometry: of print preparation only component selection, which
-/// keeps the mesh on disk beside a regular file (`write_selected`).
+/// `fits` without the geometry: of print preparation only component selection and
+/// smoothing, which keep the mesh on disk beside a regular file (`write_prepared`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
-    let spill = !settings.prep.select.is_active() || !file.is_special();
+    let spill = !needs_passes(settings) || !file.is_special();
     goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, file)
 }
 
 /// Whether the mesh of `settings` can go out as it is made, print preparation being
-/// component selection at most: no smoothing or decimation, no `center`, no vertex
+/// component selection and smoothing at most: no decimation, no `center`, no vertex
 /// normals.
 fn goes_as_made(settings: &Settings) -> bool {
-    let prep = &settings.prep;
-    prep.smooth.is_none() && prep.decimate.is_none() && !settings.center && !settings.normals
+    settings.prep.decimate.is_none() && !settings.center && !settings.normals
+}
+
+/// Whether the mesh is read again from a copy on disk (`Passes`): for component selection
+/// or smoothing.
+fn needs_passes(settings: &Settings) -> bool {
+    settings.prep.select.is_active() || settings.prep.smooth.is_some()
 }
 
 /// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
-/// `goes_as_made`, and a scratch folder for component selection's copy of the mesh.
+/// `goes_as_made`, and a scratch folder for the copy of the mesh that selection and
+/// smoothing read again.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
-    goes_as_made(settings) && (!settings.prep.select.is_active() || settings.scratch_folder.is_some())
+    goes_as_made(settings) && (!needs_passes(settings) || settings.scratch_folder.is_some())
 }
 
 /// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
@@ -195,8 +204,8 @@ pub(super) fn write(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<Written, Error> {
-    if settings.prep.select.is_active() {
-        return write_selected(settings, planes, info, file, components, observer, known);
+    if needs_passes(settings) {
+        return write_prepared(settings, planes, info, file, components, observer, known);
     }
     let placement = Placement::new(settings.frame);
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
@@ -229,13 +238,14 @@ pub(super) fn write(
 }
 
 /// `write` with component selection (`--keep-largest`, `--min-volume`, `--drop-inner`)
-/// and no other print preparation (`passes`). The file, the report and a refusal are
-/// those of the in-memory run: the stage record of the selection with its list, and under
-/// `strict` a mesh the gate refuses after the selection is not kept.
+/// or smoothing, and no other print preparation (`Passes`). The file, the report and a
+/// refusal are those of the in-memory run: the stage records, and under `strict` a mesh
+/// the gate refuses after a stage is not kept.
 ///
 /// # Errors
-/// As `write`; `Write` when the mesh's temporary copy cannot be written or read back.
-fn write_selected(
+/// As `write`; `Write` when the mesh's temporary copy cannot be written or read back;
+/// `StreamedSmoothing` when smoothing cannot be done as in memory.
+fn write_prepared(
     settings: &Settings,
     planes: &PlaneSource,
     info: &InputInfo,
@@ -249,20 +259,20 @@ fn write_selected(
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
     let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
     let passes = Passes { beside: &beside, check: settings.check, components };
-    let (mut summary, defects) = match passes.run(settings, planes, info, &mut out, observer, known)? {
+    let (mut summary, defects, after) = match passes.run(settings, planes, info, &mut out, observer, known)? {
         Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
-        Passed::Done { summary, defects, .. } => (summary, defects),
+        Passed::Done { summary, defects, after, .. } => (summary, defects, after),
     };
     if settings.strict && !defects.is_empty() {
-        // As in memory, the gate after the selection refuses the mesh before it is
-        // written: no file, no bytes (dropping the output removes its temporary file).
+        // As in memory, the gate after a stage refuses the mesh before it is written: no
+        // file, no bytes (dropping the output removes its temporary file).
         drop(output);
         summary.timings.write = Duration::ZERO;
-        let refused = Refusal { after: StageKind::Components(Vec::new()).describe(), defects };
+        let refused = Refusal { after, defects };
         return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
     }
     if !defects.is_empty() {
-        log::warn!("after component selection the mesh has defects: {}", defects.join(", "));
+        log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
     }
     let finishing = Instant::now();
     let pending = output.finish()?;
@@ -271,11 +281,11 @@ fn write_selected(
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
 }
 
-/// Component selection of a streamed mesh in passes over its copy on disk beside `beside`
-/// (`io::MeshSpill`; `mesh/select_stream.rs` says what each pass does): the extraction
-/// gathers the components, a second pass tests the candidate containers when there are
-/// any, and the last one gives the kept mesh's chunks to the output, checked (with
-/// `check`) and measured beside it.
+/// Component selection and smoothing of a streamed mesh in passes over its copy on disk
+/// beside `beside` (`io::MeshSpill`; `mesh/select_stream.rs` and `mesh/smooth_stream.rs`
+/// say what each pass does): the extraction gathers the components, a second pass tests
+/// the candidate containers when there are any, and the last one gives the kept mesh's
+/// chunks, smoothed in bands, to the output, checked (with `check`) and measured beside it.
 struct Passes<'a> {
     beside: &'a std::path::Path,
     check: bool,
@@ -285,16 +295,25 @@ struct Passes<'a> {
 
 /// What `Passes::run` leaves.
 enum Passed {
-    /// The kept mesh's summary (with the selection's stage record), the gate's defects
-    /// after it, and the most triangles one kept chunk had.
-    Done { summary: Summary, defects: Vec<String>, largest_window: usize },
+    /// The summary (with the stage records), the gate's defects after the last stage run
+    /// and its name, and the most triangles one chunk had.
+    Done { summary: Summary, defects: Vec<String>, after: &'static str, largest_window: usize },
     /// The checks replaced the surface by an empty mesh (as `Written::Emptied`).
     Emptied(Summary),
 }
 
+/// The kept mesh's check and measures, when smoothing comes after the selection: the
+/// selection's gate and the smoothing's reference.
+struct Before {
+    check: Option<StreamedCheck>,
+    measures: StreamedMeasures,
+    counts: (usize, usize),
+}
+
 impl Passes<'_> {
     /// # Errors
-    /// As `extract_streamed`; `Write` for the copy on disk; what `out` returns.
+    /// As `extract_streamed`; `Write` for the copy on disk; what `out` returns;
+    /// `StreamedSmoothing`.
     fn run(
         &self,
         settings: &Settings,
@@ -304,10 +323,18 @@ impl Passes<'_> {
         observer: &dyn Observer,
         known: &mut Known,
     ) -> Result<Passed, Error> {
+        let prep = &settings.prep;
         let mut spill = MeshSpill::beside(self.beside)?;
-        let mut selection = StreamedSelection::new();
+        let mut selection = prep.select.is_active().then(StreamedSelection::new);
         let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
-            let (pushed, ()) = rayon::join(|| spill.push(chunk), || selection.add(chunk));
+            let (pushed, ()) = rayon::join(
+                || spill.push(chunk),
+                || {
+                    if let Some(s) = selection.as_mut() {
+                        s.add(chunk);
+                    }
+                },
+            );
             pushed.map_err(Error::Write)
         };
         let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
@@ -318,56 +345,156 @@ impl Passes<'_> {
         }
         known.value_range = Some(summary.value_range);
         known.mesh = Some((summary.triangle_count, summary.vertex_count));
-        observer.stage("components");
-        let started = Instant::now();
-        let gathered = selection.finish();
-        let hits = if gathered.needs_containers() {
-            let mut containers = gathered.containers();
-            spill.replay(|chunk| -> Result<(), Error> {
-                containers.add(chunk);
-                Ok(())
-            })?;
-            Some(containers.finish())
-        } else {
-            None
-        };
-        let (list, mut keep) = gathered.judge(hits, &settings.prep.select);
-        let selecting = started.elapsed();
-        observer.stage("write");
+        let mut selected = None;
+        let mut kept_counts = (summary.vertex_count, summary.triangle_count);
+        if let Some(selection) = selection {
+            observer.stage("components");
+            let started = Instant::now();
+            let gathered = selection.finish();
+            let hits = if gathered.needs_containers() {
+                let mut containers = gathered.containers();
+                spill.replay(|chunk| -> Result<(), Error> {
+                    containers.add(chunk);
+                    Ok(())
+                })?;
+                Some(containers.finish())
+            } else {
+                None
+            };
+            let (list, keep) = gathered.judge(hits, &prep.select);
+            let kept = list.iter().filter(|s| s.verdict == crate::mesh::Verdict::Kept);
+            kept_counts =
+                kept.fold((0, 0), |(v, t), s| (v + s.component.vertices, t + s.component.triangles));
+            selected = Some((list, keep, started.elapsed()));
+        }
+        let mut smoothing = prep.smooth.map(|options| {
+            let streamed = extracted.streamed;
+            let layers = streamed.window_planes.saturating_sub(1);
+            let gap = match settings.space() {
+                Space::Index => 1.0,
+                Space::Patient => planes.geometry().min_slice_gap_mm(),
+            };
+            let band = (io::memory_limit() / 4 / BAND_BYTES_PER_VERTEX).max(MIN_BAND_VERTICES) as usize;
+            StreamedSmoothing::new(options, kept_counts, (layers, gap), band)
+        });
+        observer.stage(if smoothing.is_some() { "smooth" } else { "write" });
+        let replaying = Instant::now();
         // The check's count of components needs the sets.
         let mut tallies = Tallies::new(Placement::new(settings.frame), self.check, true);
-        let mut kept = (0usize, 0usize);
-        spill.replay(|chunk| {
-            let chunk = keep.chunk(chunk);
-            kept = (kept.0 + chunk.triangles.len(), chunk.end() as usize);
-            tallies.take(chunk, out)
-        })?;
+        let mut before = Before {
+            check: (self.check && selected.is_some() && smoothing.is_some()).then(StreamedCheck::new),
+            measures: StreamedMeasures::new(),
+            counts: (0, 0),
+        };
+        let mut keep = selected.as_mut().map(|s| &mut s.1);
+        let mut pass = |chunk: Chunk<'_>| -> Result<(), Error> {
+            let chunk = match keep.as_mut() {
+                Some(keep) => keep.chunk(chunk),
+                None => chunk,
+            };
+            before.counts = (chunk.end() as usize, before.counts.1 + chunk.triangles.len());
+            let Some(smoothing) = smoothing.as_mut() else {
+                return tallies.take(chunk, out);
+            };
+            before.measures.add(chunk);
+            if let Some(check) = before.check.as_mut() {
+                check.add(chunk);
+            }
+            smoothing.add(chunk, &mut |c| tallies.take(c, out))
+        };
+        spill.replay(&mut pass).map_err(|e| e.named(&info.path))?;
+        let smoothed = match smoothing.take() {
+            Some(s) => Some(s.finish(&mut |c| tallies.take(c, out)).map_err(|e| e.named(&info.path))?),
+            None => None,
+        };
         drop(spill);
+        let replay_time = replaying.elapsed();
         let largest_window = tallies.largest_window;
-        let before = summary.triangle_count;
+        let extracted_triangles = summary.triangle_count;
+        let kept = (before.counts.1, before.counts.0);
         (summary.triangle_count, summary.vertex_count) = kept;
         known.mesh = Some(kept);
+        let smoothing_time = replay_time.saturating_sub(tallies.out_time + tallies.side_time);
+        let Some((stats, deviation)) = smoothed else {
+            let Some((list, _, selecting)) = selected else {
+                unreachable!("the passes run for a selection or smoothing")
+            };
+            let defects = tallies.finish(settings, &mut summary, self.components);
+            let kind = StageKind::Components(list);
+            let after = kind.describe();
+            let record = StageRecord {
+                seconds: selecting.as_secs_f64(),
+                triangles: (extracted_triangles, kept.0),
+                defects: defects.clone(),
+                kind,
+            };
+            observer.stage_done(&record);
+            summary.prep.push(record);
+            return Ok(Passed::Done { summary, defects, after, largest_window });
+        };
+        let reference = before.measures.value();
+        if let Some((list, _, selecting)) = selected {
+            // The selection's gate, on the kept mesh before smoothing.
+            let count = tallies.sets.as_ref().map_or(0, StreamedComponents::count);
+            let findings = before.check.map(|c| c.finish(count));
+            let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, reference.1));
+            let kind = StageKind::Components(list);
+            let after = kind.describe();
+            let record = StageRecord {
+                seconds: selecting.as_secs_f64(),
+                triangles: (extracted_triangles, kept.0),
+                defects: defects.clone(),
+                kind,
+            };
+            observer.stage_done(&record);
+            summary.prep.push(record);
+            if settings.strict && !defects.is_empty() {
+                // The run stops here, as in memory: the summary is the kept mesh's.
+                let closed_manifold = findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
+                if self.components {
+                    summary.components =
+                        tallies.sets.take().map_or_else(Vec::new, |s| s.finish(closed_manifold));
+                }
+                (summary.area, summary.volume) = reference;
+                summary.findings = findings;
+                summary.defects = defects.clone();
+                return Ok(Passed::Done { summary, defects, after, largest_window });
+            }
+            if !defects.is_empty() {
+                log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
+            }
+        }
         let defects = tallies.finish(settings, &mut summary, self.components);
+        let Some(options) = prep.smooth else { unreachable!("smoothed") };
+        let accuracy = accuracy_of((summary.area, summary.volume), reference, deviation);
+        let kind = StageKind::Smooth { options, stats, accuracy };
+        let after = kind.describe();
         let record = StageRecord {
-            seconds: selecting.as_secs_f64(),
-            triangles: (before, kept.0),
+            seconds: smoothing_time.as_secs_f64(),
+            triangles: (kept.0, kept.0),
             defects: defects.clone(),
-            kind: StageKind::Components(list),
+            kind,
         };
         observer.stage_done(&record);
         summary.prep.push(record);
-        Ok(Passed::Done { summary, defects, largest_window })
+        Ok(Passed::Done { summary, defects, after, largest_window })
     }
 }
 
-/// `estimate` with component selection and no other print preparation: the passes of a
-/// streamed run (`Passes`), the mesh's copy in `settings.scratch_folder`, the kept
-/// mesh counted instead of written and checked as the in-memory estimate checks it (the
-/// selection's gate), so the peak measured is the run's but for the writer.
+/// Bytes a band of streamed smoothing takes per vertex (`mesh/smooth_stream.rs`).
+const BAND_BYTES_PER_VERTEX: u64 = 200;
+
+/// The fewest vertices a band of streamed smoothing is given.
+const MIN_BAND_VERTICES: u64 = 1 << 16;
+
+/// `estimate` with component selection or smoothing and no other print preparation: the
+/// passes of a streamed run (`Passes`), the mesh's copy in `settings.scratch_folder`, the
+/// result counted instead of written and checked as the in-memory estimate checks it (the
+/// gate after each stage), so the peak measured is the run's but for the writer.
 ///
 /// # Errors
 /// As `estimate`; `Write` for the copy on disk.
-fn estimate_selected(
+fn estimate_prepared(
     settings: &Settings,
     planes: &PlaneSource,
     info: &InputInfo,
@@ -383,7 +510,7 @@ fn estimate_selected(
         Ok(())
     };
     let Some(folder) = settings.scratch_folder.as_deref() else {
-        unreachable!("`fits_estimate` asks for a scratch folder with selection")
+        unreachable!("`fits_estimate` asks for a scratch folder with selection or smoothing")
     };
     let beside = folder.join("mcube-estimate");
     let passes = Passes { beside: &beside, check: settings.check, components };
@@ -419,7 +546,8 @@ fn estimate_selected(
 /// `--estimate` for a mesh that can go out as it is made (`fits_estimate`): one pass over
 /// the windows that counts the triangles and the bytes of every format (`io::SizeTally`)
 /// and measures the extraction's peak, without writing or checking, as the in-memory
-/// estimate does neither (with component selection, its passes: `estimate_selected`).
+/// estimate does neither (with component selection or smoothing, their passes:
+/// `estimate_prepared`).
 /// `base` is the memory held before any work; `components` asks for the component list
 /// (the report's). An iso outside the values with `allow_empty` estimates the empty mesh.
 ///
@@ -434,8 +562,8 @@ pub(super) fn estimate(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<MeshOutcome, Error> {
-    if settings.prep.select.is_active() {
-        return estimate_selected(settings, planes, info, base, components, observer, known);
+    if needs_passes(settings) {
+        return estimate_prepared(settings, planes, info, base, components, observer, known);
     }
     let placement = Placement::new(settings.frame);
     let mut tally = SizeTally::new(&placement);

@@ -57,6 +57,9 @@ pub fn extract(
 /// keep both cores busy, and to read the disk in large pieces).
 const MAX_WINDOW_BYTES: u64 = 256 << 20;
 
+/// The most planes per window of a mesh that is smoothed as it streams.
+const SMOOTHED_WINDOW_PLANES: usize = 17;
+
 /// Planes per window for `planes` under `memory_limit`: at least two.
 pub(crate) fn window_planes(planes: &PlaneSource, memory_limit: u64) -> usize {
     let budget = (memory_limit / 4).min(MAX_WINDOW_BYTES);
@@ -86,7 +89,11 @@ pub(crate) fn extract_streamed(
 ) -> Result<Extracted, Error> {
     observer.stage("extract");
     let started = Instant::now();
-    let window = window_planes(planes, io::memory_limit());
+    let mut window = window_planes(planes, io::memory_limit());
+    if consume.is_some() && settings.prep.smooth.is_some() {
+        // Streamed smoothing holds bands of whole chunks: thinner ones keep them small.
+        window = window.min(SMOOTHED_WINDOW_PLANES);
+    }
     let dims = planes.dims();
     let plane_samples = dims[0] * dims[1];
     let options = ExtractOptions::new().iso(settings.iso).cap(settings.cap).space(settings.space());
