@@ -1193,3 +1193,133 @@ fn smoothing_streams_in_bands_with_the_bytes_and_report_made_in_memory() {
         .collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+#[test]
+fn a_mesh_decimated_band_by_band_keeps_its_topology_and_budget() {
+    use mcube::mesh::{Chunk, Mesh, StreamedCheck, StreamedComponents, StreamedDecimation, SurfaceIndex};
+    for (window, band, budget) in [(2, 300, 0.3), (3, 1, 0.2), (7, 600, 0.5), (30, 100, 0.3)] {
+        let (chunks, whole) = chunks_of_waves(window);
+        let what = format!("window {window}, band {band}, budget {budget}");
+        let input = mcube::mesh::check::validate(&whole);
+        assert!(input.is_watertight(), "{what}: {input:?}");
+        let reference = SurfaceIndex::new(&whole);
+        let options = mcube::mesh::DecimateOptions { target_triangles: 0, max_error: Some(budget) };
+        let (in_memory, _) = mcube::mesh::decimate(&whole, &options, Some(&reference));
+        let counts = (whole.positions.len(), whole.triangles.len());
+        let mut streamed = StreamedDecimation::new(budget, counts, band);
+        let mut got = Mesh::default();
+        let (mut check, mut sets) = (StreamedCheck::new(), StreamedComponents::new());
+        let mut handed = 0;
+        let mut out = |c: Chunk<'_>| -> Result<(), ()> {
+            for v in c.base..c.new_from {
+                assert_eq!(got.positions[v as usize], c.position(v), "{what}: vertex {v} came back moved");
+            }
+            assert_eq!(c.new_from as usize, got.positions.len(), "{what}");
+            got.positions.extend_from_slice(c.new_positions());
+            got.triangles.extend_from_slice(c.triangles);
+            check.add(c);
+            sets.add(c);
+            handed += 1;
+            Ok(())
+        };
+        for (i, (base, new_from, triangles)) in chunks.iter().enumerate() {
+            let end = chunks.get(i + 1).map_or(whole.positions.len() as u32, |c| c.1);
+            let positions = &whole.positions[*base as usize..end as usize];
+            streamed
+                .add(Chunk { base: *base, positions, new_from: *new_from, triangles }, None, &mut out)
+                .unwrap();
+        }
+        let done = streamed.finish(&mut out).unwrap();
+        // The chunks kept their contract: the streamed check sees what the whole does.
+        let findings = mcube::mesh::check::validate(&got);
+        assert_eq!(check.finish(sets.count()), findings, "{what}");
+        assert!(findings.is_watertight() && findings.is_clean(), "{what}: {findings:?}");
+        assert_eq!(done.counts, (got.positions.len(), got.triangles.len()), "{what}");
+        // The same components, each of the same genus.
+        let genus = |m: &Mesh| {
+            let mut g: Vec<_> = mcube::mesh::components(m, true).iter().map(|c| c.genus).collect();
+            g.sort();
+            g
+        };
+        assert_eq!(genus(&got), genus(&whole), "{what}");
+        // Decimated about as far as the whole mesh, and within the budget.
+        let (n, whole_n) = (got.triangles.len() as f64, in_memory.triangles.len() as f64);
+        assert!(n < 0.8 * whole.triangles.len() as f64, "{what}: {n} of {}", whole.triangles.len());
+        assert!((n - whole_n).abs() < 0.25 * whole_n, "{what}: {n} against {whole_n} in memory");
+        let far = got.positions.iter().map(|p| reference.distance(p.map(f64::from))).fold(0.0, f64::max);
+        assert!(far <= budget * (1.0 + 1e-6), "{what}: a vertex {far} from the input");
+        assert!(done.deviation.max <= budget * (1.0 + 1e-6) && done.deviation.samples > 0, "{what}");
+        assert!(handed > 1 || chunks.len() == 1, "{what}");
+        eprintln!(
+            "DBG {what}: {n} streamed, {whole_n} in memory, {} input, {handed} chunks",
+            whole.triangles.len()
+        );
+    }
+}
+
+#[test]
+fn print_preparation_streams_and_keeps_the_guarantees() {
+    let cli = Cli::new();
+    let dims = [44, 36, 34];
+    write_raw_i16(&cli.path("n.raw"), &nested(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let args = ["n.raw", "--dims", "44,36,34", "--dtype", "i16", "--spacing", "0.5,0.6,0.7", "--iso", "0"];
+    for (extra, out) in [
+        (&["--preset", "print"][..], "a.stl"),
+        (&["--smooth", "10", "--max-error-mm", "0.05", "--format", "ply"][..], "b.ply"),
+        (&["--max-error-mm", "0.2", "--keep-largest", "2", "--format", "obj"][..], "c.obj"),
+    ] {
+        let whole = cli.run(&[&args[..], extra, &["-q", "-o", out, "--report", "w.json"]].concat());
+        assert_eq!(whole.code, 0, "{whole}");
+        let w = report(&cli, "w.json");
+        for limit in ["1", "1G"] {
+            let s_out = format!("s-{out}");
+            let run = cli.run(
+                &[
+                    &args[..],
+                    extra,
+                    &["--stream", "--max-memory", limit, "-q", "-o", &s_out, "--report", "s.json"],
+                ]
+                .concat(),
+            );
+            assert_eq!(run.code, 0, "{extra:?} {limit}: {run}");
+            let s = report(&cli, "s.json");
+            let what = format!("{extra:?} with --max-memory {limit}");
+            assert_eq!(s["input"]["streamed"]["mesh_streamed"], true, "{what}: {s}");
+            // The gate passed after every stage, as in memory, and the same stages ran.
+            let names = |r: &Value| -> Vec<Value> {
+                r["stages"].as_array().unwrap().iter().map(|s| s["name"].clone()).collect()
+            };
+            assert_eq!(names(&s), names(&w), "{what}");
+            for stage in s["stages"].as_array().unwrap() {
+                assert_eq!(stage["defects"].as_array().map_or(0, Vec::len), 0, "{what}: {stage}");
+            }
+            let m = &s["mesh"];
+            let checks = &m["checks"];
+            assert!(
+                checks["passed"] == true && checks["closed"] == true && checks["manifold"] == true,
+                "{what}: {m}"
+            );
+            assert_eq!(m["components"], w["mesh"]["components"], "{what}");
+            // The same parts of the same genus, decimated about as far as in memory.
+            let genus = |r: &Value| -> Vec<Value> {
+                let mut g: Vec<Value> = r["mesh"]["component_list"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|c| c["genus"].clone())
+                    .collect();
+                g.sort_by_key(|v| v.to_string());
+                g
+            };
+            assert_eq!(genus(&s), genus(&w), "{what}");
+            let (st, wt) = (m["triangles"].as_f64().unwrap(), w["mesh"]["triangles"].as_f64().unwrap());
+            assert!((st - wt).abs() < 0.2 * wt, "{what}: {st} triangles against {wt} in memory");
+            let stage = s["stages"].as_array().unwrap().iter().find(|s| s["name"] == "decimate").unwrap();
+            let budget = stage["max_error"].as_f64().unwrap();
+            assert!(stage["deviation_from_input"]["max"].as_f64().unwrap() <= budget * 1.000001, "{stage}");
+            // The file is what the report says, read back.
+            let bytes = std::fs::metadata(cli.path(&s_out)).unwrap().len();
+            assert_eq!(s["output"]["bytes"].as_u64(), Some(bytes), "{what}");
+        }
+    }
+}

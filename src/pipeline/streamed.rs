@@ -13,10 +13,12 @@
 //! Component selection (`--keep-largest`, `--min-volume`, `--drop-inner`) and smoothing
 //! are done here too, in passes over the mesh kept on disk beside the output
 //! (`write_prepared`), smoothing in bands of windows (`mesh::StreamedSmoothing`): the same
-//! verdicts, positions, file and report as in memory.
+//! verdicts, positions, file and report as in memory. So is decimation within an error
+//! budget alone (`mesh::StreamedDecimation`), in bands too: the guarantees of the whole
+//! mesh's, not its exact triangles.
 //!
-//! Not done here, so `run` holds the mesh for them: decimation (it needs the whole mesh),
-//! `center` (the offset needs the bounding box before the first vertex is written), vertex
+//! Not done here, so `run` holds the mesh for them: decimation to a ratio or a count (it
+//! needs the whole mesh), `center` (the offset needs the bounding box before the first vertex is written), vertex
 //! normals, and outputs that are not files (a stream cannot have binary STL's triangle
 //! count filled in afterwards, nor PLY's and OBJ's vertices put before triangles already
 //! written; the copy on disk needs a folder beside a regular file).
@@ -31,9 +33,11 @@ use super::{StageKind, StageRecord};
 use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally};
 use crate::mc33::Space;
 use crate::mesh::{
-    Chunk, StreamedCheck, StreamedComponents, StreamedMeasures, StreamedSelection, StreamedSmoothing,
+    Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
+    StreamedSelection, StreamedSmoothing,
 };
 use crate::volume::Geometry;
+use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 /// Whether the mesh of `planes` can go to `file` as it is made, with `settings`: no stage
@@ -68,13 +72,16 @@ fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
 /// component selection and smoothing at most: no decimation, no `center`, no vertex
 /// normals.
 fn goes_as_made(settings: &Settings) -> bool {
-    settings.prep.decimate.is_none() && !settings.center && !settings.normals
+    let budget_only =
+        |d: &super::Decimation| d.ratio.is_none() && d.target_triangles.is_none() && d.max_error_mm.is_some();
+    settings.prep.decimate.as_ref().is_none_or(budget_only) && !settings.center && !settings.normals
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for component selection
 /// or smoothing.
 fn needs_passes(settings: &Settings) -> bool {
-    settings.prep.select.is_active() || settings.prep.smooth.is_some()
+    let prep = &settings.prep;
+    prep.select.is_active() || prep.smooth.is_some() || prep.decimate.is_some()
 }
 
 /// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
@@ -302,14 +309,6 @@ enum Passed {
     Emptied(Summary),
 }
 
-/// The kept mesh's check and measures, when smoothing comes after the selection: the
-/// selection's gate and the smoothing's reference.
-struct Before {
-    check: Option<StreamedCheck>,
-    measures: StreamedMeasures,
-    counts: (usize, usize),
-}
-
 impl Passes<'_> {
     /// # Errors
     /// As `extract_streamed`; `Write` for the copy on disk; what `out` returns;
@@ -367,122 +366,354 @@ impl Passes<'_> {
                 kept.fold((0, 0), |(v, t), s| (v + s.component.vertices, t + s.component.triangles));
             selected = Some((list, keep, started.elapsed()));
         }
-        let mut smoothing = prep.smooth.map(|options| {
-            let streamed = extracted.streamed;
-            let layers = streamed.window_planes.saturating_sub(1);
+        let band = |bytes_per_vertex: u64| {
+            (io::memory_limit() / 4 / bytes_per_vertex).max(MIN_BAND_VERTICES) as usize
+        };
+        let smoothing = prep.smooth.map(|options| {
+            let layers = extracted.streamed.window_planes.saturating_sub(1);
             let gap = match settings.space() {
                 Space::Index => 1.0,
                 Space::Patient => planes.geometry().min_slice_gap_mm(),
             };
-            let band = (io::memory_limit() / 4 / BAND_BYTES_PER_VERTEX).max(MIN_BAND_VERTICES) as usize;
-            StreamedSmoothing::new(options, kept_counts, (layers, gap), band)
+            StreamedSmoothing::new(options, kept_counts, (layers, gap), band(SMOOTHING_BYTES_PER_VERTEX))
         });
-        observer.stage(if smoothing.is_some() { "smooth" } else { "write" });
+        let decimation = prep
+            .decimate
+            .and_then(|d| d.max_error_mm)
+            .map(|budget| StreamedDecimation::new(budget, kept_counts, band(DECIMATION_BYTES_PER_VERTEX)));
+        observer.stage(match (&smoothing, &decimation) {
+            (Some(_), _) => "smooth",
+            (None, Some(_)) => "decimate",
+            (None, None) => "write",
+        });
         let replaying = Instant::now();
-        // The check's count of components needs the sets.
-        let mut tallies = Tallies::new(Placement::new(settings.frame), self.check, true);
-        let mut before = Before {
-            check: (self.check && selected.is_some() && smoothing.is_some()).then(StreamedCheck::new),
-            measures: StreamedMeasures::new(),
+        let later = smoothing.is_some() || decimation.is_some();
+        let own_sets = settings.strict && self.components;
+        let selecting_too = selected.is_some();
+        let mut chain = Chain {
+            keep: selected.as_mut().map(|s| &mut s.1),
             counts: (0, 0),
+            reference: StreamedMeasures::new(),
+            kept: (selecting_too && later).then(|| StageTally::new(self.check, own_sets)),
+            smoothed: (smoothing.is_some() && decimation.is_some())
+                .then(|| StageTally::new(self.check, own_sets)),
+            before: VecDeque::new(),
+            smoothing,
+            decimation,
+            // The check's count of components needs the sets.
+            tallies: Tallies::new(Placement::new(settings.frame), self.check, true),
+            times: [Duration::ZERO; 2],
         };
-        let mut keep = selected.as_mut().map(|s| &mut s.1);
-        let mut pass = |chunk: Chunk<'_>| -> Result<(), Error> {
-            let chunk = match keep.as_mut() {
-                Some(keep) => keep.chunk(chunk),
-                None => chunk,
-            };
-            before.counts = (chunk.end() as usize, before.counts.1 + chunk.triangles.len());
-            let Some(smoothing) = smoothing.as_mut() else {
-                return tallies.take(chunk, out);
-            };
-            before.measures.add(chunk);
-            if let Some(check) = before.check.as_mut() {
-                check.add(chunk);
-            }
-            smoothing.add(chunk, &mut |c| tallies.take(c, out))
-        };
-        spill.replay(&mut pass).map_err(|e| e.named(&info.path))?;
-        let smoothed = match smoothing.take() {
-            Some(s) => Some(s.finish(&mut |c| tallies.take(c, out)).map_err(|e| e.named(&info.path))?),
-            None => None,
-        };
+        spill.replay(|chunk| chain.take(chunk, out)).map_err(|e| e.named(&info.path))?;
+        let (smoothed, decimated) = chain.finish(out).map_err(|e| e.named(&info.path))?;
         drop(spill);
         let replay_time = replaying.elapsed();
+        let Chain { counts, reference, kept: kept_tally, smoothed: smoothed_tally, tallies, times, .. } =
+            chain;
         let largest_window = tallies.largest_window;
         let extracted_triangles = summary.triangle_count;
-        let kept = (before.counts.1, before.counts.0);
+        let kept = (counts.1, counts.0);
         (summary.triangle_count, summary.vertex_count) = kept;
         known.mesh = Some(kept);
-        let smoothing_time = replay_time.saturating_sub(tallies.out_time + tallies.side_time);
-        let Some((stats, deviation)) = smoothed else {
-            let Some((list, _, selecting)) = selected else {
-                unreachable!("the passes run for a selection or smoothing")
-            };
-            let defects = tallies.finish(settings, &mut summary, self.components);
-            let kind = StageKind::Components(list);
-            let after = kind.describe();
+        let reference = reference.value();
+        let count = tallies.sets.as_ref().map_or(0, StreamedComponents::count);
+        // The gate after an intermediate stage, from what was gathered of its output; under
+        // `strict` a failed one ends the run there, as in memory, with that stage's mesh.
+        let record = |summary: &mut Summary,
+                      tally: Option<StageTally>,
+                      counts: (usize, usize),
+                      seconds: Duration,
+                      kind: StageKind|
+         -> Option<Vec<String>> {
+            let tally = tally?;
+            let findings = tally.check.map(|c| c.finish(count));
+            let measured = tally.measures.value();
+            let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, measured.1));
             let record = StageRecord {
-                seconds: selecting.as_secs_f64(),
-                triangles: (extracted_triangles, kept.0),
+                seconds: seconds.as_secs_f64(),
+                triangles: counts,
                 defects: defects.clone(),
                 kind,
             };
+            let after = record.kind.describe();
             observer.stage_done(&record);
             summary.prep.push(record);
-            return Ok(Passed::Done { summary, defects, after, largest_window });
-        };
-        let reference = before.measures.value();
-        if let Some((list, _, selecting)) = selected {
-            // The selection's gate, on the kept mesh before smoothing.
-            let count = tallies.sets.as_ref().map_or(0, StreamedComponents::count);
-            let findings = before.check.map(|c| c.finish(count));
-            let defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, reference.1));
-            let kind = StageKind::Components(list);
-            let after = kind.describe();
-            let record = StageRecord {
-                seconds: selecting.as_secs_f64(),
-                triangles: (extracted_triangles, kept.0),
-                defects: defects.clone(),
-                kind,
-            };
-            observer.stage_done(&record);
-            summary.prep.push(record);
+            (summary.area, summary.volume) = measured;
             if settings.strict && !defects.is_empty() {
-                // The run stops here, as in memory: the summary is the kept mesh's.
                 let closed_manifold = findings.as_ref().is_some_and(|f| f.is_closed() && f.is_manifold());
                 if self.components {
-                    summary.components =
-                        tallies.sets.take().map_or_else(Vec::new, |s| s.finish(closed_manifold));
+                    summary.components = tally.sets.map_or_else(Vec::new, |s| s.finish(closed_manifold));
                 }
-                (summary.area, summary.volume) = reference;
                 summary.findings = findings;
                 summary.defects = defects.clone();
-                return Ok(Passed::Done { summary, defects, after, largest_window });
+                return Some(defects);
             }
             if !defects.is_empty() {
                 log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
             }
+            None
+        };
+        let selection = selected.map(|(list, _, selecting)| (StageKind::Components(list), selecting));
+        let mut last = None;
+        if let Some((kind, selecting)) = selection {
+            if !later {
+                last = Some(((extracted_triangles, kept.0), selecting, kind));
+            } else if let Some(defects) =
+                record(&mut summary, kept_tally, (extracted_triangles, kept.0), selecting, kind)
+            {
+                let after = StageKind::Components(Vec::new()).describe();
+                return Ok(Passed::Done { summary, defects, after, largest_window });
+            }
+        }
+        if let (Some(options), Some((stats, deviation))) = (prep.smooth, smoothed) {
+            let smoothing_time = if decimated.is_some() {
+                times[0]
+            } else {
+                replay_time.saturating_sub(tallies.out_time + tallies.side_time)
+            };
+            // The accuracy needs the smoothed mesh's measures: from its tally, or the
+            // output's when it is the last stage.
+            let measured = smoothed_tally.as_ref().map(|t| t.measures.value());
+            let kind = |measured: (f64, f64)| StageKind::Smooth {
+                options,
+                stats,
+                accuracy: accuracy_of(measured, reference, deviation),
+            };
+            match measured {
+                Some(measured) => {
+                    if let Some(defects) =
+                        record(&mut summary, smoothed_tally, (kept.0, kept.0), smoothing_time, kind(measured))
+                    {
+                        let after = kind((0.0, 0.0)).describe();
+                        return Ok(Passed::Done { summary, defects, after, largest_window });
+                    }
+                }
+                None => {
+                    let measures = tallies.measures.value();
+                    last = Some(((kept.0, kept.0), smoothing_time, kind(measures)));
+                }
+            }
+        }
+        if let (Some(d), Some(done)) = (prep.decimate, decimated) {
+            let measured = tallies.measures.value();
+            let kind = StageKind::Decimate {
+                target_triangles: 0,
+                max_error_mm: d.max_error_mm,
+                stats: done.stats,
+                accuracy: accuracy_of(measured, reference, done.deviation),
+                from_input: done.from_input,
+            };
+            let seconds = if prep.smooth.is_some() {
+                times[1]
+            } else {
+                replay_time.saturating_sub(tallies.out_time + tallies.side_time)
+            };
+            (summary.vertex_count, summary.triangle_count) = done.counts;
+            known.mesh = Some((done.counts.1, done.counts.0));
+            last = Some(((kept.0, done.counts.1), seconds, kind));
+        }
+        let Some((triangles, seconds, kind)) = last else { unreachable!("the passes run for a stage") };
+        if let Some(sets) = tallies.sets.as_ref() {
+            debug_assert_eq!(sets.count(), count);
         }
         let defects = tallies.finish(settings, &mut summary, self.components);
-        let Some(options) = prep.smooth else { unreachable!("smoothed") };
-        let accuracy = accuracy_of((summary.area, summary.volume), reference, deviation);
-        let kind = StageKind::Smooth { options, stats, accuracy };
-        let after = kind.describe();
-        let record = StageRecord {
-            seconds: smoothing_time.as_secs_f64(),
-            triangles: (kept.0, kept.0),
-            defects: defects.clone(),
-            kind,
-        };
+        let record =
+            StageRecord { seconds: seconds.as_secs_f64(), triangles, defects: defects.clone(), kind };
+        let after = record.kind.describe();
         observer.stage_done(&record);
         summary.prep.push(record);
         Ok(Passed::Done { summary, defects, after, largest_window })
     }
 }
 
+/// A stage's output gathered as it passes, for the gate after it: its check, measures and
+/// (for a report of a run the gate may stop there) components.
+struct StageTally {
+    check: Option<StreamedCheck>,
+    measures: StreamedMeasures,
+    sets: Option<StreamedComponents>,
+}
+
+impl StageTally {
+    fn new(check: bool, sets: bool) -> StageTally {
+        StageTally {
+            check: check.then(StreamedCheck::new),
+            measures: StreamedMeasures::new(),
+            sets: sets.then(StreamedComponents::new),
+        }
+    }
+
+    fn add(&mut self, chunk: Chunk<'_>) {
+        self.measures.add(chunk);
+        if let Some(check) = self.check.as_mut() {
+            check.add(chunk);
+        }
+        if let Some(sets) = self.sets.as_mut() {
+            sets.add(chunk);
+        }
+    }
+}
+
+/// The stages after the selection that a chunk of the kept mesh goes through on its way
+/// to the output: smoothing (in bands), decimation (in bands), each stage's output tallied
+/// for its gate, the last one's into `tallies` beside the output.
+struct Chain<'k> {
+    keep: Option<&'k mut crate::mesh::Keep>,
+    /// The kept mesh's vertices and triangles so far.
+    counts: (usize, usize),
+    /// The kept mesh's measures: what smoothing and decimation are measured against.
+    reference: StreamedMeasures,
+    kept: Option<StageTally>,
+    smoothing: Option<StreamedSmoothing>,
+    smoothed: Option<StageTally>,
+    /// The kept positions of the chunks in the smoothing's band, for the decimation's
+    /// deviation from the surface before smoothing.
+    before: VecDeque<Vec<[f32; 3]>>,
+    decimation: Option<StreamedDecimation>,
+    tallies: Tallies,
+    /// Time in smoothing and in decimation, each but what it handed on took.
+    times: [Duration; 2],
+}
+
+/// A smoothed chunk on its way: tallied, then decimated or given to the output.
+fn smoothed(
+    smoothed: &mut Option<StageTally>,
+    before: &mut VecDeque<Vec<[f32; 3]>>,
+    decimation: &mut Option<StreamedDecimation>,
+    tallies: &mut Tallies,
+    time: &mut Duration,
+    out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+    chunk: Chunk<'_>,
+) -> Result<(), Error> {
+    if let Some(t) = smoothed.as_mut() {
+        t.add(chunk);
+    }
+    let Some(decimation) = decimation.as_mut() else {
+        return tallies.take(chunk, out);
+    };
+    let positions = before.pop_front();
+    debug_assert!(positions.as_ref().is_some_and(|p| p.len() == chunk.positions.len()));
+    let started = Instant::now();
+    let mut inner = Duration::ZERO;
+    let done = decimation.add(chunk, positions.as_deref(), &mut |c| {
+        let handing = Instant::now();
+        let r = tallies.take(c, out);
+        inner += handing.elapsed();
+        r
+    });
+    *time += started.elapsed().saturating_sub(inner);
+    done
+}
+
+impl Chain<'_> {
+    /// Takes a chunk of the mesh as extracted.
+    ///
+    /// # Errors
+    /// What the output returns; `StreamedSmoothing`.
+    fn take(
+        &mut self,
+        chunk: Chunk<'_>,
+        out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+    ) -> Result<(), Error> {
+        let Chain {
+            keep,
+            counts,
+            reference,
+            kept,
+            smoothing,
+            smoothed: tally,
+            before,
+            decimation,
+            tallies,
+            times,
+        } = self;
+        let chunk = match keep.as_mut() {
+            Some(keep) => keep.chunk(chunk),
+            None => chunk,
+        };
+        *counts = (chunk.end() as usize, counts.1 + chunk.triangles.len());
+        if smoothing.is_none() && decimation.is_none() {
+            return tallies.take(chunk, out);
+        }
+        reference.add(chunk);
+        if let Some(t) = kept.as_mut() {
+            t.add(chunk);
+        }
+        let [smoothing_time, decimation_time] = times;
+        match (smoothing.as_mut(), decimation.as_mut()) {
+            (Some(smoothing), _) => {
+                if decimation.is_some() {
+                    before.push_back(chunk.positions.to_vec());
+                }
+                let started = Instant::now();
+                let mut inner = Duration::ZERO;
+                let done = smoothing.add(chunk, &mut |c| {
+                    let handing = Instant::now();
+                    let r = smoothed(tally, before, decimation, tallies, decimation_time, out, c);
+                    inner += handing.elapsed();
+                    r
+                });
+                *smoothing_time += started.elapsed().saturating_sub(inner);
+                done
+            }
+            (None, Some(decimation)) => decimation.add(chunk, None, &mut |c| tallies.take(c, out)),
+            (None, None) => unreachable!("handled above"),
+        }
+    }
+
+    /// Hands on what the bands still hold: the smoothing's statistics and deviation, and
+    /// the decimation's outcome.
+    ///
+    /// # Errors
+    /// As `take`.
+    #[allow(clippy::type_complexity)]
+    fn finish(
+        &mut self,
+        out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
+    ) -> Result<(Option<(crate::mesh::SmoothStats, crate::mesh::Deviation)>, Option<DecimatedStream>), Error>
+    {
+        let Chain { smoothing, smoothed: tally, before, decimation, tallies, times, .. } = self;
+        let [smoothing_time, decimation_time] = times;
+        let smoothed_out = match smoothing.take() {
+            Some(s) => {
+                let started = Instant::now();
+                let mut inner = Duration::ZERO;
+                let done = s.finish(&mut |c| {
+                    let handing = Instant::now();
+                    let r = smoothed(tally, before, decimation, tallies, decimation_time, out, c);
+                    inner += handing.elapsed();
+                    r
+                })?;
+                *smoothing_time += started.elapsed().saturating_sub(inner);
+                Some(done)
+            }
+            None => None,
+        };
+        let decimated = match decimation.take() {
+            Some(d) => {
+                let started = Instant::now();
+                let mut inner = Duration::ZERO;
+                let done = d.finish(&mut |c| {
+                    let handing = Instant::now();
+                    let r = tallies.take(c, out);
+                    inner += handing.elapsed();
+                    r
+                })?;
+                *decimation_time += started.elapsed().saturating_sub(inner);
+                Some(done)
+            }
+            None => None,
+        };
+        Ok((smoothed_out, decimated))
+    }
+}
+
+/// Bytes a band of streamed decimation takes per vertex (`mesh/decimate_stream.rs`): the
+/// decimation's state, the input chunks and the grids of their surfaces.
+const DECIMATION_BYTES_PER_VERTEX: u64 = 400;
+
 /// Bytes a band of streamed smoothing takes per vertex (`mesh/smooth_stream.rs`).
-const BAND_BYTES_PER_VERTEX: u64 = 200;
+const SMOOTHING_BYTES_PER_VERTEX: u64 = 200;
 
 /// The fewest vertices a band of streamed smoothing is given.
 const MIN_BAND_VERTICES: u64 = 1 << 16;

@@ -132,8 +132,51 @@ pub fn decimate_with_progress(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> (Mesh, DecimateStats) {
     let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
+    let (state, locked_vertices) = State::new(mesh, budget);
+    let (state, stats) = run(state, locked_vertices, options, progress);
+    (state.into_mesh(), stats)
+}
+
+/// A decimated band of a mesh that is never whole (`decimate_stream.rs`).
+pub(crate) struct Band {
+    /// The result.
+    pub(crate) mesh: Mesh,
+    /// The index in the input of each vertex of the result.
+    pub(crate) ids: Vec<u32>,
+    /// Whether each vertex of the result was locked for a reason of its own (on a border or
+    /// non-manifold in the band), not because it was `fixed`.
+    pub(crate) locked: Vec<bool>,
+    pub(crate) stats: DecimateStats,
+}
+
+/// `decimate` of a band of a larger mesh: the vertices `fixed` never move either (those
+/// the caller has written, or that have neighbours outside the band).
+pub(crate) fn decimate_band(
+    mesh: &Mesh,
+    options: &DecimateOptions,
+    surface: Option<&SurfaceIndex>,
+    fixed: &[bool],
+) -> Band {
+    let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
     let (mut state, locked_vertices) = State::new(mesh, budget);
-    let n = mesh.positions.len();
+    let own = state.locked.clone();
+    for (locked, &f) in state.locked.iter_mut().zip(fixed) {
+        *locked |= f;
+    }
+    let (state, stats) = run(state, locked_vertices, options, &|_, _| {});
+    let (mesh, ids) = state.into_mesh_with_ids();
+    let locked = ids.iter().map(|&v| own[v as usize]).collect();
+    Band { mesh, ids, locked, stats }
+}
+
+/// The passes of a decimation from `state`.
+fn run<'a>(
+    mut state: State<'a>,
+    locked_vertices: usize,
+    options: &DecimateOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> (State<'a>, DecimateStats) {
+    let n = state.positions.len();
     let mut alive = state.triangles.len();
     let mut stats = DecimateStats {
         collapses: 0,
@@ -173,7 +216,7 @@ pub fn decimate_with_progress(
     if alive <= options.target_triangles {
         stats.stop = Stop::Target;
     }
-    (state.into_mesh(), stats)
+    (state, stats)
 }
 
 /// A pass's candidates, cheapest (bucket) first, and how many were held back as too

@@ -369,6 +369,11 @@ impl State<'_> {
     /// The live triangles (in order) and the vertices they use (in order), back in the
     /// input's frame.
     pub(super) fn into_mesh(self) -> Mesh {
+        self.into_mesh_with_ids().0
+    }
+
+    /// `into_mesh`, and the index in the input of each vertex of the result.
+    pub(super) fn into_mesh_with_ids(self) -> (Mesh, Vec<u32>) {
         let triangles: Vec<[u32; 3]> = self
             .triangles
             .iter()
@@ -376,7 +381,14 @@ impl State<'_> {
             .filter(|(_, &alive)| alive)
             .map(|(t, _)| *t)
             .collect();
-        Mesh::with_used_vertices(&self.positions, triangles)
+        let mut used = vec![false; self.positions.len()];
+        for t in &triangles {
+            for &v in t {
+                used[v as usize] = true;
+            }
+        }
+        let ids = (0..self.positions.len() as u32).filter(|&v| used[v as usize]).collect();
+        (Mesh::with_used_vertices(&self.positions, triangles), ids)
     }
 }
 

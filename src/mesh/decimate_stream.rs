@@ -1,0 +1,375 @@
+//! Decimation of a mesh that arrives in chunks (`Chunk`, in the order a streamed extraction
+//! makes them) and is never whole, within an error budget: a band of the mesh in memory,
+//! decimated as chunks arrive, its older part written out once decimated (after Isenburg,
+//! Lindstrom, Gumhold and Snoeyink, "Large mesh simplification using processing
+//! sequences", IEEE Visualization 2003).
+//!
+//! The band holds what is not written yet: the triangles, and their vertices, some of them
+//! written already. When it has grown by `band_vertices`, it is decimated by the same
+//! collapses as a whole mesh (`decimate.rs`: the link condition, the flip test, the error
+//! budget against the surface decimation started from), with two kinds of vertices locked
+//! besides the border and non-manifold ones: those already written, and those the next chunk
+//! shares (their triangles are not all here). Every collapse is therefore one the whole mesh
+//! could make: both endpoints have all their triangles in the band, so the surface stays
+//! closed, manifold and oriented and each component keeps its genus. Then all but the newest
+//! chunk's vertices are written, with the triangles they complete; a triangle that still
+//! reaches back to vertices written before the last cut is written too, with its vertices,
+//! so a chunk's vertices have all their triangles by the next chunk (what the streamed
+//! checker and writers rely on).
+//!
+//! A region is decimated until no collapse passes, with the chunk after it in the band;
+//! what is lost against the whole mesh is the collapses across a written cut that later
+//! collapses beyond it would have allowed, and the quadrics' memory of earlier collapses
+//! (each band starts them from its triangles). So the result is close to the whole mesh's,
+//! not equal to it. The budget's surface is the input chunks of the band and the one before
+//! it: a nearest triangle further away makes a collapse be refused, never accepted. Only an
+//! error budget decimates a streamed mesh; a target count or ratio needs the whole mesh.
+//!
+//! The deviation is sampled on every `stride`-th written vertex and triangle (`stride` from
+//! the input's counts, so at most `MAX_SAMPLES`), measured against the input chunks held (and
+//! against the surface before smoothing, when its positions are given with each chunk).
+
+use super::decimate::{decimate_band, DecimateOptions, DecimateStats, Stop};
+use super::distance::{Deviation, SurfaceIndex, MAX_SAMPLES};
+use super::{Chunk, Mesh};
+use std::collections::VecDeque;
+
+/// An input chunk, kept for the surface the budget and the deviation measure against.
+struct Input {
+    new_from: u32,
+    end: u32,
+    /// Its new vertices, as decimation gets them and before smoothing (when given).
+    positions: Vec<[f32; 3]>,
+    before: Option<Vec<[f32; 3]>>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// Distances of the deviation's samples: from the input, and from the surface before
+/// smoothing.
+#[derive(Default)]
+struct Samples {
+    from_input: Vec<f64>,
+    from_reference: Vec<f64>,
+}
+
+/// What a streamed decimation gives at the end.
+pub struct DecimatedStream {
+    /// What it did.
+    pub stats: DecimateStats,
+    /// The deviation of the result from the surface before smoothing (from the input when
+    /// no earlier positions were given).
+    pub deviation: Deviation,
+    /// The deviation from the input.
+    pub from_input: Deviation,
+    /// Vertices and triangles written.
+    pub counts: (usize, usize),
+}
+
+/// A streamed mesh being decimated (see the module comment).
+pub struct StreamedDecimation {
+    max_error: f64,
+    band_vertices: usize,
+    stride: u64,
+    inputs: VecDeque<Input>,
+    /// The band: each vertex's input id (ascending), position and output id
+    /// (`u32::MAX`: not written yet), and the triangles as band indices.
+    ids: Vec<u32>,
+    positions: Vec<[f32; 3]>,
+    out_ids: Vec<u32>,
+    triangles: Vec<[u32; 3]>,
+    /// Input ids below this are written.
+    done: u32,
+    /// Band vertices not written at which the band is decimated next.
+    due: usize,
+    /// Output: the positions from output id `tail_base` (the last chunk's first new vertex)
+    /// on, the ids and triangles given.
+    tail_base: u32,
+    tail: Vec<[f32; 3]>,
+    written_vertices: u32,
+    written_triangles: u64,
+    stats: DecimateStats,
+    samples: Samples,
+}
+
+impl StreamedDecimation {
+    /// Decimation within `max_error` (units of the positions) of a mesh of `counts`
+    /// (vertices, triangles), in bands of about `band_vertices` vertices.
+    pub fn new(max_error: f64, counts: (usize, usize), band_vertices: usize) -> StreamedDecimation {
+        let total = (counts.0 + counts.1) as u64;
+        StreamedDecimation {
+            max_error,
+            band_vertices: band_vertices.max(1),
+            stride: total.div_ceil(MAX_SAMPLES as u64).max(1),
+            inputs: VecDeque::new(),
+            ids: Vec::new(),
+            positions: Vec::new(),
+            out_ids: Vec::new(),
+            triangles: Vec::new(),
+            done: 0,
+            due: band_vertices.max(1),
+            tail_base: 0,
+            tail: Vec::new(),
+            written_vertices: 0,
+            written_triangles: 0,
+            stats: DecimateStats {
+                collapses: 0,
+                refused_topology: 0,
+                refused_flip: 0,
+                refused_error: 0,
+                locked_vertices: 0,
+                stop: Stop::NoCollapse,
+            },
+            samples: Samples::default(),
+        }
+    }
+
+    /// Takes `chunk` (with its vertices' positions before smoothing, `before`, laid out as
+    /// `chunk.positions`, when the deviation is to be measured from them), first writing to
+    /// `out` what the band before it has decimated.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    pub fn add<E>(
+        &mut self,
+        chunk: Chunk<'_>,
+        before: Option<&[[f32; 3]]>,
+        out: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let waiting = self.ids.iter().filter(|&&v| v >= self.done).count();
+        if waiting >= self.due {
+            self.band(Some(chunk.base), out)?;
+            let left = self.ids.iter().filter(|&&v| v >= self.done).count();
+            self.due = self.band_vertices.max(left * 3 / 2);
+        }
+        let fresh = chunk.new_positions();
+        let skip = (chunk.new_from - chunk.base) as usize;
+        self.inputs.push_back(Input {
+            new_from: chunk.new_from,
+            end: chunk.end(),
+            positions: fresh.to_vec(),
+            before: before.map(|b| b[skip..].to_vec()),
+            triangles: chunk.triangles.to_vec(),
+        });
+        let first_new = self.ids.len();
+        self.ids.extend(chunk.new_from..chunk.end());
+        self.positions.extend_from_slice(fresh);
+        self.out_ids.resize(self.ids.len(), u32::MAX);
+        // The shared vertices were locked in every band since they came: still here.
+        let ids = &self.ids[..first_new];
+        let index = |v: u32| -> u32 {
+            if v >= chunk.new_from {
+                (first_new + (v - chunk.new_from) as usize) as u32
+            } else {
+                ids.binary_search(&v).expect("a shared vertex stays in the band") as u32
+            }
+        };
+        self.triangles.extend(chunk.triangles.iter().map(|t| t.map(index)));
+        Ok(())
+    }
+
+    /// Decimates and writes the rest.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    pub fn finish<E>(
+        mut self,
+        out: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>,
+    ) -> Result<DecimatedStream, E> {
+        if !self.ids.is_empty() {
+            self.band(None, out)?;
+        }
+        let deviation = |d: &[f64]| {
+            if d.is_empty() {
+                return Deviation::default();
+            }
+            let max = d.iter().copied().fold(0.0, f64::max);
+            Deviation { mean: d.iter().sum::<f64>() / d.len() as f64, max, samples: d.len() }
+        };
+        let from_input = deviation(&self.samples.from_input);
+        let has_reference = self.inputs.iter().any(|i| i.before.is_some());
+        let reference = if has_reference { deviation(&self.samples.from_reference) } else { from_input };
+        Ok(DecimatedStream {
+            stats: self.stats,
+            deviation: reference,
+            from_input,
+            counts: (self.written_vertices as usize, self.written_triangles as usize),
+        })
+    }
+
+    /// The input chunks held as a mesh: their positions (before smoothing with `before`)
+    /// from the first one's new vertices on, and the triangles among those.
+    fn surface(&self, before: bool) -> Mesh {
+        let Some(first) = self.inputs.front() else {
+            return Mesh::default();
+        };
+        let lo = first.new_from;
+        let mut mesh = Mesh::default();
+        for input in &self.inputs {
+            let positions =
+                if before { input.before.as_ref().unwrap_or(&input.positions) } else { &input.positions };
+            mesh.positions.extend_from_slice(positions);
+            mesh.triangles.extend(
+                input.triangles.iter().filter(|t| t.iter().all(|&v| v >= lo)).map(|t| t.map(|v| v - lo)),
+            );
+        }
+        mesh
+    }
+
+    /// Decimates the band and writes what is final. `cut` is the first vertex the next
+    /// chunk shares (`None`: there is none).
+    fn band<E>(
+        &mut self,
+        cut: Option<u32>,
+        out: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let front = cut.unwrap_or(u32::MAX);
+        let fixed: Vec<bool> = self.ids.iter().map(|&v| v < self.done || v >= front).collect();
+        let input_index = SurfaceIndex::new(&self.surface(false));
+        let mesh = Mesh {
+            positions: std::mem::take(&mut self.positions),
+            triangles: std::mem::take(&mut self.triangles),
+        };
+        let options = DecimateOptions { target_triangles: 0, max_error: Some(self.max_error) };
+        let band = decimate_band(&mesh, &options, Some(&input_index), &fixed);
+        let s = &mut self.stats;
+        s.collapses += band.stats.collapses;
+        s.refused_topology += band.stats.refused_topology;
+        s.refused_flip += band.stats.refused_flip;
+        s.refused_error += band.stats.refused_error;
+        // The vertices the next chunk shares stay, used or not.
+        let n = band.ids.len();
+        let mut ids = Vec::with_capacity(n);
+        let mut positions = Vec::with_capacity(n);
+        let mut out_ids = Vec::with_capacity(n);
+        let mut locked = Vec::with_capacity(n);
+        let mut of_result = vec![0u32; n];
+        let mut next = 0;
+        for (v, &id) in self.ids.iter().enumerate() {
+            let used = band.ids.get(next) == Some(&(v as u32));
+            if used || id >= front {
+                if used {
+                    of_result[next] = ids.len() as u32;
+                }
+                ids.push(id);
+                positions.push(if used { band.mesh.positions[next] } else { mesh.positions[v] });
+                out_ids.push(self.out_ids[v]);
+                locked.push(used && band.locked[next]);
+            }
+            next += usize::from(used);
+        }
+        self.triangles = band.mesh.triangles.iter().map(|t| t.map(|k| of_result[k as usize])).collect();
+        (self.ids, self.positions, self.out_ids) = (ids, positions, out_ids);
+        // What to write: all but the newest chunk's vertices, and far enough that no
+        // triangle left reaches back before the last cut.
+        let safe = match cut {
+            None => u32::MAX,
+            Some(_) => self.inputs.back().map_or(self.done, |i| i.new_from),
+        };
+        let ids = &self.ids;
+        let reach = self
+            .triangles
+            .iter()
+            .filter(|t| t.iter().any(|&k| ids[k as usize] < self.done))
+            .map(|t| t.iter().map(|&k| ids[k as usize]).max().unwrap_or(0) + 1)
+            .max()
+            .unwrap_or(0);
+        // Never the vertices the next chunk shares: it refers to them.
+        let to = safe.max(reach).max(self.done).min(front);
+        self.write(to, &locked, &input_index, out)?;
+        self.drop_behind();
+        Ok(())
+    }
+
+    /// Writes the band's vertices below input id `to` not written yet, and the triangles
+    /// all of whose vertices are then written; drops what no triangle left needs.
+    fn write<E>(
+        &mut self,
+        to: u32,
+        locked: &[bool],
+        input: &SurfaceIndex,
+        out: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let new_from = self.written_vertices;
+        let first = self.ids.partition_point(|&v| v < self.done);
+        let last = self.ids.partition_point(|&v| v < to);
+        for (k, &own) in locked.iter().enumerate().take(last).skip(first) {
+            self.out_ids[k] = self.written_vertices;
+            self.written_vertices += 1;
+            self.tail.push(self.positions[k]);
+            self.stats.locked_vertices += usize::from(own);
+        }
+        let ids = &self.ids;
+        let (now, later): (Vec<[u32; 3]>, Vec<[u32; 3]>) =
+            self.triangles.iter().partition(|t| t.iter().all(|&k| ids[k as usize] < to));
+        let written: Vec<[u32; 3]> = now.iter().map(|t| t.map(|k| self.out_ids[k as usize])).collect();
+        // The last chunk's new vertices come again: the streamed checker judges them now.
+        let base = self.tail_base;
+        debug_assert!(written.iter().flatten().all(|&v| v >= base), "the last cut holds");
+        // The deviation's samples among what is written.
+        let stride = self.stride;
+        let points: Vec<[f64; 3]> = (new_from..self.written_vertices)
+            .filter(|&v| u64::from(v) % stride == 0)
+            .map(|v| self.tail[(v - self.tail_base) as usize].map(f64::from))
+            .chain(
+                written
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| (self.written_triangles + *i as u64) % stride == 0)
+                    .map(|(_, t)| {
+                        let [a, b, c] = t.map(|v| self.tail[(v - self.tail_base) as usize].map(f64::from));
+                        [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0)
+                    }),
+            )
+            .collect();
+        if !points.is_empty() {
+            use rayon::prelude::*;
+            self.samples.from_input.par_extend(points.par_iter().map(|&p| input.distance(p)));
+            if self.inputs.iter().any(|i| i.before.is_some()) {
+                let reference = SurfaceIndex::new(&self.surface(true));
+                self.samples.from_reference.par_extend(points.par_iter().map(|&p| reference.distance(p)));
+            }
+        }
+        let positions = &self.tail[(base - self.tail_base) as usize..];
+        out(Chunk { base, positions, new_from, triangles: &written })?;
+        self.written_triangles += written.len() as u64;
+        self.done = self.done.max(to);
+        self.triangles = later;
+        // Keep the vertices of the triangles left, and those not written.
+        let mut needed = vec![false; self.ids.len()];
+        for t in &self.triangles {
+            for &k in t {
+                needed[k as usize] = true;
+            }
+        }
+        let mut remap = vec![u32::MAX; self.ids.len()];
+        let mut n = 0;
+        for k in 0..self.ids.len() {
+            if needed[k] || self.ids[k] >= self.done {
+                remap[k] = n;
+                self.ids[n as usize] = self.ids[k];
+                self.positions[n as usize] = self.positions[k];
+                self.out_ids[n as usize] = self.out_ids[k];
+                n += 1;
+            }
+        }
+        self.ids.truncate(n as usize);
+        self.positions.truncate(n as usize);
+        self.out_ids.truncate(n as usize);
+        for t in &mut self.triangles {
+            *t = t.map(|k| remap[k as usize]);
+        }
+        // A later chunk refers to this one's new vertices at most.
+        debug_assert!(self.out_ids.iter().all(|&o| o == u32::MAX || o >= new_from), "the cut holds");
+        self.tail.drain(..(new_from - self.tail_base) as usize);
+        self.tail_base = new_from;
+        Ok(())
+    }
+
+    /// Drops the input chunks wholly before the band but one.
+    fn drop_behind(&mut self) {
+        let lowest = self.ids.first().copied().unwrap_or(u32::MAX);
+        while self.inputs.len() > 2 && self.inputs[1].end <= lowest {
+            self.inputs.pop_front();
+        }
+    }
+}
