@@ -1205,8 +1205,7 @@ fn a_mesh_decimated_band_by_band_keeps_its_topology_and_budget() {
         let reference = SurfaceIndex::new(&whole);
         let options = mcube::mesh::DecimateOptions { target_triangles: 0, max_error: Some(budget) };
         let (in_memory, _) = mcube::mesh::decimate(&whole, &options, Some(&reference));
-        let counts = (whole.positions.len(), whole.triangles.len());
-        let mut streamed = StreamedDecimation::new(budget, counts, band);
+        let mut streamed = StreamedDecimation::new(budget, band);
         let mut got = Mesh::default();
         let (mut check, mut sets) = (StreamedCheck::new(), StreamedComponents::new());
         let mut handed = 0;

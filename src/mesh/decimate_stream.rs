@@ -25,9 +25,10 @@
 //! it: a nearest triangle further away makes a collapse be refused, never accepted. Only an
 //! error budget decimates a streamed mesh; a target count or ratio needs the whole mesh.
 //!
-//! The deviation is sampled on every `stride`-th written vertex and triangle (`stride` from
-//! the input's counts, so at most `MAX_SAMPLES`), measured against the input chunks held (and
-//! against the surface before smoothing, when its positions are given with each chunk).
+//! The deviation is sampled on every `stride`-th written vertex and triangle centroid, the
+//! stride doubled (and the samples thinned to it) whenever they would be more than
+//! `MAX_SAMPLES`, measured against the input chunks held (and against the surface before
+//! smoothing, when its positions are given with each chunk).
 
 use super::decimate::{decimate_band, DecimateOptions, DecimateStats, Stop};
 use super::distance::{Deviation, SurfaceIndex, MAX_SAMPLES};
@@ -44,12 +45,22 @@ struct Input {
     triangles: Vec<[u32; 3]>,
 }
 
-/// Distances of the deviation's samples: from the input, and from the surface before
-/// smoothing.
-#[derive(Default)]
+/// The deviation's samples: each one's vertex or triangle number, and its distances from
+/// the input and from the surface before smoothing.
 struct Samples {
-    from_input: Vec<f64>,
-    from_reference: Vec<f64>,
+    stride: u64,
+    taken: Vec<(u64, f64, f64)>,
+}
+
+impl Samples {
+    /// Keeps within `MAX_SAMPLES`, doubling the stride as often as it takes.
+    fn thin(&mut self) {
+        while self.taken.len() > MAX_SAMPLES {
+            self.stride *= 2;
+            let stride = self.stride;
+            self.taken.retain(|s| s.0 % stride == 0);
+        }
+    }
 }
 
 /// What a streamed decimation gives at the end.
@@ -69,7 +80,6 @@ pub struct DecimatedStream {
 pub struct StreamedDecimation {
     max_error: f64,
     band_vertices: usize,
-    stride: u64,
     inputs: VecDeque<Input>,
     /// The band: each vertex's input id (ascending), position and output id
     /// (`u32::MAX`: not written yet), and the triangles as band indices.
@@ -92,14 +102,12 @@ pub struct StreamedDecimation {
 }
 
 impl StreamedDecimation {
-    /// Decimation within `max_error` (units of the positions) of a mesh of `counts`
-    /// (vertices, triangles), in bands of about `band_vertices` vertices.
-    pub fn new(max_error: f64, counts: (usize, usize), band_vertices: usize) -> StreamedDecimation {
-        let total = (counts.0 + counts.1) as u64;
+    /// Decimation within `max_error` (units of the positions), in bands of about
+    /// `band_vertices` vertices.
+    pub fn new(max_error: f64, band_vertices: usize) -> StreamedDecimation {
         StreamedDecimation {
             max_error,
             band_vertices: band_vertices.max(1),
-            stride: total.div_ceil(MAX_SAMPLES as u64).max(1),
             inputs: VecDeque::new(),
             ids: Vec::new(),
             positions: Vec::new(),
@@ -119,7 +127,7 @@ impl StreamedDecimation {
                 locked_vertices: 0,
                 stop: Stop::NoCollapse,
             },
-            samples: Samples::default(),
+            samples: Samples { stride: 1, taken: Vec::new() },
         }
     }
 
@@ -185,9 +193,14 @@ impl StreamedDecimation {
             let max = d.iter().copied().fold(0.0, f64::max);
             Deviation { mean: d.iter().sum::<f64>() / d.len() as f64, max, samples: d.len() }
         };
-        let from_input = deviation(&self.samples.from_input);
+        let taken = &self.samples.taken;
+        let from_input = deviation(&taken.iter().map(|s| s.1).collect::<Vec<_>>());
         let has_reference = self.inputs.iter().any(|i| i.before.is_some());
-        let reference = if has_reference { deviation(&self.samples.from_reference) } else { from_input };
+        let reference = if has_reference {
+            deviation(&taken.iter().map(|s| s.2).collect::<Vec<_>>())
+        } else {
+            from_input
+        };
         Ok(DecimatedStream {
             stats: self.stats,
             deviation: reference,
@@ -306,28 +319,28 @@ impl StreamedDecimation {
         let base = self.tail_base;
         debug_assert!(written.iter().flatten().all(|&v| v >= base), "the last cut holds");
         // The deviation's samples among what is written.
-        let stride = self.stride;
-        let points: Vec<[f64; 3]> = (new_from..self.written_vertices)
+        let stride = self.samples.stride;
+        let points: Vec<(u64, [f64; 3])> = (new_from..self.written_vertices)
             .filter(|&v| u64::from(v) % stride == 0)
-            .map(|v| self.tail[(v - self.tail_base) as usize].map(f64::from))
-            .chain(
-                written
-                    .iter()
-                    .enumerate()
-                    .filter(|(i, _)| (self.written_triangles + *i as u64) % stride == 0)
-                    .map(|(_, t)| {
-                        let [a, b, c] = t.map(|v| self.tail[(v - self.tail_base) as usize].map(f64::from));
-                        [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0)
-                    }),
-            )
+            .map(|v| (u64::from(v), self.tail[(v - self.tail_base) as usize].map(f64::from)))
+            .chain(written.iter().enumerate().filter_map(|(i, t)| {
+                let number = self.written_triangles + i as u64;
+                let [a, b, c] = t.map(|v| self.tail[(v - self.tail_base) as usize].map(f64::from));
+                (number % stride == 0).then(|| (number, [0, 1, 2].map(|k| (a[k] + b[k] + c[k]) / 3.0)))
+            }))
             .collect();
         if !points.is_empty() {
             use rayon::prelude::*;
-            self.samples.from_input.par_extend(points.par_iter().map(|&p| input.distance(p)));
-            if self.inputs.iter().any(|i| i.before.is_some()) {
-                let reference = SurfaceIndex::new(&self.surface(true));
-                self.samples.from_reference.par_extend(points.par_iter().map(|&p| reference.distance(p)));
-            }
+            let reference = self
+                .inputs
+                .iter()
+                .any(|i| i.before.is_some())
+                .then(|| SurfaceIndex::new(&self.surface(true)));
+            self.samples.taken.par_extend(points.par_iter().map(|&(number, p)| {
+                let from_input = input.distance(p);
+                (number, from_input, reference.as_ref().map_or(from_input, |r| r.distance(p)))
+            }));
+            self.samples.thin();
         }
         let positions = &self.tail[(base - self.tail_base) as usize..];
         out(Chunk { base, positions, new_from, triangles: &written })?;

@@ -380,7 +380,7 @@ impl Passes<'_> {
         let decimation = prep
             .decimate
             .and_then(|d| d.max_error_mm)
-            .map(|budget| StreamedDecimation::new(budget, kept_counts, band(DECIMATION_BYTES_PER_VERTEX)));
+            .map(|budget| StreamedDecimation::new(budget, band(DECIMATION_BYTES_PER_VERTEX)));
         observer.stage(match (&smoothing, &decimation) {
             (Some(_), _) => "smooth",
             (None, Some(_)) => "decimate",
