@@ -156,9 +156,12 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
         let reports = assert_streams_alike(&cli, &args, out, &limits);
         let windows: Vec<u64> =
             reports.iter().map(|r| r["input"]["streamed"]["window_planes"].as_u64().unwrap()).collect();
-        assert_eq!(windows, [2, 3, 7, 23], "{args:?}");
-        // Without print preparation or centring, the mesh goes to its file as it is made.
-        let as_made = !extra.iter().any(|a| ["--center", "--smooth", "--allow-empty"].contains(a));
+        // Streamed smoothing reads windows of 17 slices at most.
+        let whole = if extra.contains(&"--smooth") { 17 } else { 23 };
+        assert_eq!(windows, [2, 3, 7, whole], "{args:?}");
+        // Without centring, the mesh goes to its file as it is made (here the decimation's
+        // band holds the whole mesh, so it decimates as in memory).
+        let as_made = !extra.iter().any(|a| ["--center", "--allow-empty"].contains(a));
         for r in &reports {
             assert_eq!(r["input"]["streamed"]["mesh_streamed"], as_made, "{args:?}");
         }
@@ -790,6 +793,60 @@ impl mcube::pipeline::Observer for Windows {
     }
 }
 
+/// What an observer of a streamed run's passes over its mesh is told: the stage, then the
+/// triangles read back of the total.
+#[derive(Default)]
+struct Passes(std::sync::Mutex<Vec<(String, u64, u64)>>);
+
+impl mcube::pipeline::Observer for Passes {
+    fn stage(&self, name: &str) {
+        self.0.lock().unwrap().push((name.to_string(), 0, 0));
+    }
+    fn replayed(&self, done: u64, total: u64) {
+        let mut calls = self.0.lock().unwrap();
+        let stage = calls.last().map_or_else(String::new, |c| c.0.clone());
+        calls.push((stage, done, total));
+    }
+}
+
+/// Each pass over a streamed mesh's copy tells its observer how far it has read, window by
+/// window, up to every triangle extracted: the containers' pass (in `components`), and the
+/// last one (in the first stage after the selection).
+#[test]
+fn the_passes_over_a_streamed_mesh_tell_their_progress() {
+    use mcube::pipeline::{run, Job, Outcome, Output, Prep, Settings};
+    let cli = Cli::new();
+    let dims = [44, 36, 34];
+    write_raw_i16(&cli.path("n.raw"), &nested(dims).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let raw = mcube::io::RawOptions {
+        dims,
+        sample_type: mcube::io::SampleType::I16,
+        endian: mcube::io::Endian::Little,
+        spacing_mm: [0.5, 0.6, 0.7],
+        header_bytes: 0,
+    };
+    let select = mcube::mesh::SelectOptions { keep_largest: Some(2), min_volume: None, drop_inner: true };
+    let prep = Prep { select, smooth: Some(mcube::mesh::SmoothOptions::taubin(5, 0.1)), decimate: None };
+    let settings =
+        Settings { raw: Some(raw), iso: 0.0, stream: true, max_memory: Some(1), prep, ..Settings::default() };
+    let passes = Passes::default();
+    let job = Job::new(cli.path("n.raw"), Output::file(cli.path("n.stl")));
+    let Outcome::Mesh(outcome) = run(&settings, job, &passes).unwrap() else { panic!("one mesh") };
+    let extracted = outcome.summary.prep[0].triangles.0 as u64;
+    let calls = passes.0.into_inner().unwrap();
+    let read: Vec<&(String, u64, u64)> = calls.iter().filter(|c| c.2 > 0).collect();
+    assert!(read.iter().all(|c| c.2 == extracted), "{calls:?}");
+    for stage in ["components", "smooth"] {
+        let steps: Vec<u64> = read.iter().filter(|c| c.0 == stage).map(|c| c.1).collect();
+        assert!(steps.len() > 2, "{stage}: {calls:?}");
+        // (A window with no triangles leaves the count where it was.)
+        assert!(
+            steps.windows(2).all(|w| w[0] <= w[1]) && steps.last() == Some(&extracted),
+            "{stage}: {steps:?}"
+        );
+    }
+}
+
 /// A streamed run tells its observer, window by window, the bytes read of the volume and
 /// the triangles made so far (not known while the mesh is held whole), which the command
 /// shows with its progress bar. The windows are the default ones (a quarter of the memory
@@ -926,13 +983,16 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
         r["estimate"].as_array().unwrap().iter().filter(|e| e["exact"] == true).cloned().collect()
     };
     assert_eq!(exact(&e), exact(&s));
-    // With decimation the mesh is held whole, and is still estimated both ways; with
+    // With decimation the mesh is decimated in its passes, and still estimated both ways,
+    // read whole with the whole mesh's decimation (185 bytes per triangle extracted); with
     // normals from the field the volume is read whole, and only that is estimated.
     let prep = cli.run(&[&args[..], &["--estimate", "--decimate", "0.5", "--report", "p.json"]].concat());
     assert_eq!(prep.code, 0, "{prep}");
     let p = report(&cli, "p.json");
-    assert_eq!(p["input"]["streamed"]["mesh_streamed"], false, "{p}");
+    assert_eq!(p["input"]["streamed"]["mesh_streamed"], true, "{p}");
     assert!(p["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{p}");
+    let extracted = p["stages"][1]["triangles"].as_u64().unwrap();
+    assert!(p["estimated_peak_memory"]["in_memory_bytes"].as_u64().unwrap() > 185 * extracted, "{p}");
     let normals =
         cli.run(&[&args[..], &["--estimate", "--normals", "--format", "ply", "--report", "n.json"]].concat());
     assert_eq!(normals.code, 0, "{normals}");
@@ -1195,17 +1255,36 @@ fn smoothing_streams_in_bands_with_the_bytes_and_report_made_in_memory() {
 }
 
 #[test]
-fn a_mesh_decimated_band_by_band_keeps_its_topology_and_budget() {
-    use mcube::mesh::{Chunk, Mesh, StreamedCheck, StreamedComponents, StreamedDecimation, SurfaceIndex};
-    for (window, band, budget) in [(2, 300, 0.3), (3, 1, 0.2), (7, 600, 0.5), (30, 100, 0.3)] {
+fn a_mesh_decimated_band_by_band_keeps_its_topology_budget_and_target() {
+    use mcube::mesh::{
+        Chunk, Mesh, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedTarget, SurfaceIndex,
+    };
+    // (slices per window, band vertices, budget, fraction of the triangles to keep)
+    for (window, band, budget, ratio) in [
+        (2, 300, Some(0.3), None),
+        (3, 1, Some(0.2), None),
+        (7, 600, Some(0.5), None),
+        (30, 100, Some(0.3), None),
+        (2, 300, None, Some(0.3)),
+        (5, 50, None, Some(0.1)),
+        (3, 400, Some(0.2), Some(0.5)),
+        (30, 100, None, Some(0.2)),
+        // Windows large against the band: each band a window and the one before.
+        (8, 1, None, Some(0.2)),
+        (6, 1, Some(0.3), Some(0.3)),
+    ] {
         let (chunks, whole) = chunks_of_waves(window);
-        let what = format!("window {window}, band {band}, budget {budget}");
+        let what = format!("window {window}, band {band}, budget {budget:?}, ratio {ratio:?}");
         let input = mcube::mesh::check::validate(&whole);
         assert!(input.is_watertight(), "{what}: {input:?}");
         let reference = SurfaceIndex::new(&whole);
-        let options = mcube::mesh::DecimateOptions { target_triangles: 0, max_error: Some(budget) };
-        let (in_memory, _) = mcube::mesh::decimate(&whole, &options, Some(&reference));
-        let mut streamed = StreamedDecimation::new(budget, band);
+        let of = whole.triangles.len();
+        let target = ratio.map(|r| (of as f64 * r) as usize);
+        let options =
+            mcube::mesh::DecimateOptions { target_triangles: target.unwrap_or(0), max_error: budget };
+        let (in_memory, whole_stats) = mcube::mesh::decimate(&whole, &options, Some(&reference));
+        let goal = target.map(|triangles| StreamedTarget { triangles, of });
+        let mut streamed = StreamedDecimation::new(budget, goal, band);
         let mut got = Mesh::default();
         let (mut check, mut sets) = (StreamedCheck::new(), StreamedComponents::new());
         let mut handed = 0;
@@ -1243,16 +1322,33 @@ fn a_mesh_decimated_band_by_band_keeps_its_topology_and_budget() {
         assert_eq!(genus(&got), genus(&whole), "{what}");
         // Decimated about as far as the whole mesh, and within the budget.
         let (n, whole_n) = (got.triangles.len() as f64, in_memory.triangles.len() as f64);
-        assert!(n < 0.8 * whole.triangles.len() as f64, "{what}: {n} of {}", whole.triangles.len());
+        assert!(n < 0.8 * of as f64, "{what}: {n} of {of}");
         assert!((n - whole_n).abs() < 0.25 * whole_n, "{what}: {n} against {whole_n} in memory");
-        let far = got.positions.iter().map(|p| reference.distance(p.map(f64::from))).fold(0.0, f64::max);
-        assert!(far <= budget * (1.0 + 1e-6), "{what}: a vertex {far} from the input");
-        assert!(done.deviation.max <= budget * (1.0 + 1e-6) && done.deviation.samples > 0, "{what}");
+        if let Some(budget) = budget {
+            let far = got.positions.iter().map(|p| reference.distance(p.map(f64::from))).fold(0.0, f64::max);
+            assert!(far <= budget * (1.0 + 1e-6), "{what}: a vertex {far} from the input");
+            assert!(done.deviation.max <= budget * (1.0 + 1e-6), "{what}");
+        }
+        assert!(done.deviation.samples > 0, "{what}");
+        // As close to the input as the whole mesh's decimation, and of the same volume:
+        // no band decimates its part further than the whole would to make up for another.
+        let whole_deviation = mcube::mesh::deviation(&in_memory, &reference);
+        let volume = |m: &Mesh| mcube::mesh::area_and_volume(m).1;
+        let change = |m: &Mesh| (volume(m) / volume(&whole) - 1.0).abs();
+        // (The first version locked the whole window before the newest: 4.6 and 6.7 times
+        // the whole mesh's with windows of 8 slices.)
+        let (far, whole_far) = (done.deviation.max, whole_deviation.max);
+        assert!(far <= 2.5 * whole_far, "{what}: {far} from the input against {whole_far}");
+        let (lost, whole_lost) = (change(&got), change(&in_memory));
+        assert!(lost <= 1.5 * whole_lost + 0.01, "{what}: volume changed by {lost} against {whole_lost}");
+        // A target the whole mesh reaches is reached, to the triangle pair (each collapse
+        // takes two), and so reported.
+        if let Some(target) = target {
+            assert_eq!(whole_stats.stop, mcube::mesh::Stop::Target, "{what}");
+            assert!(got.triangles.len() <= target && got.triangles.len() + 2 > target, "{what}: {n}");
+            assert_eq!(done.stats.stop, mcube::mesh::Stop::Target, "{what}");
+        }
         assert!(handed > 1 || chunks.len() == 1, "{what}");
-        eprintln!(
-            "DBG {what}: {n} streamed, {whole_n} in memory, {} input, {handed} chunks",
-            whole.triangles.len()
-        );
     }
 }
 
@@ -1266,6 +1362,8 @@ fn print_preparation_streams_and_keeps_the_guarantees() {
         (&["--preset", "print"][..], "a.stl"),
         (&["--smooth", "10", "--max-error-mm", "0.05", "--format", "ply"][..], "b.ply"),
         (&["--max-error-mm", "0.2", "--keep-largest", "2", "--format", "obj"][..], "c.obj"),
+        (&["--smooth", "5", "--decimate", "0.3"][..], "d.stl"),
+        (&["--target-triangles", "2000", "--max-error-mm", "0.3", "--format", "ply"][..], "e.ply"),
     ] {
         let whole = cli.run(&[&args[..], extra, &["-q", "-o", out, "--report", "w.json"]].concat());
         assert_eq!(whole.code, 0, "{whole}");
@@ -1313,9 +1411,25 @@ fn print_preparation_streams_and_keeps_the_guarantees() {
             assert_eq!(genus(&s), genus(&w), "{what}");
             let (st, wt) = (m["triangles"].as_f64().unwrap(), w["mesh"]["triangles"].as_f64().unwrap());
             assert!((st - wt).abs() < 0.2 * wt, "{what}: {st} triangles against {wt} in memory");
-            let stage = s["stages"].as_array().unwrap().iter().find(|s| s["name"] == "decimate").unwrap();
-            let budget = stage["max_error"].as_f64().unwrap();
-            assert!(stage["deviation_from_input"]["max"].as_f64().unwrap() <= budget * 1.000001, "{stage}");
+            let stage = |r: &Value| -> Value {
+                r["stages"].as_array().unwrap().iter().find(|s| s["name"] == "decimate").unwrap().clone()
+            };
+            let (stage, whole_stage) = (stage(&s), stage(&w));
+            if let Some(budget) = stage["max_error"].as_f64() {
+                let far = stage["deviation_from_input"]["max"].as_f64().unwrap();
+                assert!(far <= budget * 1.000001, "{stage}");
+            }
+            // A target: the in-memory run's, reached as there.
+            assert_eq!(stage["target_triangles"], whole_stage["target_triangles"], "{what}");
+            assert_eq!(stage["stopped_by"], whole_stage["stopped_by"], "{what}: {stage}");
+            assert!(
+                whole_stage["stopped_by"] == "target" || !extra.contains(&"--decimate"),
+                "{what}: {whole_stage}"
+            );
+            if whole_stage["stopped_by"] == "target" {
+                let target = whole_stage["target_triangles"].as_f64().unwrap();
+                assert!(st <= target && st + 2.0 > target, "{what}: {st} triangles for {target}");
+            }
             // The file is what the report says, read back.
             let bytes = std::fs::metadata(cli.path(&s_out)).unwrap().len();
             assert_eq!(s["output"]["bytes"].as_u64(), Some(bytes), "{what}");

@@ -253,10 +253,10 @@ pub struct MeshArgs {
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
     /// larger than --max-memory is streamed without it. Every input but label maps (with
     /// --labels); not with --normals without print preparation. A mesh file without
-    /// --center, --normals or a decimation ratio or count is written, checked and measured
-    /// window by window too, so the mesh is never whole in memory either (component
-    /// selection, smoothing and decimation within --max-error-mm read it again from a
-    /// temporary file beside the output, and smooth and decimate it in bands of windows).
+    /// --center or --normals is written, checked and measured window by window too, so the
+    /// mesh is never whole in memory either (component selection, smoothing and decimation
+    /// read it again from a temporary file beside the output, and smooth and decimate it in
+    /// bands of windows).
     #[arg(long)]
     pub stream: bool,
 

@@ -115,6 +115,21 @@ impl Observer for Bar {
             bar.set_prefix(format!("{read} of {total} read{made}"));
         }
     }
+    fn replayed(&self, done: u64, total: u64) {
+        if let Some(bar) = &self.bar {
+            // A pass over a streamed mesh's copy counts triangles, whatever its stage (the
+            // prefix, reset by `stage`, says the style is set).
+            if bar.prefix().is_empty() {
+                let template = "{msg:8} [{bar:40}] {pos}/{len} triangles read back, {eta} left{prefix}";
+                if let Ok(style) = ProgressStyle::with_template(template) {
+                    bar.set_style(style.progress_chars("=> "));
+                }
+                bar.set_prefix(" ");
+            }
+            bar.set_length(total);
+            bar.set_position(done.min(total));
+        }
+    }
     fn stage_done(&self, record: &pipeline::StageRecord) {
         if self.quiet {
             return;

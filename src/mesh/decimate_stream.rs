@@ -1,15 +1,16 @@
 //! Decimation of a mesh that arrives in chunks (`Chunk`, in the order a streamed extraction
-//! makes them) and is never whole, within an error budget: a band of the mesh in memory,
-//! decimated as chunks arrive, its older part written out once decimated (after Isenburg,
-//! Lindstrom, Gumhold and Snoeyink, "Large mesh simplification using processing
-//! sequences", IEEE Visualization 2003).
+//! makes them) and is never whole, to a triangle count or within an error budget: a band of
+//! the mesh in memory, decimated as chunks arrive, its older part written out once
+//! decimated (after Isenburg, Lindstrom, Gumhold and Snoeyink, "Large mesh simplification
+//! using processing sequences", IEEE Visualization 2003).
 //!
 //! The band holds what is not written yet: the triangles, and their vertices, some of them
 //! written already. When it has grown by `band_vertices`, it is decimated by the same
 //! collapses as a whole mesh (`decimate.rs`: the link condition, the flip test, the error
 //! budget against the surface decimation started from), with two kinds of vertices locked
 //! besides the border and non-manifold ones: those already written, and those the next chunk
-//! shares (their triangles are not all here). Every collapse is therefore one the whole mesh
+//! shares (the vertices its triangles name from before it, not every vertex it could
+//! name: their triangles are not all here). Every collapse is therefore one the whole mesh
 //! could make: both endpoints have all their triangles in the band, so the surface stays
 //! closed, manifold and oriented and each component keeps its genus. Then all but the newest
 //! chunk's vertices are written, with the triangles they complete; a triangle that still
@@ -22,8 +23,15 @@
 //! collapses beyond it would have allowed, and the quadrics' memory of earlier collapses
 //! (each band starts them from its triangles). So the result is close to the whole mesh's,
 //! not equal to it. The budget's surface is the input chunks of the band and the one before
-//! it: a nearest triangle further away makes a collapse be refused, never accepted. Only an
-//! error budget decimates a streamed mesh; a target count or ratio needs the whole mesh.
+//! it: a nearest triangle further away makes a collapse be refused, never accepted.
+//!
+//! A target count is met in proportion: a band is decimated until what is written and
+//! held comes to the target's share of the input received so far (the target times the
+//! fraction of the input's triangles the band has reached), so a band that could not reach
+//! its share leaves the rest to the bands after it, and the last band aims at the target
+//! itself. Where the whole mesh would take its cheapest collapses anywhere on the surface, a
+//! band takes its own share: a mesh whose detail is uneven along the slices is decimated
+//! more evenly than the whole mesh would be.
 //!
 //! The deviation is sampled on every `stride`-th written vertex and triangle centroid, the
 //! stride doubled (and the samples thinned to it) whenever they would be more than
@@ -76,9 +84,21 @@ pub struct DecimatedStream {
     pub counts: (usize, usize),
 }
 
+/// A triangle count for a streamed decimation: `triangles` of the `of` the input has.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StreamedTarget {
+    /// The count to reach.
+    pub triangles: usize,
+    /// The input's triangle count.
+    pub of: usize,
+}
+
 /// A streamed mesh being decimated (see the module comment).
 pub struct StreamedDecimation {
-    max_error: f64,
+    max_error: Option<f64>,
+    target: Option<StreamedTarget>,
+    /// Input triangles received.
+    received: u64,
     band_vertices: usize,
     inputs: VecDeque<Input>,
     /// The band: each vertex's input id (ascending), position and output id
@@ -102,11 +122,17 @@ pub struct StreamedDecimation {
 }
 
 impl StreamedDecimation {
-    /// Decimation within `max_error` (units of the positions), in bands of about
-    /// `band_vertices` vertices.
-    pub fn new(max_error: f64, band_vertices: usize) -> StreamedDecimation {
+    /// Decimation to `target` and within `max_error` (units of the positions), as far as
+    /// the checks allow when neither is given, in bands of about `band_vertices` vertices.
+    pub fn new(
+        max_error: Option<f64>,
+        target: Option<StreamedTarget>,
+        band_vertices: usize,
+    ) -> StreamedDecimation {
         StreamedDecimation {
             max_error,
+            target,
+            received: 0,
             band_vertices: band_vertices.max(1),
             inputs: VecDeque::new(),
             ids: Vec::new(),
@@ -145,7 +171,7 @@ impl StreamedDecimation {
     ) -> Result<(), E> {
         let waiting = self.ids.iter().filter(|&&v| v >= self.done).count();
         if waiting >= self.due {
-            self.band(Some(chunk.base), out)?;
+            self.band(Some(chunk), out)?;
             let left = self.ids.iter().filter(|&&v| v >= self.done).count();
             self.due = self.band_vertices.max(left * 3 / 2);
         }
@@ -158,6 +184,7 @@ impl StreamedDecimation {
             before: before.map(|b| b[skip..].to_vec()),
             triangles: chunk.triangles.to_vec(),
         });
+        self.received += chunk.triangles.len() as u64;
         let first_new = self.ids.len();
         self.ids.extend(chunk.new_from..chunk.end());
         self.positions.extend_from_slice(fresh);
@@ -185,6 +212,9 @@ impl StreamedDecimation {
     ) -> Result<DecimatedStream, E> {
         if !self.ids.is_empty() {
             self.band(None, out)?;
+        }
+        if self.target.is_some_and(|t| self.written_triangles <= t.triangles as u64) {
+            self.stats.stop = Stop::Target;
         }
         let deviation = |d: &[f64]| {
             if d.is_empty() {
@@ -228,21 +258,29 @@ impl StreamedDecimation {
         mesh
     }
 
-    /// Decimates the band and writes what is final. `cut` is the first vertex the next
-    /// chunk shares (`None`: there is none).
+    /// Decimates the band and writes what is final. `next` is the chunk that comes next
+    /// (`None`: there is none).
     fn band<E>(
         &mut self,
-        cut: Option<u32>,
+        next: Option<Chunk<'_>>,
         out: &mut dyn FnMut(Chunk<'_>) -> Result<(), E>,
     ) -> Result<(), E> {
-        let front = cut.unwrap_or(u32::MAX);
-        let fixed: Vec<bool> = self.ids.iter().map(|&v| v < self.done || v >= front).collect();
+        // The vertices the next chunk shares: its triangles' vertices from before it.
+        let mut shared: Vec<u32> = next
+            .map(|c| c.triangles.iter().flatten().copied().filter(|&v| v < c.new_from).collect())
+            .unwrap_or_default();
+        shared.sort_unstable();
+        shared.dedup();
+        let is_shared = |v: u32| shared.binary_search(&v).is_ok();
+        let front = next.map_or(u32::MAX, |c| c.base);
+        let fixed: Vec<bool> = self.ids.iter().map(|&v| v < self.done || is_shared(v)).collect();
         let input_index = SurfaceIndex::new(&self.surface(false));
         let mesh = Mesh {
             positions: std::mem::take(&mut self.positions),
             triangles: std::mem::take(&mut self.triangles),
         };
-        let options = DecimateOptions { target_triangles: 0, max_error: Some(self.max_error) };
+        let options =
+            DecimateOptions { target_triangles: self.band_target(next.is_none()), max_error: self.max_error };
         let band = decimate_band(&mesh, &options, Some(&input_index), &fixed);
         let s = &mut self.stats;
         s.collapses += band.stats.collapses;
@@ -256,25 +294,25 @@ impl StreamedDecimation {
         let mut out_ids = Vec::with_capacity(n);
         let mut locked = Vec::with_capacity(n);
         let mut of_result = vec![0u32; n];
-        let mut next = 0;
+        let mut kept = 0;
         for (v, &id) in self.ids.iter().enumerate() {
-            let used = band.ids.get(next) == Some(&(v as u32));
-            if used || id >= front {
+            let used = band.ids.get(kept) == Some(&(v as u32));
+            if used || is_shared(id) {
                 if used {
-                    of_result[next] = ids.len() as u32;
+                    of_result[kept] = ids.len() as u32;
                 }
                 ids.push(id);
-                positions.push(if used { band.mesh.positions[next] } else { mesh.positions[v] });
+                positions.push(if used { band.mesh.positions[kept] } else { mesh.positions[v] });
                 out_ids.push(self.out_ids[v]);
-                locked.push(used && band.locked[next]);
+                locked.push(used && band.locked[kept]);
             }
-            next += usize::from(used);
+            kept += usize::from(used);
         }
         self.triangles = band.mesh.triangles.iter().map(|t| t.map(|k| of_result[k as usize])).collect();
         (self.ids, self.positions, self.out_ids) = (ids, positions, out_ids);
         // What to write: all but the newest chunk's vertices, and far enough that no
         // triangle left reaches back before the last cut.
-        let safe = match cut {
+        let safe = match next {
             None => u32::MAX,
             Some(_) => self.inputs.back().map_or(self.done, |i| i.new_from),
         };
@@ -291,6 +329,22 @@ impl StreamedDecimation {
         self.write(to, &locked, &input_index, out)?;
         self.drop_behind();
         Ok(())
+    }
+
+    /// The triangle count the band is decimated to (0: no target): the target's share of
+    /// the input received, less what is written (the whole target for the `last` band), at
+    /// least one.
+    fn band_target(&self, last: bool) -> usize {
+        let Some(target) = self.target else {
+            return 0;
+        };
+        let share = if last {
+            target.triangles as u64
+        } else {
+            let of = (target.of as u64).max(self.received).max(1);
+            (u128::from(target.triangles as u64) * u128::from(self.received)).div_ceil(u128::from(of)) as u64
+        };
+        share.saturating_sub(self.written_triangles).max(1) as usize
     }
 
     /// Writes the band's vertices below input id `to` not written yet, and the triangles

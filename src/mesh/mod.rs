@@ -27,7 +27,7 @@ pub use adjacency::Adjacency;
 pub use check_stream::StreamedCheck;
 pub use components::{components, label_components, Component, Labels, Streamed as StreamedComponents};
 pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
-pub use decimate_stream::{DecimatedStream, StreamedDecimation};
+pub use decimate_stream::{DecimatedStream, StreamedDecimation, StreamedTarget};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::area_weighted_normals;

@@ -59,6 +59,9 @@ pub trait Observer: Sync {
     /// (each slice counted once), and the triangles made so far when the mesh is handed
     /// out window by window (`None` when it is held whole).
     fn streamed(&self, _read: u64, _total: u64, _triangles: Option<u64>) {}
+    /// A pass over the copy of a streamed mesh (component selection's, smoothing's and
+    /// decimation's, in the stage running) has read `done` of its `total` triangles.
+    fn replayed(&self, _done: u64, _total: u64) {}
 }
 
 /// An observer that ignores everything.

@@ -20,7 +20,11 @@
 //!   15 to 28 bytes there) and the writer's buffer;
 //! - where the system does not say its peak, the extraction too: two windows of samples
 //!   and 76 bytes per triangle of the largest window (the sweep and the window's mesh:
-//!   fitted to the streamed runs at 1024^3 and 2048^3 there).
+//!   fitted to the streamed runs at 1024^3 and 2048^3 there);
+//! - the print preparation of a whole mesh, when the estimate prepared it in windows: per
+//!   triangle extracted, 105 bytes for smoothing, 185 for decimation, 220 for both (the
+//!   adjacency, the quadrics and candidates, the surface indexes; measured on the 512^3
+//!   trabecular volume: 104, 170 to 184 and 220, and 200 for both at 1024^3).
 //!
 //! The measured figures are the process's: they hold for a process that runs one job (the
 //! command), not for jobs that share a process. Not modelled: the allocator's retained
@@ -40,6 +44,29 @@ const WINDOW_CHECK_PER_TRIANGLE: u64 = 16;
 /// The sweep's and the window mesh's bytes per triangle of a window, where the peak
 /// cannot be measured.
 const WINDOW_PER_TRIANGLE: u64 = 76;
+
+/// Bytes per extracted triangle of whole-mesh smoothing, decimation, and both.
+const SMOOTH_PER_TRIANGLE: u64 = 105;
+const DECIMATE_PER_TRIANGLE: u64 = 185;
+const PREPARE_PER_TRIANGLE: u64 = 220;
+
+/// The modelled peak of print preparation on a whole mesh of `triangles` (extracted)
+/// above `base` (`None` when the process's memory before any work is not known), with
+/// smoothing and decimation as given; selection alone takes no more than the extraction.
+pub(crate) fn whole_preparation_peak(
+    base: Option<u64>,
+    triangles: usize,
+    smooth: bool,
+    decimate: bool,
+) -> u64 {
+    let per_triangle = match (smooth, decimate) {
+        (true, true) => PREPARE_PER_TRIANGLE,
+        (true, false) => SMOOTH_PER_TRIANGLE,
+        (false, true) => DECIMATE_PER_TRIANGLE,
+        (false, false) => 0,
+    };
+    base.unwrap_or(BASE) + per_triangle * triangles as u64
+}
 
 /// The peak resident memory a run would take.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -85,6 +112,9 @@ pub(crate) struct Measured {
     /// The resident peak over the print preparation (`None`: none ran, or it could not be
     /// told apart).
     pub preparation: Option<u64>,
+    /// The modelled peak of the print preparation on the whole mesh, where the estimate
+    /// prepared it in windows (`whole_preparation_peak`; 0: none).
+    pub whole_preparation: u64,
     /// How the estimate read the volume: whole (`None`), or in windows.
     pub windows: Option<Windows>,
     /// Whether the run streams.
@@ -125,7 +155,8 @@ impl PeakEstimate {
                 let union_find = if w.union_find_measured { 0 } else { 4 * ev as u64 };
                 let check = if w.check_measured { 0 } else { WINDOW_CHECK_PER_TRIANGLE * window };
                 let consumer = union_find + check + io::WRITE_BUFFER_BYTES as u64;
-                (whole.max(after), Some(m.extraction.unwrap_or(modelled) + consumer))
+                let in_memory = whole.max(after).max(m.whole_preparation);
+                (in_memory, Some(m.extraction.unwrap_or(modelled) + consumer))
             }
         };
         PeakEstimate { in_memory, streamed, run_streams: m.run_streams }
@@ -145,6 +176,7 @@ mod tests {
             prepared: (71_000_000, 142_000_000),
             extraction: Some(800 << 20),
             preparation: None,
+            whole_preparation: 0,
             windows: Some(Windows {
                 window_bytes: 256 << 20,
                 mesh_streamed: true,
@@ -170,6 +202,7 @@ mod tests {
             prepared: (1_000_000, 2_000_000),
             extraction: Some(300 << 20),
             preparation: Some(1 << 30),
+            whole_preparation: 0,
             windows: Some(Windows {
                 window_bytes: 64 << 20,
                 mesh_streamed: false,
@@ -181,6 +214,39 @@ mod tests {
         };
         let p = PeakEstimate::from_run(&m);
         assert_eq!((p.in_memory, p.streamed), (1 << 30, Some(1 << 30)));
+    }
+
+    #[test]
+    fn a_preparation_done_in_windows_is_modelled_for_the_whole_mesh() {
+        let windows = Windows {
+            window_bytes: 256 << 20,
+            mesh_streamed: true,
+            largest_window_triangles: 500_000,
+            union_find_measured: true,
+            check_measured: true,
+        };
+        let whole_preparation = whole_preparation_peak(Some(10 << 20), 35_000_000, true, true);
+        assert_eq!(whole_preparation, (10 << 20) + 220 * 35_000_000);
+        let m = Measured {
+            base: Some(10 << 20),
+            samples: 2 << 30,
+            extracted: (17_500_000, 35_000_000),
+            prepared: (20_000, 40_000),
+            extraction: Some(1800 << 20),
+            whole_preparation,
+            windows: Some(windows),
+            run_streams: true,
+            ..Measured::default()
+        };
+        let p = PeakEstimate::from_run(&m);
+        // Read whole, the preparation (7.7 GB) outweighs the extraction (2.5 GB).
+        assert_eq!(p.in_memory, whole_preparation);
+        assert_eq!(p.streamed, Some((1800 << 20) + io::WRITE_BUFFER_BYTES as u64));
+        // Smoothing alone, or selection alone, take less.
+        assert!(
+            whole_preparation_peak(None, 1000, true, false) < whole_preparation_peak(None, 1000, false, true)
+        );
+        assert_eq!(whole_preparation_peak(None, 1000, false, false), 64 << 20);
     }
 
     #[test]

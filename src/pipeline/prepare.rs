@@ -138,12 +138,7 @@ pub fn prepare(
         observer.stage("decimate");
         let started = Instant::now();
         let before = mesh.triangle_count();
-        let by_ratio = d.ratio.map(|r| (before as f64 * r).floor() as usize);
-        let target_triangles = match (by_ratio, d.target_triangles) {
-            (Some(a), Some(b)) => a.max(b),
-            (Some(a), None) | (None, Some(a)) => a,
-            (None, None) => 0,
-        };
+        let target_triangles = target_triangles(d, before);
         // The error budget is measured against the decimation's input: its index is needed
         // during the decimation only with a budget (and after smoothing: without it the
         // input is the reference). Without a budget it is built after the decimation, when
@@ -172,4 +167,15 @@ pub fn prepare(
         record(summary, mesh, measured, started, before, kind)?;
     }
     Ok(())
+}
+
+/// The triangle count decimation `d` of a mesh of `before` triangles stops at (0: none):
+/// the ratio's count or the target, the larger with both.
+pub(super) fn target_triangles(d: &super::Decimation, before: usize) -> usize {
+    let by_ratio = d.ratio.map(|r| (before as f64 * r).floor() as usize);
+    match (by_ratio, d.target_triangles) {
+        (Some(a), Some(b)) => a.max(b),
+        (Some(a), None) | (None, Some(a)) => a,
+        (None, None) => 0,
+    }
 }

@@ -335,6 +335,9 @@ impl Observer for Tracker<'_> {
     fn streamed(&self, read: u64, total: u64, triangles: Option<u64>) {
         self.inner.streamed(read, total, triangles);
     }
+    fn replayed(&self, done: u64, total: u64) {
+        self.inner.replayed(done, total);
+    }
 }
 
 /// Counts what the stream has taken, below its buffer (what reached the reader).

@@ -13,15 +13,15 @@
 //! Component selection (`--keep-largest`, `--min-volume`, `--drop-inner`) and smoothing
 //! are done here too, in passes over the mesh kept on disk beside the output
 //! (`write_prepared`), smoothing in bands of windows (`mesh::StreamedSmoothing`): the same
-//! verdicts, positions, file and report as in memory. So is decimation within an error
-//! budget alone (`mesh::StreamedDecimation`), in bands too: the guarantees of the whole
-//! mesh's, not its exact triangles.
+//! verdicts, positions, file and report as in memory. So is decimation
+//! (`mesh::StreamedDecimation`), in bands too, a ratio or count met in proportion band by
+//! band: the guarantees of the whole mesh's, not its exact triangles.
 //!
-//! Not done here, so `run` holds the mesh for them: decimation to a ratio or a count (it
-//! needs the whole mesh), `center` (the offset needs the bounding box before the first vertex is written), vertex
-//! normals, and outputs that are not files (a stream cannot have binary STL's triangle
-//! count filled in afterwards, nor PLY's and OBJ's vertices put before triangles already
-//! written; the copy on disk needs a folder beside a regular file).
+//! Not done here, so `run` holds the mesh for them: `center` (the offset needs the
+//! bounding box before the first vertex is written), vertex normals, and outputs that are
+//! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
+//! PLY's and OBJ's vertices put before triangles already written; the copy on disk needs a
+//! folder beside a regular file).
 
 use super::peak::{Measured, Windows};
 use super::prepare::{accuracy_of, gate};
@@ -34,7 +34,7 @@ use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSour
 use crate::mc33::Space;
 use crate::mesh::{
     Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
-    StreamedSelection, StreamedSmoothing,
+    StreamedSelection, StreamedSmoothing, StreamedTarget,
 };
 use crate::volume::Geometry;
 use std::collections::VecDeque;
@@ -61,32 +61,28 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
     geometry.min_slice_gap_mm() > 8.0 * ulp
 }
 
-/// `fits` without the geometry: of print preparation only component selection and
-/// smoothing, which keep the mesh on disk beside a regular file (`write_prepared`).
+/// `fits` without the geometry: print preparation keeps the mesh on disk beside a regular
+/// file (`write_prepared`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !needs_passes(settings) || !file.is_special();
     goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, file)
 }
 
-/// Whether the mesh of `settings` can go out as it is made, print preparation being
-/// component selection and smoothing at most: no decimation, no `center`, no vertex
-/// normals.
+/// Whether the mesh of `settings` can go out as it is made (every print preparation
+/// stage streams): no `center`, no vertex normals.
 fn goes_as_made(settings: &Settings) -> bool {
-    let budget_only =
-        |d: &super::Decimation| d.ratio.is_none() && d.target_triangles.is_none() && d.max_error_mm.is_some();
-    settings.prep.decimate.as_ref().is_none_or(budget_only) && !settings.center && !settings.normals
+    !settings.center && !settings.normals
 }
 
-/// Whether the mesh is read again from a copy on disk (`Passes`): for component selection
-/// or smoothing.
+/// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
 fn needs_passes(settings: &Settings) -> bool {
     let prep = &settings.prep;
     prep.select.is_active() || prep.smooth.is_some() || prep.decimate.is_some()
 }
 
 /// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
-/// `goes_as_made`, and a scratch folder for the copy of the mesh that selection and
-/// smoothing read again.
+/// `goes_as_made`, and a scratch folder for the copy of the mesh that print preparation
+/// reads again.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
     goes_as_made(settings) && (!needs_passes(settings) || settings.scratch_folder.is_some())
 }
@@ -244,10 +240,10 @@ pub(super) fn write(
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
 }
 
-/// `write` with component selection (`--keep-largest`, `--min-volume`, `--drop-inner`)
-/// or smoothing, and no other print preparation (`Passes`). The file, the report and a
-/// refusal are those of the in-memory run: the stage records, and under `strict` a mesh
-/// the gate refuses after a stage is not kept.
+/// `write` with print preparation: component selection (`--keep-largest`, `--min-volume`,
+/// `--drop-inner`), smoothing, decimation (`Passes`). The file and the report are those of
+/// the in-memory run but for decimation's triangles (the stage records, and under `strict`
+/// a mesh the gate refuses after a stage is not kept).
 ///
 /// # Errors
 /// As `write`; `Write` when the mesh's temporary copy cannot be written or read back;
@@ -288,11 +284,12 @@ fn write_prepared(
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
 }
 
-/// Component selection and smoothing of a streamed mesh in passes over its copy on disk
-/// beside `beside` (`io::MeshSpill`; `mesh/select_stream.rs` and `mesh/smooth_stream.rs`
-/// say what each pass does): the extraction gathers the components, a second pass tests
-/// the candidate containers when there are any, and the last one gives the kept mesh's
-/// chunks, smoothed in bands, to the output, checked (with `check`) and measured beside it.
+/// Print preparation of a streamed mesh in passes over its copy on disk beside `beside`
+/// (`io::MeshSpill`; `mesh/select_stream.rs`, `mesh/smooth_stream.rs` and
+/// `mesh/decimate_stream.rs` say what each does): the extraction gathers the components, a
+/// second pass tests the candidate containers when there are any, and the last one gives
+/// the kept mesh's chunks, smoothed and decimated in bands, to the output, checked (with
+/// `check`) and measured beside it.
 struct Passes<'a> {
     beside: &'a std::path::Path,
     check: bool,
@@ -344,6 +341,7 @@ impl Passes<'_> {
         }
         known.value_range = Some(summary.value_range);
         known.mesh = Some((summary.triangle_count, summary.vertex_count));
+        let extracted_triangles = summary.triangle_count;
         let mut selected = None;
         let mut kept_counts = (summary.vertex_count, summary.triangle_count);
         if let Some(selection) = selection {
@@ -352,7 +350,9 @@ impl Passes<'_> {
             let gathered = selection.finish();
             let hits = if gathered.needs_containers() {
                 let mut containers = gathered.containers();
+                let mut read = Replayed::new(observer, extracted_triangles);
                 spill.replay(|chunk| -> Result<(), Error> {
+                    read.add(chunk);
                     containers.add(chunk);
                     Ok(())
                 })?;
@@ -366,8 +366,11 @@ impl Passes<'_> {
                 kept.fold((0, 0), |(v, t), s| (v + s.component.vertices, t + s.component.triangles));
             selected = Some((list, keep, started.elapsed()));
         }
+        // Each band a sixth of the memory limit: beside them the windows, the selection's
+        // labels, the output's union-find and the checkers (3.2 GiB at 2048^3 with
+        // `--preset print` and a 2 GiB limit with a quarter each; docs/benchmarks.md).
         let band = |bytes_per_vertex: u64| {
-            (io::memory_limit() / 4 / bytes_per_vertex).max(MIN_BAND_VERTICES) as usize
+            (io::memory_limit() / BAND_SHARE / bytes_per_vertex).max(MIN_BAND_VERTICES) as usize
         };
         let smoothing = prep.smooth.map(|options| {
             let layers = extracted.streamed.window_planes.saturating_sub(1);
@@ -377,10 +380,11 @@ impl Passes<'_> {
             };
             StreamedSmoothing::new(options, kept_counts, (layers, gap), band(SMOOTHING_BYTES_PER_VERTEX))
         });
-        let decimation = prep
-            .decimate
-            .and_then(|d| d.max_error_mm)
-            .map(|budget| StreamedDecimation::new(budget, band(DECIMATION_BYTES_PER_VERTEX)));
+        let target = prep.decimate.map_or(0, |d| super::prepare::target_triangles(&d, kept_counts.1));
+        let decimation = prep.decimate.map(|d| {
+            let target = (target > 0).then_some(StreamedTarget { triangles: target, of: kept_counts.1 });
+            StreamedDecimation::new(d.max_error_mm, target, band(DECIMATION_BYTES_PER_VERTEX))
+        });
         observer.stage(match (&smoothing, &decimation) {
             (Some(_), _) => "smooth",
             (None, Some(_)) => "decimate",
@@ -404,14 +408,19 @@ impl Passes<'_> {
             tallies: Tallies::new(Placement::new(settings.frame), self.check, true),
             times: [Duration::ZERO; 2],
         };
-        spill.replay(|chunk| chain.take(chunk, out)).map_err(|e| e.named(&info.path))?;
+        let mut read = Replayed::new(observer, extracted_triangles);
+        spill
+            .replay(|chunk| {
+                read.add(chunk);
+                chain.take(chunk, out)
+            })
+            .map_err(|e| e.named(&info.path))?;
         let (smoothed, decimated) = chain.finish(out).map_err(|e| e.named(&info.path))?;
         drop(spill);
         let replay_time = replaying.elapsed();
         let Chain { counts, reference, kept: kept_tally, smoothed: smoothed_tally, tallies, times, .. } =
             chain;
         let largest_window = tallies.largest_window;
-        let extracted_triangles = summary.triangle_count;
         let kept = (counts.1, counts.0);
         (summary.triangle_count, summary.vertex_count) = kept;
         known.mesh = Some(kept);
@@ -497,7 +506,7 @@ impl Passes<'_> {
         if let (Some(d), Some(done)) = (prep.decimate, decimated) {
             let measured = tallies.measures.value();
             let kind = StageKind::Decimate {
-                target_triangles: 0,
+                target_triangles: target,
                 max_error_mm: d.max_error_mm,
                 stats: done.stats,
                 accuracy: accuracy_of(measured, reference, done.deviation),
@@ -523,6 +532,24 @@ impl Passes<'_> {
         observer.stage_done(&record);
         summary.prep.push(record);
         Ok(Passed::Done { summary, defects, after, largest_window })
+    }
+}
+
+/// A pass's progress: the triangles of the copy read back, for the observer.
+struct Replayed<'o> {
+    observer: &'o dyn Observer,
+    done: u64,
+    total: u64,
+}
+
+impl Replayed<'_> {
+    fn new(observer: &dyn Observer, total: usize) -> Replayed<'_> {
+        Replayed { observer, done: 0, total: total as u64 }
+    }
+
+    fn add(&mut self, chunk: Chunk<'_>) {
+        self.done += chunk.triangles.len() as u64;
+        self.observer.replayed(self.done, self.total);
     }
 }
 
@@ -593,11 +620,21 @@ fn smoothed(
     };
     let positions = before.pop_front();
     debug_assert!(positions.as_ref().is_some_and(|p| p.len() == chunk.positions.len()));
+    timed(time, &mut |c| tallies.take(c, out), |o| decimation.add(chunk, positions.as_deref(), o))
+}
+
+/// Runs `stage` with `hand` for its output, adding to `time` what the stage took but what
+/// `hand` did.
+fn timed<T>(
+    time: &mut Duration,
+    hand: &mut dyn FnMut(Chunk<'_>) -> Result<(), Error>,
+    stage: impl FnOnce(&mut dyn FnMut(Chunk<'_>) -> Result<(), Error>) -> Result<T, Error>,
+) -> Result<T, Error> {
     let started = Instant::now();
     let mut inner = Duration::ZERO;
-    let done = decimation.add(chunk, positions.as_deref(), &mut |c| {
+    let done = stage(&mut |c| {
         let handing = Instant::now();
-        let r = tallies.take(c, out);
+        let r = hand(c);
         inner += handing.elapsed();
         r
     });
@@ -645,16 +682,9 @@ impl Chain<'_> {
                 if decimation.is_some() {
                     before.push_back(chunk.positions.to_vec());
                 }
-                let started = Instant::now();
-                let mut inner = Duration::ZERO;
-                let done = smoothing.add(chunk, &mut |c| {
-                    let handing = Instant::now();
-                    let r = smoothed(tally, before, decimation, tallies, decimation_time, out, c);
-                    inner += handing.elapsed();
-                    r
-                });
-                *smoothing_time += started.elapsed().saturating_sub(inner);
-                done
+                let mut hand =
+                    |c: Chunk<'_>| smoothed(tally, before, decimation, tallies, decimation_time, out, c);
+                timed(smoothing_time, &mut hand, |o| smoothing.add(chunk, o))
             }
             (None, Some(decimation)) => decimation.add(chunk, None, &mut |c| tallies.take(c, out)),
             (None, None) => unreachable!("handled above"),
@@ -676,32 +706,14 @@ impl Chain<'_> {
         let [smoothing_time, decimation_time] = times;
         let smoothed_out = match smoothing.take() {
             Some(s) => {
-                let started = Instant::now();
-                let mut inner = Duration::ZERO;
-                let done = s.finish(&mut |c| {
-                    let handing = Instant::now();
-                    let r = smoothed(tally, before, decimation, tallies, decimation_time, out, c);
-                    inner += handing.elapsed();
-                    r
-                })?;
-                *smoothing_time += started.elapsed().saturating_sub(inner);
-                Some(done)
+                let mut hand =
+                    |c: Chunk<'_>| smoothed(tally, before, decimation, tallies, decimation_time, out, c);
+                Some(timed(smoothing_time, &mut hand, |o| s.finish(o))?)
             }
             None => None,
         };
         let decimated = match decimation.take() {
-            Some(d) => {
-                let started = Instant::now();
-                let mut inner = Duration::ZERO;
-                let done = d.finish(&mut |c| {
-                    let handing = Instant::now();
-                    let r = tallies.take(c, out);
-                    inner += handing.elapsed();
-                    r
-                })?;
-                *decimation_time += started.elapsed().saturating_sub(inner);
-                Some(done)
-            }
+            Some(d) => Some(timed(decimation_time, &mut |c| tallies.take(c, out), |o| d.finish(o))?),
             None => None,
         };
         Ok((smoothed_out, decimated))
@@ -715,10 +727,13 @@ const DECIMATION_BYTES_PER_VERTEX: u64 = 400;
 /// Bytes a band of streamed smoothing takes per vertex (`mesh/smooth_stream.rs`).
 const SMOOTHING_BYTES_PER_VERTEX: u64 = 200;
 
+/// The fraction of the memory limit a band of streamed smoothing or decimation is given.
+const BAND_SHARE: u64 = 6;
+
 /// The fewest vertices a band of streamed smoothing is given.
 const MIN_BAND_VERTICES: u64 = 1 << 16;
 
-/// `estimate` with component selection or smoothing and no other print preparation: the
+/// `estimate` with print preparation (component selection, smoothing, decimation): the
 /// passes of a streamed run (`Passes`), the mesh's copy in `settings.scratch_folder`, the
 /// result counted instead of written and checked as the in-memory estimate checks it (the
 /// gate after each stage), so the peak measured is the run's but for the writer.
@@ -741,7 +756,7 @@ fn estimate_prepared(
         Ok(())
     };
     let Some(folder) = settings.scratch_folder.as_deref() else {
-        unreachable!("`fits_estimate` asks for a scratch folder with selection or smoothing")
+        unreachable!("`fits_estimate` asks for a scratch folder with print preparation")
     };
     let beside = folder.join("mcube-estimate");
     let passes = Passes { beside: &beside, check: settings.check, components };
@@ -761,6 +776,12 @@ fn estimate_prepared(
         prepared: (summary.vertex_count, summary.triangle_count),
         extraction: measured_peak,
         preparation: None,
+        whole_preparation: super::peak::whole_preparation_peak(
+            base,
+            summary.extracted.0,
+            settings.prep.smooth.is_some(),
+            settings.prep.decimate.is_some(),
+        ),
         windows: Some(Windows {
             window_bytes: summary.input.streamed.map_or(0, |s| s.window_planes as u64) * planes.plane_bytes(),
             mesh_streamed: true,
@@ -777,8 +798,7 @@ fn estimate_prepared(
 /// `--estimate` for a mesh that can go out as it is made (`fits_estimate`): one pass over
 /// the windows that counts the triangles and the bytes of every format (`io::SizeTally`)
 /// and measures the extraction's peak, without writing or checking, as the in-memory
-/// estimate does neither (with component selection or smoothing, their passes:
-/// `estimate_prepared`).
+/// estimate does neither (with print preparation, its passes: `estimate_prepared`).
 /// `base` is the memory held before any work; `components` asks for the component list
 /// (the report's). An iso outside the values with `allow_empty` estimates the empty mesh.
 ///
@@ -827,6 +847,7 @@ pub(super) fn estimate(
         prepared: counts,
         extraction,
         preparation: None,
+        whole_preparation: 0,
         windows: Some(Windows {
             window_bytes: extracted.streamed.window_planes as u64 * planes.plane_bytes(),
             mesh_streamed: true,
