@@ -984,15 +984,17 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
     };
     assert_eq!(exact(&e), exact(&s));
     // With decimation the mesh is decimated in its passes, and still estimated both ways,
-    // read whole with the whole mesh's decimation (185 bytes per triangle extracted); with
-    // normals from the field the volume is read whole, and only that is estimated.
+    // read whole with the whole mesh's decimation on top of the extraction (185 bytes per
+    // triangle extracted, against about 22 for the mesh itself); with normals from the
+    // field the volume is read whole, and only that is estimated.
     let prep = cli.run(&[&args[..], &["--estimate", "--decimate", "0.5", "--report", "p.json"]].concat());
     assert_eq!(prep.code, 0, "{prep}");
     let p = report(&cli, "p.json");
     assert_eq!(p["input"]["streamed"]["mesh_streamed"], true, "{p}");
     assert!(p["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{p}");
     let extracted = p["stages"][1]["triangles"].as_u64().unwrap();
-    assert!(p["estimated_peak_memory"]["in_memory_bytes"].as_u64().unwrap() > 185 * extracted, "{p}");
+    let read_whole = |r: &Value| r["estimated_peak_memory"]["in_memory_bytes"].as_u64().unwrap();
+    assert!(read_whole(&p) > read_whole(&e) + 100 * extracted, "{p} against {e}");
     let normals =
         cli.run(&[&args[..], &["--estimate", "--normals", "--format", "ply", "--report", "n.json"]].concat());
     assert_eq!(normals.code, 0, "{normals}");
