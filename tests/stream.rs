@@ -200,7 +200,10 @@ fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
     let raw = ["w.raw", "--dims", "20,20,20", "--dtype", "i16", "--spacing", "1,1,1", "--stream"];
     let cases: [(&[&str], &str); 3] = [
         (&["--iso", "0", "--normals", "--format", "ply", "-o", "n.ply"], "normals from the field"),
-        (&["--labels", "-o", "labels"], "label maps are not streamed"),
+        (
+            &["--labels", "--normals", "--format", "ply", "-o", "labels"],
+            "label maps with normals are not streamed",
+        ),
         (&["--iso", "5000", "-o", "x.stl"], "no surface at iso 5000"),
     ];
     for (extra, needle) in cases {
@@ -1436,5 +1439,160 @@ fn print_preparation_streams_and_keeps_the_guarantees() {
             let bytes = std::fs::metadata(cli.path(&s_out)).unwrap().len();
             assert_eq!(s["output"]["bytes"].as_u64(), Some(bytes), "{what}");
         }
+    }
+}
+
+/// A label map with what label meshing meets: a ball (3) touching a box (7) along a face,
+/// a label cut by the top border (12), a slab at a corner (1), a ring with a tunnel (5)
+/// and a lone voxel (20), in `dims` samples.
+fn label_map(dims: [usize; 3]) -> Vec<f64> {
+    sample(dims, |[x, y, z]| {
+        let (fx, fy, fz) = (x as f64, y as f64, z as f64);
+        let ring = ((fx - 20.0).hypot(fy - 19.0) - 4.5).hypot(fz - 9.0);
+        if (fx - 9.0).powi(2) + (fy - 12.0).powi(2) + (fz - 14.0).powi(2) < 30.0 {
+            3.0
+        } else if (14..24).contains(&x) && (4..14).contains(&y) && (8..24).contains(&z) {
+            7.0
+        } else if (fx - 22.0).powi(2) + (fy - 8.0).powi(2) + (fz - 33.0).powi(2) < 20.0 {
+            12.0
+        } else if z < 3 && x < 4 {
+            1.0
+        } else if ring < 1.8 {
+            5.0
+        } else if [x, y, z] == [3, 22, 27] {
+            20.0
+        } else {
+            0.0
+        }
+    })
+}
+
+/// A label run's report without what differs between two runs of the same meshes.
+fn comparable_labels(mut r: Value) -> Value {
+    r["mcube"]["command_line"] = Value::Null;
+    r["input"]["path"] = Value::Null;
+    r["input"]["streamed"] = Value::Null;
+    r["seconds"] = Value::Null;
+    for label in r["labels"].as_array_mut().unwrap() {
+        label["seconds"] = Value::Null;
+        label["path"] = Value::Null;
+        for stage in label["stages"].as_array_mut().unwrap() {
+            stage["seconds"] = Value::Null;
+        }
+    }
+    r
+}
+
+/// The files of `folder`, names and bytes, hidden ones too.
+fn folder_files(folder: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(folder)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+#[test]
+fn label_maps_stream_alike_in_every_format_stage_and_source() {
+    let cli = Cli::new();
+    let dims = [30usize, 26, 36];
+    let values = label_map(dims);
+    let u16s: Vec<u8> = values.iter().flat_map(|&v| (v as u16).to_le_bytes()).collect();
+    std::fs::write(cli.path("l.raw"), &u16s).unwrap();
+    // NIfTI (i16) with a tilted affine that mirrors (the x column negated: triangles are
+    // flipped when placed), plain and gzipped (read in order: opened again for the second
+    // pass); its rescale is not applied to labels.
+    let i16s: Vec<u8> = values.iter().flat_map(|&v| (v as i16).to_le_bytes()).collect();
+    let mut nii = nifti1([30, 26, 36], 1, 4, &i16s);
+    for row in 0..3 {
+        let at = 280 + 16 * row;
+        let v = -f32::from_le_bytes(nii[at..at + 4].try_into().unwrap());
+        nii[at..at + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(cli.path("l.nii"), &nii).unwrap();
+    std::fs::write(cli.path("l.nii.gz"), gzip(&nii)).unwrap();
+    std::fs::write(cli.path("names.txt"), "3 ball\n7 box\n5 ring\n").unwrap();
+    let raw = ["l.raw", "--dims", "30,26,36", "--dtype", "u16", "--spacing", "0.5,0.6,0.7"];
+    let cases: [(&[&str], &[&str]); 9] = [
+        (&raw, &["--labels"]),
+        (&raw, &["--labels", "--format", "ply", "--label-names", "names.txt"]),
+        (&raw, &["--label", "7,3,5", "--format", "obj"]),
+        (&raw, &["--labels", "--smooth", "8"]),
+        (&raw, &["--labels", "--keep-largest", "1", "--smooth", "4", "--format", "ply"]),
+        (&raw, &["--labels", "--frame", "voxel"]),
+        (&["l.nii"], &["--labels", "--smooth", "6"]),
+        (&["l.nii.gz"], &["--labels", "--format", "ply"]),
+        (&["l.nii.gz"], &["--label", "12,20", "--frame", "ras"]),
+    ];
+    for (input, extra) in cases {
+        let args = [input, extra].concat();
+        let whole = cli.run(&[&args[..], &["-q", "-o", "whole", "--report", "whole.json"]].concat());
+        assert_eq!(whole.code, 0, "{whole}");
+        let expected = folder_files(&cli.path("whole"));
+        assert!(expected.len() >= 2, "{args:?}: {:?}", expected.iter().map(|f| &f.0).collect::<Vec<_>>());
+        let expected_report = report(&cli, "whole.json");
+        assert!(expected_report["input"]["streamed"].is_null(), "{expected_report}");
+        // Windows of two planes (labels' own windows of two too), then larger ones.
+        for limit in ["8000", "200000"] {
+            let run = cli.run(
+                &[
+                    &args[..],
+                    &["--stream", "--max-memory", limit, "-q", "-o", "streamed", "--report", "s.json"],
+                ]
+                .concat(),
+            );
+            assert_eq!(run.code, 0, "{run}");
+            let got = folder_files(&cli.path("streamed"));
+            let names = |f: &[(String, Vec<u8>)]| f.iter().map(|f| f.0.clone()).collect::<Vec<_>>();
+            // The same files (and nothing left beside them), byte for byte.
+            assert_eq!(names(&got), names(&expected), "{args:?} --max-memory {limit}");
+            for (g, e) in got.iter().zip(&expected) {
+                assert!(g.1 == e.1, "{args:?} --max-memory {limit}: {} differs", g.0);
+            }
+            let r = report(&cli, "s.json");
+            let windows = r["input"]["streamed"]["windows"].as_u64().unwrap();
+            assert!(if limit == "8000" { windows >= 10 } else { windows >= 1 }, "{}", r["input"]);
+            assert_eq!(comparable_labels(r), comparable_labels(expected_report.clone()), "{args:?} {limit}");
+            std::fs::remove_dir_all(cli.path("streamed")).unwrap();
+        }
+        std::fs::remove_dir_all(cli.path("whole")).unwrap();
+    }
+}
+
+#[test]
+fn streamed_label_maps_are_decimated_with_the_guarantees() {
+    let cli = Cli::new();
+    let dims = [30usize, 26, 36];
+    let u16s: Vec<u8> = label_map(dims).iter().flat_map(|&v| (v as u16).to_le_bytes()).collect();
+    std::fs::write(cli.path("l.raw"), &u16s).unwrap();
+    let raw = ["l.raw", "--dims", "30,26,36", "--dtype", "u16", "--spacing", "0.5,0.6,0.7", "--labels"];
+    // Decimation in bands is not the whole mesh's: its guarantees and target hold.
+    let args = [
+        &raw[..],
+        &["--decimate", "0.5", "--stream", "--max-memory", "8000", "-o", "d", "--report", "d.json"],
+    ]
+    .concat();
+    let run = cli.run(&args);
+    assert_eq!(run.code, 0, "{run}");
+    let r = report(&cli, "d.json");
+    let labels = r["labels"].as_array().unwrap();
+    assert_eq!(labels.len(), 6, "{r}");
+    for label in labels {
+        let checks = &label["checks"];
+        assert_eq!(checks["passed"], true, "{label}");
+        let extracted = label["extracted"]["triangles"].as_u64().unwrap();
+        let stage = &label["stages"][0];
+        assert_eq!(stage["name"], "decimate", "{label}");
+        // The target is met, or the checks stopped it short (a lone voxel's octahedron).
+        let target = stage["target_triangles"].as_u64().unwrap();
+        let made = label["triangles"].as_u64().unwrap();
+        assert!(made == target || (made > target && made <= extracted), "{label}");
+        // Each decimated mesh is what the file holds, closed and oriented.
+        let mesh = read_stl(&cli.path(label["path"].as_str().unwrap()));
+        assert_eq!(mesh.triangles.len() as u64, made, "{label}");
     }
 }

@@ -251,8 +251,8 @@ pub struct MeshArgs {
 
     /// Read the volume in windows of slices, each dropped once meshed, so a volume larger
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
-    /// larger than --max-memory is streamed without it. Every input but label maps (with
-    /// --labels); not with --normals without print preparation. A mesh file without
+    /// larger than --max-memory is streamed without it. Every input, label maps (--labels)
+    /// too; not with --normals without print preparation, nor with --labels --normals. A mesh file without
     /// --center or --normals is written, checked and measured window by window too, so the
     /// mesh is never whole in memory either (component selection, smoothing and decimation
     /// read it again from a temporary file beside the output, and smooth and decimate it in

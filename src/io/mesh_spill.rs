@@ -5,12 +5,12 @@
 //! on failure and by the signal handler), and given back chunk by chunk, as often as
 //! asked. The values are in the machine's byte order: the file never outlives the run. It
 //! takes 12 bytes per vertex and 12 per triangle of disk, and two chunks of memory while
-//! it is read.
+//! it is read. `PartSpill` keeps the meshes of many parts (labels) in one such file.
 
 use super::temp::Spill;
 use super::WriteError;
 use crate::mesh::Chunk;
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The chunks written so far.
@@ -44,14 +44,7 @@ impl MeshSpill {
     /// # Errors
     /// `WriteFile` when the disk refuses it.
     pub fn push(&mut self, chunk: Chunk<'_>) -> Result<(), WriteError> {
-        let fresh = chunk.new_positions();
-        let head = [chunk.base, chunk.new_from, fresh.len() as u32, chunk.triangles.len() as u32];
-        let out = self.spill.writer();
-        let written = out
-            .write_all(bytemuck::cast_slice(&head))
-            .and_then(|()| out.write_all(bytemuck::cast_slice(fresh)))
-            .and_then(|()| out.write_all(bytemuck::cast_slice(chunk.triangles)));
-        written.map_err(|e| self.error(e))?;
+        write_chunk(self.spill.writer(), chunk).map_err(|e| self.error(e))?;
         self.chunks += 1;
         Ok(())
     }
@@ -66,30 +59,156 @@ impl MeshSpill {
     ) -> Result<(), E> {
         let file = self.spill.reread().map_err(|e| self.error(e))?;
         let mut input = std::io::BufReader::with_capacity(super::WRITE_BUFFER_BYTES, file);
-        // The vertices from the current chunk's first id on.
-        let mut positions: Vec<[f32; 3]> = Vec::new();
-        let mut base = 0u32;
-        let mut triangles: Vec<[u32; 3]> = Vec::new();
+        let mut rebuilt = Rebuilt::default();
         for _ in 0..self.chunks {
-            let mut head = [0u32; 4];
-            input.read_exact(bytemuck::cast_slice_mut(&mut head)).map_err(|e| self.error(e))?;
-            let [first, new_from, fresh, count] = head;
-            let kept = new_from.checked_sub(first).zip(first.checked_sub(base));
-            let (Some((old, drop)), true) = (kept, (base as usize + positions.len()) == new_from as usize)
-            else {
-                let bad =
-                    std::io::Error::new(std::io::ErrorKind::InvalidData, "the mesh spill is out of order");
-                return Err(self.error(bad).into());
-            };
-            debug_assert_eq!(old as usize + drop as usize, positions.len());
-            positions.drain(..drop as usize);
-            base = first;
-            let at = positions.len();
-            positions.resize(at + fresh as usize, [0.0; 3]);
-            input.read_exact(bytemuck::cast_slice_mut(&mut positions[at..])).map_err(|e| self.error(e))?;
-            triangles.resize(count as usize, [0; 3]);
-            input.read_exact(bytemuck::cast_slice_mut(&mut triangles)).map_err(|e| self.error(e))?;
-            each(Chunk { base, positions: &positions, new_from, triangles: &triangles })?;
+            let chunk = rebuilt.next(&mut input).map_err(|e| self.error(e))?;
+            each(chunk)?;
+        }
+        Ok(())
+    }
+}
+
+/// One chunk as it goes to the file: its head (first id, first new id, new vertices,
+/// triangles), its new vertices and its triangles.
+fn write_chunk(out: &mut dyn Write, chunk: Chunk<'_>) -> std::io::Result<u64> {
+    let fresh = chunk.new_positions();
+    let head = [chunk.base, chunk.new_from, fresh.len() as u32, chunk.triangles.len() as u32];
+    out.write_all(bytemuck::cast_slice(&head))?;
+    out.write_all(bytemuck::cast_slice(fresh))?;
+    out.write_all(bytemuck::cast_slice(chunk.triangles))?;
+    Ok(16 + 12 * (fresh.len() + chunk.triangles.len()) as u64)
+}
+
+/// The chunks of one mesh read back in order: the vertices from the current chunk's first
+/// id on, and its triangles.
+#[derive(Default)]
+struct Rebuilt {
+    positions: Vec<[f32; 3]>,
+    base: u32,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl Rebuilt {
+    /// The next chunk, from `input`.
+    fn next(&mut self, input: &mut dyn Read) -> std::io::Result<Chunk<'_>> {
+        let mut head = [0u32; 4];
+        input.read_exact(bytemuck::cast_slice_mut(&mut head))?;
+        let [first, new_from, fresh, count] = head;
+        let kept = new_from.checked_sub(first).zip(first.checked_sub(self.base));
+        let (Some((old, drop)), true) =
+            (kept, (self.base as usize + self.positions.len()) == new_from as usize)
+        else {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "the mesh spill is out of order",
+            ));
+        };
+        debug_assert_eq!(old as usize + drop as usize, self.positions.len());
+        self.positions.drain(..drop as usize);
+        self.base = first;
+        let at = self.positions.len();
+        self.positions.resize(at + fresh as usize, [0.0; 3]);
+        input.read_exact(bytemuck::cast_slice_mut(&mut self.positions[at..]))?;
+        self.triangles.resize(count as usize, [0; 3]);
+        input.read_exact(bytemuck::cast_slice_mut(&mut self.triangles))?;
+        Ok(Chunk { base: self.base, positions: &self.positions, new_from, triangles: &self.triangles })
+    }
+}
+
+/// The streamed meshes of many parts (the labels of a label map) kept on disk in one
+/// temporary file beside the output: chunks of any part pushed in any interleaving, each
+/// part's in its order, and each part's chunks given back in that order, parts read back
+/// at once from several threads. One file whatever the number of parts (a file per part
+/// would need a descriptor per label), and an index of 16 bytes per chunk in memory.
+pub struct PartSpill {
+    spill: Spill,
+    target: PathBuf,
+    /// Per part, the offset and length of each of its chunks.
+    index: Vec<Vec<(u64, u64)>>,
+    /// Per part, its vertices and triangles.
+    counts: Vec<(usize, usize)>,
+    written: u64,
+    /// The file read back, once writing is over.
+    reading: Option<std::sync::Mutex<std::fs::File>>,
+}
+
+impl PartSpill {
+    /// An empty spill for `parts` parts beside `target`.
+    ///
+    /// # Errors
+    /// `CreateFile` when the file cannot be made.
+    pub fn beside(target: &Path, parts: usize) -> Result<PartSpill, WriteError> {
+        let spill = Spill::beside(target, "mesh").map_err(|source| WriteError::CreateFile {
+            path: target.to_path_buf(),
+            dir: target.parent().map_or_else(PathBuf::new, Path::to_path_buf),
+            source,
+        })?;
+        let (index, counts) = (vec![Vec::new(); parts], vec![(0, 0); parts]);
+        Ok(PartSpill { spill, target: target.to_path_buf(), index, counts, written: 0, reading: None })
+    }
+
+    fn error(&self, source: std::io::Error) -> WriteError {
+        WriteError::WriteFile { path: self.target.clone(), source }
+    }
+
+    /// Appends `chunk` of part `part`.
+    ///
+    /// # Errors
+    /// `WriteFile` when the disk refuses it.
+    ///
+    /// # Panics
+    /// When the spill is being read back, or `part` is not one of its parts.
+    pub fn push(&mut self, part: usize, chunk: Chunk<'_>) -> Result<(), WriteError> {
+        assert!(self.reading.is_none(), "a part spill takes no chunks once it is read");
+        let bytes = write_chunk(self.spill.writer(), chunk).map_err(|e| self.error(e))?;
+        self.index[part].push((self.written, bytes));
+        let counts = &mut self.counts[part];
+        *counts = (chunk.end() as usize, counts.1 + chunk.triangles.len());
+        self.written += bytes;
+        Ok(())
+    }
+
+    /// Ends the writing: the parts can be read back (`replay`).
+    ///
+    /// # Errors
+    /// `WriteFile` when the file cannot be flushed or opened again.
+    pub fn finish(&mut self) -> Result<(), WriteError> {
+        let file = self.spill.reread().map_err(|e| self.error(e))?;
+        self.reading = Some(std::sync::Mutex::new(file));
+        Ok(())
+    }
+
+    /// The vertices and triangles of part `part` pushed so far.
+    pub fn counts(&self, part: usize) -> (usize, usize) {
+        self.counts[part]
+    }
+
+    /// Gives the chunks of part `part`, in the order they were pushed, to `each`.
+    ///
+    /// # Errors
+    /// `WriteFile` (as `E`) when the file cannot be read back; what `each` returns.
+    ///
+    /// # Panics
+    /// Before `finish`.
+    pub fn replay<E: From<WriteError>>(
+        &self,
+        part: usize,
+        mut each: impl FnMut(Chunk<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        use std::io::Seek;
+        let file = self.reading.as_ref().expect("a part spill is read after `finish`");
+        let mut bytes = Vec::new();
+        let mut rebuilt = Rebuilt::default();
+        for &(offset, len) in &self.index[part] {
+            bytes.resize(len as usize, 0);
+            {
+                let mut file = file.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+                file.seek(std::io::SeekFrom::Start(offset))
+                    .and_then(|_| file.read_exact(&mut bytes))
+                    .map_err(|e| self.error(e))?;
+            }
+            let chunk = rebuilt.next(&mut &bytes[..]).map_err(|e| self.error(e))?;
+            each(chunk)?;
         }
         Ok(())
     }
@@ -133,6 +252,55 @@ mod tests {
         }
         drop(spill);
         // The temporary file went with it.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir(&dir).unwrap();
+    }
+
+    #[test]
+    fn parts_come_back_each_in_its_order_whatever_the_interleaving() {
+        let dir = std::env::temp_dir().join(format!("mcube-part-spill-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut spill = PartSpill::beside(&dir.join("labels"), 3).unwrap();
+        let p = |k: u32, part: usize| [k as f32, part as f32, 0.25];
+        // Part k: chunks of vertices 0..3, 1..5, 4..6, pushed round-robin, part 1 empty.
+        let chunks: [(u32, u32, u32, Vec<[u32; 3]>); 3] =
+            [(0, 0, 3, vec![[0, 1, 2]]), (1, 3, 5, vec![[1, 3, 4], [2, 4, 3]]), (4, 5, 6, vec![[4, 5, 5]])];
+        for (base, new_from, end, t) in &chunks {
+            for part in [0, 2] {
+                let positions: Vec<[f32; 3]> = (*base..*end).map(|k| p(k, part)).collect();
+                let chunk = Chunk { base: *base, positions: &positions, new_from: *new_from, triangles: t };
+                spill.push(part, chunk).unwrap();
+            }
+        }
+        spill.finish().unwrap();
+        assert_eq!(spill.counts(0), (6, 4));
+        assert_eq!(spill.counts(1), (0, 0));
+        let seen: Vec<Vec<_>> = std::thread::scope(|scope| {
+            let spill = &spill;
+            let read = |part: usize| {
+                scope.spawn(move || {
+                    let mut seen = Vec::new();
+                    spill
+                        .replay(part, |c: Chunk<'_>| -> Result<(), WriteError> {
+                            seen.push((c.base, c.new_from, c.positions.to_vec(), c.triangles.to_vec()));
+                            Ok(())
+                        })
+                        .unwrap();
+                    seen
+                })
+            };
+            let handles: Vec<_> = (0..3).map(read).collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for part in [0, 2] {
+            let expected: Vec<_> = chunks
+                .iter()
+                .map(|(b, n, e, t)| (*b, *n, (*b..*e).map(|k| p(k, part)).collect::<Vec<_>>(), t.clone()))
+                .collect();
+            assert_eq!(seen[part], expected);
+        }
+        assert!(seen[1].is_empty());
+        drop(spill);
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         std::fs::remove_dir(&dir).unwrap();
     }

@@ -38,7 +38,7 @@ pub use self::memory::{
     available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
     reset_peak_resident_memory, resident_memory, set_memory_limit,
 };
-pub use self::mesh_spill::MeshSpill;
+pub use self::mesh_spill::{MeshSpill, PartSpill};
 pub use self::metaimage::{open_metaimage_planes, read_metaimage};
 pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::{open_nrrd_planes, read_nrrd};

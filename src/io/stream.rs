@@ -438,6 +438,12 @@ impl PlaneSource {
         (x * y * self.sample_type.width()) as u64
     }
 
+    /// Whether the planes can only be read once, in order (compressed data, several data
+    /// files): reading them again takes a source opened anew.
+    pub fn reads_in_order(&self) -> bool {
+        matches!(self.kind, Kind::InOrder(_))
+    }
+
     /// Bytes the whole volume's samples take.
     pub fn volume_bytes(&self) -> u64 {
         self.plane_bytes() * self.dims[2] as u64

@@ -389,6 +389,12 @@ pub struct ChunkedOutput {
 }
 
 impl ChunkedOutput {
+    /// Whether `format` has a chunk writer (and so can be written chunk by chunk into a
+    /// regular file).
+    pub fn writes(format: MeshFormat) -> bool {
+        format.writer().chunked(&Placement::new(super::Frame::Lps)).is_some()
+    }
+
     /// Whether `format` can be written chunk by chunk into `file`: it has a chunk writer,
     /// and a special file (not a regular one) suits it: the writer keeps no temporary
     /// files beside it, and it can seek when the writer needs to (a character device such

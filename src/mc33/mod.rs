@@ -31,6 +31,7 @@ mod tables;
 
 pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;
+pub(crate) use label::LabelStream;
 pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
 pub use stream::{Consumer, Reader, StreamError};

@@ -15,7 +15,7 @@ use super::parallel::{slabs_of, Join};
 use super::slab::Grid;
 use super::{ExtractOptions, Space};
 use crate::mesh::{Chunk, Mesh};
-use crate::volume::{Geometry, Rescale, Samples};
+use crate::volume::{Geometry, Rescale, Sample, Samples};
 use std::ops::Range;
 
 /// Why a streamed extraction stopped.
@@ -44,6 +44,119 @@ pub type Reader<'a, E> = dyn FnMut(Range<usize>, Option<Samples>) -> Result<Samp
 /// What takes the mesh chunk by chunk, when it is not kept whole.
 pub type Consumer<'a, E> = dyn FnMut(Chunk<'_>) -> Result<(), E> + 'a;
 
+/// A sweep fed one window of planes at a time by its caller: the windows of cell layers
+/// of a volume of `dims` samples, `window_planes` planes each, in order (a copy of the
+/// geometry is kept: a per-slice one is a few vectors of one value per slice). `extract_windows`
+/// drives one with a reader; the streamed label path (`mc33::label`) feeds one per label.
+pub(crate) struct Sweep<'a> {
+    dims: [usize; 3],
+    pad: usize,
+    size: [usize; 3],
+    geometry: Geometry,
+    rescale: Rescale,
+    iso: f64,
+    space: Space,
+    flip: bool,
+    /// The cell layers of each window, and the next one to sweep.
+    windows: Vec<Range<usize>>,
+    next: usize,
+    threads: usize,
+    join: Join<'a>,
+}
+
+impl<'a> Sweep<'a> {
+    /// A sweep of a volume of `dims` samples with `geometry` and `rescale`, in windows of
+    /// `window_planes` (two or more) planes; `progress(done, total)` counts cell layers.
+    pub(crate) fn new(
+        dims: [usize; 3],
+        geometry: Geometry,
+        rescale: Rescale,
+        options: &ExtractOptions,
+        window_planes: usize,
+        progress: &'a (dyn Fn(usize, usize) + Sync),
+    ) -> Sweep<'a> {
+        let pad = options.cap as usize;
+        let size = dims.map(|d| d + 2 * pad);
+        let layer_count = size[2] - 1;
+        let step = window_planes.max(2) - 1;
+        let windows = (0..layer_count).step_by(step).map(|z| z..(z + step).min(layer_count)).collect();
+        let flip = options.space == Space::Patient && geometry.is_mirroring();
+        Sweep {
+            dims,
+            pad,
+            size,
+            geometry,
+            rescale,
+            iso: options.iso,
+            space: options.space,
+            flip,
+            windows,
+            next: 0,
+            threads: rayon::current_num_threads(),
+            join: Join::new(layer_count, progress),
+        }
+    }
+
+    /// The volume planes the `k`-th window reads.
+    fn planes(&self, k: usize) -> Option<Range<usize>> {
+        self.windows.get(k).map(|layers| planes_of(layers, self.pad, self.dims[2]))
+    }
+
+    /// The windows, swept or to sweep.
+    pub(crate) fn window_count(&self) -> usize {
+        self.windows.len()
+    }
+
+    /// The volume planes the next window reads, `None` once every window is swept.
+    pub(crate) fn next_planes(&self) -> Option<Range<usize>> {
+        self.planes(self.next)
+    }
+
+    /// Sweeps the next window from `data`, the samples of its planes (`next_planes`), and
+    /// gives what it added to `consume` when there is one. `Err` carries the vertex count
+    /// reached when the mesh outgrows 32-bit indices.
+    ///
+    /// # Panics
+    /// When every window is swept, or `data` does not hold the window's planes.
+    pub(crate) fn push<T: Sample, E>(
+        &mut self,
+        data: &[T],
+        consume: Option<&mut Consumer<'_, E>>,
+    ) -> Result<(), StreamError<E>> {
+        let layers = self.windows[self.next].clone();
+        let planes = self.planes(self.next).expect("a window is left to sweep");
+        assert_eq!(
+            data.len(),
+            self.dims[0] * self.dims[1] * planes.len(),
+            "a window was given the wrong number of samples"
+        );
+        self.next += 1;
+        let grid = Grid {
+            data,
+            first_plane: planes.start,
+            dims: self.dims,
+            pad: self.pad,
+            size: self.size,
+            rescale: self.rescale,
+            iso: self.iso,
+            geometry: &self.geometry,
+            space: self.space,
+            flip: self.flip,
+        };
+        self.join.window(&grid, &slabs_of(layers, self.threads)).map_err(StreamError::TooManyVertices)?;
+        if let Some(consume) = consume {
+            self.join.drain(consume).map_err(StreamError::Consume)?;
+        }
+        Ok(())
+    }
+
+    /// The mesh joined (all of it when no window was consumed; else the last window's
+    /// vertices).
+    pub(crate) fn finish(self) -> Mesh {
+        self.join.mesh
+    }
+}
+
 /// Extracts the isosurface of a volume of `dims` samples read through `read`, at most
 /// `window_planes` (two or more) planes at once. `progress(done, total)` counts cell
 /// layers. With `consume`, each window's part of the mesh goes to it once joined, and the
@@ -59,72 +172,42 @@ pub(super) fn extract_windows<E: Send>(
     mut consume: Option<&mut Consumer<'_, E>>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
-    let pad = options.cap as usize;
-    let size = dims.map(|d| d + 2 * pad);
-    let layer_count = size[2] - 1;
-    let step = window_planes.max(2) - 1;
-    let windows: Vec<Range<usize>> =
-        (0..layer_count).step_by(step).map(|z| z..(z + step).min(layer_count)).collect();
-    let threads = rayon::current_num_threads();
-    let mut join = Join::new(layer_count, progress);
-    let flip = options.space == Space::Patient && geometry.is_mirroring();
-    let planes = |layers: &Range<usize>| planes_of(layers, pad, dims[2]);
+    let mut sweep = Sweep::new(dims, geometry.clone(), rescale, options, window_planes, progress);
     std::thread::scope(|scope| {
         let mut reader = Some(read);
-        let mut next = windows.first().map(|w| {
-            let (r, range) = (reader.take().expect("the reader is free"), planes(w));
+        let mut next = sweep.next_planes().map(|range| {
+            let r = reader.take().expect("the reader is free");
             scope.spawn(move || (r(range, None), r))
         });
         // The samples of the window swept last: the next read but one goes into them.
         let mut spare: Option<Samples> = None;
-        for (k, layers) in windows.iter().enumerate() {
+        while let Some(planes) = sweep.next_planes() {
             let (samples, r) =
                 next.take().expect("each window is asked for").join().expect("a read never panics");
             let samples = samples.map_err(StreamError::Read)?;
-            let first_plane = planes(layers).start;
             assert_eq!(
                 samples.len(),
-                dims[0] * dims[1] * planes(layers).len(),
+                dims[0] * dims[1] * planes.len(),
                 "a window reader gave the wrong number of samples"
             );
-            if let Some(w) = windows.get(k + 1) {
-                let (range, spare) = (planes(w), spare.take());
+            if let Some(range) = sweep.planes(sweep.next + 1) {
+                let spare = spare.take();
                 next = Some(scope.spawn(move || (r(range, spare), r)));
             }
-            macro_rules! sweep {
-                ($v:expr) => {{
-                    let grid = Grid {
-                        data: $v,
-                        first_plane,
-                        dims,
-                        pad,
-                        size,
-                        rescale,
-                        iso: options.iso,
-                        geometry,
-                        space: options.space,
-                        flip,
-                    };
-                    join.window(&grid, &slabs_of(layers.clone(), threads))
-                }};
-            }
+            let consume = consume.as_deref_mut();
             match &samples {
-                Samples::U8(v) => sweep!(v),
-                Samples::I8(v) => sweep!(v),
-                Samples::U16(v) => sweep!(v),
-                Samples::I16(v) => sweep!(v),
-                Samples::U32(v) => sweep!(v),
-                Samples::I32(v) => sweep!(v),
-                Samples::F32(v) => sweep!(v),
-                Samples::F64(v) => sweep!(v),
-            }
-            .map_err(StreamError::TooManyVertices)?;
+                Samples::U8(v) => sweep.push(v, consume),
+                Samples::I8(v) => sweep.push(v, consume),
+                Samples::U16(v) => sweep.push(v, consume),
+                Samples::I16(v) => sweep.push(v, consume),
+                Samples::U32(v) => sweep.push(v, consume),
+                Samples::I32(v) => sweep.push(v, consume),
+                Samples::F32(v) => sweep.push(v, consume),
+                Samples::F64(v) => sweep.push(v, consume),
+            }?;
             spare = Some(samples);
-            if let Some(consume) = consume.as_mut() {
-                join.drain(*consume).map_err(StreamError::Consume)?;
-            }
         }
-        Ok(join.mesh)
+        Ok(sweep.finish())
     })
 }
 

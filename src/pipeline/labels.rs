@@ -7,7 +7,8 @@
 //! then goes through the same print-preparation stages, validation gate and atomic write as
 //! a single mesh (`prepare`, `check_and_write`), to `<folder>/label_<n>.<ext>` or to the
 //! label's sanitised name. The output does not depend on the thread count. `run` calls
-//! this for a job whose settings ask for labels; it writes no report (`run` does).
+//! this for a job whose settings ask for labels; it writes no report (`run` does). A map
+//! read in windows of slices is meshed by `labels_stream.rs`, with the same outcome.
 
 use super::LabelSelection;
 use super::{check_and_write, prepare, Destination, Error, InputInfo, Observer, Settings, Silent, Summary};
@@ -15,7 +16,7 @@ use crate::io;
 use crate::mc33;
 use crate::mesh;
 use crate::volume::labels::{label_boxes, LabelBox};
-use crate::volume::Volume;
+use crate::volume::{Rescale, Volume};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -148,6 +149,55 @@ fn mesh_one(
     })
 }
 
+/// The labels of `boxes` (every label of the map at `path`) to mesh with `selection`,
+/// after the checks every label run makes before anything is written.
+///
+/// # Errors
+/// `NoLabels`, `LabelNotFound`, `TooManyLabels`.
+pub(super) fn to_mesh(
+    boxes: &[LabelBox],
+    selection: &LabelSelection,
+    path: &Path,
+    rescale: Rescale,
+) -> Result<Vec<LabelBox>, Error> {
+    if boxes.is_empty() {
+        return Err(Error::NoLabels { path: path.to_path_buf() });
+    }
+    if rescale != Rescale::IDENTITY {
+        log::warn!(
+            "{}: the labels are the stored values; the file's rescale (slope {}, intercept {}) is not applied to them",
+            path.display(),
+            rescale.slope,
+            rescale.intercept
+        );
+    }
+    let labels = chosen(boxes, selection.only.as_deref())?;
+    if labels.len() > selection.max_labels {
+        return Err(Error::TooManyLabels {
+            path: path.to_path_buf(),
+            count: labels.len(),
+            limit: selection.max_labels,
+            negative: boxes.first().is_some_and(|b| b.label < 0),
+        });
+    }
+    Ok(labels)
+}
+
+/// Makes `folder` and gives the file of each of `labels` in it.
+///
+/// # Errors
+/// `CreateFolder`.
+pub(super) fn make_folder(
+    settings: &Settings,
+    folder: &Path,
+    labels: &[LabelBox],
+    names: &BTreeMap<i64, String>,
+) -> Result<Vec<PathBuf>, Error> {
+    std::fs::create_dir_all(folder)
+        .map_err(|source| Error::CreateFolder { path: folder.to_path_buf(), source })?;
+    Ok(file_paths(folder, labels, names, settings.format.extension()))
+}
+
 /// The file of every label: the sanitised name (or `label_<n>`) with the format's
 /// extension; a name two labels share gets `_<n>` on the second.
 fn file_paths(
@@ -195,30 +245,9 @@ pub fn mesh_labels(
     observer.stage("labels");
     let started = Instant::now();
     let boxes = label_boxes(volume).map_err(|source| Error::LabelMap { path: input.path.clone(), source })?;
-    if boxes.is_empty() {
-        return Err(Error::NoLabels { path: input.path.clone() });
-    }
-    if volume.rescale() != crate::volume::Rescale::IDENTITY {
-        log::warn!(
-            "{}: the labels are the stored values; the file's rescale (slope {}, intercept {}) is not applied to them",
-            input.path.display(),
-            volume.rescale().slope,
-            volume.rescale().intercept
-        );
-    }
-    let labels = chosen(&boxes, selection.only.as_deref())?;
-    if labels.len() > selection.max_labels {
-        return Err(Error::TooManyLabels {
-            path: input.path.clone(),
-            count: labels.len(),
-            limit: selection.max_labels,
-            negative: boxes.first().is_some_and(|b| b.label < 0),
-        });
-    }
+    let labels = to_mesh(&boxes, selection, &input.path, volume.rescale())?;
     let scan_seconds = started.elapsed().as_secs_f64();
-    std::fs::create_dir_all(folder)
-        .map_err(|source| Error::CreateFolder { path: folder.to_path_buf(), source })?;
-    let paths = file_paths(folder, &labels, names, settings.format.extension());
+    let paths = make_folder(settings, folder, &labels, names)?;
     observer.stage("mesh");
     let done = AtomicUsize::new(0);
     let results: Vec<Result<LabelResult, Error>> = labels

@@ -15,6 +15,7 @@ mod check;
 mod error;
 mod job;
 mod labels;
+mod labels_stream;
 mod load;
 mod outcome;
 mod peak;

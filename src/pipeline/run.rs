@@ -13,8 +13,9 @@ use super::load::Source;
 use super::peak::{Measured, Windows};
 use super::report::{self, OutputInfo};
 use super::{
-    check, extract, labels, normals_for, prepare, Error, Estimate, InputInfo, Job, Known, MeshOutcome,
-    Observer, Outcome, Output, PeakEstimate, Refusal, Settings, StageRecord, Streamed, Summary, Target,
+    check, extract, labels, labels_stream, normals_for, prepare, Error, Estimate, InputInfo, Job, Known,
+    MeshOutcome, Observer, Outcome, Output, PeakEstimate, Refusal, Settings, StageRecord, Streamed, Summary,
+    Target,
 };
 use crate::io::{self, Placement};
 use crate::mesh::{self, Mesh};
@@ -146,7 +147,7 @@ fn body(
     } else {
         settings
     };
-    let (source, info) = super::load::open_scanned(load_settings, input, scanned, observer, true)?;
+    let (source, info) = super::load::open_scanned(load_settings, input, scanned.clone(), observer, true)?;
     let load_time = started.elapsed();
     known.input = Some(info.clone());
     let output_path = sink.display_path();
@@ -166,6 +167,30 @@ fn body(
         Source::Planes(planes) => {
             known.volume = Some((planes.dims(), planes.sample_type().name(), planes.geometry().spacing_mm()));
             stop()?;
+            if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
+                let mut summary = if super::streamed::fits_labels(settings, &planes) {
+                    // The second pass of a source read in order opens it again, streamed.
+                    let streaming = Settings { stream: true, ..settings.clone() };
+                    let reopen = || match super::load::open_scanned(
+                        &streaming,
+                        input,
+                        scanned.clone(),
+                        &super::Silent,
+                        true,
+                    )? {
+                        (Source::Planes(planes), _) => Ok(planes),
+                        (Source::Whole(_), _) => unreachable!("a streamed source opens streamed again"),
+                    };
+                    let mesh = labels_stream::mesh_labels;
+                    mesh(settings, planes, &reopen, &info, selection, &names, folder, observer)?
+                } else {
+                    let volume = planes.into_volume()?;
+                    labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?
+                };
+                summary.load_seconds = load_time.as_secs_f64();
+                let doc = report::build_labels(settings, &summary, command_line);
+                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
+            }
             mesh_streamed(settings, planes, info, sink, observer, known, with_report)?
         }
     };

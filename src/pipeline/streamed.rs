@@ -17,6 +17,9 @@
 //! (`mesh::StreamedDecimation`), in bands too, a ratio or count met in proportion band by
 //! band: the guarantees of the whole mesh's, not its exact triangles.
 //!
+//! The chunks come from a volume's extraction (`write`) or from anything else that makes
+//! them in order (`write_made`: a label of a map read in windows, `labels_stream.rs`).
+//!
 //! Not done here, so `run` holds the mesh for them: `center` (the offset needs the
 //! bounding box before the first vertex is written), vertex normals, and outputs that are
 //! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
@@ -25,13 +28,13 @@
 
 use super::peak::{Measured, Windows};
 use super::prepare::{accuracy_of, gate};
-use super::surface::extract_streamed;
+use super::surface::{extract_streamed, Extracted};
 use super::{
     Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
 };
 use super::{StageKind, StageRecord};
 use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally};
-use crate::mc33::Space;
+use crate::mc33::{self, Space};
 use crate::mesh::{
     Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
     StreamedSelection, StreamedSmoothing, StreamedTarget,
@@ -46,6 +49,13 @@ use std::time::{Duration, Instant};
 pub(super) fn fits(settings: &Settings, file: &OutputFile, planes: &PlaneSource) -> bool {
     let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
     apart && fits_output(settings, file)
+}
+
+/// Whether the label meshes of `planes` can go to their files as they are made, with
+/// `settings` (`labels_stream.rs`): as `fits` for a regular file of the format.
+pub(super) fn fits_labels(settings: &Settings, planes: &PlaneSource) -> bool {
+    let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
+    apart && goes_as_made(settings) && ChunkedOutput::writes(settings.format)
 }
 
 /// Whether vertices a slice or more apart always have different f32 positions: the slice
@@ -207,8 +217,48 @@ pub(super) fn write(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<Written, Error> {
+    let mut produce = |consume: &mut mc33::Consumer<'_, Error>| {
+        extract_streamed(settings, &info.path, planes, observer, Some(consume))
+    };
+    let made = Made { produce: &mut produce, gap: slice_gap(settings, planes.geometry()) };
+    write_made(settings, made, info, file, components, observer, known)
+}
+
+/// Where the chunks of a streamed mesh come from: `produce` gives each to the consumer it
+/// is handed, in order (the extraction of a volume read in windows, or a label's chunks
+/// read back), and says what was made; `gap` is the least distance between the mesh's
+/// slices in its units (for smoothing in bands).
+pub(super) struct Made<'a> {
+    pub produce: &'a mut Produce<'a>,
+    pub gap: f64,
+}
+
+/// What makes a streamed mesh's chunks (`Made`).
+pub(super) type Produce<'a> = dyn FnMut(&mut mc33::Consumer<'_, Error>) -> Result<Extracted, Error> + 'a;
+
+/// The least slice gap of `geometry` in the units of the mesh `settings` make.
+pub(super) fn slice_gap(settings: &Settings, geometry: &Geometry) -> f64 {
+    match settings.space() {
+        Space::Index => 1.0,
+        Space::Patient => geometry.min_slice_gap_mm(),
+    }
+}
+
+/// `write` of a mesh whose chunks `made` makes (a volume's or a label's).
+///
+/// # Errors
+/// What `made.produce` returns; `Write` when the file cannot be written.
+pub(super) fn write_made(
+    settings: &Settings,
+    made: Made<'_>,
+    info: &InputInfo,
+    file: OutputFile,
+    components: bool,
+    observer: &dyn Observer,
+    known: &mut Known,
+) -> Result<Written, Error> {
     if needs_passes(settings) {
-        return write_prepared(settings, planes, info, file, components, observer, known);
+        return write_prepared(settings, made, info, file, components, observer, known);
     }
     let placement = Placement::new(settings.frame);
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
@@ -216,7 +266,7 @@ pub(super) fn write(
     // The check's count of components needs the sets.
     let mut tallies = Tallies::new(placement, settings.check, components || settings.check);
     let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
-    let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+    let extracted = (made.produce)(&mut consume)?;
     let mut summary = extracted.summary;
     summary.input.streamed = Some(extracted.streamed);
     if extracted.emptied {
@@ -250,7 +300,7 @@ pub(super) fn write(
 /// `StreamedSmoothing` when smoothing cannot be done as in memory.
 fn write_prepared(
     settings: &Settings,
-    planes: &PlaneSource,
+    made: Made<'_>,
     info: &InputInfo,
     file: OutputFile,
     components: bool,
@@ -262,7 +312,7 @@ fn write_prepared(
     let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
     let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
     let passes = Passes { beside: &beside, check: settings.check, components };
-    let (mut summary, defects, after) = match passes.run(settings, planes, info, &mut out, observer, known)? {
+    let (mut summary, defects, after) = match passes.run(settings, made, info, &mut out, observer, known)? {
         Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
         Passed::Done { summary, defects, after, .. } => (summary, defects, after),
     };
@@ -313,7 +363,7 @@ impl Passes<'_> {
     fn run(
         &self,
         settings: &Settings,
-        planes: &PlaneSource,
+        made: Made<'_>,
         info: &InputInfo,
         out: &mut (dyn FnMut(Chunk<'_>) -> Result<(), Error> + Send),
         observer: &dyn Observer,
@@ -333,7 +383,7 @@ impl Passes<'_> {
             );
             pushed.map_err(Error::Write)
         };
-        let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
+        let extracted = (made.produce)(&mut consume)?;
         let mut summary = extracted.summary;
         summary.input.streamed = Some(extracted.streamed);
         if extracted.emptied {
@@ -374,10 +424,7 @@ impl Passes<'_> {
         };
         let smoothing = prep.smooth.map(|options| {
             let layers = extracted.streamed.window_planes.saturating_sub(1);
-            let gap = match settings.space() {
-                Space::Index => 1.0,
-                Space::Patient => planes.geometry().min_slice_gap_mm(),
-            };
+            let gap = made.gap;
             StreamedSmoothing::new(options, kept_counts, (layers, gap), band(SMOOTHING_BYTES_PER_VERTEX))
         });
         let target = prep.decimate.map_or(0, |d| super::prepare::target_triangles(&d, kept_counts.1));
@@ -760,7 +807,11 @@ fn estimate_prepared(
     };
     let beside = folder.join("mcube-estimate");
     let passes = Passes { beside: &beside, check: settings.check, components };
-    let passed = passes.run(settings, planes, info, &mut out, observer, known)?;
+    let mut produce = |consume: &mut mc33::Consumer<'_, Error>| {
+        extract_streamed(settings, &info.path, planes, observer, Some(consume))
+    };
+    let made = Made { produce: &mut produce, gap: slice_gap(settings, planes.geometry()) };
+    let passed = passes.run(settings, made, info, &mut out, observer, known)?;
     let measured_peak = io::peak_resident_memory();
     let (mut summary, largest_window, sizes) = match passed {
         Passed::Emptied(summary) => {
