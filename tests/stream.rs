@@ -118,9 +118,13 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
     let cli = Cli::new();
     let dims = [37, 29, 23];
     let values = waves(dims);
-    let cases: [(&str, &str, &str, &[&str]); 10] = [
+    let cases: [(&str, &str, &str, &[&str]); 13] = [
         ("i16", "little", "0", &["--iso", "100"]),
+        // Centred: written from a copy on disk once the bounding box is known.
         ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
+        ("u16", "little", "0", &["--iso", "1100", "--center", "--format", "ply"]),
+        ("f32", "big", "0", &["--iso", "10.5", "--center", "--format", "obj", "--frame", "voxel"]),
+        ("i16", "little", "0", &["--iso", "100", "--center", "--keep-largest", "2", "--smooth", "4"]),
         ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
         ("u16", "big", "64", &["--iso", "1100", "--format", "ply"]),
         ("u16", "little", "0", &["--iso", "900", "--format", "ply", "--ascii", "--no-cap"]),
@@ -159,9 +163,9 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
         // Streamed smoothing reads windows of 17 slices at most.
         let whole = if extra.contains(&"--smooth") { 17 } else { 23 };
         assert_eq!(windows, [2, 3, 7, whole], "{args:?}");
-        // Without centring, the mesh goes to its file as it is made (here the decimation's
-        // band holds the whole mesh, so it decimates as in memory).
-        let as_made = !extra.iter().any(|a| ["--center", "--allow-empty"].contains(a));
+        // The mesh goes to its file as it is made, centred too (here the decimation's band
+        // holds the whole mesh, so it decimates as in memory).
+        let as_made = !extra.contains(&"--allow-empty");
         for r in &reports {
             assert_eq!(r["input"]["streamed"]["mesh_streamed"], as_made, "{args:?}");
         }
@@ -890,17 +894,12 @@ fn a_streamed_run_tells_its_observer_what_it_has_read_and_made() {
     };
     let total = (n * n * depth) as u64;
     for held in [false, true] {
-        // Centring keeps the mesh whole (its offset needs every vertex).
-        let settings = Settings {
-            raw: Some(raw.clone()),
-            iso: 100.0,
-            stream: true,
-            center: held,
-            ..Settings::default()
-        };
+        // A stream keeps the mesh whole (binary STL's count comes first).
+        let settings = Settings { raw: Some(raw.clone()), iso: 100.0, stream: true, ..Settings::default() };
+        let output =
+            if held { Output::Stream(Box::new(std::io::sink())) } else { Output::file(cli.path("ball.stl")) };
         let windows = Windows::default();
-        let outcome =
-            run(&settings, Job::new(path.clone(), Output::file(cli.path("ball.stl"))), &windows).unwrap();
+        let outcome = run(&settings, Job::new(path.clone(), output), &windows).unwrap();
         let Outcome::Mesh(outcome) = outcome else { panic!("one mesh") };
         let triangles = outcome.summary.triangle_count as u64;
         assert!(triangles > 1000, "{triangles}");

@@ -27,7 +27,20 @@ impl MeshSpill {
     /// # Errors
     /// `CreateFile` when the file cannot be made.
     pub fn beside(target: &Path) -> Result<MeshSpill, WriteError> {
-        let spill = Spill::beside(target, "mesh").map_err(|source| WriteError::CreateFile {
+        MeshSpill::named(target, "mesh")
+    }
+
+    /// A second spill beside `target` (`.NAME.final.mcube-PID.part`), beside one that
+    /// `beside` made: for the final mesh of a run whose passes read the first.
+    ///
+    /// # Errors
+    /// As `beside`.
+    pub fn beside_final(target: &Path) -> Result<MeshSpill, WriteError> {
+        MeshSpill::named(target, "final")
+    }
+
+    fn named(target: &Path, tag: &str) -> Result<MeshSpill, WriteError> {
+        let spill = Spill::beside(target, tag).map_err(|source| WriteError::CreateFile {
             path: target.to_path_buf(),
             dir: target.parent().map_or_else(PathBuf::new, Path::to_path_buf),
             source,

@@ -170,7 +170,13 @@ impl Placement {
     /// The frame, translated so that the bounding box of `mesh` in that frame is centred at
     /// the origin (the offset is the centre before the translation).
     pub fn centred(frame: Frame, mesh: &Mesh) -> Placement {
-        let offset = match Placement::new(frame).bounds(mesh) {
+        Placement::centred_on(frame, Placement::new(frame).bounds(mesh))
+    }
+
+    /// `centred` for a mesh whose `bounds` in `frame` (`Placement::new(frame)`) are known
+    /// (a mesh that is never whole).
+    pub fn centred_on(frame: Frame, bounds: Option<([f32; 3], [f32; 3])>) -> Placement {
+        let offset = match bounds {
             None => [0.0; 3],
             Some((lo, hi)) => [0, 1, 2].map(|k| ((f64::from(lo[k]) + f64::from(hi[k])) / 2.0) as f32),
         };

@@ -20,8 +20,11 @@
 //! The chunks come from a volume's extraction (`write`) or from anything else that makes
 //! them in order (`write_made`: a label of a map read in windows, `labels_stream.rs`).
 //!
-//! Not done here, so `run` holds the mesh for them: `center` (the offset needs the
-//! bounding box before the first vertex is written), vertex normals, and outputs that are
+//! With `center`, whose offset needs the final mesh's bounding box before its first vertex
+//! is written, the final mesh goes to a second copy on disk and the file is written from
+//! it at the end (`FinalOut`).
+//!
+//! Not done here, so `run` holds the mesh for them: vertex normals, and outputs that are
 //! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
 //! PLY's and OBJ's vertices put before triangles already written; the copy on disk needs a
 //! folder beside a regular file).
@@ -33,7 +36,9 @@ use super::{
     Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
 };
 use super::{StageKind, StageRecord};
-use crate::io::{self, ChunkedOutput, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally};
+use crate::io::{
+    self, ChunkedOutput, Frame, MeshFormat, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally,
+};
 use crate::mc33::{self, Space};
 use crate::mesh::{
     Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
@@ -71,17 +76,17 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
     geometry.min_slice_gap_mm() > 8.0 * ulp
 }
 
-/// `fits` without the geometry: print preparation keeps the mesh on disk beside a regular
-/// file (`write_prepared`).
+/// `fits` without the geometry: print preparation and centring keep the mesh on disk beside
+/// a regular file (`write_prepared`, `FinalOut`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
-    let spill = !needs_passes(settings) || !file.is_special();
+    let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
     goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, file)
 }
 
 /// Whether the mesh of `settings` can go out as it is made (every print preparation
-/// stage streams): no `center`, no vertex normals.
+/// stage streams, and `center` writes from a copy on disk): no vertex normals.
 fn goes_as_made(settings: &Settings) -> bool {
-    !settings.center && !settings.normals
+    !settings.normals
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
@@ -94,7 +99,10 @@ fn needs_passes(settings: &Settings) -> bool {
 /// `goes_as_made`, and a scratch folder for the copy of the mesh that print preparation
 /// reads again.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
-    goes_as_made(settings) && (!needs_passes(settings) || settings.scratch_folder.is_some())
+    // Centred, the text formats' sizes depend on the offset: the estimate holds the mesh.
+    goes_as_made(settings)
+        && !settings.center
+        && (!needs_passes(settings) || settings.scratch_folder.is_some())
 }
 
 /// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
@@ -261,8 +269,8 @@ pub(super) fn write_made(
         return write_prepared(settings, made, info, file, components, observer, known);
     }
     let placement = Placement::new(settings.frame);
-    let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
-    let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
+    let mut output = FinalOut::start(settings, file)?;
+    let mut out = |chunk: Chunk<'_>| output.chunk(chunk);
     // The check's count of components needs the sets.
     let mut tallies = Tallies::new(placement, settings.check, components || settings.check);
     let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
@@ -278,7 +286,7 @@ pub(super) fn write_made(
     known.mesh = Some((summary.triangle_count, summary.vertex_count));
     let defects = tallies.finish(settings, &mut summary, components);
     let finishing = Instant::now();
-    let pending = output.finish()?;
+    let pending = output.finish(&mut summary, observer)?;
     summary.timings.write += finishing.elapsed();
     summary.bytes_written = pending.bytes();
     if settings.strict && !defects.is_empty() {
@@ -307,10 +315,9 @@ fn write_prepared(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<Written, Error> {
-    let placement = Placement::new(settings.frame);
     let beside = file.target().to_path_buf();
-    let mut output = ChunkedOutput::start(file, settings.format, &placement)?;
-    let mut out = |chunk: Chunk<'_>| output.chunk(chunk).map_err(Error::Write);
+    let mut output = FinalOut::start(settings, file)?;
+    let mut out = |chunk: Chunk<'_>| output.chunk(chunk);
     let passes = Passes { beside: &beside, check: settings.check, components };
     let (mut summary, defects, after) = match passes.run(settings, made, info, &mut out, observer, known)? {
         Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
@@ -328,10 +335,68 @@ fn write_prepared(
         log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
     }
     let finishing = Instant::now();
-    let pending = output.finish()?;
+    let pending = output.finish(&mut summary, observer)?;
     summary.timings.write += finishing.elapsed();
     summary.bytes_written = pending.bytes();
     Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
+}
+
+/// Where a streamed mesh's final chunks go: straight into its file, or, with `center`, into
+/// a copy on disk first (the offset is the centre of the final mesh's bounding box, known
+/// after its last chunk), from which the file is written at the end.
+enum FinalOut {
+    Direct(ChunkedOutput),
+    Centred { file: OutputFile, format: MeshFormat, frame: Frame, copy: MeshSpill },
+}
+
+impl FinalOut {
+    /// # Errors
+    /// `Write` when the file or the copy cannot be started.
+    fn start(settings: &Settings, file: OutputFile) -> Result<FinalOut, Error> {
+        if !settings.center {
+            let placement = Placement::new(settings.frame);
+            return Ok(FinalOut::Direct(ChunkedOutput::start(file, settings.format, &placement)?));
+        }
+        let copy = MeshSpill::beside_final(file.target())?;
+        Ok(FinalOut::Centred { file, format: settings.format, frame: settings.frame, copy })
+    }
+
+    /// # Errors
+    /// `Write`.
+    fn chunk(&mut self, chunk: Chunk<'_>) -> Result<(), Error> {
+        match self {
+            FinalOut::Direct(output) => output.chunk(chunk).map_err(Error::Write),
+            FinalOut::Centred { copy, .. } => copy.push(chunk).map_err(Error::Write),
+        }
+    }
+
+    /// The file, complete but not in place. Centred, it is written from the copy, moved by
+    /// the centre of `summary.bounding_box` (the final mesh's, in the frame, as the tallies
+    /// gathered it): what `Placement::centred` gives the whole mesh; the offset and the
+    /// moved bounding box go into `summary`, as in memory.
+    ///
+    /// # Errors
+    /// `Write`.
+    fn finish(self, summary: &mut Summary, observer: &dyn Observer) -> Result<io::Pending, Error> {
+        let (file, format, frame, mut copy) = match self {
+            FinalOut::Direct(output) => return Ok(output.finish()?),
+            FinalOut::Centred { file, format, frame, copy } => (file, format, frame, copy),
+        };
+        observer.stage("write");
+        let placement = Placement::centred_on(frame, summary.bounding_box);
+        let mut output = ChunkedOutput::start(file, format, &placement)?;
+        let mut bounds = None;
+        let mut read = Replayed::new(observer, summary.triangle_count);
+        copy.replay(|chunk| -> Result<(), Error> {
+            read.add(chunk);
+            bounds = placement.extend_bounds(bounds, chunk.new_positions());
+            output.chunk(chunk).map_err(Error::Write)
+        })?;
+        drop(copy);
+        summary.center_offset = Some(placement.offset);
+        summary.bounding_box = bounds;
+        Ok(output.finish()?)
+    }
 }
 
 /// Print preparation of a streamed mesh in passes over its copy on disk beside `beside`
