@@ -1008,6 +1008,36 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
     let n = report(&cli, "n.json");
     assert!(n["input"]["streamed"].is_null(), "{n}");
     assert!(n["estimated_peak_memory"]["streamed_bytes"].is_null(), "{n}");
+    // Centred, counted as made too: the text sizes from a copy moved to the centre, against
+    // the centred files (the uncentred ones differ by more than 4 %: their coordinates
+    // have other digits); the exact figures are the estimate read whole's.
+    let centred: Vec<u64> = [("c.stl", &[][..]), ("c.ply", &["--ascii"]), ("c.obj", &[])]
+        .iter()
+        .map(|(out, extra)| {
+            let run = cli.run(&[&args[..], extra, &["--center", "-q", "-o", out]].concat());
+            assert_eq!(run.code, 0, "{run}");
+            std::fs::metadata(cli.path(out)).unwrap().len()
+        })
+        .collect();
+    let run = cli.run(
+        &[&args[..], &["--estimate", "--center", "--max-memory", &limit, "--report", "c.json"]].concat(),
+    );
+    assert_eq!(run.code, 0, "{run}");
+    let c = report(&cli, "c.json");
+    assert_eq!(c["input"]["streamed"]["mesh_streamed"], true, "{c}");
+    let sizes = c["estimate"].as_array().unwrap();
+    for (k, &bytes) in [0, 3, 4].iter().zip(&centred) {
+        let got = sizes[*k]["bytes"].as_u64().unwrap();
+        assert!((got as f64 - bytes as f64).abs() < 0.02 * bytes as f64, "{} against {bytes}", sizes[*k]);
+    }
+    let whole = cli
+        .run(&[&args[..], &["--estimate", "--center", "--max-memory", "1G", "--report", "cw.json"]].concat());
+    assert_eq!(whole.code, 0, "{whole}");
+    assert_eq!(exact(&report(&cli, "cw.json")), exact(&c));
+    // The test tells centred from uncentred sizes.
+    for (uncentred, centred) in [(written[3], centred[1]), (written[4], centred[2])] {
+        assert!((uncentred as f64 - centred as f64).abs() > 0.04 * centred as f64, "{uncentred} {centred}");
+    }
 }
 
 /// Two hollow balls, each with a ball floating in its cavity, and small specks: components
@@ -1594,4 +1624,65 @@ fn streamed_label_maps_are_decimated_with_the_guarantees() {
         let mesh = read_stl(&cli.path(label["path"].as_str().unwrap()));
         assert_eq!(mesh.triangles.len() as u64, made, "{label}");
     }
+}
+
+/// A label map of 1 GiB meshed within an address space of 640 MiB: possible only when the
+/// map is read in windows and never whole (as for a single mesh above).
+#[test]
+fn a_label_map_larger_than_the_address_space_allowed_is_meshed() {
+    let cli = Cli::new();
+    let n = 1024usize;
+    let path = cli.path("labels.raw");
+    {
+        // Zeros (sparse); label 4 a box and label 9 a box on top of it, touching.
+        use std::io::{Seek, SeekFrom, Write};
+        let mut f = std::fs::File::create(&path).unwrap();
+        f.set_len((n * n * n) as u64).unwrap();
+        for z in 300..340 {
+            let label = if z < 320 { 4u8 } else { 9 };
+            for y in 500..530 {
+                f.seek(SeekFrom::Start(((z * n + y) * n + 480) as u64)).unwrap();
+                f.write_all(&[label; 25]).unwrap();
+            }
+        }
+    }
+    let args = [
+        "--as=671088640",
+        env!("CARGO_BIN_EXE_mcube"),
+        "labels.raw",
+        "--dims",
+        "1024,1024,1024",
+        "--dtype",
+        "u8",
+        "--spacing",
+        "0.1,0.1,0.1",
+        "--labels",
+        "--threads",
+        "2",
+    ];
+    let limited = |extra: &[&str]| {
+        std::process::Command::new("prlimit")
+            .args(args)
+            .args(extra)
+            .current_dir(cli.dir.path())
+            .env_clear()
+            .output()
+            .expect("prlimit (util-linux) runs")
+    };
+    let streamed = limited(&["--max-memory", "64M", "--report", "s.json", "-q", "-o", "out"]);
+    assert!(streamed.status.success(), "{}", String::from_utf8_lossy(&streamed.stderr));
+    let r = report(&cli, "s.json");
+    assert_eq!(r["input"]["streamed"]["window_planes"], 16, "{r}");
+    let labels = r["labels"].as_array().unwrap();
+    assert_eq!(labels.iter().map(|l| l["label"].as_i64().unwrap()).collect::<Vec<_>>(), [4, 9], "{r}");
+    for l in labels {
+        assert_eq!(l["checks"]["passed"], true, "{l}");
+        assert_eq!(l["checks"]["euler_characteristic"], 2, "{l}");
+        // A box of 25 x 30 x 20 voxels of 0.1 mm, less its cut corners.
+        let volume = l["volume"].as_f64().unwrap();
+        assert!((14.0..15.0).contains(&volume), "{l}");
+    }
+    // Whole, it does not fit (the samples alone are 1 GiB).
+    let whole = limited(&["--max-memory", "2G", "-q", "-o", "whole"]);
+    assert_eq!(whole.status.code(), Some(1), "{}", String::from_utf8_lossy(&whole.stderr));
 }

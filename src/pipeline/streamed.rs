@@ -97,12 +97,11 @@ fn needs_passes(settings: &Settings) -> bool {
 
 /// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
 /// `goes_as_made`, and a scratch folder for the copy of the mesh that print preparation
-/// reads again.
+/// reads again, or that centring counts the text formats from.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
-    // Centred, the text formats' sizes depend on the offset: the estimate holds the mesh.
+    // Centred, the text formats' sizes are counted from a copy too (`FinalSizes`).
     goes_as_made(settings)
-        && !settings.center
-        && (!needs_passes(settings) || settings.scratch_folder.is_some())
+        && (!(needs_passes(settings) || settings.center) || settings.scratch_folder.is_some())
 }
 
 /// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
@@ -396,6 +395,61 @@ impl FinalOut {
         summary.center_offset = Some(placement.offset);
         summary.bounding_box = bounds;
         Ok(output.finish()?)
+    }
+}
+
+/// `FinalOut` for an estimate: the sizes of every format tallied from the chunks as they
+/// come, or, with `center` (the text formats' sizes depend on the offset), from a copy in
+/// the scratch folder once the bounding box is known.
+enum FinalSizes {
+    Direct(SizeTally),
+    Centred { frame: Frame, copy: MeshSpill },
+}
+
+impl FinalSizes {
+    /// # Errors
+    /// `Write` when the copy cannot be made.
+    fn start(settings: &Settings) -> Result<FinalSizes, Error> {
+        if !settings.center {
+            return Ok(FinalSizes::Direct(SizeTally::new(&Placement::new(settings.frame))));
+        }
+        let Some(folder) = settings.scratch_folder.as_deref() else {
+            unreachable!("`fits_estimate` asks for a scratch folder with centring")
+        };
+        let copy = MeshSpill::beside_final(&folder.join("mcube-estimate"))?;
+        Ok(FinalSizes::Centred { frame: settings.frame, copy })
+    }
+
+    /// # Errors
+    /// `Write`.
+    fn chunk(&mut self, chunk: Chunk<'_>) -> Result<(), Error> {
+        match self {
+            FinalSizes::Direct(tally) => {
+                tally.add(chunk);
+                Ok(())
+            }
+            FinalSizes::Centred { copy, .. } => copy.push(chunk).map_err(Error::Write),
+        }
+    }
+
+    /// The sizes; centred, from the copy moved by the centre of `summary.bounding_box` (the
+    /// final mesh's, as the tallies gathered it).
+    ///
+    /// # Errors
+    /// `Write` when the copy cannot be read back.
+    fn finish(self, summary: &Summary, observer: &dyn Observer) -> Result<Vec<io::SizeEstimate>, Error> {
+        let (frame, mut copy) = match self {
+            FinalSizes::Direct(tally) => return Ok(tally.finish()),
+            FinalSizes::Centred { frame, copy } => (frame, copy),
+        };
+        let mut tally = SizeTally::new(&Placement::centred_on(frame, summary.bounding_box));
+        let mut read = Replayed::new(observer, summary.triangle_count);
+        copy.replay(|chunk| -> Result<(), Error> {
+            read.add(chunk);
+            tally.add(chunk);
+            Ok(())
+        })?;
+        Ok(tally.finish())
     }
 }
 
@@ -862,11 +916,8 @@ fn estimate_prepared(
     known: &mut Known,
 ) -> Result<MeshOutcome, Error> {
     let placement = Placement::new(settings.frame);
-    let mut tally = SizeTally::new(&placement);
-    let mut out = |chunk: Chunk<'_>| {
-        tally.add(chunk);
-        Ok(())
-    };
+    let mut tally = FinalSizes::start(settings)?;
+    let mut out = |chunk: Chunk<'_>| tally.chunk(chunk);
     let Some(folder) = settings.scratch_folder.as_deref() else {
         unreachable!("`fits_estimate` asks for a scratch folder with print preparation")
     };
@@ -882,7 +933,10 @@ fn estimate_prepared(
         Passed::Emptied(summary) => {
             (summary, 0, io::estimate_sizes(&crate::mesh::Mesh::default(), &placement, None))
         }
-        Passed::Done { summary, largest_window, .. } => (summary, largest_window, tally.finish()),
+        Passed::Done { summary, largest_window, .. } => {
+            let sizes = tally.finish(&summary, observer)?;
+            (summary, largest_window, sizes)
+        }
     };
     summary.timings.write = Duration::ZERO;
     let measured = Measured {
@@ -933,11 +987,8 @@ pub(super) fn estimate(
         return estimate_prepared(settings, planes, info, base, components, observer, known);
     }
     let placement = Placement::new(settings.frame);
-    let mut tally = SizeTally::new(&placement);
-    let mut out = |chunk: Chunk<'_>| {
-        tally.add(chunk);
-        Ok(())
-    };
+    let mut tally = FinalSizes::start(settings)?;
+    let mut out = |chunk: Chunk<'_>| tally.chunk(chunk);
     let mut tallies = Tallies::new(placement, false, components);
     let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
     let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
@@ -951,7 +1002,7 @@ pub(super) fn estimate(
         tallies.finish(settings, &mut summary, components);
         // Nothing was written.
         summary.timings.write = Duration::ZERO;
-        tally.finish()
+        tally.finish(&summary, observer)?
     };
     known.value_range = Some(summary.value_range);
     known.mesh = Some((summary.triangle_count, summary.vertex_count));
