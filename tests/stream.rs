@@ -118,13 +118,22 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
     let cli = Cli::new();
     let dims = [37, 29, 23];
     let values = waves(dims);
-    let cases: [(&str, &str, &str, &[&str]); 13] = [
+    let cases: [(&str, &str, &str, &[&str]); 16] = [
         ("i16", "little", "0", &["--iso", "100"]),
         // Centred: written from a copy on disk once the bounding box is known.
         ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
         ("u16", "little", "0", &["--iso", "1100", "--center", "--format", "ply"]),
         ("f32", "big", "0", &["--iso", "10.5", "--center", "--format", "obj", "--frame", "voxel"]),
         ("i16", "little", "0", &["--iso", "100", "--center", "--keep-largest", "2", "--smooth", "4"]),
+        // Normals of the final mesh (area-weighted), handed on a chunk late.
+        ("i16", "little", "0", &["--iso", "100", "--normals", "--smooth", "3", "--format", "ply"]),
+        ("u16", "big", "0", &["--iso", "1100", "--normals", "--keep-largest", "1", "--format", "obj"]),
+        (
+            "i16",
+            "big",
+            "0",
+            &["--iso", "-250", "--normals", "--decimate", "0.5", "--center", "--format", "ply", "--ascii"],
+        ),
         ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
         ("u16", "big", "64", &["--iso", "1100", "--format", "ply"]),
         ("u16", "little", "0", &["--iso", "900", "--format", "ply", "--ascii", "--no-cap"]),
@@ -202,12 +211,8 @@ fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
     let cli = Cli::new();
     write_raw_i16(&cli.path("w.raw"), &waves([20, 20, 20]).iter().map(|&v| v as i16).collect::<Vec<_>>());
     let raw = ["w.raw", "--dims", "20,20,20", "--dtype", "i16", "--spacing", "1,1,1", "--stream"];
-    let cases: [(&[&str], &str); 3] = [
+    let cases: [(&[&str], &str); 2] = [
         (&["--iso", "0", "--normals", "--format", "ply", "-o", "n.ply"], "normals from the field"),
-        (
-            &["--labels", "--normals", "--format", "ply", "-o", "labels"],
-            "label maps with normals are not streamed",
-        ),
         (&["--iso", "5000", "-o", "x.stl"], "no surface at iso 5000"),
     ];
     for (extra, needle) in cases {
@@ -1546,7 +1551,7 @@ fn label_maps_stream_alike_in_every_format_stage_and_source() {
     std::fs::write(cli.path("l.nii.gz"), gzip(&nii)).unwrap();
     std::fs::write(cli.path("names.txt"), "3 ball\n7 box\n5 ring\n").unwrap();
     let raw = ["l.raw", "--dims", "30,26,36", "--dtype", "u16", "--spacing", "0.5,0.6,0.7"];
-    let cases: [(&[&str], &[&str]); 9] = [
+    let cases: [(&[&str], &[&str]); 11] = [
         (&raw, &["--labels"]),
         (&raw, &["--labels", "--format", "ply", "--label-names", "names.txt"]),
         (&raw, &["--label", "7,3,5", "--format", "obj"]),
@@ -1556,6 +1561,8 @@ fn label_maps_stream_alike_in_every_format_stage_and_source() {
         (&["l.nii"], &["--labels", "--smooth", "6"]),
         (&["l.nii.gz"], &["--labels", "--format", "ply"]),
         (&["l.nii.gz"], &["--label", "12,20", "--frame", "ras"]),
+        (&raw, &["--labels", "--normals", "--format", "obj", "--smooth", "3"]),
+        (&["l.nii.gz"], &["--labels", "--normals", "--format", "ply"]),
     ];
     for (input, extra) in cases {
         let args = [input, extra].concat();
@@ -1685,4 +1692,35 @@ fn a_label_map_larger_than_the_address_space_allowed_is_meshed() {
     // Whole, it does not fit (the samples alone are 1 GiB).
     let whole = limited(&["--max-memory", "2G", "-q", "-o", "whole"]);
     assert_eq!(whole.status.code(), Some(1), "{}", String::from_utf8_lossy(&whole.stderr));
+}
+
+#[test]
+fn normals_gathered_chunk_by_chunk_are_the_whole_meshs() {
+    use mcube::mesh::{area_weighted_normals, Chunk, StreamedNormals};
+    for window in [2, 3, 8, 40] {
+        let (chunks, whole) = chunks_of_waves(window);
+        assert!(chunks.len() >= if window == 40 { 1 } else { 3 });
+        let expected = area_weighted_normals(&whole);
+        let mut streamed = StreamedNormals::new();
+        let mut got: Vec<[f32; 3]> = Vec::new();
+        let mut handed = Vec::new();
+        let mut take = |c: Chunk<'_>, n: &[[f32; 3]]| -> Result<(), ()> {
+            assert_eq!(n.len(), c.new_positions().len());
+            assert_eq!(c.new_from as usize, got.len());
+            got.extend_from_slice(n);
+            handed.push((c.base, c.new_from, c.triangles.to_vec()));
+            Ok(())
+        };
+        for (k, (base, new_from, triangles)) in chunks.iter().enumerate() {
+            // The new vertices end where the next chunk's begin.
+            let end = chunks.get(k + 1).map_or(whole.positions.len(), |c| c.1 as usize);
+            let positions = &whole.positions[*base as usize..end];
+            let chunk = Chunk { base: *base, positions, new_from: *new_from, triangles };
+            streamed.add(chunk, &mut take).unwrap();
+        }
+        streamed.finish(&mut take).unwrap();
+        // Every chunk handed on once, in order, and the normals to the bit.
+        assert_eq!(handed, chunks, "windows of {window}");
+        assert_eq!(got, expected, "windows of {window}");
+    }
 }

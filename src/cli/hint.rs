@@ -23,9 +23,6 @@ pub fn for_error(e: &Error) -> Option<String> {
         Error::NotStreamable { reason: Unstreamed::FieldNormals, .. } => {
             "; drop --stream, or add --smooth or --decimate (normals then come from the mesh)".to_string()
         }
-        Error::NotStreamable { reason: Unstreamed::Labels, .. } => {
-            "; drop --stream, or drop --normals (each label then streams)".to_string()
-        }
         Error::StreamedSmoothing { reason: BandError::TooFar { .. }, .. } => {
             "; limit it with --smooth-max-mm, or raise --max-memory so the mesh is held whole".to_string()
         }

@@ -58,6 +58,12 @@ pub trait MeshWriter: Sync {
     fn chunked(&self, _placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         None
     }
+
+    /// `chunked` for a mesh with a normal per vertex (`ChunkWriter::chunk_with_normals`).
+    /// `None` for formats that cannot.
+    fn chunked_with_normals(&self, _placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        None
+    }
 }
 
 /// A format's writer for a mesh that arrives in chunks (`Chunk`, in order) and is never
@@ -85,6 +91,20 @@ pub trait ChunkWriter: Send {
     /// # Errors
     /// What `out` returns.
     fn chunk(&mut self, chunk: Chunk<'_>, out: &mut dyn Write) -> std::io::Result<()>;
+
+    /// Writes the chunk's triangles and the normals of its new vertices (one each), for a
+    /// writer from `MeshWriter::chunked_with_normals`.
+    ///
+    /// # Errors
+    /// What `out` returns; `Unsupported` for a writer that stores no vertex normals.
+    fn chunk_with_normals(
+        &mut self,
+        _chunk: Chunk<'_>,
+        _normals: &[[f32; 3]],
+        _out: &mut dyn Write,
+    ) -> std::io::Result<()> {
+        Err(std::io::Error::new(std::io::ErrorKind::Unsupported, "this format stores no vertex normals"))
+    }
 
     /// Writes what comes after the last triangle, and what could only be known then.
     ///

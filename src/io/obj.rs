@@ -63,7 +63,13 @@ impl MeshWriter for Obj {
         vertices + normal_lines + faces
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
-        Some(Box::new(super::spilled::Spilled::new(Sections { placement: *placement })))
+        Some(Box::new(super::spilled::Spilled::new(
+            Sections { placement: *placement, normals: false },
+            false,
+        )))
+    }
+    fn chunked_with_normals(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        Some(Box::new(super::spilled::Spilled::new(Sections { placement: *placement, normals: true }, true)))
     }
 }
 
@@ -85,13 +91,7 @@ fn write_obj(m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std:
     out.write_all(header(mesh.vertex_count(), mesh.triangle_count(), placement).as_bytes())?;
     vertex_lines(&mesh.positions, placement, out)?;
     if let Some(normals) = m.normals {
-        write_blocks(normals, 16384, out, |_, chunk, text| {
-            for n in chunk {
-                text.extend_from_slice(b"vn ");
-                push_floats(text, &placement.apply_direction(*n));
-                text.push(b'\n');
-            }
-        })?;
+        normal_lines(normals, placement, out)?;
     }
     face_lines(&mesh.triangles, m.normals.is_some(), out)?;
     out.flush()
@@ -103,6 +103,17 @@ fn vertex_lines(positions: &[[f32; 3]], placement: &Placement, out: &mut dyn Wri
         for p in chunk {
             text.extend_from_slice(b"v ");
             push_floats(text, &placement.apply(*p));
+            text.push(b'\n');
+        }
+    })
+}
+
+/// The `vn` lines of `normals`.
+fn normal_lines(normals: &[[f32; 3]], placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+    write_blocks(normals, 16384, out, |_, chunk, text| {
+        for n in chunk {
+            text.extend_from_slice(b"vn ");
+            push_floats(text, &placement.apply_direction(*n));
             text.push(b'\n');
         }
     })
@@ -122,19 +133,28 @@ fn face_lines(triangles: &[[u32; 3]], with_normals: bool, out: &mut dyn Write) -
     })
 }
 
-/// OBJ's sections, for the chunk writer (no vertex normals).
+/// OBJ's sections, for the chunk writer (normals in a section of their own).
 struct Sections {
     placement: Placement,
+    normals: bool,
 }
 
 impl super::spilled::Sections for Sections {
     fn header(&self, vertices: u64, triangles: u64) -> String {
         header(vertices as usize, triangles as usize, &self.placement)
     }
-    fn vertices(&self, positions: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+    fn vertices(
+        &self,
+        positions: &[[f32; 3]],
+        _normals: Option<&[[f32; 3]]>,
+        out: &mut dyn Write,
+    ) -> std::io::Result<()> {
         vertex_lines(positions, &self.placement, out)
     }
+    fn normal_section(&self, normals: &[[f32; 3]], out: &mut dyn Write) -> Option<std::io::Result<()>> {
+        Some(normal_lines(normals, &self.placement, out))
+    }
     fn faces(&self, triangles: &[[u32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
-        face_lines(triangles, false, out)
+        face_lines(triangles, self.normals, out)
     }
 }

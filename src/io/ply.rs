@@ -72,8 +72,12 @@ impl MeshWriter for Ply {
         vertices + 5 * t + index_digits(chunk.triangles, 0)
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
-        let sections = Sections { placement: *placement, binary: self.binary };
-        Some(Box::new(super::spilled::Spilled::new(sections)))
+        let sections = Sections { placement: *placement, binary: self.binary, normals: false };
+        Some(Box::new(super::spilled::Spilled::new(sections, false)))
+    }
+    fn chunked_with_normals(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
+        let sections = Sections { placement: *placement, binary: self.binary, normals: true };
+        Some(Box::new(super::spilled::Spilled::new(sections, true)))
     }
 }
 
@@ -165,18 +169,24 @@ fn face_section(triangles: &[[u32; 3]], binary: bool, out: &mut dyn Write) -> st
     })
 }
 
-/// PLY's sections, for the chunk writer (no vertex normals).
+/// PLY's sections, for the chunk writer (normals in the vertex records).
 struct Sections {
     placement: Placement,
     binary: bool,
+    normals: bool,
 }
 
 impl super::spilled::Sections for Sections {
     fn header(&self, vertices: u64, triangles: u64) -> String {
-        header(vertices, triangles, false, &self.placement, self.binary)
+        header(vertices, triangles, self.normals, &self.placement, self.binary)
     }
-    fn vertices(&self, positions: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
-        vertex_section(positions, None, &self.placement, self.binary, out)
+    fn vertices(
+        &self,
+        positions: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        out: &mut dyn Write,
+    ) -> std::io::Result<()> {
+        vertex_section(positions, normals, &self.placement, self.binary, out)
     }
     fn faces(&self, triangles: &[[u32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
         face_section(triangles, self.binary, out)

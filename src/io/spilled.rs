@@ -17,11 +17,23 @@ pub(super) trait Sections: Send {
     /// The header of a mesh of `vertices` and `triangles`.
     fn header(&self, vertices: u64, triangles: u64) -> String;
 
-    /// The records of vertices with `positions`.
+    /// The records of vertices with `positions`, and `normals` (one each) when the format
+    /// keeps them in the vertex records.
     ///
     /// # Errors
     /// What `out` returns.
-    fn vertices(&self, positions: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()>;
+    fn vertices(
+        &self,
+        positions: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        out: &mut dyn Write,
+    ) -> std::io::Result<()>;
+
+    /// The records of `normals` when the format keeps them in a section of their own
+    /// between the vertices and the faces (OBJ's `vn`); `None` when it does not.
+    fn normal_section(&self, _normals: &[[f32; 3]], _out: &mut dyn Write) -> Option<std::io::Result<()>> {
+        None
+    }
 
     /// The records of `triangles`.
     ///
@@ -35,13 +47,34 @@ pub(super) struct Spilled<S> {
     sections: S,
     /// The vertex and face sections so far.
     spills: Option<(Spill, Spill)>,
+    /// The normal section so far, for a format that keeps one (with `normals`).
+    normal_spill: Option<Spill>,
+    normals: bool,
     vertices: u64,
     triangles: u64,
 }
 
 impl<S: Sections> Spilled<S> {
-    pub(super) fn new(sections: S) -> Spilled<S> {
-        Spilled { sections, spills: None, vertices: 0, triangles: 0 }
+    /// The writer of `sections`; with `normals`, every chunk comes with its new vertices'
+    /// normals (`chunk_with_normals`).
+    pub(super) fn new(sections: S, normals: bool) -> Spilled<S> {
+        Spilled { sections, spills: None, normal_spill: None, normals, vertices: 0, triangles: 0 }
+    }
+
+    fn take(&mut self, chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>) -> std::io::Result<()> {
+        let (vertices, faces) = self.spills.as_mut().ok_or_else(not_begun)?;
+        let fresh = chunk.new_positions();
+        match (normals, self.normal_spill.as_mut()) {
+            (Some(normals), Some(spill)) => {
+                self.sections.vertices(fresh, None, vertices.writer())?;
+                self.sections.normal_section(normals, spill.writer()).unwrap_or(Ok(()))?;
+            }
+            (normals, _) => self.sections.vertices(fresh, normals, vertices.writer())?,
+        }
+        self.sections.faces(chunk.triangles, faces.writer())?;
+        self.vertices += fresh.len() as u64;
+        self.triangles += chunk.triangles.len() as u64;
+        Ok(())
     }
 }
 
@@ -58,21 +91,36 @@ impl<S: Sections> ChunkWriter for Spilled<S> {
     }
     fn begin(&mut self, _: &mut dyn Write, target: &std::path::Path) -> std::io::Result<()> {
         self.spills = Some((Spill::beside(target, "vertices")?, Spill::beside(target, "faces")?));
+        let apart = self.sections.normal_section(&[], &mut std::io::sink()).is_some();
+        if self.normals && apart {
+            self.normal_spill = Some(Spill::beside(target, "normals")?);
+        }
         Ok(())
     }
     fn chunk(&mut self, chunk: Chunk<'_>, _: &mut dyn Write) -> std::io::Result<()> {
-        let (vertices, faces) = self.spills.as_mut().ok_or_else(not_begun)?;
-        let fresh = chunk.new_positions();
-        self.sections.vertices(fresh, vertices.writer())?;
-        self.sections.faces(chunk.triangles, faces.writer())?;
-        self.vertices += fresh.len() as u64;
-        self.triangles += chunk.triangles.len() as u64;
-        Ok(())
+        if self.normals {
+            return Err(std::io::Error::other("a chunk without the normals its writer was made for"));
+        }
+        self.take(chunk, None)
+    }
+    fn chunk_with_normals(
+        &mut self,
+        chunk: Chunk<'_>,
+        normals: &[[f32; 3]],
+        _: &mut dyn Write,
+    ) -> std::io::Result<()> {
+        if !self.normals || normals.len() != chunk.new_positions().len() {
+            return Err(std::io::Error::other("normals its writer was not made for"));
+        }
+        self.take(chunk, Some(normals))
     }
     fn finish(&mut self, out: &mut dyn WriteSeek) -> std::io::Result<()> {
         let (vertices, faces) = self.spills.take().ok_or_else(not_begun)?;
         out.write_all(self.sections.header(self.vertices, self.triangles).as_bytes())?;
         vertices.copy_into(out)?;
+        if let Some(normals) = self.normal_spill.take() {
+            normals.copy_into(out)?;
+        }
         faces.copy_into(out)?;
         out.flush()
     }

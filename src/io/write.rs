@@ -389,18 +389,18 @@ pub struct ChunkedOutput {
 }
 
 impl ChunkedOutput {
-    /// Whether `format` has a chunk writer (and so can be written chunk by chunk into a
-    /// regular file).
-    pub fn writes(format: MeshFormat) -> bool {
-        format.writer().chunked(&Placement::new(super::Frame::Lps)).is_some()
+    /// Whether `format` has a chunk writer (with vertex normals, when `normals`), and so
+    /// can be written chunk by chunk into a regular file.
+    pub fn writes(format: MeshFormat, normals: bool) -> bool {
+        writer_of(format, &Placement::new(super::Frame::Lps), normals).is_some()
     }
 
     /// Whether `format` can be written chunk by chunk into `file`: it has a chunk writer,
     /// and a special file (not a regular one) suits it: the writer keeps no temporary
     /// files beside it, and it can seek when the writer needs to (a character device such
     /// as /dev/null; not a pipe).
-    pub fn fits(format: MeshFormat, file: &OutputFile) -> bool {
-        let Some(writer) = format.writer().chunked(&Placement::new(super::Frame::Lps)) else {
+    pub fn fits(format: MeshFormat, normals: bool, file: &OutputFile) -> bool {
+        let Some(writer) = writer_of(format, &Placement::new(super::Frame::Lps), normals) else {
             return false;
         };
         if !file.special {
@@ -424,13 +424,20 @@ impl ChunkedOutput {
     /// Opens `file`'s temporary file (or the special file) and writes what comes before the
     /// first triangle.
     ///
+    /// With `normals`, every chunk comes with its new vertices' normals (`chunk_with_normals`).
+    ///
     /// # Errors
     /// `CreateFile`, `WriteFile`; `WriteFile` with `InvalidInput` when `format` has no
     /// chunk writer (`fits` says).
-    pub fn start(file: OutputFile, format: MeshFormat, placement: &Placement) -> Result<Self, WriteError> {
+    pub fn start(
+        file: OutputFile,
+        format: MeshFormat,
+        placement: &Placement,
+        normals: bool,
+    ) -> Result<Self, WriteError> {
         let OutputFile { target, special } = file;
         let write_error = |source| WriteError::WriteFile { path: target.clone(), source };
-        let writer = format.writer().chunked(placement).ok_or_else(|| {
+        let writer = writer_of(format, placement, normals).ok_or_else(|| {
             let what = format!("{} cannot be written as the mesh is made", format.name());
             write_error(std::io::Error::new(std::io::ErrorKind::InvalidInput, what))
         })?;
@@ -452,6 +459,19 @@ impl ChunkedOutput {
     /// `WriteFile` (also once a stop was requested); `TooManyTriangles` when the format
     /// cannot hold the triangles so far.
     pub fn chunk(&mut self, chunk: crate::mesh::Chunk<'_>) -> Result<(), WriteError> {
+        self.chunk_with(chunk, None)
+    }
+
+    /// `chunk`, with the normals of the chunk's new vertices (for an output started with
+    /// normals).
+    ///
+    /// # Errors
+    /// As `chunk`.
+    pub fn chunk_with(
+        &mut self,
+        chunk: crate::mesh::Chunk<'_>,
+        normals: Option<&[[f32; 3]]>,
+    ) -> Result<(), WriteError> {
         if stop_requested() {
             return Err(self.error(stopped()));
         }
@@ -464,7 +484,11 @@ impl ChunkedOutput {
             });
         }
         let ChunkedOutput { writer, out, .. } = self;
-        writer.chunk(chunk, out).map_err(|e| self.error(e))
+        let written = match normals {
+            None => writer.chunk(chunk, out),
+            Some(normals) => writer.chunk_with_normals(chunk, normals, out),
+        };
+        written.map_err(|e| self.error(e))
     }
 
     /// Ends the file and makes its data reach the disk; it goes into place when committed.
@@ -482,6 +506,19 @@ impl ChunkedOutput {
             file.sync_data().map_err(write_error)?;
         }
         Ok(Pending { target, temp, bytes })
+    }
+}
+
+/// The chunk writer of `format`, with vertex normals when `normals`.
+fn writer_of(
+    format: MeshFormat,
+    placement: &Placement,
+    normals: bool,
+) -> Option<Box<dyn super::ChunkWriter>> {
+    if normals {
+        format.writer().chunked_with_normals(placement)
+    } else {
+        format.writer().chunked(placement)
     }
 }
 

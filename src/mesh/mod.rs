@@ -30,7 +30,7 @@ pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateSt
 pub use decimate_stream::{DecimatedStream, StreamedDecimation, StreamedTarget};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
-pub use normals::area_weighted_normals;
+pub use normals::{area_weighted_normals, StreamedNormals};
 pub use select::{select_components, SelectOptions, Selected, Verdict};
 pub use select_stream::{Containers, Gathered, Hits, Keep, StreamedSelection};
 pub use smooth::{

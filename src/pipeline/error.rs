@@ -160,7 +160,6 @@ pub enum Error {
     Interrupted,
     /// Streaming was asked for where it does not work (yet).
     #[error("{}", match reason {
-        Unstreamed::Labels => format!("{} would be meshed label by label with vertex normals, which need each label's whole mesh: label maps with normals are not streamed", path.display()),
         Unstreamed::FieldNormals => format!("normals from the field's gradient need the whole volume in memory, and {} would be streamed", path.display()),
     })]
     NotStreamable {
@@ -189,8 +188,6 @@ pub enum Error {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[non_exhaustive]
 pub enum Unstreamed {
-    /// A label run with vertex normals needs each label's whole mesh.
-    Labels,
     /// Normals from the field need samples around every vertex after extraction.
     FieldNormals,
 }

@@ -19,9 +19,9 @@
 //! window per label; then one label's streamed stages at a time (in memory, labels are
 //! meshed in parallel: here the limit holds for the largest label too).
 //! A source read in order (compressed data, several data files) is opened again for the
-//! second pass. Not done here: vertex normals (a label's whole mesh: `load` reads the map
-//! whole for them), and grids whose slices f32 cannot keep apart (`streamed::fits_labels`;
-//! `run` reads those whole).
+//! second pass. Vertex normals (`--normals`: area-weighted, as in memory) are the streamed
+//! stages' (`mesh::StreamedNormals`). Not done here: grids whose slices f32 cannot keep
+//! apart (`streamed::fits_labels`; `run` reads those whole).
 
 use super::labels::{make_folder, to_mesh, LabelResult, LabelsSummary};
 use super::streamed::{slice_gap, write_made, Made, Written};

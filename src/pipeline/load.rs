@@ -43,9 +43,7 @@ fn load_scanned(
 
 /// What keeps `settings` from reading a volume in windows of planes, if anything.
 pub(super) fn unstreamable(settings: &Settings) -> Option<Unstreamed> {
-    if settings.labels.is_some() && settings.normals {
-        Some(Unstreamed::Labels)
-    } else if settings.labels.is_none() && settings.normals && !settings.prep.is_active() {
+    if settings.labels.is_none() && settings.normals && !settings.prep.is_active() {
         Some(Unstreamed::FieldNormals)
     } else {
         None

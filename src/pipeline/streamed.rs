@@ -24,7 +24,11 @@
 //! is written, the final mesh goes to a second copy on disk and the file is written from
 //! it at the end (`FinalOut`).
 //!
-//! Not done here, so `run` holds the mesh for them: vertex normals, and outputs that are
+//! Vertex normals of the final mesh (area-weighted, what a prepared mesh has in memory) go
+//! with each chunk once the next has come (`mesh::StreamedNormals`).
+//!
+//! Not done here, so `run` holds the mesh for them: normals from the field's gradient
+//! (without print preparation the volume is not even streamed for them), and outputs that are
 //! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
 //! PLY's and OBJ's vertices put before triangles already written; the copy on disk needs a
 //! folder beside a regular file).
@@ -42,7 +46,7 @@ use crate::io::{
 use crate::mc33::{self, Space};
 use crate::mesh::{
     Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
-    StreamedSelection, StreamedSmoothing, StreamedTarget,
+    StreamedNormals, StreamedSelection, StreamedSmoothing, StreamedTarget,
 };
 use crate::volume::Geometry;
 use std::collections::VecDeque;
@@ -60,7 +64,7 @@ pub(super) fn fits(settings: &Settings, file: &OutputFile, planes: &PlaneSource)
 /// `settings` (`labels_stream.rs`): as `fits` for a regular file of the format.
 pub(super) fn fits_labels(settings: &Settings, planes: &PlaneSource) -> bool {
     let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
-    apart && goes_as_made(settings) && ChunkedOutput::writes(settings.format)
+    apart && goes_as_made(settings) && ChunkedOutput::writes(settings.format, settings.normals)
 }
 
 /// Whether vertices a slice or more apart always have different f32 positions: the slice
@@ -80,13 +84,15 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 /// a regular file (`write_prepared`, `FinalOut`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
-    goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, file)
+    goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, settings.normals, file)
 }
 
 /// Whether the mesh of `settings` can go out as it is made (every print preparation
-/// stage streams, and `center` writes from a copy on disk): no vertex normals.
+/// stage streams, and `center` writes from a copy on disk): no vertex normals, or the
+/// final mesh's own (area-weighted, `mesh::StreamedNormals`), as a prepared mesh or a
+/// label has in memory; not the field's gradient.
 fn goes_as_made(settings: &Settings) -> bool {
-    !settings.normals
+    !settings.normals || settings.prep.is_active() || settings.labels.is_some()
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
@@ -99,8 +105,10 @@ fn needs_passes(settings: &Settings) -> bool {
 /// `goes_as_made`, and a scratch folder for the copy of the mesh that print preparation
 /// reads again, or that centring counts the text formats from.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
-    // Centred, the text formats' sizes are counted from a copy too (`FinalSizes`).
+    // Centred, the text formats' sizes are counted from a copy too (`FinalSizes`); the
+    // size tally counts no normals.
     goes_as_made(settings)
+        && !settings.normals
         && (!(needs_passes(settings) || settings.center) || settings.scratch_folder.is_some())
 }
 
@@ -344,27 +352,32 @@ fn write_prepared(
 /// a copy on disk first (the offset is the centre of the final mesh's bounding box, known
 /// after its last chunk), from which the file is written at the end.
 enum FinalOut {
-    Direct(ChunkedOutput),
-    Centred { file: OutputFile, format: MeshFormat, frame: Frame, copy: MeshSpill },
+    Direct(ChunkedOutput, Option<StreamedNormals>),
+    Centred { file: OutputFile, format: MeshFormat, frame: Frame, normals: bool, copy: MeshSpill },
 }
 
 impl FinalOut {
     /// # Errors
     /// `Write` when the file or the copy cannot be started.
     fn start(settings: &Settings, file: OutputFile) -> Result<FinalOut, Error> {
+        let normals = settings.normals;
         if !settings.center {
             let placement = Placement::new(settings.frame);
-            return Ok(FinalOut::Direct(ChunkedOutput::start(file, settings.format, &placement)?));
+            let output = ChunkedOutput::start(file, settings.format, &placement, normals)?;
+            return Ok(FinalOut::Direct(output, normals.then(StreamedNormals::new)));
         }
         let copy = MeshSpill::beside_final(file.target())?;
-        Ok(FinalOut::Centred { file, format: settings.format, frame: settings.frame, copy })
+        Ok(FinalOut::Centred { file, format: settings.format, frame: settings.frame, normals, copy })
     }
 
     /// # Errors
     /// `Write`.
     fn chunk(&mut self, chunk: Chunk<'_>) -> Result<(), Error> {
         match self {
-            FinalOut::Direct(output) => output.chunk(chunk).map_err(Error::Write),
+            FinalOut::Direct(output, None) => output.chunk(chunk).map_err(Error::Write),
+            FinalOut::Direct(output, Some(normals)) => {
+                normals.add(chunk, &mut |c, n| output.chunk_with(c, Some(n)).map_err(Error::Write))
+            }
             FinalOut::Centred { copy, .. } => copy.push(chunk).map_err(Error::Write),
         }
     }
@@ -377,24 +390,33 @@ impl FinalOut {
     /// # Errors
     /// `Write`.
     fn finish(self, summary: &mut Summary, observer: &dyn Observer) -> Result<io::Pending, Error> {
-        let (file, format, frame, mut copy) = match self {
-            FinalOut::Direct(output) => return Ok(output.finish()?),
-            FinalOut::Centred { file, format, frame, copy } => (file, format, frame, copy),
+        let (file, format, frame, normals, mut copy) = match self {
+            FinalOut::Direct(mut output, normals) => {
+                if let Some(normals) = normals {
+                    normals.finish(&mut |c, n| output.chunk_with(c, Some(n)).map_err(Error::Write))?;
+                }
+                return Ok(output.finish()?);
+            }
+            FinalOut::Centred { file, format, frame, normals, copy } => (file, format, frame, normals, copy),
         };
         observer.stage("write");
         let placement = Placement::centred_on(frame, summary.bounding_box);
-        let mut output = ChunkedOutput::start(file, format, &placement)?;
+        let mut output = FinalOut::Direct(
+            ChunkedOutput::start(file, format, &placement, normals)?,
+            normals.then(StreamedNormals::new),
+        );
         let mut bounds = None;
         let mut read = Replayed::new(observer, summary.triangle_count);
         copy.replay(|chunk| -> Result<(), Error> {
             read.add(chunk);
             bounds = placement.extend_bounds(bounds, chunk.new_positions());
-            output.chunk(chunk).map_err(Error::Write)
+            output.chunk(chunk)
         })?;
         drop(copy);
+        let pending = output.finish(summary, observer)?;
         summary.center_offset = Some(placement.offset);
         summary.bounding_box = bounds;
-        Ok(output.finish()?)
+        Ok(pending)
     }
 }
 
