@@ -79,7 +79,15 @@ pub(super) fn mesh_labels(
     let paths = make_folder(settings, folder, &labels, names)?;
 
     observer.stage("extract");
-    let planes = if planes.reads_in_order() { reopen()? } else { planes };
+    let planes = if planes.reads_in_order() {
+        let again = reopen()?;
+        if (again.dims(), again.sample_type()) != (planes.dims(), planes.sample_type()) {
+            return Err(changed(&input.path));
+        }
+        again
+    } else {
+        planes
+    };
     let dims = planes.dims();
     let most = if settings.prep.smooth.is_some() { window.min(SMOOTHED_LABEL_PLANES) } else { window };
     let own = own_planes(dims, &labels, io::memory_limit() / 4, most);
@@ -207,6 +215,13 @@ struct Fed {
     covers: std::ops::Range<usize>,
     windows: usize,
     time: Duration,
+}
+
+/// The error for a map at `path` that is not the same file when opened again.
+pub(super) fn changed(path: &Path) -> Error {
+    let source =
+        std::io::Error::other("it changed between the passes over it (opened again, it is another volume)");
+    Error::Read(io::ReadError::ReadFile { path: path.to_path_buf(), source })
 }
 
 /// Reads every plane of `planes` once, in windows of `window` planes (none shared), the

@@ -179,7 +179,8 @@ fn body(
                         true,
                     )? {
                         (Source::Planes(planes), _) => Ok(planes),
-                        (Source::Whole(_), _) => unreachable!("a streamed source opens streamed again"),
+                        // Only another file would: it changed between the passes.
+                        (Source::Whole(_), _) => Err(super::labels_stream::changed(input)),
                     };
                     let mesh = labels_stream::mesh_labels;
                     mesh(settings, planes, &reopen, &info, selection, &names, folder, observer)?
