@@ -151,8 +151,11 @@ impl super::spilled::Sections for Sections {
     ) -> std::io::Result<()> {
         vertex_lines(positions, &self.placement, out)
     }
-    fn normal_section(&self, normals: &[[f32; 3]], out: &mut dyn Write) -> Option<std::io::Result<()>> {
-        Some(normal_lines(normals, &self.placement, out))
+    fn normals_apart(&self) -> bool {
+        true
+    }
+    fn normal_section(&self, normals: &[[f32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
+        normal_lines(normals, &self.placement, out)
     }
     fn faces(&self, triangles: &[[u32; 3]], out: &mut dyn Write) -> std::io::Result<()> {
         face_lines(triangles, self.normals, out)

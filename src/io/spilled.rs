@@ -29,10 +29,18 @@ pub(super) trait Sections: Send {
         out: &mut dyn Write,
     ) -> std::io::Result<()>;
 
-    /// The records of `normals` when the format keeps them in a section of their own
-    /// between the vertices and the faces (OBJ's `vn`); `None` when it does not.
-    fn normal_section(&self, _normals: &[[f32; 3]], _out: &mut dyn Write) -> Option<std::io::Result<()>> {
-        None
+    /// Whether the format keeps normals in a section of their own between the vertices
+    /// and the faces (OBJ's `vn`), written by `normal_section`; else in the vertex records.
+    fn normals_apart(&self) -> bool {
+        false
+    }
+
+    /// The records of `normals`, for a format whose normals are apart.
+    ///
+    /// # Errors
+    /// What `out` returns.
+    fn normal_section(&self, _normals: &[[f32; 3]], _out: &mut dyn Write) -> std::io::Result<()> {
+        Ok(())
     }
 
     /// The records of `triangles`.
@@ -67,7 +75,7 @@ impl<S: Sections> Spilled<S> {
         match (normals, self.normal_spill.as_mut()) {
             (Some(normals), Some(spill)) => {
                 self.sections.vertices(fresh, None, vertices.writer())?;
-                self.sections.normal_section(normals, spill.writer()).unwrap_or(Ok(()))?;
+                self.sections.normal_section(normals, spill.writer())?;
             }
             (normals, _) => self.sections.vertices(fresh, normals, vertices.writer())?,
         }
@@ -91,8 +99,7 @@ impl<S: Sections> ChunkWriter for Spilled<S> {
     }
     fn begin(&mut self, _: &mut dyn Write, target: &std::path::Path) -> std::io::Result<()> {
         self.spills = Some((Spill::beside(target, "vertices")?, Spill::beside(target, "faces")?));
-        let apart = self.sections.normal_section(&[], &mut std::io::sink()).is_some();
-        if self.normals && apart {
+        if self.normals && self.sections.normals_apart() {
             self.normal_spill = Some(Spill::beside(target, "normals")?);
         }
         Ok(())
