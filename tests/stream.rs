@@ -1724,3 +1724,59 @@ fn normals_gathered_chunk_by_chunk_are_the_whole_meshs() {
         assert_eq!(got, expected, "windows of {window}");
     }
 }
+
+/// The normals of a mesh decimated in bands, many windows long, are its own (what
+/// `area_weighted_normals` gives the mesh in the file), to the bit: every window's vertices
+/// were handed on with the last triangles that name them.
+#[test]
+fn a_streamed_decimated_meshs_normals_are_its_own() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("w.raw"), &waves([37, 29, 23]).iter().map(|&v| v as i16).collect::<Vec<_>>());
+    let run = cli.run(&[
+        "w.raw",
+        "--dims",
+        "37,29,23",
+        "--dtype",
+        "i16",
+        "--spacing",
+        "0.7,0.8,1.3",
+        "--iso",
+        "100",
+        "--smooth",
+        "3",
+        "--decimate",
+        "0.3",
+        "--normals",
+        "--format",
+        "ply",
+        "--ascii",
+        "--stream",
+        "--max-memory",
+        "1",
+        "-q",
+        "-o",
+        "d.ply",
+        "--report",
+        "d.json",
+    ]);
+    assert_eq!(run.code, 0, "{run}");
+    let r = report(&cli, "d.json");
+    assert_eq!(r["input"]["streamed"]["mesh_streamed"], true, "{r}");
+    assert!(r["input"]["streamed"]["windows"].as_u64().unwrap() >= 10, "{r}");
+    let text = std::fs::read_to_string(cli.path("d.ply")).unwrap();
+    let (head, body) = text.split_once("end_header\n").unwrap();
+    let count = |what: &str| -> usize {
+        head.lines().find_map(|l| l.strip_prefix(what)).unwrap().trim().parse().unwrap()
+    };
+    let (vertices, faces) = (count("element vertex "), count("element face "));
+    let lines: Vec<Vec<f32>> =
+        body.lines().map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(lines.len(), vertices + faces);
+    let mesh = mcube::mesh::Mesh {
+        positions: lines[..vertices].iter().map(|v| [v[0], v[1], v[2]]).collect(),
+        triangles: lines[vertices..].iter().map(|f| [f[1] as u32, f[2] as u32, f[3] as u32]).collect(),
+    };
+    let written: Vec<[f32; 3]> = lines[..vertices].iter().map(|v| [v[3], v[4], v[5]]).collect();
+    assert_eq!(mesh.triangles.len() as u64, r["mesh"]["triangles"].as_u64().unwrap());
+    assert_eq!(written, mcube::mesh::area_weighted_normals(&mesh));
+}
