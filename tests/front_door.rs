@@ -194,7 +194,8 @@ fn the_command_and_the_library_write_the_same_files_and_reports() {
     }
     // The peak is measured in the process that runs (here the command's, not the test's).
     assert!(printed.lines().last().unwrap().starts_with("peak memory about "), "{printed}");
-    assert!(estimate.peak.in_memory > 0 && estimate.peak.streamed.is_none(), "{:?}", estimate.peak);
+    // Normals from the field stream too: both peaks are estimated.
+    assert!(estimate.peak.in_memory > 0 && estimate.peak.streamed.is_some(), "{:?}", estimate.peak);
 
     // The strict gate's refusal: f32 positions collapse; no file either way, equal reports.
     let mut args = vec!["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "1e-44,1e-44,1e-44"];

@@ -416,21 +416,8 @@ fn cases() -> Vec<Case> {
             &["dir.mhd", "--iso", "1"],
             "sub is a folder",
         ),
-        // 3. The memory limit, before anything is allocated or inflated.
-        // (A raw, NIfTI, NRRD or MetaImage volume over the limit is streamed instead,
-        // unless it must be read whole: for normals from the field.)
-        case(
-            "raw volume over --max-memory that must be read whole",
-            vec![("v.raw", ball_bytes(4))],
-            &with_raw(&["v.raw", "--max-memory", "100", "--normals", "--format", "ply"]),
-            "needs 128 bytes for its samples, more than the memory limit of 100 bytes",
-        ),
-        case(
-            "nii.gz over --max-memory that must be read whole",
-            vec![("g.nii.gz", gzip(&nifti([200, 200, 200, 1], |_| {})))],
-            &["g.nii.gz", "--iso", "1", "--max-memory", "8M", "--normals", "--format", "ply"],
-            "needs 15.3 MB for its samples, more than the memory limit of 8 MB",
-        ),
+        // 3. The memory limit: a volume over it is streamed instead, whatever the options
+        // (tests/stream.rs), so none is refused here.
         // 4. Stack depth: 2000 nested sequences (75 KB) overflowed dicom-rs's parser.
         case(
             "dicom sequences nested 2000 deep",

@@ -4,6 +4,7 @@
 use crate::util::*;
 use mcube::io::Frame;
 use mcube::mc33::{extract, ExtractOptions};
+use mcube::mesh::{Chunk, Mesh};
 use mcube::pipeline::{field_normals, Settings};
 use mcube::volume::{Geometry, Rescale, Samples, Volume};
 
@@ -129,4 +130,96 @@ fn the_command_writes_normals_in_the_output_frame() {
     let piped = run(&["-o", "-", "--format", "obj", "--frame", "ras", "-q"]);
     assert_eq!(piped.code, 0, "{piped}");
     assert_eq!(String::from_utf8(piped.stdout).unwrap(), obj);
+}
+
+/// The mesh and normals of `volume` extracted in windows of `window` planes by
+/// `extract_planes_with_normals_to` in `space`, gathered from the chunks.
+fn streamed_with_normals(
+    volume: &Volume,
+    window: usize,
+    cap: bool,
+    space: mcube::mc33::Space,
+) -> (Mesh, Vec<[f32; 3]>) {
+    let dims = volume.dims();
+    let plane = dims[0] * dims[1];
+    let mut read = |z: std::ops::Range<usize>, spare: Option<Samples>| -> Result<Samples, ()> {
+        let mut out = spare.map_or_else(
+            || Samples::empty(volume.samples().sample_type()),
+            |mut s| {
+                s.clear();
+                s
+            },
+        );
+        assert!(out.extend_from(volume.samples(), z.start * plane..z.end * plane));
+        Ok(out)
+    };
+    let (mut mesh, mut normals) = (Mesh::default(), Vec::new());
+    let mut consume = |chunk: Chunk<'_>, n: &[[f32; 3]]| -> Result<(), ()> {
+        assert_eq!(n.len(), chunk.new_positions().len());
+        assert_eq!(chunk.new_from as usize, mesh.positions.len());
+        mesh.positions.extend_from_slice(chunk.new_positions());
+        mesh.triangles.extend_from_slice(chunk.triangles);
+        normals.extend_from_slice(n);
+        Ok(())
+    };
+    let options = ExtractOptions::new().iso(0.0).cap(cap).space(space);
+    let extract = mcube::mc33::extract_planes_with_normals_to;
+    let geometry = volume.geometry();
+    extract(dims, geometry, volume.rescale(), &options, window, &mut read, &mut consume, &|_, _| {}).unwrap();
+    (mesh, normals)
+}
+
+#[test]
+fn normals_of_a_volume_read_in_windows_are_those_of_the_whole_volume_to_the_bit() {
+    use mcube::mc33::Space;
+    let centre = [3.1, -2.4, 5.3];
+    let affine = Geometry::Affine {
+        origin: [-10.0, -16.0, -8.0],
+        axes: [[0.8, 0.0, 0.0], [0.0, 0.9, 0.0], [0.0, 0.0, 1.2]],
+    };
+    let (c, s) = (0.6f64, 0.8f64);
+    let axes = [[-0.8 * c, 0.8 * s, 0.0], [0.9 * s, 0.9 * c, 0.0], [0.0, 0.0, 1.2]];
+    let origin = [0, 1, 2].map(|k| centre[k] - 17.0 * axes[0][k] - 17.0 * axes[1][k] - 12.0 * axes[2][k]);
+    let mirrored = Geometry::Affine { origin, axes };
+    let t = 20f64.to_radians();
+    let (ax, ay) = ([0.8, 0.0, 0.0], [0.0, 0.9 * t.cos(), -0.9 * t.sin()]);
+    let mut origins = Vec::new();
+    let mut z = -12.0;
+    for k in 0..24 {
+        origins
+            .push([0, 1, 2].map(|i| centre[i] - 17.0 * ax[i] - 20.0 * ay[i] + if i == 2 { z } else { 0.0 }));
+        z += [0.9, 1.3, 1.1][k % 3];
+    }
+    let tilted = Geometry::Slices { axes: [ax, ay], origins };
+    // The ball cut by the volume's first and last planes (so the caps have normals), as
+    // f64 and as i16 with a negative slope (which flips the gradient).
+    let mut volumes = Vec::new();
+    for (geometry, dims) in [(affine, [34, 32, 9]), (mirrored, [34, 34, 24]), (tilted, [34, 40, 24])] {
+        let ball = ball(geometry.clone(), dims, centre);
+        let Samples::F64(values) = ball.samples() else { unreachable!() };
+        let flipped: Vec<i16> = values.iter().map(|v| (-v / 2.0).round() as i16).collect();
+        let rescale = Rescale { slope: -2.0, intercept: 0.0 };
+        volumes.push(Volume::new(dims, Samples::I16(flipped), geometry, rescale).unwrap());
+        volumes.push(ball);
+    }
+    for volume in &volumes {
+        let depth = volume.dims()[2];
+        for cap in [true, false] {
+            for (space, frame) in [(Space::Patient, Frame::Lps), (Space::Index, Frame::Voxel)] {
+                let options = ExtractOptions::new().iso(0.0).cap(cap).space(space);
+                let whole = extract(volume, &options).unwrap();
+                let settings = Settings { cap, ..settings(frame) };
+                let want = field_normals(&settings, volume, &whole).unwrap();
+                assert!(!whole.is_empty());
+                for window in [2, 3, 5, depth, depth + 3] {
+                    let (mesh, normals) = streamed_with_normals(volume, window, cap, space);
+                    let at = format!("window {window}, cap {cap}, {space:?}, {:?}", volume.geometry());
+                    assert_eq!(mesh.positions, whole.positions, "{at}");
+                    assert_eq!(mesh.triangles, whole.triangles, "{at}");
+                    let bits = |n: &[[f32; 3]]| n.iter().map(|v| v.map(f32::to_bits)).collect::<Vec<_>>();
+                    assert_eq!(bits(&normals), bits(&want), "{at}");
+                }
+            }
+        }
+    }
 }

@@ -118,7 +118,7 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
     let cli = Cli::new();
     let dims = [37, 29, 23];
     let values = waves(dims);
-    let cases: [(&str, &str, &str, &[&str]); 16] = [
+    let cases: [(&str, &str, &str, &[&str]); 20] = [
         ("i16", "little", "0", &["--iso", "100"]),
         // Centred: written from a copy on disk once the bounding box is known.
         ("i16", "big", "0", &["--iso", "-250", "--frame", "ras", "--center"]),
@@ -134,6 +134,16 @@ fn streamed_meshes_are_the_meshes_made_in_memory() {
             "0",
             &["--iso", "-250", "--normals", "--decimate", "0.5", "--center", "--format", "ply", "--ascii"],
         ),
+        // Normals from the field, made window by window (centred: kept in the copy).
+        ("i16", "little", "0", &["--iso", "100", "--normals", "--format", "ply"]),
+        ("u16", "big", "0", &["--iso", "1100", "--normals", "--format", "obj", "--frame", "ras", "--center"]),
+        (
+            "f32",
+            "little",
+            "0",
+            &["--iso", "10.5", "--normals", "--format", "ply", "--ascii", "--frame", "voxel"],
+        ),
+        ("i16", "big", "0", &["--iso", "5000", "--allow-empty", "--normals", "--format", "ply"]),
         ("u8", "little", "0", &["--iso", "140", "--no-cap"]),
         ("u16", "big", "64", &["--iso", "1100", "--format", "ply"]),
         ("u16", "little", "0", &["--iso", "900", "--format", "ply", "--ascii", "--no-cap"]),
@@ -198,29 +208,27 @@ fn a_raw_volume_larger_than_the_limit_streams_without_asking() {
     let r = report(&cli, "b.json");
     assert_eq!(r["input"]["streamed"]["window_planes"], 7, "{r}");
     assert_eq!(comparable(r), comparable(report(&cli, "a.json")));
-    // Where the whole volume is needed, the limit refuses it as before (exit 1).
-    let normals = cli.run(
-        &[&args[..], &["--normals", "--format", "ply", "--max-memory", "100000", "-o", "c.ply"]].concat(),
+    // Normals from the field stream too: the same file as in memory.
+    let normals = ["--normals", "--format", "ply", "-q"];
+    let whole = cli.run(&[&args[..], &normals, &["-o", "c.ply"]].concat());
+    let small = cli.run(
+        &[&args[..], &normals, &["--max-memory", "100000", "-o", "d.ply", "--report", "d.json"]].concat(),
     );
-    assert_eq!(normals.code, 1, "{normals}");
-    assert!(normals.stderr.contains("--max-memory"), "{normals}");
+    assert_eq!((whole.code, small.code), (0, 0), "{whole}\n{small}");
+    assert_eq!(std::fs::read(cli.path("c.ply")).unwrap(), std::fs::read(cli.path("d.ply")).unwrap());
+    assert_eq!(report(&cli, "d.json")["input"]["streamed"]["mesh_streamed"], true);
 }
 
 #[test]
-fn what_needs_the_whole_volume_is_refused_when_streaming_is_asked_for() {
+fn an_iso_outside_the_values_is_refused_alike_when_streaming_is_asked_for() {
     let cli = Cli::new();
     write_raw_i16(&cli.path("w.raw"), &waves([20, 20, 20]).iter().map(|&v| v as i16).collect::<Vec<_>>());
     let raw = ["w.raw", "--dims", "20,20,20", "--dtype", "i16", "--spacing", "1,1,1", "--stream"];
-    let cases: [(&[&str], &str); 2] = [
-        (&["--iso", "0", "--normals", "--format", "ply", "-o", "n.ply"], "normals from the field"),
-        (&["--iso", "5000", "-o", "x.stl"], "no surface at iso 5000"),
-    ];
-    for (extra, needle) in cases {
-        let run = cli.run(&[&raw[..], extra].concat());
-        let want = if needle.starts_with("no surface") { 5 } else { 2 };
-        assert_eq!(run.code, want, "{run}");
+    for extra in [&["-o", "x.stl"][..], &["--normals", "--format", "ply", "-o", "n.ply"]] {
+        let run = cli.run(&[&raw[..], &["--iso", "5000"], extra].concat());
+        assert_eq!(run.code, 5, "{run}");
         assert_eq!(run.stderr.lines().count(), 1, "{run}");
-        assert!(run.stderr.contains(needle), "{run}");
+        assert!(run.stderr.contains("no surface at iso 5000"), "{run}");
         assert!(cli.files().iter().all(|f| f == "w.raw"), "{:?}", cli.files());
     }
     // An iso above every sample: the same refusal whole and streamed, and with
@@ -992,8 +1000,7 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
     assert_eq!(exact(&e), exact(&s));
     // With decimation the mesh is decimated in its passes, and still estimated both ways,
     // read whole with the whole mesh's decimation on top of the extraction (185 bytes per
-    // triangle extracted, against about 22 for the mesh itself); with normals from the
-    // field the volume is read whole, and only that is estimated.
+    // triangle extracted, against about 22 for the mesh itself).
     let prep = cli.run(&[&args[..], &["--estimate", "--decimate", "0.5", "--report", "p.json"]].concat());
     assert_eq!(prep.code, 0, "{prep}");
     let p = report(&cli, "p.json");
@@ -1002,17 +1009,40 @@ fn an_estimate_streams_the_volume_and_tells_both_peaks() {
     let extracted = p["stages"][1]["triangles"].as_u64().unwrap();
     let read_whole = |r: &Value| r["estimated_peak_memory"]["in_memory_bytes"].as_u64().unwrap();
     assert!(read_whole(&p) > read_whole(&e) + 100 * extracted, "{p} against {e}");
-    let normals =
-        cli.run(&[&args[..], &["--estimate", "--normals", "--format", "ply", "--report", "n.json"]].concat());
-    assert_eq!(normals.code, 0, "{normals}");
-    assert!(
-        String::from_utf8_lossy(&normals.stdout)
-            .contains("(read whole: these options need the whole volume)"),
-        "{normals}"
-    );
-    let n = report(&cli, "n.json");
-    assert!(n["input"]["streamed"].is_null(), "{n}");
-    assert!(n["estimated_peak_memory"]["streamed_bytes"].is_null(), "{n}");
+    // With normals (from the field, or a smoothed mesh's own; centred, kept in the copy),
+    // counted as made too: the sizes of the files written with them.
+    for (name, extra) in [
+        ("n", &[][..]),
+        ("ns", &["--smooth", "2"]),
+        ("nc", &["--center", "--max-memory", &limit]),
+        ("nsc", &["--smooth", "2", "--center"]),
+    ] {
+        let mut files = Vec::new();
+        for (out, ascii) in [("ply", &[][..]), ("ply", &["--ascii"]), ("obj", &[])] {
+            let out = format!("{name}-{}.{out}", ascii.len());
+            let run = cli.run(&[&args[..], extra, ascii, &["--normals", "-q", "-o", &out]].concat());
+            assert_eq!(run.code, 0, "{run}");
+            files.push(std::fs::metadata(cli.path(&out)).unwrap().len());
+        }
+        let json = format!("{name}.json");
+        let run = cli.run(
+            &[&args[..], extra, &["--estimate", "--normals", "--format", "ply", "--report", &json]].concat(),
+        );
+        assert_eq!(run.code, 0, "{run}");
+        let n = report(&cli, &json);
+        assert_eq!(n["input"]["streamed"]["mesh_streamed"], true, "{n}");
+        assert!(n["estimated_peak_memory"]["streamed_bytes"].as_u64().is_some(), "{n}");
+        let sizes = n["estimate"].as_array().unwrap();
+        assert_eq!(sizes[2]["bytes"].as_u64().unwrap(), files[0], "{name}: {}", sizes[2]);
+        for (k, &bytes) in [3, 4].iter().zip(&files[1..]) {
+            let got = sizes[*k]["bytes"].as_u64().unwrap();
+            assert!(
+                (got as f64 - bytes as f64).abs() < 0.02 * bytes as f64,
+                "{name}: {} against {bytes}",
+                sizes[*k]
+            );
+        }
+    }
     // Centred, counted as made too: the text sizes from a copy moved to the centre, against
     // the centred files (the uncentred ones differ by more than 4 %: their coordinates
     // have other digits); the exact figures are the estimate read whole's.

@@ -251,13 +251,12 @@ pub struct MeshArgs {
 
     /// Read the volume in windows of slices, each dropped once meshed, so a volume larger
     /// than memory can be meshed (the mesh is the same, byte for byte). Such a volume
-    /// larger than --max-memory is streamed without it. Every input, label maps (--labels)
-    /// too; not with --normals without print preparation. A mesh file is written, checked
-    /// and measured window by window too, so the mesh is never whole in memory either
-    /// (component selection, smoothing and decimation read it again from a temporary file
-    /// beside the output, and smooth and decimate it in bands of windows; --center writes
-    /// the file from a second one once the bounding box is known; --normals of a prepared
-    /// mesh go with each window's vertices).
+    /// larger than --max-memory is streamed without it. Every input and option, label maps
+    /// (--labels) too. A mesh file is written, checked and measured window by window too,
+    /// so the mesh is never whole in memory either (component selection, smoothing and
+    /// decimation read it again from a temporary file beside the output, and smooth and
+    /// decimate it in bands of windows; --center writes the file from a second one once the
+    /// bounding box is known; --normals go with each window's vertices).
     #[arg(long)]
     pub stream: bool,
 

@@ -3,7 +3,7 @@
 
 use mcube::io::{RawFit, ReadError};
 use mcube::mesh::BandError;
-use mcube::pipeline::{Error, Unstreamed};
+use mcube::pipeline::Error;
 use mcube::volume;
 
 /// The advice for `e`, with its leading punctuation, to follow the whole error chain;
@@ -20,9 +20,6 @@ pub fn for_error(e: &Error) -> Option<String> {
                 .to_string()
         }
         Error::NotDicom { .. } => "; --series and --allow-gaps apply to DICOM input only".to_string(),
-        Error::NotStreamable { reason: Unstreamed::FieldNormals, .. } => {
-            "; drop --stream, or add --smooth or --decimate (normals then come from the mesh)".to_string()
-        }
         Error::StreamedSmoothing { reason: BandError::TooFar { .. }, .. } => {
             "; limit it with --smooth-max-mm, or raise --max-memory so the mesh is held whole".to_string()
         }

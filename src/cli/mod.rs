@@ -424,7 +424,7 @@ fn print_estimate(summary: &Summary, estimate: &mcube::pipeline::Estimate) {
             };
             println!("peak memory about {whole} read whole, about {streamed} streamed; {chosen}");
         }
-        None => println!("peak memory about {whole} (read whole: these options need the whole volume)"),
+        None => println!("peak memory about {whole} (the input was read whole, so only that is estimated)"),
     }
 }
 

@@ -5,7 +5,8 @@
 //! on failure and by the signal handler), and given back chunk by chunk, as often as
 //! asked. The values are in the machine's byte order: the file never outlives the run. It
 //! takes 12 bytes per vertex and 12 per triangle of disk, and two chunks of memory while
-//! it is read. `PartSpill` keeps the meshes of many parts (labels) in one such file.
+//! it is read. Chunks can be kept with their new vertices' normals (12 bytes more per
+//! vertex). `PartSpill` keeps the meshes of many parts (labels) in one such file.
 
 use super::temp::Spill;
 use super::WriteError;
@@ -19,6 +20,8 @@ pub struct MeshSpill {
     /// The output it is kept for (for messages).
     target: PathBuf,
     chunks: usize,
+    /// Whether the chunks were pushed with normals.
+    normals: bool,
 }
 
 impl MeshSpill {
@@ -45,7 +48,7 @@ impl MeshSpill {
             dir: target.parent().map_or_else(PathBuf::new, Path::to_path_buf),
             source,
         })?;
-        Ok(MeshSpill { spill, target: target.to_path_buf(), chunks: 0 })
+        Ok(MeshSpill { spill, target: target.to_path_buf(), chunks: 0, normals: false })
     }
 
     fn error(&self, source: std::io::Error) -> WriteError {
@@ -56,10 +59,38 @@ impl MeshSpill {
     ///
     /// # Errors
     /// `WriteFile` when the disk refuses it.
+    ///
+    /// # Panics
+    /// When the chunks before were pushed with normals.
     pub fn push(&mut self, chunk: Chunk<'_>) -> Result<(), WriteError> {
+        assert!(!self.normals || self.chunks == 0, "the chunks of a spill all have normals or none");
         write_chunk(self.spill.writer(), chunk).map_err(|e| self.error(e))?;
         self.chunks += 1;
         Ok(())
+    }
+
+    /// Appends `chunk` with `normals`, those of its new vertices.
+    ///
+    /// # Errors
+    /// As `push`.
+    ///
+    /// # Panics
+    /// When the chunks before were pushed without normals, or `normals` are not as many as
+    /// the new vertices.
+    pub fn push_with_normals(&mut self, chunk: Chunk<'_>, normals: &[[f32; 3]]) -> Result<(), WriteError> {
+        assert!(self.normals || self.chunks == 0, "the chunks of a spill all have normals or none");
+        assert_eq!(normals.len(), chunk.new_positions().len(), "a normal per new vertex");
+        self.normals = true;
+        let out = self.spill.writer();
+        let written = write_chunk(out, chunk).and_then(|_| out.write_all(bytemuck::cast_slice(normals)));
+        written.map_err(|e| self.error(e))?;
+        self.chunks += 1;
+        Ok(())
+    }
+
+    /// Whether the chunks were pushed with normals.
+    pub fn has_normals(&self) -> bool {
+        self.normals
     }
 
     /// Gives every chunk pushed, in order, to `each`.
@@ -70,12 +101,29 @@ impl MeshSpill {
         &mut self,
         mut each: impl FnMut(Chunk<'_>) -> Result<(), E>,
     ) -> Result<(), E> {
+        self.replay_with_normals(|chunk, _| each(chunk))
+    }
+
+    /// `replay`, with the normals of each chunk's new vertices when they were pushed with
+    /// them.
+    ///
+    /// # Errors
+    /// As `replay`.
+    pub fn replay_with_normals<E: From<WriteError>>(
+        &mut self,
+        mut each: impl FnMut(Chunk<'_>, Option<&[[f32; 3]]>) -> Result<(), E>,
+    ) -> Result<(), E> {
         let file = self.spill.reread().map_err(|e| self.error(e))?;
         let mut input = std::io::BufReader::with_capacity(super::WRITE_BUFFER_BYTES, file);
         let mut rebuilt = Rebuilt::default();
+        let mut normals = Vec::new();
         for _ in 0..self.chunks {
             let chunk = rebuilt.next(&mut input).map_err(|e| self.error(e))?;
-            each(chunk)?;
+            if self.normals {
+                normals.resize(chunk.new_positions().len(), [0.0; 3]);
+                input.read_exact(bytemuck::cast_slice_mut(&mut normals)).map_err(|e| self.error(e))?;
+            }
+            each(chunk, self.normals.then_some(&normals[..]))?;
         }
         Ok(())
     }
@@ -266,6 +314,40 @@ mod tests {
         drop(spill);
         // The temporary file went with it.
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir(&dir).unwrap();
+    }
+
+    #[test]
+    fn chunks_kept_with_normals_come_back_with_them() {
+        let dir = std::env::temp_dir().join(format!("mcube-normal-spill-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut spill = MeshSpill::beside_final(&dir.join("out.ply")).unwrap();
+        let p = |k: u32| [k as f32, 1.0, 2.0];
+        let n = |k: u32| [0.0, (k as f32).sin(), (k as f32).cos()];
+        let (all, normals): (Vec<_>, Vec<_>) = (0..7).map(|k| (p(k), n(k))).unzip();
+        let chunks: [(u32, u32, u32, Vec<[u32; 3]>); 2] =
+            [(0, 0, 4, vec![[0, 1, 2], [1, 3, 2]]), (2, 4, 7, vec![[2, 3, 4], [4, 5, 6]])];
+        for (base, new_from, end, t) in &chunks {
+            let positions = &all[*base as usize..*end as usize];
+            let chunk = Chunk { base: *base, positions, new_from: *new_from, triangles: t };
+            spill.push_with_normals(chunk, &normals[*new_from as usize..*end as usize]).unwrap();
+        }
+        let mut seen = Vec::new();
+        spill
+            .replay_with_normals(|c: Chunk<'_>, n| -> Result<(), WriteError> {
+                seen.push((c.new_positions().to_vec(), c.triangles.to_vec(), n.unwrap().to_vec()));
+                Ok(())
+            })
+            .unwrap();
+        let expected: Vec<_> = chunks
+            .iter()
+            .map(|(_, f, e, t)| {
+                let new = *f as usize..*e as usize;
+                (all[new.clone()].to_vec(), t.clone(), normals[new].to_vec())
+            })
+            .collect();
+        assert_eq!(seen, expected);
+        drop(spill);
         std::fs::remove_dir(&dir).unwrap();
     }
 

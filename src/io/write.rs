@@ -83,7 +83,7 @@ fn estimate(m: MeshOut<'_>, format: MeshFormat, placement: &Placement) -> u64 {
 }
 
 /// `estimate_sizes` for a mesh that arrives in chunks and is never whole (a streamed
-/// extraction), without vertex normals: each chunk is measured as it comes (each text
+/// extraction), with its vertex normals or without: each chunk is measured as it comes (each text
 /// format on a sample of the chunk's values), the headers once the counts are known. The
 /// binary sizes are exact, as for the whole mesh.
 pub struct SizeTally {
@@ -92,22 +92,32 @@ pub struct SizeTally {
     bytes: Vec<u64>,
     vertices: u64,
     triangles: u64,
+    /// Whether the chunks came with normals.
+    normals: bool,
 }
 
 impl SizeTally {
     /// Nothing counted yet; positions will be placed by `placement`.
     pub fn new(placement: &Placement) -> SizeTally {
-        SizeTally { placement: *placement, bytes: vec![0; FORMATS.len()], vertices: 0, triangles: 0 }
+        let bytes = vec![0; FORMATS.len()];
+        SizeTally { placement: *placement, bytes, vertices: 0, triangles: 0, normals: false }
     }
 
-    /// Counts `chunk`'s new vertices and its triangles.
+    /// Counts `chunk`'s new vertices and its triangles, and with `normals` their normals
+    /// (in the formats that store them; every chunk comes with them or none).
     ///
     /// # Cost
     /// O(triangles) integer work for index digits, plus a few thousand formatted values
     /// per text format.
-    pub fn add(&mut self, chunk: crate::mesh::Chunk<'_>) {
+    pub fn add(&mut self, chunk: crate::mesh::Chunk<'_>, normals: Option<&[[f32; 3]]>) {
+        debug_assert!(
+            self.vertices == 0 || self.normals == normals.is_some(),
+            "normals with every chunk or none"
+        );
+        self.normals = normals.is_some();
         for (bytes, format) in self.bytes.iter_mut().zip(FORMATS) {
-            *bytes += format.writer().body_bytes(chunk, None, &self.placement);
+            let normals = normals.filter(|_| format.stores_vertex_normals());
+            *bytes += format.writer().body_bytes(chunk, normals, &self.placement);
         }
         self.vertices += chunk.new_positions().len() as u64;
         self.triangles += chunk.triangles.len() as u64;
@@ -121,7 +131,12 @@ impl SizeTally {
             .zip(self.bytes)
             .map(|(&format, body)| SizeEstimate {
                 format,
-                bytes: format.writer().frame_bytes(v, t, false, &placement) + body,
+                bytes: format.writer().frame_bytes(
+                    v,
+                    t,
+                    self.normals && format.stores_vertex_normals(),
+                    &placement,
+                ) + body,
                 exact: !format.text(),
             })
             .collect()

@@ -34,7 +34,7 @@ pub use label::extract_label;
 pub(crate) use label::LabelStream;
 pub use normals::gradient_normals;
 pub use slab::{crossing_fraction, Space, MIN_EDGE_FRACTION};
-pub use stream::{Consumer, Reader, StreamError};
+pub use stream::{Consumer, NormalConsumer, Reader, StreamError};
 
 use crate::mesh::Mesh;
 use crate::volume::{Geometry, Rescale, Sample, Samples, Volume};
@@ -165,7 +165,8 @@ pub fn extract_planes<E: Send>(
     read: &mut Reader<'_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
-    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, None, progress)
+    let out = stream::Out::Whole;
+    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, out, progress)
 }
 
 /// `extract_planes` without keeping the mesh: after each window, `consume` gets the
@@ -191,8 +192,38 @@ pub fn extract_planes_to<E: Send>(
     consume: &mut Consumer<'_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(), StreamError<E>> {
-    let extract = stream::extract_windows;
-    extract(dims, geometry, rescale, options, window_planes, read, Some(consume), progress).map(drop)
+    let out = stream::Out::Chunks(consume);
+    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, out, progress).map(drop)
+}
+
+/// `extract_planes_to` with the vertex normals from the field: each chunk goes to
+/// `consume` with the unit outward normals of its new vertices, the ones
+/// `gradient_normals` gives the whole volume's mesh, to the bit (in the space of
+/// `options`), once the next window is read.
+///
+/// # Errors
+/// As `extract_planes_to`.
+///
+/// # Cost
+/// As `extract_planes_to`, and one plane of samples more; in patient space, a second
+/// sweep of every window in index space (as `gradient_normals` needs the mesh in index
+/// space), then 8 central differences per vertex.
+///
+/// # Panics
+/// As `extract_planes`.
+#[allow(clippy::too_many_arguments)]
+pub fn extract_planes_with_normals_to<E: Send>(
+    dims: [usize; 3],
+    geometry: &Geometry,
+    rescale: Rescale,
+    options: &ExtractOptions,
+    window_planes: usize,
+    read: &mut Reader<'_, E>,
+    consume: &mut NormalConsumer<'_, E>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(), StreamError<E>> {
+    let out = stream::Out::WithNormals(consume);
+    stream::extract_windows(dims, geometry, rescale, options, window_planes, read, out, progress).map(drop)
 }
 
 fn run<T: Sample>(

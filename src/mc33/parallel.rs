@@ -141,6 +141,11 @@ impl<'p> Join<'p> {
         Ok(())
     }
 
+    /// The vertices added since the last `drain` (all of them when it was never called).
+    pub(super) fn fresh(&self) -> &[[f32; 3]] {
+        &self.mesh.positions[(self.new_from - self.base) as usize..]
+    }
+
     /// Hands what the windows since the last call added to `consume` (with the vertices
     /// added by the call before, which only now have all their triangles), then forgets
     /// the triangles and every vertex but those just added: the next window's triangles

@@ -8,9 +8,15 @@
 //! swept before (fresh pages cost as much to fault in as to fill), so at most two windows
 //! of samples exist at once. The mesh is either joined whole, as in memory, or handed out
 //! window by window (`Chunk`) and forgotten, so that only two windows of it exist at once.
-//! What it does not do: compute normals from the field (they need samples around every
-//! vertex after the windows are gone).
+//!
+//! Handed out, the chunks can carry their new vertices' normals from the field's gradient
+//! (`mc33::normals`), the ones the whole volume gives them: a window's vertices need the
+//! plane below its first and the plane above its last, so its chunk waits for the next
+//! window's samples, and one plane of it is kept for the window after. In patient space,
+//! the positions the normals are computed at come from a second sweep of the same windows
+//! in index space, as in memory (the same vertices in the same order).
 
+use super::normals::{window_normals, Planes};
 use super::parallel::{slabs_of, Join};
 use super::slab::Grid;
 use super::{ExtractOptions, Space};
@@ -43,6 +49,20 @@ pub type Reader<'a, E> = dyn FnMut(Range<usize>, Option<Samples>) -> Result<Samp
 
 /// What takes the mesh chunk by chunk, when it is not kept whole.
 pub type Consumer<'a, E> = dyn FnMut(Chunk<'_>) -> Result<(), E> + 'a;
+
+/// What takes the mesh chunk by chunk with the unit outward normals from the field of the
+/// chunk's new vertices (`Chunk::new_positions`, in that order).
+pub type NormalConsumer<'a, E> = dyn FnMut(Chunk<'_>, &[[f32; 3]]) -> Result<(), E> + 'a;
+
+/// Where a streamed extraction's mesh goes.
+pub(super) enum Out<'c, 'a, E> {
+    /// Kept whole.
+    Whole,
+    /// Handed out chunk by chunk.
+    Chunks(&'c mut Consumer<'a, E>),
+    /// Handed out chunk by chunk with the normals from the field.
+    WithNormals(&'c mut NormalConsumer<'a, E>),
+}
 
 /// A sweep fed one window of planes at a time by its caller: the windows of cell layers
 /// of a volume of `dims` samples, `window_planes` planes each, in order (a copy of the
@@ -157,10 +177,55 @@ impl<'a> Sweep<'a> {
     }
 }
 
+/// Gives the chunk of the window `sweep` swept last to `consume`, with the normals of its
+/// new vertices computed from `parts` (that window's planes and its neighbours') at their
+/// positions in index space (`index`'s same vertices, in patient space; its own
+/// otherwise); `index` then forgets them too.
+fn hand_with_normals<E>(
+    sweep: &mut Sweep<'_>,
+    index: Option<&mut Sweep<'_>>,
+    parts: &[Planes<'_>],
+    consume: &mut NormalConsumer<'_, E>,
+) -> Result<(), StreamError<E>> {
+    let fresh = sweep.join.fresh();
+    let at = index.as_ref().map_or(fresh, |index| index.join.fresh());
+    assert_eq!(at.len(), fresh.len(), "the index-space sweep makes the same vertices");
+    let normals = window_normals(sweep.dims, &sweep.geometry, sweep.rescale, parts, at, sweep.space);
+    if let Some(index) = index {
+        index.join.drain(&mut |_| Ok::<(), std::convert::Infallible>(())).unwrap_or_else(|n| match n {});
+    }
+    sweep.join.drain(&mut |chunk| consume(chunk, &normals)).map_err(StreamError::Consume)
+}
+
+/// Keeps plane `plane` of `held` (which holds planes `held_planes`) in `below`, reusing its
+/// memory; leaves `below` as it is when `held` does not hold that plane.
+fn keep_plane(
+    below: &mut Option<(Samples, Range<usize>)>,
+    held: &Samples,
+    held_planes: &Range<usize>,
+    plane: usize,
+) {
+    if !held_planes.contains(&plane) {
+        return;
+    }
+    let size = held.len() / held_planes.len();
+    let mut kept = match below.take() {
+        Some((mut samples, _)) if samples.sample_type() == held.sample_type() => {
+            samples.clear();
+            samples
+        }
+        _ => Samples::empty(held.sample_type()),
+    };
+    let at = (plane - held_planes.start) * size;
+    kept.extend_from(held, at..at + size);
+    *below = Some((kept, plane..plane + 1));
+}
+
 /// Extracts the isosurface of a volume of `dims` samples read through `read`, at most
 /// `window_planes` (two or more) planes at once. `progress(done, total)` counts cell
-/// layers. With `consume`, each window's part of the mesh goes to it once joined, and the
-/// mesh returned holds only the last window's vertices; without, the whole mesh.
+/// layers. Handed `out` (chunks, or chunks with normals), each window's part of the mesh
+/// goes to it once joined (with normals, once the next window is read), and the mesh
+/// returned holds only the last window's vertices; kept whole, the whole mesh.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn extract_windows<E: Send>(
     dims: [usize; 3],
@@ -169,10 +234,16 @@ pub(super) fn extract_windows<E: Send>(
     options: &ExtractOptions,
     window_planes: usize,
     read: &mut Reader<'_, E>,
-    mut consume: Option<&mut Consumer<'_, E>>,
+    mut out: Out<'_, '_, E>,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Mesh, StreamError<E>> {
     let mut sweep = Sweep::new(dims, geometry.clone(), rescale, options, window_planes, progress);
+    let with_normals = matches!(out, Out::WithNormals(_));
+    let quiet: &(dyn Fn(usize, usize) + Sync) = &|_, _| {};
+    let mut index = (with_normals && options.space == Space::Patient).then(|| {
+        let options = options.clone().space(Space::Index);
+        Sweep::new(dims, geometry.clone(), rescale, &options, window_planes, quiet)
+    });
     std::thread::scope(|scope| {
         let mut reader = Some(read);
         let mut next = sweep.next_planes().map(|range| {
@@ -181,6 +252,10 @@ pub(super) fn extract_windows<E: Send>(
         });
         // The samples of the window swept last: the next read but one goes into them.
         let mut spare: Option<Samples> = None;
+        // With normals: the window swept last, whose chunk waits for the next window, and
+        // the plane below it.
+        let mut waiting: Option<(Samples, Range<usize>)> = None;
+        let mut below: Option<(Samples, Range<usize>)> = None;
         while let Some(planes) = sweep.next_planes() {
             let (samples, r) =
                 next.take().expect("each window is asked for").join().expect("a read never panics");
@@ -190,25 +265,59 @@ pub(super) fn extract_windows<E: Send>(
                 dims[0] * dims[1] * planes.len(),
                 "a window reader gave the wrong number of samples"
             );
+            if let (Some((held, held_planes)), Out::WithNormals(consume)) = (waiting.take(), &mut out) {
+                let mut parts = vec![Planes { samples: &held, planes: &held_planes }];
+                parts.extend(below.as_ref().map(|(samples, planes)| Planes { samples, planes }));
+                parts.push(Planes { samples: &samples, planes: &planes });
+                hand_with_normals(&mut sweep, index.as_mut(), &parts, &mut **consume)?;
+                if let Some(plane) = planes.start.checked_sub(1) {
+                    keep_plane(&mut below, &held, &held_planes, plane);
+                }
+                spare = Some(held);
+            }
             if let Some(range) = sweep.planes(sweep.next + 1) {
                 let spare = spare.take();
                 next = Some(scope.spawn(move || (r(range, spare), r)));
             }
-            let consume = consume.as_deref_mut();
-            match &samples {
-                Samples::U8(v) => sweep.push(v, consume),
-                Samples::I8(v) => sweep.push(v, consume),
-                Samples::U16(v) => sweep.push(v, consume),
-                Samples::I16(v) => sweep.push(v, consume),
-                Samples::U32(v) => sweep.push(v, consume),
-                Samples::I32(v) => sweep.push(v, consume),
-                Samples::F32(v) => sweep.push(v, consume),
-                Samples::F64(v) => sweep.push(v, consume),
-            }?;
-            spare = Some(samples);
+            let consume = match &mut out {
+                Out::Chunks(consume) => Some(&mut **consume),
+                Out::Whole | Out::WithNormals(_) => None,
+            };
+            push_samples(&mut sweep, &samples, consume)?;
+            if let Some(index) = index.as_mut() {
+                push_samples(index, &samples, None)?;
+            }
+            if with_normals {
+                waiting = Some((samples, planes));
+            } else {
+                spare = Some(samples);
+            }
+        }
+        if let (Some((held, held_planes)), Out::WithNormals(consume)) = (waiting.take(), &mut out) {
+            let mut parts = vec![Planes { samples: &held, planes: &held_planes }];
+            parts.extend(below.as_ref().map(|(samples, planes)| Planes { samples, planes }));
+            hand_with_normals(&mut sweep, index.as_mut(), &parts, &mut **consume)?;
         }
         Ok(sweep.finish())
     })
+}
+
+/// `Sweep::push` of samples of any type.
+fn push_samples<E>(
+    sweep: &mut Sweep<'_>,
+    samples: &Samples,
+    consume: Option<&mut Consumer<'_, E>>,
+) -> Result<(), StreamError<E>> {
+    match samples {
+        Samples::U8(v) => sweep.push(v, consume),
+        Samples::I8(v) => sweep.push(v, consume),
+        Samples::U16(v) => sweep.push(v, consume),
+        Samples::I16(v) => sweep.push(v, consume),
+        Samples::U32(v) => sweep.push(v, consume),
+        Samples::I32(v) => sweep.push(v, consume),
+        Samples::F32(v) => sweep.push(v, consume),
+        Samples::F64(v) => sweep.push(v, consume),
+    }
 }
 
 #[cfg(test)]

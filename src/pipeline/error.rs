@@ -158,16 +158,6 @@ pub enum Error {
     /// The run was asked to stop (`crate::io::request_stop`).
     #[error("stopped on request (a signal) before it ended")]
     Interrupted,
-    /// Streaming was asked for where it does not work (yet).
-    #[error("{}", match reason {
-        Unstreamed::FieldNormals => format!("normals from the field's gradient need the whole volume in memory, and {} would be streamed", path.display()),
-    })]
-    NotStreamable {
-        /// The input.
-        path: PathBuf,
-        /// What stands in the way.
-        reason: Unstreamed,
-    },
     /// Smoothing a streamed mesh met what it cannot do as the whole mesh would.
     #[error("cannot smooth the streamed mesh of {path} as the whole mesh would be smoothed: {reason}")]
     StreamedSmoothing {
@@ -182,14 +172,6 @@ pub enum Error {
         /// The iso value.
         iso: f64,
     },
-}
-
-/// Why a volume cannot be streamed (read in windows of planes).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[non_exhaustive]
-pub enum Unstreamed {
-    /// Normals from the field need samples around every vertex after extraction.
-    FieldNormals,
 }
 
 /// `error` and its causes on one line, each after ": " (the report's `error.message`).

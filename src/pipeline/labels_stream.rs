@@ -25,7 +25,7 @@
 
 use super::labels::{make_folder, to_mesh, LabelResult, LabelsSummary};
 use super::streamed::{slice_gap, write_made, Made, Written};
-use super::surface::{window_planes, Extracted};
+use super::surface::{window_planes, Extracted, Take};
 use super::{
     Error, InputInfo, Known, LabelSelection, Observer, Settings, Silent, Streamed, Summary, Timings,
 };
@@ -158,8 +158,8 @@ pub(super) fn mesh_labels(
         }
         let writing = Instant::now();
         let (vertices, triangles) = spill.counts(part);
-        let mut produce = |consume: &mut mc33::Consumer<'_, Error>| -> Result<Extracted, Error> {
-            spill.replay(part, &mut *consume)?;
+        let mut produce = |consume: &mut Take<'_>| -> Result<Extracted, Error> {
+            spill.replay(part, |chunk| consume(chunk, None))?;
             let mut summary = Summary::of_mesh(shape, &Mesh::default(), (0.0, 1.0), 0.5);
             summary.input = input.clone();
             (summary.triangle_count, summary.vertex_count) = (triangles, vertices);
@@ -167,7 +167,7 @@ pub(super) fn mesh_labels(
             summary.timings = Timings { extract, ..Timings::default() };
             let streamed =
                 Streamed { window_planes: planes_per_window, windows: own_windows, mesh_streamed: true };
-            Ok(Extracted { mesh: Mesh::default(), summary, streamed, emptied: false })
+            Ok(Extracted { mesh: Mesh::default(), normals: None, summary, streamed, emptied: false })
         };
         let file = io::OutputFile::prepare(path)?;
         let made = Made { produce: &mut produce, gap };

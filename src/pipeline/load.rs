@@ -4,7 +4,7 @@
 //! whether the volume is read whole or streamed (opened to be read in windows of planes:
 //! when asked, or when a volume that can be streamed does not fit the memory limit).
 
-use super::{DicomInfo, Error, InputInfo, Observer, Settings, Unstreamed};
+use super::{DicomInfo, Error, InputInfo, Observer, Settings};
 use crate::io::{self, InputFormat, StackInfo};
 use crate::volume::Volume;
 use std::path::Path;
@@ -41,22 +41,13 @@ fn load_scanned(
     }
 }
 
-/// What keeps `settings` from reading a volume in windows of planes, if anything.
-pub(super) fn unstreamable(settings: &Settings) -> Option<Unstreamed> {
-    if settings.labels.is_none() && settings.normals && !settings.prep.is_active() {
-        Some(Unstreamed::FieldNormals)
-    } else {
-        None
-    }
-}
-
 /// As `load_scanned`, but a volume that can be read in windows (raw, NIfTI, NRRD,
 /// MetaImage, a slice stack) is opened to be streamed (`Source::Planes`) when `settings.stream`
-/// asks for it, or when its samples do not fit the memory limit (or one buffer's cap) and
-/// nothing else needs the whole volume; with `allow_planes` false it is always read whole.
+/// asks for it, or when its samples do not fit the memory limit (or one buffer's cap);
+/// with `allow_planes` false it is always read whole.
 ///
 /// # Errors
-/// As `load`; `NotStreamable` when `settings.stream` asks for what cannot be streamed.
+/// As `load`.
 pub(crate) fn open_scanned(
     settings: &Settings,
     input: &Path,
@@ -78,15 +69,10 @@ pub(crate) fn open_scanned(
         return Err(Error::NotAStack { path: input.to_path_buf() });
     }
     let mut info = InputInfo { path: input.to_path_buf(), ..InputInfo::default() };
-    let not_streamable = |reason| Error::NotStreamable { path: input.to_path_buf(), reason };
-    let blocker = unstreamable(settings);
-    if let (true, true, Some(reason)) = (allow_planes, settings.stream, blocker) {
-        return Err(not_streamable(reason));
-    }
     // A source that can be read in windows is opened as one: streamed when asked, or when
     // its samples do not fit the limit; read whole from it otherwise.
     let mut opened = None;
-    if allow_planes && blocker.is_none() {
+    if allow_planes {
         let planes = match (format, settings.raw.as_ref()) {
             (InputFormat::Raw, Some(layout)) => Some((io::open_raw_planes(input, layout)?, "raw", None)),
             (InputFormat::Nifti, _) => {

@@ -28,7 +28,7 @@ mod streamed;
 mod surface;
 
 pub use check::{check_and_write, Destination};
-pub use error::{message, Error, Unstreamed};
+pub use error::{message, Error};
 pub use job::{Job, Output, Target};
 pub use labels::{mesh_labels, LabelResult, LabelsSummary};
 pub use load::load;

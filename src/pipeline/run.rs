@@ -141,7 +141,7 @@ fn body(
     // and it can then tell the peak of both ways (`peak.rs`).
     let estimate = matches!(sink, Sink::Estimate { .. });
     let streaming;
-    let load_settings = if estimate && !settings.stream && super::load::unstreamable(settings).is_none() {
+    let load_settings = if estimate && !settings.stream {
         streaming = Settings { stream: true, ..settings.clone() };
         &streaming
     } else {
@@ -417,9 +417,9 @@ fn mesh_one(
     finish_one(settings, mesh, summary, field_normals, sink, observer, known, measured)
 }
 
-/// `mesh_one` for a volume read in windows of planes: no normals from the field (`load`
-/// streams only when none are asked for). The mesh goes to its file as it is made when
-/// the output and the settings allow (`streamed::fits`), and is held whole otherwise.
+/// `mesh_one` for a volume read in windows of planes, the normals from the field made
+/// window by window. The mesh goes to its file as it is made when the output and the
+/// settings allow (`streamed::fits`), and is held whole otherwise.
 fn mesh_streamed(
     settings: &Settings,
     planes: io::PlaneSource,
@@ -448,11 +448,13 @@ fn mesh_streamed(
                     summary.input = info;
                     known.value_range = Some(summary.value_range);
                     let file = io::OutputFile::prepare(&path)?;
+                    // The empty mesh's normals, none, as in memory.
+                    let normals = super::surface::streams_field_normals(settings).then(Vec::new);
                     return finish_one(
                         settings,
                         Mesh::default(),
                         summary,
-                        None,
+                        normals,
                         Sink::File(file, path),
                         observer,
                         known,
@@ -489,12 +491,12 @@ fn mesh_streamed(
         ..Measured::default()
     });
     drop(planes);
-    let (mesh, mut summary) = (extracted.mesh, extracted.summary);
+    let (mesh, mut summary, field_normals) = (extracted.mesh, extracted.summary, extracted.normals);
     known.value_range = Some(summary.value_range);
     known.mesh = Some((mesh.triangle_count(), mesh.vertex_count()));
     info.streamed = Some(extracted.streamed);
     summary.input = info;
-    finish_one(settings, mesh, summary, None, sink, observer, known, measured)
+    finish_one(settings, mesh, summary, field_normals, sink, observer, known, measured)
 }
 
 /// Keeps the value range an `IsoOutOfRange` error found, for the failed run's report.

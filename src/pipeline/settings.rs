@@ -29,8 +29,7 @@ pub struct Settings {
     pub max_memory: Option<u64>,
     /// Read the volume in windows of z-planes and drop each once it is swept, even when
     /// the whole volume would fit the memory limit (a volume that does not fit is streamed
-    /// without asking, whatever its format). Label maps and normals from the field are
-    /// not streamed.
+    /// without asking, whatever its format and the options).
     pub stream: bool,
     /// Where an estimate keeps the work files it has no output to put beside (the copy of
     /// a streamed mesh that component selection reads again); `None`: such an estimate

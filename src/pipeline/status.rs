@@ -76,10 +76,7 @@ impl Error {
             E::MissingRawLayout { .. } | E::OutputKind { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
                 Status::Usage
             }
-            E::OutputIsInput { .. }
-            | E::SameOutput { .. }
-            | E::NotStreamable { .. }
-            | E::StreamedSmoothing { .. } => Status::Usage,
+            E::OutputIsInput { .. } | E::SameOutput { .. } | E::StreamedSmoothing { .. } => Status::Usage,
             E::IsoOutOfRange { .. }
             | E::ConstantVolume { .. }
             | E::EmptySurface { .. }

@@ -24,18 +24,18 @@
 //! is written, the final mesh goes to a second copy on disk and the file is written from
 //! it at the end (`FinalOut`).
 //!
-//! Vertex normals of the final mesh (area-weighted, what a prepared mesh has in memory) go
-//! with each chunk once the next has come (`mesh::StreamedNormals`).
+//! Vertex normals go with each chunk: from the field's gradient for an extracted mesh, made
+//! by the extraction window by window (`surface::streams_field_normals`); the final mesh's
+//! own for a prepared mesh or a label (area-weighted, what they have in memory), once the
+//! next chunk has come (`mesh::StreamedNormals`).
 //!
-//! Not done here, so `run` holds the mesh for them: normals from the field's gradient
-//! (without print preparation the volume is not even streamed for them), and outputs that are
-//! not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
+//! Not done here, so `run` holds the mesh for them: outputs that are not files (a stream cannot have binary STL's triangle count filled in afterwards, nor
 //! PLY's and OBJ's vertices put before triangles already written; the copy on disk needs a
 //! folder beside a regular file).
 
 use super::peak::{Measured, Windows};
 use super::prepare::{accuracy_of, gate};
-use super::surface::{extract_streamed, Extracted};
+use super::surface::{extract_streamed, streams_field_normals, Extracted, Take};
 use super::{
     Error, Estimate, InputInfo, Known, MeshOutcome, Observer, PeakEstimate, Refusal, Settings, Summary,
 };
@@ -43,7 +43,7 @@ use super::{StageKind, StageRecord};
 use crate::io::{
     self, ChunkedOutput, Frame, MeshFormat, MeshSpill, OutputFile, Placement, PlaneSource, SizeTally,
 };
-use crate::mc33::{self, Space};
+use crate::mc33::Space;
 use crate::mesh::{
     Chunk, DecimatedStream, StreamedCheck, StreamedComponents, StreamedDecimation, StreamedMeasures,
     StreamedNormals, StreamedSelection, StreamedSmoothing, StreamedTarget,
@@ -64,7 +64,7 @@ pub(super) fn fits(settings: &Settings, file: &OutputFile, planes: &PlaneSource)
 /// `settings` (`labels_stream.rs`): as `fits` for a regular file of the format.
 pub(super) fn fits_labels(settings: &Settings, planes: &PlaneSource) -> bool {
     let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
-    apart && goes_as_made(settings) && ChunkedOutput::writes(settings.format, settings.normals)
+    apart && ChunkedOutput::writes(settings.format, settings.normals)
 }
 
 /// Whether vertices a slice or more apart always have different f32 positions: the slice
@@ -84,15 +84,7 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 /// a regular file (`write_prepared`, `FinalOut`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
-    goes_as_made(settings) && spill && ChunkedOutput::fits(settings.format, settings.normals, file)
-}
-
-/// Whether the mesh of `settings` can go out as it is made (every print preparation
-/// stage streams, and `center` writes from a copy on disk): no vertex normals, or the
-/// final mesh's own (area-weighted, `mesh::StreamedNormals`), as a prepared mesh or a
-/// label has in memory; not the field's gradient.
-fn goes_as_made(settings: &Settings) -> bool {
-    !settings.normals || settings.prep.is_active() || settings.labels.is_some()
+    spill && ChunkedOutput::fits(settings.format, settings.normals, file)
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
@@ -101,15 +93,12 @@ fn needs_passes(settings: &Settings) -> bool {
     prep.select.is_active() || prep.smooth.is_some() || prep.decimate.is_some()
 }
 
-/// Whether an estimate with `settings` can count the mesh as it is made (`estimate`):
-/// `goes_as_made`, and a scratch folder for the copy of the mesh that print preparation
-/// reads again, or that centring counts the text formats from.
+/// Whether an estimate with `settings` can count the mesh as it is made (`estimate`): a
+/// scratch folder for the copy of the mesh that print preparation reads again, or that
+/// centring counts the text formats from.
 pub(super) fn fits_estimate(settings: &Settings) -> bool {
-    // Centred, the text formats' sizes are counted from a copy too (`FinalSizes`); the
-    // size tally counts no normals.
-    goes_as_made(settings)
-        && !settings.normals
-        && (!(needs_passes(settings) || settings.center) || settings.scratch_folder.is_some())
+    // Centred, the text formats' sizes are counted from a copy too (`FinalSizes`).
+    !(needs_passes(settings) || settings.center) || settings.scratch_folder.is_some()
 }
 
 /// Whether the run streams `planes` by itself: asked to, or the samples do not fit the
@@ -232,16 +221,16 @@ pub(super) fn write(
     observer: &dyn Observer,
     known: &mut Known,
 ) -> Result<Written, Error> {
-    let mut produce = |consume: &mut mc33::Consumer<'_, Error>| {
-        extract_streamed(settings, &info.path, planes, observer, Some(consume))
-    };
+    let mut produce =
+        |consume: &mut Take<'_>| extract_streamed(settings, &info.path, planes, observer, Some(consume));
     let made = Made { produce: &mut produce, gap: slice_gap(settings, planes.geometry()) };
     write_made(settings, made, info, file, components, observer, known)
 }
 
 /// Where the chunks of a streamed mesh come from: `produce` gives each to the consumer it
-/// is handed, in order (the extraction of a volume read in windows, or a label's chunks
-/// read back), and says what was made; `gap` is the least distance between the mesh's
+/// is handed, in order (the extraction of a volume read in windows, with the field's
+/// normals when `streams_field_normals`, or a label's chunks read back), and says what was
+/// made; `gap` is the least distance between the mesh's
 /// slices in its units (for smoothing in bands).
 pub(super) struct Made<'a> {
     pub produce: &'a mut Produce<'a>,
@@ -249,7 +238,7 @@ pub(super) struct Made<'a> {
 }
 
 /// What makes a streamed mesh's chunks (`Made`).
-pub(super) type Produce<'a> = dyn FnMut(&mut mc33::Consumer<'_, Error>) -> Result<Extracted, Error> + 'a;
+pub(super) type Produce<'a> = dyn FnMut(&mut Take<'_>) -> Result<Extracted, Error> + 'a;
 
 /// The least slice gap of `geometry` in the units of the mesh `settings` make.
 pub(super) fn slice_gap(settings: &Settings, geometry: &Geometry) -> f64 {
@@ -277,10 +266,11 @@ pub(super) fn write_made(
     }
     let placement = Placement::new(settings.frame);
     let mut output = FinalOut::start(settings, file)?;
-    let mut out = |chunk: Chunk<'_>| output.chunk(chunk);
     // The check's count of components needs the sets.
     let mut tallies = Tallies::new(placement, settings.check, components || settings.check);
-    let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
+    let mut consume = |chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>| {
+        tallies.take(chunk, &mut |chunk| output.chunk(chunk, normals))
+    };
     let extracted = (made.produce)(&mut consume)?;
     let mut summary = extracted.summary;
     summary.input.streamed = Some(extracted.streamed);
@@ -324,7 +314,7 @@ fn write_prepared(
 ) -> Result<Written, Error> {
     let beside = file.target().to_path_buf();
     let mut output = FinalOut::start(settings, file)?;
-    let mut out = |chunk: Chunk<'_>| output.chunk(chunk);
+    let mut out = |chunk: Chunk<'_>| output.chunk(chunk, None);
     let passes = Passes { beside: &beside, check: settings.check, components };
     let (mut summary, defects, after) = match passes.run(settings, made, info, &mut out, observer, known)? {
         Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
@@ -350,7 +340,8 @@ fn write_prepared(
 
 /// Where a streamed mesh's final chunks go: straight into its file, or, with `center`, into
 /// a copy on disk first (the offset is the centre of the final mesh's bounding box, known
-/// after its last chunk), from which the file is written at the end.
+/// after its last chunk), from which the file is written at the end. The normals are the
+/// field's that come with each chunk, or the final mesh's own (`StreamedNormals`).
 enum FinalOut {
     Direct(ChunkedOutput, Option<StreamedNormals>),
     Centred { file: OutputFile, format: MeshFormat, frame: Frame, normals: bool, copy: MeshSpill },
@@ -364,21 +355,27 @@ impl FinalOut {
         if !settings.center {
             let placement = Placement::new(settings.frame);
             let output = ChunkedOutput::start(file, settings.format, &placement, normals)?;
-            return Ok(FinalOut::Direct(output, normals.then(StreamedNormals::new)));
+            let own = normals && !streams_field_normals(settings);
+            return Ok(FinalOut::Direct(output, own.then(StreamedNormals::new)));
         }
         let copy = MeshSpill::beside_final(file.target())?;
         Ok(FinalOut::Centred { file, format: settings.format, frame: settings.frame, normals, copy })
     }
 
+    /// Takes `chunk`, with the field's normals of its new vertices when they come with it.
+    ///
     /// # Errors
     /// `Write`.
-    fn chunk(&mut self, chunk: Chunk<'_>) -> Result<(), Error> {
-        match self {
-            FinalOut::Direct(output, None) => output.chunk(chunk).map_err(Error::Write),
-            FinalOut::Direct(output, Some(normals)) => {
+    fn chunk(&mut self, chunk: Chunk<'_>, field: Option<&[[f32; 3]]>) -> Result<(), Error> {
+        match (self, field) {
+            (FinalOut::Direct(output, None), field) => output.chunk_with(chunk, field).map_err(Error::Write),
+            (FinalOut::Direct(output, Some(normals)), _) => {
                 normals.add(chunk, &mut |c, n| output.chunk_with(c, Some(n)).map_err(Error::Write))
             }
-            FinalOut::Centred { copy, .. } => copy.push(chunk).map_err(Error::Write),
+            (FinalOut::Centred { copy, .. }, Some(field)) => {
+                copy.push_with_normals(chunk, field).map_err(Error::Write)
+            }
+            (FinalOut::Centred { copy, .. }, None) => copy.push(chunk).map_err(Error::Write),
         }
     }
 
@@ -401,16 +398,18 @@ impl FinalOut {
         };
         observer.stage("write");
         let placement = Placement::centred_on(frame, summary.bounding_box);
+        // The field's normals were kept in the copy; else the final mesh's own are made.
+        let own = normals && !copy.has_normals();
         let mut output = FinalOut::Direct(
             ChunkedOutput::start(file, format, &placement, normals)?,
-            normals.then(StreamedNormals::new),
+            own.then(StreamedNormals::new),
         );
         let mut bounds = None;
         let mut read = Replayed::new(observer, summary.triangle_count);
-        copy.replay(|chunk| -> Result<(), Error> {
+        copy.replay_with_normals(|chunk, field| -> Result<(), Error> {
             read.add(chunk);
             bounds = placement.extend_bounds(bounds, chunk.new_positions());
-            output.chunk(chunk)
+            output.chunk(chunk, field)
         })?;
         drop(copy);
         let pending = output.finish(summary, observer)?;
@@ -421,36 +420,49 @@ impl FinalOut {
 }
 
 /// `FinalOut` for an estimate: the sizes of every format tallied from the chunks as they
-/// come, or, with `center` (the text formats' sizes depend on the offset), from a copy in
-/// the scratch folder once the bounding box is known.
+/// come (with their normals, as `FinalOut` writes them), or, with `center` (the text
+/// formats' sizes depend on the offset), from a copy in the scratch folder once the
+/// bounding box is known.
 enum FinalSizes {
-    Direct(SizeTally),
-    Centred { frame: Frame, copy: MeshSpill },
+    Direct(SizeTally, Option<StreamedNormals>),
+    Centred { frame: Frame, normals: bool, copy: MeshSpill },
 }
 
 impl FinalSizes {
     /// # Errors
     /// `Write` when the copy cannot be made.
     fn start(settings: &Settings) -> Result<FinalSizes, Error> {
+        let normals = settings.normals;
         if !settings.center {
-            return Ok(FinalSizes::Direct(SizeTally::new(&Placement::new(settings.frame))));
+            let own = normals && !streams_field_normals(settings);
+            let tally = SizeTally::new(&Placement::new(settings.frame));
+            return Ok(FinalSizes::Direct(tally, own.then(StreamedNormals::new)));
         }
         let Some(folder) = settings.scratch_folder.as_deref() else {
             unreachable!("`fits_estimate` asks for a scratch folder with centring")
         };
         let copy = MeshSpill::beside_final(&folder.join("mcube-estimate"))?;
-        Ok(FinalSizes::Centred { frame: settings.frame, copy })
+        Ok(FinalSizes::Centred { frame: settings.frame, normals, copy })
     }
 
+    /// As `FinalOut::chunk`.
+    ///
     /// # Errors
     /// `Write`.
-    fn chunk(&mut self, chunk: Chunk<'_>) -> Result<(), Error> {
-        match self {
-            FinalSizes::Direct(tally) => {
-                tally.add(chunk);
+    fn chunk(&mut self, chunk: Chunk<'_>, field: Option<&[[f32; 3]]>) -> Result<(), Error> {
+        match (self, field) {
+            (FinalSizes::Direct(tally, None), field) => {
+                tally.add(chunk, field);
                 Ok(())
             }
-            FinalSizes::Centred { copy, .. } => copy.push(chunk).map_err(Error::Write),
+            (FinalSizes::Direct(tally, Some(normals)), _) => normals.add(chunk, &mut |c, n| {
+                tally.add(c, Some(n));
+                Ok(())
+            }),
+            (FinalSizes::Centred { copy, .. }, Some(field)) => {
+                copy.push_with_normals(chunk, field).map_err(Error::Write)
+            }
+            (FinalSizes::Centred { copy, .. }, None) => copy.push(chunk).map_err(Error::Write),
         }
     }
 
@@ -460,18 +472,27 @@ impl FinalSizes {
     /// # Errors
     /// `Write` when the copy cannot be read back.
     fn finish(self, summary: &Summary, observer: &dyn Observer) -> Result<Vec<io::SizeEstimate>, Error> {
-        let (frame, mut copy) = match self {
-            FinalSizes::Direct(tally) => return Ok(tally.finish()),
-            FinalSizes::Centred { frame, copy } => (frame, copy),
+        let (frame, normals, mut copy) = match self {
+            FinalSizes::Direct(mut tally, normals) => {
+                if let Some(normals) = normals {
+                    normals.finish(&mut |c, n| -> Result<(), Error> {
+                        tally.add(c, Some(n));
+                        Ok(())
+                    })?;
+                }
+                return Ok(tally.finish());
+            }
+            FinalSizes::Centred { frame, normals, copy } => (frame, normals, copy),
         };
-        let mut tally = SizeTally::new(&Placement::centred_on(frame, summary.bounding_box));
+        let own = normals && !copy.has_normals();
+        let tally = SizeTally::new(&Placement::centred_on(frame, summary.bounding_box));
+        let mut sizes = FinalSizes::Direct(tally, own.then(StreamedNormals::new));
         let mut read = Replayed::new(observer, summary.triangle_count);
-        copy.replay(|chunk| -> Result<(), Error> {
+        copy.replay_with_normals(|chunk, field| -> Result<(), Error> {
             read.add(chunk);
-            tally.add(chunk);
-            Ok(())
+            sizes.chunk(chunk, field)
         })?;
-        Ok(tally.finish())
+        sizes.finish(summary, observer)
     }
 }
 
@@ -513,7 +534,8 @@ impl Passes<'_> {
         let prep = &settings.prep;
         let mut spill = MeshSpill::beside(self.beside)?;
         let mut selection = prep.select.is_active().then(StreamedSelection::new);
-        let mut consume = |chunk: Chunk<'_>| -> Result<(), Error> {
+        // Prepared, the normals are the final mesh's own: none come with the chunks.
+        let mut consume = |chunk: Chunk<'_>, _: Option<&[[f32; 3]]>| -> Result<(), Error> {
             let (pushed, ()) = rayon::join(
                 || spill.push(chunk),
                 || {
@@ -939,15 +961,14 @@ fn estimate_prepared(
 ) -> Result<MeshOutcome, Error> {
     let placement = Placement::new(settings.frame);
     let mut tally = FinalSizes::start(settings)?;
-    let mut out = |chunk: Chunk<'_>| tally.chunk(chunk);
+    let mut out = |chunk: Chunk<'_>| tally.chunk(chunk, None);
     let Some(folder) = settings.scratch_folder.as_deref() else {
         unreachable!("`fits_estimate` asks for a scratch folder with print preparation")
     };
     let beside = folder.join("mcube-estimate");
     let passes = Passes { beside: &beside, check: settings.check, components };
-    let mut produce = |consume: &mut mc33::Consumer<'_, Error>| {
-        extract_streamed(settings, &info.path, planes, observer, Some(consume))
-    };
+    let mut produce =
+        |consume: &mut Take<'_>| extract_streamed(settings, &info.path, planes, observer, Some(consume));
     let made = Made { produce: &mut produce, gap: slice_gap(settings, planes.geometry()) };
     let passed = passes.run(settings, made, info, &mut out, observer, known)?;
     let measured_peak = io::peak_resident_memory();
@@ -1010,9 +1031,10 @@ pub(super) fn estimate(
     }
     let placement = Placement::new(settings.frame);
     let mut tally = FinalSizes::start(settings)?;
-    let mut out = |chunk: Chunk<'_>| tally.chunk(chunk);
     let mut tallies = Tallies::new(placement, false, components);
-    let mut consume = |chunk: Chunk<'_>| tallies.take(chunk, &mut out);
+    let mut consume = |chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>| {
+        tallies.take(chunk, &mut |chunk| tally.chunk(chunk, normals))
+    };
     let extracted = extract_streamed(settings, &info.path, planes, observer, Some(&mut consume))?;
     let extraction = io::peak_resident_memory();
     let largest_window = tallies.largest_window;

@@ -67,15 +67,27 @@ pub(crate) fn window_planes(planes: &PlaneSource, memory_limit: u64) -> usize {
     fit.max(2)
 }
 
+/// What takes a streamed mesh chunk by chunk: each chunk, and with `streams_field_normals`
+/// the normals from the field of its new vertices.
+pub(crate) type Take<'a> = dyn FnMut(Chunk<'_>, Option<&[[f32; 3]]>) -> Result<(), Error> + 'a;
+
+/// Whether the vertex normals `settings` ask for are the field's gradient (not print
+/// preparation's area-weighted ones, nor a label's): made during a streamed extraction,
+/// window by window (`mc33::extract_planes_with_normals_to`).
+pub(crate) fn streams_field_normals(settings: &Settings) -> bool {
+    settings.normals && !settings.prep.is_active() && settings.labels.is_none()
+}
+
 /// `extract` for a volume read in windows of planes (`load` opened it so): the same mesh
 /// and summary, with the value-range checks made once every sample has been read (the
-/// range is only known then); and how it was streamed.
+/// range is only known then); and how it was streamed. With `streams_field_normals`, the
+/// normals from the field too, those `field_normals` gives.
 ///
-/// With `consume`, the mesh is not kept: each window's chunk goes to `consume`, and the
-/// mesh returned is empty; the summary then has the counts but not the area and volume
-/// (the consumer measures them). `emptied` says that the checks turned the surface into
-/// an empty mesh (`allow_empty` with an iso outside the values): what `consume` was given
-/// is then not the result.
+/// With `consume`, the mesh is not kept: each window's chunk goes to `consume` (with its
+/// normals), and the mesh returned is empty; the summary then has the counts but not the
+/// area and volume (the consumer measures them). `emptied` says that the checks turned the
+/// surface into an empty mesh (`allow_empty` with an iso outside the values): what
+/// `consume` was given is then not the result.
 ///
 /// # Errors
 /// As `extract`; `Read` for a window that cannot be read; `Interrupted` once a stop was
@@ -85,7 +97,7 @@ pub(crate) fn extract_streamed(
     input: &Path,
     planes: &PlaneSource,
     observer: &dyn Observer,
-    consume: Option<&mut mc33::Consumer<'_, Error>>,
+    consume: Option<&mut Take<'_>>,
 ) -> Result<Extracted, Error> {
     observer.stage("extract");
     let started = Instant::now();
@@ -106,6 +118,7 @@ pub(crate) fn extract_streamed(
     // Triangles handed out so far (by the consumer, read by the window reader).
     let made = std::sync::atomic::AtomicU64::new(0);
     let held = consume.is_none();
+    let with_normals = streams_field_normals(settings);
     // A stop requested (a signal) ends the run at the next window.
     let mut read = |z: Range<usize>, spare: Option<Samples>| -> Result<Samples, Error> {
         if io::stop_requested() {
@@ -132,21 +145,51 @@ pub(crate) fn extract_streamed(
     let progress = |done, total| observer.advance(done, total);
     let (geometry, rescale) = (planes.geometry(), planes.rescale());
     let mut counts = (0usize, 0usize);
-    let extracted = match consume {
-        None => mc33::extract_planes(dims, geometry, rescale, &options, window, &mut read, &progress),
-        Some(consume) => {
+    // Held whole with normals, the chunks are gathered into the mesh and its normals.
+    let mut gathered = (held && with_normals).then(|| (Mesh::default(), Vec::new()));
+    let mut gather = |chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>| -> Result<(), Error> {
+        let (mesh, all) = gathered.as_mut().expect("gathering");
+        mesh.positions.extend_from_slice(chunk.new_positions());
+        mesh.triangles.extend_from_slice(chunk.triangles);
+        all.extend_from_slice(normals.expect("the field's normals come with each chunk"));
+        Ok(())
+    };
+    let handed = consume.is_some() || with_normals;
+    let mut given = consume;
+    let mut consume = |chunk: Chunk<'_>, normals: Option<&[[f32; 3]]>| match given.as_deref_mut() {
+        Some(consume) => consume(chunk, normals),
+        None => gather(chunk, normals),
+    };
+    let extracted = if !handed {
+        mc33::extract_planes(dims, geometry, rescale, &options, window, &mut read, &progress)
+    } else {
+        let mut count = |chunk: &Chunk<'_>| {
+            counts.0 = chunk.end() as usize;
+            counts.1 += chunk.triangles.len();
+            made.store(counts.1 as u64, std::sync::atomic::Ordering::Relaxed);
+        };
+        if with_normals {
+            let mut counting = |chunk: Chunk<'_>, normals: &[[f32; 3]]| {
+                count(&chunk);
+                consume(chunk, Some(normals))
+            };
+            let extract = mc33::extract_planes_with_normals_to;
+            extract(dims, geometry, rescale, &options, window, &mut read, &mut counting, &progress)
+        } else {
             let mut counting = |chunk: Chunk<'_>| {
-                counts.0 = chunk.end() as usize;
-                counts.1 += chunk.triangles.len();
-                made.store(counts.1 as u64, std::sync::atomic::Ordering::Relaxed);
-                consume(chunk)
+                count(&chunk);
+                consume(chunk, None)
             };
             let extract = mc33::extract_planes_to;
             extract(dims, geometry, rescale, &options, window, &mut read, &mut counting, &progress)
-                .map(|()| Mesh::default())
         }
+        .map(|()| Mesh::default())
     };
-    let mesh = extracted.map_err(|e| match e {
+    let (mesh, normals) = match gathered {
+        Some((mesh, normals)) => (extracted.map(|_| mesh), Some(normals)),
+        None => (extracted, None),
+    };
+    let mesh = mesh.map_err(|e| match e {
         mc33::StreamError::Read(e) | mc33::StreamError::Consume(e) => e,
         mc33::StreamError::TooManyVertices(vertices) => {
             Error::Extract(mc33::Error::TooManyVertices { vertices })
@@ -169,7 +212,8 @@ pub(crate) fn extract_streamed(
         (true, true, _) | (true, _, true) => {
             let mesh = Mesh::default();
             let summary = Summary::of_mesh(shape, &mesh, (min, max), settings.iso);
-            return Ok(Extracted { mesh, summary, streamed, emptied: true });
+            let normals = with_normals.then(Vec::new);
+            return Ok(Extracted { mesh, normals, summary, streamed, emptied: true });
         }
         (false, true, _) => return Err(Error::ConstantVolume { value: min }),
         (false, false, true) => return Err(Error::IsoOutOfRange { iso: settings.iso, min, max }),
@@ -183,13 +227,15 @@ pub(crate) fn extract_streamed(
     summary.vertex_count = counts.0;
     summary.extracted = (counts.1, counts.0);
     summary.timings = Timings { extract: elapsed, ..Timings::default() };
-    Ok(Extracted { mesh, summary, streamed, emptied: false })
+    Ok(Extracted { mesh, normals, summary, streamed, emptied: false })
 }
 
 /// What `extract_streamed` gives.
 pub(crate) struct Extracted {
     /// The mesh (empty when it went to a consumer).
     pub mesh: Mesh,
+    /// The normals from the field of the mesh held whole (`streams_field_normals`).
+    pub normals: Option<Vec<[f32; 3]>>,
     pub summary: Summary,
     pub streamed: Streamed,
     /// Whether the checks replaced the surface by an empty mesh.

@@ -316,6 +316,21 @@ impl Samples {
         true
     }
 
+    /// The samples as a slice of `T`, when they are of that type.
+    pub fn as_slice_of<T: Sample>(&self) -> Option<&[T]> {
+        let any: &dyn std::any::Any = match self {
+            Samples::U8(v) => v,
+            Samples::I8(v) => v,
+            Samples::U16(v) => v,
+            Samples::I16(v) => v,
+            Samples::U32(v) => v,
+            Samples::I32(v) => v,
+            Samples::F32(v) => v,
+            Samples::F64(v) => v,
+        };
+        any.downcast_ref::<Vec<T>>().map(Vec::as_slice)
+    }
+
     /// Appends `more` when it holds the same sample type; returns whether it did.
     pub fn append(&mut self, more: Samples) -> bool {
         match (self, more) {
