@@ -217,6 +217,10 @@ fn a_raw_volume_larger_than_the_limit_streams_without_asking() {
     assert_eq!((whole.code, small.code), (0, 0), "{whole}\n{small}");
     assert_eq!(std::fs::read(cli.path("c.ply")).unwrap(), std::fs::read(cli.path("d.ply")).unwrap());
     assert_eq!(report(&cli, "d.json")["input"]["streamed"]["mesh_streamed"], true);
+    // To standard output the mesh is held whole, with the same normals.
+    let piped = cli.run(&[&args[..], &normals, &["--max-memory", "100000", "-o", "-"]].concat());
+    assert_eq!(piped.code, 0, "{piped}");
+    assert!(piped.stdout == std::fs::read(cli.path("c.ply")).unwrap(), "the piped mesh differs");
 }
 
 #[test]
