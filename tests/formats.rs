@@ -198,7 +198,26 @@ fn the_command_picks_the_format_from_the_extension_or_the_flags() {
     assert_eq!(std::fs::read(cli.path("d.obj")).unwrap(), std::fs::read(cli.path("e.mesh")).unwrap());
     let bad = run(&["-o", "f.vtk"]);
     assert_eq!(bad.code, 2, "{bad}");
-    assert!(bad.stderr.contains("name it .stl, .ply or .obj, or give --format"), "{bad}");
+    assert!(bad.stderr.contains("name it .stl, .ply, .obj or .3mf, or give --format"), "{bad}");
+    // 3MF: a ZIP package (read back by lib3mf and PrusaSlicer in tests/validate_3mf.py),
+    // the same bytes on one thread and streamed; no text form, no normals, no voxel units.
+    assert_eq!(run(&["-o", "g.3mf"]).code, 0);
+    let package = std::fs::read(cli.path("g.3mf")).unwrap();
+    assert!(package.starts_with(b"PK\x03\x04"), "not a ZIP archive");
+    assert_eq!(run(&["-o", "g1.3mf", "--threads", "1"]).code, 0);
+    assert_eq!(run(&["-o", "g2.3mf", "--stream", "--max-memory", "1"]).code, 0);
+    for other in ["g1.3mf", "g2.3mf"] {
+        assert!(std::fs::read(cli.path(other)).unwrap() == package, "{other} differs from g.3mf");
+    }
+    for (extra, needle) in [
+        (&["--ascii"][..], "3MF has no text form"),
+        (&["--normals"], "3MF stores no vertex normals; give --format ply or obj"),
+        (&["--frame", "voxel"], "3MF states millimetres, and --frame voxel meshes in sample units"),
+    ] {
+        let refused = run(&[extra, &["-o", "h.3mf"]].concat());
+        assert_eq!(refused.code, 2, "{refused}");
+        assert!(refused.stderr.contains(needle), "{refused}");
+    }
     // The same mesh in every format: same area and volume read back.
     let stl = read_stl(&cli.path("c.stl"));
     let (ply, _) = read_ply_bytes(&std::fs::read(cli.path("a.ply")).unwrap());

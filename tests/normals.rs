@@ -98,7 +98,7 @@ fn the_command_writes_normals_in_the_output_frame() {
     assert_eq!(run(&["-o", "ras.obj", "--frame", "ras"]).code, 0);
     let stl = run(&["-o", "x.stl"]);
     assert_eq!(stl.code, 2, "{stl}");
-    assert!(stl.stderr.contains("STL carries facet normals only"), "{stl}");
+    assert!(stl.stderr.contains("STL stores no vertex normals"), "{stl}");
     // ASCII PLY: x y z nx ny nz per vertex line.
     let ply = std::fs::read_to_string(cli.path("lps.ply")).unwrap();
     assert!(ply.contains("property float nx\nproperty float ny\nproperty float nz\n"));

@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(required = true, value_name = "INPUT")]
     pub input: Option<PathBuf>,
 
-    /// Output mesh; the format follows the extension (.stl, .ply, .obj) unless --format.
+    /// Output mesh; the format follows the extension (.stl, .ply, .obj, .3mf) unless --format.
     /// With --labels, the folder the meshes go to (STL unless --format).
     /// "-" writes to standard output, and a device or named pipe is written directly
     /// (binary STL unless --format). Written to a temporary

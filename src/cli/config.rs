@@ -94,6 +94,31 @@ fn or_list(items: &[String]) -> String {
     }
 }
 
+/// Whether `format` can hold what the options ask for: vertex normals with `normals`, and
+/// the units of `frame` (a format that states millimetres takes no voxel units).
+fn format_takes(format: MeshFormat, normals: bool, frame: Frame) -> Result<(), String> {
+    let name = format.extension().to_ascii_uppercase();
+    if normals && !format.stores_vertex_normals() {
+        let mut with: Vec<String> = mcube::io::FORMATS
+            .iter()
+            .filter(|f| f.stores_vertex_normals())
+            .map(|f| f.extension().to_ascii_uppercase())
+            .collect();
+        with.dedup();
+        let with = or_list(&with);
+        return Err(format!(
+            "--normals needs {with} output: {name} stores no vertex normals; give --format {}",
+            with.to_ascii_lowercase()
+        ));
+    }
+    if frame == Frame::Voxel && format.states_millimetres() {
+        return Err(format!(
+            "{name} states millimetres, and --frame voxel meshes in sample units; use --frame lps or ras"
+        ));
+    }
+    Ok(())
+}
+
 /// The print-preparation stages from the flags and the preset (explicit flags win).
 fn prep(mesh: &MeshArgs, frame: Frame) -> Result<Prep, String> {
     let print = mesh.preset == Some(PresetArg::Print);
@@ -289,19 +314,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     } else {
         output_format(&output, args.mesh.format.as_deref(), args.mesh.ascii)?
     };
-    if args.mesh.normals && !format.stores_vertex_normals() {
-        let mut with: Vec<String> = mcube::io::FORMATS
-            .iter()
-            .filter(|f| f.stores_vertex_normals())
-            .map(|f| f.extension().to_ascii_uppercase())
-            .collect();
-        with.dedup();
-        return Err(format!(
-            "--normals needs {} output: {} carries facet normals only",
-            or_list(&with),
-            format.extension().to_ascii_uppercase()
-        ));
-    }
+    format_takes(format, args.mesh.normals, frame)?;
     let to_terminal = output == Output::Stdout && labels.is_none() && !args.estimate && !format.text();
     if to_terminal && !args.force && std::io::stdout().is_terminal() {
         return Err(format!(
@@ -382,12 +395,7 @@ pub fn batch_settings(mesh: &MeshArgs, manifest: bool) -> Result<Settings, Strin
         FrameArg::Voxel => Frame::Voxel,
     };
     let format = output_format(&Output::Stdout, mesh.format.as_deref(), mesh.ascii)?;
-    if mesh.normals && !format.stores_vertex_normals() {
-        return Err(format!(
-            "--normals needs PLY or OBJ output: {} carries facet normals only; give --format ply or obj",
-            format.extension().to_ascii_uppercase()
-        ));
-    }
+    format_takes(format, mesh.normals, frame)?;
     Ok(Settings {
         stack: StackOptions { spacing_mm: mesh.spacing, raw: None },
         nifti: NiftiOptions { frame_index: mesh.frame_index },

@@ -2,7 +2,7 @@
 //! `MeshFormat` handle that settings and reports carry, the mesh it is given (`MeshOut`)
 //! and its size estimate.
 //!
-//! The formats themselves live one per file (`stl.rs`, `ply.rs`, `obj.rs`) and are listed
+//! The formats themselves live one per file (`stl.rs`, `ply.rs`, `obj.rs`, `threemf.rs`) and are listed
 //! once, in `write::FORMATS`; nothing else names them. A new format is a new file with a
 //! `MeshWriter` and one line in that list: the command line's format values, the
 //! extension rule, the vertex-normal check and the size estimates all read the list.
@@ -26,6 +26,18 @@ pub trait MeshWriter: Sync {
 
     /// Whether the file is text (ASCII STL, ASCII PLY, OBJ).
     fn text(&self) -> bool;
+
+    /// Whether `frame_bytes` and `body_bytes` give the file's size to the byte (binary
+    /// formats that are not compressed).
+    fn exact_size(&self) -> bool {
+        !self.text()
+    }
+
+    /// Whether the file states millimetres in a form its readers act on (3MF's unit), so
+    /// that a mesh in sample units cannot be written to it truthfully.
+    fn states_millimetres(&self) -> bool {
+        false
+    }
 
     /// Whether the format stores one normal per vertex (PLY, OBJ; STL stores facet normals).
     fn stores_vertex_normals(&self) -> bool;
@@ -146,6 +158,16 @@ impl MeshFormat {
     /// Whether the file is text.
     pub fn text(self) -> bool {
         self.0.text()
+    }
+
+    /// Whether the file states millimetres (`MeshWriter::states_millimetres`).
+    pub fn states_millimetres(self) -> bool {
+        self.0.states_millimetres()
+    }
+
+    /// Whether its size estimates are exact.
+    pub fn exact_size(self) -> bool {
+        self.0.exact_size()
     }
 
     /// Whether the format stores vertex normals.

@@ -28,8 +28,10 @@ pub mod stl;
 mod stream;
 mod temp;
 mod text;
+pub mod threemf;
 pub(crate) use text::short_number;
 mod write;
+mod zip;
 
 pub use self::dicom::DicomOptions;
 pub use self::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, SizeEstimate, WriteSeek};

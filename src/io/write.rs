@@ -15,8 +15,14 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Every output format, one line each, in the order `estimate_sizes` lists them.
-pub const FORMATS: &[MeshFormat] =
-    &[super::stl::BINARY, super::stl::ASCII, super::ply::BINARY, super::ply::ASCII, super::obj::OBJ];
+pub const FORMATS: &[MeshFormat] = &[
+    super::stl::BINARY,
+    super::stl::ASCII,
+    super::ply::BINARY,
+    super::ply::ASCII,
+    super::obj::OBJ,
+    super::threemf::THREEMF,
+];
 
 /// The format with `extension` ("stl", any case): its binary form, or its text form when
 /// `text` is asked for or it has no other (OBJ). `None` when no format has the extension,
@@ -68,7 +74,7 @@ pub fn estimate_sizes(
         .iter()
         .map(|&format| {
             let m = MeshOut { mesh, normals: normals.filter(|_| format.stores_vertex_normals()) };
-            SizeEstimate { format, bytes: estimate(m, format, placement), exact: !format.text() }
+            SizeEstimate { format, bytes: estimate(m, format, placement), exact: format.exact_size() }
         })
         .collect()
 }
@@ -137,7 +143,7 @@ impl SizeTally {
                     self.normals && format.stores_vertex_normals(),
                     &placement,
                 ) + body,
-                exact: !format.text(),
+                exact: format.exact_size(),
             })
             .collect()
     }
