@@ -4,6 +4,12 @@
 //! held or sought back to; then the central directory. Sizes and offsets past 4 GiB go in
 //! the ZIP64 extra field and end records (PKWARE's APPNOTE.TXT 6.3, sections 4.3 to 4.5).
 //!
+//! Deflate runs in parallel: the entry is cut into blocks of `BLOCK` bytes, each deflated
+//! on its own (no dictionary from the one before) and ended by a sync flush (an empty stored
+//! block, byte-aligned), the last by the final block; the pieces joined in order are one
+//! deflate stream (RFC 1951, 3.2.3 to 3.2.4), as pigz's independent mode makes. The blocks
+//! are cut at fixed offsets, so the bytes do not depend on the thread count.
+//!
 //! The bytes depend on the entries alone: every entry is dated 1980-01-01 00:00 (the
 //! format's first day), so a mesh written twice is the same file. Not done: reading,
 //! encryption, comments, entries spanning disks.
@@ -72,6 +78,102 @@ impl<W: Write> Write for Summing<W> {
     }
 }
 
+/// Bytes of an entry deflated as one piece.
+const BLOCK: usize = 1 << 20;
+
+/// Deflates what is written to it in `BLOCK`-byte pieces, several at once on the pool,
+/// into `out` in order (see the module comment).
+struct BlockDeflate<W: Write> {
+    out: W,
+    level: u32,
+    /// Full blocks not yet deflated, then the one being filled.
+    blocks: Vec<Vec<u8>>,
+    /// Full blocks deflated together.
+    batch: usize,
+    /// Memory of blocks already deflated, for the next ones.
+    spare: Vec<Vec<u8>>,
+}
+
+impl<W: Write> BlockDeflate<W> {
+    fn new(out: W, level: u32) -> BlockDeflate<W> {
+        let batch = 2 * rayon::current_num_threads().max(1);
+        BlockDeflate { out, level, blocks: vec![Vec::new()], batch, spare: Vec::new() }
+    }
+
+    /// Deflates the blocks before the one being filled (with `last`, that one too, ending
+    /// the stream) and writes them in order.
+    fn drain(&mut self, last: bool) -> std::io::Result<()> {
+        use rayon::prelude::*;
+        let keep = usize::from(!last);
+        let ready = self.blocks.len() - keep;
+        let level = self.level;
+        let pieces: Vec<std::io::Result<Vec<u8>>> = self.blocks[..ready]
+            .par_iter()
+            .enumerate()
+            .map(|(k, block)| deflate_piece(block, level, last && k + 1 == ready))
+            .collect();
+        for piece in pieces {
+            self.out.write_all(&piece?)?;
+        }
+        for mut block in self.blocks.drain(..ready) {
+            block.clear();
+            self.spare.push(block);
+        }
+        Ok(())
+    }
+
+    /// Ends the stream (an empty entry is the final block alone).
+    fn finish(mut self) -> std::io::Result<W> {
+        self.drain(true)?;
+        Ok(self.out)
+    }
+}
+
+impl<W: Write> Write for BlockDeflate<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let filling = self.blocks.last_mut().expect("a block is being filled");
+        if filling.capacity() == 0 {
+            *filling = self.spare.pop().unwrap_or_else(|| Vec::with_capacity(BLOCK));
+        }
+        let n = buf.len().min(BLOCK - filling.len());
+        filling.extend_from_slice(&buf[..n]);
+        if filling.len() == BLOCK {
+            self.blocks.push(Vec::new());
+            if self.blocks.len() > self.batch {
+                self.drain(false)?;
+            }
+        }
+        Ok(n)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// `block` deflated on its own at `level`, ended by a sync flush, or with `last` by the
+/// final block.
+fn deflate_piece(block: &[u8], level: u32, last: bool) -> std::io::Result<Vec<u8>> {
+    use flate2::{Compress, Compression, FlushCompress, Status};
+    let mut deflate = Compress::new(Compression::new(level), false);
+    let mut out = Vec::with_capacity(block.len() / 2 + 64);
+    let flush = if last { FlushCompress::Finish } else { FlushCompress::Sync };
+    loop {
+        if out.len() == out.capacity() {
+            out.reserve(out.capacity().max(4096));
+        }
+        let done = deflate.total_in() as usize;
+        let status = deflate.compress_vec(&block[done..], &mut out, flush).map_err(std::io::Error::other)?;
+        let consumed = deflate.total_in() as usize == block.len();
+        // A sync flush is complete once all input is in and output room is left over.
+        match status {
+            Status::StreamEnd => break,
+            _ if consumed && !last && out.len() < out.capacity() => break,
+            _ => {}
+        }
+    }
+    Ok(out)
+}
+
 /// MS-DOS time and date of 1980-01-01 00:00.
 const DOS_TIME: u16 = 0;
 const DOS_DATE: u16 = (1 << 5) | 1;
@@ -132,8 +234,7 @@ impl<'a> ZipWriter<'a> {
                 (summing.crc.sum(), summing.bytes)
             }
             Method::Deflated(level) => {
-                let encoder =
-                    flate2::write::DeflateEncoder::new(&mut counting, flate2::Compression::new(level));
+                let encoder = BlockDeflate::new(&mut counting, level);
                 let mut summing = Summing { out: encoder, crc: flate2::Crc::new(), bytes: 0 };
                 body(&mut summing)?;
                 let (crc, size) = (summing.crc.sum(), summing.bytes);
@@ -279,5 +380,40 @@ mod tests {
         // Its descriptor follows its data.
         assert_eq!(u32_at(data + compressed), 0x0807_4b50);
         assert_eq!(u32_at(data + compressed + 4), u32_at(second + 16));
+    }
+
+    /// The one deflated entry of an archive of `body`, written on a pool of `threads`.
+    fn deflated(body: &[u8], threads: usize) -> Vec<u8> {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        let mut bytes = Vec::new();
+        pool.install(|| {
+            let mut zip = ZipWriter::new(&mut bytes);
+            // In odd pieces, so blocks fill across writes.
+            zip.entry("m", Method::Deflated(1), |out| body.chunks(77_777).try_for_each(|c| out.write_all(c)))
+                .unwrap();
+            zip.finish().unwrap();
+        });
+        bytes
+    }
+
+    #[test]
+    fn an_entry_deflated_in_blocks_in_parallel_is_one_stream_whatever_the_threads() {
+        // 3.5 blocks of text that compresses, and an entry of exactly two blocks, and none.
+        let text: Vec<u8> =
+            (0..(BLOCK * 7 / 2)).map(|i| b"0123456789 <vertex x=\"\"/>\n"[(i * 7 + i / 1000) % 26]).collect();
+        for body in [&text[..], &text[..2 * BLOCK], &[]] {
+            let one = deflated(body, 1);
+            assert_eq!(deflated(body, 4), one, "the bytes depend on the threads");
+            let compressed = u32::from_le_bytes(one[18..22].try_into().unwrap());
+            assert_eq!(compressed, 0, "sizes are in the descriptor");
+            let data = &one[30 + 1..];
+            let mut inflated = Vec::new();
+            let mut decoder = flate2::read::DeflateDecoder::new(data);
+            std::io::Read::read_to_end(&mut decoder, &mut inflated).unwrap();
+            assert!(inflated == body, "{} bytes back of {}", inflated.len(), body.len());
+            // The stream ends where the descriptor begins.
+            let used = decoder.total_in() as usize;
+            assert_eq!(&data[used..used + 4], &0x0807_4b50u32.to_le_bytes());
+        }
     }
 }
