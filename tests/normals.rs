@@ -41,36 +41,38 @@ fn assert_radial(volume: &Volume, centre: [f64; 3]) {
     );
 }
 
-#[test]
-fn normals_follow_the_ball_through_every_geometry() {
-    let centre = [3.1, -2.4, 5.3];
-    // Anisotropic and axis-aligned.
-    let g = Geometry::Affine {
+/// An anisotropic axis-aligned geometry, a mirrored rotated one with `centre` at index
+/// (17, 17, 12), and per-slice origins with a 20 degree tilt and uneven steps whose slices'
+/// pixel (17, 20) lies on the vertical through `centre` (24 slices).
+fn geometries(centre: [f64; 3]) -> [Geometry; 3] {
+    let affine = Geometry::Affine {
         origin: [-10.0, -16.0, -8.0],
         axes: [[0.8, 0.0, 0.0], [0.0, 0.9, 0.0], [0.0, 0.0, 1.2]],
     };
-    assert_radial(&ball(g, [34, 32, 24], centre), centre);
-    // Mirrored (negative determinant) and rotated.
     let (c, s) = (0.6f64, 0.8f64);
     let axes = [[-0.8 * c, 0.8 * s, 0.0], [0.9 * s, 0.9 * c, 0.0], [0.0, 0.0, 1.2]];
-    // The ball's centre at index (17, 17, 12).
     let origin = [0, 1, 2].map(|k| centre[k] - 17.0 * axes[0][k] - 17.0 * axes[1][k] - 12.0 * axes[2][k]);
-    let g = Geometry::Affine { origin, axes };
-    assert!(g.is_mirroring());
-    assert_radial(&ball(g, [34, 34, 24], centre), centre);
-    // Per-slice origins: a 20 degree tilt with uneven steps.
+    let mirrored = Geometry::Affine { origin, axes };
     let t = 20f64.to_radians();
     let (ax, ay) = ([0.8, 0.0, 0.0], [0.0, 0.9 * t.cos(), -0.9 * t.sin()]);
     let mut origins = Vec::new();
     let mut z = -12.0;
     for k in 0..24 {
-        // Slice k's pixel (17, 20) lies on the vertical through the centre, z mm from it.
         origins
             .push([0, 1, 2].map(|i| centre[i] - 17.0 * ax[i] - 20.0 * ay[i] + if i == 2 { z } else { 0.0 }));
         z += [0.9, 1.3, 1.1][k % 3];
     }
-    let g = Geometry::Slices { axes: [ax, ay], origins };
-    assert_radial(&ball(g, [34, 40, 24], centre), centre);
+    [affine, mirrored, Geometry::Slices { axes: [ax, ay], origins }]
+}
+
+#[test]
+fn normals_follow_the_ball_through_every_geometry() {
+    let centre = [3.1, -2.4, 5.3];
+    let [affine, mirrored, tilted] = geometries(centre);
+    assert_radial(&ball(affine, [34, 32, 24], centre), centre);
+    assert!(mirrored.is_mirroring());
+    assert_radial(&ball(mirrored, [34, 34, 24], centre), centre);
+    assert_radial(&ball(tilted, [34, 40, 24], centre), centre);
 }
 
 #[test]
@@ -173,24 +175,7 @@ fn streamed_with_normals(
 fn normals_of_a_volume_read_in_windows_are_those_of_the_whole_volume_to_the_bit() {
     use mcube::mc33::Space;
     let centre = [3.1, -2.4, 5.3];
-    let affine = Geometry::Affine {
-        origin: [-10.0, -16.0, -8.0],
-        axes: [[0.8, 0.0, 0.0], [0.0, 0.9, 0.0], [0.0, 0.0, 1.2]],
-    };
-    let (c, s) = (0.6f64, 0.8f64);
-    let axes = [[-0.8 * c, 0.8 * s, 0.0], [0.9 * s, 0.9 * c, 0.0], [0.0, 0.0, 1.2]];
-    let origin = [0, 1, 2].map(|k| centre[k] - 17.0 * axes[0][k] - 17.0 * axes[1][k] - 12.0 * axes[2][k]);
-    let mirrored = Geometry::Affine { origin, axes };
-    let t = 20f64.to_radians();
-    let (ax, ay) = ([0.8, 0.0, 0.0], [0.0, 0.9 * t.cos(), -0.9 * t.sin()]);
-    let mut origins = Vec::new();
-    let mut z = -12.0;
-    for k in 0..24 {
-        origins
-            .push([0, 1, 2].map(|i| centre[i] - 17.0 * ax[i] - 20.0 * ay[i] + if i == 2 { z } else { 0.0 }));
-        z += [0.9, 1.3, 1.1][k % 3];
-    }
-    let tilted = Geometry::Slices { axes: [ax, ay], origins };
+    let [affine, mirrored, tilted] = geometries(centre);
     // The ball cut by the volume's first and last planes (so the caps have normals), as
     // f64 and as i16 with a negative slope (which flips the gradient).
     let mut volumes = Vec::new();
