@@ -306,7 +306,7 @@ fn estimates_match_the_written_sizes() {
         for e in mcube::io::estimate_sizes(&mesh, &placement, normals.then_some(vn.as_slice())) {
             // A format without vertex normals is estimated, and written, without them.
             let with = normals && e.format.stores_vertex_normals();
-            let out = mcube::io::MeshOut { mesh: &mesh, normals: with.then_some(vn.as_slice()) };
+            let out = mcube::io::MeshOut::new(&mesh, with.then_some(vn.as_slice()));
             let mut bytes = Vec::new();
             write_mesh(out, e.format, &placement, &mut bytes).unwrap();
             let actual = bytes.len() as f64;

@@ -269,6 +269,7 @@ fn label_runs_go_through_the_same_door() {
     let (a, mut b) =
         (comparable(read_json(&cli.path("cli.json"))), comparable(read_json(&cli.path("lib.json"))));
     b["input"]["path"] = a["input"]["path"].clone();
+    b["output"]["path"] = a["output"]["path"].clone();
     for (k, label) in b["labels"].as_array_mut().unwrap().iter_mut().enumerate() {
         label["path"] = a["labels"][k]["path"].clone();
     }
@@ -277,6 +278,26 @@ fn label_runs_go_through_the_same_door() {
     let job = Job::new(cli.path("labels.raw"), Output::Folder(cli.path("x")));
     let without = Settings { labels: None, ..settings.clone() };
     assert!(matches!(run(&without, job, &Silent), Err(mcube::pipeline::Error::OutputKind { labels: false })));
+    // A label run into a file of a format that keeps no parts is refused; into one that
+    // does, the file holds every label's mesh, as in the folder.
+    let stl = Settings { format: mcube::io::stl::BINARY, ..settings.clone() };
+    let job = Job::new(cli.path("labels.raw"), Output::file(cli.path("x.stl")));
+    assert!(matches!(run(&stl, job, &Silent), Err(mcube::pipeline::Error::OutputKind { labels: true })));
+    assert!(!cli.path("x.stl").exists());
     let job = Job::new(cli.path("labels.raw"), Output::file(cli.path("x.ply")));
-    assert!(matches!(run(&settings, job, &Silent), Err(mcube::pipeline::Error::OutputKind { labels: true })));
+    let Outcome::Labels(summary) = run(&settings, job, &Silent).unwrap() else {
+        panic!("not a label outcome")
+    };
+    let whole = std::fs::read(cli.path("x.ply")).unwrap();
+    assert_eq!(summary.file_bytes, Some(whole.len() as u64));
+    let header = |b: &[u8]| b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let records: usize = ["left_box.ply", "right_box.ply", "ball.ply"]
+        .iter()
+        .map(|f| std::fs::read(cli.path("lib").join(f)).unwrap())
+        .map(|b| b.len() - header(&b))
+        .sum();
+    // The parts' records (positions, normals, faces) and a colour of 4 bytes a vertex,
+    // under one header.
+    let vertices: usize = summary.labels.iter().map(|l| l.summary.vertex_count).sum();
+    assert_eq!(whole.len(), header(&whole) + records + 4 * vertices);
 }

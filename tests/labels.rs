@@ -213,3 +213,119 @@ fn the_command_refuses_before_writing() {
     assert_eq!(run.code, 1, "{run}");
     assert!(run.stderr.contains("not a label map"), "{run}");
 }
+
+/// The header lines, the vertex records (`stride` bytes each) and the face records of a
+/// binary PLY as mcube writes it.
+fn ply_sections(bytes: &[u8]) -> (Vec<String>, Vec<&[u8]>, &[u8]) {
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let header: Vec<String> =
+        String::from_utf8(bytes[..end].to_vec()).unwrap().lines().map(str::to_string).collect();
+    let count = |element: &str| -> usize {
+        let line = header.iter().find(|l| l.starts_with(&format!("element {element} "))).unwrap();
+        line.rsplit(' ').next().unwrap().parse().unwrap()
+    };
+    let stride = if header.iter().any(|l| l == "property uchar alpha") { 16 } else { 12 };
+    let vertices = count("vertex");
+    let records = bytes[end..end + stride * vertices].chunks(stride).collect();
+    (header, records, &bytes[end + stride * vertices..])
+}
+
+#[test]
+fn the_command_writes_every_label_as_a_part_of_one_file() {
+    let cli = Cli::new();
+    write_labels(&cli);
+    // A Slicer colour-table line for label 1, a plain name for label 2, nothing for 3.
+    std::fs::write(cli.path("names.txt"), "1 left_box 10 20 30 40\n2 right box\n").unwrap();
+    let names = ["--label-names", "names.txt"];
+    let run = cli.run(&label_args(&[&names[..], &["-o", "organs.ply", "--report", "r.json"]].concat()));
+    assert_eq!(run.code, 0, "{run}");
+    assert!(run.stderr.contains("3 of 3 labels meshed as the parts of organs.ply"), "{run}");
+    let run = cli.run(&label_args(&[&names[..], &["-o", "own", "--format", "ply", "-q"]].concat()));
+    assert_eq!(run.code, 0, "{run}");
+
+    // The parts are the labels' own files, one after the other, each in its colour.
+    let whole = std::fs::read(cli.path("organs.ply")).unwrap();
+    let (header, records, faces) = ply_sections(&whole);
+    let own: Vec<Vec<u8>> = ["left_box", "right_box", "label_3"]
+        .iter()
+        .map(|n| std::fs::read(cli.path("own").join(format!("{n}.ply"))).unwrap())
+        .collect();
+    // Label 2's name came without a colour, label 3 without either: the palette's.
+    let colours = [[10, 20, 30, 40], mcube::io::palette(2).0, mcube::io::palette(3).0];
+    let (mut v, mut t, mut at) = (0usize, 0usize, 0usize);
+    for (k, (bytes, colour)) in own.iter().zip(colours).enumerate() {
+        let (_, own_records, own_faces) = ply_sections(bytes);
+        let (nv, nt) = (own_records.len(), own_faces.len() / 13);
+        let word = ["left_box", "right_box", "label_3"][k];
+        let line = format!("comment part {} {word} vertices {v} {} faces {t} {}", k + 1, v + nv, t + nt);
+        assert!(header.contains(&line), "{line} not in {header:?}");
+        for (i, record) in own_records.iter().enumerate() {
+            assert_eq!(&records[v + i][..12], *record, "part {word}, vertex {i}");
+            assert_eq!(records[v + i][12..], colour, "part {word}, vertex {i}");
+        }
+        // Faces: the own file's indices, moved by the part's first vertex.
+        for (i, face) in own_faces.chunks(13).enumerate() {
+            let moved: Vec<u8> = std::iter::once(3u8)
+                .chain(
+                    face[1..]
+                        .chunks(4)
+                        .flat_map(|c| (u32::from_le_bytes(c.try_into().unwrap()) + v as u32).to_le_bytes()),
+                )
+                .collect();
+            assert_eq!(&faces[at..at + 13], moved.as_slice(), "part {word}, face {i}");
+            at += 13;
+        }
+        (v, t) = (v + nv, t + nt);
+    }
+    assert_eq!((v, at), (records.len(), faces.len()));
+
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("r.json")).unwrap()).unwrap();
+    assert_eq!(report["output"]["kind"], "file");
+    assert_eq!(report["output"]["bytes"], whole.len() as u64);
+    assert_eq!(report["labels"][0]["colour"], "#0A141E28");
+    assert_eq!(report["labels"][1]["name"], "right box");
+    assert_eq!(report["labels"][2]["path"], "organs.ply");
+
+    // OBJ: a group per part, the materials beside it, and nothing else left behind.
+    let run = cli.run(&label_args(&["--labels", "-o", "organs.obj", "-q"]));
+    assert_eq!(run.code, 0, "{run}");
+    let obj = std::fs::read_to_string(cli.path("organs.obj")).unwrap();
+    assert!(
+        obj.contains("\nmtllib organs.mtl\n") && obj.contains("\ng label_3\nusemtl label_3\nf "),
+        "groups"
+    );
+    let mtl = std::fs::read_to_string(cli.path("organs.mtl")).unwrap();
+    assert_eq!(mtl.matches("newmtl label_").count(), 3, "{mtl}");
+    let mut left: Vec<String> = std::fs::read_dir(cli.path(""))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["labels.raw", "names.txt", "organs.mtl", "organs.obj", "organs.ply", "own", "r.json"]);
+
+    // STL holds one part; a label that is not there writes nothing.
+    let run = cli.run(&label_args(&["--labels", "-o", "organs.stl"]));
+    assert_eq!(run.code, 2, "{run}");
+    assert!(run.stderr.contains("binary STL holds one unnamed part"), "{run}");
+    let run = cli.run(&label_args(&["--labels", "--format", "stl", "-o", "organs.3mf"]));
+    assert_eq!(run.code, 2, "{run}");
+    let run = cli.run(&label_args(&["--label", "9", "-o", "none.3mf"]));
+    assert_eq!(run.code, 1, "{run}");
+    assert!(!cli.path("none.3mf").exists() && !cli.path("organs.stl").exists());
+
+    // One file is made from the map held whole: over the memory limit it is refused (a
+    // folder streams it).
+    let mut map = vec![0u8; 200 * 100 * 100];
+    map[100 * 200 * 50 + 200 * 50 + 100] = 4;
+    std::fs::write(cli.path("big.raw"), map).unwrap();
+    let big = ["big.raw", "--dims", "200,100,100", "--dtype", "u8", "--spacing", "1,1,1", "--labels"];
+    let run = cli.run(&[&big[..], &["--max-memory", "1M", "-o", "big.3mf"]].concat());
+    assert_eq!(run.code, 2, "{run}");
+    assert!(run.stderr.contains("one file of its labels is made from the whole map"), "{run}");
+    assert!(run.stderr.contains("into a folder (-o DIR)"), "{run}");
+    assert!(!cli.path("big.3mf").exists());
+    let run = cli.run(&[&big[..], &["--max-memory", "1M", "-o", "big", "--format", "ply", "-q"]].concat());
+    assert_eq!(run.code, 0, "{run}");
+    assert!(cli.path("big/label_4.ply").exists());
+}

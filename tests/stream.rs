@@ -1541,6 +1541,7 @@ fn comparable_labels(mut r: Value) -> Value {
     r["input"]["path"] = Value::Null;
     r["input"]["streamed"] = Value::Null;
     r["seconds"] = Value::Null;
+    r["output"]["path"] = Value::Null;
     for label in r["labels"].as_array_mut().unwrap() {
         label["seconds"] = Value::Null;
         label["path"] = Value::Null;

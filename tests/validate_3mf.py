@@ -9,12 +9,15 @@ once to a binary PLY (a format read here by hand), and asserts:
   manifold and oriented by lib3mf's own test;
 - PrusaSlicer (Debian's prusa-slicer, `--info`, a real slicer) reads it manifold, with the
   triangle count mcube reported and the volume mcube reported (to 1e-5 relative).
-An empty mesh (--allow-empty) gives a model with no object, which both read.
+An empty mesh (--allow-empty) gives a model with no object, which both read. A label run
+into one 3MF gives an object per label, named and coloured (from a Slicer colour table,
+a Slicer segmentation's own fields, or the palette), each the mesh of that label's own file.
 
 Usage: python tests/validate_3mf.py path/to/mcube
 A real scan from ../shared/testdata is used when present and skipped with a message when not.
 """
 
+import colorsys
 import json
 import pathlib
 import re
@@ -127,6 +130,51 @@ def check(name, binary, args, folder, frame="SPACE=LPS UNITS=mm"):
     print(f"3mf {name}: {len(triangles)} triangles, lib3mf and PrusaSlicer agree")
 
 
+def check_parts(name, binary, args, folder):
+    """A label run into one 3MF: an object per label with its name and colour, each the mesh
+    of that label's own file (a folder run in binary PLY) to the float, manifold and oriented
+    by lib3mf and PrusaSlicer; a PLY and an OBJ of the same parts read back too."""
+    threemf, report_path, per_label = folder / f"{name}.3mf", folder / f"{name}.json", folder / f"{name}-labels"
+    run(binary, [*args, "--labels", "-q", "-o", str(threemf), "--report", str(report_path)])
+    run(binary, [*args, "--labels", "-q", "-o", str(per_label), "--format", "ply", "--report",
+                 str(folder / f"{name}-labels.json")])
+    report = json.loads(report_path.read_text())
+    assert report["output"] == {"path": str(threemf), "kind": "file", "bytes": threemf.stat().st_size}, report
+    files = {l["label"]: l["path"] for l in json.loads((folder / f"{name}-labels.json").read_text())["labels"]}
+    labels = [l for l in report["labels"] if l["kept"]]
+    model = read_3mf(threemf)
+    assert model.GetUnit() == lib3mf.ModelUnit.MilliMeter
+    found = objects(model)
+    assert len(found) == len(labels) and model.GetBuildItems().Count() == len(labels), f"{name}: {len(found)} objects"
+    for mesh, label in zip(found, labels):
+        expected_name = label["name"] if label["name"] is not None else f"label_{label['label']}"
+        assert mesh.GetName() == expected_name, (mesh.GetName(), expected_name)
+        uid, pid, has = mesh.GetObjectLevelProperty()
+        assert has, f"{name}: {expected_name} has no colour"
+        group = model.GetBaseMaterialGroupByID(uid)
+        c = group.GetDisplayColor(pid)
+        colour = f"#{c.Red:02X}{c.Green:02X}{c.Blue:02X}{c.Alpha:02X}"
+        assert colour == label["colour"], (expected_name, colour, label["colour"])
+        assert group.GetName(pid) == expected_name
+        positions, triangles = read_binary_ply(pathlib.Path(files[label["label"]]))
+        assert (mesh.GetVertexCount(), mesh.GetTriangleCount()) == (len(positions), len(triangles)), expected_name
+        got = np.array([v.Coordinates[:] for v in mesh.GetVertices()], dtype=np.float32)
+        assert np.array_equal(got, positions), f"{name}: {expected_name}'s positions differ from its own file's"
+        got = np.array([t.Indices[:] for t in mesh.GetTriangleIndices()], dtype=np.int64)
+        assert np.array_equal(got, triangles), f"{name}: {expected_name}'s triangles differ from its own file's"
+        assert mesh.IsManifoldAndOriented(), f"{name}: lib3mf finds {expected_name} not manifold and oriented"
+    done = subprocess.run(["prusa-slicer", "--info", str(threemf)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    blocks = [dict(re.findall(r"^(\w+) = (.*)$", b, re.MULTILINE)) for b in done.stdout.split(f"[{threemf.name}]")[1:]]
+    assert len(blocks) == len(labels), f"{name}: PrusaSlicer reads {len(blocks)} objects"
+    for info, label in zip(blocks, labels):
+        assert info.get("manifold") == "yes", (label["label"], info)
+        assert int(info["number_of_facets"]) == label["triangles"], (label["label"], info)
+        assert abs(float(info["volume"]) - label["volume"]) <= 1e-3 * abs(label["volume"]), (label["label"], info)
+    print(f"3mf {name}: {len(labels)} named, coloured parts; lib3mf and PrusaSlicer agree with each label's own file")
+    return report
+
+
 def write_raw(path, array):
     path.write_bytes(np.ascontiguousarray(array).tobytes())
 
@@ -152,6 +200,33 @@ def main():
         check("gyroid", binary, [str(folder / "gyroid.raw"), *raw, "--iso", "100", "--frame", "ras"], folder,
               frame="SPACE=RAS UNITS=mm")
         check("empty", binary, [str(folder / "gyroid.raw"), *raw, "--iso", "5000", "--allow-empty"], folder)
+        # Three touching boxes and a ball, named by a Slicer colour table (label 3 without a
+        # colour takes the palette's), smoothed; and Slicer's own segmentation of a chest CT.
+        labels = np.zeros((30, 34, 38), dtype=np.uint8)
+        labels[4:14, 5:20, 6:18] = 1
+        labels[14:24, 5:20, 6:18] = 2
+        labels[4:24, 20:28, 6:30] = 3
+        z, y, x = np.mgrid[0:30, 0:34, 0:38]
+        labels[(x - 28) ** 2 + (y - 10) ** 2 + (z - 15) ** 2 < 36] = 7
+        write_raw(folder / "labels.raw", labels)
+        (folder / "names.txt").write_text(
+            "# Color table\n1 femur 230 220 200 255\n2 tibia 200 120 90\n3 muscle & fat\n7 Blood_<vessel> 200 0 0 128\n")
+        raw = ["--dims", "38,34,30", "--dtype", "u8", "--spacing", "0.5,0.6,0.7"]
+        report = check_parts("labels", binary, [str(folder / "labels.raw"), *raw, "--label-names",
+                                                str(folder / "names.txt"), "--smooth", "5"], folder)
+        # The palette (docs/formats.md): hue 3 x (1 - 1/phi) turns, saturation 0.5, value 0.9.
+        r, g, b = colorsys.hsv_to_rgb((3 * (1 - 2 / (1 + 5 ** 0.5))) % 1.0, 0.5, 0.9)
+        palette = "#" + "".join(f"{round(c * 255):02X}" for c in (r, g, b)) + "FF"
+        assert [(l["name"], l["colour"]) for l in report["labels"]] == [
+            ("femur", "#E6DCC8FF"), ("tibia", "#C8785AFF"), ("muscle & fat", palette),
+            ("Blood_<vessel>", "#C8000080")], report["labels"]
+        segmentation = TESTDATA / "slicerio/Segmentation.seg.nrrd"
+        if segmentation.exists():
+            report = check_parts("segmentation", binary, [str(segmentation)], folder)
+            assert [l["name"] for l in report["labels"]][:2] == ["ribs", "cervical vertebral column"], report["labels"]
+            assert report["labels"][0]["colour"] == "#FDE89EFF", report["labels"][0]
+        else:
+            print(f"skipped: the segmentation case: {segmentation} is absent")
         # A real head CT (DICOM with gantry tilt) prepared for printing.
         ge = TESTDATA / "dcm_qa_ct/In/GE"
         if ge.exists():

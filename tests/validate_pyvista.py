@@ -92,6 +92,44 @@ def check_labels(name, binary, args, folder, voxel_mm3, counts):
     print(f"ok {name}: {len(report['labels'])} labels, closed and manifold, volumes within 0.5 % of their voxels")
 
 
+def check_label_parts(name, binary, args, folder):
+    """A label run into one PLY and one OBJ: pyvista reads every part (the PLY's vertex
+    colours, the OBJ's groups and materials), each the mesh of that label's own file."""
+    run = lambda extra: subprocess.run([binary, *args, *extra], capture_output=True, text=True, check=True)
+    run(["-o", str(folder), "--format", "ply", "--report", str(folder) + ".json"])
+    run(["-o", str(folder) + ".ply", "--report", str(folder) + ".ply.json"])
+    run(["-o", str(folder) + ".obj", "-q"])
+    report = json.loads(pathlib.Path(str(folder) + ".ply.json").read_text())
+    jsonschema.validate(report, LABELS_SCHEMA)
+    own = [pv.read(entry["path"]) for entry in json.loads(pathlib.Path(str(folder) + ".json").read_text())["labels"]]
+    ply, obj = pv.read(str(folder) + ".ply"), pv.read(str(folder) + ".obj")
+    assert ply.n_points == sum(m.n_points for m in own) and ply.n_cells == sum(m.n_cells for m in own), name
+    assert np.array_equal(ply.points, np.concatenate([m.points for m in own])), f"{name}: PLY positions"
+    # VTK's OBJ reader parses text to within a unit in the last place of the float.
+    ulp = np.spacing(np.abs(ply.points).astype(np.float32))
+    assert (np.abs(obj.points.astype(np.float32) - ply.points) <= ulp).all(), f"{name}: OBJ positions"
+    # Every vertex has its part's colour; the OBJ's groups and materials follow the parts.
+    colours = [bytes.fromhex(entry["colour"][1:]) for entry in report["labels"]]
+    expected = np.concatenate([np.tile(np.frombuffer(c, np.uint8), (m.n_points, 1)) for c, m in zip(colours, own)])
+    assert np.array_equal(ply.point_data["RGBA"], expected), f"{name}: PLY vertex colours"
+    groups = np.asarray(obj.cell_data["GroupIds"]).astype(int)
+    assert np.array_equal(groups, np.repeat(np.arange(len(own)), [m.n_cells for m in own])), f"{name}: OBJ groups"
+    # VTK numbers the materials its own way: one material per group, each group its own.
+    names = {str(n) for n in obj.field_data["MaterialNames"]} - {"NO_MATERIAL"}
+    words = ["_".join((entry["name"] or f"label_{entry['label']}").split()) for entry in report["labels"]]
+    assert names == set(words), (name, names, words)
+    materials = np.asarray(obj.cell_data["MaterialIds"])
+    ids = [np.unique(materials[groups == k]) for k in range(len(own))]
+    assert all(len(i) == 1 for i in ids) and len({int(i[0]) for i in ids}) == len(own), (name, ids)
+    library = pathlib.Path(str(folder) + ".mtl").read_text().split("newmtl ")[1:]
+    for k, (word, mesh) in enumerate(zip(words, own)):
+        block = next(b for b in library if b.split("\n")[0] == word)
+        kd = [float(v) for v in block.split("Kd ")[1].split("\n")[0].split()]
+        assert np.allclose(kd, np.frombuffer(colours[k], np.uint8)[:3] / 255, atol=5e-5), (word, kd)
+        assert mesh.n_open_edges == 0 and mesh.is_manifold, f"{name} {word}: not closed and manifold"
+    print(f"ok {name}: {len(own)} parts in one PLY (vertex colours) and one OBJ (groups, materials), each its label's file")
+
+
 def write_raw(path, array):
     # mcube's raw layout is x fastest: a (z, y, x) C-order array.
     path.write_bytes(np.ascontiguousarray(array).tobytes())
@@ -162,6 +200,9 @@ def main():
         counts = {k: int((labels == k).sum()) for k in (1, 2, 3)}
         lab = [str(tmp / "labels.raw"), "--dims", "70,40,70", "--dtype", "u16", "--spacing", "0.6,0.8,1.2", "--labels"]
         check_labels("three touching labels", binary, lab, tmp / "labels", 0.6 * 0.8 * 1.2, counts)
+        (tmp / "names.txt").write_text("1 left_box 10 20 30\n3 far box\n")
+        check_label_parts("three touching labels, one file", binary, [*lab, "--label-names", str(tmp / "names.txt")],
+                          tmp / "parts")
 
         real = [
             ("niivue-demo-images/CT_AVM.nii.gz", "300"),

@@ -67,7 +67,8 @@ pub struct Args {
 
     /// Mesh every label of a label map (an integer volume such as a segmentation) on its
     /// own, as the 0.5 isosurface of the label's indicator, into the folder -o names
-    /// (label_<n>.stl, or the names of --label-names); touching labels share their faces
+    /// (label_<n>.stl, or the names of --label-names), or with -o organs.3mf (or .ply,
+    /// .obj) as the named, coloured parts of one file; touching labels share their faces
     /// exactly. Labels are meshed in parallel; --smooth and the other print-preparation
     /// options apply to each label. --iso does not apply.
     #[arg(long, help_heading = "Label maps")]
@@ -84,9 +85,11 @@ pub struct Args {
     )]
     pub label: Option<Vec<i64>>,
 
-    /// Names for the labels: a file with one "<n> <name>" per line (# starts a comment); each
-    /// mesh is named after its label, made safe for a file name (letters, digits, - _ .;
-    /// anything else, path separators included, becomes _); implies --labels.
+    /// Names for the labels: a file with one "<n> <name>" per line (# starts a comment), or a
+    /// 3D Slicer colour table ("<n> <name> <R> <G> <B> [<A>]", 0-255), whose colours the
+    /// parts of one file take; each mesh of a folder is named after its label, made safe for
+    /// a file name (letters, digits, - _ .; anything else, path separators included, becomes
+    /// _); implies --labels. A Slicer .seg.nrrd names and colours its own segments.
     #[arg(long, value_name = "FILE", help_heading = "Label maps")]
     pub label_names: Option<PathBuf>,
 

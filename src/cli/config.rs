@@ -19,11 +19,13 @@ pub enum Output {
     Stdout,
 }
 
-/// A label-map run: which labels, the names file, the folder.
+/// A label-map run: which labels, the names file, the folder or the one file.
 #[derive(Debug)]
 struct LabelRequest {
     selection: LabelSelection,
-    folder: PathBuf,
+    output: PathBuf,
+    /// Whether `output` is one file of parts (its extension names a mesh format).
+    one_file: bool,
 }
 
 /// Where the mesh goes, as the user asked.
@@ -177,24 +179,43 @@ fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
             "{flag} does not go with --labels (each label is meshed closed, in place, into its own file)"
         ));
     }
-    let folder =
-        match args.output.take() {
-            None => return Err("--labels writes one mesh per label: give the folder with -o DIR".into()),
-            Some(p) if p.as_os_str() == "-" => return Err(
-                "--labels writes one mesh per label into a folder; -o - (standard output) cannot hold them"
+    let output = match args.output.take() {
+        None => {
+            return Err(
+                "--labels writes one mesh per label: give the folder with -o DIR, or one file with -o FILE.3mf"
                     .into(),
-            ),
-            Some(p) if p.is_file() => {
-                return Err(format!("--labels writes into a folder, and {} is a file", p.display()))
-            }
-            Some(p) => p,
-        };
+            )
+        }
+        Some(p) if p.as_os_str() == "-" => return Err(
+            "--labels writes one mesh per label into a folder or a file; -o - (standard output) cannot hold them"
+                .into(),
+        ),
+        Some(p) => p,
+    };
+    // A name with a mesh format's extension is one file of parts; anything else a folder.
+    let named = output.extension().and_then(|e| e.to_str()).and_then(|e| mcube::io::format_for(e, false));
+    let one_file = named.is_some() && !output.is_dir();
+    match named {
+        Some(format) if one_file && !format.stores_parts() => {
+            return Err(format!(
+                "{} holds one unnamed part: give a folder (-o DIR) for a file per label, or one .3mf, .ply or .obj file",
+                format.name()
+            ))
+        }
+        _ if !one_file && output.is_file() => {
+            return Err(format!(
+                "--labels writes into a folder or a .3mf, .ply or .obj file, and {} is another file",
+                output.display()
+            ))
+        }
+        _ => {}
+    }
     let selection = LabelSelection {
         only: args.label.take(),
         names_file: args.label_names.take(),
         max_labels: args.max_labels,
     };
-    Ok(Some(LabelRequest { selection, folder }))
+    Ok(Some(LabelRequest { selection, output, one_file }))
 }
 
 /// The name of an input format whose header carries its own layout and spacing.
@@ -301,7 +322,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     // The print preset makes the gate strict unless the check is switched off.
     let strict = args.mesh.strict || (args.mesh.preset == Some(PresetArg::Print) && !args.mesh.no_check);
     let output = match (args.output, args.estimate) {
-        // A label run writes into its folder (`labels.folder`); this is not used.
+        // A label run's output is `labels.output`; this is not used.
         _ if labels.is_some() => Output::File(PathBuf::new()),
         (Some(p), _) if p.as_os_str() == "-" => Output::Stdout,
         (Some(p), _) => Output::File(p),
@@ -309,7 +330,17 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         (None, true) => Output::Stdout,
         (None, false) => return Err("-o/--output is required".into()),
     };
-    let format = if labels.is_some() {
+    let format = if let Some(l) = labels.as_ref().filter(|l| l.one_file) {
+        let format =
+            output_format(&Output::File(l.output.clone()), args.mesh.format.as_deref(), args.mesh.ascii)?;
+        if !format.stores_parts() {
+            return Err(format!(
+                "--format {}: one file of labels needs a format that keeps its parts apart (3mf, ply or obj)",
+                format.extension()
+            ));
+        }
+        format
+    } else if labels.is_some() {
         output_format(&Output::Stdout, args.mesh.format.as_deref(), args.mesh.ascii)?
     } else {
         output_format(&output, args.mesh.format.as_deref(), args.mesh.ascii)?
@@ -330,7 +361,8 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         );
     }
     let destination = match (&labels, args.estimate, &output) {
-        (Some(l), _, _) => Destination::Folder(l.folder.clone()),
+        (Some(l), _, _) if l.one_file => Destination::Mesh(Output::File(l.output.clone())),
+        (Some(l), _, _) => Destination::Folder(l.output.clone()),
         (None, true, _) => Destination::Estimate,
         (None, false, o) => Destination::Mesh(o.clone()),
     };

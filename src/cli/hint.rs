@@ -24,6 +24,13 @@ pub fn for_error(e: &Error) -> Option<String> {
             "; limit it with --smooth-max-mm, or raise --max-memory so the mesh is held whole".to_string()
         }
         Error::StreamedSmoothing { .. } => "; raise --max-memory so the mesh is held whole".to_string(),
+        Error::LabelsOverMemoryLimit { one_file: true, .. } => {
+            "; write a file per label into a folder (-o DIR), which reads the map in windows, or raise --max-memory"
+                .to_string()
+        }
+        Error::LabelsOverMemoryLimit { one_file: false, .. } => {
+            "; give --format stl, ply or obj, which read the map in windows, or raise --max-memory".to_string()
+        }
         Error::LabelMap { source: volume::Error::NotALabelMap { .. }, .. } => {
             "; mesh it with --iso instead of --labels".to_string()
         }

@@ -297,20 +297,26 @@ fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f
         for l in &summary.labels {
             say!("{}", label_line(l, settings.frame));
         }
+        let (output, format) = (summary.output.display(), settings.format.name());
+        let into = match (summary.one_file, summary.file_bytes) {
+            (true, Some(bytes)) => format!("as the parts of {output} ({format}, {bytes} bytes)"),
+            (true, None) => format!("for {output} ({format}; not written: no label kept)"),
+            (false, _) => format!("into {output} ({format})"),
+        };
         say!(
-            "{} of {} meshed into {} ({}), {seconds:.2} s",
+            "{} of {} meshed {into}, {seconds:.2} s",
             summary.labels.len() - summary.refused.len(),
             count(summary.labels_present, "label", "labels"),
-            summary.folder.display(),
-            settings.format.name(),
         );
     }
     let list = |labels: Vec<i64>| labels.iter().map(i64::to_string).collect::<Vec<_>>().join(", ");
     if !summary.refused.is_empty() {
-        say!(
-            "the validation gate refused the meshes of labels {}; --strict kept no file for them",
-            list(summary.refused.clone())
-        );
+        let left = if summary.one_file {
+            format!("--strict left them out of {}", summary.output.display())
+        } else {
+            "--strict kept no file for them".to_string()
+        };
+        say!("the validation gate refused the meshes of labels {}; {left}", list(summary.refused.clone()));
     }
     let defective: Vec<i64> =
         summary.labels.iter().filter(|l| l.kept && !l.summary.defects.is_empty()).map(|l| l.label).collect();

@@ -2,11 +2,12 @@
 //! `MeshFormat` handle that settings and reports carry, the mesh it is given (`MeshOut`)
 //! and its size estimate.
 //!
-//! The formats themselves live one per file (`stl.rs`, `ply.rs`, `obj.rs`, `threemf.rs`) and are listed
-//! once, in `write::FORMATS`; nothing else names them. A new format is a new file with a
+//! The formats themselves live one per file (`stl.rs`, `ply.rs`, `obj.rs`, `threemf.rs`) and are
+//! listed once, in `write::FORMATS`; nothing else names them. A new format is a new file with a
 //! `MeshWriter` and one line in that list: the command line's format values, the
 //! extension rule, the vertex-normal check and the size estimates all read the list.
 
+use super::colour::Part;
 use super::placement::Placement;
 use crate::mesh::{Chunk, Mesh};
 use std::io::Write;
@@ -45,6 +46,18 @@ pub trait MeshWriter: Sync {
     /// Largest triangle count the format can hold.
     fn max_triangles(&self) -> u64 {
         u64::MAX
+    }
+
+    /// Whether the format keeps a mesh's parts apart with their names and colours (3MF's
+    /// objects and base materials, PLY's vertex colours, OBJ's groups and materials).
+    fn stores_parts(&self) -> bool {
+        false
+    }
+
+    /// A file that goes beside this one for `mesh` (OBJ's material library of its parts'
+    /// colours): its extension and its text; `None` when there is none.
+    fn companion(&self, _mesh: &MeshOut<'_>) -> Option<(&'static str, String)> {
+        None
     }
 
     /// Writes the mesh to `out`. The caller has checked `stores_vertex_normals` and
@@ -179,6 +192,11 @@ impl MeshFormat {
     pub fn max_triangles(self) -> u64 {
         self.0.max_triangles()
     }
+
+    /// Whether the format keeps a mesh's parts apart (`MeshWriter::stores_parts`).
+    pub fn stores_parts(self) -> bool {
+        self.0.stores_parts()
+    }
 }
 
 impl PartialEq for MeshFormat {
@@ -201,19 +219,53 @@ impl std::fmt::Display for MeshFormat {
     }
 }
 
-/// A mesh to write: triangles and positions, and optional unit vertex normals (in the
-/// internal frame, one per position; only for formats that `stores_vertex_normals`).
+/// A mesh to write: triangles and positions, optional unit vertex normals (in the
+/// internal frame, one per position; only for formats that `stores_vertex_normals`), and
+/// the named, coloured parts it is made of (none: one part of no name or colour; only for
+/// formats that `stores_parts`).
 #[derive(Clone, Copy, Debug)]
 pub struct MeshOut<'a> {
     /// The mesh.
     pub mesh: &'a Mesh,
     /// Vertex normals, one per position.
     pub normals: Option<&'a [[f32; 3]]>,
+    /// The parts, in vertex and triangle order, covering the mesh; empty for one part.
+    pub parts: &'a [Part],
+    /// The file name of the companion file (`MeshWriter::companion`) written beside this
+    /// one, for the file to refer to; `None` when there is none (a stream).
+    pub companion: Option<&'a str>,
+}
+
+impl<'a> MeshOut<'a> {
+    /// `mesh` with `normals` (one per position, or none), as one part.
+    pub fn new(mesh: &'a Mesh, normals: Option<&'a [[f32; 3]]>) -> MeshOut<'a> {
+        MeshOut { mesh, normals, parts: &[], companion: None }
+    }
+
+    /// Whether `parts` cover the mesh: in order, contiguous, each triangle using its own
+    /// part's vertices.
+    pub fn parts_cover(&self) -> bool {
+        if self.parts.is_empty() {
+            return true;
+        }
+        let (mut v, mut t) = (0, 0);
+        for p in self.parts {
+            if p.vertices.start != v || p.triangles.start != t {
+                return false;
+            }
+            (v, t) = (p.vertices.end, p.triangles.end);
+            let Some(triangles) = self.mesh.triangles.get(p.triangles.clone()) else { return false };
+            if !triangles.iter().flatten().all(|&i| p.vertices.contains(&(i as usize))) {
+                return false;
+            }
+        }
+        v == self.mesh.positions.len() && t == self.mesh.triangles.len()
+    }
 }
 
 impl<'a> From<&'a Mesh> for MeshOut<'a> {
     fn from(mesh: &'a Mesh) -> Self {
-        MeshOut { mesh, normals: None }
+        MeshOut::new(mesh, None)
     }
 }
 

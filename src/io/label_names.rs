@@ -1,13 +1,17 @@
-//! Label names: the names file of a label map (one `<n> <name>` per line) and the file name each
-//! label's mesh gets.
+//! Label names and colours: the names file of a label map and the file name each label's
+//! mesh gets.
 //!
-//! Lines are a whole number, white space and the name (the rest of the line, trimmed);
-//! blank lines and lines starting with `#` are skipped. A name becomes a file name by
+//! A line is a whole number, white space and the name (the rest of the line, trimmed), or
+//! a line of a 3D Slicer colour table, `<n> <name> <R> <G> <B> [<A>]`: five or six fields
+//! of which the last three or four are whole numbers 0 to 255 (the name is then the second
+//! field alone, as Slicer writes names without spaces; alpha defaults to 255). Blank lines
+//! and lines starting with `#` are skipped. A name becomes a file name by
 //! keeping letters, digits, `-`, `_` and `.`, turning every other run of characters
 //! (spaces, `/`, `\`, `:`) into one `_`, dropping leading dots and underscores (so no name
 //! can leave the folder or hide a file) and capping the length; a name left empty, or one
 //! that Windows reserves (CON, NUL, COM1, ...), falls back to `label_<n>`.
 
+use super::colour::Rgba;
 use super::{open, ReadError};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -16,12 +20,21 @@ use std::path::Path;
 /// Longest file stem a name becomes, in bytes.
 const MAX_STEM: usize = 100;
 
-/// Reads a label-names file into names by label.
+/// What a label is called, and its colour when the file gives one.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LabelEntry {
+    /// Its name, as written.
+    pub name: String,
+    /// Its colour.
+    pub colour: Option<Rgba>,
+}
+
+/// Reads a label-names file (or a Slicer colour table) into names and colours by label.
 ///
 /// # Errors
 /// `OpenFile`/`ReadFile`; `LabelNamesLine` naming the line that is not `<n> <name>` or that
 /// repeats a label.
-pub fn read_label_names(path: &Path) -> Result<BTreeMap<i64, String>, ReadError> {
+pub fn read_label_names(path: &Path) -> Result<BTreeMap<i64, LabelEntry>, ReadError> {
     let mut text = String::new();
     open(path)?
         .read_to_string(&mut text)
@@ -41,15 +54,31 @@ pub fn read_label_names(path: &Path) -> Result<BTreeMap<i64, String>, ReadError>
         let (number, name) =
             line.split_once(char::is_whitespace).ok_or_else(|| bad("expected <n> <name>"))?;
         let label = number.parse::<i64>().map_err(|_| bad("the first field is not a whole number"))?;
-        let name = name.trim();
-        if name.is_empty() {
+        let entry =
+            colour_line(line).unwrap_or_else(|| LabelEntry { name: name.trim().to_string(), colour: None });
+        if entry.name.is_empty() {
             return Err(bad("the name is empty"));
         }
-        if names.insert(label, name.to_string()).is_some() {
+        if names.insert(label, entry).is_some() {
             return Err(bad("this label is named twice"));
         }
     }
     Ok(names)
+}
+
+/// The name and colour of a colour-table line (`<n> <name> <R> <G> <B> [<A>]`), or `None`
+/// when the line is not one.
+fn colour_line(line: &str) -> Option<LabelEntry> {
+    let fields: Vec<&str> = line.split_whitespace().collect();
+    if !(5..=6).contains(&fields.len()) {
+        return None;
+    }
+    let channels: Vec<u8> = fields[2..].iter().map(|f| f.parse::<u8>()).collect::<Result<_, _>>().ok()?;
+    let alpha = channels.get(3).copied().unwrap_or(255);
+    Some(LabelEntry {
+        name: fields[1].to_string(),
+        colour: Some(Rgba([channels[0], channels[1], channels[2], alpha])),
+    })
 }
 
 /// The file stem for a label's mesh: the sanitised name, or `label_<n>`.
@@ -83,6 +112,30 @@ pub fn label_file_stem(label: i64, name: Option<&str>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn names_and_colour_tables_are_read() {
+        let dir = std::env::temp_dir().join(format!("mcube-names-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("names.txt");
+        let text = "# Color table file\n0 Background 0 0 0 0\n1 left kidney\n2 liver 221 130 101 255\n\
+                    3 spleen 157 108 162\n4 rib 12 7\n5 disc 300 1 2\n";
+        std::fs::write(&path, text).unwrap();
+        let names = read_label_names(&path).unwrap();
+        let entry =
+            |name: &str, colour: Option<[u8; 4]>| LabelEntry { name: name.into(), colour: colour.map(Rgba) };
+        assert_eq!(names[&0], entry("Background", Some([0, 0, 0, 0])));
+        assert_eq!(names[&1], entry("left kidney", None));
+        assert_eq!(names[&2], entry("liver", Some([221, 130, 101, 255])));
+        assert_eq!(names[&3], entry("spleen", Some([157, 108, 162, 255])));
+        // Four fields, or a channel past 255: a name with numbers in it.
+        assert_eq!(names[&4], entry("rib 12 7", None));
+        assert_eq!(names[&5], entry("disc 300 1 2", None));
+        std::fs::write(&path, "1 a 1 2 3\n1 b\n").unwrap();
+        let err = read_label_names(&path).unwrap_err();
+        assert!(matches!(err, ReadError::LabelNamesLine { line: 2, .. }), "{err:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn names_become_safe_stems() {

@@ -1,11 +1,12 @@
 //! Readers (DICOM series, NIfTI-1 and -2, NRRD, MetaImage, raw volumes, PNG, TIFF and raw
 //! slice stacks) that build a `Volume`, and writers (binary and ASCII STL, binary and ASCII
-//! PLY, OBJ) that save a `Mesh`.
+//! PLY, OBJ, 3MF) that save a `Mesh`, whole or as named, coloured parts.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
 //! they set no policy (iso, smoothing). Writers write through a temporary file in the
 //! target folder that is renamed into place, so a failure never leaves a partial file.
 
+mod colour;
 pub mod dicom;
 mod format;
 mod gzip;
@@ -33,9 +34,10 @@ pub(crate) use text::short_number;
 mod write;
 mod zip;
 
+pub use self::colour::{palette, Part, Rgba};
 pub use self::dicom::DicomOptions;
 pub use self::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, SizeEstimate, WriteSeek};
-pub use self::label_names::{label_file_stem, read_label_names};
+pub use self::label_names::{label_file_stem, read_label_names, LabelEntry};
 pub use self::memory::{
     available_memory, describe_bytes, memory_limit, parse_size, peak_resident_memory,
     reset_peak_resident_memory, resident_memory, set_memory_limit,
@@ -43,7 +45,7 @@ pub use self::memory::{
 pub use self::mesh_spill::{MeshSpill, PartSpill};
 pub use self::metaimage::{open_metaimage_planes, read_metaimage};
 pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
-pub use self::nrrd::{open_nrrd_planes, read_nrrd};
+pub use self::nrrd::{open_nrrd_planes, read_nrrd, read_nrrd_segments};
 pub use self::placement::{Affine, Frame, Placement};
 pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};

@@ -14,8 +14,11 @@
 //! Geometry: `p = origin + i * d0 + j * d1 + k * d2` in the named space, converted once to
 //! LPS (RAS negates x and y, LAS y). A space with no anatomical meaning (`scanner-xyz`,
 //! `3D-right-handed`, `3D-left-handed`, or only `spacings`) is taken as LPS, with a note.
-//! Key/value pairs (`key:=value`) and comments are ignored.
+//! Comments are ignored, and so are key/value pairs (`key:=value`) but for the segment
+//! names and colours of a 3D Slicer segmentation (`read_nrrd_segments`).
 
+use super::colour::Rgba;
+use super::label_names::LabelEntry;
 use super::samples::{
     finish_compressed, format_number, pattern_numbers, read_samples, read_split, sample_bytes, DataFiles,
     SampleLayout,
@@ -23,14 +26,17 @@ use super::samples::{
 use super::stream::{OpenPart, Part, PlaneSource};
 use super::{invalid, open, Endian, ReadError, SampleType};
 use crate::volume::{Geometry, Rescale, Samples, Volume};
+use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read, Seek};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-/// Parsed header fields, keys lower-cased with their values trimmed, in file order.
+/// Parsed header fields, keys lower-cased with their values trimmed, in file order, and
+/// the key/value pairs as written (values unescaped).
 struct Header {
     path: PathBuf,
     fields: Vec<(String, String)>,
+    key_values: Vec<(String, String)>,
 }
 
 impl Header {
@@ -63,7 +69,7 @@ fn read_header(path: &Path, reader: &mut BufReader<std::fs::File>) -> Result<Hea
             "NRRD0001 to NRRD0005",
         ));
     }
-    let mut fields = Vec::new();
+    let (mut fields, mut key_values) = (Vec::new(), Vec::new());
     loop {
         line.clear();
         if reader.read_until(b'\n', &mut line).map_err(read_error)? == 0 {
@@ -74,7 +80,11 @@ fn read_header(path: &Path, reader: &mut BufReader<std::fs::File>) -> Result<Hea
         if text.is_empty() {
             break;
         }
-        if text.starts_with('#') || text.contains(":=") {
+        if text.starts_with('#') {
+            continue;
+        }
+        if let Some((key, value)) = text.split_once(":=") {
+            key_values.push((key.to_string(), unescape(value)));
             continue;
         }
         let Some((key, value)) = text.split_once(": ") else {
@@ -94,7 +104,68 @@ fn read_header(path: &Path, reader: &mut BufReader<std::fs::File>) -> Result<Hea
             break;
         }
     }
-    Ok(Header { path: path.to_path_buf(), fields })
+    Ok(Header { path: path.to_path_buf(), fields, key_values })
+}
+
+/// A key/value pair's value with its escapes (`\\n` a line break, `\\\\` a backslash) undone.
+fn unescape(value: &str) -> String {
+    let mut out = String::with_capacity(value.len());
+    let mut chars = value.chars();
+    while let Some(c) = chars.next() {
+        match (c, chars.clone().next()) {
+            ('\\', Some('n')) => {
+                out.push('\n');
+                chars.next();
+            }
+            ('\\', Some('\\')) => {
+                out.push('\\');
+                chars.next();
+            }
+            (c, _) => out.push(c),
+        }
+    }
+    out
+}
+
+/// The segments of a 3D Slicer segmentation (`.seg.nrrd`) by label value, from the
+/// header's key/value pairs `Segment<k>_Name`, `Segment<k>_Color` (three values in [0, 1])
+/// and `Segment<k>_LabelValue`; empty for an NRRD without them. A segment without a whole
+/// label value is left out (with a warning), and a colour that is not three numbers is
+/// none: the names only describe the map, which is read and checked on its own.
+///
+/// # Errors
+/// `OpenFile`/`ReadFile`; `InvalidHeader` when the file is not an NRRD.
+pub fn read_nrrd_segments(path: &Path) -> Result<BTreeMap<i64, LabelEntry>, ReadError> {
+    let mut reader = BufReader::new(open(path)?);
+    let header = read_header(path, &mut reader)?;
+    let value = |k: &str, field: &str| {
+        let key = format!("Segment{k}_{field}");
+        header.key_values.iter().find(|(name, _)| *name == key).map(|(_, v)| v.trim())
+    };
+    let mut segments = BTreeMap::new();
+    for (key, name) in &header.key_values {
+        let Some(k) = key.strip_prefix("Segment").and_then(|rest| rest.strip_suffix("_Name")) else {
+            continue;
+        };
+        if k.is_empty() || !k.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        let Some(label) = value(k, "LabelValue").and_then(|v| v.parse::<i64>().ok()) else {
+            log::warn!(
+                "{}: segment {k} ({}) has no whole Segment{k}_LabelValue; its name is not used",
+                path.display(),
+                name.escape_debug()
+            );
+            continue;
+        };
+        let colour = value(k, "Color").and_then(|v| {
+            let c: Vec<f64> = v.split_whitespace().map(str::parse).collect::<Result<_, _>>().ok()?;
+            (c.len() == 3 && c.iter().all(|x| x.is_finite()))
+                .then(|| Rgba::from_unit([c[0], c[1], c[2], 1.0]))
+        });
+        segments.entry(label).or_insert(LabelEntry { name: name.trim().to_string(), colour });
+    }
+    Ok(segments)
 }
 
 fn sample_type(path: &Path, name: &str) -> Result<SampleType, ReadError> {
@@ -597,5 +668,38 @@ mod tests {
     #[test]
     fn vector_lists_split_on_outer_spaces() {
         assert_eq!(vector_list("(1, 0,0) (0,1,0)  none"), ["(1,0,0)", "(0,1,0)", "none"]);
+    }
+
+    #[test]
+    fn a_segmentation_names_and_colours_its_segments() {
+        let dir = std::env::temp_dir().join(format!("mcube-seg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.seg.nrrd");
+        let header = concat!(
+            "NRRD0004\ntype: uchar\ndimension: 3\nsizes: 2 2 2\nencoding: raw\n",
+            "Segment0_Color:=0.992157 0.909804 0.619608\nSegment0_LabelValue:=1\nSegment0_Name:=ribs\n",
+            "Segment1_Name:=a \\\\ b\\nc\nSegment1_LabelValue:=5\nSegment1_Color:=red\n",
+            "Segment2_Name:=no value\n",
+            "Segment3_Name:=x\nSegment3_LabelValue:=five\n",
+            "Segment10_LabelValue:=7\nSegment10_Name:=ten\nSegment10_Color:=0 0.5 1\n",
+            "Segment_Name:=not a segment\n\n"
+        );
+        let mut bytes = header.as_bytes().to_vec();
+        bytes.extend([0u8; 8]);
+        std::fs::write(&path, bytes).unwrap();
+        let segments = read_nrrd_segments(&path).unwrap();
+        let entry =
+            |name: &str, colour: Option<[u8; 4]>| LabelEntry { name: name.into(), colour: colour.map(Rgba) };
+        assert_eq!(segments.len(), 3, "{segments:?}");
+        assert_eq!(segments[&1], entry("ribs", Some([253, 232, 158, 255])));
+        // Escapes undone; a colour that is not three numbers is none.
+        assert_eq!(segments[&5], entry("a \\ b\nc", None));
+        assert_eq!(segments[&7], entry("ten", Some([0, 128, 255, 255])));
+        // A plain NRRD has none; a file that is not one is an error.
+        std::fs::write(&path, "NRRD0004\ntype: uchar\n\n").unwrap();
+        assert!(read_nrrd_segments(&path).unwrap().is_empty());
+        std::fs::write(&path, "P5 2 2\n").unwrap();
+        assert!(read_nrrd_segments(&path).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -4,9 +4,13 @@
 //! `v x y z` per vertex, `vn` per vertex normal when given, and `f a b c` (or `f a//a ...`)
 //! per triangle (1-based indices, counter-clockwise seen
 //! from outside). Values are the shortest form that reads back to the same f32. Lines are
-//! formatted in parallel blocks and written in order. A streamed mesh is written through
+//! formatted in parallel blocks and written in order. A mesh of parts has a group per part
+//! (`g <name>`, the name one word), each of its triangles under its part's group; coloured
+//! parts have a material each (`usemtl`) in a material library written beside the file
+//! (`<stem>.mtl`, named by `mtllib`; none for a stream). A streamed mesh is written through
 //! `spilled.rs` with the same line functions, so its bytes are the same.
 
+use super::colour::{unique_words, Part};
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
@@ -33,6 +37,12 @@ impl MeshWriter for Obj {
     }
     fn stores_vertex_normals(&self) -> bool {
         true
+    }
+    fn stores_parts(&self) -> bool {
+        true
+    }
+    fn companion(&self, mesh: &MeshOut<'_>) -> Option<(&'static str, String)> {
+        mesh.parts.iter().any(|p| p.colour.is_some()).then(|| ("mtl", material_library(mesh.parts)))
     }
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         write_obj(m, placement, out)
@@ -89,12 +99,36 @@ fn header(vertices: usize, triangles: usize, placement: &Placement) -> String {
 fn write_obj(m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
     let mesh = m.mesh;
     out.write_all(header(mesh.vertex_count(), mesh.triangle_count(), placement).as_bytes())?;
+    if let Some(library) = m.companion {
+        writeln!(out, "mtllib {library}")?;
+    }
     vertex_lines(&mesh.positions, placement, out)?;
     if let Some(normals) = m.normals {
         normal_lines(normals, placement, out)?;
     }
-    face_lines(&mesh.triangles, m.normals.is_some(), out)?;
+    if m.parts.is_empty() {
+        face_lines(&mesh.triangles, m.normals.is_some(), out)?;
+    }
+    for (part, word) in m.parts.iter().zip(unique_words(m.parts, false)) {
+        writeln!(out, "g {word}")?;
+        if part.colour.is_some() {
+            writeln!(out, "usemtl {word}")?;
+        }
+        face_lines(&mesh.triangles[part.triangles.clone()], m.normals.is_some(), out)?;
+    }
     out.flush()
+}
+
+/// The material library of `parts`: a material per coloured part, named as its group, with
+/// its colour as the diffuse colour (`Kd`) and its alpha as the dissolve (`d`).
+fn material_library(parts: &[Part]) -> String {
+    let mut text = format!("# mcube {}\n", env!("CARGO_PKG_VERSION"));
+    for (part, word) in parts.iter().zip(unique_words(parts, false)) {
+        let Some(colour) = part.colour else { continue };
+        let [r, g, b, a] = colour.unit().map(super::short_number);
+        text.push_str(&format!("newmtl {word}\nKd {r} {g} {b}\nd {a}\n"));
+    }
+    text
 }
 
 /// The `v` lines of `positions`.

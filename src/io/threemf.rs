@@ -2,18 +2,21 @@
 //! Packaging Conventions package, a ZIP archive (`zip.rs`) of three parts:
 //! `[Content_Types].xml`, `_rels/.rels` (the relationship to the model) and
 //! `3D/3dmodel.model`, the XML model in millimetres (`unit="millimeter"`): one
-//! `<object type="model">` with the mesh's shared vertices and its triangles
-//! (counter-clockwise seen from outside, as the specification's outward normal asks), and
-//! one build item. The frame statement (`SPACE=LPS UNITS=mm`) is model metadata under
+//! `<object type="model">` per part (the whole mesh as `mesh` when it has no parts) with its
+//! name, its shared vertices and its triangles (counter-clockwise seen from outside, as the
+//! specification's outward normal asks), and one build item each. Coloured parts have a
+//! base material each (`<basematerials>`, `displaycolor` `#RRGGBBAA`, named as the part)
+//! that their object names as its `pid`/`pindex`. The frame statement (`SPACE=LPS UNITS=mm`) is model metadata under
 //! mcube's namespace (`mcube:frame`), beside `Application`.
 //!
 //! The model is formatted in parallel blocks (`text::write_blocks`), values in their
 //! shortest exact form, and deflated as it is written (level `MODEL_LEVEL`, chosen by
 //! measurement: docs/formats.md); nothing holds the whole XML. An empty mesh is a model
 //! with no object and no build item. The size estimate deflates contiguous runs of the
-//! mesh's records and scales (never exact). Not done here: several objects, colours
-//! (`<basematerials>`), vertex normals (3MF has none), a mesh that arrives in chunks.
+//! mesh's records and scales (never exact; a mesh with parts is estimated as one object).
+//! Not done here: vertex normals (3MF has none), a mesh that arrives in chunks.
 
+use super::colour::{Part, Rgba};
 use super::format::{MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{push_floats, write_blocks};
@@ -70,21 +73,25 @@ impl MeshWriter for ThreeMf {
     fn stores_vertex_normals(&self) -> bool {
         false
     }
+    fn stores_parts(&self) -> bool {
+        true
+    }
     fn write(&self, m: MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
         let mut zip = ZipWriter::new(out);
         zip.entry("[Content_Types].xml", Method::Stored, |o| o.write_all(CONTENT_TYPES.as_bytes()))?;
         zip.entry("_rels/.rels", Method::Stored, |o| o.write_all(RELATIONSHIPS.as_bytes()))?;
-        zip.entry("3D/3dmodel.model", Method::Deflated(MODEL_LEVEL), |o| {
-            write_model(m.mesh.as_chunk(), placement, o)
-        })?;
+        zip.entry("3D/3dmodel.model", Method::Deflated(MODEL_LEVEL), |o| write_model(&m, placement, o))?;
         zip.finish()
     }
     /// The package around the records: the two small parts stored, the model's head and
     /// tail, the archive's headers and directory (the head and tail counted as if stored).
     fn frame_bytes(&self, vertices: u64, triangles: u64, _: bool, placement: &Placement) -> u64 {
         let empty = vertices == 0 && triangles == 0;
-        let between = if empty { 0 } else { BETWEEN.len() };
-        let xml = (head(placement, empty).len() + between + tail(empty).len()) as u64;
+        let whole = Object { id: 1, name: "mesh", material: None, vertices: 0..0, triangles: 0..0 };
+        let objects = if empty { Vec::new() } else { vec![whole] };
+        let around: usize =
+            objects.iter().map(|o| object_open(o).len() + BETWEEN.len() + OBJECT_CLOSE.len()).sum();
+        let xml = (prologue(placement).len() + around + epilogue(&objects).len()) as u64;
         let names = "[Content_Types].xml".len() + "_rels/.rels".len() + "3D/3dmodel.model".len();
         // Local headers, descriptors, directory records, the end record.
         let archive = 3 * (30 + 16 + 46) + 2 * names as u64 + 22;
@@ -102,9 +109,9 @@ impl MeshWriter for ThreeMf {
     }
 }
 
-/// The model's XML before the first vertex.
-fn head(placement: &Placement, empty: bool) -> String {
-    let mut s = format!(
+/// The model's XML before the resources' first object.
+fn prologue(placement: &Placement) -> String {
+    format!(
         concat!(
             "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n",
             "<model unit=\"millimeter\" xml:lang=\"en-US\" ",
@@ -116,25 +123,114 @@ fn head(placement: &Placement, empty: bool) -> String {
         MCUBE_NAMESPACE,
         env!("CARGO_PKG_VERSION"),
         placement.contract()
-    );
-    if !empty {
-        s.push_str("  <object id=\"1\" type=\"model\" name=\"mesh\">\n   <mesh>\n    <vertices>\n");
+    )
+}
+
+/// One object of the model: a part (or the whole mesh), its id and its base material.
+struct Object<'a> {
+    id: usize,
+    name: &'a str,
+    /// The index of its colour in the base materials (id 1).
+    material: Option<usize>,
+    vertices: std::ops::Range<usize>,
+    triangles: std::ops::Range<usize>,
+}
+
+/// The objects of `m`: one per part with triangles (the whole mesh as `mesh` without parts;
+/// none for an empty mesh), and the base materials: the parts' colours, named as the parts.
+fn objects<'a>(m: &MeshOut<'a>) -> (Vec<Object<'a>>, Vec<(&'a str, Rgba)>) {
+    if m.parts.is_empty() {
+        if m.mesh.triangles.is_empty() && m.mesh.positions.is_empty() {
+            return (Vec::new(), Vec::new());
+        }
+        let whole = Object {
+            id: 1,
+            name: "mesh",
+            material: None,
+            vertices: 0..m.mesh.positions.len(),
+            triangles: 0..m.mesh.triangles.len(),
+        };
+        return (vec![whole], Vec::new());
     }
+    let parts: Vec<&Part> = m.parts.iter().filter(|p| !p.triangles.is_empty()).collect();
+    let materials: Vec<(&str, Rgba)> =
+        parts.iter().filter_map(|p| p.colour.map(|c| (p.name.as_str(), c))).collect();
+    let first_id = if materials.is_empty() { 1 } else { 2 };
+    let mut coloured = 0;
+    let objects = parts
+        .iter()
+        .enumerate()
+        .map(|(k, p)| Object {
+            id: first_id + k,
+            name: &p.name,
+            material: p.colour.map(|_| {
+                coloured += 1;
+                coloured - 1
+            }),
+            vertices: p.vertices.clone(),
+            triangles: p.triangles.clone(),
+        })
+        .collect();
+    (objects, materials)
+}
+
+/// `text` escaped for an XML attribute value; characters XML 1.0 cannot hold are dropped.
+fn attribute(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\t' => out.push_str("&#9;"),
+            c if c.is_control() || c == '\u{FFFE}' || c == '\u{FFFF}' => {}
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// The base materials' element (none without colours).
+fn materials_element(materials: &[(&str, Rgba)]) -> String {
+    if materials.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from("  <basematerials id=\"1\">\n");
+    for (name, colour) in materials {
+        s.push_str(&format!("   <base name=\"{}\" displaycolor=\"{}\"/>\n", attribute(name), colour.hex()));
+    }
+    s.push_str("  </basematerials>\n");
     s
 }
 
-/// The XML between the vertices and the triangles.
+/// An object's XML before its first vertex.
+fn object_open(object: &Object<'_>) -> String {
+    let material = object.material.map_or(String::new(), |k| format!(" pid=\"1\" pindex=\"{k}\""));
+    format!(
+        "  <object id=\"{}\" type=\"model\" name=\"{}\"{material}>\n   <mesh>\n    <vertices>\n",
+        object.id,
+        attribute(object.name)
+    )
+}
+
+/// The XML between an object's vertices and its triangles.
 const BETWEEN: &str = "    </vertices>\n    <triangles>\n";
 
-/// The model's XML after the last triangle.
-fn tail(empty: bool) -> &'static str {
-    if empty {
-        return " </resources>\n <build/>\n</model>\n";
+/// An object's XML after its last triangle.
+const OBJECT_CLOSE: &str = "    </triangles>\n   </mesh>\n  </object>\n";
+
+/// The model's XML after the resources' last object: the build, one item per object.
+fn epilogue(objects: &[Object<'_>]) -> String {
+    if objects.is_empty() {
+        return " </resources>\n <build/>\n</model>\n".into();
     }
-    concat!(
-        "    </triangles>\n   </mesh>\n  </object>\n </resources>\n",
-        " <build>\n  <item objectid=\"1\"/>\n </build>\n</model>\n"
-    )
+    let mut s = String::from(" </resources>\n <build>\n");
+    for o in objects {
+        s.push_str(&format!("  <item objectid=\"{}\"/>\n", o.id));
+    }
+    s.push_str(" </build>\n</model>\n");
+    s
 }
 
 /// One `<vertex>` record.
@@ -174,24 +270,29 @@ fn push_index(text: &mut Vec<u8>, mut v: u32) {
     text.extend_from_slice(&digits[k..]);
 }
 
-/// Writes the model of the mesh `whole` (one chunk holding all of it) to `out`.
-fn write_model(whole: Chunk<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
-    let empty = whole.positions.is_empty() && whole.triangles.is_empty();
-    out.write_all(head(placement, empty).as_bytes())?;
-    if !empty {
-        write_blocks(whole.positions, 16384, out, |_, block, text| {
+/// Writes the model of `m` to `out`: an object per part.
+fn write_model(m: &MeshOut<'_>, placement: &Placement, out: &mut dyn Write) -> std::io::Result<()> {
+    let (objects, materials) = objects(m);
+    out.write_all(prologue(placement).as_bytes())?;
+    out.write_all(materials_element(&materials).as_bytes())?;
+    for object in &objects {
+        out.write_all(object_open(object).as_bytes())?;
+        write_blocks(&m.mesh.positions[object.vertices.clone()], 16384, out, |_, block, text| {
             for p in block {
                 vertex_record(text, &placement.apply(*p));
             }
         })?;
         out.write_all(BETWEEN.as_bytes())?;
-        write_blocks(whole.triangles, 16384, out, |_, block, text| {
+        // Indices are the object's own: from its first vertex.
+        let first = object.vertices.start as u32;
+        write_blocks(&m.mesh.triangles[object.triangles.clone()], 16384, out, |_, block, text| {
             for t in block {
-                triangle_record(text, *t);
+                triangle_record(text, t.map(|i| i - first));
             }
         })?;
+        out.write_all(OBJECT_CLOSE.as_bytes())?;
     }
-    out.write_all(tail(empty).as_bytes())
+    out.write_all(epilogue(&objects).as_bytes())
 }
 
 /// Runs of consecutive records deflated, and their count: at most this many runs of

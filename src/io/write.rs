@@ -37,7 +37,8 @@ pub fn format_for(extension: &str, text: bool) -> Option<MeshFormat> {
 ///
 /// # Errors
 /// What `out` returns; `InvalidInput` when the mesh has vertex normals and the format has
-/// none, or not one normal per vertex, or more triangles than the format holds.
+/// none, or not one normal per vertex, or more triangles than the format holds, or parts
+/// the format cannot keep or that do not cover the mesh (`MeshOut::parts_cover`).
 pub fn write_mesh<'a>(
     mesh: impl Into<MeshOut<'a>>,
     format: MeshFormat,
@@ -57,6 +58,12 @@ pub fn write_mesh<'a>(
     if m.mesh.triangle_count() as u64 > format.max_triangles() {
         return invalid(format!("{} holds at most {} triangles", format.name(), format.max_triangles()));
     }
+    if !m.parts.is_empty() && !format.stores_parts() {
+        return invalid(format!("{} holds one part of no name or colour", format.name()));
+    }
+    if !m.parts_cover() {
+        return invalid("the parts do not cover the mesh in order".into());
+    }
     format.writer().write(m, placement, out)
 }
 
@@ -73,7 +80,7 @@ pub fn estimate_sizes(
     FORMATS
         .iter()
         .map(|&format| {
-            let m = MeshOut { mesh, normals: normals.filter(|_| format.stores_vertex_normals()) };
+            let m = MeshOut::new(mesh, normals.filter(|_| format.stores_vertex_normals()));
             SizeEstimate { format, bytes: estimate(m, format, placement), exact: format.exact_size() }
         })
         .collect()
@@ -155,6 +162,8 @@ pub type WriteProgress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 
 /// Writes `mesh` in `format` into `file` (made by `OutputFile::prepare`), completely, to
 /// disk, calling `progress` about every MiB; the result goes into place when committed.
+/// A format's companion file (`MeshWriter::companion`: OBJ's materials) is written beside
+/// it, named as the target with the companion's extension, and goes into place with it.
 ///
 /// # Errors
 /// `WriteFile`; `TooManyTriangles` before anything is written.
@@ -165,7 +174,7 @@ pub fn write_mesh_to<'a>(
     file: OutputFile,
     progress: WriteProgress<'_>,
 ) -> Result<Pending, WriteError> {
-    let mesh = mesh.into();
+    let mut mesh = mesh.into();
     if mesh.mesh.triangle_count() as u64 > format.max_triangles() {
         return Err(WriteError::TooManyTriangles {
             path: file.target().to_path_buf(),
@@ -173,8 +182,21 @@ pub fn write_mesh_to<'a>(
             format: format.name(),
         });
     }
+    let companion = match format.writer().companion(&mesh) {
+        Some((extension, text)) if !file.special => {
+            let path = file.target().with_extension(extension);
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let pending = OutputFile::prepare(&path)?.write(|w| w.write_all(text.as_bytes()))?;
+            Some((name, pending))
+        }
+        _ => None,
+    };
+    mesh.companion = companion.as_ref().map(|(name, _)| name.as_str());
     let total = estimate(mesh, format, placement);
-    file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))
+    let mut pending =
+        file.write(|w| write_mesh(mesh, format, placement, &mut Stoppable::new(w, total, progress)))?;
+    pending.companion = companion.map(|(_, p)| Box::new(p));
+    Ok(pending)
 }
 
 /// Writes `text` to `path` through a temporary file renamed into place.
@@ -394,7 +416,7 @@ impl OutputFile {
         if temp.is_some() {
             file.sync_data().map_err(write_error)?;
         }
-        Ok(Pending { target, temp, bytes })
+        Ok(Pending { target, temp, bytes, companion: None })
     }
 }
 
@@ -526,7 +548,7 @@ impl ChunkedOutput {
         if temp.is_some() {
             file.sync_data().map_err(write_error)?;
         }
-        Ok(Pending { target, temp, bytes })
+        Ok(Pending { target, temp, bytes, companion: None })
     }
 }
 
@@ -603,6 +625,8 @@ pub struct Pending {
     target: PathBuf,
     temp: Option<TempFile>,
     bytes: u64,
+    /// A file that goes into place with this one, just before it.
+    companion: Option<Box<Pending>>,
 }
 
 impl Pending {
@@ -616,7 +640,10 @@ impl Pending {
     /// # Errors
     /// `Rename`.
     pub fn commit(self) -> Result<u64, WriteError> {
-        let Pending { target, temp, bytes } = self;
+        let Pending { target, temp, bytes, companion } = self;
+        if let Some(companion) = companion {
+            companion.commit()?;
+        }
         if let Some(temp) = temp {
             temp.persist(&target).map_err(|source| WriteError::Rename { path: target.clone(), source })?;
         }

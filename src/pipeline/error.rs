@@ -75,8 +75,9 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
-    /// A label run whose output is not a folder, or a folder output without labels.
-    #[error("{}", if *labels { "a label run writes one mesh per label into a folder, and its output is not one" } else { "one mesh goes to a file, a stream or an estimate, not a folder (folders hold label meshes)" })]
+    /// A label run whose output is not a folder or a file of a format that keeps parts apart,
+    /// or a folder output without labels.
+    #[error("{}", if *labels { "a label run writes one mesh per label into a folder, or every label as a part of one 3MF, PLY or OBJ file, and its output is neither" } else { "one mesh goes to a file, a stream or an estimate, not a folder (folders hold label meshes)" })]
     OutputKind {
         /// Whether the settings asked for a label run.
         labels: bool,
@@ -165,6 +166,20 @@ pub enum Error {
         path: PathBuf,
         /// What stood in the way.
         reason: crate::mesh::BandError,
+    },
+    /// A label map over the memory limit whose meshes cannot be made from its windows: one
+    /// file of parts, or a folder in a format without a chunk writer (3MF), is made from the
+    /// map held whole.
+    #[error("{path} needs {} for its samples, more than the memory limit of {}, and {} is made from the whole map", crate::io::describe_bytes(*bytes), crate::io::describe_bytes(*limit), if *one_file { "one file of its labels" } else { "a folder of its labels in this format" })]
+    LabelsOverMemoryLimit {
+        /// The label map.
+        path: PathBuf,
+        /// Bytes its samples take.
+        bytes: u64,
+        /// The memory limit.
+        limit: u64,
+        /// Whether the output is one file (else a folder in a format that is not streamed).
+        one_file: bool,
     },
     /// The surface came out empty.
     #[error("the surface at iso {} is empty", short(*iso))]

@@ -1,18 +1,25 @@
-//! Label maps: one mesh per label of an integer volume, into a folder.
+//! Label maps: one mesh per label of an integer volume, into a folder or as the parts of
+//! one file.
 //!
 //! Finds the labels and their boxes in one pass (`volume::labels`), checks that every label
 //! asked for exists before anything is written, then meshes the labels in parallel: each is
 //! the 0.5 isosurface of its indicator over its box (`mc33::extract_label`), so touching
 //! labels share their faces exactly and no value is interpolated across labels. Each mesh
-//! then goes through the same print-preparation stages, validation gate and atomic write as
-//! a single mesh (`prepare`, `check_and_write`), to `<folder>/label_<n>.<ext>` or to the
-//! label's sanitised name. The output does not depend on the thread count. `run` calls
-//! this for a job whose settings ask for labels; it writes no report (`run` does). A map
-//! read in windows of slices is meshed by `labels_stream.rs`, with the same outcome.
+//! then goes through the same print-preparation stages and validation gate as a single mesh
+//! (`prepare`, the check), and the same atomic write (`check_and_write`) to
+//! `<folder>/label_<n>.<ext>` or to the label's sanitised name; or, for one file, every
+//! label's mesh that is kept becomes a part of it (`io::Part`: its name, or `label_<n>`, and
+//! its colour from the names file or the segmentation, else `io::palette`), in label
+//! order, each with its own vertices, the file written once all are made. The output does
+//! not depend on the thread count. `run` calls this for a job whose settings ask for
+//! labels; it writes no report (`run` does). A map read in windows of slices is meshed into
+//! a folder by `labels_stream.rs`, with the same outcome; one file holds its parts'
+//! meshes in memory until written.
 
+use super::prepare::gate;
 use super::LabelSelection;
 use super::{check_and_write, prepare, Destination, Error, InputInfo, Observer, Settings, Silent, Summary};
-use crate::io;
+use crate::io::{self, LabelEntry, Placement, Rgba};
 use crate::mc33;
 use crate::mesh;
 use crate::volume::labels::{label_boxes, LabelBox};
@@ -28,9 +35,11 @@ use std::time::Instant;
 pub struct LabelResult {
     /// The label value.
     pub label: i64,
-    /// Its name from the names file, if any.
+    /// Its name from the names file or the segmentation, if any.
     pub name: Option<String>,
-    /// The mesh file.
+    /// Its colour, when the output holds it (a part of one file).
+    pub colour: Option<Rgba>,
+    /// The mesh file (for a part of one file, that file).
     pub path: PathBuf,
     /// Its box and voxel count.
     pub region: LabelBox,
@@ -47,8 +56,13 @@ pub struct LabelResult {
 pub struct LabelsSummary {
     /// What was read.
     pub input: InputInfo,
-    /// The folder the meshes went to.
-    pub folder: PathBuf,
+    /// The folder the meshes went to, or the one file of them all.
+    pub output: PathBuf,
+    /// Whether `output` is one file of every label's mesh (else a folder of a file each).
+    pub one_file: bool,
+    /// The one file's bytes; `None` for a folder (each label's are in its summary), and for
+    /// one file that was not written because the gate refused every label.
+    pub file_bytes: Option<u64>,
     /// Samples per axis of the label map.
     pub dims: [usize; 3],
     /// Sample type of the label map.
@@ -98,7 +112,39 @@ fn present_list(boxes: &[LabelBox]) -> String {
     format!("{} .. {} ({} labels)", labels[..SHOWN - 1].join(", "), labels[labels.len() - 1], labels.len())
 }
 
-/// Meshes one label and writes it.
+/// Where a label run's meshes go.
+pub enum LabelsOut<'a> {
+    /// A file per label in this folder (made when missing).
+    Folder(&'a Path),
+    /// One file holding every label as a part (a format that `stores_parts`).
+    File(io::OutputFile),
+}
+
+/// Meshes one label and prepares it: the mesh, its summary, and whether the gate kept it
+/// (`strict` refuses a mesh a stage left defective).
+fn make_one(
+    settings: &Settings,
+    volume: &Volume,
+    region: &LabelBox,
+    input: &InputInfo,
+) -> Result<(mesh::Mesh, Summary, bool), Error> {
+    let started = Instant::now();
+    let mut mesh = mc33::extract_label(volume, region, settings.space())?;
+    let mut summary = Summary::of_extracted(volume, &mesh, (0.0, 1.0), 0.5);
+    summary.input = input.clone();
+    summary.timings.extract = started.elapsed();
+    let kept = match prepare(settings, &mut mesh, &mut summary, &Silent) {
+        Ok(()) => true,
+        Err(Error::GateFailed { defects, .. }) => {
+            summary.defects = defects;
+            false
+        }
+        Err(e) => return Err(e),
+    };
+    Ok((mesh, summary, kept))
+}
+
+/// Meshes one label and writes it to `path`.
 fn mesh_one(
     settings: &Settings,
     volume: &Volume,
@@ -108,19 +154,7 @@ fn mesh_one(
     input: &InputInfo,
 ) -> Result<LabelResult, Error> {
     let started = Instant::now();
-    let mut mesh = mc33::extract_label(volume, region, settings.space())?;
-    let mut summary = Summary::of_extracted(volume, &mesh, (0.0, 1.0), 0.5);
-    summary.input = input.clone();
-    summary.timings.extract = started.elapsed();
-    let mut kept = true;
-    match prepare(settings, &mut mesh, &mut summary, &Silent) {
-        Ok(()) => {}
-        Err(Error::GateFailed { defects, .. }) => {
-            summary.defects = defects;
-            kept = false;
-        }
-        Err(e) => return Err(e),
-    }
+    let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
     if kept {
         let normals = settings.normals.then(|| mesh::area_weighted_normals(&mesh));
         match check_and_write(
@@ -137,16 +171,113 @@ fn mesh_one(
         }
     }
     // Label runs refuse centring, so the written coordinates are the frame's.
-    summary.bounding_box = io::Placement::new(settings.frame).bounds(&mesh);
+    summary.bounding_box = Placement::new(settings.frame).bounds(&mesh);
     Ok(LabelResult {
         label: region.label,
         name: name.map(str::to_string),
+        colour: None,
         path: path.to_path_buf(),
         region: *region,
         summary,
         kept,
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Meshes one label and checks it, for a part of the file at `path`: its result, and its
+/// mesh (with its normals when asked) when the gate keeps it.
+#[allow(clippy::type_complexity)]
+fn part_one(
+    settings: &Settings,
+    volume: &Volume,
+    region: &LabelBox,
+    entry: Option<&LabelEntry>,
+    path: &Path,
+    input: &InputInfo,
+) -> Result<(LabelResult, Option<(mesh::Mesh, Option<Vec<[f32; 3]>>)>), Error> {
+    let started = Instant::now();
+    let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
+    if kept {
+        let checking = Instant::now();
+        let findings =
+            summary.findings.take().or_else(|| settings.check.then(|| mesh::check::validate(&mesh)));
+        summary.defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, summary.volume));
+        summary.findings = findings;
+        summary.timings.check = checking.elapsed();
+        kept = !settings.strict || summary.defects.is_empty();
+    }
+    summary.bounding_box = Placement::new(settings.frame).bounds(&mesh);
+    let result = LabelResult {
+        label: region.label,
+        name: entry.map(|e| e.name.clone()),
+        colour: Some(entry.and_then(|e| e.colour).unwrap_or_else(|| io::palette(region.label))),
+        path: path.to_path_buf(),
+        region: *region,
+        summary,
+        kept,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let normals = (kept && settings.normals).then(|| mesh::area_weighted_normals(&mesh));
+    Ok((result, kept.then_some((mesh, normals))))
+}
+
+/// Writes the kept meshes of `made` (in label order) as the parts of one file, and gives
+/// its bytes (none written when no mesh is kept).
+///
+/// # Errors
+/// `Write`.
+#[allow(clippy::type_complexity)]
+fn write_parts(
+    settings: &Settings,
+    made: Vec<(LabelResult, Option<(mesh::Mesh, Option<Vec<[f32; 3]>>)>)>,
+    file: io::OutputFile,
+    observer: &dyn Observer,
+) -> Result<(Vec<LabelResult>, Option<u64>), Error> {
+    observer.stage("write");
+    let mut whole = mesh::Mesh::default();
+    let mut normals = Vec::new();
+    let mut parts = Vec::new();
+    let mut results = Vec::with_capacity(made.len());
+    for (mut result, kept) in made {
+        if let Some((mesh, own_normals)) = kept {
+            let (v, t) = (whole.positions.len(), whole.triangles.len());
+            let vertices = (v + mesh.positions.len()) as u64;
+            if vertices > u64::from(u32::MAX) {
+                return Err(Error::Extract(mc33::Error::TooManyVertices { vertices }));
+            }
+            let offset = v as u32;
+            whole.positions.extend_from_slice(&mesh.positions);
+            whole.triangles.extend(mesh.triangles.iter().map(|t| t.map(|i| i + offset)));
+            normals.extend(own_normals.unwrap_or_default());
+            parts.push(io::Part {
+                name: result.name.clone().unwrap_or_else(|| format!("label_{}", result.label)),
+                colour: result.colour,
+                vertices: v..whole.positions.len(),
+                triangles: t..whole.triangles.len(),
+            });
+        } else {
+            result.colour = None;
+        }
+        results.push(result);
+    }
+    if parts.is_empty() {
+        // Every label refused (`strict`): no file, as no file is kept for a refused mesh.
+        return Ok((results, None));
+    }
+    let started = Instant::now();
+    let out = io::MeshOut {
+        parts: &parts,
+        ..io::MeshOut::new(&whole, settings.normals.then_some(normals.as_slice()))
+    };
+    let progress =
+        |done: u64, total: u64| observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize);
+    let placement = Placement::new(settings.frame);
+    let bytes = io::write_mesh_to(out, settings.format, &placement, file, &progress)?.commit()?;
+    let seconds = started.elapsed();
+    for r in results.iter_mut().filter(|r| r.kept) {
+        r.summary.timings.write = seconds;
+    }
+    Ok((results, Some(bytes)))
 }
 
 /// The labels of `boxes` (every label of the map at `path`) to mesh with `selection`,
@@ -191,7 +322,7 @@ pub(super) fn make_folder(
     settings: &Settings,
     folder: &Path,
     labels: &[LabelBox],
-    names: &BTreeMap<i64, String>,
+    names: &BTreeMap<i64, LabelEntry>,
 ) -> Result<Vec<PathBuf>, Error> {
     std::fs::create_dir_all(folder)
         .map_err(|source| Error::CreateFolder { path: folder.to_path_buf(), source })?;
@@ -203,14 +334,14 @@ pub(super) fn make_folder(
 fn file_paths(
     folder: &Path,
     labels: &[LabelBox],
-    names: &BTreeMap<i64, String>,
+    names: &BTreeMap<i64, LabelEntry>,
     extension: &str,
 ) -> Vec<PathBuf> {
     let mut used = std::collections::HashSet::new();
     labels
         .iter()
         .map(|b| {
-            let mut stem = io::label_file_stem(b.label, names.get(&b.label).map(String::as_str));
+            let mut stem = io::label_file_stem(b.label, names.get(&b.label).map(|e| e.name.as_str()));
             if !used.insert(stem.to_ascii_lowercase()) {
                 stem = format!("{stem}_{}", b.label);
                 used.insert(stem.to_ascii_lowercase());
@@ -221,25 +352,27 @@ fn file_paths(
 }
 
 /// Meshes the labels of `volume` (as `load` read it from `input.path`) chosen by `selection`,
-/// named by `names`, into `folder`.
+/// named and coloured by `names`, into `out`.
 ///
 /// # Errors
 /// `LabelMap` when the volume is not a label map; `NoLabels` when every sample is 0;
 /// `LabelNotFound` for a label asked for that is not there, `TooManyLabels` for more labels
 /// than `selection.max_labels` (both before anything is written);
 /// `CreateFolder`; `Extract`; `Write` for a mesh that cannot be written. A mesh refused by
-/// the gate under `strict` is not an error here: its result says `kept: false`.
+/// the gate under `strict` is not an error here: its result says `kept: false` (it has no
+/// file, or is not a part of the one file).
 ///
 /// # Cost
 /// One pass over the volume for the boxes; per label, one byte per sample of its box and
-/// one extraction over it; labels run in parallel, each mesh freed once written.
+/// one extraction over it; labels run in parallel, each mesh freed once written (for one
+/// file, once the file is written).
 pub fn mesh_labels(
     settings: &Settings,
     volume: &Volume,
     input: &InputInfo,
     selection: &LabelSelection,
-    names: &BTreeMap<i64, String>,
-    folder: &Path,
+    names: &BTreeMap<i64, LabelEntry>,
+    out: LabelsOut<'_>,
     observer: &dyn Observer,
 ) -> Result<LabelsSummary, Error> {
     observer.stage("labels");
@@ -247,30 +380,52 @@ pub fn mesh_labels(
     let boxes = label_boxes(volume).map_err(|source| Error::LabelMap { path: input.path.clone(), source })?;
     let labels = to_mesh(&boxes, selection, &input.path, volume.rescale())?;
     let scan_seconds = started.elapsed().as_secs_f64();
-    let paths = make_folder(settings, folder, &labels, names)?;
     observer.stage("mesh");
     let done = AtomicUsize::new(0);
-    let results: Vec<Result<LabelResult, Error>> = labels
-        .par_iter()
-        .zip(&paths)
-        .map(|(region, path)| {
-            let name = names.get(&region.label).map(String::as_str);
-            let result = mesh_one(settings, volume, region, name, path, input);
-            observer.advance(done.fetch_add(1, Ordering::Relaxed) + 1, labels.len());
-            result
-        })
-        .collect();
-    let labels = results.into_iter().collect::<Result<Vec<_>, _>>()?;
-    let refused = labels.iter().filter(|l| !l.kept).map(|l| l.label).collect();
+    let tick = || observer.advance(done.fetch_add(1, Ordering::Relaxed) + 1, labels.len());
+    let one_file = matches!(out, LabelsOut::File(_));
+    let (output, results, file_bytes) = match out {
+        LabelsOut::Folder(folder) => {
+            let paths = make_folder(settings, folder, &labels, names)?;
+            let results: Vec<Result<LabelResult, Error>> = labels
+                .par_iter()
+                .zip(&paths)
+                .map(|(region, path)| {
+                    let name = names.get(&region.label).map(|e| e.name.as_str());
+                    let result = mesh_one(settings, volume, region, name, path, input);
+                    tick();
+                    result
+                })
+                .collect();
+            (folder.to_path_buf(), results.into_iter().collect::<Result<Vec<_>, _>>()?, None)
+        }
+        LabelsOut::File(file) => {
+            let path = file.target().to_path_buf();
+            let made: Vec<Result<_, Error>> = labels
+                .par_iter()
+                .map(|region| {
+                    let result = part_one(settings, volume, region, names.get(&region.label), &path, input);
+                    tick();
+                    result
+                })
+                .collect();
+            let made = made.into_iter().collect::<Result<Vec<_>, _>>()?;
+            let (results, bytes) = write_parts(settings, made, file, observer)?;
+            (path, results, bytes)
+        }
+    };
+    let refused = results.iter().filter(|l| !l.kept).map(|l| l.label).collect();
     Ok(LabelsSummary {
         input: input.clone(),
-        folder: folder.to_path_buf(),
+        output,
+        one_file,
+        file_bytes,
         refused,
         dims: volume.dims(),
         sample_type: volume.samples().sample_type().name(),
         spacing_mm: volume.spacing_mm(),
         labels_present: boxes.len(),
-        labels,
+        labels: results,
         load_seconds: 0.0,
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,

@@ -29,7 +29,7 @@ use super::surface::{window_planes, Extracted, Take};
 use super::{
     Error, InputInfo, Known, LabelSelection, Observer, Settings, Silent, Streamed, Summary, Timings,
 };
-use crate::io::{self, PartSpill, PlaneSource};
+use crate::io::{self, LabelEntry, PartSpill, PlaneSource};
 use crate::mc33::{self, LabelStream};
 use crate::mesh::{Chunk, Mesh};
 use crate::volume::labels::{merge_label_boxes, region_of, window_label_boxes, LabelBox};
@@ -60,7 +60,7 @@ pub(super) fn mesh_labels(
     reopen: &dyn Fn() -> Result<PlaneSource, Error>,
     input: &InputInfo,
     selection: &LabelSelection,
-    names: &BTreeMap<i64, String>,
+    names: &BTreeMap<i64, LabelEntry>,
     folder: &Path,
     observer: &dyn Observer,
 ) -> Result<LabelsSummary, Error> {
@@ -180,7 +180,8 @@ pub(super) fn mesh_labels(
         }
         results.push(LabelResult {
             label: label.label,
-            name: names.get(&label.label).cloned(),
+            name: names.get(&label.label).map(|e| e.name.clone()),
+            colour: None,
             path: path.clone(),
             region: *label,
             kept: outcome.refused.is_none(),
@@ -195,7 +196,9 @@ pub(super) fn mesh_labels(
     input.streamed = Some(Streamed { window_planes: window, windows, mesh_streamed: true });
     Ok(LabelsSummary {
         input,
-        folder: folder.to_path_buf(),
+        output: folder.to_path_buf(),
+        one_file: false,
+        file_bytes: None,
         refused,
         dims,
         sample_type: planes.sample_type().name(),

@@ -30,7 +30,7 @@ mod surface;
 pub use check::{check_and_write, Destination};
 pub use error::{message, Error};
 pub use job::{Job, Output, Target};
-pub use labels::{mesh_labels, LabelResult, LabelsSummary};
+pub use labels::{mesh_labels, LabelResult, LabelsOut, LabelsSummary};
 pub use load::load;
 pub(crate) use outcome::Known;
 pub use outcome::{

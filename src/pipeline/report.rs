@@ -9,7 +9,7 @@ use super::Outcome;
 use super::{
     Accuracy, Error, InputInfo, Known, LabelsSummary, MeshOutcome, Settings, StageKind, StageRecord,
 };
-use crate::io::MeshFormat;
+use crate::io::{self, MeshFormat};
 use crate::mesh;
 use serde_json::{json, Value};
 
@@ -93,6 +93,7 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
             json!({
                 "label": l.label,
                 "name": l.name,
+                "colour": l.colour.map(io::Rgba::hex),
                 "path": l.path.display().to_string(),
                 "kept": l.kept,
                 "voxels": l.region.voxels,
@@ -135,6 +136,11 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
         "frame": settings.frame.space_name(),
         "unit": unit,
         "format": settings.format.name(),
+        "output": {
+            "path": summary.output.display().to_string(),
+            "kind": if summary.one_file { "file" } else { "folder" },
+            "bytes": summary.file_bytes,
+        },
         "labels_present": summary.labels_present,
         "labels": labels,
     })

@@ -20,6 +20,7 @@ use super::{
 use crate::io::{self, Placement};
 use crate::mesh::{self, Mesh};
 use crate::volume::Volume;
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -113,6 +114,7 @@ fn body(
 ) -> Result<Done, Error> {
     match (&settings.labels, &output) {
         (Some(_), Output::Folder(_)) | (None, Output::File(_) | Output::Stream(_) | Output::Estimate) => {}
+        (Some(_), Output::File(_)) if settings.format.stores_parts() => {}
         (labels, _) => return Err(Error::OutputKind { labels: labels.is_some() }),
     }
     let sink = match output {
@@ -155,9 +157,9 @@ fn body(
         Source::Whole(volume) => {
             known.volume = Some((volume.dims(), volume.samples().sample_type().name(), volume.spacing_mm()));
             stop()?;
-            if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
-                let mut summary =
-                    labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?;
+            if let Some(selection) = &settings.labels {
+                let names = with_segments(names, &info)?;
+                let mut summary = labels_whole(settings, &volume, &info, selection, &names, sink, observer)?;
                 summary.load_seconds = load_time.as_secs_f64();
                 let doc = report::build_labels(settings, &summary, command_line);
                 return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
@@ -167,8 +169,11 @@ fn body(
         Source::Planes(planes) => {
             known.volume = Some((planes.dims(), planes.sample_type().name(), planes.geometry().spacing_mm()));
             stop()?;
-            if let (Some(selection), Sink::Folder(folder)) = (&settings.labels, &sink) {
-                let mut summary = if super::streamed::fits_labels(settings, &planes) {
+            if let Some(selection) = &settings.labels {
+                let names = with_segments(names, &info)?;
+                let mut summary = if let (true, Sink::Folder(folder)) =
+                    (super::streamed::fits_labels(settings, &planes), &sink)
+                {
                     // The second pass of a source read in order opens it again, streamed.
                     let streaming = Settings { stream: true, ..settings.clone() };
                     let reopen = || match super::load::open_scanned(
@@ -185,8 +190,18 @@ fn body(
                     let mesh = labels_stream::mesh_labels;
                     mesh(settings, planes, &reopen, &info, selection, &names, folder, observer)?
                 } else {
+                    let (bytes, limit) = (planes.volume_bytes(), io::memory_limit());
+                    if bytes > limit {
+                        let one_file = matches!(sink, Sink::File(..));
+                        return Err(Error::LabelsOverMemoryLimit {
+                            path: info.path.clone(),
+                            bytes,
+                            limit,
+                            one_file,
+                        });
+                    }
                     let volume = planes.into_volume()?;
-                    labels::mesh_labels(settings, &volume, &info, selection, &names, folder, observer)?
+                    labels_whole(settings, &volume, &info, selection, &names, sink, observer)?
                 };
                 summary.load_seconds = load_time.as_secs_f64();
                 let doc = report::build_labels(settings, &summary, command_line);
@@ -254,6 +269,46 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
     let full = |p: &Path| std::path::absolute(io::resolve_links(p)).unwrap_or_else(|_| p.to_path_buf());
     full(a) == full(b)
+}
+
+/// The names and colours of the labels: those of the names file, and for a segmentation
+/// (an NRRD with Slicer's segment fields) its segments' for the labels the file does not name.
+///
+/// # Errors
+/// `Read` when the NRRD's header cannot be read again.
+fn with_segments(
+    mut names: BTreeMap<i64, io::LabelEntry>,
+    info: &InputInfo,
+) -> Result<BTreeMap<i64, io::LabelEntry>, Error> {
+    if info.format == "NRRD" {
+        for (label, entry) in io::read_nrrd_segments(&info.path)? {
+            names.entry(label).or_insert(entry);
+        }
+    }
+    Ok(names)
+}
+
+/// A label run over a volume in memory, into the folder or the file of `sink`.
+///
+/// # Errors
+/// As `labels::mesh_labels`.
+fn labels_whole(
+    settings: &Settings,
+    volume: &crate::volume::Volume,
+    info: &InputInfo,
+    selection: &super::LabelSelection,
+    names: &BTreeMap<i64, io::LabelEntry>,
+    sink: Sink,
+    observer: &dyn Observer,
+) -> Result<labels::LabelsSummary, Error> {
+    let out = match sink {
+        Sink::Folder(ref folder) => labels::LabelsOut::Folder(folder),
+        Sink::File(file, _) => labels::LabelsOut::File(file),
+        Sink::Stream(_) | Sink::Estimate { .. } => {
+            unreachable!("`body` sends a label run to a folder or a file")
+        }
+    };
+    labels::mesh_labels(settings, volume, info, selection, names, out, observer)
 }
 
 /// Proves before any work that the label folder takes files, or, when it is missing, that

@@ -77,6 +77,7 @@ impl Error {
                 Status::Usage
             }
             E::OutputIsInput { .. } | E::SameOutput { .. } | E::StreamedSmoothing { .. } => Status::Usage,
+            E::LabelsOverMemoryLimit { .. } => Status::Usage,
             E::IsoOutOfRange { .. }
             | E::ConstantVolume { .. }
             | E::EmptySurface { .. }
