@@ -198,7 +198,7 @@ fn the_command_picks_the_format_from_the_extension_or_the_flags() {
     assert_eq!(std::fs::read(cli.path("d.obj")).unwrap(), std::fs::read(cli.path("e.mesh")).unwrap());
     let bad = run(&["-o", "f.vtk"]);
     assert_eq!(bad.code, 2, "{bad}");
-    assert!(bad.stderr.contains("name it .stl, .ply, .obj or .3mf, or give --format"), "{bad}");
+    assert!(bad.stderr.contains("name it .stl, .ply, .obj, .3mf or .glb, or give --format"), "{bad}");
     // 3MF: a ZIP package (read back by lib3mf and PrusaSlicer in tests/validate_3mf.py),
     // the same bytes on one thread and streamed; no text form, no normals, no voxel units.
     assert_eq!(run(&["-o", "g.3mf"]).code, 0);
@@ -211,13 +211,22 @@ fn the_command_picks_the_format_from_the_extension_or_the_flags() {
     }
     for (extra, needle) in [
         (&["--ascii"][..], "3MF has no text form"),
-        (&["--normals"], "3MF stores no vertex normals; give --format ply or obj"),
-        (&["--frame", "voxel"], "3MF states millimetres, and --frame voxel meshes in sample units"),
+        (&["--normals"], "3MF stores no vertex normals; give --format ply, obj or glb"),
+        (&["--frame", "voxel"], "3MF states a length unit, and --frame voxel meshes in sample units"),
     ] {
         let refused = run(&[extra, &["-o", "h.3mf"]].concat());
         assert_eq!(refused.code, 2, "{refused}");
         assert!(refused.stderr.contains(needle), "{refused}");
     }
+    // GLB (read back by Khronos' validator in tests/validate_glb.py): binary glTF, the same
+    // bytes streamed; metres, so no voxel units.
+    assert_eq!(run(&["-o", "i.glb"]).code, 0);
+    let glb = std::fs::read(cli.path("i.glb")).unwrap();
+    assert!(glb.starts_with(b"glTF\x02\0\0\0") && glb[8..12] == (glb.len() as u32).to_le_bytes());
+    assert_eq!(run(&["-o", "i2.glb", "--stream", "--max-memory", "1"]).code, 0);
+    assert!(std::fs::read(cli.path("i2.glb")).unwrap() == glb, "the streamed GLB differs");
+    let refused = run(&["--frame", "voxel", "-o", "j.glb"]);
+    assert!(refused.code == 2 && refused.stderr.contains("GLB states a length unit"), "{refused}");
     // The same mesh in every format: same area and volume read back.
     let stl = read_stl(&cli.path("c.stl"));
     let (ply, _) = read_ply_bytes(&std::fs::read(cli.path("a.ply")).unwrap());
@@ -322,4 +331,71 @@ fn estimates_match_the_written_sizes() {
             }
         }
     }
+}
+
+#[test]
+fn a_colour_is_written_where_the_format_holds_one() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &crate::cli::ball([20, 18, 16]));
+    let raw =
+        ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "0.5,0.5,1", "--iso", "0", "-q"];
+    let run = |extra: &[&str]| cli.run(&[&raw[..], extra].concat());
+    assert_eq!(run(&["-o", "plain.ply"]).code, 0);
+    for (colour, rgba) in
+        [("bone", [232u8, 220, 192, 255]), ("10,20,30", [10, 20, 30, 255]), ("1,2,3,4", [1, 2, 3, 4])]
+    {
+        let out = format!("{}.ply", rgba[0]);
+        let r = run(&["--color", colour, "-o", &out, "--report", "r.json"]);
+        assert_eq!(r.code, 0, "{r}");
+        let (plain, coloured) =
+            (std::fs::read(cli.path("plain.ply")).unwrap(), std::fs::read(cli.path(&out)).unwrap());
+        let end = |b: &[u8]| b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let header = String::from_utf8(coloured[..end(&coloured)].to_vec()).unwrap();
+        let vertices: usize =
+            header.lines().find_map(|l| l.strip_prefix("element vertex ")).unwrap().parse().unwrap();
+        assert!(header.contains(
+            "\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nproperty uchar alpha\n"
+        ));
+        assert!(
+            header.contains(&format!("\ncomment part 1 mesh vertices 0 {vertices} faces 0 ")),
+            "{header}"
+        );
+        // Every vertex: the plain file's position and the colour; the faces unchanged.
+        let (p, c) = (&plain[end(&plain)..], &coloured[end(&coloured)..]);
+        for v in 0..vertices {
+            assert_eq!(&c[16 * v..16 * v + 12], &p[12 * v..12 * v + 12], "vertex {v}");
+            assert_eq!(c[16 * v + 12..16 * v + 16], rgba, "vertex {v}");
+        }
+        assert_eq!(&c[16 * vertices..], &p[12 * vertices..]);
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(cli.path("r.json")).unwrap()).unwrap();
+        let [r, g, b, a] = rgba;
+        assert_eq!(report["output"]["colour"], format!("#{r:02X}{g:02X}{b:02X}{a:02X}"));
+    }
+    // The estimate counts the colour (binary PLY exactly); a streamed run holds the mesh
+    // whole to colour it, the same bytes.
+    let estimate = run(&["--color", "bone", "--estimate"]);
+    assert_eq!(estimate.code, 0, "{estimate}");
+    let size = std::fs::metadata(cli.path("232.ply")).unwrap().len();
+    let stdout = String::from_utf8(estimate.stdout.clone()).unwrap();
+    let line = stdout.lines().find(|l| l.starts_with("binary PLY")).unwrap();
+    assert_eq!(line.split_whitespace().nth(2), Some(size.to_string().as_str()), "{estimate}");
+    assert_eq!(run(&["--color", "bone", "--stream", "--max-memory", "20000", "-o", "s.ply"]).code, 0);
+    assert_eq!(std::fs::read(cli.path("s.ply")).unwrap(), std::fs::read(cli.path("232.ply")).unwrap());
+    // OBJ: the material beside the file; STL, a bad colour and a folder of labels refused.
+    assert_eq!(run(&["--color", "0,51,255,128", "-o", "m.obj"]).code, 0);
+    let obj = std::fs::read_to_string(cli.path("m.obj")).unwrap();
+    assert!(obj.contains("\nmtllib m.mtl\n") && obj.contains("\ng mesh\nusemtl mesh\nf "));
+    let mtl = format!("# mcube {}\nnewmtl mesh\nKd 0 0.2 1\nd 0.502\n", env!("CARGO_PKG_VERSION"));
+    assert_eq!(std::fs::read_to_string(cli.path("m.mtl")).unwrap(), mtl);
+    for (extra, says) in [
+        (&["--color", "bone", "-o", "x.stl"][..], "binary STL holds no colour"),
+        (&["--color", "1,2", "-o", "x.ply"], "expected R,G,B or R,G,B,A"),
+        (&["--color", "ivory", "-o", "x.ply"], "or one of bone, skin"),
+    ] {
+        let r = run(extra);
+        assert_eq!(r.code, 2, "{r}");
+        assert!(r.stderr.contains(says), "{r}");
+    }
+    assert!(!cli.path("x.stl").exists() && !cli.path("x.ply").exists());
 }

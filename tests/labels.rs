@@ -314,6 +314,30 @@ fn the_command_writes_every_label_as_a_part_of_one_file() {
     assert_eq!(run.code, 1, "{run}");
     assert!(!cli.path("none.3mf").exists() && !cli.path("organs.stl").exists());
 
+    // --color: the colour of the labels without one of their own; not for a folder.
+    let run = cli.run(&label_args(&[
+        "--label-names",
+        "names.txt",
+        "--color",
+        "1,2,3",
+        "-o",
+        "c.3mf",
+        "--report",
+        "c.json",
+    ]));
+    assert_eq!(run.code, 0, "{run}");
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("c.json")).unwrap()).unwrap();
+    let colours: Vec<&str> =
+        report["labels"].as_array().unwrap().iter().map(|l| l["colour"].as_str().unwrap()).collect();
+    assert_eq!(colours, ["#0A141E28", "#010203FF", "#010203FF"]);
+    let run = cli.run(&label_args(&["--labels", "--color", "bone", "-o", "folder"]));
+    assert_eq!(run.code, 2, "{run}");
+    assert!(
+        run.stderr.contains("a folder's label files hold no colour") && !cli.path("folder").exists(),
+        "{run}"
+    );
+
     // One file is made from the map held whole: over the memory limit it is refused (a
     // folder streams it).
     let mut map = vec![0u8; 200 * 100 * 100];

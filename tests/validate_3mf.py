@@ -175,6 +175,24 @@ def check_parts(name, binary, args, folder):
     return report
 
 
+def check_colour(binary, args, folder):
+    """--color: the one object has a base material of that colour, and is otherwise the mesh."""
+    plain, coloured = folder / "plain.3mf", folder / "coloured.3mf"
+    run(binary, [*args, "-q", "-o", str(plain)])
+    run(binary, [*args, "-q", "--color", "10,20,30,40", "-o", str(coloured)])
+    a = objects(read_3mf(plain))[0]
+    model = read_3mf(coloured)
+    mesh = b = objects(model)[0]
+    uid, pid, has = mesh.GetObjectLevelProperty()
+    assert has and not a.GetObjectLevelProperty()[2], "only the coloured mesh has a colour"
+    c = model.GetBaseMaterialGroupByID(uid).GetDisplayColor(pid)
+    assert (c.Red, c.Green, c.Blue, c.Alpha) == (10, 20, 30, 40), (c.Red, c.Green, c.Blue, c.Alpha)
+    def records(m):
+        return [v.Coordinates[:] for v in m.GetVertices()], [t.Indices[:] for t in m.GetTriangleIndices()]
+    assert records(a) == records(b) and mesh.IsManifoldAndOriented()
+    print("3mf --color: one object of that base material, the same mesh")
+
+
 def write_raw(path, array):
     path.write_bytes(np.ascontiguousarray(array).tobytes())
 
@@ -192,6 +210,7 @@ def main():
         write_raw(folder / "ball.raw", ball.astype("<f4"))
         raw = ["--dims", f"{n},{n},{n}", "--dtype", "f32", "--spacing", "0.8,0.9,1.1"]
         check("ball", binary, [str(folder / "ball.raw"), *raw, "--iso", "0"], folder)
+        check_colour(binary, [str(folder / "ball.raw"), *raw, "--iso", "0"], folder)
         m = 96
         z, y, x = np.mgrid[0:m, 0:m, 0:m].astype(np.float32) * 0.35
         gyroid = np.sin(x) * np.cos(y) + np.sin(y) * np.cos(z) + np.sin(z) * np.cos(x)

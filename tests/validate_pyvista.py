@@ -173,7 +173,7 @@ def main():
         assert done.returncode == 0, done.stderr
         report = json.loads(est.read_text())
         jsonschema.validate(report, SCHEMA)
-        assert report["output"] is None and len(report["estimate"]) == 6, report["estimate"]
+        assert report["output"] is None and len(report["estimate"]) == 7, report["estimate"]
         failures = [
             ("iso above the data", ["--iso", "5000"], 5, "no surface", "extract"),
             ("missing output folder", ["--iso", "0", "-o", str(tmp / "none" / "b.stl")], 4, "output", "start"),

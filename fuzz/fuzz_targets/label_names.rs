@@ -1,5 +1,6 @@
-//! The label names file, and the file stem each name becomes (never a path separator,
-//! never empty, never a control character).
+//! The label names file (or Slicer colour table), and the file stem each name becomes (never
+//! a path separator, never empty, never a control character); and the names of an NRRD's
+//! segments.
 #![no_main]
 #[path = "common.rs"]
 mod common;
@@ -7,8 +8,9 @@ mod common;
 libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     let (_dir, paths) = common::folder(&[("names.txt", data)]);
     if let Ok(names) = mcube::io::read_label_names(&paths[0]) {
-        for (&label, name) in &names {
-            let stem = mcube::io::label_file_stem(label, Some(name));
+        for (&label, entry) in &names {
+            assert!(!entry.name.is_empty());
+            let stem = mcube::io::label_file_stem(label, Some(&entry.name));
             assert!(
                 !stem.is_empty() && !stem.contains(['/', '\\']) && !stem.chars().any(char::is_control),
                 "{stem:?}"
@@ -16,4 +18,5 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
             assert!(stem != "." && stem != "..", "{stem:?}");
         }
     }
+    let _ = mcube::io::read_nrrd_segments(&paths[0]);
 });

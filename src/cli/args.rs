@@ -36,7 +36,7 @@ pub struct Args {
     #[arg(required = true, value_name = "INPUT")]
     pub input: Option<PathBuf>,
 
-    /// Output mesh; the format follows the extension (.stl, .ply, .obj, .3mf) unless --format.
+    /// Output mesh; the format follows the extension (.stl, .ply, .obj, .3mf, .glb) unless --format.
     /// With --labels, the folder the meshes go to (STL unless --format).
     /// "-" writes to standard output, and a device or named pipe is written directly
     /// (binary STL unless --format). Written to a temporary
@@ -148,11 +148,18 @@ pub struct MeshArgs {
     #[arg(long)]
     pub ascii: bool,
 
-    /// Write per-vertex normals (PLY and OBJ), pointing outward: from the gradient of the
+    /// Write per-vertex normals (PLY, OBJ and GLB), pointing outward: from the gradient of the
     /// scalar field at each vertex, or from the mesh after the print-preparation stages; STL
     /// carries facet normals only.
     #[arg(long)]
     pub normals: bool,
+
+    /// The mesh's colour: R,G,B or R,G,B,A (0-255), or a tissue (bone, skin, muscle, fat,
+    /// vessel, teeth, brain, lung, cartilage): a 3MF base material, PLY vertex colours, an
+    /// OBJ material in a .mtl beside the file, or a GLB material (STL holds none). With --labels into one
+    /// file, the colour of the labels that have none of their own.
+    #[arg(long, value_name = "COLOUR")]
+    pub color: Option<String>,
 
     /// Translate the mesh so the centre of its bounding box is at the origin (for printing);
     /// the offset is written into the file's frame statement (CENTERED_BY=x,y,z).

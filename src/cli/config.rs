@@ -115,10 +115,41 @@ fn format_takes(format: MeshFormat, normals: bool, frame: Frame) -> Result<(), S
     }
     if frame == Frame::Voxel && format.states_millimetres() {
         return Err(format!(
-            "{name} states millimetres, and --frame voxel meshes in sample units; use --frame lps or ras"
+            "{name} states a length unit, and --frame voxel meshes in sample units; use --frame lps or ras"
         ));
     }
     Ok(())
+}
+
+/// The colour of --color: `R,G,B[,A]` (0-255) or a tissue's name; and that `format` holds
+/// it (unless only sizes are estimated: they are given for every format).
+fn colour(text: Option<&str>, format: MeshFormat, estimate: bool) -> Result<Option<mcube::io::Rgba>, String> {
+    let Some(text) = text else { return Ok(None) };
+    let named = mcube::io::TISSUE_COLOURS.iter().find(|(name, _)| name.eq_ignore_ascii_case(text.trim()));
+    let colour = match named {
+        Some((_, colour)) => *colour,
+        None => {
+            let channels: Result<Vec<u8>, _> = text.split(',').map(|c| c.trim().parse::<u8>()).collect();
+            match channels.as_deref() {
+                Ok(&[r, g, b]) => mcube::io::Rgba([r, g, b, 255]),
+                Ok(&[r, g, b, a]) => mcube::io::Rgba([r, g, b, a]),
+                _ => {
+                    let names: Vec<&str> = mcube::io::TISSUE_COLOURS.iter().map(|(n, _)| *n).collect();
+                    return Err(format!(
+                        "--color {text}: expected R,G,B or R,G,B,A (each 0-255), or one of {}",
+                        or_list(&names.iter().map(|n| n.to_string()).collect::<Vec<_>>())
+                    ));
+                }
+            }
+        }
+    };
+    if !format.stores_parts() && !estimate {
+        return Err(format!(
+            "--color: {} holds no colour; give --format 3mf, ply, obj or glb",
+            format.name()
+        ));
+    }
+    Ok(Some(colour))
 }
 
 /// The print-preparation stages from the flags and the preset (explicit flags win).
@@ -198,13 +229,13 @@ fn label_request(args: &mut Args) -> Result<Option<LabelRequest>, String> {
     match named {
         Some(format) if one_file && !format.stores_parts() => {
             return Err(format!(
-                "{} holds one unnamed part: give a folder (-o DIR) for a file per label, or one .3mf, .ply or .obj file",
+                "{} holds one unnamed part: give a folder (-o DIR) for a file per label, or one .3mf, .ply, .obj or .glb file",
                 format.name()
             ))
         }
         _ if !one_file && output.is_file() => {
             return Err(format!(
-                "--labels writes into a folder or a .3mf, .ply or .obj file, and {} is another file",
+                "--labels writes into a folder or a .3mf, .ply, .obj or .glb file, and {} is another file",
                 output.display()
             ))
         }
@@ -335,7 +366,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             output_format(&Output::File(l.output.clone()), args.mesh.format.as_deref(), args.mesh.ascii)?;
         if !format.stores_parts() {
             return Err(format!(
-                "--format {}: one file of labels needs a format that keeps its parts apart (3mf, ply or obj)",
+                "--format {}: one file of labels needs a format that keeps its parts apart (3mf, ply, obj or glb)",
                 format.extension()
             ));
         }
@@ -346,6 +377,13 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         output_format(&output, args.mesh.format.as_deref(), args.mesh.ascii)?
     };
     format_takes(format, args.mesh.normals, frame)?;
+    if args.mesh.color.is_some() && labels.as_ref().is_some_and(|l| !l.one_file) {
+        return Err(
+            "--color colours the parts of one file (-o organs.3mf); a folder's label files hold no colour"
+                .into(),
+        );
+    }
+    let colour = colour(args.mesh.color.as_deref(), format, args.estimate)?;
     let to_terminal = output == Output::Stdout && labels.is_none() && !args.estimate && !format.text();
     if to_terminal && !args.force && std::io::stdout().is_terminal() {
         return Err(format!(
@@ -397,6 +435,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             format,
             center: args.mesh.center,
             normals: args.mesh.normals,
+            colour,
             allow_empty: args.mesh.allow_empty,
             check: !args.mesh.no_check,
             strict,
@@ -441,6 +480,7 @@ pub fn batch_settings(mesh: &MeshArgs, manifest: bool) -> Result<Settings, Strin
         format,
         center: mesh.center,
         normals: mesh.normals,
+        colour: colour(mesh.color.as_deref(), format, false)?,
         allow_empty: mesh.allow_empty,
         check: !mesh.no_check,
         strict: mesh.strict || (mesh.preset == Some(PresetArg::Print) && !mesh.no_check),

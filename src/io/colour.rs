@@ -100,6 +100,27 @@ pub(super) fn unique_words(parts: &[Part], ascii: bool) -> Vec<String> {
         .collect()
 }
 
+impl Part {
+    /// A mesh of `vertices` and `triangles` as one part named `name` of `colour`.
+    pub fn whole(name: &str, colour: Rgba, vertices: usize, triangles: usize) -> Part {
+        Part { name: name.to_string(), colour: Some(colour), vertices: 0..vertices, triangles: 0..triangles }
+    }
+}
+
+/// Colours by tissue name, for a single mesh (`--color bone`): mcube's own choice of
+/// shades, opaque.
+pub const TISSUE_COLOURS: &[(&str, Rgba)] = &[
+    ("bone", Rgba([232, 220, 192, 255])),
+    ("skin", Rgba([224, 172, 140, 255])),
+    ("muscle", Rgba([176, 74, 60, 255])),
+    ("fat", Rgba([240, 208, 112, 255])),
+    ("vessel", Rgba([192, 32, 32, 255])),
+    ("teeth", Rgba([244, 241, 230, 255])),
+    ("brain", Rgba([230, 180, 180, 255])),
+    ("lung", Rgba([216, 160, 160, 255])),
+    ("cartilage", Rgba([168, 200, 216, 255])),
+];
+
 /// The colour of vertex `v` of a mesh made of `parts` (in vertex order): its part's.
 pub(super) fn vertex_colour(parts: &[Part], v: usize) -> Rgba {
     let k = parts.partition_point(|p| p.vertices.end <= v);

@@ -7,7 +7,7 @@
 //! `MeshWriter` and one line in that list: the command line's format values, the
 //! extension rule, the vertex-normal check and the size estimates all read the list.
 
-use super::colour::Part;
+use super::colour::{Part, Rgba};
 use super::placement::Placement;
 use crate::mesh::{Chunk, Mesh};
 use std::io::Write;
@@ -40,7 +40,7 @@ pub trait MeshWriter: Sync {
         false
     }
 
-    /// Whether the format stores one normal per vertex (PLY, OBJ; STL stores facet normals).
+    /// Whether the format stores one normal per vertex (PLY, OBJ, GLB; STL stores facet normals).
     fn stores_vertex_normals(&self) -> bool;
 
     /// Largest triangle count the format can hold.
@@ -52,6 +52,12 @@ pub trait MeshWriter: Sync {
     /// objects and base materials, PLY's vertex colours, OBJ's groups and materials).
     fn stores_parts(&self) -> bool {
         false
+    }
+
+    /// The bytes that writing a mesh of these counts as one part of `colour` adds to its
+    /// file (`frame_bytes` and `body_bytes` count an uncoloured mesh): exact where they are.
+    fn colour_bytes(&self, _vertices: u64, _triangles: u64, _normals: bool, _colour: Rgba) -> u64 {
+        0
     }
 
     /// A file that goes beside this one for `mesh` (OBJ's material library of its parts'

@@ -1,6 +1,6 @@
 //! Readers (DICOM series, NIfTI-1 and -2, NRRD, MetaImage, raw volumes, PNG, TIFF and raw
 //! slice stacks) that build a `Volume`, and writers (binary and ASCII STL, binary and ASCII
-//! PLY, OBJ, 3MF) that save a `Mesh`, whole or as named, coloured parts.
+//! PLY, OBJ, 3MF, GLB) that save a `Mesh`, whole or as named, coloured parts.
 //!
 //! Readers return the data as the file has it, with its geometry converted once to LPS mm;
 //! they set no policy (iso, smoothing). Writers write through a temporary file in the
@@ -9,6 +9,7 @@
 mod colour;
 pub mod dicom;
 mod format;
+pub mod glb;
 mod gzip;
 mod label_names;
 mod memory;
@@ -34,7 +35,7 @@ pub(crate) use text::short_number;
 mod write;
 mod zip;
 
-pub use self::colour::{palette, Part, Rgba};
+pub use self::colour::{palette, Part, Rgba, TISSUE_COLOURS};
 pub use self::dicom::DicomOptions;
 pub use self::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter, SizeEstimate, WriteSeek};
 pub use self::label_names::{label_file_stem, read_label_names, LabelEntry};
@@ -56,8 +57,8 @@ pub(crate) use self::temp::WRITE_BUFFER_BYTES;
 pub use self::temp::{remove_temp_files, temp_name};
 pub(crate) use self::write::resolve_links;
 pub use self::write::{
-    estimate_sizes, format_for, request_stop, stop_requested, write_mesh, write_mesh_counted, write_mesh_to,
-    write_text_file, ChunkedOutput, OutputFile, Pending, SizeTally, WriteProgress, FORMATS,
+    add_colour, estimate_sizes, format_for, request_stop, stop_requested, write_mesh, write_mesh_counted,
+    write_mesh_to, write_text_file, ChunkedOutput, OutputFile, Pending, SizeTally, WriteProgress, FORMATS,
 };
 pub use crate::volume::SampleType;
 

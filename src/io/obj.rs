@@ -10,7 +10,7 @@
 //! (`<stem>.mtl`, named by `mtllib`; none for a stream). A streamed mesh is written through
 //! `spilled.rs` with the same line functions, so its bytes are the same.
 
-use super::colour::{unique_words, Part};
+use super::colour::{unique_words, Part, Rgba};
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
@@ -40,6 +40,11 @@ impl MeshWriter for Obj {
     }
     fn stores_parts(&self) -> bool {
         true
+    }
+    /// The material library's line, the group and its material (the library's name
+    /// counted as `mesh.mtl`: the output's stem is not known here).
+    fn colour_bytes(&self, _: u64, _: u64, _: bool, _: Rgba) -> u64 {
+        ("mtllib mesh.mtl\n".len() + "g mesh\nusemtl mesh\n".len()) as u64
     }
     fn companion(&self, mesh: &MeshOut<'_>) -> Option<(&'static str, String)> {
         mesh.parts.iter().any(|p| p.colour.is_some()).then(|| ("mtl", material_library(mesh.parts)))

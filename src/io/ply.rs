@@ -11,7 +11,7 @@
 //! are streamed from the mesh, never copied whole. A streamed mesh is written through
 //! `spilled.rs` with the same section functions, so its bytes are the same.
 
-use super::colour::{unique_words, vertex_colour, Part};
+use super::colour::{unique_words, vertex_colour, Part, Rgba};
 use super::format::{ChunkWriter, MeshFormat, MeshOut, MeshWriter};
 use super::placement::Placement;
 use super::text::{index_digits, push_floats, scaled, write_blocks};
@@ -77,6 +77,17 @@ impl MeshWriter for Ply {
             text.push(b'\n');
         });
         vertices + 5 * t + index_digits(chunk.triangles, 0)
+    }
+    /// The part's comment and the four colour properties in the header, and the colour of
+    /// every vertex (4 bytes, or " r g b a").
+    fn colour_bytes(&self, vertices: u64, triangles: u64, normals: bool, colour: Rgba) -> u64 {
+        let part = Part::whole("mesh", colour, vertices as usize, triangles as usize);
+        let placement = Placement::new(super::Frame::Lps);
+        let with = header(vertices, triangles, normals, std::slice::from_ref(&part), &placement, self.binary);
+        let without = header(vertices, triangles, normals, &[], &placement, self.binary);
+        let [r, g, b, a] = colour.0;
+        let each = if self.binary { 4 } else { format!(" {r} {g} {b} {a}").len() as u64 };
+        (with.len() - without.len()) as u64 + each * vertices
     }
     fn chunked(&self, placement: &Placement) -> Option<Box<dyn ChunkWriter>> {
         let sections = Sections { placement: *placement, binary: self.binary, normals: false };

@@ -97,6 +97,10 @@ impl MeshWriter for ThreeMf {
         let archive = 3 * (30 + 16 + 46) + 2 * names as u64 + 22;
         (CONTENT_TYPES.len() + RELATIONSHIPS.len()) as u64 + xml + archive
     }
+    /// The base materials and the object's reference to its colour (counted as stored).
+    fn colour_bytes(&self, _: u64, _: u64, _: bool, colour: Rgba) -> u64 {
+        (materials_element(&[("mesh", colour)]).len() + " pid=\"1\" pindex=\"0\"".len()) as u64
+    }
     /// The records of the chunk's new vertices and triangles deflated: runs of them
     /// deflated, scaled to the whole.
     fn body_bytes(&self, chunk: Chunk<'_>, _: Option<&[[f32; 3]]>, placement: &Placement) -> u64 {

@@ -22,6 +22,7 @@ pub const FORMATS: &[MeshFormat] = &[
     super::ply::ASCII,
     super::obj::OBJ,
     super::threemf::THREEMF,
+    super::glb::GLB,
 ];
 
 /// The format with `extension` ("stl", any case): its binary form, or its text form when
@@ -93,6 +94,22 @@ fn estimate(m: MeshOut<'_>, format: MeshFormat, placement: &Placement) -> u64 {
     let writer = format.writer();
     writer.frame_bytes(v, t, m.normals.is_some(), placement)
         + writer.body_bytes(m.mesh.as_chunk(), m.normals, placement)
+}
+
+/// Adds to `sizes` (from `estimate_sizes` or `SizeTally`, of a mesh of these counts, with
+/// vertex normals or without) what writing the mesh as one part of `colour` adds to each
+/// format's file (`MeshWriter::colour_bytes`).
+pub fn add_colour(
+    sizes: &mut [SizeEstimate],
+    colour: super::Rgba,
+    vertices: u64,
+    triangles: u64,
+    normals: bool,
+) {
+    for s in sizes {
+        let normals = normals && s.format.stores_vertex_normals();
+        s.bytes += s.format.writer().colour_bytes(vertices, triangles, normals, colour);
+    }
 }
 
 /// `estimate_sizes` for a mesh that arrives in chunks and is never whole (a streamed

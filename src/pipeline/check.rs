@@ -80,7 +80,9 @@ pub(crate) fn stage(
             (findings, started.elapsed())
         });
         let started = Instant::now();
-        let out = io::MeshOut::new(mesh, normals);
+        let part =
+            settings.colour.map(|c| io::Part::whole("mesh", c, mesh.vertex_count(), mesh.triangle_count()));
+        let out = io::MeshOut { parts: part.as_slice(), ..io::MeshOut::new(mesh, normals) };
         // In MiB: the bar counts them.
         let progress =
             |done: u64, total: u64| observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize);

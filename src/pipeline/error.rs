@@ -77,7 +77,7 @@ pub enum Error {
     },
     /// A label run whose output is not a folder or a file of a format that keeps parts apart,
     /// or a folder output without labels.
-    #[error("{}", if *labels { "a label run writes one mesh per label into a folder, or every label as a part of one 3MF, PLY or OBJ file, and its output is neither" } else { "one mesh goes to a file, a stream or an estimate, not a folder (folders hold label meshes)" })]
+    #[error("{}", if *labels { "a label run writes one mesh per label into a folder, or every label as a part of one 3MF, PLY, OBJ or GLB file, and its output is neither" } else { "one mesh goes to a file, a stream or an estimate, not a folder (folders hold label meshes)" })]
     OutputKind {
         /// Whether the settings asked for a label run.
         labels: bool,
@@ -180,6 +180,12 @@ pub enum Error {
         limit: u64,
         /// Whether the output is one file (else a folder in a format that is not streamed).
         one_file: bool,
+    },
+    /// A colour asked for an output that holds none.
+    #[error("{what} holds no colour, and a colour was asked for")]
+    ColourNotStored {
+        /// The output: a format's name, or a folder of label files.
+        what: &'static str,
     },
     /// The surface came out empty.
     #[error("the surface at iso {} is empty", short(*iso))]

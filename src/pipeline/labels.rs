@@ -9,7 +9,8 @@
 //! (`prepare`, the check), and the same atomic write (`check_and_write`) to
 //! `<folder>/label_<n>.<ext>` or to the label's sanitised name; or, for one file, every
 //! label's mesh that is kept becomes a part of it (`io::Part`: its name, or `label_<n>`, and
-//! its colour from the names file or the segmentation, else `io::palette`), in label
+//! its colour from the names file or the segmentation, else the settings' colour, else
+//! `io::palette`), in label
 //! order, each with its own vertices, the file written once all are made. The output does
 //! not depend on the thread count. `run` calls this for a job whose settings ask for
 //! labels; it writes no report (`run` does). A map read in windows of slices is meshed into
@@ -210,7 +211,9 @@ fn part_one(
     let result = LabelResult {
         label: region.label,
         name: entry.map(|e| e.name.clone()),
-        colour: Some(entry.and_then(|e| e.colour).unwrap_or_else(|| io::palette(region.label))),
+        colour: Some(
+            entry.and_then(|e| e.colour).or(settings.colour).unwrap_or_else(|| io::palette(region.label)),
+        ),
         path: path.to_path_buf(),
         region: *region,
         summary,

@@ -317,3 +317,17 @@ pub struct DicomInfo {
     /// Files skipped, by reason.
     pub skipped: Vec<(String, usize)>,
 }
+
+/// `sizes` of a mesh of these counts, with what its colour adds to each format when the
+/// settings give one (`io::add_colour`).
+pub(super) fn coloured(
+    settings: &super::Settings,
+    mut sizes: Vec<SizeEstimate>,
+    vertices: usize,
+    triangles: usize,
+) -> Vec<SizeEstimate> {
+    if let Some(colour) = settings.colour {
+        crate::io::add_colour(&mut sizes, colour, vertices as u64, triangles as u64, settings.normals);
+    }
+    sizes
+}

@@ -328,6 +328,7 @@ pub fn build(
             "format": output.format.name(),
             "bytes": summary.bytes_written,
             "kept": output.kept,
+            "colour": settings.colour.map(io::Rgba::hex),
         })),
         "estimate": estimate,
         "estimated_peak_memory": peak,

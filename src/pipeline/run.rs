@@ -117,6 +117,15 @@ fn body(
         (Some(_), Output::File(_)) if settings.format.stores_parts() => {}
         (labels, _) => return Err(Error::OutputKind { labels: labels.is_some() }),
     }
+    // An estimate gives every format's size (the colour's bytes where it is held).
+    if settings.colour.is_some() && !matches!(output, Output::Estimate) {
+        if !settings.format.stores_parts() {
+            return Err(Error::ColourNotStored { what: settings.format.name() });
+        }
+        if matches!(output, Output::Folder(_)) {
+            return Err(Error::ColourNotStored { what: "a folder of label files" });
+        }
+    }
     let sink = match output {
         Output::File(path) => {
             if same_file(&path, input) {
@@ -601,6 +610,7 @@ fn finish_one(
                 Placement::new(settings.frame)
             };
             let sizes = io::estimate_sizes(&mesh, &placement, normals.as_deref());
+            let sizes = super::outcome::coloured(settings, sizes, mesh.vertex_count(), mesh.triangle_count());
             let measured = Measured {
                 extracted: (summary.extracted.1, summary.extracted.0),
                 prepared: (mesh.vertex_count(), mesh.triangle_count()),

@@ -46,9 +46,14 @@ pub struct Settings {
     pub format: MeshFormat,
     /// Translate the mesh so its bounding box is centred at the origin of the output frame.
     pub center: bool,
-    /// Write per-vertex normals (PLY and OBJ): from the field's gradient for an extracted
+    /// Write per-vertex normals (PLY, OBJ, GLB): from the field's gradient for an extracted
     /// mesh, from the mesh once a stage has moved its vertices.
     pub normals: bool,
+    /// Write the mesh as one part of this colour (3MF's base material, PLY's vertex colours,
+    /// OBJ's material), in a format that `stores_parts`; a mesh of this colour is held whole
+    /// before it is written (the chunk writers write no colour). For one file of labels,
+    /// the colour of the labels that come without one; a folder of label files holds none.
+    pub colour: Option<crate::io::Rgba>,
     /// The empty-surface policy: accept an empty surface (an iso at or above every sample)
     /// instead of failing with `IsoOutOfRange` or `EmptySurface`.
     pub allow_empty: bool,
@@ -81,6 +86,7 @@ impl Default for Settings {
             format: crate::io::stl::BINARY,
             center: false,
             normals: false,
+            colour: None,
             allow_empty: false,
             check: true,
             strict: false,

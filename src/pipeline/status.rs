@@ -77,7 +77,7 @@ impl Error {
                 Status::Usage
             }
             E::OutputIsInput { .. } | E::SameOutput { .. } | E::StreamedSmoothing { .. } => Status::Usage,
-            E::LabelsOverMemoryLimit { .. } => Status::Usage,
+            E::LabelsOverMemoryLimit { .. } | E::ColourNotStored { .. } => Status::Usage,
             E::IsoOutOfRange { .. }
             | E::ConstantVolume { .. }
             | E::EmptySurface { .. }

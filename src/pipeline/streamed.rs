@@ -84,7 +84,8 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 /// a regular file (`write_prepared`, `FinalOut`).
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
-    spill && ChunkedOutput::fits(settings.format, settings.normals, file)
+    // The chunk writers write no colour: a coloured mesh is held whole.
+    spill && settings.colour.is_none() && ChunkedOutput::fits(settings.format, settings.normals, file)
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
@@ -1004,6 +1005,7 @@ fn estimate_prepared(
         }),
         run_streams: run_streams(settings, planes),
     };
+    let sizes = super::outcome::coloured(settings, sizes, summary.vertex_count, summary.triangle_count);
     let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
     Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
 }
@@ -1068,6 +1070,7 @@ pub(super) fn estimate(
         }),
         run_streams: run_streams(settings, planes),
     };
+    let sizes = super::outcome::coloured(settings, sizes, summary.vertex_count, summary.triangle_count);
     let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
     Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
 }
