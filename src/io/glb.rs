@@ -120,14 +120,16 @@ impl MeshWriter for Glb {
         }
         out.flush()
     }
-    /// The header, the chunk headers and the JSON of one part (its minimum and maximum
-    /// counted as zeros: an estimate).
+    /// The header, the chunk headers and the JSON of one part, with its NORMAL accessor
+    /// when `normals` (its minimum and maximum counted as zeros: an estimate).
     fn frame_bytes(&self, vertices: u64, triangles: u64, normals: bool, placement: &Placement) -> u64 {
         let Some(gltf) = to_gltf(placement.frame) else { return 0 };
         let placed = Placed { placement: *placement, gltf };
         let mesh = crate::mesh::Mesh::default();
         let part = Part { name: "mesh".into(), colour: None, vertices: 0..0, triangles: 0..0 };
-        let m = MeshOut::new(&mesh, None);
+        // No normals to write: only whether there are any shapes the JSON.
+        let none: [[f32; 3]; 0] = [];
+        let m = MeshOut::new(&mesh, normals.then_some(&none[..]));
         let bin = 12 * vertices * if normals { 2 } else { 1 } + 12 * triangles;
         let parts = if triangles == 0 { Vec::new() } else { vec![&part] };
         let json = document(&m, &parts, placement, &placed, bin);
