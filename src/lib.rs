@@ -10,11 +10,13 @@
 //!   vertex normals from the field's gradient;
 //! - [`mesh`]: the triangle mesh, its measures, the invariant checker and the
 //!   print-preparation stages (component selection, smoothing, decimation, deviation);
+//! - [`render`]: pictures of meshes drawn in software (three orthographic views with a
+//!   caption and a scale bar), for the preview;
 //! - [`io`]: readers (DICOM series, NIfTI-1 and -2, NRRD, MetaImage, raw volumes, PNG,
 //!   TIFF and raw slice stacks) and writers (binary and ASCII STL, binary and ASCII PLY,
-//!   OBJ);
-//! - [`pipeline`]: one job through load, extract, prepare, check and write, and its JSON
-//!   report ([`pipeline::report`]).
+//!   OBJ, 3MF, GLB; PNG for the preview picture);
+//! - [`pipeline`]: one job through load, extract, prepare, check and write, its preview
+//!   picture and its JSON report ([`pipeline::report`]).
 //!
 //! ```no_run
 //! use mcube::pipeline::{run, Job, Outcome, Output, Settings, Silent};
@@ -62,4 +64,5 @@ pub mod io;
 pub mod mc33;
 pub mod mesh;
 pub mod pipeline;
+pub mod render;
 pub mod volume;

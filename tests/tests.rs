@@ -25,6 +25,7 @@ mod nifti;
 mod normals;
 mod patients;
 mod prep;
+mod preview;
 mod properties;
 mod regression;
 mod report;

@@ -5,7 +5,9 @@ pyvista and asserts: no open edges, manifold, a single connected surface where o
 expected, and area and volume equal to what mcube itself reported in its JSON report
 (--report) to 1e-6 relative. Every report is validated against docs/report.schema.json.
 One case is written in every format and mode (binary and ASCII STL, binary and ASCII PLY,
-OBJ): pyvista must read each and find it closed.
+OBJ): pyvista must read each and find it closed. Preview pictures (--preview) are read
+back with Pillow: size, mode and text as reported, and a ball drawn as a disc of its radius
+in every view at the reported scale.
 
 Usage: python tests/validate_pyvista.py path/to/mcube
 Real scans from ../shared/testdata are used when present and skipped with a message when not.
@@ -21,6 +23,7 @@ import tempfile
 import jsonschema
 import numpy as np
 import pyvista as pv
+from PIL import Image
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTDATA = ROOT.parent / "shared" / "testdata"
@@ -130,6 +133,43 @@ def check_label_parts(name, binary, args, folder):
     print(f"ok {name}: {len(own)} parts in one PLY (vertex colours) and one OBJ (groups, materials), each its label's file")
 
 
+def check_preview(name, binary, args, picture, radius_mm, schema):
+    """Runs mcube with --preview and reads the picture back with Pillow: its size, mode and
+    text as the report says, and (given a radius) in each of its three views a disc of the
+    ball's radius at the report's scale (area within 2 %, width and height within 2 pixels)."""
+    report_path = picture.with_suffix(".json")
+    done = subprocess.run([binary, *args, "--preview", str(picture), "--report", str(report_path)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, f"{name}: exit {done.returncode}: {done.stderr}"
+    report = json.loads(report_path.read_text())
+    jsonschema.validate(report, schema)
+    stated = report["preview"]
+    image = Image.open(picture)
+    image.load()
+    assert image.format == "PNG" and image.mode == "RGB", (image.format, image.mode)
+    assert image.size == (stated["width"], stated["height"]), (image.size, stated)
+    assert stated["bytes"] == picture.stat().st_size
+    assert image.text["Software"].startswith("mcube "), image.text
+    assert image.text["Title"].endswith(pathlib.Path(args[args.index("-o") + 1]).name), image.text
+    pixels = np.asarray(image).astype(int)
+    grey = (pixels[..., 0] == pixels[..., 1]) & (pixels[..., 1] == pixels[..., 2])
+    scale = stated["pixels_per_unit"]
+    if radius_mm is None:
+        print(f"ok {name}: {image.size[0]}x{image.size[1]} PNG")
+        return report
+    third = image.size[0] // 3
+    want = np.pi * (radius_mm * scale) ** 2
+    for k, view in enumerate(["anterior", "left", "superior"]):
+        covered = ~grey[:, k * third:(k + 1) * third]
+        rows, cols = np.nonzero(covered)
+        area = covered.sum()
+        assert abs(area - want) < 0.02 * want, f"{name}, {view}: {area} pixels covered, a disc of {want:.0f}"
+        for extent in (rows.max() - rows.min() + 1, cols.max() - cols.min() + 1):
+            assert abs(extent - 2 * radius_mm * scale) <= 2, f"{name}, {view}: {extent} pixels across"
+    print(f"ok {name}: {image.size[0]}x{image.size[1]} PNG, three discs of {radius_mm} mm at {scale:.2f} px/mm")
+    return report
+
+
 def write_raw(path, array):
     # mcube's raw layout is x fastest: a (z, y, x) C-order array.
     path.write_bytes(np.ascontiguousarray(array).tobytes())
@@ -146,6 +186,9 @@ def main():
         write_raw(tmp / "ball.raw", ball)
         raw = ["--dims", "64,56,48", "--dtype", "i16", "--spacing", "0.8,0.8,1"]
         check("int16 ball", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0"], tmp / "ball.stl", components=1)
+
+        check_preview("int16 ball, preview", binary, [str(tmp / "ball.raw"), *raw, "--iso", "0", "-o", str(tmp / "p.stl")],
+                      tmp / "ball.png", 18.0, SCHEMA)
 
         formats = {"stl": [], "ascii.stl": ["--ascii"], "ply": [], "ascii.ply": ["--ascii"], "obj": []}
         for name, extra in formats.items():
@@ -203,6 +246,8 @@ def main():
         (tmp / "names.txt").write_text("1 left_box 10 20 30\n3 far box\n")
         check_label_parts("three touching labels, one file", binary, [*lab, "--label-names", str(tmp / "names.txt")],
                           tmp / "parts")
+        check_preview("three touching labels, preview", binary, [*lab, "-o", str(tmp / "parts.3mf"), "--preview-size", "600x300"],
+                      tmp / "parts.png", None, LABELS_SCHEMA)
 
         real = [
             ("niivue-demo-images/CT_AVM.nii.gz", "300"),

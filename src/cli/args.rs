@@ -65,6 +65,21 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
 
+    /// Draw a picture of the mesh (with --labels, of every label's mesh in its colour) to
+    /// FILE, a PNG: three orthographic views (anterior, left and superior in patient space),
+    /// flat-shaded, faces seen from behind in dark red, with the input, the output, the
+    /// triangle count, the volume and the check's verdict in its caption, and a scale bar.
+    /// The mesh is held in memory to be drawn (a streamed volume's mesh is then not written
+    /// as it is made); a refused mesh is drawn too.
+    #[arg(long, value_name = "FILE.png", conflicts_with = "estimate", help_heading = "Preview")]
+    pub preview: Option<PathBuf>,
+
+    /// The preview picture's size in pixels, WIDTHxHEIGHT (240x120 to 6000x2000; the text
+    /// grows with the height).
+    #[arg(long, value_name = "WxH", default_value = "1200x400", value_parser = parse_size,
+          requires = "preview", help_heading = "Preview")]
+    pub preview_size: PictureSize,
+
     /// Mesh every label of a label map (an integer volume such as a segmentation) on its
     /// own, as the 0.5 isosurface of the label's indicator, into the folder -o names
     /// (label_<n>.stl, or the names of --label-names), or with -o organs.3mf (or .ply,
@@ -571,6 +586,22 @@ fn parse_dims(s: &str) -> Result<DimsArg, String> {
         _ => Err(format!(
             "expected X,Y,Z for a raw volume (like 512,512,400) or X,Y for a folder of raw slices, found {s:?}"
         )),
+    }
+}
+
+/// A picture's width and height in pixels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PictureSize(pub usize, pub usize);
+
+fn parse_size(s: &str) -> Result<PictureSize, String> {
+    let (min, max) = (mcube::render::MIN_SIZE, mcube::render::MAX_SIZE);
+    let range = format!("{}x{} to {}x{}", min.0, min.1, max.0, max.1);
+    let parsed =
+        s.split_once(['x', 'X']).and_then(|(w, h)| Some((w.trim().parse().ok()?, h.trim().parse().ok()?)));
+    match parsed {
+        Some((w, h)) if (min.0..=max.0).contains(&w) && (min.1..=max.1).contains(&h) => Ok(PictureSize(w, h)),
+        Some(_) => Err(format!("expected a size from {range} pixels, found {s}")),
+        None => Err(format!("expected WIDTHxHEIGHT in pixels (like 1200x400, from {range}), found {s:?}")),
     }
 }
 

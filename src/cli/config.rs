@@ -48,6 +48,8 @@ pub struct Request {
     pub destination: Destination,
     /// Where the JSON report goes.
     pub report: Option<Output>,
+    /// The preview picture's file and size (width, height).
+    pub preview: Option<(PathBuf, (usize, usize))>,
     pub threads: Option<usize>,
     pub quiet: bool,
     pub verbose: bool,
@@ -398,6 +400,16 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             "--report - and -o - would both write to standard output; send one of them to a file".into()
         );
     }
+    let preview = match args.preview {
+        Some(path) if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("png")) => {
+            return Err(format!(
+                "--preview {}: the picture is a PNG file; give it a name that ends in .png",
+                path.display()
+            ));
+        }
+        Some(path) => Some((path, (args.preview_size.0, args.preview_size.1))),
+        None => None,
+    };
     let destination = match (&labels, args.estimate, &output) {
         (Some(l), _, _) if l.one_file => Destination::Mesh(Output::File(l.output.clone())),
         (Some(l), _, _) => Destination::Folder(l.output.clone()),
@@ -444,6 +456,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
         input,
         destination,
         report,
+        preview,
         threads: args.mesh.threads.map(usize::from),
         quiet: args.mesh.quiet,
         verbose: args.mesh.verbose,

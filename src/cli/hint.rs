@@ -3,7 +3,7 @@
 
 use mcube::io::{RawFit, ReadError};
 use mcube::mesh::BandError;
-use mcube::pipeline::Error;
+use mcube::pipeline::{Error, WholeMap};
 use mcube::volume;
 
 /// The advice for `e`, with its leading punctuation, to follow the whole error chain;
@@ -24,13 +24,18 @@ pub fn for_error(e: &Error) -> Option<String> {
             "; limit it with --smooth-max-mm, or raise --max-memory so the mesh is held whole".to_string()
         }
         Error::StreamedSmoothing { .. } => "; raise --max-memory so the mesh is held whole".to_string(),
-        Error::LabelsOverMemoryLimit { one_file: true, .. } => {
+        Error::LabelsOverMemoryLimit { whole: WholeMap::OneFile, .. } => {
             "; write a file per label into a folder (-o DIR), which reads the map in windows, or raise --max-memory"
                 .to_string()
         }
-        Error::LabelsOverMemoryLimit { one_file: false, .. } => {
+        Error::LabelsOverMemoryLimit { whole: WholeMap::Format, .. } => {
             "; give --format stl, ply or obj, which read the map in windows, or raise --max-memory".to_string()
         }
+        Error::LabelsOverMemoryLimit { .. } => {
+            "; leave out --preview, which lets a folder of labels read the map in windows, or raise --max-memory"
+                .to_string()
+        }
+        Error::PreviewOfEstimate => "; leave out --preview or --estimate".to_string(),
         Error::LabelMap { source: volume::Error::NotALabelMap { .. }, .. } => {
             "; mesh it with --iso instead of --labels".to_string()
         }

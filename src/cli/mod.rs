@@ -22,7 +22,7 @@ pub mod terminal;
 use config::{Destination, Output, Request};
 use indicatif::{ProgressBar, ProgressStyle};
 use mcube::io::Frame;
-use mcube::pipeline::{self, Job, Observer, Outcome, Status, Summary, Target};
+use mcube::pipeline::{self, Job, Observer, Outcome, PreviewTarget, Status, Summary, Target};
 use std::io::IsTerminal;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -218,6 +218,10 @@ fn job(request: &Request) -> Job {
         report,
         command_line: std::env::args().collect(),
         scanned: None,
+        preview: request
+            .preview
+            .as_ref()
+            .map(|(path, size)| PreviewTarget { path: path.clone(), size: *size }),
     }
 }
 
@@ -261,6 +265,7 @@ fn explain(e: &pipeline::Error, input: &std::path::Path) -> String {
         E::Stream { source, .. } => ("cannot write the mesh to standard output".to_string(), source),
         E::ReportStream(cause) => ("cannot write the report to standard output".to_string(), cause),
         E::Report(cause) => ("cannot write the report".to_string(), cause),
+        E::Preview(cause) => ("cannot write the preview picture".to_string(), cause),
         E::LabelNames(cause) => ("cannot read the label names".to_string(), cause),
         _ => (step_of(e, input), e),
     };
@@ -271,7 +276,9 @@ fn explain(e: &pipeline::Error, input: &std::path::Path) -> String {
 fn step_of(e: &pipeline::Error, input: &std::path::Path) -> String {
     use pipeline::Error as E;
     match e {
-        E::OutputIsInput { .. } | E::SameOutput { .. } => "refusing to write".to_string(),
+        E::OutputIsInput { .. } | E::SameOutput { .. } | E::PreviewOfEstimate => {
+            "refusing to write".to_string()
+        }
         E::OutputKind { .. } => "cannot write there".to_string(),
         E::Read(_) | E::MissingRawLayout { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
             "cannot read the input volume".to_string()
@@ -308,6 +315,9 @@ fn print_labels(request: &Request, summary: &pipeline::LabelsSummary, seconds: f
             summary.labels.len() - summary.refused.len(),
             count(summary.labels_present, "label", "labels"),
         );
+    }
+    if let Some(p) = summary.preview.as_ref().filter(|_| request.verbose) {
+        say!("{}", preview_line(p));
     }
     let list = |labels: Vec<i64>| labels.iter().map(i64::to_string).collect::<Vec<_>>().join(", ");
     if !summary.refused.is_empty() {
@@ -388,6 +398,9 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
         if let Some([x, y, z]) = summary.center_offset {
             say!("centred: the bounding-box centre ({x}, {y}, {z}) was subtracted from every vertex");
         }
+        if let Some(p) = &outcome.preview {
+            say!("{}", preview_line(p));
+        }
     }
     if !request.quiet {
         say!("{}", summary_line(summary, request.settings.frame, seconds));
@@ -407,6 +420,18 @@ fn print_mesh(request: &Request, outcome: &pipeline::MeshOutcome, seconds: f64) 
         return exit_code(Status::CheckFailed);
     }
     ExitCode::SUCCESS
+}
+
+/// "preview 1200x400 -> bone.png (81234 bytes, 0.214 s)".
+fn preview_line(p: &pipeline::PreviewInfo) -> String {
+    format!(
+        "preview {}x{} -> {} ({} bytes, {:.3} s)",
+        p.width,
+        p.height,
+        p.path.display(),
+        p.bytes,
+        p.seconds
+    )
 }
 
 /// `--estimate`: counts, the size of each format (exact for binary formats), then the

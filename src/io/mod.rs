@@ -20,6 +20,7 @@ mod nrrd;
 pub mod obj;
 mod placement;
 pub mod ply;
+mod png;
 mod raw;
 mod samples;
 mod slice_image;
@@ -48,6 +49,7 @@ pub use self::metaimage::{open_metaimage_planes, read_metaimage};
 pub use self::nifti::{open_nifti_planes, read_nifti, read_nifti_affine, read_nifti_versioned, NiftiOptions};
 pub use self::nrrd::{open_nrrd_planes, read_nrrd, read_nrrd_segments};
 pub use self::placement::{Affine, Frame, Placement};
+pub use self::png::write_png;
 pub use self::raw::{read_raw, RawOptions};
 pub use self::samples::{DataFiles, Endian};
 pub use self::slices::{natural_cmp, StackInfo};
@@ -420,7 +422,7 @@ pub enum ReadError {
         path: PathBuf,
         /// The cause.
         #[source]
-        source: png::DecodingError,
+        source: ::png::DecodingError,
     },
     /// A TIFF could not be decoded.
     #[error("cannot decode the TIFF image {path}")]

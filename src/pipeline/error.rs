@@ -135,12 +135,20 @@ pub enum Error {
         /// The output.
         path: PathBuf,
     },
-    /// The mesh and the report name the same file.
-    #[error("the mesh and the report would both be written to {path}")]
+    /// Two outputs name the same file.
+    #[error("the {} and the {} would both be written to {path}", outputs[0], outputs[1])]
     SameOutput {
         /// The file.
         path: PathBuf,
+        /// The two outputs: "mesh", "report", "preview".
+        outputs: [&'static str; 2],
     },
+    /// Writing the preview picture failed.
+    #[error("cannot write the preview picture")]
+    Preview(#[source] WriteError),
+    /// A preview asked of an estimate, which makes no mesh to draw.
+    #[error("an estimate writes nothing, so it draws no preview picture")]
+    PreviewOfEstimate,
     /// More labels than the limit: likely an intensity image read as a label map.
     #[error(
         "{path} holds {count} labels, more than the limit of {limit}{}",
@@ -168,9 +176,9 @@ pub enum Error {
         reason: crate::mesh::BandError,
     },
     /// A label map over the memory limit whose meshes cannot be made from its windows: one
-    /// file of parts, or a folder in a format without a chunk writer (3MF), is made from the
-    /// map held whole.
-    #[error("{path} needs {} for its samples, more than the memory limit of {}, and {} is made from the whole map", crate::io::describe_bytes(*bytes), crate::io::describe_bytes(*limit), if *one_file { "one file of its labels" } else { "a folder of its labels in this format" })]
+    /// file of parts, a folder in a format without a chunk writer (3MF), or a run with a
+    /// preview picture is made from the map held whole.
+    #[error("{path} needs {} for its samples, more than the memory limit of {}, and {} is made from the whole map", crate::io::describe_bytes(*bytes), crate::io::describe_bytes(*limit), whole.what())]
     LabelsOverMemoryLimit {
         /// The label map.
         path: PathBuf,
@@ -178,8 +186,8 @@ pub enum Error {
         bytes: u64,
         /// The memory limit.
         limit: u64,
-        /// Whether the output is one file (else a folder in a format that is not streamed).
-        one_file: bool,
+        /// What needs the whole map.
+        whole: WholeMap,
     },
     /// A colour asked for an output that holds none.
     #[error("{what} holds no colour, and a colour was asked for")]
@@ -193,6 +201,29 @@ pub enum Error {
         /// The iso value.
         iso: f64,
     },
+}
+
+/// What makes a label run read its map whole (`Error::LabelsOverMemoryLimit`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum WholeMap {
+    /// The output is one file of every label.
+    OneFile,
+    /// The output is a folder in a format written only whole (3MF, GLB).
+    Format,
+    /// A preview picture is drawn of the labels.
+    Preview,
+}
+
+impl WholeMap {
+    /// What is made from the whole map, as the error says it.
+    fn what(self) -> &'static str {
+        match self {
+            WholeMap::OneFile => "one file of its labels",
+            WholeMap::Format => "a folder of its labels in this format",
+            WholeMap::Preview => "the preview picture of its labels",
+        }
+    }
 }
 
 /// `error` and its causes on one line, each after ": " (the report's `error.message`).

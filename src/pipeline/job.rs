@@ -18,12 +18,36 @@ pub struct Job {
     /// read every header): the run uses it instead of reading the headers again. It must
     /// be what `io::dicom::scan(input)` gives.
     pub scanned: Option<std::sync::Arc<crate::io::dicom::Scan>>,
+    /// The preview picture to draw of the mesh (or of every label's), `None` for none.
+    pub preview: Option<PreviewTarget>,
+}
+
+/// Where a preview picture goes and how large it is (`render::Preview`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PreviewTarget {
+    /// The PNG file, written through a temporary file renamed into place.
+    pub path: PathBuf,
+    /// Width and height in pixels (brought into `render::MIN_SIZE` ..= `render::MAX_SIZE`).
+    pub size: (usize, usize),
 }
 
 impl Job {
     /// A job that reads `input` and writes its mesh to `output`, with no report.
     pub fn new(input: impl Into<PathBuf>, output: Output) -> Job {
-        Job { input: input.into(), output, report: None, command_line: Vec::new(), scanned: None }
+        Job {
+            input: input.into(),
+            output,
+            report: None,
+            command_line: Vec::new(),
+            scanned: None,
+            preview: None,
+        }
+    }
+
+    /// The same job, drawing a preview picture of `size` pixels (width, height) to the PNG
+    /// file `path`.
+    pub fn preview(self, path: impl Into<PathBuf>, size: (usize, usize)) -> Job {
+        Job { preview: Some(PreviewTarget { path: path.into(), size }), ..self }
     }
 
     /// The same job, with its report going to `report`.

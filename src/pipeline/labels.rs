@@ -23,12 +23,14 @@ use super::{check_and_write, prepare, Destination, Error, InputInfo, Observer, S
 use crate::io::{self, LabelEntry, Placement, Rgba};
 use crate::mc33;
 use crate::mesh;
+use crate::render;
 use crate::volume::labels::{label_boxes, LabelBox};
 use crate::volume::{Rescale, Volume};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// What became of one label.
@@ -82,6 +84,8 @@ pub struct LabelsSummary {
     pub scan_seconds: f64,
     /// Meshing, preparing, checking and writing every label.
     pub mesh_seconds: f64,
+    /// The preview picture, when the job asked for one.
+    pub preview: Option<super::PreviewInfo>,
 }
 
 /// The labels to mesh, in order, after checking that each one asked for is present.
@@ -145,16 +149,63 @@ fn make_one(
     Ok((mesh, summary, kept))
 }
 
+/// The preview picture the labels' meshes are drawn into as they are made, from any
+/// thread (one at a time: each draws on its own thread, holding the lock).
+pub(super) struct Drawing {
+    preview: Mutex<render::Preview>,
+    /// Time spent drawing, all threads told, in nanoseconds.
+    nanos: AtomicU64,
+}
+
+impl Drawing {
+    /// A picture of `size` framed on every label of `labels` (of `volume`).
+    pub(super) fn new(
+        settings: &Settings,
+        size: (usize, usize),
+        volume: &Volume,
+        labels: &[LabelBox],
+    ) -> Drawing {
+        let frame = super::preview::labels_frame(settings, volume.geometry(), volume.dims(), labels);
+        let preview = render::Preview::new(size.0, size.1, frame, super::preview::units(settings));
+        Drawing { preview: Mutex::new(preview), nanos: AtomicU64::new(0) }
+    }
+
+    /// Draws `mesh` as part `part` in `colour`.
+    fn draw(&self, mesh: &mesh::Mesh, part: usize, colour: [u8; 3]) {
+        let started = Instant::now();
+        // A thread that panicked holding the lock left a picture no worse than partial.
+        let mut preview = self.preview.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        preview.draw_serial(mesh, part as u32, colour);
+        drop(preview);
+        self.nanos.fetch_add(started.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    /// The picture, and the seconds spent drawing it.
+    pub(super) fn finish(self) -> (render::Preview, f64) {
+        let preview = self.preview.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+        (preview, self.nanos.into_inner() as f64 * 1e-9)
+    }
+}
+
+/// One label to mesh: its box, its place among the labels meshed, its name and colour.
+struct Chosen<'a> {
+    region: &'a LabelBox,
+    part: usize,
+    entry: Option<&'a LabelEntry>,
+}
+
 /// Meshes one label and writes it to `path`.
 fn mesh_one(
     settings: &Settings,
     volume: &Volume,
-    region: &LabelBox,
-    name: Option<&str>,
+    chosen: &Chosen<'_>,
     path: &Path,
     input: &InputInfo,
+    drawing: Option<&Drawing>,
 ) -> Result<LabelResult, Error> {
     let started = Instant::now();
+    let Chosen { region, part, entry } = *chosen;
+    let name = entry.map(|e| e.name.as_str());
     let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
     if kept {
         let normals = settings.normals.then(|| mesh::area_weighted_normals(&mesh));
@@ -173,6 +224,10 @@ fn mesh_one(
     }
     // Label runs refuse centring, so the written coordinates are the frame's.
     summary.bounding_box = Placement::new(settings.frame).bounds(&mesh);
+    if let Some(drawing) = drawing {
+        let colour = super::preview::label_colour(settings, entry, region.label);
+        drawing.draw(&mesh, part, super::preview::rgb(colour));
+    }
     Ok(LabelResult {
         label: region.label,
         name: name.map(str::to_string),
@@ -191,12 +246,13 @@ fn mesh_one(
 fn part_one(
     settings: &Settings,
     volume: &Volume,
-    region: &LabelBox,
-    entry: Option<&LabelEntry>,
+    chosen: &Chosen<'_>,
     path: &Path,
     input: &InputInfo,
+    drawing: Option<&Drawing>,
 ) -> Result<(LabelResult, Option<(mesh::Mesh, Option<Vec<[f32; 3]>>)>), Error> {
     let started = Instant::now();
+    let Chosen { region, part, entry } = *chosen;
     let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
     if kept {
         let checking = Instant::now();
@@ -208,12 +264,14 @@ fn part_one(
         kept = !settings.strict || summary.defects.is_empty();
     }
     summary.bounding_box = Placement::new(settings.frame).bounds(&mesh);
+    let colour = super::preview::label_colour(settings, entry, region.label);
+    if let Some(drawing) = drawing {
+        drawing.draw(&mesh, part, super::preview::rgb(colour));
+    }
     let result = LabelResult {
         label: region.label,
         name: entry.map(|e| e.name.clone()),
-        colour: Some(
-            entry.and_then(|e| e.colour).or(settings.colour).unwrap_or_else(|| io::palette(region.label)),
-        ),
+        colour: Some(colour),
         path: path.to_path_buf(),
         region: *region,
         summary,
@@ -378,10 +436,37 @@ pub fn mesh_labels(
     out: LabelsOut<'_>,
     observer: &dyn Observer,
 ) -> Result<LabelsSummary, Error> {
+    mesh_labels_drawn(settings, volume, input, selection, names, out, None, observer)
+        .map(|(summary, _)| summary)
+}
+
+/// `mesh_labels`, drawing every label's mesh as it is made into a preview picture of
+/// `picture` pixels when asked: the summary, and the picture (uncaptioned) with the seconds
+/// spent drawing it.
+///
+/// # Errors
+/// As `mesh_labels`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn mesh_labels_drawn(
+    settings: &Settings,
+    volume: &Volume,
+    input: &InputInfo,
+    selection: &LabelSelection,
+    names: &BTreeMap<i64, LabelEntry>,
+    out: LabelsOut<'_>,
+    picture: Option<(usize, usize)>,
+    observer: &dyn Observer,
+) -> Result<(LabelsSummary, Option<(render::Preview, f64)>), Error> {
     observer.stage("labels");
     let started = Instant::now();
     let boxes = label_boxes(volume).map_err(|source| Error::LabelMap { path: input.path.clone(), source })?;
     let labels = to_mesh(&boxes, selection, &input.path, volume.rescale())?;
+    let drawing = picture.map(|size| Drawing::new(settings, size, volume, &labels));
+    let chosen: Vec<Chosen<'_>> = labels
+        .iter()
+        .enumerate()
+        .map(|(part, region)| Chosen { region, part, entry: names.get(&region.label) })
+        .collect();
     let scan_seconds = started.elapsed().as_secs_f64();
     observer.stage("mesh");
     let done = AtomicUsize::new(0);
@@ -390,12 +475,11 @@ pub fn mesh_labels(
     let (output, results, file_bytes) = match out {
         LabelsOut::Folder(folder) => {
             let paths = make_folder(settings, folder, &labels, names)?;
-            let results: Vec<Result<LabelResult, Error>> = labels
+            let results: Vec<Result<LabelResult, Error>> = chosen
                 .par_iter()
                 .zip(&paths)
-                .map(|(region, path)| {
-                    let name = names.get(&region.label).map(|e| e.name.as_str());
-                    let result = mesh_one(settings, volume, region, name, path, input);
+                .map(|(label, path)| {
+                    let result = mesh_one(settings, volume, label, path, input, drawing.as_ref());
                     tick();
                     result
                 })
@@ -404,10 +488,10 @@ pub fn mesh_labels(
         }
         LabelsOut::File(file) => {
             let path = file.target().to_path_buf();
-            let made: Vec<Result<_, Error>> = labels
+            let made: Vec<Result<_, Error>> = chosen
                 .par_iter()
-                .map(|region| {
-                    let result = part_one(settings, volume, region, names.get(&region.label), &path, input);
+                .map(|label| {
+                    let result = part_one(settings, volume, label, &path, input, drawing.as_ref());
                     tick();
                     result
                 })
@@ -418,7 +502,7 @@ pub fn mesh_labels(
         }
     };
     let refused = results.iter().filter(|l| !l.kept).map(|l| l.label).collect();
-    Ok(LabelsSummary {
+    let summary = LabelsSummary {
         input: input.clone(),
         output,
         one_file,
@@ -432,5 +516,7 @@ pub fn mesh_labels(
         load_seconds: 0.0,
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,
-    })
+        preview: None,
+    };
+    Ok((summary, drawing.map(Drawing::finish)))
 }

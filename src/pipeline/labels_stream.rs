@@ -208,6 +208,7 @@ pub(super) fn mesh_labels(
         load_seconds: 0.0,
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,
+        preview: None,
     })
 }
 

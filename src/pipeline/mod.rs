@@ -1,8 +1,8 @@
 //! The library's front door: everything the `mcube` command does, for one job at a time.
 //!
 //! `run(&Settings, Job, &dyn Observer)` loads the input, extracts the isosurface (or one
-//! mesh per label), runs the print-preparation stages, checks and writes the mesh, writes
-//! the JSON report, and returns the `Outcome`: everything the command prints and the report
+//! mesh per label), runs the print-preparation stages, checks and writes the mesh, draws
+//! the preview picture, writes the JSON report, and returns the `Outcome`: everything the command prints and the report
 //! records. `Settings` is what a batch shares; a `Job` is one input and its outputs. A Rust
 //! caller can also use the steps on their own (`load`, `extract`, `prepare`,
 //! `check_and_write`).
@@ -20,6 +20,7 @@ mod load;
 mod outcome;
 mod peak;
 mod prepare;
+mod preview;
 pub mod report;
 mod run;
 mod settings;
@@ -28,8 +29,8 @@ mod streamed;
 mod surface;
 
 pub use check::{check_and_write, Destination};
-pub use error::{message, Error};
-pub use job::{Job, Output, Target};
+pub use error::{message, Error, WholeMap};
+pub use job::{Job, Output, PreviewTarget, Target};
 pub use labels::{mesh_labels, LabelResult, LabelsOut, LabelsSummary};
 pub use load::load;
 pub(crate) use outcome::Known;
@@ -39,6 +40,7 @@ pub use outcome::{
 };
 pub use peak::PeakEstimate;
 pub use prepare::prepare;
+pub use preview::PreviewInfo;
 pub use run::run;
 pub use settings::{Decimation, LabelSelection, Prep, Settings, DEFAULT_MAX_LABELS};
 pub use status::Status;
@@ -48,7 +50,8 @@ pub use surface::{extract, field_normals, normals_for};
 /// threads too (label runs), hence `Sync`.
 pub trait Observer: Sync {
     /// A stage starts ("scan", "decode", "load", "extract", "components", "smooth",
-    /// "decimate", "write"; for label maps "labels", then "mesh").
+    /// "decimate", "write"; for label maps "labels", then "mesh"; "preview" last when a
+    /// picture is drawn).
     fn stage(&self, _name: &str) {}
     /// The stage advanced to `done` of `total` (files scanned, slices decoded, cell layers
     /// extracted, smoothing iterations, triangles removed by decimation, MiB written,

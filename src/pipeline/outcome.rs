@@ -64,6 +64,8 @@ pub struct MeshOutcome {
     /// For an `Output::Estimate` job: the size of the file each format would write and the
     /// peak memory the run would take.
     pub estimate: Option<Estimate>,
+    /// The preview picture, when the job asked for one.
+    pub preview: Option<super::PreviewInfo>,
 }
 
 /// What an `Output::Estimate` job found.

@@ -141,8 +141,21 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
             "kind": if summary.one_file { "file" } else { "folder" },
             "bytes": summary.file_bytes,
         },
+        "preview": summary.preview.as_ref().map(preview),
         "labels_present": summary.labels_present,
         "labels": labels,
+    })
+}
+
+/// The preview picture: its file, size in pixels, bytes and time.
+fn preview(p: &super::PreviewInfo) -> Value {
+    json!({
+        "path": p.path.display().to_string(),
+        "width": p.width,
+        "height": p.height,
+        "pixels_per_unit": p.pixels_per_unit,
+        "bytes": p.bytes,
+        "seconds": p.seconds,
     })
 }
 
@@ -330,6 +343,7 @@ pub fn build(
             "kept": output.kept,
             "colour": settings.colour.map(io::Rgba::hex),
         })),
+        "preview": outcome.preview.as_ref().map(preview),
         "estimate": estimate,
         "estimated_peak_memory": peak,
     })

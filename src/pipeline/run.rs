@@ -49,16 +49,28 @@ use std::time::Instant;
 /// The stages' own; the volume is freed before the mesh stages. With a report, one
 /// components pass over the final mesh (union-find, O(triangles)).
 pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Outcome, Error> {
-    let Job { input, output, report, command_line, scanned } = job;
-    if let (Some(Target::File(r)), Some(o)) = (&report, output.file_path()) {
-        if same_file(r, o) {
-            return Err(Error::SameOutput { path: r.clone() });
+    let Job { input, output, report, command_line, scanned, preview } = job;
+    let report_path = match &report {
+        Some(Target::File(r)) => Some(r.as_path()),
+        _ => None,
+    };
+    let picture_path = preview.as_ref().map(|p| p.path.as_path());
+    let named = [("mesh", output.file_path()), ("report", report_path), ("preview", picture_path)];
+    for (i, (first, a)) in named.iter().enumerate() {
+        let Some(a) = a else { continue };
+        for (second, b) in &named[i + 1..] {
+            if b.is_some_and(|b| same_file(a, b)) {
+                return Err(Error::SameOutput { path: a.to_path_buf(), outputs: [first, second] });
+            }
         }
     }
-    if let Some(Target::File(r)) = &report {
-        if same_file(r, &input) {
-            return Err(Error::OutputIsInput { path: r.clone() });
+    for path in [report_path, picture_path].into_iter().flatten() {
+        if same_file(path, &input) {
+            return Err(Error::OutputIsInput { path: path.to_path_buf() });
         }
+    }
+    if preview.is_some() && matches!(output, Output::Estimate) {
+        return Err(Error::PreviewOfEstimate);
     }
     // The report's own file first: without it, nothing can say what failed.
     let mut report = match report {
@@ -69,13 +81,20 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
         Some(Target::Stream(out)) => Some(ReportSink::Stream(out)),
         None => None,
     };
+    let picture = match preview {
+        Some(p) => {
+            Some(Picture { file: io::OutputFile::prepare(&p.path).map_err(Error::Preview)?, size: p.size })
+        }
+        None => None,
+    };
     let tracker = Tracker { inner: observer, stage: Mutex::new("start".to_string()) };
     let mut known = Known::default();
     let with_report = report.is_some();
-    let result = body(settings, &input, scanned, output, &tracker, &mut known, &command_line, with_report)
-        .and_then(|done| {
-            let Done { outcome, doc, mesh } = done;
-            finish(&mut report, &doc, mesh)?;
+    let outputs = Outputs { mesh: output, picture, with_report };
+    let result =
+        body(settings, &input, scanned, outputs, &tracker, &mut known, &command_line).and_then(|done| {
+            let Done { outcome, doc, mesh, picture } = done;
+            finish(&mut report, &doc, picture, mesh)?;
             Ok(outcome)
         });
     result.map_err(|e| {
@@ -91,27 +110,42 @@ pub fn run(settings: &Settings, job: Job, observer: &dyn Observer) -> Result<Out
     })
 }
 
-/// What a run that worked leaves to write: its outcome, its report, and the mesh file not
-/// yet in place.
+/// What a run that worked leaves to write: its outcome, its report, and the mesh file and
+/// the preview picture not yet in place.
 struct Done {
     outcome: Outcome,
     doc: serde_json::Value,
     mesh: Option<io::Pending>,
+    picture: Option<io::Pending>,
 }
 
-/// Every stage, after the outputs are checked. The report (when `with_report`) is built here
-/// (from the outcome and the final mesh) but written by `run`.
-#[allow(clippy::too_many_arguments)]
+/// The preview picture asked for: its file (checked before any work) and size.
+struct Picture {
+    file: io::OutputFile,
+    size: (usize, usize),
+}
+
+/// The outputs besides the report: where the mesh goes, the picture, and whether a report
+/// is written (which the outcome is then measured for).
+struct Outputs {
+    mesh: Output,
+    picture: Option<Picture>,
+    with_report: bool,
+}
+
+/// Every stage, after the outputs are checked. The picture is drawn and written here, not
+/// yet in place; the report (when `with_report`) is built here (from the outcome and the
+/// final mesh) but written by `run`.
 fn body(
     settings: &Settings,
     input: &Path,
     scanned: Option<std::sync::Arc<io::dicom::Scan>>,
-    output: Output,
+    outputs: Outputs,
     observer: &Tracker<'_>,
     known: &mut Known,
     command_line: &[String],
-    with_report: bool,
 ) -> Result<Done, Error> {
+    let Outputs { mesh: output, picture, with_report } = outputs;
     match (&settings.labels, &output) {
         (Some(_), Output::Folder(_)) | (None, Output::File(_) | Output::Stream(_) | Output::Estimate) => {}
         (Some(_), Output::File(_)) if settings.format.stores_parts() => {}
@@ -168,10 +202,12 @@ fn body(
             stop()?;
             if let Some(selection) = &settings.labels {
                 let names = with_segments(names, &info)?;
-                let mut summary = labels_whole(settings, &volume, &info, selection, &names, sink, observer)?;
+                let labels = LabelRun { info: &info, selection, names: &names };
+                let (mut summary, picture) =
+                    labels_whole(settings, &volume, &labels, sink, picture, observer)?;
                 summary.load_seconds = load_time.as_secs_f64();
                 let doc = report::build_labels(settings, &summary, command_line);
-                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
+                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None, picture });
             }
             mesh_one(settings, volume, info, sink, observer, known)?
         }
@@ -180,8 +216,10 @@ fn body(
             stop()?;
             if let Some(selection) = &settings.labels {
                 let names = with_segments(names, &info)?;
-                let mut summary = if let (true, Sink::Folder(folder)) =
-                    (super::streamed::fits_labels(settings, &planes), &sink)
+                let labels = LabelRun { info: &info, selection, names: &names };
+                // A picture is drawn from the map held whole (`labels.rs`).
+                let (mut summary, picture) = if let (true, None, Sink::Folder(folder)) =
+                    (super::streamed::fits_labels(settings, &planes), &picture, &sink)
                 {
                     // The second pass of a source read in order opens it again, streamed.
                     let streaming = Settings { stream: true, ..settings.clone() };
@@ -197,31 +235,53 @@ fn body(
                         (Source::Whole(_), _) => Err(super::labels_stream::changed(input)),
                     };
                     let mesh = labels_stream::mesh_labels;
-                    mesh(settings, planes, &reopen, &info, selection, &names, folder, observer)?
+                    (mesh(settings, planes, &reopen, &info, selection, &names, folder, observer)?, None)
                 } else {
                     let (bytes, limit) = (planes.volume_bytes(), io::memory_limit());
                     if bytes > limit {
-                        let one_file = matches!(sink, Sink::File(..));
+                        let whole = match (&sink, &picture) {
+                            (Sink::File(..), _) => super::WholeMap::OneFile,
+                            (_, Some(_)) => super::WholeMap::Preview,
+                            _ => super::WholeMap::Format,
+                        };
                         return Err(Error::LabelsOverMemoryLimit {
                             path: info.path.clone(),
                             bytes,
                             limit,
-                            one_file,
+                            whole,
                         });
                     }
                     let volume = planes.into_volume()?;
-                    labels_whole(settings, &volume, &info, selection, &names, sink, observer)?
+                    labels_whole(settings, &volume, &labels, sink, picture, observer)?
                 };
                 summary.load_seconds = load_time.as_secs_f64();
                 let doc = report::build_labels(settings, &summary, command_line);
-                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None });
+                return Ok(Done { outcome: Outcome::Labels(summary), doc, mesh: None, picture });
             }
-            mesh_streamed(settings, planes, info, sink, observer, known, with_report)?
+            // A picture is drawn from the mesh held whole.
+            let streams = picture.is_none();
+            mesh_streamed(settings, planes, info, sink, streams, observer, known, with_report)?
         }
     };
     outcome.summary.timings.load = load_time;
+    let picture = match (picture, &mesh) {
+        (Some(Picture { file, size }), Some(mesh)) => {
+            stop()?;
+            observer.stage("preview");
+            let draw = super::preview::mesh_picture;
+            let (pending, info) = draw(settings, size, mesh, &outcome, output_path.as_deref(), file)?;
+            outcome.preview = Some(info);
+            Some(pending)
+        }
+        _ => None,
+    };
     if !with_report {
-        return Ok(Done { outcome: Outcome::Mesh(outcome), doc: serde_json::Value::Null, mesh: pending });
+        return Ok(Done {
+            outcome: Outcome::Mesh(outcome),
+            doc: serde_json::Value::Null,
+            mesh: pending,
+            picture,
+        });
     }
     // Measured here, only for the report: the command's summary line needs neither (a
     // mesh streamed to its file was measured as it went).
@@ -235,20 +295,24 @@ fn body(
     let written =
         output_path.map(|path| OutputInfo { path, format: settings.format, kept: outcome.refused.is_none() });
     let doc = report::build(settings, &outcome, written.as_ref(), command_line);
-    Ok(Done { outcome: Outcome::Mesh(outcome), doc, mesh: pending })
+    Ok(Done { outcome: Outcome::Mesh(outcome), doc, mesh: pending, picture })
 }
 
-/// Writes the report and then renames the mesh and the report into place, both only once
-/// both are complete.
+/// Writes the report and then renames the picture, the mesh and the report into place, each
+/// only once all are complete.
 fn finish(
     report: &mut Option<ReportSink>,
     doc: &serde_json::Value,
+    picture: Option<io::Pending>,
     mesh: Option<io::Pending>,
 ) -> Result<(), Error> {
     let staged = match report.as_mut() {
         Some(sink) => sink.write(doc)?,
         None => None,
     };
+    if let Some(picture) = picture {
+        picture.commit().map_err(Error::Preview)?;
+    }
     if let Some(mesh) = mesh {
         mesh.commit()?;
     }
@@ -297,19 +361,28 @@ fn with_segments(
     Ok(names)
 }
 
-/// A label run over a volume in memory, into the folder or the file of `sink`.
+/// What a label run reads: the map's description, the labels asked for, and their names
+/// and colours.
+struct LabelRun<'a> {
+    info: &'a InputInfo,
+    selection: &'a super::LabelSelection,
+    names: &'a BTreeMap<i64, io::LabelEntry>,
+}
+
+/// A label run over a volume in memory, into the folder or the file of `sink`, each label
+/// drawn into the picture when one is asked for: the summary, and the picture written but
+/// not yet in place.
 ///
 /// # Errors
-/// As `labels::mesh_labels`.
+/// As `labels::mesh_labels`; `Preview`.
 fn labels_whole(
     settings: &Settings,
     volume: &crate::volume::Volume,
-    info: &InputInfo,
-    selection: &super::LabelSelection,
-    names: &BTreeMap<i64, io::LabelEntry>,
+    run: &LabelRun<'_>,
     sink: Sink,
+    picture: Option<Picture>,
     observer: &dyn Observer,
-) -> Result<labels::LabelsSummary, Error> {
+) -> Result<(labels::LabelsSummary, Option<io::Pending>), Error> {
     let out = match sink {
         Sink::Folder(ref folder) => labels::LabelsOut::Folder(folder),
         Sink::File(file, _) => labels::LabelsOut::File(file),
@@ -317,7 +390,19 @@ fn labels_whole(
             unreachable!("`body` sends a label run to a folder or a file")
         }
     };
-    labels::mesh_labels(settings, volume, info, selection, names, out, observer)
+    let (file, size) = match picture {
+        Some(Picture { file, size }) => (Some(file), Some(size)),
+        None => (None, None),
+    };
+    let LabelRun { info, selection, names } = *run;
+    let (mut summary, drawn) =
+        labels::mesh_labels_drawn(settings, volume, info, selection, names, out, size, observer)?;
+    let (Some(file), Some((preview, seconds))) = (file, drawn) else { return Ok((summary, None)) };
+    stop()?;
+    observer.stage("preview");
+    let (pending, info) = super::preview::labels_picture(preview, &summary, file, seconds)?;
+    summary.preview = Some(info);
+    Ok((summary, Some(pending)))
 }
 
 /// Proves before any work that the label folder takes files, or, when it is missing, that
@@ -482,19 +567,22 @@ fn mesh_one(
 }
 
 /// `mesh_one` for a volume read in windows of planes, the normals from the field made
-/// window by window. The mesh goes to its file as it is made when the output and the
-/// settings allow (`streamed::fits`), and is held whole otherwise.
+/// window by window. The mesh goes to its file as it is made when `streams` (the caller
+/// needs no mesh held whole), the output and the settings allow (`streamed::fits`), and is
+/// held whole otherwise.
+#[allow(clippy::too_many_arguments)]
 fn mesh_streamed(
     settings: &Settings,
     planes: io::PlaneSource,
     mut info: InputInfo,
     sink: Sink,
+    streams: bool,
     observer: &dyn Observer,
     known: &mut Known,
     with_report: bool,
 ) -> Result<Meshed, Error> {
     let sink = match sink {
-        Sink::File(file, path) if super::streamed::fits(settings, &file, &planes) => {
+        Sink::File(file, path) if streams && super::streamed::fits(settings, &file, &planes) => {
             let written =
                 super::streamed::write(settings, &planes, &info, file, with_report, observer, known)
                     .inspect_err(|e| note_range(known, e))?;
@@ -503,12 +591,12 @@ fn mesh_streamed(
                     let streamed = outcome.summary.input.streamed.take();
                     info.streamed = streamed.or(info.streamed);
                     outcome.summary.input = info;
-                    return Ok((None, outcome, pending));
+                    return Ok((None, *outcome, pending));
                 }
                 super::streamed::Written::Emptied(summary) => {
                     // The empty mesh is written the ordinary way, to a fresh temporary file.
                     info.streamed = summary.input.streamed.map(|s| Streamed { mesh_streamed: false, ..s });
-                    let mut summary = summary;
+                    let mut summary = *summary;
                     summary.input = info;
                     known.value_range = Some(summary.value_range);
                     let file = io::OutputFile::prepare(&path)?;
@@ -584,7 +672,7 @@ fn finish_one(
     measured: Option<Measured>,
 ) -> Result<Meshed, Error> {
     stop()?;
-    let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None };
+    let outcome = |summary: Summary, refused| MeshOutcome { summary, refused, estimate: None, preview: None };
     // The preparation's peak, apart from the extraction's, for an estimate.
     let apart = measured.is_some() && settings.prep.is_active() && io::reset_peak_resident_memory();
     let prepared = prepare(settings, &mut mesh, &mut summary, observer);
@@ -618,7 +706,11 @@ fn finish_one(
                 ..measured.unwrap_or_default()
             };
             let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
-            return Ok((Some(mesh), MeshOutcome { summary, refused: None, estimate: Some(estimate) }, None));
+            return Ok((
+                Some(mesh),
+                MeshOutcome { summary, refused: None, estimate: Some(estimate), preview: None },
+                None,
+            ));
         }
         Sink::File(file, _) => {
             check::stage(settings, &mesh, normals.as_deref(), &mut summary, check::Sink::File(file), observer)

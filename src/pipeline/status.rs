@@ -70,14 +70,19 @@ impl Error {
             // Extraction fails only when the mesh outgrows what its indices address: the
             // input is too large for one mesh.
             E::Extract(_) => Status::Input,
-            E::Write(_) | E::Stream { .. } | E::Report(_) | E::ReportStream(_) | E::CreateFolder { .. } => {
-                Status::Output
-            }
+            E::Write(_)
+            | E::Stream { .. }
+            | E::Report(_)
+            | E::ReportStream(_)
+            | E::CreateFolder { .. }
+            | E::Preview(_) => Status::Output,
             E::MissingRawLayout { .. } | E::OutputKind { .. } | E::NotAStack { .. } | E::NotDicom { .. } => {
                 Status::Usage
             }
             E::OutputIsInput { .. } | E::SameOutput { .. } | E::StreamedSmoothing { .. } => Status::Usage,
-            E::LabelsOverMemoryLimit { .. } | E::ColourNotStored { .. } => Status::Usage,
+            E::LabelsOverMemoryLimit { .. } | E::ColourNotStored { .. } | E::PreviewOfEstimate => {
+                Status::Usage
+            }
             E::IsoOutOfRange { .. }
             | E::ConstantVolume { .. }
             | E::EmptySurface { .. }

@@ -202,10 +202,10 @@ impl Tallies {
 pub(super) enum Written {
     /// The outcome (its summary with the bounding box and, when `components` was asked
     /// for, the component list) and the file not yet in place (`None` when refused).
-    Done(MeshOutcome, Option<io::Pending>),
+    Done(Box<MeshOutcome>, Option<io::Pending>),
     /// The checks replaced the surface by an empty mesh (`allow_empty` with an iso outside
     /// the values): nothing was kept, and the empty mesh is the caller's to write.
-    Emptied(Summary),
+    Emptied(Box<Summary>),
 }
 
 /// Extracts the surface of `planes` window by window into `file` (see the module
@@ -278,7 +278,7 @@ pub(super) fn write_made(
     if extracted.emptied {
         // Dropping the output removes its temporary file.
         drop(output);
-        return Ok(Written::Emptied(summary));
+        return Ok(Written::Emptied(Box::new(summary)));
     }
     known.value_range = Some(summary.value_range);
     known.mesh = Some((summary.triangle_count, summary.vertex_count));
@@ -291,9 +291,13 @@ pub(super) fn write_made(
         // Dropping the pending file removes it.
         drop(pending);
         let refused = Refusal { after: "extraction", defects };
-        return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
+        return Ok(Written::Done(
+            Box::new(MeshOutcome { summary, refused: Some(refused), estimate: None, preview: None }),
+            None,
+        ));
     }
-    Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
+    let outcome = MeshOutcome { summary, refused: None, estimate: None, preview: None };
+    Ok(Written::Done(Box::new(outcome), Some(pending)))
 }
 
 /// `write` with print preparation: component selection (`--keep-largest`, `--min-volume`,
@@ -318,7 +322,7 @@ fn write_prepared(
     let mut out = |chunk: Chunk<'_>| output.chunk(chunk, None);
     let passes = Passes { beside: &beside, check: settings.check, components };
     let (mut summary, defects, after) = match passes.run(settings, made, info, &mut out, observer, known)? {
-        Passed::Emptied(summary) => return Ok(Written::Emptied(summary)),
+        Passed::Emptied(summary) => return Ok(Written::Emptied(Box::new(summary))),
         Passed::Done { summary, defects, after, .. } => (summary, defects, after),
     };
     if settings.strict && !defects.is_empty() {
@@ -327,7 +331,10 @@ fn write_prepared(
         drop(output);
         summary.timings.write = Duration::ZERO;
         let refused = Refusal { after, defects };
-        return Ok(Written::Done(MeshOutcome { summary, refused: Some(refused), estimate: None }, None));
+        return Ok(Written::Done(
+            Box::new(MeshOutcome { summary, refused: Some(refused), estimate: None, preview: None }),
+            None,
+        ));
     }
     if !defects.is_empty() {
         log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
@@ -336,7 +343,8 @@ fn write_prepared(
     let pending = output.finish(&mut summary, observer)?;
     summary.timings.write += finishing.elapsed();
     summary.bytes_written = pending.bytes();
-    Ok(Written::Done(MeshOutcome { summary, refused: None, estimate: None }, Some(pending)))
+    let outcome = MeshOutcome { summary, refused: None, estimate: None, preview: None };
+    Ok(Written::Done(Box::new(outcome), Some(pending)))
 }
 
 /// Where a streamed mesh's final chunks go: straight into its file, or, with `center`, into
@@ -1007,7 +1015,7 @@ fn estimate_prepared(
     };
     let sizes = super::outcome::coloured(settings, sizes, summary.vertex_count, summary.triangle_count);
     let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
-    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
+    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate), preview: None })
 }
 
 /// `--estimate` for a mesh that can go out as it is made (`fits_estimate`): one pass over
@@ -1072,5 +1080,5 @@ pub(super) fn estimate(
     };
     let sizes = super::outcome::coloured(settings, sizes, summary.vertex_count, summary.triangle_count);
     let estimate = Estimate { sizes, peak: PeakEstimate::from_run(&measured) };
-    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate) })
+    Ok(MeshOutcome { summary, refused: None, estimate: Some(estimate), preview: None })
 }
