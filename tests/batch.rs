@@ -430,3 +430,140 @@ fn a_closed_standard_output_does_not_stop_the_batch() {
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(results(&cli.path("out")).len(), jobs, "every job ran and was recorded");
 }
+
+/// Chromium as Debian installs it, or `None` (a skip) when it is not installed.
+fn chromium() -> Option<&'static str> {
+    let found = ["chromium", "chromium-browser"].into_iter().find(|name| {
+        std::process::Command::new(name).arg("--version").output().is_ok_and(|o| o.status.success())
+    });
+    if found.is_none() {
+        skip("chromium is not installed (scripts/setup installs Debian's chromium)");
+    }
+    found
+}
+
+/// Loads `page` in headless Chromium with `extra` options: the DOM after the scripts ran,
+/// and what Chromium logged (console messages and failed loads among it).
+fn headless(browser: &str, profile: &Path, page: &str, extra: &[String]) -> (String, String) {
+    let out = std::process::Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-default-apps",
+            "--disable-extensions",
+            "--disable-sync",
+            "--no-first-run",
+            "--no-default-browser-check",
+            "--enable-logging=stderr",
+            "--v=0",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(extra)
+        .arg(page)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "chromium failed: {}", String::from_utf8_lossy(&out.stderr));
+    (String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn previews_give_every_job_a_picture_and_a_contact_sheet_that_loads_in_chromium() {
+    let cli = Cli::new();
+    let jobs = write_tree(&cli.path("pacs"), &TreeSpec::default());
+    let args = ["batch", "pacs", "--iso", "0", "-o", "out", "--preview", "--preview-size", "600x200"];
+    let run = cli.run(&args);
+    assert_eq!(run.code, 1, "the damaged series fails: {run}");
+    assert!(run.stderr.contains(&format!("contact sheet of {jobs} jobs")), "{run}");
+    let lines = results(&cli.path("out"));
+    assert_eq!(lines.len(), jobs);
+    for l in &lines {
+        if l["status"] == "ok" {
+            let file = l["preview"]["file"].as_str().expect("a picture for every mesh");
+            assert_eq!(
+                (l["preview"]["width"].as_u64(), l["preview"]["height"].as_u64()),
+                (Some(600), Some(200))
+            );
+            let picture = cli.path("out").join(file);
+            let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&picture).unwrap()));
+            let info = decoder.read_info().unwrap().info().clone();
+            assert_eq!((info.width, info.height), (600, 200));
+            let mesh = l["outputs"][0].as_str().unwrap();
+            assert_eq!(Path::new(mesh).with_extension("png"), Path::new("out").join(file), "beside its mesh");
+            assert!(l["outputs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|o| o.as_str() == Some(&*format!("out/{file}"))));
+        } else {
+            assert!(l["preview"].is_null(), "a job that read nothing has no picture: {l}");
+        }
+    }
+    // Done is done: again with pictures, nothing runs; without, nothing either (pictures
+    // are not settings); another size or a lost picture reruns the jobs it concerns.
+    let actions = |p: &Value| -> Vec<String> {
+        p["jobs"].as_array().unwrap().iter().map(|j| j["reason"].as_str().unwrap().to_string()).collect()
+    };
+    let skipped = |p: &Value| p["jobs"].as_array().unwrap().iter().all(|j| j["action"] == "skip");
+    assert!(skipped(&plan(&cli, &args[1..])), "{}", plan(&cli, &args[1..]));
+    assert!(skipped(&plan(&cli, &["pacs", "--iso", "0", "-o", "out"])));
+    let bigger = plan(&cli, &["pacs", "--iso", "0", "-o", "out", "--preview", "--preview-size", "900x300"]);
+    assert_eq!(
+        actions(&bigger).iter().filter(|a| *a == "preview size changed").count(),
+        jobs - 1,
+        "{bigger}"
+    );
+    std::fs::remove_file(cli.path("out/phantom.png")).unwrap();
+    let lost = plan(&cli, &args[1..]);
+    assert_eq!(actions(&lost).iter().filter(|a| *a == "output missing").count(), 1, "{lost}");
+    let again = cli.run(&args);
+    assert!(cli.path("out/phantom.png").is_file(), "{again}");
+
+    // The page: a row per job, every key on it.
+    let page = std::fs::read_to_string(cli.path("out/index.html")).unwrap();
+    assert_eq!(page.matches("<tr data-i=").count(), jobs);
+    for l in &lines {
+        assert!(page.contains(l["key"].as_str().unwrap()), "{}", l["key"]);
+    }
+    let Some(browser) = chromium() else { return };
+    let profile = tempfile::tempdir().unwrap();
+    let url = format!("file://{}#sort=-triangles", cli.path("out/index.html").display());
+    let (dom, log) = headless(browser, profile.path(), &url, &["--dump-dom".to_string()]);
+    // The script ran and sorted: the most triangles first, the job without a mesh last.
+    assert!(dom.contains("data-sorted=\"-triangles\""), "{dom}");
+    let triangles: Vec<Option<u64>> = dom
+        .split("<tr data-i=")
+        .skip(1)
+        .map(|row| row.split("data-v=\"").nth(3).and_then(|v| v.split('"').next()).unwrap().parse().ok())
+        .collect();
+    assert_eq!(triangles.len(), jobs, "{dom}");
+    let counts: Vec<u64> = triangles.iter().flatten().copied().collect();
+    assert!(counts.windows(2).all(|w| w[0] >= w[1]), "{triangles:?}");
+    assert_eq!(triangles.last(), Some(&None), "{triangles:?}");
+    // No console message (no script error), and every picture loaded.
+    for line in log.lines() {
+        assert!(!line.contains("CONSOLE"), "{line}\n{log}");
+    }
+    assert!(!dom.contains("class=\"missing\""), "{dom}");
+    // A screenshot for the test's artefacts, and it shows something.
+    let artefacts = Path::new(env!("CARGO_TARGET_TMPDIR")).join("artefacts");
+    std::fs::create_dir_all(&artefacts).unwrap();
+    let shot = artefacts.join("batch-contact-sheet.png");
+    let _ = std::fs::remove_file(&shot);
+    let options = [format!("--screenshot={}", shot.display()), "--window-size=1400,1000".to_string()];
+    headless(browser, profile.path(), &url, &options);
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut pixels = vec![0; reader.output_buffer_size().unwrap()];
+    let frame = reader.next_frame(&mut pixels).unwrap();
+    let step = frame.color_type.samples();
+    let distinct: std::collections::HashSet<&[u8]> = pixels[..frame.buffer_size()].chunks(step).collect();
+    assert!(distinct.len() > 50, "the screenshot is nearly blank: {} colours", distinct.len());
+    eprintln!("contact sheet screenshot: {}", shot.display());
+    // A picture lost since the page was written is marked, not a broken image.
+    std::fs::remove_file(cli.path("out/phantom.png")).unwrap();
+    let (dom, log) = headless(browser, profile.path(), &url, &["--dump-dom".to_string()]);
+    assert_eq!(dom.matches("class=\"missing\"").count(), 1, "{dom}\n{log}");
+}

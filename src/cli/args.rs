@@ -430,6 +430,19 @@ pub struct BatchArgs {
     #[arg(long, value_name = "DIR")]
     pub report_dir: Option<std::path::PathBuf>,
 
+    /// Draw each job's picture beside its mesh (NAME.png, as mcube INPUT --preview draws
+    /// it; a job whose picture is missing or of another size runs again), and write
+    /// OUTDIR/index.html: a contact sheet of every job (picture, status, triangles, volume,
+    /// the check's verdict, message, time), sortable, a static page with no external
+    /// resources.
+    #[arg(long, help_heading = "Preview")]
+    pub preview: bool,
+
+    /// The pictures' size in pixels, WIDTHxHEIGHT (240x120 to 6000x2000).
+    #[arg(long, value_name = "WxH", default_value = "1200x400", value_parser = parse_size,
+          requires = "preview", help_heading = "Preview")]
+    pub preview_size: PictureSize,
+
     /// Run every job again, done or not.
     #[arg(short = 'f', long, help_heading = "Resuming")]
     pub force: bool,

@@ -113,6 +113,7 @@ fn options(args: &BatchArgs) -> Result<BatchOptions, String> {
         manifest: args.manifest.clone(),
         out_dir,
         report_dir: args.report_dir.clone(),
+        preview: args.preview.then_some((args.preview_size.0, args.preview_size.1)),
         filter: SeriesFilter {
             all_series: args.all_series,
             modality: args.modality.clone(),
@@ -210,6 +211,7 @@ fn job_json(j: &PlannedJob) -> serde_json::Value {
             "number": s.series_number, "modality": s.modality, "description": s.description, "slices": s.slices})),
         "output": j.output.display().to_string(),
         "report": j.report.as_ref().map(|r| r.display().to_string()),
+        "preview": j.preview.as_ref().map(|p| p.path.display().to_string()),
         "renamed": j.renamed,
         "action": action,
         "reason": reason,
@@ -378,6 +380,21 @@ fn run(plan: &batch::Plan, args: &BatchArgs, settings: &mcube::pipeline::Setting
         }
         for (key, why) in &end.failed_before {
             say!("  {key}: {why}");
+        }
+    }
+    if args.preview {
+        match batch::write_sheet(&plan.out_dir) {
+            Ok(jobs) if !quiet && !args.json => {
+                say!(
+                    "batch: contact sheet of {jobs} jobs in {}",
+                    plan.out_dir.join(batch::SHEET_FILE).display()
+                );
+            }
+            Ok(_) => {}
+            Err(e) => {
+                say!("{}", mcube::pipeline::message(&e));
+                return super::exit_code(e.status());
+            }
         }
     }
     if lines.stdout_failed.load(Ordering::Relaxed) {

@@ -145,7 +145,41 @@ fn shade(n: [f32; 3], colour: [u8; 3]) -> [u8; 3] {
     let (n, base) = if n[2] < 0.0 { (n.map(|x| -x), BACK_FACE) } else { (n, colour) };
     let lambert = (n[0] * LIGHT[0] + n[1] * LIGHT[1] + n[2] * LIGHT[2]).max(0.0);
     let f = AMBIENT + DIFFUSE * lambert;
-    base.map(|c| (f32::from(c) * f).round().min(255.0) as u8)
+    // Rounded half up (the product is never negative); `as` stops at 255.
+    base.map(|c| (f32::from(c) * f + 0.5) as u8)
+}
+
+/// The pixels `first..=last` within `start..end` whose centres (`c + 0.5`) lie in `[lo,
+/// hi]`: from `ceil(lo - 0.5)` to `floor(hi - 0.5)`; `None` when there are none.
+#[inline]
+fn span(lo: f32, hi: f32, start: usize, end: usize) -> Option<(usize, usize)> {
+    let first = ceil(lo - 0.5).max(start as i64);
+    let last = floor(hi - 0.5).min(end as i64 - 1);
+    (first <= last).then_some((first as usize, last as usize))
+}
+
+/// `v.floor()` as an integer, in a few instructions (`f32::floor` is a call into the maths
+/// library on a target without SSE4.1, and this runs several times per triangle). Exact for
+/// every finite `v` in `i64`'s range; beyond it, the range's end; NaN gives 0.
+#[inline]
+fn floor(v: f32) -> i64 {
+    let t = v as i64;
+    if (t as f32) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+/// `v.ceil()` as an integer, as `floor`.
+#[inline]
+fn ceil(v: f32) -> i64 {
+    let t = v as i64;
+    if (t as f32) < v {
+        t.saturating_add(1)
+    } else {
+        t
+    }
 }
 
 /// Twice the signed area of the triangle (a, b, p) in the picture plane.
@@ -188,20 +222,10 @@ pub fn draw(
             if area == 0.0 || !area.is_finite() {
                 continue;
             }
-            // Pixel centres x + 0.5 in [min, max]: x from ceil(min - 0.5) to floor(max - 0.5).
-            let lo = |v: f32, start: usize| ((v - 0.5).ceil().max(start as f32)) as usize;
-            let hi = |v: f32, end: usize| (v - 0.5).floor().min(end as f32 - 1.0);
             let (xmin, xmax) = (q0[0].min(q1[0]).min(q2[0]), q0[0].max(q1[0]).max(q2[0]));
             let (ymin, ymax) = (q0[1].min(q1[1]).min(q2[1]), q0[1].max(q1[1]).max(q2[1]));
-            let (x_last, y_last) = (hi(xmax, panel.x1), hi(ymax, panel.y1));
-            if x_last < panel.x0 as f32 || y_last < panel.y0 as f32 {
-                continue;
-            }
-            let (x_first, y_first) = (lo(xmin, panel.x0), lo(ymin, panel.y0));
-            let (x_last, y_last) = (x_last as usize, y_last as usize);
-            if x_first > x_last || y_first > y_last {
-                continue;
-            }
+            let Some((x_first, x_last)) = span(xmin, xmax, panel.x0, panel.x1) else { continue };
+            let Some((y_first, y_last)) = span(ymin, ymax, panel.y0, panel.y1) else { continue };
             let rgb = shade(panel.rotate(n), colour);
             let sign = area.signum();
             let inverse = 1.0 / area;
@@ -240,15 +264,21 @@ pub fn draw_parallel(canvas: &mut Canvas, panels: &[Panel], mesh: &Mesh, part: u
     }
     let size = n.div_ceil(pieces);
     let height = canvas.depth.len() / canvas.width.max(1);
-    let drawn: Vec<Canvas> = (1..pieces)
-        .into_par_iter()
-        .map(|k| {
-            let mut own = Canvas::new(canvas.width, height);
-            draw(&mut own, panels, mesh, k * size..((k + 1) * size).min(n), part, colour);
-            own
-        })
-        .collect();
-    draw(canvas, panels, mesh, 0..size.min(n), part, colour);
+    let width = canvas.width;
+    // The first piece goes straight onto `canvas`, beside the others (not after them).
+    let ((), drawn) = rayon::join(
+        || draw(canvas, panels, mesh, 0..size.min(n), part, colour),
+        || {
+            (1..pieces)
+                .into_par_iter()
+                .map(|k| {
+                    let mut own = Canvas::new(width, height);
+                    draw(&mut own, panels, mesh, k * size..((k + 1) * size).min(n), part, colour);
+                    own
+                })
+                .collect::<Vec<Canvas>>()
+        },
+    );
     for own in &drawn {
         canvas.merge(own);
     }
@@ -270,6 +300,26 @@ mod tests {
             positions: vec![[lo, y, lo], [hi, y, lo], [hi, y, hi], [lo, y, hi]],
             triangles: vec![[0, 1, 2], [0, 2, 3]],
         }
+    }
+
+    #[test]
+    fn floor_and_ceil_agree_with_the_maths_library() {
+        let mut values = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.5, -2.5, 1e-30, -1e-30, 16_777_215.0];
+        values.extend([16_777_216.0, -16_777_217.0, 1e12, -1e12, 0.999_999_94, -0.999_999_94]);
+        values.extend((0..20_000).map(|i| (i as f32 - 10_000.0) * 0.037));
+        values.extend([f32::MIN_POSITIVE, -f32::MIN_POSITIVE, 4e18, -4e18]);
+        for v in values {
+            assert_eq!(floor(v), v.floor() as i64, "floor {v}");
+            assert_eq!(ceil(v), v.ceil() as i64, "ceil {v}");
+        }
+        // Beyond i64 the ends (where the callers clamp anyway), and NaN gives 0.
+        assert_eq!((floor(1e30), floor(-1e30), ceil(f32::INFINITY)), (i64::MAX, i64::MIN, i64::MAX));
+        assert_eq!((floor(f32::NAN), ceil(f32::NAN)), (0, 0));
+        // Centres 2.5 and 3.5 lie in [2.5, 3.6]; none in [2.6, 3.4]; the panel clips.
+        assert_eq!(span(2.5, 3.6, 0, 10), Some((2, 3)));
+        assert_eq!(span(2.6, 3.4, 0, 10), None);
+        assert_eq!(span(-5.0, 50.0, 1, 10), Some((1, 9)));
+        assert_eq!(span(-5.0, -1.0, 0, 10), None);
     }
 
     #[test]

@@ -205,6 +205,9 @@ fn run_one(plan: &Plan, job: &PlannedJob, workers: usize) -> (Result<Outcome, Er
         if let Some(r) = &job.report {
             j = j.report(Target::File(r.clone()));
         }
+        if let Some(p) = &job.preview {
+            j = j.preview(p.path.clone(), p.size);
+        }
         let line = vec![
             "mcube".to_string(),
             "batch".to_string(),
@@ -223,7 +226,8 @@ fn run_one(plan: &Plan, job: &PlannedJob, workers: usize) -> (Result<Outcome, Er
 /// Makes the folders of the job's outputs, and removes what an earlier run of this job
 /// killed mid-write left beside them (its temporary files: `.NAME.mcube-PID.part`).
 fn prepare_folders(job: &PlannedJob) -> Result<(), Error> {
-    for path in std::iter::once(&job.output).chain(job.report.as_ref()) {
+    let picture = job.preview.as_ref().map(|p| &p.path);
+    for path in std::iter::once(&job.output).chain(job.report.as_ref()).chain(picture) {
         if let Some(parent) = path.parent() {
             std::fs::create_dir_all(parent)
                 .map_err(|source| Error::CreateFolder { path: parent.to_path_buf(), source })?;
@@ -272,11 +276,18 @@ fn record(
     fields.insert("status".into(), json!(status.name()));
     fields.insert("exit_code".into(), json!(status.exit_code()));
     let mut outputs = Vec::new();
+    let mut preview = serde_json::Value::Null;
     match result {
         Ok(Outcome::Mesh(m)) => {
             let s = &m.summary;
             if m.refused.is_none() {
                 outputs.push(job.output.display().to_string());
+            }
+            if let Some(p) = &m.preview {
+                outputs.push(p.path.display().to_string());
+                // Relative to the output folder, as the contact sheet links it.
+                let file = p.path.strip_prefix(&plan.out_dir).unwrap_or(&p.path);
+                preview = json!({"file": file.display().to_string(), "width": p.width, "height": p.height});
             }
             let message = match &m.refused {
                 Some(r) => format!(
@@ -326,6 +337,7 @@ fn record(
         }
     }
     fields.insert("outputs".into(), json!(outputs));
+    fields.insert("preview".into(), preview);
     fields.insert("seconds".into(), json!(seconds));
     fields.insert("peak_memory_mb".into(), json!(crate::io::peak_resident_memory().map(mb)));
     fields.insert("estimated_memory_mb".into(), json!(mb(job.memory)));

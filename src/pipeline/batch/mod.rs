@@ -15,6 +15,7 @@ mod manifest;
 mod name;
 mod results;
 mod shard;
+mod sheet;
 
 pub use discover::{Cache, NotTaken, Series, SeriesFilter, Source};
 pub use execute::{estimated_peak, execute, BatchEnd, BatchObserver, Execution};
@@ -23,6 +24,7 @@ pub use manifest::{ManifestError, Row, COLUMNS};
 pub use name::{component, render, TemplateError, DEFAULT_TEMPLATE, FIELDS, MAX_COMPONENT};
 pub use results::{counts, file_name, read_all, Record, ResultsFile};
 pub use shard::{assign, key_hash, Shard};
+pub use sheet::{write_sheet, SHEET_FILE};
 
 use super::Settings;
 use crate::mesh::{SmoothOptions, DEFAULT_PASS_BAND};
@@ -39,6 +41,9 @@ pub struct BatchOptions {
     pub out_dir: PathBuf,
     /// Where each job's JSON report goes (same names, `.json`); `None`: no reports.
     pub report_dir: Option<PathBuf>,
+    /// Each job's preview picture, beside its mesh (same name, `.png`), of this size in
+    /// pixels; `None`: no pictures (and no contact sheet, `sheet`).
+    pub preview: Option<(usize, usize)>,
     /// Which DICOM series become jobs.
     pub filter: SeriesFilter,
     /// The output name template (`DEFAULT_TEMPLATE` when `None`).
@@ -88,6 +93,8 @@ pub struct PlannedJob {
     pub output: PathBuf,
     /// The report file.
     pub report: Option<PathBuf>,
+    /// The preview picture asked for.
+    pub preview: Option<super::PreviewTarget>,
     /// A suffix was added to tell it from another job of the same name.
     pub renamed: bool,
     /// `settings_hash(&settings)`.
@@ -164,6 +171,14 @@ pub enum BatchError {
         /// The cause.
         source: std::io::Error,
     },
+    /// The contact sheet cannot be written.
+    #[error("cannot write the contact sheet {}", path.display())]
+    Sheet {
+        /// The page.
+        path: PathBuf,
+        /// The cause.
+        source: crate::io::WriteError,
+    },
     /// No job was found.
     #[error("no job found under {roots}: no DICOM series, NIfTI, NRRD or MetaImage file, or folder of PNG/TIFF slices")]
     NoJobs {
@@ -182,7 +197,9 @@ impl BatchError {
             BatchError::Manifest(_) | BatchError::Template { .. } | BatchError::DuplicateRow { .. } => {
                 super::Status::Usage
             }
-            BatchError::OutDir { .. } | BatchError::Results { .. } => super::Status::Output,
+            BatchError::OutDir { .. } | BatchError::Results { .. } | BatchError::Sheet { .. } => {
+                super::Status::Output
+            }
         }
     }
 }
@@ -259,17 +276,16 @@ pub fn plan(
         let ext = d.settings.format.extension();
         let output = with_extension(&options.out_dir.join(&name), ext);
         let report = options.report_dir.as_ref().map(|r| with_extension(&r.join(&name), "json"));
+        let preview = options.preview.map(|size| super::PreviewTarget {
+            path: with_extension(&options.out_dir.join(&name), "png"),
+            size,
+        });
         let settings_hash = settings_hash(&d.settings);
         let fingerprint = input_fingerprint(&d.source.files, options.verify_content)
             .map_err(|(path, e)| format!("cannot read {}: {e}", path.display()));
         let memory = estimated_peak(&d.settings, d.source.cost);
-        let action = decide(
-            records.get(d.key.as_str()).copied(),
-            &settings_hash,
-            &fingerprint,
-            &output,
-            options.rerun,
-        );
+        let last = records.get(d.key.as_str()).copied();
+        let action = decide(last, &settings_hash, &fingerprint, &output, preview.as_ref(), options.rerun);
         jobs.push(PlannedJob {
             key: d.key,
             source: d.source,
@@ -277,6 +293,7 @@ pub fn plan(
             name,
             output,
             report,
+            preview,
             renamed,
             settings_hash,
             fingerprint,
@@ -320,12 +337,15 @@ fn with_extension(path: &Path, ext: &str) -> PathBuf {
     PathBuf::from(s)
 }
 
-/// Whether a job runs, from its last record.
+/// Whether a job runs, from its last record. A picture asked for that the last run did
+/// not draw at this size (or whose file is gone) reruns a job that worked; the settings
+/// hash leaves pictures out, so a batch run again without `--preview` redoes nothing.
 fn decide(
     last: Option<&Record>,
     settings_hash: &str,
     fingerprint: &Result<String, String>,
     output: &Path,
+    preview: Option<&super::PreviewTarget>,
     rerun: Rerun,
 ) -> Action {
     let Some(last) = last else { return Action::Run("new".to_string()) };
@@ -343,6 +363,18 @@ fn decide(
     if last.status() == "ok" {
         if !output.exists() || last.outputs().iter().any(|o| !o.exists()) {
             return Action::Run("output missing".to_string());
+        }
+        if let Some(p) = preview {
+            let drawn = &last.doc["preview"];
+            let size = [&drawn["width"], &drawn["height"]].map(|v| v.as_u64().map(|n| n as usize));
+            let (min, max) = (crate::render::MIN_SIZE, crate::render::MAX_SIZE);
+            let asked = [Some(p.size.0.clamp(min.0, max.0)), Some(p.size.1.clamp(min.1, max.1))];
+            if drawn.is_null() || !p.path.exists() {
+                return Action::Run("preview missing".to_string());
+            }
+            if size != asked {
+                return Action::Run("preview size changed".to_string());
+            }
         }
         return Action::Skip("done".to_string());
     }
