@@ -16,6 +16,7 @@ mod dicom_fixtures;
 mod formats;
 mod front_door;
 mod gate;
+mod guide;
 mod headers;
 mod hostile;
 mod labels;

@@ -210,7 +210,7 @@ th[data-key]{cursor:pointer;background:#eee;white-space:nowrap}\n\
 th[aria-sort=ascending]::after{content:\" \\25b2\"}\n\
 th[aria-sort=descending]::after{content:\" \\25bc\"}\n\
 td.n{text-align:right;font-variant-numeric:tabular-nums}\n\
-td:nth-child(2),td:nth-child(7){max-width:24em;overflow-wrap:anywhere}\n\
+td:nth-child(2),td:nth-child(7){max-width:24em;overflow-wrap:break-word}\n\
 tr.failed td:nth-child(3){color:#a00;font-weight:bold}\n\
 img{width:360px;height:auto;display:block}\n\
 .none,td.missing{color:#888}\n\
