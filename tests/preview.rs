@@ -85,12 +85,19 @@ impl Picture {
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
     }
 
-    /// The pixels of panel `k` (0 anterior, 1 left, 2 superior: the thirds of the picture)
-    /// for which `keep` holds, as (column within the panel, row).
+    /// The height of the title's and the caption's bands: the font's 7 rows and 6 of
+    /// margin, at one font pixel per 200 rows of the picture.
+    fn band(&self) -> usize {
+        13 * (self.height / 200).max(1)
+    }
+
+    /// The pixels of panel `k` (0 anterior, 1 left, 2 superior: the thirds of the picture,
+    /// between the title's and the caption's bands) for which `keep` holds, as (column
+    /// within the panel, row).
     fn select(&self, k: usize, keep: impl Fn([u8; 3]) -> bool) -> Vec<(usize, usize)> {
         let third = self.width / 3;
         let mut out = Vec::new();
-        for y in 0..self.height {
+        for y in self.band()..self.height - self.band() {
             for x in k * third..(k + 1) * third {
                 if keep(self.pixel(x, y)) {
                     out.push((x - k * third, y));
@@ -247,6 +254,14 @@ fn a_label_map_is_drawn_in_its_colours_and_the_marker_is_found_in_every_view() {
         caption.starts_with("2 labels | ") && caption.ends_with("every mesh passed its check"),
         "{caption}"
     );
+    // The legend: a swatch of each label's colour (unshaded) on the title's line.
+    for colour in [[200, 60, 60], [60, 60, 200]] {
+        let swatch = (0..picture.band())
+            .flat_map(|y| (0..picture.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| picture.pixel(x, y) == colour)
+            .count();
+        assert_eq!(swatch, 14 * 14, "the legend's swatch of {colour:?}");
+    }
     // The same picture for a folder of the labels' files, and for any thread count.
     let folder = cli.run(&with(
         &input,

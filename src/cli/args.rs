@@ -65,8 +65,8 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub report: Option<PathBuf>,
 
-    /// Draw a picture of the mesh (with --labels, of every label's mesh in its colour) to
-    /// FILE, a PNG: three orthographic views (anterior, left and superior in patient space),
+    /// Draw a picture of the mesh (with --labels, of every label's mesh in its colour,
+    /// named in a legend) to FILE, a PNG: three orthographic views (anterior, left and superior in patient space),
     /// flat-shaded, faces seen from behind in dark red, with the input, the output, the
     /// triangle count, the volume and the check's verdict in its caption, and a scale bar.
     /// The mesh is held in memory to be drawn (a streamed volume's mesh is then not written

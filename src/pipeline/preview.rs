@@ -5,9 +5,10 @@
 //! A refused mesh is drawn too (the picture is how a batch's meshes are looked at, and a
 //! refused one most needs looking at); the caption says it was refused. A label map's
 //! picture is framed on the chosen labels' voxel boxes before any is meshed, so each label
-//! is drawn as it is made and freed (`labels.rs`), on whatever thread made it. Not done
-//! here: a legend of the labels' names (the caption has one line), a picture of a mesh
-//! streamed to its file (`run` holds the mesh whole when a picture is asked for).
+//! is drawn as it is made and freed (`labels.rs`), on whatever thread made it, and named
+//! in a legend on the title's line (its name, or "label N", beside a swatch of its colour).
+//! Not done here: a picture of a mesh streamed to its file (`run` holds the mesh whole when
+//! a picture is asked for).
 
 use super::{Error, LabelsSummary, MeshOutcome, Settings};
 use crate::io::{self, short_number, OutputFile, Pending};
@@ -15,6 +16,7 @@ use crate::mesh::Mesh;
 use crate::render::{self, Image, Units};
 use crate::volume::labels::LabelBox;
 use crate::volume::Geometry;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -64,7 +66,7 @@ pub(super) fn mesh_picture(
     let title = title(&outcome.summary.input.path, output);
     let caption = mesh_caption(settings, outcome);
     let scale = preview.scale();
-    write(preview.finish(&title, &caption), scale, &title, &caption, file, started)
+    write(preview.finish(&title, &caption, &[]), scale, &title, &caption, file, started)
 }
 
 /// The box, in the internal frame, that holds every mesh of `labels` (boxes of a map of
@@ -130,8 +132,10 @@ pub(super) fn rgb(colour: io::Rgba) -> [u8; 3] {
 /// # Errors
 /// `Preview` when the file cannot be written.
 pub(super) fn labels_picture(
+    settings: &Settings,
     preview: render::Preview,
     summary: &LabelsSummary,
+    names: &BTreeMap<i64, io::LabelEntry>,
     file: OutputFile,
     drawn_seconds: f64,
 ) -> Result<(Pending, PreviewInfo), Error> {
@@ -140,8 +144,18 @@ pub(super) fn labels_picture(
     let title = title(&summary.input.path, Some(&output));
     let caption = labels_caption(summary);
     let scale = preview.scale();
+    // Each label's name (or number) in the colour it was drawn in, by label.
+    let mut labels: Vec<&super::LabelResult> = summary.labels.iter().collect();
+    labels.sort_by_key(|l| l.label);
+    let legend: Vec<render::LegendEntry> = labels
+        .iter()
+        .map(|l| render::LegendEntry {
+            name: l.name.clone().unwrap_or_else(|| format!("label {}", l.label)),
+            colour: rgb(label_colour(settings, names.get(&l.label), l.label)),
+        })
+        .collect();
     let (pending, mut info) =
-        write(preview.finish(&title, &caption), scale, &title, &caption, file, started)?;
+        write(preview.finish(&title, &caption, &legend), scale, &title, &caption, file, started)?;
     info.seconds += drawn_seconds;
     Ok((pending, info))
 }

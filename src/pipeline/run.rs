@@ -400,7 +400,8 @@ fn labels_whole(
     let (Some(file), Some((preview, seconds))) = (file, drawn) else { return Ok((summary, None)) };
     stop()?;
     observer.stage("preview");
-    let (pending, info) = super::preview::labels_picture(preview, &summary, file, seconds)?;
+    let picture = super::preview::labels_picture;
+    let (pending, info) = picture(settings, preview, &summary, names, file, seconds)?;
     summary.preview = Some(info);
     Ok((summary, Some(pending)))
 }

@@ -6,7 +6,9 @@ mod font;
 mod preview;
 mod raster;
 
-pub use preview::{bounds, Preview, Units, DEFAULT_COLOUR, DEFAULT_SIZE, MAX_SIZE, MIN_SIZE};
+pub use preview::{
+    bounds, LegendEntry, Preview, Units, DEFAULT_COLOUR, DEFAULT_SIZE, LEGEND_NAME, MAX_SIZE, MIN_SIZE,
+};
 pub use raster::BACK_FACE;
 
 /// An 8-bit RGB picture, rows from the top, three bytes per pixel.

@@ -154,8 +154,10 @@ impl Preview {
 
     /// The finished picture, with `title` on the line above the views (cut at its start
     /// to fit: a path's end says most) and `summary` on the line below (cut at its end),
-    /// the views' names and the scale bar.
-    pub fn finish(self, title: &str, summary: &str) -> Image {
+    /// the views' names, the scale bar and, at the right of the title's line, `legend`: a
+    /// swatch and a name per part (names cut at `LEGEND_NAME` characters; the entries that
+    /// do not fit in two thirds of the line are counted, "+3 more").
+    pub fn finish(self, title: &str, summary: &str, legend: &[LegendEntry]) -> Image {
         let mut image = Image::new(self.width, self.height, BACKGROUND);
         let k = self.text;
         let names = if self.units == Units::Millimetres { NAMES_MM } else { NAMES_VOXEL };
@@ -170,13 +172,55 @@ impl Preview {
         let band = band(k);
         let line = |row: usize| row + (band - font::HEIGHT * k) / 2;
         let columns = |pixels: usize| pixels / (font::ADVANCE * k);
-        let title = font::fit(title, columns(self.width.saturating_sub(8 * k)), true);
+        let title_end = self.legend(&mut image, legend, line(0));
+        let title = font::fit(title, columns(title_end.saturating_sub(4 * k)), true);
         font::draw(&mut image, &title, 4 * k, line(0), k, INK);
         let bottom = self.height - band;
         let summary_end = self.scale_bar(&mut image, bottom, band).saturating_sub(6 * k);
         let summary = font::fit(summary, columns(summary_end.saturating_sub(4 * k)), false);
         font::draw(&mut image, &summary, 4 * k, line(bottom), k, INK);
         image
+    }
+
+    /// Draws the legend right-aligned on the text row `row` of the title's band, and gives
+    /// the column the title must end before (the picture's width less its margin when
+    /// there is no legend).
+    fn legend(&self, image: &mut Image, legend: &[LegendEntry], row: usize) -> usize {
+        let k = self.text;
+        let end = self.width.saturating_sub(4 * k);
+        if legend.is_empty() {
+            return end;
+        }
+        let names: Vec<String> = legend.iter().map(|e| font::fit(&e.name, LEGEND_NAME, false)).collect();
+        let swatch = font::HEIGHT * k;
+        let gap = font::ADVANCE * k;
+        let entry = |name: &String| swatch + gap + font::width(name, k);
+        let more = |hidden: usize| format!("+{hidden} more");
+        let total = |shown: usize| {
+            let entries: usize =
+                names[..shown].iter().map(entry).sum::<usize>() + 2 * gap * shown.saturating_sub(1);
+            match legend.len() - shown {
+                0 => entries,
+                hidden if shown == 0 => font::width(&more(hidden), k),
+                hidden => entries + 2 * gap + font::width(&more(hidden), k),
+            }
+        };
+        let room = end.saturating_sub(4 * k) * 2 / 3;
+        let shown = (0..=legend.len()).rev().find(|&n| total(n) <= room).unwrap_or(0);
+        if total(shown) > room {
+            return end;
+        }
+        let start = end - total(shown);
+        let mut x = start;
+        for (e, name) in legend.iter().zip(&names).take(shown) {
+            image.fill(x, row, swatch, swatch, e.colour);
+            font::draw(image, name, x + swatch + gap, row, k, INK);
+            x += entry(name) + 2 * gap;
+        }
+        if shown < legend.len() {
+            font::draw(image, &more(legend.len() - shown), x, row, k, INK);
+        }
+        start.saturating_sub(2 * gap)
     }
 
     /// Draws the scale bar at the right of the band from row `top`, about a quarter of a
@@ -204,6 +248,18 @@ impl Preview {
         label_start
     }
 }
+
+/// One entry of a picture's legend: a part's name and the colour it is drawn in.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LegendEntry {
+    /// The name, as given (cut to `LEGEND_NAME` characters when drawn).
+    pub name: String,
+    /// The colour.
+    pub colour: [u8; 3],
+}
+
+/// The most characters of a legend entry's name that are drawn.
+pub const LEGEND_NAME: usize = 24;
 
 /// Height of the caption's bands for a font pixel of `k`.
 fn band(k: usize) -> usize {
@@ -251,10 +307,40 @@ mod tests {
     }
 
     #[test]
+    fn the_legend_shows_each_part_in_its_colour_right_of_the_title_and_counts_the_rest() {
+        let entry = |i: usize| LegendEntry { name: format!("part {i}"), colour: [10 * i as u8, 200, 7] };
+        let band_pixels = |image: &Image, colour: [u8; 3]| {
+            let rows = 0..band(image.height / 200);
+            rows.flat_map(|y| (0..image.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| image.pixel(x, y) == colour)
+                .count()
+        };
+        let three: Vec<LegendEntry> = (1..=3).map(entry).collect();
+        let image = Preview::new(1200, 400, None, Units::Millimetres).finish("scan -> parts.3mf", "", &three);
+        // Each swatch is a square of the font's height (scale 2 at 400 rows), in the right half.
+        for e in &three {
+            assert_eq!(band_pixels(&image, e.colour), (font::HEIGHT * 2).pow(2), "{e:?}");
+        }
+        let first_swatch =
+            (0..image.width).find(|&x| image.pixel(x, band(2) / 2) == three[0].colour).unwrap();
+        assert!(first_swatch > 600, "{first_swatch}");
+        // The title is still there, at the left.
+        assert!((0..200).any(|x| image.pixel(x, band(2) / 2) == INK));
+        // Fifty do not fit: the first ones are shown, the rest counted.
+        let fifty: Vec<LegendEntry> = (1..=50).map(entry).collect();
+        let image = Preview::new(1200, 400, None, Units::Millimetres).finish("t", "", &fifty);
+        let shown = fifty.iter().filter(|e| band_pixels(&image, e.colour) > 0).count();
+        assert!(shown > 3 && shown < 50, "{shown}");
+        assert!(fifty[..shown].iter().all(|e| band_pixels(&image, e.colour) > 0), "a prefix is shown");
+        // No room at all (the smallest picture): no legend, and no panic.
+        Preview::new(240, 120, None, Units::Millimetres).finish("t", "", &fifty);
+    }
+
+    #[test]
     fn sizes_are_brought_into_range_and_an_empty_mesh_gives_empty_panels() {
         let preview = Preview::new(10, 100_000, None, Units::Millimetres);
         assert_eq!(preview.size(), (MIN_SIZE.0, MAX_SIZE.1));
-        let image = Preview::new(300, 150, None, Units::Voxels).finish("empty", "0 triangles");
+        let image = Preview::new(300, 150, None, Units::Voxels).finish("empty", "0 triangles", &[]);
         assert_eq!((image.width, image.height, image.rgb.len()), (300, 150, 300 * 150 * 3));
     }
 }
