@@ -195,10 +195,14 @@ impl Preview {
         let swatch = font::HEIGHT * k;
         let gap = font::ADVANCE * k;
         let entry = |name: &String| swatch + gap + font::width(name, k);
+        // The widths of the first n entries, so that trying every count is linear.
+        let mut prefix = vec![0usize; names.len() + 1];
+        for (i, name) in names.iter().enumerate() {
+            prefix[i + 1] = prefix[i] + entry(name);
+        }
         let more = |hidden: usize| format!("+{hidden} more");
         let total = |shown: usize| {
-            let entries: usize =
-                names[..shown].iter().map(entry).sum::<usize>() + 2 * gap * shown.saturating_sub(1);
+            let entries = prefix[shown] + 2 * gap * shown.saturating_sub(1);
             match legend.len() - shown {
                 0 => entries,
                 hidden if shown == 0 => font::width(&more(hidden), k),
