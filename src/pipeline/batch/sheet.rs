@@ -112,7 +112,10 @@ fn row(html: &mut String, out_dir: &Path, i: usize, record: &Record) {
     text_cell(html, &verdict(doc));
     text_cell(html, record.message());
     number_cell(html, doc["seconds"].as_f64(), 2);
-    let mesh = record.outputs().into_iter().next().filter(|_| doc["triangles"].is_u64() && status != "input");
+    // The mesh is the output that is neither the picture nor a report (a refused mesh left
+    // only its picture).
+    let is_mesh = |p: &std::path::PathBuf| !p.extension().is_some_and(|e| e == "png" || e == "json");
+    let mesh = record.outputs().into_iter().find(is_mesh).filter(|_| doc["triangles"].is_u64());
     match mesh.as_deref().and_then(|m| m.strip_prefix(out_dir).ok()) {
         Some(relative) => {
             let shown = relative.display().to_string();
@@ -129,7 +132,8 @@ fn row(html: &mut String, out_dir: &Path, i: usize, record: &Record) {
     html.push_str("</tr>\n");
 }
 
-/// "closed, manifold, oriented", or what the mesh is not, or "not checked".
+/// "closed, manifold, oriented", or what the mesh is not, and its defects; empty when
+/// nothing was checked.
 fn verdict(doc: &Value) -> String {
     let said = |field: &str, yes: &str, no: &str| match doc[field].as_bool() {
         Some(true) => Some(yes.to_string()),
@@ -292,6 +296,14 @@ mod tests {
                 "seconds": 0.25, "outputs": ["out/a b.stl", "out/a b.png"],
                 "preview": {"file": "a b.png", "width": 1200, "height": 400}}),
         };
+        let refused = Record {
+            doc: json!({"key": "r", "status": "check failed", "triangles": 10, "outputs": ["out/r.png"],
+                "preview": {"file": "r.png", "width": 600, "height": 200}, "closed": false,
+                "manifold": true, "oriented": true, "defects": ["open"], "seconds": 0.1}),
+        };
+        let refused = page(out, &[refused]);
+        assert!(refused.contains("src=\"r.png\"") && !refused.contains("href=\"r.png\">r.png"), "{refused}");
+        assert!(refused.contains(">open, manifold, oriented; open</td>"), "{refused}");
         let failed = Record {
             doc: json!({"key": "c", "status": "input", "message": "cannot read c: <eof>",
                 "outputs": [], "preview": null, "seconds": 0.01}),
