@@ -312,7 +312,7 @@ mod tests {
 
     #[test]
     fn the_legend_shows_each_part_in_its_colour_right_of_the_title_and_counts_the_rest() {
-        let entry = |i: usize| LegendEntry { name: format!("part {i}"), colour: [10 * i as u8, 200, 7] };
+        let entry = |i: usize| LegendEntry { name: format!("part {i}"), colour: [(5 * i) as u8, 200, 7] };
         let band_pixels = |image: &Image, colour: [u8; 3]| {
             let rows = 0..band(image.height / 200);
             rows.flat_map(|y| (0..image.width).map(move |x| (x, y)))
