@@ -353,3 +353,149 @@ fn the_command_writes_every_label_as_a_part_of_one_file() {
     assert_eq!(run.code, 0, "{run}");
     assert!(cli.path("big/label_4.ply").exists());
 }
+
+/// The winding number of the closed `mesh` around `p`: about 1 inside, 0 outside (the sum
+/// of the triangles' solid angles, Van Oosterom and Strackee's formula, over 4 pi).
+fn winding_number(mesh: &mcube::mesh::Mesh, p: [f64; 3]) -> f64 {
+    let sub = |q: [f32; 3]| [q[0] as f64 - p[0], q[1] as f64 - p[1], q[2] as f64 - p[2]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let len = |a: [f64; 3]| dot(a, a).sqrt();
+    let mut sum = 0.0;
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| sub(mesh.positions[i as usize]));
+        let bc = [b[1] * c[2] - b[2] * c[1], b[2] * c[0] - b[0] * c[2], b[0] * c[1] - b[1] * c[0]];
+        let (la, lb, lc) = (len(a), len(b), len(c));
+        let div = la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la;
+        sum += 2.0 * dot(a, bc).atan2(div);
+    }
+    sum / (4.0 * std::f64::consts::PI)
+}
+
+/// The faces of `mesh` as the sorted bits of their three positions.
+fn face_set(mesh: &mcube::mesh::Mesh) -> std::collections::HashSet<[[u32; 3]; 3]> {
+    mesh.triangles
+        .iter()
+        .map(|t| {
+            let mut f = t.map(|i| mesh.positions[i as usize].map(f32::to_bits));
+            f.sort_unstable();
+            f
+        })
+        .collect()
+}
+
+/// How `a` and `b` meet: the faces they share, and the centroids of `a`'s other faces and
+/// the vertices of `a` that `b` has not (near `b`'s box) that lie inside `b`.
+fn contact(a: &mcube::mesh::Mesh, b: &mcube::mesh::Mesh) -> (usize, usize) {
+    let (fa, fb) = (face_set(a), face_set(b));
+    let shared = fa.intersection(&fb).count();
+    let vb: std::collections::HashSet<[u32; 3]> = b.positions.iter().map(|p| p.map(f32::to_bits)).collect();
+    let (mut lo, mut hi) = ([f64::MAX; 3], [f64::MIN; 3]);
+    for p in &b.positions {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k] as f64 - 1.0);
+            hi[k] = hi[k].max(p[k] as f64 + 1.0);
+        }
+    }
+    let near = |p: &[f64; 3]| (0..3).all(|k| p[k] > lo[k] && p[k] < hi[k]);
+    let centroids = a
+        .triangles
+        .iter()
+        .filter(|t| {
+            let mut f = t.map(|i| a.positions[i as usize].map(f32::to_bits));
+            f.sort_unstable();
+            !fb.contains(&f)
+        })
+        .map(|t| {
+            let [p, q, r] = t.map(|i| a.positions[i as usize].map(|c| c as f64));
+            [0, 1, 2].map(|k| (p[k] + q[k] + r[k]) / 3.0)
+        });
+    let vertices =
+        a.positions.iter().filter(|p| !vb.contains(&p.map(f32::to_bits))).map(|p| p.map(|c| c as f64));
+    let inside = centroids.chain(vertices).filter(near).filter(|&p| winding_number(b, p) > 0.5).count();
+    (shared, inside)
+}
+
+#[test]
+fn touching_labels_smoothed_and_decimated_together_still_meet_face_for_face() {
+    let cli = Cli::new();
+    write_labels(&cli);
+    let read = |folder: &str| -> Vec<mcube::mesh::Mesh> {
+        (1..=3).map(|k| read_stl(&cli.path(folder).join(format!("label_{k}.stl")))).collect()
+    };
+    let pairs = [(0, 1), (1, 0), (0, 2), (2, 0), (1, 2), (2, 1)];
+    let run = cli.run(&label_args(&["--labels", "-o", "plain", "-q"]));
+    assert_eq!(run.code, 0, "{run}");
+    let plain = read("plain");
+    let extracted: Vec<usize> = pairs.iter().map(|&(a, b)| contact(&plain[a], &plain[b]).0).collect();
+    assert!(extracted.iter().all(|&n| n > 1500), "{extracted:?}");
+
+    // Each label smoothed on its own (one label a run): the shared faces part, and one
+    // label's surface goes into the other's.
+    for k in ["1", "2", "3"] {
+        let run = cli.run(&label_args(&["--label", k, "--smooth", "20", "-o", "alone", "-q"]));
+        assert_eq!(run.code, 0, "{run}");
+    }
+    let alone = read("alone");
+    let (shared, inside) = contact(&alone[0], &alone[1]);
+    assert!(shared < extracted[0] / 10 && inside > 50, "alone: {shared} shared faces, {inside} inside");
+
+    for (folder, stages) in [
+        ("smooth", &["--smooth", "20"][..]),
+        ("decimate", &["--decimate", "0.3"]),
+        ("both", &["--smooth", "20", "--decimate", "0.3", "--max-error-mm", "0.5"]),
+    ] {
+        let args = [&["--labels", "-o", folder, "--report", "r.json", "-q"][..], stages].concat();
+        let run = cli.run(&label_args(&args));
+        assert_eq!(run.code, 0, "{run}");
+        let meshes = read(folder);
+        for m in &meshes {
+            assert_watertight(m);
+        }
+        for (&(a, b), &before) in pairs.iter().zip(&extracted) {
+            let (shared, inside) = contact(&meshes[a], &meshes[b]);
+            // Smoothing keeps every shared face (same vertices, moved once for both);
+            // decimation makes them fewer, the same in both.
+            if folder == "smooth" {
+                assert_eq!(shared, before, "{folder}: labels {} and {}", a + 1, b + 1);
+            } else {
+                assert!(shared > 20 && shared < before / 2, "{folder}: {shared} of {before} shared faces");
+            }
+            assert_eq!(inside, 0, "{folder}: label {} inside label {}", a + 1, b + 1);
+        }
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(cli.path("r.json")).unwrap()).unwrap();
+        let joint = &report["joint"];
+        assert_eq!(joint["smooth"].is_null(), folder == "decimate", "{joint}");
+        assert_eq!(joint["decimate"].is_null(), folder == "smooth", "{joint}");
+        if folder != "decimate" {
+            assert!(joint["smooth"]["shared_vertices"].as_u64().unwrap() > 2000, "{joint}");
+        }
+        if folder != "smooth" {
+            assert_eq!(joint["decimate"]["interfaces"], 3, "{joint}");
+            let faces = extracted[0] + extracted[2] + extracted[4];
+            assert_eq!(joint["decimate"]["shared_triangles_before"], faces, "{joint}");
+        }
+    }
+    // The same bytes on one thread.
+    let args = [
+        "--labels",
+        "--smooth",
+        "20",
+        "--decimate",
+        "0.3",
+        "--max-error-mm",
+        "0.5",
+        "--threads",
+        "1",
+        "-o",
+        "one",
+        "-q",
+    ];
+    let run = cli.run(&label_args(&args));
+    assert_eq!(run.code, 0, "{run}");
+    for k in 1..=3 {
+        let name = format!("label_{k}.stl");
+        let (a, b) = (cli.path("one").join(&name), cli.path("both").join(&name));
+        assert!(std::fs::read(a).unwrap() == std::fs::read(b).unwrap(), "{name} differs on one thread");
+    }
+}

@@ -1537,6 +1537,8 @@ fn label_map(dims: [usize; 3]) -> Vec<f64> {
 
 /// A label run's report without what differs between two runs of the same meshes.
 fn comparable_labels(mut r: Value) -> Value {
+    // Labels are prepared together in memory only (what they share is null in windows).
+    r["joint"] = Value::Null;
     r["mcube"]["command_line"] = Value::Null;
     r["input"]["path"] = Value::Null;
     r["input"]["streamed"] = Value::Null;
@@ -1586,17 +1588,20 @@ fn label_maps_stream_alike_in_every_format_stage_and_source() {
     std::fs::write(cli.path("l.nii.gz"), gzip(&nii)).unwrap();
     std::fs::write(cli.path("names.txt"), "3 ball\n7 box\n5 ring\n").unwrap();
     let raw = ["l.raw", "--dims", "30,26,36", "--dtype", "u16", "--spacing", "0.5,0.6,0.7"];
+    // Labels that touch no other: smoothed alone in windows as they are together in memory
+    // (touching ones are smoothed together only there; checked below).
+    const APART: &str = "3,12,1,20";
     let cases: [(&[&str], &[&str]); 11] = [
         (&raw, &["--labels"]),
         (&raw, &["--labels", "--format", "ply", "--label-names", "names.txt"]),
         (&raw, &["--label", "7,3,5", "--format", "obj"]),
-        (&raw, &["--labels", "--smooth", "8"]),
-        (&raw, &["--labels", "--keep-largest", "1", "--smooth", "4", "--format", "ply"]),
+        (&raw, &["--label", APART, "--smooth", "8"]),
+        (&raw, &["--label", APART, "--keep-largest", "1", "--smooth", "4", "--format", "ply"]),
         (&raw, &["--labels", "--frame", "voxel"]),
-        (&["l.nii"], &["--labels", "--smooth", "6"]),
+        (&["l.nii"], &["--label", APART, "--smooth", "6"]),
         (&["l.nii.gz"], &["--labels", "--format", "ply"]),
         (&["l.nii.gz"], &["--label", "12,20", "--frame", "ras"]),
-        (&raw, &["--labels", "--normals", "--format", "obj", "--smooth", "3"]),
+        (&raw, &["--label", APART, "--normals", "--format", "obj", "--smooth", "3"]),
         (&["l.nii.gz"], &["--labels", "--normals", "--format", "ply"]),
     ];
     for (input, extra) in cases {
@@ -1632,6 +1637,17 @@ fn label_maps_stream_alike_in_every_format_stage_and_source() {
         }
         std::fs::remove_dir_all(cli.path("whole")).unwrap();
     }
+    // Touching labels (the ball 3 and the box 7, the ring 5 and the box) are smoothed
+    // together in memory, and one by one in windows, which says so.
+    let smooth = [&raw[..], &["--labels", "--smooth", "8", "-o", "t"]].concat();
+    let whole = cli.run(&[&smooth[..], &["--report", "w.json"]].concat());
+    assert_eq!(whole.code, 0, "{whole}");
+    assert!(report(&cli, "w.json")["joint"]["smooth"]["shared_vertices"].as_u64().unwrap() > 20);
+    let streamed =
+        cli.run(&[&smooth[..], &["--stream", "--max-memory", "8000", "--report", "s.json"]].concat());
+    assert_eq!(streamed.code, 0, "{streamed}");
+    assert!(streamed.stderr.contains("smoothed and decimated label by label"), "{streamed}");
+    assert!(report(&cli, "s.json")["joint"].is_null());
 }
 
 #[test]

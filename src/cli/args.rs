@@ -85,7 +85,8 @@ pub struct Args {
     /// (label_<n>.stl, or the names of --label-names), or with -o organs.3mf (or .ply,
     /// .obj) as the named, coloured parts of one file; touching labels share their faces
     /// exactly. Labels are meshed in parallel; --smooth and the other print-preparation
-    /// options apply to each label. --iso does not apply.
+    /// options apply to each label, smoothing and decimation to all labels together so
+    /// that shared faces stay shared. --iso does not apply.
     #[arg(long, help_heading = "Label maps")]
     pub labels: bool,
 

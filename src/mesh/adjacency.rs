@@ -87,6 +87,27 @@ impl Adjacency {
         Adjacency { offsets: start, neighbours: compact }
     }
 
+    /// This adjacency with the neighbours of some vertices replaced: `rings` holds
+    /// `(vertex, its new neighbours)`, sorted by vertex, each vertex once.
+    pub(crate) fn with_rings(&self, rings: &[(u32, Vec<u32>)]) -> Adjacency {
+        let n = self.vertex_count();
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut neighbours = Vec::with_capacity(self.neighbours.len());
+        offsets.push(0);
+        let mut next = rings.iter().peekable();
+        for v in 0..n {
+            match next.peek() {
+                Some((w, ring)) if *w as usize == v => {
+                    neighbours.extend_from_slice(ring);
+                    next.next();
+                }
+                _ => neighbours.extend_from_slice(self.neighbours(v)),
+            }
+            offsets.push(neighbours.len() as u32);
+        }
+        Adjacency { offsets, neighbours }
+    }
+
     /// The neighbours of vertex `v`, sorted.
     pub fn neighbours(&self, v: usize) -> &[u32] {
         &self.neighbours[self.offsets[v] as usize..self.offsets[v + 1] as usize]
@@ -113,5 +134,11 @@ mod tests {
         assert_eq!(a.neighbours(0), &[1, 2, 3]);
         assert_eq!(a.neighbours(3), &[0, 1, 2]);
         assert!(a.neighbours(4).is_empty());
+        let b = a.with_rings(&[(1, vec![0]), (3, Vec::new())]);
+        assert_eq!(b.neighbours(0), &[1, 2, 3]);
+        assert_eq!(b.neighbours(1), &[0]);
+        assert_eq!(b.neighbours(2), &[0, 1, 3]);
+        assert!(b.neighbours(3).is_empty());
+        assert_eq!(b.vertex_count(), 5);
     }
 }

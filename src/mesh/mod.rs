@@ -2,7 +2,8 @@
 //!
 //! No file I/O here; writers live in `io`. The print-preparation stages run in a fixed
 //! order: `select_components` -> `smooth` -> `decimate` -> `area_weighted_normals`, each checked by
-//! `check::validate` in the pipeline; `deviation` measures how far a stage moved the surface. The frame of `positions` is whatever the
+//! `check::validate` in the pipeline; `deviation` measures how far a stage moved the surface;
+//! `smooth_parts` and `decimate_parts` smooth and decimate touching parts together. The frame of `positions` is whatever the
 //! producer states (the extractor documents LPS mm or index space).
 
 mod adjacency;
@@ -10,15 +11,19 @@ pub mod check;
 mod check_stream;
 mod components;
 mod decimate;
+mod decimate_curves;
+mod decimate_joint;
 mod decimate_stream;
 mod distance;
 mod inside;
+mod joined;
 mod measure;
 mod normals;
 mod select;
 mod select_stream;
 mod shared_sets;
 mod smooth;
+mod smooth_joint;
 mod smooth_stream;
 mod sum;
 mod union_find;
@@ -27,8 +32,10 @@ pub use adjacency::Adjacency;
 pub use check_stream::StreamedCheck;
 pub use components::{components, label_components, Component, Labels, Streamed as StreamedComponents};
 pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateStats, Stop, MIN_NORMAL_COS};
+pub use decimate_joint::{decimate_parts, JointPart, SharedFaces};
 pub use decimate_stream::{DecimatedStream, StreamedDecimation, StreamedTarget};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
+pub use joined::TooManyVertices;
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::{area_weighted_normals, StreamedNormals};
 pub use select::{select_components, SelectOptions, Selected, Verdict};
@@ -36,6 +43,7 @@ pub use select_stream::{Containers, Gathered, Hits, Keep, StreamedSelection};
 pub use smooth::{
     smooth, smooth_with_progress, SmoothOptions, SmoothStats, DEFAULT_LAMBDA, DEFAULT_PASS_BAND,
 };
+pub use smooth_joint::{smooth_parts, Sharing};
 pub use smooth_stream::{BandError, StreamedSmoothing};
 
 /// An indexed triangle mesh.

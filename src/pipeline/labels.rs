@@ -6,7 +6,9 @@
 //! the 0.5 isosurface of its indicator over its box (`mc33::extract_label`), so touching
 //! labels share their faces exactly and no value is interpolated across labels. Each mesh
 //! then goes through the same print-preparation stages and validation gate as a single mesh
-//! (`prepare`, the check), and the same atomic write (`check_and_write`) to
+//! (`prepare`, the check; smoothing and decimation of several labels run on all of them
+//! together, `joint.rs`, so that touching labels keep their shared faces), and the same
+//! atomic write (`check_and_write`) to
 //! `<folder>/label_<n>.<ext>` or to the label's sanitised name; or, for one file, every
 //! label's mesh that is kept becomes a part of it (`io::Part`: its name, or `label_<n>`, and
 //! its colour from the names file or the segmentation, else the settings' colour, else
@@ -14,9 +16,11 @@
 //! order, each with its own vertices, the file written once all are made. The output does
 //! not depend on the thread count. `run` calls this for a job whose settings ask for
 //! labels; it writes no report (`run` does). A map read in windows of slices is meshed into
-//! a folder by `labels_stream.rs`, with the same outcome; one file holds its parts'
-//! meshes in memory until written.
+//! a folder by `labels_stream.rs`, with the same outcome (but label by label where
+//! touching labels are smoothed or decimated); one file holds its parts' meshes in memory
+//! until written.
 
+use super::joint::Part;
 use super::prepare::gate;
 use super::LabelSelection;
 use super::{check_and_write, prepare, Destination, Error, InputInfo, Observer, Settings, Silent, Summary};
@@ -86,6 +90,9 @@ pub struct LabelsSummary {
     pub mesh_seconds: f64,
     /// The preview picture, when the job asked for one.
     pub preview: Option<super::PreviewInfo>,
+    /// What the labels shared through joint smoothing and decimation, when they ran
+    /// (`joint.rs`: with smoothing or decimation and more than one label).
+    pub joint: Option<super::JointRecord>,
 }
 
 /// The labels to mesh, in order, after checking that each one asked for is present.
@@ -194,19 +201,23 @@ struct Chosen<'a> {
     entry: Option<&'a LabelEntry>,
 }
 
-/// Meshes one label and writes it to `path`.
-fn mesh_one(
+/// A label's mesh as the stages left it, its summary, and whether the gate kept it.
+type Made = (mesh::Mesh, Summary, bool);
+
+/// Writes the mesh `made` of one label to `path` (when the gate kept it), and draws it:
+/// its result, counting `earlier` seconds spent on it before.
+fn write_one(
     settings: &Settings,
-    volume: &Volume,
     chosen: &Chosen<'_>,
     path: &Path,
-    input: &InputInfo,
+    made: Made,
+    earlier: f64,
     drawing: Option<&Drawing>,
 ) -> Result<LabelResult, Error> {
     let started = Instant::now();
     let Chosen { region, part, entry } = *chosen;
     let name = entry.map(|e| e.name.as_str());
-    let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
+    let (mesh, mut summary, mut kept) = made;
     if kept {
         let normals = settings.normals.then(|| mesh::area_weighted_normals(&mesh));
         match check_and_write(
@@ -236,24 +247,25 @@ fn mesh_one(
         region: *region,
         summary,
         kept,
-        seconds: started.elapsed().as_secs_f64(),
+        seconds: earlier + started.elapsed().as_secs_f64(),
     })
 }
 
-/// Meshes one label and checks it, for a part of the file at `path`: its result, and its
-/// mesh (with its normals when asked) when the gate keeps it.
+/// The mesh `made` of one label checked for a part of the file at `path`, and drawn: its
+/// result (counting `earlier` seconds spent on it before), and its mesh (with its normals
+/// when asked) when the gate keeps it.
 #[allow(clippy::type_complexity)]
-fn part_one(
+fn keep_part(
     settings: &Settings,
-    volume: &Volume,
     chosen: &Chosen<'_>,
     path: &Path,
-    input: &InputInfo,
+    made: Made,
+    earlier: f64,
     drawing: Option<&Drawing>,
-) -> Result<(LabelResult, Option<(mesh::Mesh, Option<Vec<[f32; 3]>>)>), Error> {
+) -> (LabelResult, Option<(mesh::Mesh, Option<Vec<[f32; 3]>>)>) {
     let started = Instant::now();
     let Chosen { region, part, entry } = *chosen;
-    let (mesh, mut summary, mut kept) = make_one(settings, volume, region, input)?;
+    let (mesh, mut summary, mut kept) = made;
     if kept {
         let checking = Instant::now();
         let findings =
@@ -268,6 +280,7 @@ fn part_one(
     if let Some(drawing) = drawing {
         drawing.draw(&mesh, part, super::preview::rgb(colour));
     }
+    let normals = (kept && settings.normals).then(|| mesh::area_weighted_normals(&mesh));
     let result = LabelResult {
         label: region.label,
         name: entry.map(|e| e.name.clone()),
@@ -276,10 +289,9 @@ fn part_one(
         region: *region,
         summary,
         kept,
-        seconds: started.elapsed().as_secs_f64(),
+        seconds: earlier + started.elapsed().as_secs_f64(),
     };
-    let normals = (kept && settings.normals).then(|| mesh::area_weighted_normals(&mesh));
-    Ok((result, kept.then_some((mesh, normals))))
+    (result, kept.then_some((mesh, normals)))
 }
 
 /// Writes the kept meshes of `made` (in label order) as the parts of one file, and gives
@@ -426,7 +438,8 @@ fn file_paths(
 /// # Cost
 /// One pass over the volume for the boxes; per label, one byte per sample of its box and
 /// one extraction over it; labels run in parallel, each mesh freed once written (for one
-/// file, once the file is written).
+/// file, once the file is written; with smoothing or decimation, every label's mesh is held
+/// until the joint stages end, with a grid of each one's surface).
 pub fn mesh_labels(
     settings: &Settings,
     volume: &Volume,
@@ -472,34 +485,74 @@ pub(super) fn mesh_labels_drawn(
     let done = AtomicUsize::new(0);
     let tick = || observer.advance(done.fetch_add(1, Ordering::Relaxed) + 1, labels.len());
     let one_file = matches!(out, LabelsOut::File(_));
-    let (output, results, file_bytes) = match out {
+    let (output, paths, file) = match out {
         LabelsOut::Folder(folder) => {
-            let paths = make_folder(settings, folder, &labels, names)?;
-            let results: Vec<Result<LabelResult, Error>> = chosen
-                .par_iter()
-                .zip(&paths)
-                .map(|(label, path)| {
-                    let result = mesh_one(settings, volume, label, path, input, drawing.as_ref());
-                    tick();
-                    result
-                })
-                .collect();
-            (folder.to_path_buf(), results.into_iter().collect::<Result<Vec<_>, _>>()?, None)
+            (folder.to_path_buf(), Some(make_folder(settings, folder, &labels, names)?), None)
         }
-        LabelsOut::File(file) => {
-            let path = file.target().to_path_buf();
-            let made: Vec<Result<_, Error>> = chosen
-                .par_iter()
-                .map(|label| {
-                    let result = part_one(settings, volume, label, &path, input, drawing.as_ref());
-                    tick();
-                    result
-                })
-                .collect();
-            let made = made.into_iter().collect::<Result<Vec<_>, _>>()?;
-            let (results, bytes) = write_parts(settings, made, file, observer)?;
-            (path, results, bytes)
+        LabelsOut::File(file) => (file.target().to_path_buf(), None, Some(file)),
+    };
+    // A label's file or part, from its mesh as the stages left it.
+    let finish = |k: usize, made: Made, earlier: f64| match &paths {
+        Some(paths) => {
+            write_one(settings, &chosen[k], &paths[k], made, earlier, drawing.as_ref()).map(|r| (r, None))
         }
+        None => Ok(keep_part(settings, &chosen[k], &output, made, earlier, drawing.as_ref())),
+    };
+    // Touching labels are smoothed and decimated together, all held at once; else each
+    // label is made and finished on its own (and, for a folder, freed once written).
+    let (finished, joint) = if super::joint::together(settings, labels.len()) {
+        let select_only = Settings {
+            prep: super::Prep { smooth: None, decimate: None, ..settings.prep.clone() },
+            ..settings.clone()
+        };
+        let made: Vec<Result<(Part, f64), Error>> = chosen
+            .par_iter()
+            .map(|label| {
+                let started = Instant::now();
+                let (mesh, summary, kept) = make_one(&select_only, volume, label.region, input)?;
+                tick();
+                Ok((Part { mesh, summary, kept }, started.elapsed().as_secs_f64()))
+            })
+            .collect();
+        let (mut parts, seconds): (Vec<Part>, Vec<f64>) =
+            made.into_iter().collect::<Result<Vec<_>, _>>()?.into_iter().unzip();
+        let started = Instant::now();
+        let joint = super::joint::prepare_parts(settings, &mut parts, observer)?;
+        let together_seconds = started.elapsed().as_secs_f64();
+        if paths.is_some() {
+            observer.stage("write");
+            done.store(0, Ordering::Relaxed);
+        }
+        let finished: Vec<Result<_, Error>> = parts
+            .into_par_iter()
+            .zip(seconds)
+            .enumerate()
+            .map(|(k, (part, earlier))| {
+                let result = finish(k, (part.mesh, part.summary, part.kept), earlier + together_seconds);
+                if paths.is_some() {
+                    tick();
+                }
+                result
+            })
+            .collect();
+        (finished, Some(joint))
+    } else {
+        let finished = (0..chosen.len())
+            .into_par_iter()
+            .map(|k| {
+                let started = Instant::now();
+                let made = make_one(settings, volume, chosen[k].region, input)?;
+                let result = finish(k, made, started.elapsed().as_secs_f64());
+                tick();
+                result
+            })
+            .collect();
+        (finished, None)
+    };
+    let finished = finished.into_iter().collect::<Result<Vec<_>, _>>()?;
+    let (results, file_bytes) = match file {
+        None => (finished.into_iter().map(|(r, _)| r).collect(), None),
+        Some(file) => write_parts(settings, finished, file, observer)?,
     };
     let refused = results.iter().filter(|l| !l.kept).map(|l| l.label).collect();
     let summary = LabelsSummary {
@@ -517,6 +570,7 @@ pub(super) fn mesh_labels_drawn(
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,
         preview: None,
+        joint,
     };
     Ok((summary, drawing.map(Drawing::finish)))
 }

@@ -1,5 +1,8 @@
 //! Label maps read in windows of planes (`load`'s `Source::Planes`): the meshes, files and
-//! report `labels.rs` makes of the whole map, byte for byte, with the map never whole.
+//! report `labels.rs` makes of the whole map, byte for byte, with the map never whole;
+//! except that smoothing and decimation run label by label here, where the whole map's
+//! labels are prepared together (`joint.rs`), which differs only where labels touch (and
+//! a warning says so).
 //!
 //! Three passes. The first reads the map's windows and gathers the labels' boxes
 //! (`volume::labels::window_label_boxes`), so that the same checks as in memory are made
@@ -75,6 +78,12 @@ pub(super) fn mesh_labels(
         Ok(())
     })?;
     let labels = to_mesh(&boxes, selection, &input.path, planes.rescale())?;
+    if super::joint::together(settings, labels.len()) {
+        log::warn!(
+            "{}: a label map read in windows is smoothed and decimated label by label, so where labels touch their shared faces may part; with a memory limit that holds the map whole, touching labels are prepared together",
+            input.path.display()
+        );
+    }
     let scan_seconds = started.elapsed().as_secs_f64();
     let paths = make_folder(settings, folder, &labels, names)?;
 
@@ -209,6 +218,7 @@ pub(super) fn mesh_labels(
         scan_seconds,
         mesh_seconds: started.elapsed().as_secs_f64() - scan_seconds,
         preview: None,
+        joint: None,
     })
 }
 

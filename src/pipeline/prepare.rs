@@ -17,9 +17,48 @@ pub(crate) fn gate(settings: &Settings, findings: &check::Findings, volume: f64)
     defects
 }
 
+/// Records a stage that made `mesh` (measuring `area, volume`) from `before` triangles in
+/// `seconds`: the gate on it (unless checking is off), whose findings stand for the final
+/// check when this is the last stage, its record in `summary.prep` (told to `observer`),
+/// and the mesh's counts and measures in `summary`.
+///
+/// # Errors
+/// Under `strict`, `GateFailed` when the gate finds a defect; without it the defects are a
+/// warning (and recorded).
+pub(super) fn record(
+    settings: &Settings,
+    observer: &dyn Observer,
+    summary: &mut Summary,
+    mesh: &Mesh,
+    (area, volume): (f64, f64),
+    (seconds, before): (f64, usize),
+    kind: StageKind,
+) -> Result<(), Error> {
+    let findings = settings.check.then(|| check::validate(mesh));
+    let defects = findings.as_ref().map_or_else(Vec::new, |r| gate(settings, r, volume));
+    summary.findings = findings;
+    let after = kind.describe();
+    let record =
+        StageRecord { seconds, triangles: (before, mesh.triangle_count()), defects: defects.clone(), kind };
+    observer.stage_done(&record);
+    summary.prep.push(record);
+    summary.triangle_count = mesh.triangle_count();
+    summary.vertex_count = mesh.vertex_count();
+    summary.area = area;
+    summary.volume = volume;
+    if defects.is_empty() {
+        return Ok(());
+    }
+    if settings.strict {
+        return Err(Error::GateFailed { after, defects });
+    }
+    log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
+    Ok(())
+}
+
 /// Area and volume change (percent of the reference's) and deviation from the reference.
 /// `measured` is the mesh's own (area, volume).
-fn accuracy(
+pub(super) fn accuracy(
     mesh: &Mesh,
     measured: (f64, f64),
     reference: (f64, f64),
@@ -69,38 +108,13 @@ pub fn prepare(
     if !prep.is_active() {
         return Ok(());
     }
-    // The gate on a stage's output (unless checking is off); its findings stand for the
-    // final check when this is the last stage.
     let record = |summary: &mut Summary,
                   mesh: &Mesh,
-                  (area, volume): (f64, f64),
+                  measured: (f64, f64),
                   started: Instant,
                   before: usize,
                   kind: StageKind| {
-        let findings = settings.check.then(|| check::validate(mesh));
-        let defects = findings.as_ref().map_or_else(Vec::new, |r| gate(settings, r, volume));
-        summary.findings = findings;
-        let after = kind.describe();
-        let record = StageRecord {
-            seconds: started.elapsed().as_secs_f64(),
-            triangles: (before, mesh.triangle_count()),
-            defects: defects.clone(),
-            kind,
-        };
-        observer.stage_done(&record);
-        summary.prep.push(record);
-        summary.triangle_count = mesh.triangle_count();
-        summary.vertex_count = mesh.vertex_count();
-        summary.area = area;
-        summary.volume = volume;
-        if defects.is_empty() {
-            return Ok(());
-        }
-        if settings.strict {
-            return Err(Error::GateFailed { after, defects });
-        }
-        log::warn!("after {after} the mesh has defects: {}", defects.join(", "));
-        Ok(())
+        record(settings, observer, summary, mesh, measured, (started.elapsed().as_secs_f64(), before), kind)
     };
     if prep.select.is_active() {
         observer.stage("components");
@@ -151,22 +165,33 @@ pub fn prepare(
         });
         let measured = mesh::area_and_volume(&out);
         let accuracy = accuracy(&out, measured, reference, &reference_index);
-        let from_input = match (budget_index, smoothed) {
-            (Some(index), _) => mesh::deviation(&out, &index),
-            (None, true) => mesh::deviation(&out, &mesh::SurfaceIndex::new(mesh)),
-            (None, false) => accuracy.deviation,
-        };
+        let kind =
+            decimation(d, (target_triangles, stats, accuracy), &out, mesh, budget_index.as_ref(), smoothed);
         *mesh = out;
-        let kind = StageKind::Decimate {
-            target_triangles,
-            max_error_mm: d.max_error_mm,
-            stats,
-            accuracy,
-            from_input,
-        };
         record(summary, mesh, measured, started, before, kind)?;
     }
     Ok(())
+}
+
+/// The record of decimation `d` (to its target, with its statistics and accuracy against
+/// the unsmoothed surface) that made `out` from `input`: with its deviation from `input`,
+/// measured against `budget`, the grid of `input` its error budget used, when there was
+/// one (else a grid of `input` made now after smoothing; without smoothing `input` is the
+/// unsmoothed surface, and the deviation the accuracy's).
+pub(super) fn decimation(
+    d: &super::Decimation,
+    (target_triangles, stats, accuracy): (usize, mesh::DecimateStats, Accuracy),
+    out: &Mesh,
+    input: &Mesh,
+    budget: Option<&mesh::SurfaceIndex>,
+    smoothed: bool,
+) -> StageKind {
+    let from_input = match (budget, smoothed) {
+        (Some(index), _) => mesh::deviation(out, index),
+        (None, true) => mesh::deviation(out, &mesh::SurfaceIndex::new(input)),
+        (None, false) => accuracy.deviation,
+    };
+    StageKind::Decimate { target_triangles, max_error_mm: d.max_error_mm, stats, accuracy, from_input }
 }
 
 /// The triangle count decimation `d` of a mesh of `before` triangles stops at (0: none):

@@ -142,6 +142,18 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
             "bytes": summary.file_bytes,
         },
         "preview": summary.preview.as_ref().map(preview),
+        "joint": summary.joint.map(|j| json!({
+            "smooth": j.smooth.map(|s| json!({
+                "shared_vertices": s.shared_vertices,
+                "curve_vertices": s.curve_vertices,
+                "fixed_vertices": s.fixed_vertices,
+            })),
+            "decimate": j.decimate.map(|d| json!({
+                "interfaces": d.interfaces,
+                "shared_triangles_before": d.before,
+                "shared_triangles_after": d.after,
+            })),
+        })),
         "labels_present": summary.labels_present,
         "labels": labels,
     })
