@@ -253,7 +253,8 @@ pub(crate) fn thin_curves(
         };
         let order = if length(n[1]) < length(n[0]) { [n[1], n[0]] } else { n };
         let mut last = None;
-        for u in order {
+        // Only into a shared vertex (a curve of one part alone is a defect left as it is).
+        for u in order.into_iter().filter(|&u| joined.shared[u as usize]) {
             match state.check(v, u) {
                 Ok(dead) => {
                     for k in state.parts_at(v) {

@@ -2,7 +2,11 @@
 //! once, every interface two parts share decimated once for both, so that touching parts
 //! (the labels of one map) still meet exactly afterwards, face for face.
 //!
-//! Two steps, after numbering the parts' vertices together (`joined.rs`):
+//! Three steps, after numbering the parts' vertices together (`joined.rs`):
+//! 0. The junction curves, where the interfaces meet a third surface, are thinned in every
+//!    part at once (`decimate_curves.rs`), to the square root of the largest share of
+//!    triangles any part keeps (a surface keeping a share s of its triangles keeps about
+//!    sqrt(s) of its vertices along a line).
 //! 1. Each interface, the triangles two parts share (the same three vertices, wound the
 //!    opposite way), is decimated as an open mesh of its own, wound as the first part has
 //!    it, in parallel over interfaces. Only the vertices whose every triangle, in every
@@ -22,9 +26,12 @@
 //! comes out as `decimate` makes it alone. Each part's statistics add the collapses and
 //! refusals of its interfaces to its own. The result does not depend on the thread count.
 //!
-//! Not done: junction curves (an interface's border) keep every vertex, so the triangles
-//! along them stay as fine as extracted; a face in three parts (not made by one label
-//! map's closed meshes) is left as it is.
+//! Not done: the vertices where junction curves meet never move, nor do the curves'
+//! remaining vertices, so where parts touch much the targets are not always met (the Slicer
+//! segmentation at a quarter keeps 29 % of its triangles); nothing checks one part's
+//! triangles against another part's surface away from their shared faces (they can cross
+//! near a junction: 47 vertices up to 0.72 mm deep on that segmentation); a face in three
+//! parts (not made by one label map's closed meshes) is left as it is.
 
 use super::decimate::{decimate_band, DecimateOptions, DecimateStats, Stop};
 use super::decimate_curves::{thin_curves, Budget, Triangles};
