@@ -105,7 +105,6 @@ impl Curves<'_> {
             .filter(|&&(p, t)| self.tris.alive[p as usize][t as usize])
             .map(|&(p, _)| p)
             .collect();
-        parts.dedup();
         parts.sort_unstable();
         parts.dedup();
         parts

@@ -12,7 +12,9 @@
 //! themselves (as VTK's windowed-sinc filter treats its feature edges, and 3D Slicer's joint
 //! smoothing with it), was tried and measured: on the Slicer segmentation at `--smooth 20`
 //! it moved vertices up to 11 mm (6.7 mm for labels smoothed one by one, 5.7 mm with the
-//! curves held) and made ten times the flipped triangles for the pull-back to repair.
+//! curves held) and made ten times the flipped triangles for the pull-back to repair (the
+//! reports' `max_moved` and `flips_repaired` of `mcube Segmentation.seg.nrrd --labels
+//! --smooth 20 --report r.json`, with a build that smoothed the curves).
 //!
 //! The pull-back that keeps triangles from flipping or degenerating and vertices apart
 //! (`smooth::pull_back`) runs on all the triangles together: a shared vertex pulled back
@@ -60,7 +62,7 @@ pub fn smooth_parts(
     if options.iterations == 0 || parts.iter().all(|p| p.positions.is_empty()) {
         return Ok((vec![SmoothStats::default(); parts.len()], Sharing::default()));
     }
-    let joined = {
+    let mut joined = {
         let refs: Vec<&Mesh> = parts.iter().collect();
         Joined::of(&refs)?
     };
@@ -75,7 +77,8 @@ pub fn smooth_parts(
     let sharing = Sharing { shared_vertices: joined.shared_count(), curve_vertices, fixed_vertices };
     // Every shared vertex off an interface's inside stays where it is.
     let rings: Vec<(u32, Vec<u32>)> = rings.into_iter().map(|(v, _)| (v, Vec::new())).collect();
-    let all = Mesh { positions: joined.positions.clone(), triangles };
+    // The joined positions become the filter's origin (the ids are all that is used after).
+    let all = Mesh { positions: std::mem::take(&mut joined.positions), triangles };
     let adjacency = Adjacency::of(&all).with_rings(&rings);
     drop(rings);
     let Mesh { positions: origin, triangles } = all;
