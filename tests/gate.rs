@@ -39,6 +39,7 @@ fn summary(mesh: &Mesh) -> Summary {
         defects: Vec::new(),
         timings: Default::default(),
         prep: Vec::new(),
+        parts: Vec::new(),
     }
 }
 

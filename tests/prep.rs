@@ -479,3 +479,105 @@ fn prep_flags_are_checked() {
         assert!(r.stderr.contains(stage), "{r}");
     }
 }
+
+fn report(cli: &Cli, name: &str) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(cli.path(name)).unwrap()).unwrap()
+}
+
+#[test]
+fn the_largest_parts_go_into_one_file_as_parts_largest_first() {
+    // Three balls along x (radii 8, 6, 4 voxels), the largest with a cavity of radius 3.
+    let cli = Cli::new();
+    let (dims, centres) = ([60usize, 40, 40], [(10.0, 8.0), (30.0, 6.0), (50.0, 4.0)]);
+    let mut values = vec![0i16; dims.iter().product()];
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let d = |cx: f64| {
+                    ((x as f64 - cx).powi(2) + (y as f64 - 20.0).powi(2) + (z as f64 - 20.0).powi(2)).sqrt()
+                };
+                let solid = centres.iter().any(|&(cx, r)| d(cx) < r) && d(10.0) >= 3.0;
+                values[(z * dims[1] + y) * dims[0] + x] = if solid { 1000 } else { 0 };
+            }
+        }
+    }
+    write_raw_i16(&cli.path("balls.raw"), &values);
+    let args = ["balls.raw", "--dims", "60,40,40", "--dtype", "i16", "--spacing", "1,1,1", "--iso", "500"];
+    let run = cli
+        .run(&[&args[..], &["--keep-largest", "2", "-o", "two.ply", "-q", "--report", "ply.json"]].concat());
+    assert_eq!(run.code, 0, "{run}");
+    let run = cli
+        .run(&[&args[..], &["--keep-largest", "2", "-o", "two.stl", "-q", "--report", "stl.json"]].concat());
+    assert_eq!(run.code, 0, "{run}");
+    // STL holds one part: the report lists none.
+    let stl_report = report(&cli, "stl.json");
+    assert!(stl_report["output"]["parts"].is_null(), "{stl_report}");
+    let bytes = std::fs::read(cli.path("two.ply")).unwrap();
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let header = String::from_utf8_lossy(&bytes[..end]).into_owned();
+    let parts: Vec<Vec<usize>> = header
+        .lines()
+        .filter(|l| l.starts_with("comment part "))
+        .map(|l| l.split(' ').filter_map(|w| w.parse().ok()).collect())
+        .collect();
+    // "comment part K part_K vertices A B faces C D"
+    assert_eq!(parts.len(), 2, "{header}");
+    assert_eq!((parts[0][0], parts[1][0]), (1, 2));
+    assert_eq!((parts[0][1], parts[0][3]), (0, 0));
+    assert_eq!((parts[0][2], parts[0][4]), (parts[1][1], parts[1][3]));
+    // The same surface as the STL (one part there), split: the large ball with its cavity
+    // first, then the middle ball.
+    let stl = read_stl(&cli.path("two.stl"));
+    assert_eq!(parts[1][4], stl.triangles.len());
+    let faces = &bytes[end + 16 * parts[1][2]..];
+    assert!(header.contains("property uchar alpha"), "coloured by part");
+    let read_face = |f: usize| -> [u32; 3] {
+        let r = &faces[13 * f + 1..13 * f + 13];
+        [0, 1, 2].map(|k| u32::from_le_bytes(r[4 * k..4 * k + 4].try_into().unwrap()))
+    };
+    let position = |v: u32| -> [f32; 3] {
+        let r = &bytes[end + 16 * v as usize..end + 16 * v as usize + 12];
+        [0, 1, 2].map(|k| f32::from_le_bytes(r[4 * k..4 * k + 4].try_into().unwrap()))
+    };
+    let part_mesh = |p: &[usize]| Mesh {
+        positions: (0..parts[1][2] as u32).map(position).collect(),
+        triangles: (p[3]..p[4]).map(read_face).collect(),
+    };
+    let (first, second) = (part_mesh(&parts[0]), part_mesh(&parts[1]));
+    let pi = std::f64::consts::PI;
+    let v1 = mcube::mesh::enclosed_volume(&first);
+    let v2 = mcube::mesh::enclosed_volume(&second);
+    assert!((v1 / (4.0 / 3.0 * pi * (512.0 - 27.0)) - 1.0).abs() < 0.05, "{v1}");
+    assert!((v2 / (4.0 / 3.0 * pi * 216.0) - 1.0).abs() < 0.05, "{v2}");
+    assert_eq!(genera(&Mesh::with_used_vertices(&first.positions, first.triangles.clone())).len(), 2);
+    for t in &first.triangles {
+        assert!(t.iter().all(|&v| (v as usize) < parts[0][2]), "part 1's triangles use its vertices");
+    }
+    // The report names the parts as the file does, with their counts, colours and volumes.
+    let listed = report(&cli, "ply.json")["output"]["parts"].as_array().unwrap().clone();
+    assert_eq!(listed.len(), 2);
+    for (k, (entry, (range, volume))) in listed.iter().zip([(&parts[0], v1), (&parts[1], v2)]).enumerate() {
+        assert_eq!(entry["name"], format!("part {}", k + 1));
+        assert_eq!(entry["vertices"].as_u64(), Some((range[2] - range[1]) as u64), "{entry}");
+        assert_eq!(entry["triangles"].as_u64(), Some((range[4] - range[3]) as u64), "{entry}");
+        assert!((entry["volume"].as_f64().unwrap() / volume - 1.0).abs() < 1e-9, "{entry} {volume}");
+        // The colour in the report is the colour of the part's first vertex in the file.
+        let v = &bytes[end + 16 * range[1] + 12..end + 16 * range[1] + 16];
+        assert_eq!(entry["colour"], format!("#{:02X}{:02X}{:02X}{:02X}", v[0], v[1], v[2], v[3]));
+    }
+    // The estimate counts the parts as one coloured part: STL exact, PLY close but not
+    // called exact (the part comments are not counted).
+    let run =
+        cli.run(&[&args[..], &["--keep-largest", "2", "--estimate", "-q", "--report", "e.json"]].concat());
+    assert_eq!(run.code, 0, "{run}");
+    let estimate = report(&cli, "e.json")["estimate"].as_array().unwrap().clone();
+    let entry = |f: &str| estimate.iter().find(|e| e["format"] == f).unwrap().clone();
+    let (ply, stl) = (entry("binary PLY"), entry("binary STL"));
+    assert_eq!(
+        (stl["exact"].as_bool(), stl["bytes"].as_u64()),
+        (Some(true), Some(std::fs::metadata(cli.path("two.stl")).unwrap().len()))
+    );
+    assert_eq!(ply["exact"], false, "{ply}");
+    let ratio = ply["bytes"].as_f64().unwrap() / bytes.len() as f64;
+    assert!((ratio - 1.0).abs() < 0.01, "{ply} against {} bytes", bytes.len());
+}

@@ -1111,13 +1111,15 @@ fn component_selection_streams_in_passes_with_the_bytes_and_report_made_in_memor
     let args = ["n.raw", "--dims", "44,36,34", "--dtype", "i16", "--spacing", "0.5,0.6,0.7", "--iso", "0"];
     let plane = 44 * 36 * 2;
     let cases: [(&[&str], &str); 6] = [
-        (&["--keep-largest", "1"], "a.stl"),
+        (&["--keep-largest", "1", "--format", "obj"], "a.obj"),
         (&["--drop-inner"], "b.stl"),
         (&["--min-volume", "40", "--frame", "ras"], "c.ply"),
-        (&["--keep-largest", "2", "--drop-inner", "--format", "obj"], "d.obj"),
+        // Two parts kept into a file that keeps parts apart are held whole and written
+        // apart (tests/prep.rs); into STL they stream.
+        (&["--keep-largest", "2", "--drop-inner"], "d.stl"),
         (&["--keep-largest", "3", "--strict", "--ascii"], "e.stl"),
         // Nothing contains anything among the two largest: no container pass.
-        (&["--keep-largest", "2"], "f.ply"),
+        (&["--keep-largest", "2", "--ascii"], "f.stl"),
     ];
     for (extra, out) in cases {
         let args = [&args[..], extra].concat();
@@ -1128,6 +1130,22 @@ fn component_selection_streams_in_passes_with_the_bytes_and_report_made_in_memor
             assert!(stage.is_some(), "{extra:?}: {r}");
         }
     }
+    // Two parts into OBJ: held whole (not streamed) and written apart, the same bytes as
+    // in memory.
+    for dir in ["w", "s"] {
+        std::fs::create_dir(cli.path(dir)).unwrap();
+    }
+    let parts = [&args[..], &["--keep-largest", "2", "-q", "--report"]].concat();
+    let whole = cli.run(&[&parts[..], &["w.json", "-o", "w/d.obj"]].concat());
+    assert_eq!(whole.code, 0, "{whole}");
+    let held = cli.run(&[&parts[..], &["s.json", "--stream", "--max-memory", "1", "-o", "s/d.obj"]].concat());
+    assert_eq!(held.code, 0, "{held}");
+    assert_eq!(report(&cli, "s.json")["input"]["streamed"]["mesh_streamed"], false);
+    let obj = std::fs::read(cli.path("s/d.obj")).unwrap();
+    assert!(obj == std::fs::read(cli.path("w/d.obj")).unwrap(), "the held mesh differs");
+    assert_eq!(std::fs::read(cli.path("s/d.mtl")).unwrap(), std::fs::read(cli.path("w/d.mtl")).unwrap());
+    let groups = String::from_utf8(obj).unwrap().lines().filter(|l| l.starts_with("g ")).count();
+    assert_eq!(groups, 2);
     // The selection dropped what the rules say: inner components with --drop-inner.
     let r = report(&cli, "whole.json");
     assert!(r["mesh"]["components"].as_u64().unwrap() >= 1, "{r}");
@@ -1290,8 +1308,8 @@ fn smoothing_streams_in_bands_with_the_bytes_and_report_made_in_memory() {
         (&["--smooth", "20"], "a.stl"),
         (&["--smooth", "10", "--smooth-max-mm", "0.2", "--frame", "ras", "--format", "ply"], "b.ply"),
         // Print preparation but the decimation.
-        (&["--keep-largest", "1", "--drop-inner", "--smooth", "20"], "c.stl"),
-        (&["--keep-largest", "2", "--smooth", "5", "--strict", "--format", "obj"], "d.obj"),
+        (&["--keep-largest", "1", "--drop-inner", "--smooth", "20", "--format", "obj"], "c.obj"),
+        (&["--keep-largest", "2", "--smooth", "5", "--strict"], "d.stl"),
         (&["--drop-inner", "--smooth", "40", "--ascii"], "e.stl"),
     ];
     for (extra, out) in cases {
@@ -1434,8 +1452,8 @@ fn print_preparation_streams_and_keeps_the_guarantees() {
     for (extra, out) in [
         (&["--preset", "print"][..], "a.stl"),
         (&["--smooth", "10", "--max-error-mm", "0.05", "--format", "ply"][..], "b.ply"),
-        (&["--max-error-mm", "0.2", "--keep-largest", "2", "--format", "obj"][..], "c.obj"),
-        (&["--smooth", "5", "--decimate", "0.3"][..], "d.stl"),
+        (&["--max-error-mm", "0.2", "--keep-largest", "2"][..], "c.stl"),
+        (&["--smooth", "5", "--decimate", "0.3", "--format", "obj"][..], "d.obj"),
         (&["--target-triangles", "2000", "--max-error-mm", "0.3", "--format", "ply"][..], "e.ply"),
     ] {
         let whole = cli.run(&[&args[..], extra, &["-q", "-o", out, "--report", "w.json"]].concat());

@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 
+import jsonschema
 import lib3mf
 import numpy as np
 
@@ -211,6 +212,28 @@ def main():
         raw = ["--dims", f"{n},{n},{n}", "--dtype", "f32", "--spacing", "0.8,0.9,1.1"]
         check("ball", binary, [str(folder / "ball.raw"), *raw, "--iso", "0"], folder)
         check_colour(binary, [str(folder / "ball.raw"), *raw, "--iso", "0"], folder)
+        # --keep-largest 2 of three balls (the largest hollow): two named objects, largest
+        # first, together the STL's triangles; the slicer reads them manifold.
+        z, y, x = np.mgrid[0:40, 0:40, 0:60]
+        balls = np.zeros((40, 40, 60), dtype="<i2")
+        for cx, r in ((10, 8), (30, 6), (50, 4)):
+            balls[(x - cx) ** 2 + (y - 20) ** 2 + (z - 20) ** 2 < r * r] = 1000
+        balls[(x - 10) ** 2 + (y - 20) ** 2 + (z - 20) ** 2 < 9] = 0
+        write_raw(folder / "balls.raw", balls)
+        args = [str(folder / "balls.raw"), "--dims", "60,40,40", "--dtype", "i16", "--spacing", "1,1,1",
+                "--iso", "500", "--keep-largest", "2"]
+        run(binary, [*args, "-o", str(folder / "balls.3mf"), "--report", str(folder / "balls.json")])
+        run(binary, [*args, "-o", str(folder / "balls.stl")])
+        found = objects(read_3mf(folder / "balls.3mf"))
+        assert [o.GetName() for o in found] == ["part 1", "part 2"], [o.GetName() for o in found]
+        counts = [o.GetTriangleCount() for o in found]
+        # The report lists the parts as the file holds them, and follows the schema.
+        report = json.loads((folder / "balls.json").read_text())
+        jsonschema.validate(report, json.loads((ROOT / "docs" / "report.schema.json").read_text()))
+        listed = report["output"]["parts"]
+        assert [(p["name"], p["triangles"]) for p in listed] == list(zip(["part 1", "part 2"], counts)), listed
+        assert counts[0] > counts[1] and sum(counts) == int.from_bytes((folder / "balls.stl").read_bytes()[80:84], "little"), counts
+        assert slicer_info(folder / "balls.3mf").get("manifold") == "yes"
         m = 96
         z, y, x = np.mgrid[0:m, 0:m, 0:m].astype(np.float32) * 0.35
         gyroid = np.sin(x) * np.cos(y) + np.sin(y) * np.cos(z) + np.sin(z) * np.cos(x)

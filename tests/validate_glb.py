@@ -158,6 +158,29 @@ def check_labels(name, binary, args, folder):
     print(f"glb {name}: {len(labels)} named, coloured parts, valid, each its label's own file")
 
 
+def check_kept_parts(name, binary, args, folder):
+    """--keep-largest 2: a node per kept part, named, coloured and counted as the report says,
+    together the STL's triangles."""
+    glb, stl, report = folder / f"{name}.glb", folder / f"{name}.stl", folder / f"{name}.json"
+    run(binary, [*args, "--keep-largest", "2", "-q", "-o", str(glb), "--report", str(report)])
+    run(binary, [*args, "--keep-largest", "2", "-q", "-o", str(stl)])
+    validate([glb])
+    parts = json.loads(report.read_text())["output"]["parts"]
+    doc, data = read_glb(glb)
+    assert [n["name"] for n in doc["nodes"]] == [p["name"] for p in parts] == ["part 1", "part 2"], doc["nodes"]
+    for node, part in zip(doc["nodes"], parts):
+        (primitive,) = doc["meshes"][node["mesh"]]["primitives"]
+        _, indices = accessor(doc, data, primitive["indices"])
+        a, _ = accessor(doc, data, primitive["attributes"]["POSITION"])
+        assert (len(indices), a["count"]) == (part["triangles"], part["vertices"]), (node, part)
+        rgba = bytes.fromhex(part["colour"][1:])
+        factor = doc["materials"][primitive["material"]]["pbrMetallicRoughness"]["baseColorFactor"]
+        assert np.allclose(factor, [linear(c) for c in rgba[:3]] + [rgba[3] / 255.0], atol=1e-12), (factor, part)
+    total = int.from_bytes(stl.read_bytes()[80:84], "little")
+    assert sum(p["triangles"] for p in parts) == total, (parts, total)
+    print(f"glb {name}: {len(parts)} kept parts, named and coloured as the report says, valid")
+
+
 def write_raw(path, array):
     path.write_bytes(np.ascontiguousarray(array).tobytes())
 
@@ -174,6 +197,13 @@ def main():
         check("ball", binary, raw, folder)
         check("ball, RAS, centred, normals", binary, [*raw, "--frame", "ras", "--center", "--normals"], folder, frame="ras")
         check("empty", binary, [*raw[:-1], "100", "--allow-empty"], folder)
+        balls = np.zeros((40, 40, 60), dtype="<i2")
+        z3, y3, x3 = np.mgrid[0:40, 0:40, 0:60]
+        for cx, r in ((10, 8), (30, 6), (50, 4)):
+            balls[(x3 - cx) ** 2 + (y3 - 20) ** 2 + (z3 - 20) ** 2 < r * r] = 1000
+        write_raw(folder / "balls.raw", balls)
+        check_kept_parts("balls", binary, [str(folder / "balls.raw"), "--dims", "60,40,40", "--dtype", "i16",
+                                           "--spacing", "1,1,1", "--iso", "500"], folder)
         labels = np.zeros((30, 34, 38), dtype=np.uint8)
         labels[4:14, 5:20, 6:18] = 1
         labels[14:24, 5:20, 6:18] = 2

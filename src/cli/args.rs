@@ -202,6 +202,7 @@ pub struct MeshArgs {
 
     /// Keep the N largest parts by enclosed volume (default 1) and drop the rest (table,
     /// noise, loose fragments). A part is an outer surface with the walls of its cavities.
+    /// With N > 1, a 3MF, PLY, OBJ or GLB file holds each as a named, coloured part.
     #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "1",
           value_parser = clap::value_parser!(u32).range(1..), help_heading = "Print preparation")]
     pub keep_largest: Option<u32>,

@@ -19,6 +19,7 @@ mod inside;
 mod joined;
 mod measure;
 mod normals;
+mod parts;
 mod select;
 mod select_stream;
 mod shared_sets;
@@ -38,6 +39,7 @@ pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
 pub use joined::TooManyVertices;
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::{area_weighted_normals, StreamedNormals};
+pub use parts::{split_parts, PartRange};
 pub use select::{select_components, SelectOptions, Selected, Verdict};
 pub use select_stream::{Containers, Gathered, Hits, Keep, StreamedSelection};
 pub use smooth::{

@@ -80,7 +80,7 @@ pub struct Selected {
 
 /// Closed flag per component: each undirected edge of a closed component has exactly two
 /// triangles.
-fn closed_flags(mesh: &Mesh, of_triangle: &[u32], count: usize) -> Vec<bool> {
+pub(super) fn closed_flags(mesh: &Mesh, of_triangle: &[u32], count: usize) -> Vec<bool> {
     let mut vertex_label = vec![u32::MAX; mesh.positions.len()];
     let mut edges: Vec<u64> = Vec::with_capacity(mesh.triangles.len() * 3);
     for (t, &label) in mesh.triangles.iter().zip(of_triangle) {
@@ -173,7 +173,7 @@ pub(crate) fn resolve_inside(
 }
 
 /// For each component, the smallest closed component that contains it.
-fn containers(
+pub(super) fn containers(
     mesh: &Mesh,
     of_triangle: &[u32],
     components: &[Component],
@@ -216,7 +216,7 @@ fn containers(
 
 /// The part each component belongs to: a negative-volume component (a cavity wall) joins
 /// its container's part; any other component is its own part.
-fn parts(components: &[Component], inside: &[Option<usize>]) -> Vec<usize> {
+pub(super) fn parts(components: &[Component], inside: &[Option<usize>]) -> Vec<usize> {
     (0..components.len())
         .map(|c| match inside[c] {
             Some(outer) if components[c].volume < 0.0 && components[outer].volume >= 0.0 => outer,

@@ -3,7 +3,7 @@
 //! `strict` a refused file is removed before it is renamed into place.
 
 use super::prepare::gate;
-use super::{Error, Observer, Settings, Summary};
+use super::{Error, Observer, Settings, Summary, WrittenPart};
 use crate::io::{self, Placement};
 use crate::mesh::{check, Mesh};
 use std::path::Path;
@@ -51,6 +51,57 @@ pub fn check_and_write(
     Ok(())
 }
 
+/// Whether a mesh's parts go apart into a format that keeps parts apart: `keep_largest`
+/// of more than one, a single surface (not labels).
+pub(super) fn keeps_parts(settings: &Settings) -> bool {
+    settings.labels.is_none() && settings.prep.select.keep_largest.is_some_and(|n| n > 1)
+}
+
+/// Whether a mesh's parts are written apart (`split`): `keeps_parts` and a format that
+/// keeps parts apart.
+pub(super) fn writes_parts(settings: &Settings) -> bool {
+    keeps_parts(settings) && settings.format.stores_parts()
+}
+
+/// A mesh split into its parts for the file (`mesh::split_parts`), with its normals in the
+/// split order, the parts named "part 1" and on, largest first, in the palette's colours
+/// unless `colour`, and what the report says of each; `None` when the mesh has one part
+/// (or cannot be split: then it is written as one).
+#[allow(clippy::type_complexity)]
+fn split(
+    mesh: &Mesh,
+    normals: Option<&[[f32; 3]]>,
+    colour: Option<io::Rgba>,
+) -> Option<(Mesh, Option<Vec<[f32; 3]>>, Vec<io::Part>, Vec<WrittenPart>)> {
+    let (split, ranges, old_of) = crate::mesh::split_parts(mesh)?;
+    if ranges.len() < 2 {
+        return None;
+    }
+    let normals = normals.map(|n| old_of.iter().map(|&v| n[v as usize]).collect());
+    let parts: Vec<io::Part> = ranges
+        .iter()
+        .enumerate()
+        .map(|(k, r)| io::Part {
+            name: format!("part {}", k + 1),
+            colour: Some(colour.unwrap_or_else(|| io::palette(k as i64 + 1))),
+            vertices: r.vertices.clone(),
+            triangles: r.triangles.clone(),
+        })
+        .collect();
+    let written = parts
+        .iter()
+        .zip(&ranges)
+        .map(|(p, r)| WrittenPart {
+            name: p.name.clone(),
+            colour: p.colour,
+            triangles: r.triangles.len(),
+            vertices: r.vertices.len(),
+            volume: r.volume,
+        })
+        .collect();
+    Some((split, normals, parts, written))
+}
+
 /// `check_and_write` up to the rename: a file's data is written and on disk, and the
 /// pending file is returned for the caller to commit (with the report, in `run`); `None`
 /// for a stream.
@@ -73,16 +124,28 @@ pub(crate) fn stage(
     let gate = |findings: &Option<check::Findings>| -> Vec<String> {
         findings.as_ref().map_or_else(Vec::new, |r| gate(settings, r, volume))
     };
-    let (findings, check_time, written, write_time) = std::thread::scope(|scope| {
+    let (findings, check_time, written, write_time, parts) = std::thread::scope(|scope| {
         let checker = scope.spawn(|| {
             let started = Instant::now();
             let findings = prepared.or_else(|| settings.check.then(|| check::validate(mesh)));
             (findings, started.elapsed())
         });
         let started = Instant::now();
-        let part =
-            settings.colour.map(|c| io::Part::whole("mesh", c, mesh.vertex_count(), mesh.triangle_count()));
-        let out = io::MeshOut { parts: part.as_slice(), ..io::MeshOut::new(mesh, normals) };
+        // The parts the selection kept, apart, for a file that keeps parts apart.
+        let split = writes_parts(settings).then(|| split(mesh, normals, settings.colour)).flatten();
+        let (mesh, normals, parts, written_parts) = match split {
+            Some((split, normals, parts, written)) => {
+                (std::borrow::Cow::Owned(split), normals.map(std::borrow::Cow::Owned), parts, written)
+            }
+            None => {
+                let part = settings
+                    .colour
+                    .map(|c| io::Part::whole("mesh", c, mesh.vertex_count(), mesh.triangle_count()));
+                let normals = normals.map(std::borrow::Cow::Borrowed);
+                (std::borrow::Cow::Borrowed(mesh), normals, part.into_iter().collect(), Vec::new())
+            }
+        };
+        let out = io::MeshOut { parts: &parts, ..io::MeshOut::new(&mesh, normals.as_deref()) };
         // In MiB: the bar counts them.
         let progress =
             |done: u64, total: u64| observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize);
@@ -99,8 +162,9 @@ pub(crate) fn stage(
         // The time to write the data, not the wait for the checker.
         let write_time = started.elapsed();
         let (findings, check_time) = checker.join().expect("the mesh checker does not panic");
-        (findings, check_time, written, write_time)
+        (findings, check_time, written, write_time, written_parts)
     });
+    summary.parts = parts;
     summary.center_offset = settings.center.then_some(placement.offset);
     let defects = gate(&findings);
     summary.defects = defects.clone();

@@ -38,7 +38,7 @@ pub use load::load;
 pub(crate) use outcome::Known;
 pub use outcome::{
     Accuracy, DicomInfo, Estimate, InputInfo, MeshOutcome, Outcome, Refusal, StageKind, StageRecord,
-    Streamed, Summary, Timings,
+    Streamed, Summary, Timings, WrittenPart,
 };
 pub use peak::PeakEstimate;
 pub use prepare::prepare;

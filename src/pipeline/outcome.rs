@@ -133,6 +133,24 @@ pub struct Summary {
     pub timings: Timings,
     /// What each print-preparation stage did, in order.
     pub prep: Vec<StageRecord>,
+    /// The parts the file holds apart, largest first: the parts kept by `keep_largest` of
+    /// more than one, in a format that stores parts; empty when the mesh went as one.
+    pub parts: Vec<WrittenPart>,
+}
+
+/// One part of a file that holds a mesh's parts apart (`Summary::parts`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct WrittenPart {
+    /// Its name in the file ("part 1", ...).
+    pub name: String,
+    /// Its colour in the file.
+    pub colour: Option<crate::io::Rgba>,
+    /// Its triangles.
+    pub triangles: usize,
+    /// Its vertices.
+    pub vertices: usize,
+    /// Its enclosed volume (mm^3, or voxel units in the voxel frame).
+    pub volume: f64,
 }
 
 impl Summary {
@@ -171,6 +189,7 @@ impl Summary {
             defects: Vec::new(),
             timings: Timings::default(),
             prep: Vec::new(),
+            parts: Vec::new(),
         }
     }
 }
@@ -328,8 +347,15 @@ pub(super) fn coloured(
     vertices: usize,
     triangles: usize,
 ) -> Vec<SizeEstimate> {
-    if let Some(colour) = settings.colour {
+    // Parts written apart (`check::keeps_parts`) are counted as one part of the first
+    // part's colour: their names and groups are not, and their number is not known.
+    let parts = super::check::keeps_parts(settings);
+    let colour = settings.colour.or_else(|| parts.then(|| crate::io::palette(1)));
+    if let Some(colour) = colour {
         crate::io::add_colour(&mut sizes, colour, vertices as u64, triangles as u64, settings.normals);
+    }
+    for s in sizes.iter_mut().filter(|s| parts && s.format.stores_parts()) {
+        s.exact = false;
     }
     sizes
 }

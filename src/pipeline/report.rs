@@ -354,6 +354,13 @@ pub fn build(
             "bytes": summary.bytes_written,
             "kept": output.kept,
             "colour": settings.colour.map(io::Rgba::hex),
+            "parts": (!summary.parts.is_empty()).then(|| summary.parts.iter().map(|p| json!({
+                "name": p.name,
+                "colour": p.colour.map(io::Rgba::hex),
+                "triangles": p.triangles,
+                "vertices": p.vertices,
+                "volume": p.volume,
+            })).collect::<Vec<_>>()),
         })),
         "preview": outcome.preview.as_ref().map(preview),
         "estimate": estimate,

@@ -85,7 +85,11 @@ fn planes_stay_apart(geometry: &Geometry, dims: [usize; 3]) -> bool {
 fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
     // The chunk writers write no colour: a coloured mesh is held whole.
-    spill && settings.colour.is_none() && ChunkedOutput::fits(settings.format, settings.normals, file)
+    // Nor are parts written apart (`check::writes_parts`).
+    spill
+        && settings.colour.is_none()
+        && !super::check::writes_parts(settings)
+        && ChunkedOutput::fits(settings.format, settings.normals, file)
 }
 
 /// Whether the mesh is read again from a copy on disk (`Passes`): for print preparation.
