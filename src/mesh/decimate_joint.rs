@@ -30,7 +30,9 @@
 //! remaining vertices, so where parts touch much the targets are not always met (the Slicer
 //! segmentation at a quarter keeps 29 % of its triangles); nothing checks one part's
 //! triangles against another part's surface away from their shared faces (they can cross
-//! near a junction: 47 vertices up to 0.72 mm deep on that segmentation); a face in three
+//! near a junction: 47 vertices up to 0.72 mm deep on that segmentation, all made by step
+//! 0, when a curve vertex merged away turns a part's face over another part's vertex whose
+//! neighbours are all on the curve; without step 0 there are none); a face in three
 //! parts (not made by one label map's closed meshes) is left as it is.
 
 use super::decimate::{decimate_band, DecimateOptions, DecimateStats, Stop};
