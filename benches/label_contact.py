@@ -5,7 +5,9 @@ each binary given (e.g. a build before joint smoothing and decimation, and the c
 one), reads every label's STL back with pyvista and, for every ordered pair of labels,
 counts the vertices of the first that the second does not share (bit for bit) and that lie
 strictly inside the second's closed surface (vtkSelectEnclosedPoints), and how deep the
-deepest is (vtkImplicitPolyDataDistance). Also prints the run's time, its triangles, the
+deepest is (vtkImplicitPolyDataDistance), and how many are deeper than 0.001 mm (the others
+lie on the other label's surface, to f32 rounding, where two labels touch in one plane with
+different triangles). Also prints the run's time, its triangles, the
 extracted ones, and the report's `joint` field.
 
 Usage: .venv/bin/python benches/label_contact.py --mcube target/release/mcube [--mcube OLD]
@@ -37,7 +39,7 @@ def inside_points(points, surface):
 
 def contact(folder):
     meshes = {p.stem: pv.read(p) for p in sorted(folder.glob("*.stl"))}
-    count, deepest = 0, 0.0
+    count, deep, deepest = 0, 0, 0.0
     for a, ma in meshes.items():
         pa = np.asarray(ma.points)
         for b, mb in meshes.items():
@@ -52,8 +54,9 @@ def contact(folder):
             if inside.any():
                 depth = pv.PolyData(pa[own][inside]).compute_implicit_distance(mb)["implicit_distance"]
                 count += int(inside.sum())
+                deep += int((np.abs(depth) > 1e-3).sum())
                 deepest = max(deepest, float(np.abs(depth).max()))
-    return count, deepest
+    return count, deep, deepest
 
 
 def main():
@@ -63,7 +66,8 @@ def main():
     parser.add_argument("stages", nargs="*", help="the print-preparation options, after --")
     args = parser.parse_args()
     print(f"input {args.input}, stages {' '.join(args.stages) or '(none)'}")
-    print("| binary | seconds | triangles (extracted) | vertices inside another label | deepest, mm | joint |")
+    print("| binary | seconds | triangles (extracted) | vertices inside another label (deeper than 0.001 mm) "
+          "| deepest, mm | joint |")
     print("|---|---|---|---|---|---|")
     for binary in args.mcube:
         with tempfile.TemporaryDirectory() as tmp:
@@ -76,8 +80,8 @@ def main():
             report = json.loads((pathlib.Path(tmp) / "r.json").read_text())
             triangles = sum(label["triangles"] for label in report["labels"])
             extracted = sum(label["extracted"]["triangles"] for label in report["labels"])
-            count, deepest = contact(out)
-            print(f"| {binary} | {seconds:.2f} | {triangles} ({extracted}) | {count} | {deepest:.2f} | "
+            count, deep, deepest = contact(out)
+            print(f"| {binary} | {seconds:.2f} | {triangles} ({extracted}) | {count} ({deep}) | {deepest:.2g} | "
                   f"{json.dumps(report.get('joint'))} |")
 
 

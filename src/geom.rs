@@ -1,7 +1,11 @@
 //! The ground floor: 3-vectors of f64 as `[x, y, z]` arrays, the cross product of a
-//! triangle's edges, and unit vectors rounded to f32 (as meshes store them). Every module
-//! may use it; it uses nothing in the crate. It holds no geometry policy (frames, units):
-//! those belong to `volume` and `io`.
+//! triangle's edges, unit vectors rounded to f32 (as meshes store them), and exact
+//! orientation predicates (`exact.rs`). Every module may use it; it uses nothing in the
+//! crate. It holds no geometry policy (frames, units): those belong to `volume` and `io`.
+
+mod exact;
+
+pub use exact::{orient2d, orient3d};
 
 /// A 3-vector, `[x, y, z]`.
 pub type V3 = [f64; 3];

@@ -499,3 +499,54 @@ fn touching_labels_smoothed_and_decimated_together_still_meet_face_for_face() {
         assert!(std::fs::read(a).unwrap() == std::fs::read(b).unwrap(), "{name} differs on one thread");
     }
 }
+
+#[test]
+fn decimated_labels_of_a_real_segmentation_do_not_fold_into_each_other() {
+    // The Slicer segmentation at a quarter: merging junction-curve vertices away used to
+    // turn one label's faces over another's vertices (47 of them, up to 0.72 mm inside).
+    // Every vertex of one label next to a vertex it shares with another, and not shared
+    // itself, must lie outside the other (winding number) or on its surface (1e-3 mm).
+    let Some(segmentation) = crate::util::testdata("slicerio/Segmentation.seg.nrrd") else { return };
+    let cli = Cli::new();
+    let input = segmentation.to_str().unwrap();
+    let run = cli.run(&[input, "--labels", "--decimate", "0.25", "-o", "out", "-q"]);
+    assert_eq!(run.code, 0, "{run}");
+    let mut names: Vec<std::path::PathBuf> =
+        std::fs::read_dir(cli.path("out")).unwrap().map(|e| e.unwrap().path()).collect();
+    names.sort();
+    let meshes: Vec<mcube::mesh::Mesh> = names.iter().map(|p| read_stl(p)).collect();
+    assert!(meshes.len() >= 5, "{names:?}");
+    let (mut tried, mut inside) = (0, Vec::new());
+    for (a, ma) in meshes.iter().enumerate() {
+        let mut ring: Vec<Vec<u32>> = vec![Vec::new(); ma.positions.len()];
+        for t in &ma.triangles {
+            for c in 0..3 {
+                ring[t[c] as usize].push(t[(c + 1) % 3]);
+            }
+        }
+        for (b, mb) in meshes.iter().enumerate().filter(|&(b, _)| b != a) {
+            let of_b: std::collections::HashSet<[u32; 3]> =
+                mb.positions.iter().map(|p| p.map(f32::to_bits)).collect();
+            let shared = |v: u32| of_b.contains(&ma.positions[v as usize].map(f32::to_bits));
+            let surface = mcube::mesh::SurfaceIndex::new(mb);
+            for v in 0..ma.positions.len() as u32 {
+                if shared(v) || !ring[v as usize].iter().any(|&w| shared(w)) {
+                    continue;
+                }
+                tried += 1;
+                let p = ma.positions[v as usize].map(f64::from);
+                if winding_number(mb, p) > 0.5 && surface.distance(p) > 1e-3 {
+                    let (of, into) = (names[a].file_name().unwrap(), names[b].file_name().unwrap());
+                    inside.push((of.to_owned(), into.to_owned(), v, surface.distance(p)));
+                }
+            }
+        }
+    }
+    assert!(tried > 1000, "{tried} vertices next to another label");
+    assert!(
+        inside.is_empty(),
+        "{} of {tried} inside another label: {:?}",
+        inside.len(),
+        &inside[..inside.len().min(5)]
+    );
+}

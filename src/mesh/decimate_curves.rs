@@ -11,7 +11,11 @@
 //! vertices, the link condition holds in the part (the endpoints' only common neighbours are
 //! those two), the merged vertex keeps three neighbours, no triangle that stays turns by
 //! more than `MIN_NORMAL_COS` allows or loses its area, and with an error budget every changed
-//! triangle's centroid lies within it of the part's input surface. A curve never closes into
+//! triangle's centroid lies within it of the part's input surface. Nor may a part fold into
+//! another: at every edge of a changed triangle whose two ends are shared, the parts with
+//! exactly two faces there must keep their wedges apart (`wedges.rs`, exact on the f32
+//! positions; a curve vertex merged away can otherwise turn one part's face over another
+//! part's vertex whose neighbours all lie on the curve). A curve never closes into
 //! fewer than four vertices. It stops once the curves have lost the share of their vertices
 //! the parts' targets ask for (the largest share kept of any part), or when nothing more
 //! passes. Sequential, in a fixed order: the result does not depend on the thread count.
@@ -22,6 +26,7 @@
 use super::decimate::MIN_NORMAL_COS;
 use super::distance::SurfaceIndex;
 use super::joined::{shared_rings, Joined};
+use super::wedges::{wedges_overlap, Wedge};
 use crate::geom::{cross, dot, sub, V3};
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap};
@@ -39,6 +44,7 @@ pub(crate) struct CurveStats {
     pub(crate) refused_topology: usize,
     pub(crate) refused_flip: usize,
     pub(crate) refused_error: usize,
+    pub(crate) refused_crossing: usize,
 }
 
 /// Why a collapse was refused.
@@ -46,6 +52,7 @@ enum Refusal {
     Topology,
     Flip,
     Error,
+    Crossing,
 }
 
 /// A part's budget: the surface and distance.
@@ -155,7 +162,74 @@ impl Curves<'_> {
             }
             dead.extend(on_edge.iter().map(|&(t, _)| (k, t)));
         }
+        if self.folds(v, u, &dead) {
+            return Err(Refusal::Crossing);
+        }
         Ok(dead)
+    }
+
+    /// Whether merging `v` into `u` (removing `dead`) would fold one part into another at
+    /// an edge of a changed triangle both of whose ends are shared (`wedges.rs`).
+    fn folds(&self, v: u32, u: u32, dead: &[(u32, u32)]) -> bool {
+        let moved = |w: u32| if w == v { u } else { w };
+        let mut edges: Vec<(u32, u32)> = Vec::new();
+        for k in self.parts_at(v) {
+            for (t, tri) in self.around(k, v) {
+                if dead.contains(&(k, t)) {
+                    continue;
+                }
+                let tri = tri.map(moved);
+                for c in 0..3 {
+                    let (a, b) = (tri[c], tri[(c + 1) % 3]);
+                    if self.joined.shared[a as usize] && self.joined.shared[b as usize] {
+                        edges.push((a.min(b), a.max(b)));
+                    }
+                }
+            }
+        }
+        edges.sort_unstable();
+        edges.dedup();
+        let point = |w: u32| self.joined.positions[w as usize];
+        edges.into_iter().any(|(a, b)| {
+            // Each part's wedge at a -> b after the merge, where it has exactly two faces.
+            let mut parts = self.parts_at(a);
+            parts.extend(self.parts_at(v));
+            parts.sort_unstable();
+            parts.dedup();
+            let wedges: Vec<Wedge> = parts
+                .into_iter()
+                .filter_map(|k| {
+                    let mut faces = [v, a]
+                        .into_iter()
+                        .flat_map(|x| self.around(k, x))
+                        .filter(|f| !dead.contains(&(k, f.0)));
+                    let mut seen: Vec<u32> = Vec::new();
+                    let (mut from, mut to) = (Vec::new(), Vec::new());
+                    for (t, tri) in faces.by_ref() {
+                        if seen.contains(&t) {
+                            continue;
+                        }
+                        seen.push(t);
+                        let tri = tri.map(moved);
+                        for c in 0..3 {
+                            let (x, y, z) = (tri[c], tri[(c + 1) % 3], tri[(c + 2) % 3]);
+                            if (x, y) == (a, b) {
+                                to.push(point(z));
+                            } else if (x, y) == (b, a) {
+                                from.push(point(z));
+                            }
+                        }
+                    }
+                    match (from.as_slice(), to.as_slice()) {
+                        ([from], [to]) => Some(Wedge { from: *from, to: *to }),
+                        _ => None,
+                    }
+                })
+                .collect();
+            let (pa, pb) = (point(a), point(b));
+            (0..wedges.len())
+                .any(|i| (i + 1..wedges.len()).any(|j| wedges_overlap(pa, pb, wedges[i], wedges[j])))
+        })
     }
 
     /// Merges `v` into `u`, removing `dead`.
@@ -279,6 +353,7 @@ pub(crate) fn thin_curves(
                     Refusal::Topology => s.refused_topology += 1,
                     Refusal::Flip => s.refused_flip += 1,
                     Refusal::Error => s.refused_error += 1,
+                    Refusal::Crossing => s.refused_crossing += 1,
                 }
             }
         }

@@ -29,11 +29,11 @@
 //! Not done: the vertices where junction curves meet never move, nor do the curves'
 //! remaining vertices, so where parts touch much the targets are not always met (the Slicer
 //! segmentation at a quarter keeps 29 % of its triangles); nothing checks one part's
-//! triangles against another part's surface away from their shared faces (they can cross
-//! near a junction: 47 vertices up to 0.72 mm deep on that segmentation, all made by step
-//! 0, when a curve vertex merged away turns a part's face over another part's vertex whose
-//! neighbours are all on the curve; without step 0 there are none); a face in three
-//! parts (not made by one label map's closed meshes) is left as it is.
+//! triangles against another part's surface away from the edges they share (step 0
+//! refuses folds at those, `decimate_curves.rs`; steps 1 and 2 are not checked, and left
+//! no vertex deeper than 0.001 mm inside another part on that segmentation, where step 0
+//! without the check left 47, up to 0.72 mm deep); a face in three parts (not made by one
+//! label map's closed meshes) is left as it is.
 
 use super::decimate::{decimate_band, DecimateOptions, DecimateStats, Stop};
 use super::decimate_curves::{thin_curves, Budget, Triangles};
@@ -258,6 +258,7 @@ pub fn decimate_parts(
                 refused_topology: curves.refused_topology,
                 refused_flip: curves.refused_flip,
                 refused_error: curves.refused_error,
+                refused_crossing: curves.refused_crossing,
                 locked_vertices: 0,
                 stop: Stop::NoCollapse,
             };

@@ -150,6 +150,7 @@ impl StreamedDecimation {
                 refused_topology: 0,
                 refused_flip: 0,
                 refused_error: 0,
+                refused_crossing: 0,
                 locked_vertices: 0,
                 stop: Stop::NoCollapse,
             },

@@ -28,6 +28,7 @@ mod smooth_joint;
 mod smooth_stream;
 mod sum;
 mod union_find;
+mod wedges;
 
 pub use adjacency::Adjacency;
 pub use check_stream::StreamedCheck;

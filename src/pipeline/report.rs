@@ -230,7 +230,12 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
             o.insert("collapses".into(), json!(stats.collapses));
             o.insert(
                 "refused".into(),
-                json!({ "topology": stats.refused_topology, "flip": stats.refused_flip, "error": stats.refused_error }),
+                json!({
+                    "topology": stats.refused_topology,
+                    "flip": stats.refused_flip,
+                    "error": stats.refused_error,
+                    "crossing": stats.refused_crossing,
+                }),
             );
             o.insert("locked_vertices".into(), json!(stats.locked_vertices));
             let stop = match stats.stop {

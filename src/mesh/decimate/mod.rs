@@ -96,6 +96,9 @@ pub struct DecimateStats {
     pub refused_flip: usize,
     /// Collapses refused by the error budget.
     pub refused_error: usize,
+    /// Collapses refused because one part would fold into another where they meet (joint
+    /// decimation's curve thinning only).
+    pub refused_crossing: usize,
     /// Vertices that were locked (border or non-manifold).
     pub locked_vertices: usize,
     /// Why it stopped.
@@ -183,6 +186,7 @@ fn run<'a>(
         refused_topology: 0,
         refused_flip: 0,
         refused_error: 0,
+        refused_crossing: 0,
         locked_vertices,
         stop: Stop::NoCollapse,
     };
