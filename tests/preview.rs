@@ -1,9 +1,10 @@
 //! The preview picture (`--preview`, docs/preview.md), from the command as a user runs it,
 //! read back with the png crate's decoder: each view's silhouette of two blocks has the
 //! blocks' extents in mm at the scale the report states, the small block appears where its
-//! patient direction says in every view (the label map's, told apart by colour), faces seen
-//! from behind show red only where a surface is open, the bytes do not depend on the thread
-//! count, and a picture is never left by a run that failed or named a wrong path.
+//! patient direction says in every view (the label map's and the kept parts', told apart by
+//! colour, with their legend), faces seen from behind show red only where a surface is open,
+//! the bytes do not depend on the thread count, and a picture is never left by a run that
+//! failed or named a wrong path.
 
 use crate::util::*;
 use serde_json::Value;
@@ -272,6 +273,60 @@ fn a_label_map_is_drawn_in_its_colours_and_the_marker_is_found_in_every_view() {
     // Below the title (which names the output): the same pixels.
     let below = 3 * picture.width * (picture.height / 10);
     assert_eq!(f.rgb[below..], picture.rgb[below..], "the folder's picture differs from the one file's");
+}
+
+#[test]
+fn the_largest_parts_are_drawn_in_their_colours_with_a_legend() {
+    // The two blocks apart (value 1 both): --keep-largest 2 keeps both, the block as part 1
+    // and the marker as part 2, each in its palette colour.
+    let cli = Cli::new();
+    let input = write_blocks(&cli, "two.raw", 4, 1);
+    let args =
+        ["--iso", "0.5", "--keep-largest", "2", "-o", "two.ply", "--preview", "p.png", "--report", "r.json"];
+    let run = cli.run(&with(&input, &args));
+    assert_eq!(run.code, 0, "{run}");
+    let r = report(&cli, "r.json");
+    let parts = r["output"]["parts"].as_array().unwrap();
+    let colour = |k: usize| -> [u8; 3] {
+        let hex = parts[k]["colour"].as_str().unwrap();
+        [1, 3, 5].map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+    };
+    let (block, marker) = (colour(0), colour(1));
+    assert_ne!(block, marker);
+    let picture = Picture::read(&cli.path("p.png"));
+    assert_silhouettes(&picture, r["preview"]["pixels_per_unit"].as_f64().unwrap());
+    // A shaded pixel is its colour scaled: nearer in chromaticity to its part's colour.
+    let chroma = |c: [u8; 3]| {
+        let sum = f64::from(c[0]) + f64::from(c[1]) + f64::from(c[2]) + 1e-9;
+        [f64::from(c[0]) / sum, f64::from(c[1]) / sum]
+    };
+    let distance = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
+    let is_marker = |c: [u8; 3]| distance(chroma(c), chroma(marker)) < distance(chroma(c), chroma(block));
+    for k in 0..3 {
+        let covered = picture.covered(k);
+        let ([x0, x1], [y0, y1]) = extent(&covered);
+        let mark = picture.select(k, |c| !(c[0] == c[1] && c[1] == c[2]) && is_marker(c));
+        assert!(
+            !mark.is_empty() && mark.len() < covered.len(),
+            "view {k}: {} of {}",
+            mark.len(),
+            covered.len()
+        );
+        let c = centroid(&mark);
+        let f = [(c[0] - x0 as f64) / (x1 - x0) as f64, (c[1] - y0 as f64) / (y1 - y0) as f64];
+        let want = fraction(k, MARK);
+        assert!(
+            (f[0] - want[0]).abs() < 0.05 && (f[1] - want[1]).abs() < 0.05,
+            "view {k}: the marker's centroid at {f:?}, its centre at {want:?}"
+        );
+    }
+    for c in [block, marker] {
+        let swatch = (0..picture.band())
+            .flat_map(|y| (0..picture.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| picture.pixel(x, y) == c)
+            .count();
+        assert_eq!(swatch, 14 * 14, "the legend's swatch of {c:?}");
+    }
 }
 
 #[test]

@@ -62,11 +62,39 @@ pub(super) fn mesh_picture(
 ) -> Result<(Pending, PreviewInfo), Error> {
     let started = Instant::now();
     let mut preview = render::Preview::new(size.0, size.1, render::bounds(mesh), units(settings));
-    preview.draw(mesh, 0, settings.colour.map_or(render::DEFAULT_COLOUR, rgb));
+    // The parts the file holds apart, each in its colour, with a legend of their names.
+    let parts = &outcome.summary.parts;
+    let split = (!parts.is_empty()).then(|| crate::mesh::split_parts(mesh)).flatten();
+    let legend = match split {
+        Some((split, ranges, _)) if ranges.len() == parts.len() => {
+            for (k, (r, part)) in ranges.iter().zip(parts).enumerate() {
+                let first = r.vertices.start as u32;
+                let piece = Mesh {
+                    positions: split.positions[r.vertices.clone()].to_vec(),
+                    triangles: split.triangles[r.triangles.clone()]
+                        .iter()
+                        .map(|t| t.map(|v| v - first))
+                        .collect(),
+                };
+                preview.draw(&piece, k as u32, part.colour.map_or(render::DEFAULT_COLOUR, rgb));
+            }
+            parts
+                .iter()
+                .map(|p| render::LegendEntry {
+                    name: p.name.clone(),
+                    colour: p.colour.map_or(render::DEFAULT_COLOUR, rgb),
+                })
+                .collect()
+        }
+        _ => {
+            preview.draw(mesh, 0, settings.colour.map_or(render::DEFAULT_COLOUR, rgb));
+            Vec::new()
+        }
+    };
     let title = title(&outcome.summary.input.path, output);
     let caption = mesh_caption(settings, outcome);
     let scale = preview.scale();
-    write(preview.finish(&title, &caption, &[]), scale, &title, &caption, file, started)
+    write(preview.finish(&title, &caption, &legend), scale, &title, &caption, file, started)
 }
 
 /// The box, in the internal frame, that holds every mesh of `labels` (boxes of a map of
