@@ -108,11 +108,32 @@ impl Picture {
         out
     }
 
+    /// How many pixels of the title's band (where the legend is) are exactly `colour`.
+    fn in_title_band(&self, colour: [u8; 3]) -> usize {
+        (0..self.band())
+            .flat_map(|y| (0..self.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| self.pixel(x, y) == colour)
+            .count()
+    }
+
     /// The pixels of panel `k` a mesh covers: every pixel that is not grey (the
     /// background, the panels and the text are; every mesh colour here is not).
     fn covered(&self, k: usize) -> Vec<(usize, usize)> {
         self.select(k, |[r, g, b]| !(r == g && g == b))
     }
+}
+
+/// Asserts that the centroid of `marker`'s pixels in panel `k` lies where the marker's
+/// centre is, within 5 % of the extent of the `covered` pixels.
+fn assert_marker_centred(k: usize, covered: &[(usize, usize)], marker: &[(usize, usize)]) {
+    let ([x0, x1], [y0, y1]) = extent(covered);
+    let c = centroid(marker);
+    let f = [(c[0] - x0 as f64) / (x1 - x0) as f64, (c[1] - y0 as f64) / (y1 - y0) as f64];
+    let want = fraction(k, MARK);
+    assert!(
+        (f[0] - want[0]).abs() < 0.05 && (f[1] - want[1]).abs() < 0.05,
+        "view {k}: the marker's centroid at {f:?}, its centre at {want:?}"
+    );
 }
 
 /// The smallest and largest column and row of `pixels`.
@@ -237,18 +258,11 @@ fn a_label_map_is_drawn_in_its_colours_and_the_marker_is_found_in_every_view() {
     let red = |[r, _, b]: [u8; 3]| u16::from(r) > u16::from(b) + 40;
     for k in 0..3 {
         let covered = picture.covered(k);
-        let ([x0, x1], [y0, y1]) = extent(&covered);
         let marker = picture.select(k, blue);
         let block = picture.select(k, red);
         assert!(!marker.is_empty() && !block.is_empty(), "view {k}");
         assert_eq!(marker.len() + block.len(), covered.len(), "view {k}: a pixel of neither colour");
-        let c = centroid(&marker);
-        let f = [(c[0] - x0 as f64) / (x1 - x0) as f64, (c[1] - y0 as f64) / (y1 - y0) as f64];
-        let want = fraction(k, MARK);
-        assert!(
-            (f[0] - want[0]).abs() < 0.05 && (f[1] - want[1]).abs() < 0.05,
-            "view {k}: the marker's centroid at {f:?}, its centre at {want:?}"
-        );
+        assert_marker_centred(k, &covered, &marker);
     }
     let caption = &picture.text[2].1;
     assert!(
@@ -257,11 +271,7 @@ fn a_label_map_is_drawn_in_its_colours_and_the_marker_is_found_in_every_view() {
     );
     // The legend: a swatch of each label's colour (unshaded) on the title's line.
     for colour in [[200, 60, 60], [60, 60, 200]] {
-        let swatch = (0..picture.band())
-            .flat_map(|y| (0..picture.width).map(move |x| (x, y)))
-            .filter(|&(x, y)| picture.pixel(x, y) == colour)
-            .count();
-        assert_eq!(swatch, 14 * 14, "the legend's swatch of {colour:?}");
+        assert_eq!(picture.in_title_band(colour), 14 * 14, "the legend's swatch of {colour:?}");
     }
     // The same picture for a folder of the labels' files, and for any thread count.
     let folder = cli.run(&with(
@@ -304,7 +314,6 @@ fn the_largest_parts_are_drawn_in_their_colours_with_a_legend() {
     let is_marker = |c: [u8; 3]| distance(chroma(c), chroma(marker)) < distance(chroma(c), chroma(block));
     for k in 0..3 {
         let covered = picture.covered(k);
-        let ([x0, x1], [y0, y1]) = extent(&covered);
         let mark = picture.select(k, |c| !(c[0] == c[1] && c[1] == c[2]) && is_marker(c));
         assert!(
             !mark.is_empty() && mark.len() < covered.len(),
@@ -312,20 +321,10 @@ fn the_largest_parts_are_drawn_in_their_colours_with_a_legend() {
             mark.len(),
             covered.len()
         );
-        let c = centroid(&mark);
-        let f = [(c[0] - x0 as f64) / (x1 - x0) as f64, (c[1] - y0 as f64) / (y1 - y0) as f64];
-        let want = fraction(k, MARK);
-        assert!(
-            (f[0] - want[0]).abs() < 0.05 && (f[1] - want[1]).abs() < 0.05,
-            "view {k}: the marker's centroid at {f:?}, its centre at {want:?}"
-        );
+        assert_marker_centred(k, &covered, &mark);
     }
     for c in [block, marker] {
-        let swatch = (0..picture.band())
-            .flat_map(|y| (0..picture.width).map(move |x| (x, y)))
-            .filter(|&(x, y)| picture.pixel(x, y) == c)
-            .count();
-        assert_eq!(swatch, 14 * 14, "the legend's swatch of {c:?}");
+        assert_eq!(picture.in_title_band(c), 14 * 14, "the legend's swatch of {c:?}");
     }
 }
 

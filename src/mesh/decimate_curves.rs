@@ -199,13 +199,13 @@ impl Curves<'_> {
             let wedges: Vec<Wedge> = parts
                 .into_iter()
                 .filter_map(|k| {
-                    let mut faces = [v, a]
+                    let faces = [v, a]
                         .into_iter()
                         .flat_map(|x| self.around(k, x))
                         .filter(|f| !dead.contains(&(k, f.0)));
                     let mut seen: Vec<u32> = Vec::new();
                     let (mut from, mut to) = (Vec::new(), Vec::new());
-                    for (t, tri) in faces.by_ref() {
+                    for (t, tri) in faces {
                         if seen.contains(&t) {
                             continue;
                         }
