@@ -5,7 +5,7 @@
 
 mod exact;
 
-pub use exact::{orient2d, orient3d};
+pub use exact::{orient2d, orient3d, OrientPlane};
 
 /// A 3-vector, `[x, y, z]`.
 pub type V3 = [f64; 3];

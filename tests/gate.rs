@@ -1,6 +1,7 @@
 //! The validation gate: each defect kind on a hand-made broken mesh is found, `strict`
 //! turns it into `GateFailed` and keeps no file, and without `strict` the file is written
-//! with the defects listed.
+//! with the defects listed; triangles that cross (`check_intersections`) likewise, located
+//! in written coordinates, on hand-made meshes and on the GE head CT.
 
 use crate::util::*;
 use mcube::mesh::{area_and_volume, Mesh};
@@ -31,6 +32,7 @@ fn summary(mesh: &Mesh) -> Summary {
         area,
         volume,
         findings: None,
+        intersections: None,
         center_offset: None,
         bounding_box: None,
         components: Vec::new(),
@@ -130,4 +132,209 @@ fn strict_passes_good_meshes_and_excludes_no_check() {
     let run = cli.run(&args);
     assert_eq!(run.code, 3, "{run}");
     assert!(run.stderr.contains("the mesh failed its check") && cli.path("huge.stl").exists(), "{run}");
+}
+
+/// Whether `t` and `u` meet, by Moller's interval test ("A fast triangle-triangle
+/// intersection test", 1997) in f64, written here apart from mcube's exact test; `None`
+/// when a corner is too near the other's plane for f64 to be sure.
+fn meet_by_intervals(t: &[[f32; 3]; 3], u: &[[f32; 3]; 3]) -> Option<bool> {
+    let f = |x: &[[f32; 3]; 3]| x.map(|p| p.map(f64::from));
+    let (t, u) = (f(t), f(u));
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    };
+    let normal = |x: &[[f64; 3]; 3]| cross(sub(x[1], x[0]), sub(x[2], x[0]));
+    let (nt, nu) = (normal(&t), normal(&u));
+    let side = |n: [f64; 3], o: [f64; 3], x: &[[f64; 3]; 3]| x.map(|p| dot(n, sub(p, o)));
+    let (du, dt) = (side(nt, t[0], &u), side(nu, u[0], &t));
+    let scale = |n: [f64; 3]| dot(n, n).sqrt() * 1e-9;
+    if du.iter().any(|d| d.abs() < scale(nt)) || dt.iter().any(|d| d.abs() < scale(nu)) {
+        return None;
+    }
+    if du.iter().all(|&d| d > 0.0) || du.iter().all(|&d| d < 0.0) {
+        return Some(false);
+    }
+    if dt.iter().all(|&d| d > 0.0) || dt.iter().all(|&d| d < 0.0) {
+        return Some(false);
+    }
+    let line = cross(nt, nu);
+    let interval = |x: &[[f64; 3]; 3], d: [f64; 3]| {
+        let mut ends = Vec::new();
+        for k in 0..3 {
+            let (i, j) = (k, (k + 1) % 3);
+            if (d[i] > 0.0) != (d[j] > 0.0) {
+                let s = d[i] / (d[i] - d[j]);
+                ends.push(dot(line, [0, 1, 2].map(|c| x[i][c] + (x[j][c] - x[i][c]) * s)));
+            }
+        }
+        (ends[0].min(ends[1]), ends[0].max(ends[1]))
+    };
+    let (a, b) = (interval(&t, dt), interval(&u, du));
+    Some(a.0 <= b.1 && b.0 <= a.1)
+}
+
+/// The distance of `p` from the plane of triangle `t`.
+fn off_plane(t: &[[f32; 3]; 3], p: [f64; 3]) -> f64 {
+    let [a, b, c] = t.map(|q| q.map(f64::from));
+    let (u, v) = ([b[0] - a[0], b[1] - a[1], b[2] - a[2]], [c[0] - a[0], c[1] - a[1], c[2] - a[2]]);
+    let n = [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
+    let d = (0..3).map(|k| n[k] * (p[k] - a[k])).sum::<f64>();
+    d.abs() / (0..3).map(|k| n[k] * n[k]).sum::<f64>().sqrt()
+}
+
+#[test]
+fn crossing_triangles_fail_the_gate_and_are_located_where_they_are_written() {
+    // Two closed tetrahedra, the second pushed through a face of the first: each alone is
+    // watertight, so the crossings are the only defect.
+    let mut mesh = tetrahedron();
+    let second = tetrahedron();
+    mesh.positions.extend(second.positions.iter().map(|p| [p[0] + 0.2, p[1] + 0.25, p[2] + 0.3]));
+    mesh.triangles.extend(second.triangles.iter().map(|t| t.map(|v| v + 4)));
+    let cli = Cli::new();
+    let out = cli.path("crossed.ply");
+    let checking = |strict: bool, frame: mcube::io::Frame| Settings {
+        check_intersections: true,
+        frame,
+        ..settings(strict)
+    };
+    let mut s = summary(&mesh);
+    match check_and_write(
+        &checking(true, mcube::io::Frame::Lps),
+        &mesh,
+        None,
+        &mut s,
+        Destination::File(&out),
+        &Silent,
+    ) {
+        Err(Error::GateFailed { defects, .. }) => {
+            assert!(defects.len() == 1 && defects[0].ends_with("pairs of crossing triangles"), "{defects:?}")
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(cli.files().is_empty(), "{:?} left behind", cli.files());
+    let mut lps = summary(&mesh);
+    check_and_write(
+        &checking(false, mcube::io::Frame::Lps),
+        &mesh,
+        None,
+        &mut lps,
+        Destination::File(&out),
+        &Silent,
+    )
+    .unwrap();
+    let found = lps.intersections.clone().expect("looked for");
+    assert!(found.pairs >= 2 && found.first.len() == found.pairs, "{found:?}");
+    assert_eq!(lps.defects, vec![format!("{} pairs of crossing triangles", found.pairs)]);
+    let corners = |t: u32| mesh.triangles[t as usize].map(|v| mesh.positions[v as usize]);
+    for c in &found.first {
+        let [a, b] = c.triangles;
+        // One triangle of each tetrahedron, which meet by an independent test, and the
+        // point lies on both.
+        assert!(a < 4 && b >= 4, "{c:?}");
+        assert_eq!(meet_by_intervals(&corners(a), &corners(b)), Some(true), "{c:?}");
+        assert!(off_plane(&corners(a), c.point) < 1e-6 && off_plane(&corners(b), c.point) < 1e-6, "{c:?}");
+    }
+    // In RAS the same pairs, at the points written there: x and y negated.
+    let mut ras = summary(&mesh);
+    check_and_write(
+        &checking(false, mcube::io::Frame::Ras),
+        &mesh,
+        None,
+        &mut ras,
+        Destination::File(&out),
+        &Silent,
+    )
+    .unwrap();
+    let in_ras = ras.intersections.expect("looked for");
+    assert_eq!(in_ras.pairs, found.pairs);
+    for (r, l) in in_ras.first.iter().zip(&found.first) {
+        assert_eq!(r.triangles, l.triangles);
+        assert_eq!(r.point, [-l.point[0], -l.point[1], l.point[2]]);
+    }
+    // Apart, none; and without the check asked for, nothing is looked for.
+    let mut apart = mesh.clone();
+    apart.positions[4..].iter_mut().for_each(|p| p[0] += 5.0);
+    let mut s = summary(&apart);
+    check_and_write(
+        &checking(true, mcube::io::Frame::Lps),
+        &apart,
+        None,
+        &mut s,
+        Destination::File(&out),
+        &Silent,
+    )
+    .unwrap();
+    assert_eq!((s.intersections.map(|i| i.pairs), s.defects.len()), (Some(0), 0));
+    let mut s = summary(&mesh);
+    check_and_write(&settings(true), &mesh, None, &mut s, Destination::File(&out), &Silent).unwrap();
+    assert!(s.intersections.is_none() && s.defects.is_empty());
+}
+
+#[test]
+fn the_check_for_crossings_is_reported_and_goes_with_the_check_only() {
+    let cli = Cli::new();
+    write_raw_i16(&cli.path("ball.raw"), &crate::cli::ball([20, 18, 16]));
+    let raw = ["ball.raw", "--dims", "20,18,16", "--dtype", "i16", "--spacing", "0.5,0.5,1", "--iso", "0"];
+    let mut args = raw.to_vec();
+    args.extend_from_slice(&["--check-intersections", "--strict", "-o", "ok.stl", "--report", "ok.json"]);
+    let run = cli.run(&args);
+    assert_eq!(run.code, 0, "{run}");
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("ok.json")).unwrap()).unwrap();
+    let found = &doc["mesh"]["checks"]["intersections"];
+    assert_eq!((found["pairs"].as_u64(), found["triangles"].as_u64()), (Some(0), Some(0)), "{found}");
+    assert!(found["located"].as_array().is_some_and(Vec::is_empty) && found["seconds"].as_f64().is_some());
+    // Not asked for: null.
+    let mut args = raw.to_vec();
+    args.extend_from_slice(&["-o", "plain.stl", "--report", "plain.json"]);
+    assert_eq!(cli.run(&args).code, 0);
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("plain.json")).unwrap()).unwrap();
+    assert!(doc["mesh"]["checks"]["intersections"].is_null());
+    let mut args = raw.to_vec();
+    args.extend_from_slice(&["--check-intersections", "--no-check", "-o", "no.stl"]);
+    assert_eq!(cli.run(&args).code, 2);
+}
+
+#[test]
+fn the_folds_of_the_ge_head_are_found_and_located() {
+    let Some(ge) = testdata("dcm_qa_ct/In/GE") else { return };
+    let cli = Cli::new();
+    let ge = ge.to_str().unwrap();
+    let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "-o", "ge.stl", "--report", "ge.json"]);
+    assert_eq!(run.code, 3, "{run}");
+    assert!(run.stderr.contains("pairs of crossing triangles"), "{run}");
+    let doc: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("ge.json")).unwrap()).unwrap();
+    let found = &doc["mesh"]["checks"]["intersections"];
+    let pairs = found["pairs"].as_u64().unwrap();
+    let located = found["located"].as_array().unwrap();
+    // PyMeshLab selects the same 155 triangles (tests/validate_intersections.py).
+    assert_eq!((pairs, found["triangles"].as_u64()), (115, Some(155)), "{found}");
+    assert_eq!(located.len(), 100);
+    // Each located pair, read back from the STL as written: the triangles meet where f64
+    // can tell (or are too close to call), the point lies on both, and the pairs come in
+    // order.
+    let mesh = read_stl(&cli.path("ge.stl"));
+    let corners = |t: u64| mesh.triangles[t as usize].map(|v| mesh.positions[v as usize]);
+    let mut decided = 0;
+    let mut last = (0, 0);
+    for l in located {
+        let [a, b] = [0, 1].map(|k| l["triangles"][k].as_u64().unwrap());
+        assert!((a, b) > last && a < b, "{l}");
+        last = (a, b);
+        let point = [0, 1, 2].map(|k| l["point"][k].as_f64().unwrap());
+        assert!(off_plane(&corners(a), point) < 1e-4 && off_plane(&corners(b), point) < 1e-4, "{l}");
+        if let Some(meet) = meet_by_intervals(&corners(a), &corners(b)) {
+            assert!(meet, "{l}");
+            decided += 1;
+        }
+    }
+    assert!(decided > 0, "none of the pairs could be told apart in f64");
+    // --strict keeps no file.
+    let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "--strict", "-o", "strict.stl"]);
+    assert_eq!(run.code, 3, "{run}");
+    assert!(!cli.path("strict.stl").exists());
 }

@@ -200,6 +200,12 @@ pub struct MeshArgs {
     #[arg(long)]
     pub strict: bool,
 
+    /// Also look for triangles that cross or touch each other (beyond the corners they
+    /// share), exactly; each pair is a defect, and the report locates the first 100. The
+    /// mesh is then held whole.
+    #[arg(long, conflicts_with = "no_check")]
+    pub check_intersections: bool,
+
     /// Keep the N largest parts by enclosed volume (default 1) and drop the rest (table,
     /// noise, loose fragments). A part is an outer surface with the walls of its cavities.
     /// With N > 1, a 3MF, PLY, OBJ or GLB file holds each as a named, coloured part.

@@ -22,6 +22,7 @@
 /// The sign of `(a - d) . ((b - d) x (c - d))`, exactly: negative when `d` lies on the side
 /// of the plane through `a`, `b`, `c` that their normal `(b - a) x (c - a)` points to,
 /// positive on the other side, zero when the four points are coplanar.
+#[inline]
 pub fn orient3d(a: [f32; 3], b: [f32; 3], c: [f32; 3], d: [f32; 3]) -> i8 {
     let [a, b, c, d] = [a, b, c, d].map(|p| p.map(f64::from));
     let u = [a[0] - d[0], a[1] - d[1], a[2] - d[2]];
@@ -40,6 +41,61 @@ pub fn orient3d(a: [f32; 3], b: [f32; 3], c: [f32; 3], d: [f32; 3]) -> i8 {
     if permanent == 0.0 {
         return 0;
     }
+    orient3d_beyond_the_filter(a, b, c, d)
+}
+
+/// `orient3d(a, b, c, p)` for many points `p` against one plane: the plane's part of the
+/// filter (the cross product of its edges and the absolute terms of the bound) is
+/// computed once. The filter is `orient3d`'s with the differences taken from `a` instead of
+/// from `p` (the same determinant, and the same bound holds for it); where it cannot tell,
+/// `orient3d` answers.
+#[derive(Clone, Copy, Debug)]
+pub struct OrientPlane {
+    corners: [[f32; 3]; 3],
+    a: [f64; 3],
+    /// `(b - a) x (c - a)`.
+    normal: [f64; 3],
+    /// Per axis, the absolute values of the two products in `normal`, added.
+    bound: [f64; 3],
+}
+
+impl OrientPlane {
+    /// The plane through `a`, `b`, `c`.
+    #[inline]
+    pub fn new(a: [f32; 3], b: [f32; 3], c: [f32; 3]) -> OrientPlane {
+        let [a64, b64, c64] = [a, b, c].map(|p| p.map(f64::from));
+        let v = [b64[0] - a64[0], b64[1] - a64[1], b64[2] - a64[2]];
+        let w = [c64[0] - a64[0], c64[1] - a64[1], c64[2] - a64[2]];
+        let normal = [v[1] * w[2] - v[2] * w[1], v[2] * w[0] - v[0] * w[2], v[0] * w[1] - v[1] * w[0]];
+        let bound = [
+            (v[1] * w[2]).abs() + (v[2] * w[1]).abs(),
+            (v[2] * w[0]).abs() + (v[0] * w[2]).abs(),
+            (v[0] * w[1]).abs() + (v[1] * w[0]).abs(),
+        ];
+        OrientPlane { corners: [a, b, c], a: a64, normal, bound }
+    }
+
+    /// `orient3d(a, b, c, p)`, exactly.
+    #[inline]
+    pub fn side(&self, p: [f32; 3]) -> i8 {
+        let p64 = p.map(f64::from);
+        let u = [p64[0] - self.a[0], p64[1] - self.a[1], p64[2] - self.a[2]];
+        // (p - a) . ((b - a) x (c - a)) is minus orient3d's determinant.
+        let det = u[0] * self.normal[0] + u[1] * self.normal[1] + u[2] * self.normal[2];
+        let permanent = u[0].abs() * self.bound[0] + u[1].abs() * self.bound[1] + u[2].abs() * self.bound[2];
+        if det.abs() > 1e-15 * permanent && permanent > 1e-250 {
+            return -sign(det);
+        }
+        let [a, b, c] = self.corners;
+        orient3d(a, b, c, p)
+    }
+}
+
+/// `orient3d` where the filter cannot tell: kept out of line, so that the filter (which
+/// answers almost every call) stays small enough to inline.
+#[cold]
+#[inline(never)]
+fn orient3d_beyond_the_filter(a: [f64; 3], b: [f64; 3], c: [f64; 3], d: [f64; 3]) -> i8 {
     integer_orient3d(a, b, c, d).unwrap_or_else(|| exact_orient3d(a, b, c, d))
 }
 
@@ -222,6 +278,45 @@ mod tests {
                 assert_eq!(integer, exact, "{p:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_plane_gives_the_sides_orient3d_gives() {
+        let mut s = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 8.0
+        };
+        let (mut on, mut off) = (0, 0);
+        for _ in 0..2000 {
+            let [a, b, c, d] = [(); 4].map(|_| [next(), next(), next()]);
+            let plane = OrientPlane::new(a, b, c);
+            // A point in general position, and points on the plane (a + 2 (b - a) -
+            // (c - a), exact in f32 when the sums round to nothing: checked by orient3d).
+            let on_plane = [0, 1, 2].map(|k| a[k] + 2.0 * (b[k] - a[k]) - (c[k] - a[k]));
+            for p in [d, on_plane, a, [a[0], b[1], c[2]]] {
+                let expected = orient3d(a, b, c, p);
+                assert_eq!(plane.side(p), expected, "{a:?} {b:?} {c:?} {p:?}");
+                if expected == 0 {
+                    on += 1;
+                } else {
+                    off += 1;
+                }
+            }
+        }
+        assert!(on > 2000 && off > 2000, "{on} {off}");
+        // Far from the origin, one unit off the plane z = x or on it.
+        let big = 1.0e7f32;
+        let plane =
+            OrientPlane::new([big, 0.0, big], [big + 1.0, 3.0, big + 1.0], [big - 2.0, big, big - 2.0]);
+        for dz in [0.0f32, 1.0, -1.0] {
+            let p = [big + 4.0, 7.0, big + 4.0 + dz];
+            assert_eq!(plane.side(p), orient3d(plane.corners[0], plane.corners[1], plane.corners[2], p));
+        }
+        // A degenerate plane (corners on a line) has every point on it.
+        assert_eq!(OrientPlane::new([0.0; 3], [1.0; 3], [2.0; 3]).side([5.0, 0.0, 1.0]), 0);
     }
 
     #[test]

@@ -16,6 +16,7 @@ mod decimate_joint;
 mod decimate_stream;
 mod distance;
 mod inside;
+mod intersect;
 mod joined;
 mod measure;
 mod normals;
@@ -37,6 +38,7 @@ pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateSt
 pub use decimate_joint::{decimate_parts, JointPart, SharedFaces};
 pub use decimate_stream::{DecimatedStream, StreamedDecimation, StreamedTarget};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
+pub use intersect::{self_intersections, triangles_cross, triangles_meet, Crossing, Intersections};
 pub use joined::TooManyVertices;
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::{area_weighted_normals, StreamedNormals};

@@ -2,7 +2,7 @@
 //! and written, and the validation gate that decides whether the file is kept. Under
 //! `strict` a refused file is removed before it is renamed into place.
 
-use super::prepare::gate;
+use super::prepare::{crossing_defect, crossings, gate};
 use super::{Error, Observer, Settings, Summary, WrittenPart};
 use crate::io::{self, Placement};
 use crate::mesh::{check, Mesh};
@@ -124,52 +124,58 @@ pub(crate) fn stage(
     let gate = |findings: &Option<check::Findings>| -> Vec<String> {
         findings.as_ref().map_or_else(Vec::new, |r| gate(settings, r, volume))
     };
-    let (findings, check_time, written, write_time, parts) = std::thread::scope(|scope| {
-        let checker = scope.spawn(|| {
+    let (findings, check_time, written, write_time, parts, (crossed, crossing_time)) =
+        std::thread::scope(|scope| {
+            let checker = scope.spawn(|| {
+                let started = Instant::now();
+                let findings = prepared.or_else(|| settings.check.then(|| check::validate(mesh)));
+                let check_time = started.elapsed();
+                (findings, check_time, crossings(settings, mesh, &placement))
+            });
             let started = Instant::now();
-            let findings = prepared.or_else(|| settings.check.then(|| check::validate(mesh)));
-            (findings, started.elapsed())
+            // The parts the selection kept, apart, for a file that keeps parts apart.
+            let split = writes_parts(settings).then(|| split(mesh, normals, settings.colour)).flatten();
+            let (mesh, normals, parts, written_parts) = match split {
+                Some((split, normals, parts, written)) => {
+                    (std::borrow::Cow::Owned(split), normals.map(std::borrow::Cow::Owned), parts, written)
+                }
+                None => {
+                    let part = settings
+                        .colour
+                        .map(|c| io::Part::whole("mesh", c, mesh.vertex_count(), mesh.triangle_count()));
+                    let normals = normals.map(std::borrow::Cow::Borrowed);
+                    (std::borrow::Cow::Borrowed(mesh), normals, part.into_iter().collect(), Vec::new())
+                }
+            };
+            let out = io::MeshOut { parts: &parts, ..io::MeshOut::new(&mesh, normals.as_deref()) };
+            // In MiB: the bar counts them.
+            let progress = |done: u64, total: u64| {
+                observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize)
+            };
+            let written = match sink {
+                Sink::File(file) => io::write_mesh_to(out, settings.format, &placement, file, &progress)
+                    .map(Some)
+                    .map_err(Error::Write),
+                Sink::Stream(stream) => {
+                    io::write_mesh_counted(out, settings.format, &placement, stream, &progress)
+                        .map(|_| None)
+                        .map_err(|(source, written)| Error::Stream { written, source })
+                }
+            };
+            // The time to write the data, not the wait for the checker.
+            let write_time = started.elapsed();
+            let (findings, check_time, crossed) = checker.join().expect("the mesh checker does not panic");
+            (findings, check_time, written, write_time, written_parts, crossed)
         });
-        let started = Instant::now();
-        // The parts the selection kept, apart, for a file that keeps parts apart.
-        let split = writes_parts(settings).then(|| split(mesh, normals, settings.colour)).flatten();
-        let (mesh, normals, parts, written_parts) = match split {
-            Some((split, normals, parts, written)) => {
-                (std::borrow::Cow::Owned(split), normals.map(std::borrow::Cow::Owned), parts, written)
-            }
-            None => {
-                let part = settings
-                    .colour
-                    .map(|c| io::Part::whole("mesh", c, mesh.vertex_count(), mesh.triangle_count()));
-                let normals = normals.map(std::borrow::Cow::Borrowed);
-                (std::borrow::Cow::Borrowed(mesh), normals, part.into_iter().collect(), Vec::new())
-            }
-        };
-        let out = io::MeshOut { parts: &parts, ..io::MeshOut::new(&mesh, normals.as_deref()) };
-        // In MiB: the bar counts them.
-        let progress =
-            |done: u64, total: u64| observer.advance((done >> 20) as usize, total.div_ceil(1 << 20) as usize);
-        let written = match sink {
-            Sink::File(file) => io::write_mesh_to(out, settings.format, &placement, file, &progress)
-                .map(Some)
-                .map_err(Error::Write),
-            Sink::Stream(stream) => {
-                io::write_mesh_counted(out, settings.format, &placement, stream, &progress)
-                    .map(|_| None)
-                    .map_err(|(source, written)| Error::Stream { written, source })
-            }
-        };
-        // The time to write the data, not the wait for the checker.
-        let write_time = started.elapsed();
-        let (findings, check_time) = checker.join().expect("the mesh checker does not panic");
-        (findings, check_time, written, write_time, written_parts)
-    });
     summary.parts = parts;
     summary.center_offset = settings.center.then_some(placement.offset);
-    let defects = gate(&findings);
+    let mut defects = gate(&findings);
+    defects.extend(crossing_defect(crossed.as_ref()));
     summary.defects = defects.clone();
     summary.findings = findings;
+    summary.intersections = crossed;
     summary.timings.check = check_time;
+    summary.timings.intersections = crossing_time;
     summary.timings.write = write_time;
     let pending = written?;
     summary.bytes_written = pending.as_ref().map_or(0, io::Pending::bytes);

@@ -273,6 +273,11 @@ fn keep_part(
         summary.defects = findings.as_ref().map_or_else(Vec::new, |f| gate(settings, f, summary.volume));
         summary.findings = findings;
         summary.timings.check = checking.elapsed();
+        let (crossed, crossing_time) =
+            super::prepare::crossings(settings, &mesh, &Placement::new(settings.frame));
+        summary.defects.extend(super::prepare::crossing_defect(crossed.as_ref()));
+        summary.intersections = crossed;
+        summary.timings.intersections = crossing_time;
         kept = !settings.strict || summary.defects.is_empty();
     }
     summary.bounding_box = Placement::new(settings.frame).bounds(&mesh);

@@ -112,6 +112,9 @@ pub struct Summary {
     pub volume: f64,
     /// The invariant checker's findings, when checking was on.
     pub findings: Option<check::Findings>,
+    /// The triangles that cross each other (`mesh::self_intersections`), when
+    /// `Settings::check_intersections` asked.
+    pub intersections: Option<mesh::Intersections>,
     /// What was read.
     pub input: InputInfo,
     /// Bytes of mesh written.
@@ -181,6 +184,7 @@ impl Summary {
             area,
             volume: enclosed,
             findings: None,
+            intersections: None,
             center_offset: None,
             bounding_box: None,
             components: Vec::new(),
@@ -277,6 +281,8 @@ pub struct Timings {
     pub extract: Duration,
     /// Checking the mesh as written.
     pub check: Duration,
+    /// Looking for self-intersections (on the checker's thread, after the check).
+    pub intersections: Duration,
     /// Writing the output.
     pub write: Duration,
 }

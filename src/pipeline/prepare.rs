@@ -17,6 +17,41 @@ pub(crate) fn gate(settings: &Settings, findings: &check::Findings, volume: f64)
     defects
 }
 
+/// How many crossings of a mesh the report locates (`Intersections::first`).
+pub(crate) const CROSSINGS_LOCATED: usize = 100;
+
+/// The self-intersections of `mesh` as `placement` writes it (its written coordinates, so
+/// the locations are in the output frame), when the settings ask (`check` and
+/// `check_intersections`); and the time taken.
+pub(crate) fn crossings(
+    settings: &Settings,
+    mesh: &Mesh,
+    placement: &crate::io::Placement,
+) -> (Option<mesh::Intersections>, std::time::Duration) {
+    let started = Instant::now();
+    if !(settings.check && settings.check_intersections) {
+        return (None, started.elapsed());
+    }
+    let found = if placement.is_identity() {
+        mesh::self_intersections(&mesh.positions, &mesh.triangles, CROSSINGS_LOCATED)
+    } else {
+        use rayon::prelude::*;
+        let placed: Vec<[f32; 3]> = mesh.positions.par_iter().map(|&p| placement.apply(p)).collect();
+        mesh::self_intersections(&placed, &mesh.triangles, CROSSINGS_LOCATED)
+    };
+    (Some(found), started.elapsed())
+}
+
+/// The gate's defect for the crossings `found` ("12 pairs of crossing triangles"), if any.
+pub(crate) fn crossing_defect(found: Option<&mesh::Intersections>) -> Option<String> {
+    let pairs = found?.pairs;
+    match pairs {
+        0 => None,
+        1 => Some("1 pair of crossing triangles".into()),
+        n => Some(format!("{n} pairs of crossing triangles")),
+    }
+}
+
 /// Records a stage that made `mesh` (measuring `area, volume`) from `before` triangles in
 /// `seconds`: the gate on it (unless checking is off), whose findings stand for the final
 /// check when this is the last stage, its record in `summary.prep` (told to `observer`),

@@ -115,6 +115,7 @@ pub fn build_labels(settings: &Settings, summary: &LabelsSummary, command_line: 
                     "oriented": r.is_oriented(),
                     "components": r.components,
                     "euler_characteristic": r.euler_characteristic,
+                    "intersections": intersections_json(s),
                 })),
                 "bytes": s.bytes_written,
             })
@@ -253,6 +254,22 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
     v
 }
 
+/// What `mesh::self_intersections` found, for the report's checks: null when not looked
+/// for.
+pub(crate) fn intersections_json(summary: &super::Summary) -> Value {
+    let Some(found) = summary.intersections.as_ref() else {
+        return Value::Null;
+    };
+    let located: Vec<Value> =
+        found.first.iter().map(|c| json!({ "triangles": c.triangles, "point": c.point })).collect();
+    json!({
+        "pairs": found.pairs,
+        "triangles": found.triangles,
+        "located": located,
+        "seconds": summary.timings.intersections.as_secs_f64(),
+    })
+}
+
 /// The report of a single-mesh run as JSON. `command_line` is the program's arguments as
 /// given; `summary.components` and `summary.bounding_box` are what `run` measured on the
 /// final mesh; `output` is `None` for an estimate (whose sizes the report then carries).
@@ -309,6 +326,7 @@ pub fn build(
             "edges": r.edge_count,
             "euler_characteristic": r.euler_characteristic,
             "genus": closed_manifold.then(|| r.genus()),
+            "intersections": intersections_json(summary),
         })
     });
     let estimate = outcome.estimate.as_ref().map(|e| {

@@ -61,6 +61,10 @@ pub struct Settings {
     pub check: bool,
     /// A mesh with a defect is refused: no file is kept (the outcome says why).
     pub strict: bool,
+    /// With `check`, also look for triangles that cross each other
+    /// (`mesh::self_intersections`) in the mesh as written; a crossing is a defect of the
+    /// gate. Such a mesh is held whole.
+    pub check_intersections: bool,
     /// Print preparation: the mesh stages between extraction and writing.
     pub prep: Prep,
     /// Mesh each label of a label map on its own instead of one isosurface; the job's output
@@ -90,6 +94,7 @@ impl Default for Settings {
             allow_empty: false,
             check: true,
             strict: false,
+            check_intersections: false,
             prep: Prep::default(),
             labels: None,
         }

@@ -64,7 +64,7 @@ pub(super) fn fits(settings: &Settings, file: &OutputFile, planes: &PlaneSource)
 /// `settings` (`labels_stream.rs`): as `fits` for a regular file of the format.
 pub(super) fn fits_labels(settings: &Settings, planes: &PlaneSource) -> bool {
     let apart = settings.space() == Space::Index || planes_stay_apart(planes.geometry(), planes.dims());
-    apart && ChunkedOutput::writes(settings.format, settings.normals)
+    apart && ChunkedOutput::writes(settings.format, settings.normals) && !settings.check_intersections
 }
 
 /// Whether vertices a slice or more apart always have different f32 positions: the slice
@@ -86,8 +86,10 @@ fn fits_output(settings: &Settings, file: &OutputFile) -> bool {
     let spill = !(needs_passes(settings) || settings.center) || !file.is_special();
     // The chunk writers write no colour: a coloured mesh is held whole.
     // Nor are parts written apart (`check::writes_parts`).
+    // Nor is a mesh checked for crossings (`mesh::self_intersections` needs it whole).
     spill
         && settings.colour.is_none()
+        && !settings.check_intersections
         && !super::check::writes_parts(settings)
         && ChunkedOutput::fits(settings.format, settings.normals, file)
 }
