@@ -333,6 +333,25 @@ fn the_folds_of_the_ge_head_are_found_and_located() {
         }
     }
     assert!(decided > 0, "none of the pairs could be told apart in f64");
+    // Read in windows, the mesh is held whole for the check: the same pairs.
+    let run = cli.run(&[
+        ge,
+        "--iso",
+        "300",
+        "--stream",
+        "--check-intersections",
+        "-o",
+        "s.stl",
+        "--report",
+        "s.json",
+    ]);
+    assert_eq!(run.code, 3, "{run}");
+    let streamed: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("s.json")).unwrap()).unwrap();
+    assert_eq!(streamed["input"]["streamed"]["mesh_streamed"], false);
+    for key in ["pairs", "triangles", "located"] {
+        assert_eq!(streamed["mesh"]["checks"]["intersections"][key], found[key], "{key}");
+    }
     // --strict keeps no file.
     let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "--strict", "-o", "strict.stl"]);
     assert_eq!(run.code, 3, "{run}");

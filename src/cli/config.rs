@@ -154,11 +154,6 @@ fn colour(text: Option<&str>, format: MeshFormat, estimate: bool) -> Result<Opti
     Ok(Some(colour))
 }
 
-/// Whether to look for self-intersections: asked for.
-fn check_intersections(mesh: &MeshArgs) -> bool {
-    mesh.check_intersections
-}
-
 /// The print-preparation stages from the flags and the preset (explicit flags win).
 fn prep(mesh: &MeshArgs, frame: Frame) -> Result<Prep, String> {
     let print = mesh.preset == Some(PresetArg::Print);
@@ -359,7 +354,6 @@ pub fn request(mut args: Args) -> Result<Request, String> {
     let (raw, stack) = raw_and_stack(&args, &input)?;
     // The print preset makes the gate strict unless the check is switched off.
     let strict = args.mesh.strict || (args.mesh.preset == Some(PresetArg::Print) && !args.mesh.no_check);
-    let check_intersections = check_intersections(&args.mesh);
     let output = match (args.output, args.estimate) {
         // A label run's output is `labels.output`; this is not used.
         _ if labels.is_some() => Output::File(PathBuf::new()),
@@ -457,7 +451,7 @@ pub fn request(mut args: Args) -> Result<Request, String> {
             allow_empty: args.mesh.allow_empty,
             check: !args.mesh.no_check,
             strict,
-            check_intersections,
+            check_intersections: args.mesh.check_intersections,
             prep,
         },
         input,
@@ -504,7 +498,7 @@ pub fn batch_settings(mesh: &MeshArgs, manifest: bool) -> Result<Settings, Strin
         allow_empty: mesh.allow_empty,
         check: !mesh.no_check,
         strict: mesh.strict || (mesh.preset == Some(PresetArg::Print) && !mesh.no_check),
-        check_intersections: check_intersections(mesh),
+        check_intersections: mesh.check_intersections,
         prep: prep(mesh, frame)?,
         ..Settings::default()
     })
