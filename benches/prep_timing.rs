@@ -56,12 +56,21 @@ fn main() {
     });
     write(&smoothed, format!("{prefix}.smooth.ply"));
     let target = mesh.triangle_count() / 10;
-    let (decimate_s, (decimated, _)) =
-        timed(runs, || decimate(&mesh, &DecimateOptions { target_triangles: target, max_error: None }, None));
+    let (decimate_s, (decimated, _)) = timed(runs, || {
+        decimate(
+            &mesh,
+            &DecimateOptions { target_triangles: target, max_error: None, keep_apart: false },
+            None,
+        )
+    });
     write(&decimated, format!("{prefix}.decimate.ply"));
     let (index_s, index) = timed(runs, || SurfaceIndex::new(&mesh));
     let (budget_s, (budgeted, _)) = timed(runs, || {
-        decimate(&mesh, &DecimateOptions { target_triangles: target, max_error: Some(0.1) }, Some(&index))
+        decimate(
+            &mesh,
+            &DecimateOptions { target_triangles: target, max_error: Some(0.1), keep_apart: false },
+            Some(&index),
+        )
     });
     write(&budgeted, format!("{prefix}.budget.ply"));
     println!(

@@ -50,7 +50,7 @@
 //! mesh::smooth(&mut smooth, &mesh::SmoothOptions::taubin(10, mesh::DEFAULT_PASS_BAND));
 //! let index = mesh::SurfaceIndex::new(&smooth);
 //! let target = smooth.triangle_count() / 3;
-//! let options = mesh::DecimateOptions { target_triangles: target, max_error: Some(0.05) };
+//! let options = mesh::DecimateOptions { target_triangles: target, max_error: Some(0.05), keep_apart: false };
 //! let (light, _) = mesh::decimate(&smooth, &options, Some(&index));
 //! assert!(mesh::check::validate(&light).is_watertight());
 //! assert!(mesh::deviation(&light, &index).max <= 0.05);

@@ -232,7 +232,7 @@ fn decimation_keeps_topology_and_budget(name: &str, mesh: &Mesh, unbudgeted_max:
     let index = SurfaceIndex::new(mesh);
     let target = mesh.triangle_count() / 10;
     for budget in [None, Some(0.1)] {
-        let options = DecimateOptions { target_triangles: target, max_error: budget };
+        let options = DecimateOptions { target_triangles: target, max_error: budget, keep_apart: false };
         let started = std::time::Instant::now();
         let (out, stats) = decimate(mesh, &options, Some(&index));
         let seconds = started.elapsed().as_secs_f64();
@@ -273,6 +273,27 @@ fn decimating_a_ct_phantom_keeps_topology_and_budget() {
 }
 
 #[test]
+fn decimation_kept_apart_makes_no_crossing_where_plain_decimation_does() {
+    let mesh = patient_mesh(&ct_phantom(32), 300.0);
+    let crossings = |m: &Mesh| mcube::mesh::self_intersections(&m.positions, &m.triangles, 0).pairs;
+    assert_eq!(crossings(&mesh), 0, "the phantom crosses as extracted");
+    let target = mesh.triangle_count() / 10;
+    let plain = DecimateOptions { target_triangles: target, ..DecimateOptions::default() };
+    let (out, stats) = decimate(&mesh, &plain, None);
+    // Without the guard the phantom's thin plates cross (so the test below can fail).
+    assert!(crossings(&out) > 0 && stats.refused_crossing == 0, "{stats:?}");
+    let apart = DecimateOptions { keep_apart: true, ..plain };
+    let (out, stats) = decimate(&mesh, &apart, None);
+    assert_eq!(crossings(&out), 0, "{stats:?}");
+    assert!(stats.refused_crossing > 0 && out.triangle_count() <= target + 2, "{stats:?}");
+    assert!(mcube::mesh::check::validate(&out).is_watertight());
+    // The result does not depend on the thread count.
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let (again, _) = one.install(|| decimate(&mesh, &apart, None));
+    assert_eq!(again, out);
+}
+
+#[test]
 fn decimating_a_gyroid_keeps_every_tunnel() {
     let mesh = patient_mesh(&gyroid(), 0.0);
     assert!(genera(&mesh).iter().any(|&g| g > 20), "the gyroid is not many-handled: {:?}", genera(&mesh));
@@ -303,7 +324,8 @@ fn decimation_is_safe_whatever_the_vertex_order() {
     let before = genera(&shuffled);
     assert!(before.iter().any(|&g| g > 2), "not many-handled: {before:?}");
     let target = shuffled.triangle_count() / 10;
-    let (out, _) = decimate(&shuffled, &DecimateOptions { target_triangles: target, max_error: None }, None);
+    let options = DecimateOptions { target_triangles: target, ..DecimateOptions::default() };
+    let (out, _) = decimate(&shuffled, &options, None);
     assert!(check::validate(&out).is_watertight());
     assert_eq!(genera(&out), before);
     assert!(out.triangle_count() <= target, "stopped at {}", out.triangle_count());

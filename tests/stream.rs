@@ -1371,8 +1371,11 @@ fn a_mesh_decimated_band_by_band_keeps_its_topology_budget_and_target() {
         let reference = SurfaceIndex::new(&whole);
         let of = whole.triangles.len();
         let target = ratio.map(|r| (of as f64 * r) as usize);
-        let options =
-            mcube::mesh::DecimateOptions { target_triangles: target.unwrap_or(0), max_error: budget };
+        let options = mcube::mesh::DecimateOptions {
+            target_triangles: target.unwrap_or(0),
+            max_error: budget,
+            keep_apart: false,
+        };
         let (in_memory, whole_stats) = mcube::mesh::decimate(&whole, &options, Some(&reference));
         let goal = target.map(|triangles| StreamedTarget { triangles, of });
         let mut streamed = StreamedDecimation::new(budget, goal, band);

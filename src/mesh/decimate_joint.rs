@@ -227,7 +227,8 @@ pub fn decimate_parts(
                 (Some(x), Some(y)) => Some(x.min(y)),
                 (x, y) => x.or(y),
             };
-            let options = DecimateOptions { target_triangles: target, max_error };
+            let keep_apart = pa.options.keep_apart || pb.options.keep_apart;
+            let options = DecimateOptions { target_triangles: target, max_error, keep_apart };
             let result = decimate_interface(&joined, &home, id, &members[id as usize], options);
             tick();
             result
@@ -319,7 +320,7 @@ mod tests {
     }
 
     fn options(target: usize) -> DecimateOptions {
-        DecimateOptions { target_triangles: target, max_error: None }
+        DecimateOptions { target_triangles: target, max_error: None, keep_apart: false }
     }
 
     #[test]

@@ -281,7 +281,12 @@ impl StreamedDecimation {
             triangles: std::mem::take(&mut self.triangles),
         };
         let options =
-            DecimateOptions { target_triangles: self.band_target(next.is_none()), max_error: self.max_error };
+            // A streamed mesh is never checked for crossings (it is held whole for that).
+            DecimateOptions {
+                target_triangles: self.band_target(next.is_none()),
+                max_error: self.max_error,
+                keep_apart: false,
+            };
         let band = decimate_band(&mesh, &options, Some(&input_index), &fixed);
         let s = &mut self.stats;
         s.collapses += band.stats.collapses;

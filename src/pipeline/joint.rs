@@ -140,7 +140,11 @@ pub(super) fn prepare_parts(
                 let surface = budget.as_ref().or(references[k].as_ref().map(|r| &r.1));
                 JointPart {
                     mesh,
-                    options: DecimateOptions { target_triangles, max_error: d.max_error_mm },
+                    options: DecimateOptions {
+                        target_triangles,
+                        max_error: d.max_error_mm,
+                        keep_apart: settings.check && settings.check_intersections,
+                    },
                     surface,
                 }
             })

@@ -194,7 +194,9 @@ pub fn prepare(
         // the decimation's own state is gone, for the deviation from the input.
         let budget_index = (smoothed && d.max_error_mm.is_some()).then(|| mesh::SurfaceIndex::new(mesh));
         let surface = budget_index.as_ref().unwrap_or(&reference_index);
-        let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm };
+        // Checked for crossings, the mesh gets none from decimation.
+        let keep_apart = settings.check && settings.check_intersections;
+        let options = mesh::DecimateOptions { target_triangles, max_error: d.max_error_mm, keep_apart };
         let (out, stats) = mesh::decimate_with_progress(mesh, &options, Some(surface), &|done, total| {
             observer.advance(done, total)
         });

@@ -63,7 +63,7 @@ pub struct Settings {
     pub strict: bool,
     /// With `check`, also look for triangles that cross each other
     /// (`mesh::self_intersections`) in the mesh as written; a crossing is a defect of the
-    /// gate. Such a mesh is held whole.
+    /// gate. Such a mesh is held whole, and decimated with `DecimateOptions::keep_apart`.
     pub check_intersections: bool,
     /// Print preparation: the mesh stages between extraction and writing.
     pub prep: Prep,

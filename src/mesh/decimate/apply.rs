@@ -44,9 +44,21 @@ pub(super) fn record(
     (a, b, slot): Edge,
     plan: Result<Plan, Refusal>,
 ) -> bool {
+    // A plan is checked against the mesh before its round; the guard against crossings
+    // also looks at what the round has changed since.
+    let plan = plan.and_then(|plan| match &state.apart {
+        Some(apart) if apart.crosses(state.now(), &plan.changed, plan.shared, plan.x, true) => {
+            Err(Refusal::Crossing)
+        }
+        _ => Ok(plan),
+    });
     match plan {
         Ok(plan) => {
             state.apply(&plan);
+            if let Some(mut apart) = state.apart.take() {
+                apart.list(state.now(), &plan.changed);
+                state.apart = Some(apart);
+            }
             stats.collapses += 1;
             let merged = marks.merged();
             marks.stamp[a as usize] = merged;
@@ -64,6 +76,7 @@ pub(super) fn record(
                 Refusal::Topology => stats.refused_topology += 1,
                 Refusal::Flip => stats.refused_flip += 1,
                 Refusal::Error => stats.refused_error += 1,
+                Refusal::Crossing => stats.refused_crossing += 1,
             }
             false
         }

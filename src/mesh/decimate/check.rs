@@ -15,6 +15,7 @@ pub(super) enum Refusal {
     Topology,
     Flip,
     Error,
+    Crossing,
 }
 
 /// A checked collapse: `b` merges into `a` at `x` (in the input's frame, as written).
@@ -26,6 +27,9 @@ pub(super) struct Plan {
     pub(super) shared: [u32; 2],
     pub(super) opposite: [u32; 2],
     pub(super) hint: Option<u32>,
+    /// The triangles it changes, the merged corner marked `u32::MAX` (kept for the guard
+    /// against crossings, `apart.rs`; empty without it).
+    pub(super) changed: Vec<(u32, [u32; 3])>,
 }
 
 #[derive(Default)]
@@ -91,7 +95,14 @@ impl State<'_> {
             }
         }
         let hint = self.check_changed(a, b, &scratch.changed, x)?;
-        Ok(Plan { a, b, x: written, quadric: q, shared, opposite: opp, hint })
+        let mut changed = Vec::new();
+        if let Some(apart) = &self.apart {
+            if apart.crosses(self.now(), &scratch.changed, shared, written, false) {
+                return Err(Refusal::Crossing);
+            }
+            changed = scratch.changed.clone();
+        }
+        Ok(Plan { a, b, x: written, quadric: q, shared, opposite: opp, hint, changed })
     }
 
     /// Orientation and error checks for merging `a` and `b` at `x`, over the triangles that

@@ -29,7 +29,9 @@
 //!   includes flipping, or comes out with (almost) no area;
 //! - with an error budget, the merged vertex or the centroid of a triangle around it lies
 //!   further than the budget from the input surface (an exact nearest-triangle search in a
-//!   grid, `distance.rs`).
+//!   grid, `distance.rs`);
+//! - with `keep_apart`, a changed triangle would cross another triangle beyond the corners
+//!   they share (`apart.rs`, exact).
 //!
 //! A refused edge is not tried again until an endpoint changes. It stops at the target
 //! triangle count, or when a pass that tried every candidate collapsed nothing.
@@ -46,6 +48,7 @@
 //! and bounds the distance from the output to the input at the merged vertices and
 //! centroids it checks, not everywhere, and not from the input to the output.
 
+mod apart;
 mod apply;
 mod check;
 mod choose;
@@ -72,6 +75,9 @@ pub struct DecimateOptions {
     /// Largest distance from the input surface that a merged vertex or the centroid of a
     /// changed triangle may have (units of the positions).
     pub max_error: Option<f64>,
+    /// Refuse a collapse that would make a triangle cross another (`apart.rs`), so that
+    /// decimation adds no self-intersection; several times slower.
+    pub keep_apart: bool,
 }
 
 /// Why decimation stopped.
@@ -135,7 +141,7 @@ pub fn decimate_with_progress(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> (Mesh, DecimateStats) {
     let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
-    let (state, locked_vertices) = State::new(mesh, budget);
+    let (state, locked_vertices) = State::new(mesh, budget, options.keep_apart);
     let (state, stats) = run(state, locked_vertices, options, progress);
     (state.into_mesh(), stats)
 }
@@ -161,7 +167,7 @@ pub(crate) fn decimate_band(
     fixed: &[bool],
 ) -> Band {
     let budget = options.max_error.and_then(|e| surface.map(|s| (s, e)));
-    let (mut state, locked_vertices) = State::new(mesh, budget);
+    let (mut state, locked_vertices) = State::new(mesh, budget, options.keep_apart);
     let own = state.locked.clone();
     for (locked, &f) in state.locked.iter_mut().zip(fixed) {
         *locked |= f;
@@ -202,6 +208,11 @@ fn run<'a>(
     while alive > options.target_triangles && pass < Pass::MAX {
         pass += 1;
         marks.next_pass();
+        // Cells sized to the triangles as they are now.
+        if let Some(mut apart) = state.apart.take() {
+            apart.rebuild(&state.positions, &state.triangles, &state.triangle_alive);
+            state.apart = Some(apart);
+        }
         let needed = if options.target_triangles > 0 {
             (alive - options.target_triangles).div_ceil(2)
         } else {
@@ -268,6 +279,13 @@ fn rounds(
     while done < needed && !split.is_empty() && round < Marks::ROUNDS {
         let mut chosen = split.choose(state, marks, round, needed - done);
         round += 1;
+        if let Some(mut apart) = state.apart.take() {
+            if apart.is_stale() {
+                apart.rebuild(&state.positions, &state.triangles, &state.triangle_alive);
+            }
+            apart.next_round();
+            state.apart = Some(apart);
+        }
         // In vertex order from here on: nearby in memory, and any fixed order gives the
         // same result since the chosen collapses are independent.
         chosen.par_sort_unstable();

@@ -30,6 +30,8 @@ pub(super) struct State<'a> {
     pub(super) hint: Vec<u32>,
     pub(super) centre: V3,
     pub(super) surface: Option<(&'a SurfaceIndex, f64)>,
+    /// The guard against crossings (`apart.rs`).
+    pub(super) apart: Option<super::apart::Apart>,
 }
 
 pub(super) fn triangle_normal(at: impl Fn(u32) -> V3, t: [u32; 3]) -> V3 {
@@ -179,7 +181,11 @@ impl<'a> State<'a> {
     /// The state of `mesh` (triangles with out-of-range indices dropped; vertices of
     /// triangles that repeat an index locked), with the error budget's surface, and the
     /// number of used vertices that are locked.
-    pub(super) fn new(mesh: &Mesh, surface: Option<(&'a SurfaceIndex, f64)>) -> (State<'a>, usize) {
+    pub(super) fn new(
+        mesh: &Mesh,
+        surface: Option<(&'a SurfaceIndex, f64)>,
+        keep_apart: bool,
+    ) -> (State<'a>, usize) {
         let n = mesh.positions.len();
         let triangles: Vec<[u32; 3]> =
             mesh.triangles.iter().copied().filter(|t| t.iter().all(|&i| (i as usize) < n)).collect();
@@ -213,8 +219,11 @@ impl<'a> State<'a> {
             hint,
             centre,
             surface,
+            apart: None,
         };
-        (state, locked_vertices)
+        // Listed at the start of the first pass.
+        let apart = keep_apart.then(|| super::apart::Apart::new(state.triangles.len()));
+        (State { apart, ..state }, locked_vertices)
     }
 }
 
@@ -276,6 +285,15 @@ fn locked_vertices(triangles: &[[u32; 3]], incident: &Incidence) -> (Vec<bool>, 
 }
 
 impl State<'_> {
+    /// The mesh now, for the guard against crossings.
+    pub(super) fn now(&self) -> super::apart::Now<'_> {
+        super::apart::Now {
+            positions: &self.positions,
+            triangles: &self.triangles,
+            alive: &self.triangle_alive,
+        }
+    }
+
     /// Vertex `v`'s position relative to the centre.
     #[inline]
     pub(super) fn at(&self, v: u32) -> V3 {
