@@ -5,9 +5,11 @@ For each case (the CT phantom cut to 128 slices, 2.26 M triangles, and the GE he
 whole command twice as fresh processes, without and with `--check-intersections`
 (`-o OUT.stl --report R.json -q`; "print's" stages are those of `--preset print` without
 its `--strict`, which would keep no file to compare), and prints: the whole-process times, the extract stage's
-time and the check's (from the report), the pairs and triangles mcube reports, and what
-PyMeshLab's `compute_selection_by_self_intersections_per_face` selects on the STL mcube wrote
-(after merging the STL's repeated vertices), with its time. PyMeshLab counts triangles, not
+time, the smooth and decimate stages' times of both runs and the check's time (from the
+reports), the pairs and triangles mcube reports, and what PyMeshLab's
+`compute_selection_by_self_intersections_per_face` selects on the STL mcube wrote (after
+merging the STL's repeated vertices), with its time, and on the STL of the run without
+the check (whose smoothing and decimation are not guarded against crossings). PyMeshLab counts triangles, not
 pairs; it ignores triangles that share an edge (a fold over a shared edge is not seen there).
 
 Usage: .venv/bin/python benches/intersections.py [--mcube target/release/mcube] [--runs 2]
@@ -72,24 +74,32 @@ def main():
                   ("GE head", head, print_stages)]
     else:
         print(f"GE head skipped: {GE} is absent")
-    print("| mesh | stages | triangles | run s, without / with | extract s | check s | mcube pairs | "
-          "mcube triangles | PyMeshLab triangles | PyMeshLab s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| mesh | stages | triangles | run s, without / with | extract s | smooth s, without / with | "
+          "decimate s, without / with | check s | mcube pairs | mcube triangles | PyMeshLab triangles | "
+          "PyMeshLab s | PyMeshLab triangles, without |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         for name, base, stages in cases:
             for _ in range(options.runs):
-                plain, _ = run(options.mcube, base + stages, tmp / "a.stl", tmp / "a.json")
+                plain, unchecked = run(options.mcube, base + stages, tmp / "a.stl", tmp / "a.json")
                 checked, report = run(options.mcube, base + stages + ["--check-intersections"],
                                       tmp / "b.stl", tmp / "b.json")
                 stage_seconds = {s["name"]: s["seconds"] for s in report["stages"]}
+                unchecked_seconds = {s["name"]: s["seconds"] for s in unchecked["stages"]}
                 found = report["mesh"]["checks"]["intersections"]
                 selected, lab_seconds = meshlab(tmp / "b.stl")
+                selected_unchecked, _ = meshlab(tmp / "a.stl")
+
+                def both(stage):
+                    if stage not in stage_seconds:
+                        return "-"
+                    return f"{unchecked_seconds[stage]:.2f} / {stage_seconds[stage]:.2f}"
                 label = "print's" if stages == print_stages else " ".join(stages) or "none"
                 print(f"| {name} | {label} | {report['mesh']['triangles']} | "
-                      f"{plain:.2f} / {checked:.2f} | {stage_seconds['extract']:.3f} | "
-                      f"{found['seconds']:.3f} | {found['pairs']} | {found['triangles']} | {selected} | "
-                      f"{lab_seconds:.2f} |")
+                      f"{plain:.2f} / {checked:.2f} | {stage_seconds['extract']:.3f} | {both('smooth')} | "
+                      f"{both('decimate')} | {found['seconds']:.3f} | {found['pairs']} | {found['triangles']} | "
+                      f"{selected} | {lab_seconds:.2f} | {selected_unchecked} |")
 
 
 if __name__ == "__main__":

@@ -430,3 +430,89 @@ fn random_level_volumes_are_watertight() {
         assert_eq!(r.euler_characteristic % 2, 0);
     }
 }
+
+/// No cell's surface crosses itself: random magnitudes of every sign pattern, each cell
+/// meshed alone and checked with exact predicates. (With the table's placement of interior
+/// vertices alone, about 0.6 % of the cells with a ring of three interior vertices fold;
+/// `src/mc33/untangle.rs` moves them.)
+#[test]
+fn no_cell_surface_crosses_itself() {
+    let mut rng = Rng(33);
+    let (mut folded, mut cells) = (Vec::new(), 0);
+    for config in 1..255 {
+        for _ in 0..400 {
+            let f = random_cell(config, &mut rng);
+            cells += 1;
+            let mesh = mesh_cell(&f);
+            let found = mcube::mesh::self_intersections(&mesh.positions, &mesh.triangles, 1);
+            if found.pairs > 0 {
+                folded.push((f, found.first));
+            }
+        }
+    }
+    assert!(folded.is_empty(), "{} of {cells} cells fold: {folded:?}", folded.len());
+}
+
+/// Cells whose table placement folds (found by the sweep above with more samples): the
+/// harmonic placement leaves them folded and only the search untangles them.
+#[test]
+fn cells_the_harmonic_placement_leaves_folded_are_untangled() {
+    let cells = [
+        [
+            0.20969447556222084,
+            -0.038622303545625375,
+            -0.2054898815052642,
+            0.13623148819747868,
+            -0.08609133311264014,
+            0.04460133236748094,
+            -0.8608077098609281,
+            -0.14636153026914797,
+        ],
+        [
+            0.04910226723429584,
+            -0.08502527803754174,
+            0.9336443911190618,
+            -0.1413874673291842,
+            -0.20257383237358925,
+            0.22436658894260572,
+            0.2784404620267298,
+            -0.4252005952622082,
+        ],
+        [
+            0.48847079559274686,
+            0.041315741781053926,
+            0.07354479081066642,
+            -0.0787335784066317,
+            -0.03946491612948508,
+            -0.1433848688118835,
+            -0.15508040679350776,
+            0.15652448073293632,
+        ],
+        [
+            0.42923907505241965,
+            -0.10986160626896652,
+            -0.7466877141102923,
+            0.1023157631265126,
+            -0.6529662285494036,
+            0.03496809530850918,
+            0.9274947381928497,
+            0.8358495078844237,
+        ],
+    ];
+    for f in cells {
+        let mesh = mesh_cell(&f);
+        let found = mcube::mesh::self_intersections(&mesh.positions, &mesh.triangles, 1);
+        assert_eq!(found.pairs, 0, "cell {f:?} folds: {:?}", found.first);
+        let findings = check::validate(&mesh);
+        assert!(findings.is_clean(), "cell {f:?}: {findings:?}");
+        if let Some(fine) = stable_grouping(&f) {
+            assert_eq!(mesh_grouping(&mesh), fine, "cell {f:?}");
+        }
+        assert_oriented_outward(&f, &mesh);
+        for p in &mesh.positions {
+            let on_faces = p.iter().filter(|&&c| c == 0.0 || c == 1.0).count();
+            let inside = p.iter().all(|&c| (0.0..=1.0).contains(&c));
+            assert!(inside && (on_faces == 2 || on_faces == 0), "cell {f:?}: vertex {p:?}");
+        }
+    }
+}

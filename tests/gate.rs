@@ -299,61 +299,43 @@ fn the_check_for_crossings_is_reported_and_goes_with_the_check_only() {
 }
 
 #[test]
-fn the_folds_of_the_ge_head_are_found_and_located() {
+fn the_ge_head_has_no_crossing_as_extracted_or_smoothed() {
     let Some(ge) = testdata("dcm_qa_ct/In/GE") else { return };
     let cli = Cli::new();
     let ge = ge.to_str().unwrap();
-    let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "-o", "ge.stl", "--report", "ge.json"]);
-    assert_eq!(run.code, 3, "{run}");
-    assert!(run.stderr.contains("pairs of crossing triangles"), "{run}");
+    // As extracted: the cells that would fold are untangled (src/mc33/untangle.rs; 115
+    // pairs before, in 20 cells).
+    let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "--strict", "-o", "x.stl"]);
+    assert_eq!(run.code, 0, "{run}");
+    // Smoothing folds one of those cells again (3 pairs, PyMeshLab agrees:
+    // tests/validate_intersections.py); checked, it pulls their vertices back.
+    let smooth = [ge, "--iso", "300", "--smooth", "20", "--check-intersections", "--strict"];
+    let run = cli.run(&[&smooth[..], &["-o", "ge.stl", "--report", "ge.json"]].concat());
+    assert_eq!(run.code, 0, "{run}");
     let doc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(cli.path("ge.json")).unwrap()).unwrap();
     let found = &doc["mesh"]["checks"]["intersections"];
-    let pairs = found["pairs"].as_u64().unwrap();
-    let located = found["located"].as_array().unwrap();
-    // PyMeshLab selects the same 155 triangles (tests/validate_intersections.py).
-    assert_eq!((pairs, found["triangles"].as_u64()), (115, Some(155)), "{found}");
-    assert_eq!(located.len(), 100);
-    // Each located pair, read back from the STL as written: the triangles meet where f64
-    // can tell (or are too close to call), the point lies on both, and the pairs come in
-    // order.
-    let mesh = read_stl(&cli.path("ge.stl"));
-    let corners = |t: u64| mesh.triangles[t as usize].map(|v| mesh.positions[v as usize]);
-    let mut decided = 0;
-    let mut last = (0, 0);
-    for l in located {
-        let [a, b] = [0, 1].map(|k| l["triangles"][k].as_u64().unwrap());
-        assert!((a, b) > last && a < b, "{l}");
-        last = (a, b);
-        let point = [0, 1, 2].map(|k| l["point"][k].as_f64().unwrap());
-        assert!(off_plane(&corners(a), point) < 1e-4 && off_plane(&corners(b), point) < 1e-4, "{l}");
-        if let Some(meet) = meet_by_intervals(&corners(a), &corners(b)) {
-            assert!(meet, "{l}");
-            decided += 1;
-        }
-    }
-    assert!(decided > 0, "none of the pairs could be told apart in f64");
-    // Read in windows, the mesh is held whole for the check: the same pairs.
-    let run = cli.run(&[
-        ge,
-        "--iso",
-        "300",
-        "--stream",
-        "--check-intersections",
-        "-o",
-        "s.stl",
-        "--report",
-        "s.json",
-    ]);
-    assert_eq!(run.code, 3, "{run}");
+    assert_eq!((found["pairs"].as_u64(), found["triangles"].as_u64()), (Some(0), Some(0)), "{found}");
+    let stage = |doc: &serde_json::Value, name: &str| {
+        doc["stages"].as_array().unwrap().iter().find(|s| s["name"] == name).cloned().unwrap()
+    };
+    let smoothed = stage(&doc, "smooth");
+    assert_eq!(smoothed["crossings_repaired"], 3, "{smoothed}");
+    // Unchecked, the crossings stay and nobody looks for them.
+    let run = cli.run(&[ge, "--iso", "300", "--smooth", "20", "-o", "plain.stl", "--report", "plain.json"]);
+    assert_eq!(run.code, 0, "{run}");
+    let plain: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cli.path("plain.json")).unwrap()).unwrap();
+    assert!(stage(&plain, "smooth")["crossings_repaired"].is_null());
+    let mesh = read_stl(&cli.path("plain.stl"));
+    let found = mcube::mesh::self_intersections(&mesh.positions, &mesh.triangles, 0);
+    assert_eq!((found.pairs, found.triangles), (3, 4));
+    // Read in windows, the mesh is held whole for the check and smoothed whole: the same
+    // file.
+    let run = cli.run(&[&smooth[..], &["--stream", "-o", "s.stl", "--report", "s.json"]].concat());
+    assert_eq!(run.code, 0, "{run}");
     let streamed: serde_json::Value =
         serde_json::from_slice(&std::fs::read(cli.path("s.json")).unwrap()).unwrap();
     assert_eq!(streamed["input"]["streamed"]["mesh_streamed"], false);
-    for key in ["pairs", "triangles", "located"] {
-        assert_eq!(streamed["mesh"]["checks"]["intersections"][key], found[key], "{key}");
-    }
-    // --strict keeps no file.
-    let run = cli.run(&[ge, "--iso", "300", "--check-intersections", "--strict", "-o", "strict.stl"]);
-    assert_eq!(run.code, 3, "{run}");
-    assert!(!cli.path("strict.stl").exists());
+    assert!(std::fs::read(cli.path("s.stl")).unwrap() == std::fs::read(cli.path("ge.stl")).unwrap());
 }

@@ -9,8 +9,12 @@ per_face`, after merging the STL's repeated vertices) and asserts:
   the two share an edge (VCG does not test triangles that share an edge);
 - a crossing is a defect: exit 3, and the report's checks do not pass.
 Cases: a clean ball (none), and, when ../shared/testdata is present, the GE head CT as
-extracted (folds inside cells, 115 pairs) and decimated to 10 % (which adds some); skipped
-with a message when it is not. (On the label meshes of the Slicer segmentation PyMeshLab
+extracted (none: the extractor untangles the cells that would fold), smoothed and decimated
+to 10 % (guarded by the check: none); skipped with a message when it is not. Since mcube's
+checked meshes have no crossing left, one unchecked mesh stands for a case with some: the
+GE head smoothed without the check, whose crossings PyMeshLab must select as mcube's
+library counts them on the same file (4 triangles in 3 pairs; tests/gate.rs asserts that
+count). (On the label meshes of the Slicer segmentation PyMeshLab
 selects fewer: it misses crossings of triangles that share one corner, such as an edge of
 one piercing the other, which exact rational arithmetic confirms; docs/print.md.)
 
@@ -65,6 +69,19 @@ def check(binary, name, args, tmp, schema):
     print(f"{name}: {found['pairs']} pairs, {found['triangles']} triangles, as PyMeshLab")
 
 
+def check_unguarded(binary, name, args, tmp, expected):
+    out = tmp / "u.stl"
+    done = subprocess.run([binary, *args, "-o", str(out), "-q"], capture_output=True, text=True)
+    assert done.returncode == 0, f"{name}: exit {done.returncode}, {done.stderr}"
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(out))
+    ms.meshing_remove_duplicate_vertices()
+    ms.compute_selection_by_self_intersections_per_face()
+    selected = int(ms.current_mesh().face_selection_array().sum())
+    assert selected == expected, f"{name}: PyMeshLab {selected}, mcube's library {expected}"
+    print(f"{name}: {selected} triangles in crossings, as mcube's library counts them")
+
+
 def main():
     binary = sys.argv[1]
     schema = json.loads((ROOT / "docs" / "report.schema.json").read_text())
@@ -74,6 +91,9 @@ def main():
         ge = TESTDATA / "dcm_qa_ct" / "In" / "GE"
         if ge.exists():
             check(binary, "GE head", [str(ge), "--iso", "300"], tmp, schema)
+            check(binary, "GE head, smoothed", [str(ge), "--iso", "300", "--smooth", "20"], tmp, schema)
+            check_unguarded(binary, "GE head, smoothed without the check",
+                            [str(ge), "--iso", "300", "--smooth", "20"], tmp, 4)
             check(binary, "GE head, decimated to 10 %", [str(ge), "--iso", "300", "--decimate", "0.1"], tmp,
                   schema)
         else:

@@ -202,8 +202,8 @@ pub struct MeshArgs {
 
     /// Also look for triangles that cross or touch each other (beyond the corners they
     /// share), exactly; each pair is a defect, and the report locates the first 100. The
-    /// mesh is then held whole, and decimation refuses collapses that would make a
-    /// crossing (several times slower).
+    /// mesh is then held whole, smoothing pulls back vertices that would make a crossing and
+    /// decimation refuses collapses that would (several times slower).
     #[arg(long, conflicts_with = "no_check")]
     pub check_intersections: bool,
 

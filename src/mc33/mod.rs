@@ -13,6 +13,9 @@
 //!   through a mirroring geometry;
 //! - no zero-area triangle and no two vertices at one position (crossings stay
 //!   `MIN_EDGE_FRACTION` away from grid points);
+//! - no two triangles cross: those of different cells meet only in shared edges and
+//!   corners, and a cell whose interior vertices would fold its surface has them moved
+//!   (`untangle.rs`; found to succeed on every such cell seen, not proven for all);
 //! - the same bytes whatever the number of threads.
 //!
 //! What it does not do: smoothing, decimation, component filtering or any file I/O.
@@ -28,6 +31,7 @@ mod slab;
 mod stream;
 #[rustfmt::skip]
 mod tables;
+mod untangle;
 
 pub use ambiguity::{face_joins_inside, interior_bits};
 pub use label::extract_label;

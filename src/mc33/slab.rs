@@ -18,7 +18,9 @@
 //! the volume.
 
 use super::ambiguity::{face_bits, interior_bits};
-use super::tables::{CASES, INTERIOR, MAX_INTERIOR, MAX_TRIANGLES, SUBCASES, TRIANGLES, VARIANTS};
+use super::cube;
+use super::tables::{CASES, INTERIOR, MAX_TRIANGLES, SUBCASES, TRIANGLES, VARIANTS};
+use super::untangle::{place, table_weights, untangle, CELL_VERTICES};
 use crate::volume::{linear_index, Geometry, Rescale, Sample};
 
 /// Tag on a vertex id that refers to the slab's bottom plane by raster rank.
@@ -96,6 +98,11 @@ impl<T: Sample> Grid<'_, T> {
         }
     }
 
+    /// Whether grid point `g` is a pad sample.
+    fn is_pad_point(&self, g: [usize; 3]) -> bool {
+        self.pad == 1 && (0..3).any(|k| g[k] == 0 || g[k] == self.size[k] - 1)
+    }
+
     #[inline(always)]
     fn is_pad_column(&self, gx: usize) -> bool {
         self.pad == 1 && (gx == 0 || gx == self.size[0] - 1)
@@ -127,13 +134,7 @@ impl<T: Sample> Grid<'_, T> {
     /// pad samples.
     #[inline]
     fn crossing(&self, a: [usize; 3], axis: usize, fa: f64, fb: f64, pad_a: bool, pad_b: bool) -> [f32; 3] {
-        let t = if pad_b {
-            PAD_OFFSET
-        } else if pad_a {
-            1.0 - PAD_OFFSET
-        } else {
-            crossing_fraction(fa, fb)
-        };
+        let t = edge_fraction(fa, fb, pad_a, pad_b);
         let pad = self.pad as f64;
         let mut p = [a[0] as f64 - pad, a[1] as f64 - pad, a[2] as f64 - pad];
         p[axis] += t;
@@ -149,6 +150,19 @@ impl<T: Sample> Grid<'_, T> {
             }),
             (Space::Patient, geometry) => geometry.index_to_patient(index).map(|c| c as f32),
         }
+    }
+}
+
+/// Where the crossing lies on an edge from a sample of value `fa` to one of `fb` (minus the
+/// iso value), as a fraction of the edge; `pad_a`, `pad_b`: whether they are pad samples.
+#[inline]
+fn edge_fraction(fa: f64, fb: f64, pad_a: bool, pad_b: bool) -> f64 {
+    if pad_b {
+        PAD_OFFSET
+    } else if pad_a {
+        1.0 - PAD_OFFSET
+    } else {
+        crossing_fraction(fa, fb)
     }
 }
 
@@ -435,8 +449,8 @@ fn emit_z_edges<T: Sample>(
 /// The triangles of the cells between grid planes `gz` and `gz + 1`, row by row, in
 /// phases: skip runs of eight cells on one side of the surface, read each other cell's
 /// corner configuration, resolve it to an MC33 variant (`resolve_variant`), collect the
-/// vertex ids it uses (`cell_vertex_ids`, which also adds its interior vertices) and emit
-/// its triangles.
+/// vertex ids it uses (`cell_vertex_ids`, which also adds its interior vertices), move
+/// those when the cell's triangles would cross (`untangle_cell`) and emit its triangles.
 fn emit_cells<T: Sample>(
     grid: &Grid<'_, T>,
     gz: usize,
@@ -480,14 +494,85 @@ fn emit_cells<T: Sample>(
             let (first, count, first_interior, interior_count) = VARIANTS[variant];
             debug_assert!(count as usize <= MAX_TRIANGLES);
             let edges = Edges { lo, hi, z_edges, i: i0 + cell[0], sx };
-            let mut ids = [0u32; 12 + MAX_INTERIOR];
+            let mut ids = [0u32; CELL_VERTICES];
             let interior = first_interior as usize..first_interior as usize + interior_count as usize;
             cell_vertex_ids(&edges, interior, &mut ids, out, bottom_positions);
-            for t in &TRIANGLES[first as usize..first as usize + count as usize] {
+            let triangles = &TRIANGLES[first as usize..first as usize + count as usize];
+            if interior_count > 0 {
+                let masks =
+                    &INTERIOR[first_interior as usize..first_interior as usize + interior_count as usize];
+                let cell = CellAt { grid, value_rows: &value_rows, cell };
+                untangle_cell(&cell, &ids, masks, triangles, out, bottom_positions);
+            }
+            for t in triangles {
                 let [a, b, c] = [ids[t[0] as usize], ids[t[1] as usize], ids[t[2] as usize]];
                 out.triangles.push(if grid.flip { [a, c, b] } else { [a, b, c] });
             }
         }
+    }
+}
+
+/// A cell of the grid and the rows of samples around it.
+struct CellAt<'a, T> {
+    grid: &'a Grid<'a, T>,
+    value_rows: &'a [Row<'a, T>; 4],
+    /// Its lowest grid point.
+    cell: [usize; 3],
+}
+
+impl<T: Sample> CellAt<'_, T> {
+    /// The crossings on the edges of the cell in its own coordinates (corners at 0 and 1),
+    /// at the fractions the crossings were made at (`Grid::crossing`); the edges not
+    /// crossed get their first corner.
+    fn local_crossings(&self) -> [[f32; 3]; 12] {
+        let [gx, gy, gz] = self.cell;
+        let corner = |c: usize| {
+            let o = cube::corner_offset(c);
+            let value = self.grid.value(self.value_rows[(c >> 1) & 3], gx + (c & 1));
+            (o, value, self.grid.is_pad_point([gx + o[0], gy + o[1], gz + o[2]]))
+        };
+        std::array::from_fn(|e| {
+            let [a, b] = cube::edge_corners(e);
+            let ((o, fa, pad_a), (_, fb, pad_b)) = (corner(a), corner(b));
+            let mut p = o.map(|x| x as f32);
+            if (fa > 0.0) != (fb > 0.0) {
+                p[cube::edge_axis(e)] = edge_fraction(fa, fb, pad_a, pad_b) as f32;
+            }
+            p
+        })
+    }
+}
+
+/// Moves the interior vertices of one cell (`ids[12..]`, one per entry of `masks`, just
+/// added to `out`) when its `triangles` would cross (`untangle.rs`). The choice is made in
+/// the cell's own coordinates, so that it is the same whatever the output frame.
+#[cold]
+fn untangle_cell<T: Sample>(
+    cell: &CellAt<'_, T>,
+    ids: &[u32; CELL_VERTICES],
+    masks: &[(u16, u16)],
+    triangles: &[[u8; 3]],
+    out: &mut SlabMesh,
+    bottom_positions: &[[f32; 3]],
+) {
+    let interior = masks.len();
+    let Some(weights) = untangle(&cell.local_crossings(), &table_weights(masks), interior, triangles) else {
+        return;
+    };
+    let mut at = [[0.0f32; 3]; CELL_VERTICES];
+    for t in triangles {
+        for &v in t.iter().filter(|&&v| v < 12) {
+            let id = ids[v as usize];
+            at[v as usize] = if id & BOTTOM != 0 {
+                bottom_positions[(id & !BOTTOM) as usize]
+            } else {
+                out.positions[id as usize]
+            };
+        }
+    }
+    place(&weights, interior, &mut at);
+    for k in 12..12 + interior {
+        out.positions[ids[k] as usize] = at[k];
     }
 }
 
@@ -551,7 +636,7 @@ struct Edges<'a> {
 fn cell_vertex_ids(
     e: &Edges<'_>,
     interior: std::ops::Range<usize>,
-    ids: &mut [u32; 12 + MAX_INTERIOR],
+    ids: &mut [u32; CELL_VERTICES],
     out: &mut SlabMesh,
     bottom_positions: &[[f32; 3]],
 ) {

@@ -249,6 +249,84 @@ pub fn self_intersections(positions: &[[f32; 3]], triangles: &[[u32; 3]], locati
     Intersections { pairs, triangles: involved.iter().filter(|&&x| x).count(), first }
 }
 
+/// The pairs of `triangles` that cross (as `self_intersections` decides) with at least one
+/// of the two among `these` (indices into `triangles`; repeats and out-of-range indices are
+/// ignored), each as `[smaller, larger]`, sorted. For a few triangles that moved in a mesh
+/// already checked: each of them is tested against every triangle whose bounds overlap its
+/// own.
+///
+/// # Cost
+/// One parallel pass over the triangles (their bounds against the box of `these`), plus a
+/// test per overlapping pair: O(triangles x these) at worst, so meant for a few hundred
+/// `these` at most; more are checked as `self_intersections` checks the whole mesh.
+pub fn crossings_with(positions: &[[f32; 3]], triangles: &[[u32; 3]], these: &[u32]) -> Vec<[u32; 2]> {
+    use rayon::prelude::*;
+    const DIRECT: usize = 256;
+    let mut these: Vec<u32> = these.iter().copied().filter(|&t| (t as usize) < triangles.len()).collect();
+    these.sort_unstable();
+    these.dedup();
+    if these.len() > DIRECT {
+        let grid = TriangleGrid::new(positions, triangles);
+        // Each pair is found from its smaller triangle: those in `these`, then the others.
+        let mut found = Vec::new();
+        for &t in &these {
+            grid.crossings_above(t, |u| found.push([t, u]));
+        }
+        let outside: Vec<[u32; 2]> = (0..triangles.len() as u32)
+            .into_par_iter()
+            .filter(|t| these.binary_search(t).is_err())
+            .flat_map_iter(|t| {
+                let mut pairs = Vec::new();
+                grid.crossings_above(t, |u| {
+                    if these.binary_search(&u).is_ok() {
+                        pairs.push([t, u]);
+                    }
+                });
+                pairs
+            })
+            .collect();
+        found.extend(outside);
+        found.sort_unstable();
+        found.dedup();
+        return found;
+    }
+    let corners = |t: u32| -> Option<Corners> {
+        let c = triangles[t as usize].map(|v| positions.get(v as usize).copied());
+        let c = [c[0]?, c[1]?, c[2]?];
+        c.iter().flatten().all(|x| x.is_finite()).then_some(c)
+    };
+    let listed: Vec<(u32, Corners, [[f32; 3]; 2], OrientPlane)> =
+        these.iter().filter_map(|&t| corners(t).map(|c| (t, c, bounds(&c), plane(&c)))).collect();
+    let Some(first) = listed.first() else { return Vec::new() };
+    let mut all = first.2;
+    for (_, _, b, _) in &listed {
+        for k in 0..3 {
+            all[0][k] = all[0][k].min(b[0][k]);
+            all[1][k] = all[1][k].max(b[1][k]);
+        }
+    }
+    let mut found: Vec<[u32; 2]> = (0..triangles.len() as u32)
+        .into_par_iter()
+        .flat_map_iter(|u| {
+            let mut pairs = Vec::new();
+            if let Some(cu) = corners(u) {
+                let bu = bounds(&cu);
+                if overlap(&all, &bu) {
+                    for (t, ct, bt, of_t) in &listed {
+                        if *t != u && overlap(bt, &bu) && cross(of_t, ct, &cu) {
+                            pairs.push([u.min(*t), u.max(*t)]);
+                        }
+                    }
+                }
+            }
+            pairs
+        })
+        .collect();
+    found.sort_unstable();
+    found.dedup();
+    found
+}
+
 /// A point of the intersection of two crossing triangles: where the first edge (of `t`,
 /// then of `u`, the edges from a shared corner left out) that meets the other triangle
 /// does, in f64; the middle of the corners when no edge does (two coplanar triangles
@@ -486,7 +564,7 @@ impl<'a> TriangleGrid<'a> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::mesh::Mesh;
 
@@ -603,7 +681,7 @@ mod tests {
     }
 
     /// A closed sphere of radius 1: `rings` rings of `2 * rings` vertices between the poles.
-    fn sphere(rings: usize) -> Mesh {
+    pub(crate) fn sphere(rings: usize) -> Mesh {
         use std::f64::consts::PI;
         let around = 2 * rings;
         let mut positions = vec![[0.0, 0.0, 1.0]];
@@ -678,6 +756,27 @@ mod tests {
         let few = self_intersections(&mesh.positions, &mesh.triangles, 3);
         assert_eq!((few.pairs, few.triangles, few.first.len()), (found.pairs, found.triangles, 3));
         assert_eq!(few.first[..], found.first[..3]);
+    }
+
+    #[test]
+    fn crossings_with_a_few_triangles_are_those_of_the_whole_check_that_touch_them() {
+        let mut mesh = sphere(12);
+        mesh.positions[0] = [0.05, 0.02, -1.5];
+        let all = crossing_pairs_by_brute_force(&mesh);
+        let fan: Vec<u32> =
+            (0..mesh.triangles.len() as u32).filter(|&t| mesh.triangles[t as usize].contains(&0)).collect();
+        // A few (the pole's fan, one far triangle, repeats and an index out of range), and
+        // more than the direct test takes (every other triangle).
+        let far = all.iter().find(|p| !fan.contains(&p[1])).expect("a far partner")[1];
+        let few: Vec<u32> = fan.iter().copied().chain([far, far, u32::MAX]).collect();
+        let many: Vec<u32> = (0..mesh.triangles.len() as u32).step_by(2).collect();
+        assert!(many.len() > 256);
+        for these in [&few[..], &many[..], &[][..]] {
+            let expected: Vec<[u32; 2]> =
+                all.iter().copied().filter(|p| p.iter().any(|t| these.contains(t))).collect();
+            assert_eq!(crossings_with(&mesh.positions, &mesh.triangles, these), expected);
+        }
+        assert!(!crossings_with(&mesh.positions, &mesh.triangles, &few).is_empty());
     }
 
     #[test]

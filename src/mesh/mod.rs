@@ -25,7 +25,9 @@ mod select;
 mod select_stream;
 mod shared_sets;
 mod smooth;
+mod smooth_apart;
 mod smooth_joint;
+mod smooth_pull;
 mod smooth_stream;
 mod sum;
 mod union_find;
@@ -38,7 +40,9 @@ pub use decimate::{decimate, decimate_with_progress, DecimateOptions, DecimateSt
 pub use decimate_joint::{decimate_parts, JointPart, SharedFaces};
 pub use decimate_stream::{DecimatedStream, StreamedDecimation, StreamedTarget};
 pub use distance::{deviation, Deviation, SurfaceIndex, MAX_SAMPLES};
-pub use intersect::{self_intersections, triangles_cross, triangles_meet, Crossing, Intersections};
+pub use intersect::{
+    crossings_with, self_intersections, triangles_cross, triangles_meet, Crossing, Intersections,
+};
 pub use joined::TooManyVertices;
 pub use measure::{area_and_volume, enclosed_volume, surface_area, StreamedMeasures};
 pub use normals::{area_weighted_normals, StreamedNormals};

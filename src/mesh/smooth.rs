@@ -29,12 +29,13 @@
 //! back. The filter itself stays linear and stable; the pull-back only
 //! touches the folds. `flips_repaired` and `degenerate_repaired` count what the filter had
 //! made before the pull-back (none is left). Boundary vertices of an open mesh are smoothed
-//! like the others. Near-coincident vertices and triangles of one part crossing another
-//! (self-intersection) are not looked for.
+//! like the others. With `keep_apart`, the vertices of triangles that cross another are
+//! pulled back the same way (`smooth_apart.rs`, `crossings_repaired`); without it,
+//! self-intersections are not looked for. Near-coincident vertices are not looked for.
 
 use super::adjacency::Adjacency;
-use super::{check, Mesh};
-use crate::geom::{dot, triangle_cross};
+use super::smooth_pull::{filter_damage, pull_back, Scope};
+use super::Mesh;
 use rayon::prelude::*;
 
 /// The default pass band `k_pb`: frequencies below it (wavelengths of more than about
@@ -55,6 +56,10 @@ pub struct SmoothOptions {
     pub mu: f64,
     /// Largest distance any vertex may move from its starting position.
     pub max_displacement: Option<f64>,
+    /// Pull back the vertices of triangles that would cross another triangle
+    /// (`smooth_apart.rs`), so that smoothing makes no self-intersection. Whole meshes only
+    /// (`smooth`, `smooth_parts`): smoothing in bands (`StreamedSmoothing`) ignores it.
+    pub keep_apart: bool,
 }
 
 impl SmoothOptions {
@@ -62,13 +67,25 @@ impl SmoothOptions {
     /// `mu = 1 / (pass_band - 1 / lambda)`.
     pub fn taubin(iterations: u32, pass_band: f64) -> SmoothOptions {
         let lambda = DEFAULT_LAMBDA;
-        SmoothOptions { iterations, lambda, mu: 1.0 / (pass_band - 1.0 / lambda), max_displacement: None }
+        SmoothOptions {
+            iterations,
+            lambda,
+            mu: 1.0 / (pass_band - 1.0 / lambda),
+            max_displacement: None,
+            keep_apart: false,
+        }
     }
 
     /// A plain Laplacian with the same lambda steps and no inflating step (it shrinks; for
     /// comparison).
     pub fn laplacian(iterations: u32) -> SmoothOptions {
-        SmoothOptions { iterations, lambda: DEFAULT_LAMBDA, mu: 0.0, max_displacement: None }
+        SmoothOptions {
+            iterations,
+            lambda: DEFAULT_LAMBDA,
+            mu: 0.0,
+            max_displacement: None,
+            keep_apart: false,
+        }
     }
 
     /// The pass band `1/lambda + 1/mu` (infinite for a plain Laplacian).
@@ -98,6 +115,9 @@ pub struct SmoothStats {
     pub held_vertices: usize,
     /// Vertices held at `max_displacement`.
     pub clamped_vertices: usize,
+    /// With `keep_apart`: pairs of crossing triangles the filter made (after the flips were
+    /// repaired), before their vertices were pulled back; none is left in the result.
+    pub crossings_repaired: usize,
     /// Largest distance a vertex moved.
     pub max_moved: f64,
 }
@@ -178,149 +198,6 @@ pub(super) fn filter(
     }
 }
 
-/// Whether `t` faces away (more than 90 degrees) from its normal in `origin`.
-fn flipped(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
-    dot(triangle_cross(origin, t), triangle_cross(p, t)) < 0.0
-}
-
-/// Whether `t` is flipped (more than 90 degrees from its normal in `origin`) or of zero
-/// area (the checker's exact test).
-fn damaged(origin: &[[f32; 3]], p: &[[f32; 3]], t: &[u32; 3]) -> bool {
-    flipped(origin, p, t) || check::zero_area(p, t)
-}
-
-/// Which vertices the pull-back may look at and move. The whole mesh: all of them; a band
-/// of a streamed mesh (`smooth_stream.rs`): those whose filtered positions are exact, less
-/// those already written.
-#[derive(Clone, Copy, Default)]
-pub(super) struct Scope<'a> {
-    /// Vertices whose positions are known; `None`: all. Only triangles of known vertices
-    /// are looked at, and only known vertices in coincident groups.
-    pub(super) known: Option<&'a [bool]>,
-    /// Vertices that may not move; `None`: none.
-    pub(super) fixed: Option<&'a [bool]>,
-}
-
-impl Scope<'_> {
-    fn known(&self, v: u32) -> bool {
-        self.known.is_none_or(|k| k[v as usize])
-    }
-
-    fn fixed(&self, v: u32) -> bool {
-        self.fixed.is_some_and(|f| f[v as usize])
-    }
-}
-
-/// What the filter made: flipped triangles, and zero-area ones that are not flipped, among
-/// `triangles` with a moved vertex and `counted`.
-pub(super) fn filter_damage(
-    triangles: &[[u32; 3]],
-    origin: &[[f32; 3]],
-    p: &[[f32; 3]],
-    counted: &(dyn Fn(&[u32; 3]) -> bool + Sync),
-) -> (usize, usize) {
-    let moved = |v: u32| p[v as usize].map(f32::to_bits) != origin[v as usize].map(f32::to_bits);
-    triangles
-        .par_iter()
-        .filter(|t| counted(t) && t.iter().any(|&v| moved(v)))
-        .map(|t| if flipped(origin, p, t) { (1, 0) } else { (0, usize::from(check::zero_area(p, t))) })
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
-}
-
-/// What the pull-back did besides moving vertices.
-#[derive(Default)]
-pub(super) struct Repairs {
-    /// Vertices at the exact position of an earlier one (among those `counted`) with a
-    /// moved vertex in their group, when first looked for.
-    pub(super) coincident: usize,
-    /// Defects left because every moved vertex of theirs is fixed (none for a whole mesh).
-    pub(super) stuck: usize,
-}
-
-/// Pulls back towards `origin` the vertices of every flipped or zero-area triangle of
-/// `triangles` (of those `scope` knows), and then of every group of vertices at one exact position, halfway per pull
-/// (after `HALVINGS` pulls of a vertex, all the way), until none is left that the filter
-/// made; counts each vertex's pulls in `pulls`. A defect counts only if one of its vertices
-/// has moved: one already in `origin` (the gate reports it after the stage before) is left
-/// as it is. Only vertices `scope` lets move are pulled. It ends: every round pulls a vertex
-/// that has moved and may move, and a vertex goes back to its start for good after at most
-/// `HALVINGS + 1` pulls. Since each vertex counts its own pulls, what happens at a vertex
-/// depends only on the defects around it, not on how long others elsewhere take: a band of
-/// a streamed mesh repairs what the whole mesh would.
-pub(super) fn pull_back(
-    triangles: &[[u32; 3]],
-    origin: &[[f32; 3]],
-    p: &mut [[f32; 3]],
-    pulls: &mut [u8],
-    scope: Scope<'_>,
-    counted: &(dyn Fn(u32) -> bool + Sync),
-) -> Repairs {
-    const HALVINGS: u8 = 30;
-    let moved =
-        |p: &[[f32; 3]], v: u32| p[v as usize].map(f32::to_bits) != origin[v as usize].map(f32::to_bits);
-    let free = |p: &[[f32; 3]], v: u32| moved(p, v) && !scope.fixed(v);
-    let seen = |t: &[u32; 3]| t.iter().all(|&v| scope.known(v));
-    let pull = |p: &mut [[f32; 3]], pulls: &mut [u8], v: u32| {
-        if !free(p, v) {
-            return;
-        }
-        let v = v as usize;
-        p[v] = if pulls[v] >= HALVINGS {
-            origin[v]
-        } else {
-            [0, 1, 2].map(|k| ((f64::from(p[v][k]) + f64::from(origin[v][k])) * 0.5) as f32)
-        };
-        pulls[v] = pulls[v].saturating_add(1);
-    };
-    let mut repairs = Repairs::default();
-    let mut vertices_counted = false;
-    loop {
-        let bad: Vec<[u32; 3]> = triangles
-            .par_iter()
-            .filter(|t| seen(t) && damaged(origin, p, t) && t.iter().any(|&v| free(p, v)))
-            .copied()
-            .collect();
-        if !bad.is_empty() {
-            for t in bad {
-                for v in t {
-                    pull(p, pulls, v);
-                }
-            }
-            continue;
-        }
-        // The triangles are sound; vertices sharing a position are the last defect (a file
-        // without shared vertices, such as STL, would merge them into a non-manifold mesh).
-        let same = check::coincident(p);
-        let groups: Vec<Vec<u32>> = same
-            .chunk_by(|a, b| a.0 == b.0)
-            .map(|g| g.iter().map(|&(_, v)| v).filter(|&v| scope.known(v)).collect::<Vec<u32>>())
-            .filter(|g| g.len() > 1 && g.iter().any(|&v| moved(p, v)))
-            .collect();
-        if !vertices_counted {
-            repairs.coincident = groups
-                .iter()
-                .filter(|g| g.iter().max().is_some_and(|&v| counted(v)))
-                .map(|g| g.len() - 1)
-                .sum::<usize>();
-            vertices_counted = true;
-        }
-        let (open, stuck): (Vec<Vec<u32>>, Vec<Vec<u32>>) =
-            groups.into_iter().partition(|g| g.iter().any(|&v| free(p, v)));
-        if open.is_empty() {
-            let stuck_triangles = triangles
-                .par_iter()
-                .filter(|t| seen(t) && damaged(origin, p, t) && t.iter().any(|&v| moved(p, v)))
-                .count();
-            repairs.stuck = stuck_triangles + stuck.len();
-            break;
-        }
-        for v in open.into_iter().flatten() {
-            pull(p, pulls, v);
-        }
-    }
-    repairs
-}
-
 /// How far `q` is from `o`.
 pub(super) fn moved_distance(q: [f32; 3], o: [f32; 3]) -> f64 {
     (0..3).map(|k| (f64::from(q[k]) - f64::from(o[k])).powi(2)).sum::<f64>().sqrt()
@@ -360,6 +237,11 @@ pub fn smooth_with_progress(
     // coincident vertices.
     let repairs = pull_back(&triangles, &origin, &mut p, &mut pulls, Scope::default(), &|_| true);
     debug_assert_eq!(repairs.stuck, 0, "every vertex of a whole mesh may move");
+    let crossings_repaired = if options.keep_apart {
+        super::smooth_apart::keep_apart(&triangles, &origin, &mut p, &mut pulls).len()
+    } else {
+        0
+    };
     let held_vertices = pulls.iter().filter(|&&h| h > 0).count();
     let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
     let (max_moved, clamped_vertices) = p
@@ -378,6 +260,7 @@ pub fn smooth_with_progress(
         degenerate_repaired: zero + repairs.coincident,
         held_vertices,
         clamped_vertices,
+        crossings_repaired,
         max_moved,
     }
 }

@@ -17,7 +17,7 @@
 //! --smooth 20 --report r.json`, with a build that smoothed the curves).
 //!
 //! The pull-back that keeps triangles from flipping or degenerating and vertices apart
-//! (`smooth::pull_back`) runs on all the triangles together: a shared vertex pulled back
+//! (`smooth_pull::pull_back`) runs on all the triangles together: a shared vertex pulled back
 //! is pulled back in every part. Every part's counts (flips, degenerate triangles, held and
 //! clamped vertices, largest move) are its own. Connectivity never changes; positions are
 //! written back into each part, so a shared vertex has the same bits in all of them. A
@@ -30,7 +30,8 @@
 
 use super::adjacency::Adjacency;
 use super::joined::{shared_rings, Joined, TooManyVertices};
-use super::smooth::{filter, filter_damage, moved_distance, pull_back, Scope, SmoothOptions, SmoothStats};
+use super::smooth::{filter, moved_distance, SmoothOptions, SmoothStats};
+use super::smooth_pull::{filter_damage, pull_back, Scope};
 use super::{check, Mesh};
 use rayon::prelude::*;
 
@@ -108,6 +109,13 @@ pub fn smooth_parts(
     let mut pulls = vec![0u8; origin.len()];
     let repairs = pull_back(&triangles, &origin, &mut p, &mut pulls, Scope::default(), &|_| true);
     debug_assert_eq!(repairs.stuck, 0, "every vertex that moved may move back");
+    // Crossings are looked for among all the parts' triangles at once: a part smoothed into
+    // another is pulled back too.
+    let crossings = if options.keep_apart {
+        super::smooth_apart::keep_apart(&triangles, &origin, &mut p, &mut pulls)
+    } else {
+        Vec::new()
+    };
     let limit = options.max_displacement.map_or(f64::INFINITY, |d| d * (1.0 - 1e-5));
     let stats = parts
         .par_iter_mut()
@@ -115,6 +123,9 @@ pub fn smooth_parts(
         .enumerate()
         .map(|(k, (part, (flips, zero, coincident)))| {
             let ids = joined.ids(k);
+            let range = &ranges[k];
+            let crossings_repaired =
+                crossings.iter().filter(|pair| pair.iter().any(|&t| range.contains(&(t as usize)))).count();
             let (mut max_moved, mut clamped, mut held) = (0.0f64, 0, 0);
             for (q, &v) in part.positions.iter_mut().zip(ids) {
                 let m = moved_distance(p[v as usize], origin[v as usize]);
@@ -129,6 +140,7 @@ pub fn smooth_parts(
                 degenerate_repaired: zero + coincident,
                 held_vertices: held,
                 clamped_vertices: clamped,
+                crossings_repaired,
                 max_moved,
             }
         })

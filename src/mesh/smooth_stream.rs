@@ -39,7 +39,8 @@
 
 use super::adjacency::Adjacency;
 use super::distance::{Deviation, SurfaceIndex, MAX_SAMPLES};
-use super::smooth::{filter_damage, moved_distance, pull_back, Scope, SmoothOptions, SmoothStats};
+use super::smooth::{moved_distance, SmoothOptions, SmoothStats};
+use super::smooth_pull::{filter_damage, pull_back, Scope};
 use super::{Chunk, Mesh};
 use std::collections::VecDeque;
 

@@ -96,6 +96,9 @@ pub(super) fn prepare_parts(
     let live = |parts: &[Part]| -> Vec<usize> { (0..parts.len()).filter(|&k| parts[k].kept).collect() };
     let progress = |done: usize, total: usize| observer.advance(done, total);
     if let Some(options) = &prep.smooth {
+        // Checked for crossings, the meshes get none from smoothing.
+        let options =
+            &mesh::SmoothOptions { keep_apart: settings.check && settings.check_intersections, ..*options };
         observer.stage("smooth");
         let started = Instant::now();
         let live = live(parts);

@@ -167,6 +167,9 @@ pub fn prepare(
     let reference_index = mesh::SurfaceIndex::new(mesh);
     let mut smoothed = false;
     if let Some(options) = &prep.smooth {
+        // Checked for crossings, the mesh gets none from smoothing.
+        let options =
+            &mesh::SmoothOptions { keep_apart: settings.check && settings.check_intersections, ..*options };
         observer.stage("smooth");
         let started = Instant::now();
         let before = mesh.triangle_count();

@@ -220,6 +220,8 @@ fn prep_stage(settings: &Settings, r: &StageRecord) -> Value {
             o.insert("held_vertices".into(), json!(stats.held_vertices));
             o.insert("flips_repaired".into(), json!(stats.flips_repaired));
             o.insert("degenerate_repaired".into(), json!(stats.degenerate_repaired));
+            let crossings = options.keep_apart.then_some(stats.crossings_repaired);
+            o.insert("crossings_repaired".into(), json!(crossings));
             o.insert("max_moved".into(), json!(stats.max_moved));
             for (k, val) in accuracy(a) {
                 o.insert(k.into(), val);
